@@ -1,0 +1,239 @@
+"""Triangle meshes in the file's exact vertex order.
+
+Blend-shape OBJ sets are matched by vertex index, so nothing here merges, splits or
+reorders vertices: OBJ is parsed line by line (``v`` and ``f``; ``f 1/2/3`` takes
+the position index), quads and n-gons are fan-triangulated, PLY and glTF go through
+trimesh with ``process=False`` and are checked against the file's vertex count.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .errors import RigError
+
+__all__ = ["Mesh", "load_mesh", "vertex_normals", "read_obj_positions"]
+
+
+@dataclass(eq=False)
+class Mesh:
+    """A triangle mesh.
+
+    vertices : (V, 3) float32, in the file's order
+    faces    : (F, 3) int32, counter-clockwise
+    colors   : (V, 4) float32 in 0..1, optional per-vertex RGBA
+    name     : where it came from (a path or a generator name), for messages
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray | None = None
+    name: str = "<mesh>"
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float32)
+        self.faces = np.ascontiguousarray(self.faces, dtype=np.int32)
+        if self.colors is not None:
+            self.colors = np.ascontiguousarray(self.colors, dtype=np.float32)
+        validate(self.vertices, self.faces, self.name, self.colors)
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    @cached_property
+    def edges(self) -> np.ndarray:
+        """(E, 2) int32 unique undirected edges, each with the smaller index first, sorted."""
+        f = self.faces.astype(np.int64)
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        e.sort(axis=1)
+        key = np.unique(e[:, 0] * self.n_vertices + e[:, 1])
+        return np.stack([key // self.n_vertices, key % self.n_vertices], axis=1).astype(np.int32)
+
+    @cached_property
+    def d_max(self) -> float:
+        """Length of the bounding-box diagonal (the paper's d_max), in mesh units."""
+        lo = self.vertices.min(axis=0).astype(np.float64)
+        hi = self.vertices.max(axis=0).astype(np.float64)
+        return float(np.linalg.norm(hi - lo))
+
+    @cached_property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float64 min and max corner."""
+        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)]).astype(np.float64)
+
+    @cached_property
+    def normals(self) -> np.ndarray:
+        """(V, 3) float32 area-weighted unit vertex normals of the rest shape."""
+        return vertex_normals(self.vertices, self.faces)
+
+    @cached_property
+    def content_hash(self) -> str:
+        """SHA-256 of positions and faces: the key of every per-mesh cache (distances, lines)."""
+        h = hashlib.sha256()
+        h.update(np.int64(self.n_vertices).tobytes())
+        h.update(self.vertices.tobytes())
+        h.update(self.faces.tobytes())
+        return h.hexdigest()
+
+    def to_trimesh(self):
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False, validate=False)
+
+
+def validate(vertices: np.ndarray, faces: np.ndarray, name: str, colors: np.ndarray | None = None) -> None:
+    """Raise RigError naming `name` and the problem when the arrays are not a usable mesh."""
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise RigError(f"{name}: vertices must have shape (V, 3), got {vertices.shape}")
+    if vertices.shape[0] == 0:
+        raise RigError(f"{name}: the mesh has no vertices")
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] == 0:
+        raise RigError(f"{name}: the mesh has no faces (triangles expected, got shape {faces.shape})")
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise RigError(f"{name}: vertex {i} is not finite ({vertices[i].tolist()}); {int(bad.sum())} such vertices")
+    lo, hi = int(faces.min()), int(faces.max())
+    if lo < 0 or hi >= vertices.shape[0]:
+        f = int(np.flatnonzero((faces < 0).any(axis=1) | (faces >= vertices.shape[0]).any(axis=1))[0])
+        raise RigError(
+            f"{name}: face {f} indexes vertex {faces[f].tolist()} but the mesh has {vertices.shape[0]} vertices"
+        )
+    if colors is not None and colors.shape != (vertices.shape[0], 4):
+        raise RigError(f"{name}: colors must have shape ({vertices.shape[0]}, 4), got {colors.shape}")
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(V, 3) float32 area-weighted unit normals; isolated vertices get (0, 0, 1).
+
+    vertices : (V, 3) or (B, V, 3) positions
+    """
+    v = np.asarray(vertices, dtype=np.float32)
+    tri = v[..., faces, :]  # (..., F, 3, 3)
+    fn = np.cross(tri[..., 1, :] - tri[..., 0, :], tri[..., 2, :] - tri[..., 0, :])
+    n = np.zeros_like(v)
+    if v.ndim == 2:
+        for k in range(3):
+            np.add.at(n, faces[:, k], fn)
+    else:
+        for b in range(v.shape[0]):
+            for k in range(3):
+                np.add.at(n[b], faces[:, k], fn[b])
+    length = np.linalg.norm(n, axis=-1, keepdims=True)
+    out = np.where(length > 0, n / np.maximum(length, 1e-30), np.array([0, 0, 1], np.float32))
+    return out.astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def load_mesh(path: str | os.PathLike) -> Mesh:
+    """Load OBJ, PLY, glTF or GLB keeping the file's vertex order; RigError on any problem."""
+    p = Path(path)
+    if not p.exists():
+        raise RigError(f"{p}: mesh file not found")
+    if p.stat().st_size == 0:
+        raise RigError(f"{p}: the mesh file is empty")
+    ext = p.suffix.lower()
+    if ext == ".obj":
+        vertices, faces = read_obj(p)
+        return Mesh(vertices, faces, name=str(p))
+    if ext == ".ply":
+        return _load_trimesh(p, "ply")
+    if ext in (".glb", ".gltf"):
+        return _load_gltf(p)
+    raise RigError(f"{p}: unknown mesh format '{ext}' (expected .obj, .ply, .gltf or .glb)")
+
+
+def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (V,3) and fan-triangulated faces (F,3) exactly as the OBJ's ``v``/``f`` lines."""
+    verts: list[list[float]] = []
+    faces: list[tuple[int, int, int]] = []
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise RigError(f"{path}: cannot read: {exc}") from exc
+    for lineno, line in enumerate(text.splitlines(), 1):
+        if line.startswith("v "):
+            parts = line.split()
+            try:
+                verts.append([float(parts[1]), float(parts[2]), float(parts[3])])
+            except (IndexError, ValueError):
+                raise RigError(f"{path}:{lineno}: bad vertex line {line.strip()!r} (expected 'v x y z')") from None
+        elif line.startswith("f "):
+            idx = []
+            for tok in line.split()[1:]:
+                head = tok.split("/", 1)[0]
+                try:
+                    i = int(head)
+                except ValueError:
+                    raise RigError(f"{path}:{lineno}: bad face index {tok!r}") from None
+                # OBJ indices are 1-based; negative ones count back from the last vertex so far.
+                idx.append(i - 1 if i > 0 else len(verts) + i)
+            if len(idx) < 3:
+                raise RigError(f"{path}:{lineno}: a face needs at least 3 vertices, got {len(idx)}")
+            for k in range(1, len(idx) - 1):
+                faces.append((idx[0], idx[k], idx[k + 1]))
+    if not verts:
+        raise RigError(f"{path}: no vertices ('v' lines) in the OBJ file")
+    if not faces:
+        raise RigError(f"{path}: the mesh has no faces ('f' lines)")
+    return np.asarray(verts, np.float64).astype(np.float32), np.asarray(faces, np.int64).astype(np.int32)
+
+
+def read_obj_positions(path: str | os.PathLike) -> np.ndarray:
+    """(V, 3) float32 positions of an OBJ in file order; faces may be absent (target files)."""
+    p = Path(path)
+    if not p.exists():
+        raise RigError(f"{p}: file not found")
+    verts = []
+    for lineno, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+        if line.startswith("v "):
+            parts = line.split()
+            try:
+                verts.append([float(parts[1]), float(parts[2]), float(parts[3])])
+            except (IndexError, ValueError):
+                raise RigError(f"{p}:{lineno}: bad vertex line {line.strip()!r} (expected 'v x y z')") from None
+    if not verts:
+        raise RigError(f"{p}: no vertices ('v' lines) in the OBJ file")
+    out = np.asarray(verts, np.float64).astype(np.float32)
+    if not np.isfinite(out).all():
+        raise RigError(f"{p}: vertex positions contain NaN or inf")
+    return out
+
+
+def _load_trimesh(path: Path, kind: str) -> Mesh:
+    import trimesh
+
+    try:
+        tm = trimesh.load(str(path), file_type=kind, process=False, force="mesh")
+    except Exception as exc:  # trimesh raises many types for bad files
+        raise RigError(f"{path}: cannot parse {kind.upper()} file: {exc}") from exc
+    verts = np.asarray(getattr(tm, "vertices", np.zeros((0, 3))))
+    faces = np.asarray(getattr(tm, "faces", np.zeros((0, 3))))
+    colors = None
+    vc = getattr(getattr(tm, "visual", None), "vertex_colors", None)
+    if vc is not None and len(vc) == len(verts) and getattr(tm.visual, "kind", None) == "vertex":
+        colors = np.asarray(vc, np.float32) / 255.0
+    return Mesh(verts, faces, colors=colors, name=str(path))
+
+
+def _load_gltf(path: Path) -> Mesh:
+    # Our own library files and any glTF: read the first mesh's primitives with their
+    # accessors as they are (glTF is already per-vertex), concatenated in order.
+    from .gltf import read_base_mesh
+
+    vertices, faces, colors = read_base_mesh(path)
+    return Mesh(vertices, faces, colors=colors, name=str(path))

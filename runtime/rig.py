@@ -1,0 +1,187 @@
+"""Rig directories: ``rig.toml`` naming a mesh, a library, a mapping, lines and defaults.
+
+A rig argument is either a directory (or its ``rig.toml``) or the name of a bundled
+rig (``frog``). Bundled rigs ship as a generator (``rigs/NAME/build.py``), not as
+binary meshes: the first use builds them into the user's cache, keyed by a hash of
+the generator's source, so a changed generator rebuilds and an unchanged one is
+instant.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.resources
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import RigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["Rig", "Line", "load_rig", "resolve_rig", "bundled_rigs", "cache_dir"]
+
+MATERIAL_DEFAULTS = {"elasticity": 0.3, "mu": 2.0, "inner": 0.5, "samples": 4}
+
+
+@dataclass
+class Line:
+    """An Active Line as declared in rig.toml: anchors in order, open or closed."""
+
+    name: str
+    anchors: list[int]
+    closed: bool = False
+
+
+@dataclass
+class Rig:
+    name: str
+    directory: Path
+    mesh_path: Path
+    library_path: Path | None
+    mapping_path: Path | None
+    symmetry: dict | None
+    material: dict
+    lines: dict[str, Line]
+    raw: dict = field(default_factory=dict, repr=False)
+    _mesh: object = field(default=None, repr=False)
+    _library: object = field(default=None, repr=False)
+
+    @property
+    def mesh(self):
+        """The rig's Mesh (loaded once)."""
+        if self._mesh is None:
+            from .mesh import load_mesh
+
+            self._mesh = load_mesh(self.mesh_path)
+        return self._mesh
+
+    @property
+    def library(self):
+        """The rig's Library (loaded once); RigError if the rig has none yet."""
+        if self._library is None:
+            if self.library_path is None:
+                raise RigError(f"{self.directory / 'rig.toml'}: the rig has no library yet")
+            from .library import read_library
+
+            self._library = read_library(self.library_path)
+        return self._library
+
+    def file(self, key: str) -> Path | None:
+        """A path named in rig.toml, resolved inside the rig directory."""
+        value = self.raw.get(key)
+        return None if value is None else _inside(self.directory, value, key)
+
+
+def cache_dir() -> Path:
+    base = os.environ.get("MIMESYS_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "mimesys"
+    )
+    path = Path(base)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def bundled_rigs() -> list[str]:
+    root = importlib.resources.files("rigs")
+    return sorted(p.name for p in root.iterdir() if p.is_dir() and (p / "build.py").is_file())
+
+
+def resolve_rig(spec: str | os.PathLike) -> Path:
+    """The directory of a rig given as a path or a bundled name (building it if needed)."""
+    p = Path(spec)
+    if p.is_file() and p.name == "rig.toml":
+        return p.parent
+    if p.is_dir():
+        return p
+    name = str(spec)
+    if name in bundled_rigs():
+        return _build_bundled(name)
+    raise RigError(f"{spec}: no such rig directory, and not a bundled rig ({', '.join(bundled_rigs())})")
+
+
+def _build_bundled(name: str) -> Path:
+    root = importlib.resources.files("rigs") / name
+    digest = hashlib.sha256()
+    for item in sorted(root.iterdir(), key=lambda x: x.name):
+        if item.is_file() and item.name.endswith((".py", ".toml", ".csv")):
+            digest.update(item.name.encode())
+            digest.update(item.read_bytes())
+    out = cache_dir() / "rigs" / f"{name}-{digest.hexdigest()[:12]}"
+    if (out / "rig.toml").is_file():
+        return out
+    builder = importlib.import_module(f"rigs.{name}.build")
+    tmp = out.with_name(out.name + f".tmp{os.getpid()}")
+    tmp.mkdir(parents=True, exist_ok=True)
+    builder.build(tmp)
+    try:
+        os.replace(tmp, out)  # atomic: a half-built rig is never visible
+    except OSError:
+        if not (out / "rig.toml").is_file():
+            raise
+    return out
+
+
+def _inside(directory: Path, value: object, key: str) -> Path:
+    if not isinstance(value, str) or not value:
+        raise RigError(f"{directory / 'rig.toml'}: '{key}' must be a relative file name, got {value!r}")
+    path = (directory / value).resolve()
+    if not path.is_relative_to(directory.resolve()):
+        raise RigError(f"{directory / 'rig.toml'}: '{key}' = {value!r} escapes the rig directory")
+    return path
+
+
+def load_rig(spec: str | os.PathLike) -> Rig:
+    """Parse a rig's rig.toml (files are checked by `check_rig`, loaded on first use)."""
+    directory = resolve_rig(spec)
+    toml_path = directory / "rig.toml"
+    if not toml_path.is_file():
+        raise RigError(f"{directory}: no rig.toml in the rig directory")
+    try:
+        raw = tomllib.loads(toml_path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise RigError(f"{toml_path}: not valid TOML: {exc}") from exc
+    if "mesh" not in raw:
+        raise RigError(f"{toml_path}: 'mesh' is required (the mesh file, relative to rig.toml)")
+    mesh_path = _inside(directory, raw["mesh"], "mesh")
+    library_path = _inside(directory, raw["library"], "library") if "library" in raw else None
+    mapping_path = _inside(directory, raw["mapping"], "mapping") if "mapping" in raw else None
+    material = dict(MATERIAL_DEFAULTS)
+    for key, value in (raw.get("material") or {}).items():
+        if key not in MATERIAL_DEFAULTS:
+            raise RigError(f"{toml_path}: unknown [material] key {key!r} (expected {sorted(MATERIAL_DEFAULTS)})")
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise RigError(f"{toml_path}: [material] {key} must be a number, got {value!r}")
+        material[key] = value
+    if int(material["samples"]) < 1:
+        raise RigError(f"{toml_path}: [material] samples must be >= 1, got {material['samples']}")
+    material["samples"] = int(material["samples"])
+    lines: dict[str, Line] = {}
+    for lname, spec_ in (raw.get("lines") or {}).items():
+        anchors = spec_.get("anchors") if isinstance(spec_, dict) else None
+        if not isinstance(anchors, list) or not all(isinstance(a, int) and not isinstance(a, bool) for a in anchors):
+            raise RigError(f"{toml_path}: [lines.{lname}] anchors must be a list of vertex ids, got {anchors!r}")
+        if len(anchors) < 2:
+            raise RigError(f"{toml_path}: [lines.{lname}] needs at least 2 anchors, got {len(anchors)}")
+        lines[lname] = Line(lname, list(anchors), bool(spec_.get("closed", False)))
+    symmetry = raw.get("symmetry")
+    if symmetry is not None:
+        if not isinstance(symmetry, dict) or symmetry.get("axis") not in ("x", "y", "z"):
+            raise RigError(f"{toml_path}: symmetry must be {{ axis = \"x\"|\"y\"|\"z\", center = 0.0 }}, got {symmetry!r}")
+        symmetry = {"axis": symmetry["axis"], "center": float(symmetry.get("center", 0.0))}
+    return Rig(
+        name=str(raw.get("name", directory.name)),
+        directory=directory,
+        mesh_path=mesh_path,
+        library_path=library_path,
+        mapping_path=mapping_path,
+        symmetry=symmetry,
+        material=material,
+        lines=lines,
+        raw=raw,
+    )

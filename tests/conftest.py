@@ -1,0 +1,20 @@
+"""Shared fixtures. GL tests take `gl_ctx`; it skips with the reason when no EGL context can be made."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+os.environ.setdefault("MIMESYS_CACHE", os.path.join(os.path.dirname(__file__), "..", ".cache", "mimesys"))
+
+
+@pytest.fixture(scope="session")
+def gl_ctx():
+    moderngl = pytest.importorskip("moderngl")
+    try:
+        ctx = moderngl.create_standalone_context(backend="egl")
+    except Exception as exc:  # pragma: no cover - depends on the machine
+        pytest.skip(f"no headless GL context: {exc}")
+    yield ctx
+    ctx.release()
