@@ -1,1 +1,425 @@
-"""Basic Motion library files (glTF 2.0 binary). Placeholder: being written (see runtime/gltf.py)."""
+"""Basic Motion library files: glTF 2.0 binary with sparse morph targets.
+
+Layout written by ``write_library`` (format version 1):
+
+- one mesh, one triangle primitive: POSITION (with min/max), NORMAL (``mesh.normals``),
+  COLOR_0 (float RGBA, when the mesh has colors), uint32 indices;
+- every increment target ``Δ_j`` of every motion (library order, j = 1..S) is a morph
+  target with a *sparse* POSITION accessor over the motion's support (min/max of the
+  whole accessor, zeros included) and a sparse NORMAL accessor. Every target has
+  both. NORMAL is the motion's own normal increments when it has normal offsets
+  (same support); otherwise it is *computed*: vertex normals of the mesh displaced
+  to ``p(j/S)`` minus those at ``p((j−1)/S)``, sparse over the vertices whose normal
+  changes (the support and its one-ring). Computed normals exist so that any glTF
+  viewer shades the motion; reading our own file gives ``normal_offsets = None``
+  back for such motions (the runtime derives normals itself);
+- ``meshes[0].extras.targetNames`` (``jaw_open``, ``jaw_open#2/4``), ``meshes[0].weights``
+  all zero;
+- root ``extras.mimesys``: ``{version, generator, vertices, faces, targets, meta,
+  extras, motions: [{name, segments, clamp, support, first_target, normals, meta,
+  samples?, normal_samples?}]}``.
+
+Bit-exact round trip: sparse indices are the support as stored; the samples
+``p(j/S)`` are rebuilt as the float32 running sum of the increments. Where that sum
+is not bit-identical to the motion's samples (float32 rounding, rare), the writer
+also stores the samples in a bufferView named by ``samples`` and the reader uses it.
+
+Any other glTF with morph targets reads as linear motions (S = 1): the first mesh's
+primitives concatenated, each target's POSITION densified (dense or sparse, missing =
+zeros), support = vertices whose displacement is not exactly zero. Names come from
+``mesh.extras.targetNames`` (else ``target_N``); characters outside ``[A-Za-z0-9_.-]``
+become ``_`` (the original is kept in ``meta["gltf_name"]``). Targets named
+``x#j/S`` are grouped back into one motion of S segments. Their NORMAL targets are
+not read (normals are recomputed by the runtime).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import LibraryError, RigError
+from .gltf import (
+    COMPONENT_DTYPES,
+    TARGET_ARRAY_BUFFER,
+    TARGET_ELEMENT_ARRAY_BUFFER,
+    GlbBuilder,
+    GltfDocument,
+    base_mesh,
+    primitives,
+    read_gltf,
+    write_atomic,
+)
+from .mesh import Mesh, vertex_normals
+from .motion import BasicMotion, Library, parse_target_name, target_name
+
+__all__ = ["write_library", "read_library", "read_library_with_mesh", "read_library_file", "LibraryFile",
+           "FORMAT_VERSION"]
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class LibraryFile:
+    """Everything a library file holds. ``version`` is None for a glTF not written by Mimesys."""
+
+    path: Path
+    mesh: Mesh
+    library: Library
+    extras: dict = field(default_factory=dict)
+    version: int | None = None
+    generator: str = ""
+    document: GltfDocument | None = field(default=None, repr=False)
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def write_library(path: str | os.PathLike, library: Library, mesh: Mesh, *, extras: dict | None = None) -> None:
+    """Write `library` over `mesh` as a GLB, atomically (temp file + os.replace)."""
+    p = Path(path)
+    if library.n_vertices != mesh.n_vertices:
+        raise LibraryError(
+            f"{p}: the library is for {library.n_vertices} vertices but the mesh has {mesh.n_vertices}"
+        )
+    v = mesh.n_vertices
+    b = GlbBuilder()
+    attrs = {
+        "POSITION": b.accessor(mesh.vertices, target=TARGET_ARRAY_BUFFER, bounds=True),
+        "NORMAL": b.accessor(mesh.normals, target=TARGET_ARRAY_BUFFER),
+    }
+    if mesh.colors is not None:
+        attrs["COLOR_0"] = b.accessor(mesh.colors, target=TARGET_ARRAY_BUFFER)
+    indices = b.accessor(mesh.faces.reshape(-1).astype("<u4"), target=TARGET_ELEMENT_ARRAY_BUFFER)
+    targets: list[dict] = []
+    described: list[dict] = []
+    for motion in library:
+        desc = {
+            "name": motion.name,
+            "segments": motion.segments,
+            "clamp": list(motion.clamp),
+            "support": motion.support,
+            "first_target": len(targets),
+            "normals": "stored" if motion.normal_offsets is not None else "computed",
+            "meta": _jsonable(p, motion.name, motion.meta),
+        }
+        targets.extend(_motion_targets(b, v, mesh, motion, desc))
+        described.append(desc)
+    prim: dict = {"attributes": attrs, "indices": indices, "mode": 4}
+    gmesh: dict = {"name": Path(mesh.name).stem or "mesh", "primitives": [prim]}
+    if targets:
+        prim["targets"] = targets
+        gmesh["weights"] = [0.0] * len(targets)
+        gmesh["extras"] = {"targetNames": library.target_names()}
+    block = {
+        "version": FORMAT_VERSION,
+        "generator": f"mimesys {__version__}",
+        "vertices": v,
+        "faces": mesh.n_faces,
+        "targets": len(targets),
+        "meta": _jsonable(p, "<library>", library.meta),
+        "extras": _jsonable(p, "<extras>", extras or {}),
+        "motions": described,
+    }
+    doc = {
+        "asset": {"version": "2.0", "generator": f"Mimesys {__version__}"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": gmesh["name"]}],
+        "meshes": [gmesh],
+        "extras": {"mimesys": block},
+    }
+    write_atomic(p, b.glb(doc))
+
+
+def _motion_targets(b: GlbBuilder, v: int, mesh: Mesh, motion: BasicMotion, desc: dict) -> list[dict]:
+    """The S morph targets of one motion; records fallback sample views in `desc`."""
+    inc = motion.increments()
+    ictype, idx = _index_array(motion.indices, v)
+    iview = b.view(idx) if motion.support else None
+    if motion.normal_offsets is not None:
+        ninc = motion.normal_increments()
+        nview, nictype = iview, ictype
+        if not _exact_running_sum(ninc, motion.normal_offsets):
+            desc["normal_samples"] = b.view(np.ascontiguousarray(motion.normal_offsets, "<f4"))
+    else:
+        nidx, ninc = computed_normal_increments(mesh, motion)
+        nictype, nidx_arr = _index_array(nidx, v)
+        nview = b.view(nidx_arr) if nidx.size else None
+    if not _exact_running_sum(inc, motion.offsets):
+        desc["samples"] = b.view(np.ascontiguousarray(motion.offsets, "<f4"))
+    out = []
+    for j in range(motion.segments):
+        out.append({
+            "POSITION": b.sparse_accessor(v, iview, ictype, inc[j], bounds=True),
+            "NORMAL": b.sparse_accessor(v, nview, nictype, ninc[j]),
+        })
+    return out
+
+
+def _index_array(indices: np.ndarray, v: int) -> tuple[int, np.ndarray]:
+    """Sparse indices as the smallest of uint16/uint32 that holds every vertex id."""
+    if v <= 0xFFFF:
+        return 5123, np.ascontiguousarray(indices, "<u2")
+    return 5125, np.ascontiguousarray(indices, "<u4")
+
+
+def _exact_running_sum(increments: np.ndarray, samples: np.ndarray) -> bool:
+    """True when the float32 running sum of the increments equals the samples bit for bit."""
+    rebuilt = np.cumsum(increments, axis=0, dtype=np.float32)
+    return bool(np.array_equal(rebuilt.view(np.uint32), np.ascontiguousarray(samples, np.float32).view(np.uint32)))
+
+
+def computed_normal_increments(mesh: Mesh, motion: BasicMotion) -> tuple[np.ndarray, np.ndarray]:
+    """Normal increments of a motion from its displaced geometry.
+
+    Returns (indices (n,) int32, increments (S, n, 3) float32): the vertices whose
+    normal changes in any sample (the support and its one-ring) and the differences
+    of vertex normals between consecutive samples (sample 0 = rest).
+    """
+    if motion.support == 0:
+        return np.zeros(0, np.int32), np.zeros((motion.segments, 0, 3), np.float32)
+    moved = np.zeros(mesh.n_vertices, bool)
+    moved[motion.indices] = True
+    ring_faces = moved[mesh.faces].any(axis=1)
+    ring = np.zeros(mesh.n_vertices, bool)
+    ring[mesh.faces[ring_faces].ravel()] = True
+    # every face incident to a ring vertex: a ring vertex's normal needs all its faces
+    local_faces = mesh.faces[ring[mesh.faces].any(axis=1)]
+    local_verts, inverse = np.unique(local_faces, return_inverse=True)
+    local_faces = inverse.reshape(-1, 3).astype(np.int32)
+    pos = np.repeat(mesh.vertices[local_verts][None], motion.segments + 1, axis=0)
+    where = np.searchsorted(local_verts, motion.indices)
+    pos[1:, where] += motion.offsets
+    normals = np.stack([vertex_normals(pos[s], local_faces) for s in range(pos.shape[0])])
+    inc = np.diff(normals, axis=0)
+    keep = ring[local_verts] & (inc != 0).any(axis=(0, 2))
+    return local_verts[keep].astype(np.int32), np.ascontiguousarray(inc[:, keep], np.float32)
+
+
+def _jsonable(path: Path, owner: str, value: dict) -> dict:
+    """`value` as plain JSON (numpy scalars/arrays become numbers/lists); LibraryError otherwise."""
+
+    def default(o):
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, np.generic):
+            return o.item()
+        raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
+
+    try:
+        return json.loads(json.dumps(value, default=default, allow_nan=False))
+    except (TypeError, ValueError) as exc:
+        raise LibraryError(f"{path}: metadata of {owner} cannot be stored as JSON: {exc}") from None
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def read_library(path: str | os.PathLike) -> Library:
+    """The Library in a .glb/.gltf (ours or any glTF with morph targets)."""
+    return read_library_file(path).library
+
+
+def read_library_with_mesh(path: str | os.PathLike) -> tuple[Mesh, Library]:
+    """The base mesh and the Library of a .glb/.gltf."""
+    f = read_library_file(path)
+    return f.mesh, f.library
+
+
+def read_library_file(path: str | os.PathLike) -> LibraryFile:
+    """Parse a library file completely; LibraryError naming the file for anything wrong."""
+    doc = read_gltf(path, LibraryError)
+    verts, faces, colors = base_mesh(doc)
+    try:
+        mesh = Mesh(verts, faces, colors=colors, name=str(doc.path))
+    except RigError as exc:
+        raise LibraryError(str(exc)) from None
+    block = (doc.json.get("extras") or {}).get("mimesys") if isinstance(doc.json.get("extras"), dict) else None
+    generator = str(doc.json["asset"].get("generator", ""))
+    if isinstance(block, dict) and "version" in block:
+        library, version, extras = _read_ours(doc, mesh, block)
+    else:
+        library, version, extras = _read_foreign(doc, mesh), None, {}
+    return LibraryFile(doc.path, mesh, library, extras, version, generator, doc)
+
+
+def _target_names(doc: GltfDocument, n: int) -> list[str] | None:
+    names = (doc.item("meshes", 0).get("extras") or {}).get("targetNames")
+    if isinstance(names, list) and len(names) == n and all(isinstance(x, str) for x in names):
+        return names
+    return None
+
+
+def _read_ours(doc: GltfDocument, mesh: Mesh, block: dict) -> tuple[Library, int, dict]:
+    version = block.get("version")
+    if not isinstance(version, int) or version < 1:
+        raise doc.fail(f"extras.mimesys.version {version!r} is not a format version")
+    if version > FORMAT_VERSION:
+        raise doc.fail(f"library format version {version} is newer than this Mimesys reads ({FORMAT_VERSION})")
+    prims = primitives(doc)
+    if len(prims) != 1:
+        raise doc.fail(f"a Mimesys library has one primitive, this file has {len(prims)}")
+    targets = prims[0].get("targets", [])
+    names = _target_names(doc, len(targets))
+    motions_desc = block.get("motions")
+    if not isinstance(motions_desc, list):
+        raise doc.fail("extras.mimesys.motions is missing")
+    if targets and names is None:
+        raise doc.fail("meshes[0].extras.targetNames is missing or not one name per target")
+    v = mesh.n_vertices
+    library = Library(v, meta=block.get("meta") or {})
+    t = 0
+    for k, d in enumerate(motions_desc):
+        try:
+            name, s, first = str(d["name"]), int(d["segments"]), int(d["first_target"])
+            clamp = (float(d["clamp"][0]), float(d["clamp"][1]))
+        except (KeyError, TypeError, ValueError, IndexError):
+            raise doc.fail(f"extras.mimesys.motions[{k}] is malformed") from None
+        if first != t or s < 1 or t + s > len(targets):
+            raise doc.fail(f"motion {name!r}: targets {first}..{first + s - 1} do not match the file's "
+                           f"{len(targets)} targets")
+        for j in range(1, s + 1):
+            if names[t + j - 1] != target_name(name, j, s):
+                raise doc.fail(f"target {t + j - 1} is named {names[t + j - 1]!r}, expected "
+                               f"{target_name(name, j, s)!r}")
+        idx, inc = _sparse_segments(doc, targets[t : t + s], "POSITION", name, v)
+        if idx.size != d.get("support", idx.size):
+            raise doc.fail(f"motion {name!r}: support {idx.size} != the recorded {d.get('support')}")
+        offsets = _samples(doc, d.get("samples"), inc, name)
+        normal_offsets = None
+        if d.get("normals") == "stored":
+            nidx, ninc = _sparse_segments(doc, targets[t : t + s], "NORMAL", name, v)
+            if not np.array_equal(nidx, idx):
+                raise doc.fail(f"motion {name!r}: stored normals do not share the position support")
+            normal_offsets = _samples(doc, d.get("normal_samples"), ninc, name)
+        if name in library:
+            raise doc.fail(f"duplicate motion name {name!r}")
+        try:
+            library.add(BasicMotion(name, idx, offsets, normal_offsets, clamp, dict(d.get("meta") or {})))
+        except LibraryError as exc:
+            raise doc.fail(str(exc)) from None
+        t += s
+    if t != len(targets):
+        raise doc.fail(f"extras.mimesys describes {t} targets, the mesh has {len(targets)}")
+    extras = block.get("extras") or {}
+    return library, version, extras if isinstance(extras, dict) else {}
+
+
+def _sparse_segments(doc: GltfDocument, targets: list[dict], attr: str, name: str, v: int):
+    """Shared support (m,) int32 and increments (S, m, 3) float32 of one motion's targets."""
+    idx0 = None
+    values = []
+    for j, tgt in enumerate(targets):
+        if attr not in tgt:
+            raise doc.fail(f"motion {name!r} segment {j + 1} has no {attr} target")
+        ai = tgt[attr]
+        acc = doc.item("accessors", ai)
+        if acc.get("count") != v:
+            raise doc.fail(f"motion {name!r}: target {attr} has {acc.get('count')} vertices, the mesh has {v}")
+        if "bufferView" in acc:  # not how we write, but accept a densified target
+            dense = doc.accessor(ai).astype(np.float32)
+            idx = np.flatnonzero((dense != 0).any(axis=1)).astype(np.int32)
+            vals = dense[idx]
+        elif "sparse" in acc:
+            sp = acc["sparse"]
+            idx = _sparse_indices(doc, ai, sp, v)
+            vals = doc._packed(ai, "values", sp["values"], np.dtype("<f4"), 3, idx.size)
+        else:
+            idx, vals = np.zeros(0, np.int32), np.zeros((0, 3), np.float32)
+        if idx0 is None:
+            idx0 = idx
+        elif not np.array_equal(idx, idx0):
+            raise doc.fail(f"motion {name!r}: segment {j + 1} {attr} support differs from segment 1")
+        values.append(vals)
+    return idx0, np.stack(values).astype(np.float32)
+
+
+def _sparse_indices(doc: GltfDocument, ai: int, sp: dict, v: int) -> np.ndarray:
+    try:
+        m = int(sp["count"])
+        ictype = sp["indices"]["componentType"]
+    except (KeyError, TypeError, ValueError):
+        raise doc.fail(f"accessors[{ai}].sparse is malformed") from None
+    if ictype not in (5121, 5123, 5125):
+        raise doc.fail(f"accessors[{ai}].sparse indices componentType {ictype!r} is not unsigned")
+    idx = doc._packed(ai, "indices", sp["indices"], COMPONENT_DTYPES[ictype], 1, m)[:, 0].astype(np.int64)
+    if m and (idx.max() >= v or (np.diff(idx) <= 0).any()):
+        raise doc.fail(f"accessors[{ai}].sparse indices must be strictly increasing and below {v}")
+    return idx.astype(np.int32)
+
+
+def _samples(doc: GltfDocument, view: object, inc: np.ndarray, name: str) -> np.ndarray:
+    """p(j/S): the stored sample view when present, else the float32 running sum."""
+    if view is None:
+        return np.cumsum(inc, axis=0, dtype=np.float32)
+    data, _ = doc.view_bytes(view)
+    if len(data) != inc.nbytes:
+        raise doc.fail(f"motion {name!r}: samples view has {len(data)} bytes, expected {inc.nbytes}")
+    return np.frombuffer(bytes(data), "<f4").reshape(inc.shape).astype(np.float32)
+
+
+_BAD_CHARS = re.compile(r"[^A-Za-z0-9_.\-]")
+
+
+def _read_foreign(doc: GltfDocument, mesh: Mesh) -> Library:
+    """Linear motions from the morph targets of any glTF (see the module docstring)."""
+    prims = primitives(doc)
+    counts = [len(pr.get("targets", []) or []) for pr in prims]
+    if len(set(counts)) > 1:
+        raise doc.fail(f"the primitives of meshes[0] have different numbers of morph targets: {counts}")
+    n = counts[0]
+    raw_names = _target_names(doc, n) or [f"target_{i}" for i in range(n)]
+    sizes = [doc.item("accessors", pr["attributes"]["POSITION"]).get("count", 0) for pr in prims]
+    groups: dict[str, dict[int, tuple[int, np.ndarray, np.ndarray]]] = {}
+    order: list[str] = []
+    declared: dict[str, int] = {}
+    for t, raw in enumerate(raw_names):
+        base, j, s = parse_target_name(raw)
+        name = _BAD_CHARS.sub("_", base) or f"target_{t}"
+        if name in declared and (declared[name] != s or j in groups[name]):
+            raise doc.fail(f"duplicate morph target name {raw!r} (target {t})")
+        if name not in declared:
+            declared[name], groups[name] = s, {}
+            order.append(name)
+        dense = _dense_target(doc, prims, sizes, t, raw)
+        groups[name][j] = (t, dense, raw)
+    library = Library(mesh.n_vertices, meta={"source": "gltf", "generator": doc.json["asset"].get("generator", "")})
+    for name in order:
+        s, parts = declared[name], groups[name]
+        if sorted(parts) != list(range(1, s + 1)):
+            raise doc.fail(f"motion {name!r}: targets {sorted(parts)} of {s} segments (expected 1..{s})")
+        inc = np.stack([parts[j][1] for j in range(1, s + 1)]).astype(np.float64)
+        samples = np.cumsum(inc, axis=0)
+        idx = np.flatnonzero((inc != 0).any(axis=(0, 2))).astype(np.int32)
+        raw0 = parts[1][2]
+        meta = {} if _BAD_CHARS.sub("_", parse_target_name(raw0)[0]) == parse_target_name(raw0)[0] else {
+            "gltf_name": parse_target_name(raw0)[0]}
+        library.add(BasicMotion(name, idx, samples[:, idx].astype(np.float32), meta=meta))
+    return library
+
+
+def _dense_target(doc: GltfDocument, prims: list[dict], sizes: list[int], t: int, name: str) -> np.ndarray:
+    """(V, 3) float32 POSITION displacement of target t over all primitives (missing = zeros)."""
+    parts = []
+    for k, pr in enumerate(prims):
+        tgt = pr["targets"][t]
+        if "POSITION" not in tgt:
+            parts.append(np.zeros((sizes[k], 3), np.float32))
+            continue
+        d = doc.accessor(tgt["POSITION"])
+        if d.shape != (sizes[k], 3):
+            raise doc.fail(
+                f"morph target {name!r} (targets[{t}] of primitive {k}) has {d.shape[0]} vertices, "
+                f"the base mesh primitive has {sizes[k]}"
+            )
+        if not np.isfinite(d).all():
+            raise doc.fail(f"morph target {name!r} contains NaN or inf")
+        parts.append(d.astype(np.float32))
+    return np.concatenate(parts)

@@ -1,0 +1,103 @@
+"""``keyfill://OUT.mov``: fill and key for a broadcast keyer.
+
+``mode=alpha`` (default) writes one QuickTime file whose codec carries the
+alpha channel: ``codec=prores`` (default) is ProRes 4444 (``ap4h``, 10-bit
+4:4:4 colour, alpha coded losslessly); ``qtrle`` (Animation, lossless 8-bit
+ARGB, large files) and ``png`` (PNG-in-MOV, lossless, small, slower to decode)
+are the older lossless alternatives. One file cannot drift out of sync with
+itself, and it is what playout software reads as fill+key: CasparCG's FFmpeg
+producer uses the embedded alpha and drives a DeckLink's fill and key outputs,
+vMix and NLEs (Premiere, Resolve, Final Cut) import ProRes 4444 and Animation
+with alpha.
+
+``mode=pair`` writes two files for players that cannot decode alpha, e.g. two
+HyperDecks feeding a vision mixer's linear keyer: the fill ``OUT.mov`` and the
+key ``OUT_A.mov`` (alpha as grey luma, full white = opaque) — the ``_A`` name
+is the convention by which CasparCG pairs a separate key file with its fill.
+Codecs: ProRes 422 HQ (default; 4:2:2 needs an even width: ``odd=pad``
+repeats the last column), ``qtrle`` or ``png`` (both lossless, any size).
+
+``fill=straight`` (default) keeps the frames' straight colour: correct for a
+linear keyer in its normal (non-premultiplied) mode and for CasparCG, which
+expects straight alpha in files. ``fill=premultiplied`` multiplies colour by
+alpha, for keyers set to "pre-multiplied key" (ATEM's option, vMix's
+"Premultiplied"); the key is the same in both.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .base import Output, OutputError
+from .pixels import even_size, pad_to, premultiplied_rgb, premultiplied_rgba
+from .stream import StreamWriter, _av
+
+# (encoder, pix_fmt, options) per codec; the alpha variant and the fill/key variant
+ALPHA_CODECS = {
+    "prores": ("prores_aw", "yuva444p10le", {"profile": "4444", "vendor": "apl0"}),
+    "qtrle": ("qtrle", "argb", {}),
+    "png": ("png", "rgba", {}),
+}
+PAIR_CODECS = {
+    "prores": ("prores_aw", "yuv422p10le", {"profile": "hq", "vendor": "apl0"}),
+    "qtrle": ("qtrle", "rgb24", {}),
+    "png": ("png", "rgb24", {}),
+}
+KEY_PIX = {"prores": "yuv422p10le", "qtrle": "gray", "png": "gray"}
+
+
+def key_path(path: Path) -> Path:
+    """OUT.mov -> OUT_A.mov, the key file of a pair."""
+    return path.with_name(f"{path.stem}_A{path.suffix}")
+
+
+class KeyFillOutput(Output):
+    def __init__(self, spec, **kw):
+        super().__init__(spec, **kw)
+        opts = spec.options
+        self.mode, self.codec = opts["mode"], opts["codec"]
+        self.premultiply = opts["fill"] == "premultiplied"
+        subsampled = self.mode == "pair" and self.codec == "prores"  # 4:2:2 halves the width
+        self.size = even_size(self.width, self.height, even_width=subsampled, even_height=False)
+        if self.size != (self.width, self.height) and opts["odd"] == "error":
+            raise ValueError(f"{spec.url}: ProRes 422 needs an even width, got {self.width}: "
+                             f"render an even size, use ?odd=pad or ?codec=qtrle")
+        table = ALPHA_CODECS if self.mode == "alpha" else PAIR_CODECS
+        self._writers: list[StreamWriter] = []
+        try:
+            spec.path.parent.mkdir(parents=True, exist_ok=True)
+            self._writers.append(self._open(spec.path, *table[self.codec]))
+            if self.mode == "pair":
+                encoder, _, options = PAIR_CODECS[self.codec]
+                self._writers.append(self._open(key_path(spec.path), encoder, KEY_PIX[self.codec], options))
+        except (OSError, RuntimeError) as exc:
+            for w in self._writers:
+                w.discard()
+            raise OutputError(f"{spec.url}: cannot open {spec.path}: {exc}") from exc
+
+    def _open(self, path: Path, encoder: str, pix_fmt: str, options: dict) -> StreamWriter:
+        if encoder == "prores_aw" and encoder not in _av().codecs_available:
+            encoder = "prores_ks"  # same bitstream, slower; spells the profile as a number
+            options = {"profile": {"4444": "4", "hq": "3"}[options["profile"]], "vendor": "apl0"}
+        return StreamWriter(path, container="mov", codec=encoder, pix_fmt=pix_fmt, width=self.size[0],
+                            height=self.size[1], rate=self.fps, options=options)
+
+    def _encode(self, frame: np.ndarray, index: int) -> None:
+        size = self.size
+        if self.mode == "alpha":
+            pixels = premultiplied_rgba(frame) if self.premultiply else frame
+            self._writers[0].write(pad_to(pixels, *size), "rgba", index)
+            return
+        fill, fmt = (premultiplied_rgb(frame), "rgb24") if self.premultiply else (frame, "rgba")
+        self._writers[0].write(pad_to(fill, *size), fmt, index)
+        key = np.ascontiguousarray(frame[..., 3])
+        self._writers[1].write(pad_to(key, *size), "gray", index)
+
+    def _finish(self):
+        return [w.finish() for w in self._writers]
+
+    def _discard(self) -> None:
+        for w in self._writers:
+            w.discard()

@@ -1,0 +1,61 @@
+"""``png://DIR/``: numbered PNG frames ``DIR/frame_000000.png``, lossless.
+
+The number is the frame's index in the take (with ``every=N`` only every Nth
+frame is written, still under its own index, so a file name always says its
+time: index / fps). ``compress`` is zlib's level (default 1: 720p frames stay
+within a frame period; 9 is ~30 % smaller and several times slower). Frames are
+RGBA with ``alpha=True``, RGB otherwise. Each file is written as
+``frame_NNNNNN.png.partial`` and renamed, so every ``.png`` present is whole.
+Opening removes ``frame_NNNNNN.png`` files left by an earlier render into the
+same directory, so the directory never mixes two takes.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from .base import Output, OutputError, partial_path
+
+FRAME_NAME = re.compile(r"frame_\d{6,}\.png(\.partial)?")
+
+
+def frame_path(directory: Path, index: int) -> Path:
+    return directory / f"frame_{index:06d}.png"
+
+
+class PngOutput(Output):
+    def __init__(self, spec, **kw):
+        super().__init__(spec, **kw)
+        from ..errors import require
+
+        self._image = require("PIL.Image", "test", "the png:// output")
+        self.directory = spec.path
+        self.every = spec.options["every"]
+        self.compress = spec.options["compress"]
+        self._written: list[Path] = []
+        if self.directory.exists() and not self.directory.is_dir():
+            raise OutputError(f"{spec.url}: {self.directory} exists and is not a directory")
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            for entry in os.scandir(self.directory):
+                if FRAME_NAME.fullmatch(entry.name) and entry.is_file():
+                    os.unlink(entry.path)
+        except OSError as exc:
+            raise OutputError(f"{spec.url}: cannot prepare {self.directory}: {exc}") from exc
+
+    def _encode(self, frame: np.ndarray, index: int) -> None:
+        if index % self.every:
+            return
+        path = frame_path(self.directory, index)
+        image = self._image.fromarray(frame if self.alpha else np.ascontiguousarray(frame[..., :3]))
+        tmp = partial_path(path)
+        image.save(tmp, format="PNG", compress_level=self.compress)
+        os.replace(tmp, path)
+        self._written.append(path)
+
+    def _finish(self):
+        return list(self._written)

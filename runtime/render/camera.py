@@ -1,0 +1,77 @@
+"""An orbit camera that frames a mesh: yaw/pitch about the target, zoom by distance."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def perspective(fov_y_deg: float, aspect: float, near: float, far: float) -> np.ndarray:
+    """(4, 4) float32 OpenGL projection (column vectors; upload transposed)."""
+    f = 1.0 / math.tan(math.radians(fov_y_deg) / 2.0)
+    m = np.zeros((4, 4), np.float64)
+    m[0, 0] = f / aspect
+    m[1, 1] = f
+    m[2, 2] = (far + near) / (near - far)
+    m[2, 3] = 2.0 * far * near / (near - far)
+    m[3, 2] = -1.0
+    return m.astype(np.float32)
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """(4, 4) float32 view matrix."""
+    f = target - eye
+    f = f / np.linalg.norm(f)
+    s = np.cross(f, up)
+    s = s / np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ eye
+    return m.astype(np.float32)
+
+
+@dataclass
+class Camera:
+    """Orbit camera. Angles in degrees; +Y up; yaw 0 looks at the character's front (+Z)."""
+
+    target: np.ndarray
+    distance: float
+    yaw: float = 0.0
+    pitch: float = 8.0
+    fov: float = 30.0
+    near: float = 0.01
+    far: float = 100.0
+
+    @classmethod
+    def framing(cls, bounds: np.ndarray, fov: float = 30.0, margin: float = 1.08, aspect: float = 16 / 9) -> "Camera":
+        """A camera whose view holds the bounding sphere of `bounds` (2, 3), at any orbit angle."""
+        lo, hi = np.asarray(bounds, np.float64)
+        center = (lo + hi) / 2.0
+        radius = float(np.linalg.norm(hi - lo)) / 2.0
+        half = math.radians(fov) / 2.0
+        half_x = math.atan(math.tan(half) * aspect)
+        dist = margin * radius / math.sin(min(half, half_x))
+        return cls(target=center, distance=dist, fov=fov, near=dist / 100.0, far=dist * 10.0)
+
+    def orbit(self, d_yaw: float, d_pitch: float) -> None:
+        self.yaw = (self.yaw + d_yaw) % 360.0
+        self.pitch = float(np.clip(self.pitch + d_pitch, -89.0, 89.0))
+
+    def zoom(self, factor: float) -> None:
+        """factor > 1 moves closer."""
+        self.distance = float(np.clip(self.distance / factor, self.near * 2, self.far / 2))
+
+    @property
+    def eye(self) -> np.ndarray:
+        y, p = math.radians(self.yaw), math.radians(self.pitch)
+        offset = np.array([math.sin(y) * math.cos(p), math.sin(p), math.cos(y) * math.cos(p)])
+        return self.target + self.distance * offset
+
+    def view(self) -> np.ndarray:
+        return look_at(self.eye, self.target, np.array([0.0, 1.0, 0.0]))
+
+    def projection(self, aspect: float) -> np.ndarray:
+        return perspective(self.fov, aspect, self.near, self.far)
