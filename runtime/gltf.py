@@ -198,7 +198,10 @@ def read_gltf(path: str | os.PathLike, error: type[MimesysError] = RigError) -> 
     buffers = []
     for i, b in enumerate(doc_json.get("buffers", []) or []):
         buffers.append(_load_buffer(p, i, b, bin_chunk, error))
-    return GltfDocument(p, doc_json, buffers, error)
+    doc = GltfDocument(p, doc_json, buffers, error)
+    for k in range(len(doc_json.get("bufferViews", []) or [])):
+        doc.view_bytes(k)  # every view inside its buffer, used or not: a cut file fails here
+    return doc
 
 
 def _parse_glb(p: Path, raw: bytes, error: type[MimesysError]) -> tuple[dict, bytes | None]:

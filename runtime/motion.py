@@ -139,7 +139,9 @@ class BasicMotion:
     def evaluate(self, w: float) -> np.ndarray:
         """(m, 3) float64 displacement of the support at weight w (clamped, end segments extrapolate)."""
         sw = segment_weights(self.clamp_weight(w), self.segments)
-        return np.tensordot(sw, self.increments().astype(np.float64), axes=1)
+        samples = self.offsets.astype(np.float64)
+        increments = np.diff(samples, axis=0, prepend=np.zeros_like(samples[:1]))  # float64: sums back exactly
+        return np.tensordot(sw, increments, axes=1)
 
     def dense(self, n_vertices: int, w: float = 1.0) -> np.ndarray:
         """(V, 3) float64 displacement of every vertex at weight w."""

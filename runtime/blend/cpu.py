@@ -1,4 +1,4 @@
-"""CPU blending: a compiled scatter over the sparse supports of the active motions.
+"""CPU blending: a compiled, threaded scatter over the sparse supports of the active motions.
 
 Per frame: ``out = rest``, then for each active motion and each support entry,
 ``out[v] += (1 − f)·P_level[e] + f·P_{level+1}[e]`` (positions and normals in one
@@ -15,36 +15,52 @@ from .packed import MotionPack, frame_params
 
 try:  # numba is a core dependency, but keep a working fallback
     import numba
+    from numba import prange
 
-    @numba.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
-    def _scatter(out, rest, indices, idx_start, counts, level_start, levels, active, level, f):  # pragma: no cover - compiled
-        n = rest.shape[0]
-        for i in range(n):
-            out[i] = rest[i]
-        for a in range(active.shape[0]):
-            k = active[a]
-            m = counts[k]
-            i0 = idx_start[k]
-            hi = (level_start[k] + (level[a]) * m) * 6
-            ff = f[a]
-            if level[a] == 0:
-                for e in range(m):
-                    v = indices[i0 + e] * 6
-                    r = hi + e * 6
-                    for c in range(6):
-                        out[v + c] += ff * levels[r + c]
-            else:
-                lo = hi - m * 6
-                g = np.float32(1.0) - ff
-                for e in range(m):
-                    v = indices[i0 + e] * 6
-                    r = e * 6
-                    for c in range(6):
-                        out[v + c] += g * levels[lo + r + c] + ff * levels[hi + r + c]
+    @numba.njit(parallel=True, cache=True, fastmath=False, boundscheck=False, nogil=True)
+    def _scatter(out, rest, indices, idx_start, counts, level_start, levels, active, level, f, split, bounds):  # pragma: no cover - compiled
+        # Threads own disjoint vertex ranges [bounds[t], bounds[t+1]); split[k, t] is where
+        # that range starts in motion k's sorted support. No atomics, and every vertex sums
+        # its motions in library order, so the result is identical for any thread count.
+        for t in prange(bounds.shape[0] - 1):
+            for i in range(bounds[t] * 6, bounds[t + 1] * 6):
+                out[i] = rest[i]
+            for a in range(active.shape[0]):
+                k = active[a]
+                m = counts[k]
+                i0 = idx_start[k]
+                hi = (level_start[k] + level[a] * m) * 6
+                ff = f[a]
+                e0 = split[k, t]
+                e1 = split[k, t + 1]
+                if level[a] == 0:
+                    for e in range(e0, e1):
+                        v = indices[i0 + e] * 6
+                        r = hi + e * 6
+                        for c in range(6):
+                            out[v + c] += ff * levels[r + c]
+                else:
+                    lo = hi - m * 6
+                    g = np.float32(1.0) - ff
+                    for e in range(e0, e1):
+                        v = indices[i0 + e] * 6
+                        r = e * 6
+                        for c in range(6):
+                            out[v + c] += g * levels[lo + r + c] + ff * levels[hi + r + c]
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - depends on the environment
     HAVE_NUMBA = False
+
+
+def thread_split(pack: MotionPack, threads: int) -> tuple[np.ndarray, np.ndarray]:
+    """bounds (T+1,) vertex ranges per thread, split (K, T+1) their starts in each motion's support."""
+    bounds = np.linspace(0, pack.n_vertices, threads + 1).astype(np.int64)
+    split = np.zeros((pack.n_motions, threads + 1), np.int64)
+    for k in range(pack.n_motions):
+        idx = pack.indices[pack.idx_start[k] : pack.idx_start[k] + pack.counts[k]]
+        split[k] = np.searchsorted(idx, bounds)
+    return bounds, split
 
 
 class CpuBlend:
@@ -59,6 +75,9 @@ class CpuBlend:
         self.out = pack.rest.copy()
         self._flat_levels = pack.levels.reshape(-1)
         self.kernel = "numba" if self.use_numba else "numpy"
+        if self.use_numba:
+            self.threads = int(numba.get_num_threads())
+            self._bounds, self._split = thread_split(pack, self.threads)
 
     def blend(self, weights: np.ndarray) -> np.ndarray:
         """weights : (K,) → the (V, 6) float32 host array (owned by this object, reused)."""
@@ -67,7 +86,7 @@ class CpuBlend:
         if self.use_numba:
             _scatter(
                 self.out.reshape(-1), p.rest.reshape(-1), p.indices, p.idx_start, p.counts,
-                p.level_start, self._flat_levels, active, level, f,
+                p.level_start, self._flat_levels, active, level, f, self._split, self._bounds,
             )
         else:
             self._blend_numpy(active, level, f)

@@ -52,13 +52,14 @@ class ComputeBlend(_GpuBase):
 
     def __init__(self, ctx, pack: MotionPack):
         super().__init__(ctx, pack)
-        row_start, entry_motion, entry_levels = pack.vertex_major()
         limit = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
-        if entry_levels.nbytes > limit:
+        nbytes = pack.indices.shape[0] * self.s_max * 24
+        if nbytes > limit:
             raise RenderError(
-                f"gpu blend: {entry_levels.nbytes / 2**20:.0f} MiB of motion data exceeds this GL's "
+                f"gpu blend: {nbytes / 2**20:.0f} MiB of motion data exceeds this GL's "
                 f"storage block limit of {limit / 2**20:.0f} MiB; use --blend cpu"
             )
+        row_start, entry_motion, entry_levels = pack.vertex_major()
         self.program = ctx.compute_shader(load_shader("blend.comp"))
         self.program["n_vertices"] = self.n_vertices
         self.program["s_max"] = self.s_max

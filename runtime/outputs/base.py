@@ -23,6 +23,7 @@ from __future__ import annotations
 import os
 import queue
 import threading
+import time
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -93,6 +94,7 @@ class Output:
         self.frames = 0   # frames accepted by write()
         self.dropped = 0  # frames dropped because the queue was full (block=False only)
         self._index = 0   # frames offered: accepted + dropped; the time stamp of the next frame
+        self.encode_seconds = 0.0  # time spent in the encoder (worker thread), for stats
         self._closed = False
         self._files: list[Path] = []
         self._error: BaseException | None = None
@@ -105,6 +107,11 @@ class Output:
     @property
     def url(self) -> str:
         return self.spec.url
+
+    @property
+    def encode_ms(self) -> float:
+        """Mean encoder time per accepted frame, in milliseconds (0 before the first frame)."""
+        return 1000.0 * self.encode_seconds / self.frames if self.frames else 0.0
 
     @property
     def expected_shape(self) -> tuple[int, int, int]:
@@ -120,7 +127,7 @@ class Output:
             index = self._index
             self._index += 1
             if not self.threaded:
-                self._encode(frame, index)
+                self._timed_encode(frame, index)
                 self.frames += 1
                 return True
             self._start_worker()
@@ -220,9 +227,14 @@ class Output:
                 continue  # keep draining so a blocked write() never hangs
             frame, index = item
             try:
-                self._encode(frame, index)
+                self._timed_encode(frame, index)
             except BaseException as exc:  # reported on the next write() or close()
                 self._error, self._error_index = exc, index
+
+    def _timed_encode(self, frame: np.ndarray, index: int) -> None:
+        start = time.perf_counter()
+        self._encode(frame, index)
+        self.encode_seconds += time.perf_counter() - start
 
     def _raise_worker_error(self) -> None:
         if self._error is not None:

@@ -34,23 +34,44 @@ from .base import Output, OutputError
 from .pixels import even_size, pad_to, premultiplied_rgb, premultiplied_rgba
 from .stream import StreamWriter, _av
 
-# (encoder, pix_fmt, options) per codec; the alpha variant and the fill/key variant
+# (encoder, pix_fmt, options) per codec. prores_aw is ~4x faster than prores_ks
+# here (11 vs 46 ms per 720p 4444 frame); profile 4 = 4444, 3 = 422 HQ.
 ALPHA_CODECS = {
-    "prores": ("prores_aw", "yuva444p10le", {"profile": "4444", "vendor": "apl0"}),
+    "prores": ("prores_aw", "yuva444p10le", {"profile": "4", "vendor": "apl0"}),
     "qtrle": ("qtrle", "argb", {}),
     "png": ("png", "rgba", {}),
 }
 PAIR_CODECS = {
-    "prores": ("prores_aw", "yuv422p10le", {"profile": "hq", "vendor": "apl0"}),
+    "prores": ("prores_aw", "yuv422p10le", {"profile": "3", "vendor": "apl0"}),
     "qtrle": ("qtrle", "rgb24", {}),
     "png": ("png", "rgb24", {}),
 }
-KEY_PIX = {"prores": "yuv422p10le", "qtrle": "gray", "png": "gray"}
+KEY_PIX = {"prores": "yuv422p10le", "qtrle": "rgb24", "png": "gray"}
 
 
 def key_path(path: Path) -> Path:
     """OUT.mov -> OUT_A.mov, the key file of a pair."""
     return path.with_name(f"{path.stem}_A{path.suffix}")
+
+
+def prores_key_frame(alpha: np.ndarray):
+    """(H, W) uint8 alpha -> yuv422p10le frame with luma = alpha in BT.709 limited range, no chroma.
+
+    Written directly (Y = 64 + round(876·a/255), Cb = Cr = 512) because swscale's
+    grey -> Y'CbCr path is off by up to 2 codes; this way a decoder's luma is
+    the alpha within one 8-bit step.
+    """
+    from .stream import BT709, RANGE_MPEG
+
+    h, w = alpha.shape
+    frame = _av().VideoFrame(w, h, "yuv422p10le")
+    frame.colorspace, frame.color_range = BT709, RANGE_MPEG
+    planes = frame.planes
+    y = np.frombuffer(planes[0], dtype=np.uint16).reshape(h, -1)
+    y[:, :w] = 64 + (alpha.astype(np.uint32) * 876 + 127) // 255
+    for plane in planes[1:]:
+        np.frombuffer(plane, dtype=np.uint16)[:] = 512
+    return frame
 
 
 class KeyFillOutput(Output):
@@ -78,9 +99,8 @@ class KeyFillOutput(Output):
             raise OutputError(f"{spec.url}: cannot open {spec.path}: {exc}") from exc
 
     def _open(self, path: Path, encoder: str, pix_fmt: str, options: dict) -> StreamWriter:
-        if encoder == "prores_aw" and encoder not in _av().codecs_available:
-            encoder = "prores_ks"  # same bitstream, slower; spells the profile as a number
-            options = {"profile": {"4444": "4", "hq": "3"}[options["profile"]], "vendor": "apl0"}
+        if encoder == "prores_aw" and (self.size[0] % 2 or encoder not in _av().codecs_available):
+            encoder = "prores_ks"  # same bitstream and options, ~4x slower, but takes odd widths
         return StreamWriter(path, container="mov", codec=encoder, pix_fmt=pix_fmt, width=self.size[0],
                             height=self.size[1], rate=self.fps, options=options)
 
@@ -92,8 +112,13 @@ class KeyFillOutput(Output):
             return
         fill, fmt = (premultiplied_rgb(frame), "rgb24") if self.premultiply else (frame, "rgba")
         self._writers[0].write(pad_to(fill, *size), fmt, index)
-        key = np.ascontiguousarray(frame[..., 3])
-        self._writers[1].write(pad_to(key, *size), "gray", index)
+        key = pad_to(np.ascontiguousarray(frame[..., 3]), *size)
+        if self.codec == "prores":
+            self._writers[1].write_frame(prores_key_frame(key), index)
+        elif self.codec == "qtrle":  # qtrle has no 8-bit grey: R = G = B = alpha
+            self._writers[1].write(np.repeat(key[..., None], 3, axis=2), "rgb24", index)
+        else:
+            self._writers[1].write(key, "gray", index)
 
     def _finish(self):
         return [w.finish() for w in self._writers]

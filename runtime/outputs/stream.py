@@ -57,10 +57,13 @@ class StreamWriter:
                 cc.color_primaries = cc.color_trc = cc.colorspace = BT709
                 cc.color_range = RANGE_MPEG
             stream.options = dict(options or {})
+            cc.open()  # a bad size or option fails here, at open, not on the first frame
+            self._container.start_encoding()  # the partial file exists from now on, even at 0 frames
             self._stream = stream
-        except Exception:
+        except Exception as exc:
             self._container.close()
-            raise
+            partial_path(path).unlink(missing_ok=True)
+            raise RuntimeError(f"{codec} ({pix_fmt}, {width}x{height}): {exc}") from exc
         self._closed = False
 
     def write(self, pixels: np.ndarray, fmt: str, pts: int) -> None:
@@ -73,6 +76,10 @@ class StreamWriter:
             frame.colorspace, frame.color_range = BT709, RANGE_MPEG
         elif fmt != self.pix_fmt:
             frame = frame.reformat(format=self.pix_fmt)
+        self.write_frame(frame, pts)
+
+    def write_frame(self, frame, pts: int) -> None:
+        """Encode a ready ``av.VideoFrame`` already in this stream's pixel format."""
         frame.pts = pts
         for packet in self._stream.encode(frame):
             self._container.mux(packet)

@@ -1,0 +1,335 @@
+"""Core model: `Sample`, `ChannelStore` and the supervised `Device` base class.
+
+A device runs one thread. The thread connects, reads wire bytes, decodes them
+into samples and hands them to the store (latest value per channel) and to any
+listeners (the recorder). Every exception of the adapter stops at the thread's
+supervision boundary: it is counted, the device is marked lost, and the
+connection is retried with exponential backoff. The consumer (the render loop)
+only ever calls `ChannelStore.snapshot()`, which takes one short lock.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, NamedTuple, Union
+
+from .errors import DeviceLost, EndOfStream
+
+log = logging.getLogger("mimesys.devices")
+
+Value = Union[float, tuple]
+"""A sample value: a float, or a tuple of floats (a vector)."""
+
+
+class Sample(NamedTuple):
+    """One value on one channel.
+
+    channel : name within its device (``index``, ``cc.1.7``, ``Head.qx``); the
+              store prefixes the device alias (``glove.index``).
+    value : float, or tuple of floats for a vector.
+    host_ns : arrival time, ``time.monotonic_ns()`` of this host (ns).
+    device_time : the device's own timestamp in seconds, when it sends one.
+    """
+
+    channel: str
+    value: Value
+    host_ns: int = 0
+    device_time: float | None = None
+
+
+class Entry(NamedTuple):
+    """The latest state of one channel: value, host time (ns) and a global sequence number."""
+
+    value: Value
+    host_ns: int
+    seq: int
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A consistent copy of the store at one instant (for one render frame).
+
+    values : ``{"alias.channel": Entry}``.
+    seq : the store's sequence number when the copy was taken.
+    taken_ns : monotonic time of the copy (ns).
+    """
+
+    values: dict
+    seq: int
+    taken_ns: int
+    _device_last: dict = field(repr=False, default_factory=dict)
+    _stale_after: dict = field(repr=False, default_factory=dict)
+
+    def value(self, name: str, default: Value = 0.0) -> Value:
+        entry = self.values.get(name)
+        return default if entry is None else entry.value
+
+    def stale(self, name: str) -> bool:
+        """True when the channel's device sent nothing for longer than its `stale_after`."""
+        alias = name.split(".", 1)[0]
+        last = self._device_last.get(alias)
+        limit = self._stale_after.get(alias)
+        if last is None:
+            return True
+        return limit is not None and self.taken_ns - last > limit
+
+
+class ChannelStore:
+    """Thread-safe latest value + timestamp + sequence number per channel.
+
+    Writers (device threads) call `update`; the render loop calls `snapshot`,
+    a dict copy under one lock (microseconds for hundreds of channels). A batch
+    passed to one `update` call (an OSC bundle, a VMC Apply) becomes visible
+    atomically.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._values: dict[str, Entry] = {}
+        self._seq = 0
+        self._device_last: dict[str, int] = {}
+        self._stale_after: dict[str, int] = {}
+
+    def set_stale_after(self, alias: str, seconds: float | None) -> None:
+        """Mark `alias`'s channels stale after `seconds` without a sample (None: never)."""
+        with self._lock:
+            if seconds is None:
+                self._stale_after.pop(alias, None)
+            else:
+                self._stale_after[alias] = int(seconds * 1e9)
+
+    def update(self, alias: str, samples: Iterable[Sample]) -> None:
+        """Apply a batch of samples of device `alias` atomically."""
+        with self._lock:
+            seq = self._seq
+            values = self._values
+            last = None
+            for s in samples:
+                seq += 1
+                values[f"{alias}.{s.channel}"] = Entry(s.value, s.host_ns, seq)
+                last = s.host_ns
+            self._seq = seq
+            if last is not None:
+                self._device_last[alias] = last
+
+    def snapshot(self) -> Snapshot:
+        with self._lock:
+            return Snapshot(dict(self._values), self._seq, time.monotonic_ns(),
+                            dict(self._device_last), dict(self._stale_after))
+
+    def get(self, name: str) -> Entry | None:
+        with self._lock:
+            return self._values.get(name)
+
+    def channels(self) -> list[str]:
+        with self._lock:
+            return sorted(self._values)
+
+    @property
+    def seq(self) -> int:
+        return self._seq
+
+
+class DeviceState(str, enum.Enum):
+    OPENING = "opening"
+    LIVE = "live"
+    STALE = "stale"
+    LOST = "lost"
+    ENDED = "ended"
+    CLOSED = "closed"
+
+
+@dataclass
+class Counters:
+    """Per-device counters, written by the device thread only."""
+
+    samples: int = 0
+    bytes: int = 0
+    parse_errors: int = 0
+    dropped_bytes: int = 0
+    reconnects: int = 0
+    errors: int = 0
+    listener_errors: int = 0
+
+
+Listener = Callable[[str, list], None]
+"""``listener(alias, samples)``, called on the device thread after each batch."""
+
+
+class Device:
+    """Base class of every adapter.
+
+    Subclasses implement `_connect` (raise to retry), `_read` (return a list of
+    samples, waiting at most ~0.1 s; raise `DeviceLost` on loss, `EndOfStream`
+    when a finite source is done) and `_disconnect`. `open()`/`close()` are
+    idempotent; the device is a context manager.
+
+    url : the URL it was opened from. alias : prefix of its channels in the store.
+    stale_after : seconds without a sample before the state reads ``stale``.
+    retry_min, retry_max : reconnect backoff bounds (s).
+    """
+
+    scheme = "?"
+
+    def __init__(self, url: str, alias: str | None = None, store: ChannelStore | None = None,
+                 stale_after: float = 1.0, retry_min: float = 0.05, retry_max: float = 2.0) -> None:
+        self.url = url
+        self.alias = alias or self.scheme
+        self.store = store if store is not None else ChannelStore()
+        self.stale_after = stale_after
+        self.retry_min = retry_min
+        self.retry_max = retry_max
+        self.counters = Counters()
+        self.last_error: str | None = None
+        self.first_sample_ns: int | None = None
+        self.last_sample_ns: int | None = None
+        self._listeners: list[Listener] = []
+        self._state = DeviceState.CLOSED
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+        self._connected_once = False
+        self._last_log = 0.0
+
+    # -- public API ---------------------------------------------------------
+    def subscribe(self, listener: Listener) -> None:
+        """Call `listener(alias, samples)` for every batch (on the device thread)."""
+        self._listeners.append(listener)
+
+    def open(self) -> "Device":
+        with self._lock:
+            if self._thread is not None:
+                return self
+            self._stop.clear()
+            self._state = DeviceState.OPENING
+            self.store.set_stale_after(self.alias, self.stale_after)
+            self._thread = threading.Thread(target=self._run, name=f"device-{self.alias}", daemon=True)
+            self._thread.start()
+        return self
+
+    def close(self, timeout: float = 2.0) -> None:
+        with self._lock:
+            thread, self._thread = self._thread, None
+            if thread is None:
+                return
+            self._stop.set()
+        self._interrupt()
+        thread.join(timeout)
+        self._state = DeviceState.CLOSED
+
+    def wait_ended(self, timeout: float | None = None) -> bool:
+        """Block until a finite source has ended (or the device closed); True if it did."""
+        thread = self._thread
+        if thread is None:
+            return True
+        thread.join(timeout)
+        return not thread.is_alive()
+
+    @property
+    def state(self) -> DeviceState:
+        st = self._state
+        if st is DeviceState.LIVE and self.stale_after is not None:
+            last = self.last_sample_ns or self._live_since
+            if time.monotonic_ns() - last > self.stale_after * 1e9:
+                return DeviceState.STALE
+        return st
+
+    def channels(self) -> list[str]:
+        """Channel names this device produces (without the alias), where known in advance."""
+        return []
+
+    def __enter__(self) -> "Device":
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.alias}={self.url} {self.state.value}>"
+
+    # -- subclass hooks -----------------------------------------------------
+    def _connect(self) -> None:
+        """Open the transport and do the protocol's handshake. Raise to retry later."""
+
+    def _read(self) -> list:
+        """Return new samples; wait at most ~0.1 s when none are there."""
+        raise NotImplementedError
+
+    def _disconnect(self) -> None:
+        """Release the transport. Called after every connection, also after errors."""
+
+    def _interrupt(self) -> None:
+        """Wake a blocked `_read` (close() calls it from another thread)."""
+
+    # -- supervision ----------------------------------------------------------
+    _live_since = 0
+
+    def _emit(self, samples: list, alias: str | None = None) -> None:
+        """Hand a batch to the store and the listeners (device thread only)."""
+        if not samples:
+            return
+        alias = alias or self.alias
+        c = self.counters
+        c.samples += len(samples)
+        t = samples[-1].host_ns
+        if self.first_sample_ns is None:
+            self.first_sample_ns = samples[0].host_ns
+        self.last_sample_ns = t
+        self.store.update(alias, samples)
+        for listener in self._listeners:
+            try:
+                listener(alias, samples)
+            except Exception as exc:  # a listener never stops the device
+                c.listener_errors += 1
+                self._log_limited("listener failed: %r", exc)
+
+    def _run(self) -> None:
+        delay = self.retry_min
+        while not self._stop.is_set():
+            ended = False
+            try:
+                self._connect()
+                if self._connected_once:
+                    self.counters.reconnects += 1
+                self._connected_once = True
+                self._live_since = time.monotonic_ns()
+                self._state = DeviceState.LIVE
+                delay = self.retry_min
+                while not self._stop.is_set():
+                    samples = self._read()
+                    if samples:
+                        self._emit(samples)
+            except EndOfStream:
+                ended = True
+            except Exception as exc:  # supervision boundary: never reaches the consumer
+                self.counters.errors += 1
+                self.last_error = f"{type(exc).__name__}: {exc}"
+                if not self._stop.is_set():
+                    self._state = DeviceState.LOST
+                    self._log_limited("%s lost: %s", self.alias, self.last_error)
+            finally:
+                try:
+                    self._disconnect()
+                except Exception as exc:
+                    self.counters.errors += 1
+                    self._log_limited("%s disconnect failed: %r", self.alias, exc)
+            if ended:
+                self._state = DeviceState.ENDED
+                return
+            if self._stop.wait(delay):
+                break
+            delay = min(delay * 2, self.retry_max)
+
+    def _log_limited(self, fmt: str, *args) -> None:
+        now = time.monotonic()
+        if now - self._last_log > 5.0:  # at most one line per 5 s per device
+            self._last_log = now
+            log.warning(fmt, *args)
+
+
+__all__ = ["Sample", "Entry", "Snapshot", "ChannelStore", "DeviceState", "Counters", "Device",
+           "DeviceLost", "EndOfStream"]

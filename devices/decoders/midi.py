@@ -1,0 +1,125 @@
+"""MIDI byte-stream decoder with 14-bit CC pairs and NRPN.
+
+Channels (CH is 1..16): ``cc.CH.N`` (0..1; CC 0-31 joined with their LSB CC
+32-63 into 14 bits once an LSB was seen; a new MSB resets the LSB),
+``note.N`` (velocity/127, 0 on release), ``bend.CH`` (-1..1), ``nrpn.CH.N``
+(CC99/98 select, CC6/38 data), ``program.CH`` (program number), ``pressure.CH``.
+Running status, realtime bytes and SysEx are handled; a status byte cutting a
+message short counts as an error.
+"""
+
+from __future__ import annotations
+
+from ..base import Sample
+from .base import Decoder
+
+_LEN = {0x80: 2, 0x90: 2, 0xA0: 2, 0xB0: 2, 0xC0: 1, 0xD0: 1, 0xE0: 2}
+_SYSCOM = {0xF1: 1, 0xF2: 2, 0xF3: 1, 0xF6: 0}
+
+
+class Midi(Decoder):
+    name = "midi"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.status = 0
+        self.data: list[int] = []
+        self.skip = 0  # system-common data bytes to skip
+        self.in_sysex = False
+        self.msb: dict = {}     # (ch, cc) -> msb
+        self.wide: set = set()  # (ch, cc) known to be 14-bit
+        self.nrpn_sel: dict = {}  # ch -> [msb, lsb]
+        self.nrpn_val: dict = {}  # (ch, n) -> msb
+        self.nrpn_on: dict = {}   # ch -> True when an NRPN (not RPN) is selected
+
+    def feed(self, data: bytes, t_ns: int = 0) -> list[Sample]:
+        out: list[Sample] = []
+        for b in bytes(data):
+            if b >= 0xF8:
+                continue  # realtime: may appear anywhere
+            if b == 0xF0:
+                self.in_sysex, self.status, self.data = True, 0, []
+                continue
+            if self.in_sysex:
+                if b == 0xF7:
+                    self.in_sysex = False
+                elif b & 0x80:
+                    self.in_sysex = False
+                    self.errors += 1
+                    self._status(b)
+                continue
+            if b & 0x80:
+                self._status(b)
+                continue
+            if self.skip:
+                self.skip -= 1
+                continue
+            if not self.status:
+                self.dropped += 1
+                continue
+            self.data.append(b)
+            if len(self.data) == _LEN[self.status & 0xF0]:
+                self.frames += 1
+                self._message(self.status, self.data, t_ns, out)
+                self.data = []  # running status keeps self.status
+        return out
+
+    def _status(self, b: int) -> None:
+        if self.data:
+            self.errors += 1  # a message cut short
+        self.data = []
+        if b < 0xF0:
+            self.status = b
+        else:
+            self.status = 0
+            self.skip = _SYSCOM.get(b, 0)
+
+    def _message(self, st: int, d: list, t: int, out: list) -> None:
+        kind, ch = st & 0xF0, (st & 0x0F) + 1
+        if kind == 0x90 and d[1]:
+            out.append(Sample(f"note.{d[0]}", d[1] / 127.0, t))
+        elif kind in (0x80, 0x90):
+            out.append(Sample(f"note.{d[0]}", 0.0, t))
+        elif kind == 0xE0:
+            v = ((d[1] << 7 | d[0]) - 8192) / 8192.0
+            out.append(Sample(f"bend.{ch}", max(-1.0, v), t))
+        elif kind == 0xC0:
+            out.append(Sample(f"program.{ch}", float(d[0]), t))
+        elif kind == 0xD0:
+            out.append(Sample(f"pressure.{ch}", d[0] / 127.0, t))
+        elif kind == 0xA0:
+            out.append(Sample(f"aftertouch.{d[0]}", d[1] / 127.0, t))
+        elif kind == 0xB0:
+            self._cc(ch, d[0], d[1], t, out)
+
+    def _cc(self, ch: int, cc: int, v: int, t: int, out: list) -> None:
+        if cc in (99, 98):
+            sel = self.nrpn_sel.setdefault(ch, [0, 0])
+            sel[0 if cc == 99 else 1] = v
+            self.nrpn_on[ch] = sel != [127, 127]
+            return
+        if cc in (101, 100):
+            self.nrpn_on[ch] = False  # an RPN selection ends NRPN data entry
+            return
+        if cc in (6, 38) and self.nrpn_on.get(ch):
+            sel = self.nrpn_sel[ch]
+            n = sel[0] << 7 | sel[1]
+            if cc == 6:
+                self.nrpn_val[(ch, n)] = v
+                out.append(Sample(f"nrpn.{ch}.{n}", v / 127.0, t))
+            else:
+                msb = self.nrpn_val.get((ch, n), 0)
+                out.append(Sample(f"nrpn.{ch}.{n}", (msb << 7 | v) / 16383.0, t))
+            return
+        if cc < 32:
+            self.msb[(ch, cc)] = v
+            if (ch, cc) in self.wide:
+                out.append(Sample(f"cc.{ch}.{cc}", (v << 7) / 16383.0, t))
+            else:
+                out.append(Sample(f"cc.{ch}.{cc}", v / 127.0, t))
+        elif cc < 64 and (ch, cc - 32) in self.msb:
+            self.wide.add((ch, cc - 32))
+            msb = self.msb[(ch, cc - 32)]
+            out.append(Sample(f"cc.{ch}.{cc - 32}", (msb << 7 | v) / 16383.0, t))
+        else:
+            out.append(Sample(f"cc.{ch}.{cc}", v / 127.0, t))

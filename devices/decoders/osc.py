@@ -1,0 +1,154 @@
+"""OSC and VMC decoders: one UDP datagram per `feed`, parsed by python-osc.
+
+Generic OSC: the address without its leading slash, ``/`` -> ``.``
+(``/glove/index`` -> ``glove.index``); the first numeric argument is the value,
+further ones go to ``.1``, ``.2``... (or one vector with ``vectors=True``).
+Bundles (nested too) are decoded as one batch; the outer bundle's timetag is
+the samples' device time (s since the Unix epoch), none for "immediately".
+
+VMC (OSC over UDP): ``/VMC/Ext/Blend/Val s f`` values are held until
+``/VMC/Ext/Blend/Apply`` and then released as one batch; ``/VMC/Ext/Bone/Pos``
+and ``/VMC/Ext/Root/Pos`` give ``Bone.px py pz qx qy qz qw`` (``root.*`` for the
+root); unknown addresses and extra arguments are ignored. ARKit blend shape
+names are accepted in both spellings (``eyeBlink_L``) and stored camelCase.
+Parse errors are counted, never raised; nothing ever sleeps on a timetag.
+"""
+
+from __future__ import annotations
+
+from ..base import Sample
+from ..errors import require
+from .base import Decoder
+
+ARKIT52 = (
+    "eyeBlinkLeft eyeLookDownLeft eyeLookInLeft eyeLookOutLeft eyeLookUpLeft eyeSquintLeft "
+    "eyeWideLeft eyeBlinkRight eyeLookDownRight eyeLookInRight eyeLookOutRight eyeLookUpRight "
+    "eyeSquintRight eyeWideRight jawForward jawLeft jawRight jawOpen mouthClose mouthFunnel "
+    "mouthPucker mouthLeft mouthRight mouthSmileLeft mouthSmileRight mouthFrownLeft "
+    "mouthFrownRight mouthDimpleLeft mouthDimpleRight mouthStretchLeft mouthStretchRight "
+    "mouthRollLower mouthRollUpper mouthShrugLower mouthShrugUpper mouthPressLeft "
+    "mouthPressRight mouthLowerDownLeft mouthLowerDownRight mouthUpperUpLeft mouthUpperUpRight "
+    "browDownLeft browDownRight browInnerUp browOuterUpLeft browOuterUpRight cheekPuff "
+    "cheekSquintLeft cheekSquintRight noseSneerLeft noseSneerRight tongueOut").split()
+
+
+def _spellings() -> dict:
+    table = {}
+    for name in ARKIT52:
+        forms = [name]
+        if name.endswith("Left"):
+            forms.append(name[:-4] + "_L")
+        elif name.endswith("Right"):
+            forms.append(name[:-5] + "_R")
+        for f in forms:
+            table[f] = name
+            table[f[0].upper() + f[1:]] = name  # "perfect sync" senders capitalise
+    return table
+
+
+ARKIT_NAMES = _spellings()
+POSE = ("px", "py", "pz", "qx", "qy", "qz", "qw")
+ROOT_EXTRA = ("sx", "sy", "sz", "ox", "oy", "oz")
+_NTP_EPOCH = 2208988800
+_IMMEDIATE = b"\x00\x00\x00\x00\x00\x00\x00\x01"
+
+
+def arkit_name(name: str) -> str:
+    """The ARKit camelCase name for either spelling; other names unchanged."""
+    return ARKIT_NAMES.get(name, name)
+
+
+def bundle_time(dgram: bytes) -> float | None:
+    """The outer bundle's timetag as Unix seconds, None for a message or "immediately"."""
+    if not dgram.startswith(b"#bundle\x00") or len(dgram) < 16:
+        return None
+    tag = dgram[8:16]
+    if tag == _IMMEDIATE:
+        return None
+    return int.from_bytes(tag[:4], "big") - _NTP_EPOCH + int.from_bytes(tag[4:], "big") / 2**32
+
+
+def _numeric(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) or isinstance(v, bool)
+
+
+class Osc(Decoder):
+    """Generic OSC datagrams -> samples. vectors: several numeric args as one tuple value."""
+
+    name = "osc"
+
+    def __init__(self, vectors: bool = False) -> None:
+        super().__init__()
+        self._packet = require("pythonosc.osc_packet", "python-osc", "osc", "OSC input").OscPacket
+        self.vectors = vectors
+        self.ignored = 0
+
+    def messages(self, dgram: bytes):
+        """python-osc messages of one datagram, or None (counted) when it does not parse."""
+        try:
+            return [m.message for m in self._packet(dgram).messages]
+        except Exception:  # python-osc raises ParseError, and others on some garbage: all counted
+            self.errors += 1
+            self.dropped += len(dgram)
+            return None
+
+    def feed(self, data: bytes, t_ns: int = 0) -> list[Sample]:
+        msgs = self.messages(bytes(data))
+        if msgs is None:
+            return []
+        self.frames += 1
+        dt = bundle_time(data)
+        out = []
+        for m in msgs:
+            self._message(m.address, m.params, t_ns, dt, out)
+        return out
+
+    def _message(self, address: str, params: list, t: int, dt, out: list) -> None:
+        nums = [float(p) for p in params if _numeric(p)]
+        if not nums:
+            self.ignored += 1
+            return
+        ch = address.lstrip("/").replace("/", ".")
+        if self.vectors and len(nums) > 1:
+            out.append(Sample(ch, tuple(nums), t, dt))
+            return
+        out.append(Sample(ch, nums[0], t, dt))
+        for k in range(1, len(nums)):
+            out.append(Sample(f"{ch}.{k}", nums[k], t, dt))
+
+
+class Vmc(Osc):
+    """VMC datagrams -> samples; Blend/Val values are released atomically on Blend/Apply."""
+
+    name = "vmc"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.pending: dict[str, float] = {}
+
+    def _message(self, address: str, p: list, t: int, dt, out: list) -> None:
+        try:
+            if address == "/VMC/Ext/Blend/Val":
+                if len(self.pending) < 4096:
+                    self.pending[arkit_name(str(p[0]))] = float(p[1])
+            elif address == "/VMC/Ext/Blend/Apply":
+                out += [Sample(k, v, t, dt) for k, v in self.pending.items()]
+                self.pending.clear()
+            elif address in ("/VMC/Ext/Bone/Pos", "/VMC/Ext/Root/Pos"):
+                root = address == "/VMC/Ext/Root/Pos"
+                prefix = "root" if root else str(p[0])
+                vals = [float(v) for v in p[1:8]]
+                if len(vals) < 7:
+                    raise ValueError("pose needs 7 floats")
+                out += [Sample(f"{prefix}.{c}", v, t, dt) for c, v in zip(POSE, vals)]
+                if root and len(p) >= 14:
+                    out += [Sample(f"root.{c}", float(v), t, dt) for c, v in zip(ROOT_EXTRA, p[8:14])]
+            elif address == "/VMC/Ext/OK":
+                names = ("loaded", "calibration_state", "calibration_mode")
+                out += [Sample(n, float(v), t, dt) for n, v in zip(names, p[:3])]
+            elif address == "/VMC/Ext/T":
+                out.append(Sample("time", float(p[0]), t, float(p[0])))
+            else:
+                self.ignored += 1
+        except (IndexError, TypeError, ValueError):
+            self.errors += 1  # wrong argument types or counts for a known address

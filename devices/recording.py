@@ -1,0 +1,184 @@
+"""Recording takes as MCAP: one channel per device, JSON messages with a JSON Schema.
+
+Each message is one batch of samples of one device that arrived together
+(same host time): ``{"samples": [{"channel": "index", "value": 0.5,
+"device_time": 12.3?}, ...]}``; log and publish time are the host time in ns.
+Foxglove plots e.g. ``/glove.samples[:]{channel=="index"}.value``. The MCAP
+channel's metadata holds the device URL.
+
+The writer runs on its own thread behind a queue: devices never wait on disk.
+Every `flush_interval` seconds (default 1) the chunk in progress is closed, and
+the file flushed and fsynced, so a killed recorder loses at most that much; the
+reader (`devices.take`) recovers unfinished files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import threading
+import time
+
+from .base import Device
+from .errors import DeviceError, require
+
+SCHEMA_NAME = "mimesys.Samples"
+SCHEMA = {
+    "title": SCHEMA_NAME,
+    "description": "A batch of samples of one device that arrived together",
+    "type": "object",
+    "properties": {
+        "samples": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "channel": {"type": "string"},
+                    "value": {"oneOf": [{"type": "number"},
+                                        {"type": "array", "items": {"type": "number"}}]},
+                    "device_time": {"type": "number", "description": "device clock, seconds"},
+                },
+                "required": ["channel", "value"],
+            },
+        }
+    },
+    "required": ["samples"],
+}
+_TICK = object()
+
+
+def encode_batch(samples: list) -> list[tuple[int, bytes]]:
+    """Group consecutive samples with the same host time: ``[(host_ns, json bytes), ...]``."""
+    out, group, t = [], [], None
+    for s in samples:
+        if s.host_ns != t and group:
+            out.append((t, json.dumps({"samples": group}, separators=(",", ":")).encode()))
+            group = []
+        t = s.host_ns
+        v = list(s.value) if isinstance(s.value, tuple) else s.value
+        item = {"channel": s.channel, "value": v}
+        if s.device_time is not None:
+            item["device_time"] = s.device_time
+        group.append(item)
+    if group:
+        out.append((t, json.dumps({"samples": group}, separators=(",", ":")).encode()))
+    return out
+
+
+class Recorder:
+    """Writes every sample of the attached devices to an MCAP take.
+
+    path : the take file (written in place: a crash leaves a readable prefix).
+    flush_interval : seconds between flush + fsync (the most a crash can lose).
+    compression : "zstd" or "none".
+    """
+
+    def __init__(self, path: str, flush_interval: float = 1.0, compression: str = "zstd",
+                 chunk_size: int = 1 << 20) -> None:
+        writer_mod = require("mcap.writer", "mcap", "record", "recording")
+        if compression == "zstd":
+            require("zstandard", "zstandard", "record", "zstd-compressed recording")
+        kinds = {"zstd": writer_mod.CompressionType.ZSTD, "none": writer_mod.CompressionType.NONE}
+        if compression not in kinds:
+            raise ValueError(f"compression={compression!r}: expected zstd or none")
+        self.path = path
+        self.flush_interval = flush_interval
+        self.counts: dict[str, int] = {}
+        self.errors = 0
+        self.last_error: str | None = None
+        try:
+            self._file = open(path, "wb")
+        except OSError as exc:
+            raise DeviceError(f"cannot write take {path}: {exc}") from exc
+        self._writer = writer_mod.Writer(self._file, chunk_size=chunk_size, compression=kinds[compression])
+        self._writer.start(profile="", library="mimesys")
+        self._schema = self._writer.register_schema(SCHEMA_NAME, "jsonschema", json.dumps(SCHEMA).encode())
+        self._channels: dict[str, int] = {}
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="recorder", daemon=True)
+        self._thread.start()
+
+    def add_device(self, alias: str, url: str) -> None:
+        """Declare a device (its MCAP channel carries the URL) before its first samples."""
+        self.counts.setdefault(alias, 0)
+        self._queue.put(("device", alias, url))
+
+    def attach(self, device: Device) -> None:
+        """Record every batch `device` produces from now on."""
+        self.add_device(device.alias, device.url)
+        device.subscribe(self.write)
+
+    def write(self, alias: str, samples: list) -> None:
+        """Queue a batch (any thread, never blocks)."""
+        if self._closed:
+            return
+        self.counts[alias] = self.counts.get(alias, 0) + len(samples)
+        self._queue.put((alias, samples))
+
+    def close(self) -> None:
+        """Write what is queued, finish the file (summary, footer), fsync and close. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(None)
+        self._thread.join()
+        try:
+            self._writer.finish()
+            self._sync()
+        except OSError as exc:
+            self._fail(exc)
+        finally:
+            self._file.close()
+        if self.last_error:
+            raise DeviceError(f"take {self.path}: {self.errors} write errors, last: {self.last_error}")
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- writer thread --------------------------------------------------------
+    def _channel(self, alias: str, url: str = "") -> int:
+        cid = self._channels.get(alias)
+        if cid is None:
+            cid = self._writer.register_channel(alias, "json", self._schema, metadata={"url": url})
+            self._channels[alias] = cid
+        return cid
+
+    def _handle(self, item) -> None:
+        if item[0] == "device" and len(item) == 3:
+            self._channel(item[1], item[2])
+            return
+        alias, samples = item
+        cid = self._channel(alias)
+        for t, data in encode_batch(samples):
+            self._writer.add_message(cid, log_time=t, publish_time=t, data=data)
+
+    def _sync(self) -> None:
+        self._writer.flush()
+        os.fsync(self._file.fileno())
+
+    def _fail(self, exc: Exception) -> None:
+        self.errors += 1
+        self.last_error = f"{type(exc).__name__}: {exc}"
+
+    def _run(self) -> None:
+        next_flush = time.monotonic() + self.flush_interval
+        while True:
+            try:
+                item = self._queue.get(timeout=max(0.0, next_flush - time.monotonic()))
+            except queue.Empty:
+                item = _TICK
+            if item is None:
+                return
+            try:
+                if item is not _TICK:
+                    self._handle(item)
+                if time.monotonic() >= next_flush:
+                    self._sync()
+                    next_flush = time.monotonic() + self.flush_interval
+            except (OSError, ValueError, TypeError) as exc:  # disk full, bad value: counted, reported on close
+                self._fail(exc)

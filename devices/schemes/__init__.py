@@ -1,0 +1,1 @@
+"""One module per URL scheme (pyserial-style handlers); see devices.registry."""

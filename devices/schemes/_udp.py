@@ -1,0 +1,94 @@
+"""The UDP adapter shared by ``osc://`` and ``vmc://``.
+
+Binds HOST:PORT (127.0.0.1 unless the URL names another address; port 0 picks
+a free one, see `address`), asks for a receive buffer of `rcvbuf` bytes
+(SO_RCVBUFFORCE where permitted, else SO_RCVBUF: the kernel caps that at
+net.core.rmem_max), and reads datagrams on the device thread. Each datagram is
+decoded as a unit (a bundle is applied atomically); datagrams that are already
+waiting are drained and applied in one store update.
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+
+from ..base import ChannelStore, Device
+from ..decoders.base import Decoder
+from ..errors import DeviceError
+
+DRAIN = 256  # datagrams read per store update at most
+
+
+class UdpDevice(Device):
+    def __init__(self, url: str, host: str, port: int, decoder: Decoder, rcvbuf: int,
+                 alias: str | None = None, store: ChannelStore | None = None) -> None:
+        super().__init__(url, alias, store)
+        self.host, self.port = host, port
+        self.decoder = decoder
+        self.rcvbuf = rcvbuf
+        self.rcvbuf_effective = 0
+        self.sock: socket.socket | None = None
+        self._bound = None
+
+    @property
+    def address(self) -> tuple[str, int] | None:
+        """The bound (host, port) once live; waits up to 2 s for the first bind."""
+        deadline = time.monotonic() + 2.0
+        while self._bound is None and time.monotonic() < deadline and self._thread is not None:
+            time.sleep(0.005)
+        return self._bound
+
+    def _connect(self) -> None:
+        sock = socket.socket(socket.AF_INET6 if ":" in self.host else socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, getattr(socket, "SO_RCVBUFFORCE", 33), self.rcvbuf)
+            except OSError:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.rcvbuf)
+            # Linux reports twice the granted size (bookkeeping overhead included)
+            self.rcvbuf_effective = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) // 2
+            if self._bound is not None and self.port == 0:
+                sock.bind(self._bound)  # rebind the port we had, so senders keep reaching us
+            else:
+                sock.bind((self.host, self.port))
+            sock.settimeout(0.1)
+        except OSError as exc:
+            sock.close()
+            raise DeviceError(f"cannot listen on udp {self.host}:{self.port}: {exc}") from exc
+        self._bound = sock.getsockname()[:2]
+        self.sock = sock
+
+    def _read(self) -> list:
+        sock, dec, c = self.sock, self.decoder, self.counters
+        try:
+            data = sock.recv(65536)
+        except (socket.timeout, BlockingIOError):
+            return []
+        out = dec.feed(data, time.monotonic_ns())
+        nbytes = len(data)
+        sock.setblocking(False)
+        try:
+            for _ in range(DRAIN):
+                try:
+                    data = sock.recv(65536)
+                except BlockingIOError:
+                    break
+                nbytes += len(data)
+                out += dec.feed(data, time.monotonic_ns())
+        finally:
+            sock.settimeout(0.1)
+        c.bytes += nbytes
+        c.parse_errors = dec.errors
+        return out
+
+    def _disconnect(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+
+    def _interrupt(self) -> None:
+        pass  # the 0.1 s receive timeout ends a blocked read
+
+    def channels(self) -> list[str]:
+        return self.decoder.channels()

@@ -1,0 +1,93 @@
+"""``midi://PORT``: a MIDI input through mido (rtmidi); PORT matches a port name or part of it.
+
+mido's callback runs on the backend thread and only queues the message bytes
+with their arrival time; decoding (14-bit CC pairs, NRPN; see decoders.midi)
+happens on the device thread. A port that disappears from the port list is
+reported lost and reopened when it returns. The backend is mido's (set
+MIDO_BACKEND, e.g. ``mido.backends.rtmidi/UNIX_JACK``).
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+
+from ..base import ChannelStore, Device
+from ..decoders.midi import Midi
+from ..errors import DeviceError, DeviceLost, require
+from ..registry import URL, Option
+
+FORM = "midi://PORT (a port name, or a part of one; see `mimesys devices`)"
+OPTIONS = {"check": Option(float, 1.0, "seconds between checks that the port still exists")}
+
+
+def find_port(names: list[str], wanted: str) -> str | None:
+    """The port called `wanted`, else the first whose name contains it (case-insensitive)."""
+    if wanted in names:
+        return wanted
+    low = wanted.lower()
+    return next((n for n in names if low in n.lower()), None)
+
+
+class MidiDevice(Device):
+    scheme = "midi"
+
+    def __init__(self, url: str, wanted: str, check: float, alias: str | None = None,
+                 store: ChannelStore | None = None) -> None:
+        super().__init__(url, alias, store)
+        self.wanted, self.check = wanted, check
+        self.decoder = Midi()
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.port = None
+        self.port_name: str | None = None
+        self._next_check = 0.0
+        self.stale_after = None  # a fader desk is silent while nobody touches it
+
+    def _callback(self, msg) -> None:  # backend thread: queue only
+        self.queue.put((time.monotonic_ns(), msg.bytes()))
+
+    def _connect(self) -> None:
+        mido = require("mido", "mido", "midi", "MIDI input")
+        names = mido.get_input_names()
+        name = find_port(names, self.wanted)
+        if name is None:
+            raise DeviceError(f"no MIDI input port matching {self.wanted!r} "
+                              f"(ports: {', '.join(names) or 'none'})")
+        self.port = mido.open_input(name, callback=self._callback)
+        self.port_name = name
+        self._next_check = time.monotonic() + self.check
+
+    def _read(self) -> list:
+        out = []
+        try:
+            t, data = self.queue.get(timeout=0.1)
+            while True:
+                self.counters.bytes += len(data)
+                out += self.decoder.feed(bytes(data), t)
+                t, data = self.queue.get_nowait()
+        except queue.Empty:
+            pass
+        self.counters.parse_errors = self.decoder.errors
+        if time.monotonic() >= self._next_check:
+            self._next_check = time.monotonic() + self.check
+            mido = require("mido", "mido", "midi", "MIDI input")
+            if self.port_name not in mido.get_input_names():
+                if out:
+                    self._emit(out)  # what arrived before the port went is still good
+                raise DeviceLost(f"MIDI port {self.port_name!r} disappeared")
+        return out
+
+    def _disconnect(self) -> None:
+        port, self.port = self.port, None
+        if port is not None:
+            port.close()
+
+
+def make(url: URL, opts: dict, alias, store) -> MidiDevice:
+    if not url.target:
+        raise ValueError(f"{url.text!r} names no port: expected {FORM}")
+    return MidiDevice(url.text, url.target, opts["check"], alias, store)
+
+
+def channels(url: URL, opts: dict) -> list[str]:
+    return ["cc.CH.N", "note.N", "bend.CH", "nrpn.CH.N", "program.CH", "pressure.CH", "aftertouch.N"]

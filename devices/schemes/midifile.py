@@ -1,0 +1,73 @@
+"""``midifile://take.mid?speed=1&loop=0``: a Standard MIDI File played with its timing.
+
+mido yields the messages with delta times in seconds (tempo applied); they are
+scheduled against the host clock divided by `speed` (0: as fast as possible)
+and decoded like a live port's bytes.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ..base import ChannelStore, Device
+from ..decoders.midi import Midi
+from ..errors import DeviceError, EndOfStream, require
+from ..registry import URL, Option, flag
+
+FORM = "midifile://FILE.mid[?speed=1&loop=0]"
+OPTIONS = {
+    "speed": Option(float, 1.0, "time factor (0: as fast as possible)"),
+    "loop": Option(flag, False, "start over at the end"),
+}
+
+
+class MidiFileDevice(Device):
+    scheme = "midifile"
+
+    def __init__(self, url: str, path: str, speed: float, loop: bool, alias: str | None = None,
+                 store: ChannelStore | None = None) -> None:
+        super().__init__(url, alias, store)
+        self.path, self.speed, self.loop = path, speed, loop
+        self.events: list | None = None  # (seconds from start, bytes)
+        self.decoder = Midi()
+        self.index, self.t0 = 0, 0
+        self.stale_after = None
+
+    def _connect(self) -> None:
+        if self.events is None:
+            mido = require("mido", "mido", "midi", "MIDI files")
+            try:
+                mf = mido.MidiFile(self.path)
+            except (OSError, ValueError, EOFError) as exc:
+                raise ValueError(f"cannot read MIDI file {self.path}: {exc}") from exc
+            t, events = 0.0, []
+            for msg in mf:
+                t += msg.time
+                if not msg.is_meta and msg.type != "sysex":
+                    events.append((t, bytes(msg.bytes())))
+            self.events = events
+        self.index, self.t0 = 0, time.monotonic_ns()
+
+    def _read(self) -> list:
+        if self.index >= len(self.events):
+            if not self.loop or not self.events:
+                raise EndOfStream(self.path)
+            self.index, self.t0 = 0, time.monotonic_ns()
+        t, data = self.events[self.index]
+        if self.speed > 0:
+            wait = (self.t0 + t / self.speed * 1e9 - time.monotonic_ns()) / 1e9
+            if wait > 0 and (self._stop.wait(min(wait, 0.1)) or wait > 0.1):
+                return []
+        self.index += 1
+        self.counters.bytes += len(data)
+        return self.decoder.feed(data, time.monotonic_ns())
+
+
+def make(url: URL, opts: dict, alias, store) -> MidiFileDevice:
+    if not url.target:
+        raise DeviceError(f"{url.text!r} names no file: expected {FORM}")
+    return MidiFileDevice(url.text, url.target, opts["speed"], opts["loop"], alias, store)
+
+
+def channels(url: URL, opts: dict) -> list[str]:
+    return ["cc.CH.N", "note.N", "bend.CH", "nrpn.CH.N", "program.CH"]

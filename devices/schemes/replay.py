@@ -1,0 +1,82 @@
+"""``replay://TAKE.mcap?speed=1&loop=0&device=ALIAS``: a recorded take as a device.
+
+Batches come out in log-time order with their original spacing divided by
+`speed` (``speed=0``: as fast as possible), restamped with the host time of
+emission (the device time is kept). Without ``device`` every recorded device
+reappears under its recorded alias; with ``device=ALIAS`` only that one, under
+this device's alias. ``loop=1`` starts over at the end.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ..base import ChannelStore, Device, Sample
+from ..errors import EndOfStream
+from ..registry import URL, Option, flag
+from ..take import read_take
+
+FORM = "replay://TAKE.mcap[?speed=1&loop=0&device=ALIAS]"
+OPTIONS = {
+    "speed": Option(float, 1.0, "time factor (2: twice as fast; 0: as fast as possible)"),
+    "loop": Option(flag, False, "start over at the end"),
+    "device": Option(str, "", "replay only this recorded device"),
+}
+
+
+class ReplayDevice(Device):
+    scheme = "replay"
+
+    def __init__(self, url: str, path: str, speed: float, loop: bool, device: str,
+                 alias: str | None = None, store: ChannelStore | None = None) -> None:
+        super().__init__(url, alias or device or "replay", store)
+        if speed < 0:
+            raise ValueError(f"speed={speed} in {url!r}: expected a factor >= 0")
+        self.path, self.speed, self.loop, self.only = path, speed, loop, device
+        self.batches: list | None = None
+        self.index = 0
+        self.t0 = 0
+        self.lateness_ns: list[int] = []  # emission time minus schedule, per batch (diagnostics)
+        self.stale_after = None
+
+    def _connect(self) -> None:
+        if self.batches is None:
+            take = read_take(self.path)
+            self.batches = [b for b in take.batches if not self.only or b.alias == self.only]
+            if self.only and self.only not in take.devices:
+                raise ValueError(f"take {self.path} has no device {self.only!r} "
+                                 f"(it has {', '.join(take.devices) or 'none'})")
+        self.index = 0
+        self.t0 = time.monotonic_ns()
+
+    def _read(self) -> list:
+        batches = self.batches
+        if self.index >= len(batches):
+            if not self.loop or not batches:
+                raise EndOfStream(self.path)
+            self.index, self.t0 = 0, time.monotonic_ns()
+        b = batches[self.index]
+        if self.speed > 0:
+            due = self.t0 + (b.log_ns - batches[0].log_ns) / self.speed
+            wait = (due - time.monotonic_ns()) / 1e9
+            if wait > 0:
+                if self._stop.wait(min(wait, 0.1)) or wait > 0.1:
+                    return []
+            self.lateness_ns.append(int(time.monotonic_ns() - due))
+        self.index += 1
+        now = time.monotonic_ns()
+        out = [Sample(s.channel, s.value, now, s.device_time) for s in b.samples]
+        self._emit(out, alias=self.alias if self.only else b.alias)
+        return []
+
+
+def make(url: URL, opts: dict, alias, store) -> ReplayDevice:
+    if not url.target:
+        raise ValueError(f"{url.text!r} names no take: expected {FORM}")
+    return ReplayDevice(url.text, url.target, opts["speed"], opts["loop"], opts["device"], alias, store)
+
+
+def channels(url: URL, opts: dict) -> list[str]:
+    take = read_take(url.target)
+    names = {f"{a}.{s.channel}" for a, s in take.samples(opts["device"] or None)}
+    return sorted(names)

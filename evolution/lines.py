@@ -1,0 +1,190 @@
+"""Active Lines (paper §5, §6.1): edge chains on the mesh and their main points.
+
+A rig declares a line by anchors (``[lines.NAME] anchors = [...]``). The line is the
+shortest edge path (edge lengths in space, Dijkstra) from each anchor to the next;
+``closed = true`` adds the path from the last anchor back to the first. The paper's
+conditions are checked: consecutive vertices share an edge, no vertex repeats (the
+closing vertex is stored once, ``closed`` says the line returns to it), and a line has
+at least 3 vertices (closed lines at least 4, one per main point).
+
+Main points (§6.1): an open line has 3 — both ends and the vertex nearest to the
+arc-length middle; a closed line has 4 — the vertices nearest to arc lengths 0, L/4,
+L/2, 3L/4 measured from the first anchor. "Nearest" breaks a tie towards the start of
+the line, so a mirror-symmetric open line needs an odd number of vertices (or an
+unambiguous middle) for its middle main point to lie on the mirror plane.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+from scipy.sparse.csgraph import dijkstra
+
+from runtime.mesh import Mesh
+
+from .errors import EvolutionError
+
+__all__ = ["ActiveLine", "trace_line", "line_from_rig", "edge_graph"]
+
+
+@dataclass(frozen=True, eq=False)
+class ActiveLine:
+    """One Active Line of a mesh.
+
+    name     : the line's name in rig.toml
+    vertices : (n,) int64 mesh vertex ids in line order (a closed line's first vertex is not repeated)
+    closed   : whether the line returns from its last vertex to its first
+    arc      : (n,) float64 arc length (mesh units) from vertices[0] to each vertex along the line
+    length   : total length; for a closed line including the closing edge
+    main     : (k,) int64 positions in `vertices` of the main points (k = 3 open, 4 closed)
+    anchors  : the anchors it was traced from
+    """
+
+    name: str
+    vertices: np.ndarray
+    closed: bool
+    arc: np.ndarray
+    length: float
+    main: np.ndarray
+    anchors: tuple[int, ...]
+
+    @property
+    def n(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_main(self) -> int:
+        return int(self.main.shape[0])
+
+    @property
+    def main_vertices(self) -> np.ndarray:
+        """(k,) int64 mesh vertex ids of the main points."""
+        return self.vertices[self.main]
+
+    @property
+    def key(self) -> str:
+        """A short hash of the traced vertices and closure: the line part of every cache key."""
+        h = hashlib.sha256(np.asarray(self.vertices, np.int64).tobytes())
+        h.update(b"closed" if self.closed else b"open")
+        return h.hexdigest()[:16]
+
+    def to_json(self) -> dict:
+        return {
+            "name": self.name,
+            "vertices": self.vertices.tolist(),
+            "closed": self.closed,
+            "main": self.main_vertices.tolist(),
+            "anchors": list(self.anchors),
+        }
+
+
+def edge_graph(mesh: Mesh) -> scipy.sparse.csr_matrix:
+    """(V, V) symmetric CSR matrix of edge lengths (float64, mesh units), cached on the mesh."""
+    g = mesh._cache.get("evolution.edge_graph")
+    if g is None:
+        e = mesh.edges.astype(np.int64)
+        v = mesh.vertices.astype(np.float64)
+        w = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
+        # a zero-length edge would vanish from a sparse matrix: keep it as a tiny positive length
+        w = np.maximum(w, 1e-12 * max(mesh.d_max, 1e-30))
+        n = mesh.n_vertices
+        g = scipy.sparse.coo_matrix(
+            (np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
+            shape=(n, n),
+        ).tocsr()
+        mesh._cache["evolution.edge_graph"] = g
+    return g
+
+
+def _shortest_path(graph, src: int, dst: int) -> list[int] | None:
+    _, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
+    if dst != src and pred[dst] < 0:
+        return None
+    path = [dst]
+    while path[-1] != src:
+        path.append(int(pred[path[-1]]))
+    return path[::-1]
+
+
+def trace_line(mesh: Mesh, name: str, anchors: list[int] | tuple[int, ...], closed: bool = False) -> ActiveLine:
+    """The Active Line through `anchors` in order; EvolutionError naming the line and the failing anchor."""
+    anchors = [int(a) for a in anchors]
+    where = f"line '{name}' on {mesh.name}"
+    if len(anchors) >= 2 and anchors[-1] == anchors[0]:
+        anchors, closed = anchors[:-1], True  # the paper's definition: v_1 = v_n means closed
+    if len(anchors) < 2:
+        raise EvolutionError(f"{where}: needs at least 2 anchors, got {anchors}")
+    for i, a in enumerate(anchors):
+        if not 0 <= a < mesh.n_vertices:
+            raise EvolutionError(f"{where}: anchor {i} (vertex {a}) is not a vertex of the mesh ({mesh.n_vertices} vertices)")
+    graph = edge_graph(mesh)
+    legs = list(zip(anchors[:-1], anchors[1:])) + ([(anchors[-1], anchors[0])] if closed else [])
+    chain: list[int] = [anchors[0]]
+    chain_leg: list[int] = [0]  # the anchor index each chain position leads to
+    for leg, (a, b) in enumerate(legs):
+        j = (leg + 1) % len(anchors)
+        if a == b:
+            raise EvolutionError(f"{where}: anchor {j} (vertex {b}) repeats the anchor before it")
+        path = _shortest_path(graph, a, b)
+        if path is None:
+            raise EvolutionError(
+                f"{where}: anchor {j} (vertex {b}) cannot be reached from vertex {a} along edges "
+                "(they lie on different connected components of the mesh)"
+            )
+        chain.extend(path[1:])
+        chain_leg.extend([j] * (len(path) - 1))
+    verts = np.asarray(chain[:-1] if closed else chain, dtype=np.int64)
+    # the paper's conditions [i]-[ii]; repeated vertices would make the line cross itself
+    seen: dict[int, int] = {}
+    for pos, v in enumerate(verts.tolist()):
+        if v in seen:
+            leg = chain_leg[pos]
+            raise EvolutionError(
+                f"{where}: vertex {v} is visited twice (positions {seen[v]} and {pos}); the path to anchor "
+                f"{leg} (vertex {anchors[leg]}) runs back over the line — move that anchor"
+            )
+        seen[v] = pos
+    minimum = 4 if closed else 3
+    if len(verts) < minimum:
+        raise EvolutionError(
+            f"{where}: traces only {len(verts)} vertices from anchors {anchors}; a{' closed' if closed else 'n open'} "
+            f"Active Line needs at least {minimum} (one more anchor or anchors further apart)"
+        )
+    v = mesh.vertices.astype(np.float64)
+    seg = np.linalg.norm(np.diff(v[verts], axis=0), axis=1)
+    for i in range(len(verts) - 1 + int(closed)):
+        a, b = int(verts[i]), int(verts[(i + 1) % len(verts)])
+        if graph[a, b] == 0:  # cannot happen for traced paths; guards hand-made lines
+            raise EvolutionError(f"{where}: vertices {a} and {b} are consecutive but share no edge")
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    length = float(arc[-1] + (np.linalg.norm(v[verts[0]] - v[verts[-1]]) if closed else 0.0))
+    if closed:
+        targets = length * np.array([0.0, 0.25, 0.5, 0.75])
+    else:
+        targets = length * np.array([0.0, 0.5, 1.0])
+    main = np.array([int(np.argmin(np.abs(arc - t))) for t in targets], dtype=np.int64)
+    if not closed:
+        main[0], main[-1] = 0, len(verts) - 1
+    if len(set(main.tolist())) != len(main):
+        raise EvolutionError(f"{where}: too few vertices ({len(verts)}) to place {len(main)} distinct main points")
+    return ActiveLine(name, verts, bool(closed), arc, length, main, tuple(anchors))
+
+
+def line_from_rig(rig, name: str) -> ActiveLine:
+    """The rig's line `name` traced on its mesh (cached on the mesh object)."""
+    if name not in rig.lines:
+        known = ", ".join(sorted(rig.lines)) or "none"
+        raise EvolutionError(f"{rig.directory / 'rig.toml'}: no line named {name!r} (lines: {known})")
+    spec = rig.lines[name]
+    mesh = rig.mesh
+    cache = mesh._cache.setdefault("evolution.lines", {})
+    key = (name, tuple(spec.anchors), bool(spec.closed))
+    if key not in cache:
+        try:
+            cache[key] = trace_line(mesh, name, spec.anchors, spec.closed)
+        except EvolutionError as exc:
+            raise EvolutionError(f"{rig.directory / 'rig.toml'} [lines.{name}]: {exc}") from None
+    return cache[key]

@@ -1,0 +1,187 @@
+"""The material function (§6.3, equations (4)–(8)): a genome's line samples → a Basic Motion.
+
+Data points are the n line vertices v_i, their values the 3·S polyline samples c_i of
+their paths (eq. 4). Every component is interpolated separately (eq. 5) by
+
+    f(x) = Σ_i w_i(x) λ_i(x) c_i                                       (6)
+    w_i  = σ_i / Σ_k σ_k,   σ_i = 1 / d_i(x)^µ   (surface distance)    (7)
+    λ_i  = 1                              if r_i(x) ≤ a_i
+           (1 − (r_i − a_i)/(R − a_i))^µ  if a_i < r_i(x) ≤ R           (8)
+           0                              if r_i(x) > R   (space distance r_i)
+
+with R = e·d_max and a_i = inner·|p_i(1)|, the length of line vertex i's end
+displacement (the paper: a_i "relative to the distance between the endpoint of the
+curve and the point v_i").
+
+Choices where the paper is silent, and why:
+
+- **a_i ≥ R.** Eq. (8) then overlaps its first and last case; we cap a_i just below R,
+  so the motion is always zero beyond R (the support promise wins over "no
+  attenuation") and λ stays continuous.
+- **Shepard at a data point.** σ_i = 1/0 there; the limit gives w_i = 1 and all other
+  weights 0, so f(v_i) = λ_i(v_i)·c_i = c_i (λ_i(v_i) = 1 since r_i = 0 ≤ a_i): exact.
+  A vertex on the line's component at surface distance 0 from several data points
+  shares the weight equally among them.
+- **Other components** (teeth, eyes): surface distance ∞ → σ = 0. A vertex reached by no
+  data point gets w ≡ 0 (a zero displacement, never NaN) and is left out of the support.
+- **Support** = vertices with λ_i > 0 for some i (r_i < R) and a finite surface distance
+  to some data point: fixed per (line, e), so it is computed once.
+
+**Speed.** With t = 1 − (r−a)/(R−a) = (R−r)/(R−a), eq. (8) is λ_i = min(1, P·s_i)
+where P = ((R−r)₊/R)^µ depends only on the mesh and s_i = (R/(R−a_i))^µ only on the
+genome; the Shepard weights W do not depend on the genome at all. So per line and e we
+precompute W and Q = W∘P over the support (m × n, float32), and
+
+    W∘λ = Q·diag(s)            except where r_i(x) < a_i, where it is W
+
+(P·s_i > 1 exactly when r_i < a_i). A motion is then one matrix product
+Q @ (s ∘ C) with the (n × 3S) coefficients C, plus a sparse correction over the few
+(vertex, data point) pairs inside a_i, found as prefixes of each data point's vertices
+pre-sorted by space distance — no pass over the m × n matrix and no Python loop over
+vertices. float32 keeps the arrays small; the float64 reference in the tests agrees
+within 1e-6·d_max.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from runtime.mesh import Mesh
+from runtime.motion import BasicMotion
+
+from .distances import LineDistances
+from .errors import EvolutionError
+from .genome import Genome, LineGeometry
+from .lines import ActiveLine
+
+__all__ = ["MaterialParams", "Material"]
+
+
+@dataclass(frozen=True)
+class MaterialParams:
+    """e (elasticity, R = e·d_max), µ, inner (a_i = inner·|p_i(1)|), S samples — rig.toml [material]."""
+
+    elasticity: float = 0.3
+    mu: float = 2.0
+    inner: float = 0.5
+    samples: int = 4
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.elasticity <= 1.0:
+            raise EvolutionError(f"material: elasticity e must be in (0, 1], got {self.elasticity}")
+        if not self.mu > 0.0:
+            raise EvolutionError(f"material: mu must be > 0, got {self.mu}")
+        if not 0.0 <= self.inner:
+            raise EvolutionError(f"material: inner must be >= 0, got {self.inner}")
+        if int(self.samples) < 1:
+            raise EvolutionError(f"material: samples must be >= 1, got {self.samples}")
+
+    @classmethod
+    def of(cls, material: dict) -> "MaterialParams":
+        return cls(float(material["elasticity"]), float(material["mu"]), float(material["inner"]), int(material["samples"]))
+
+    def to_json(self) -> dict:
+        return {"elasticity": self.elasticity, "mu": self.mu, "inner": self.inner, "samples": self.samples}
+
+
+class Material:
+    """The material function of one line on one mesh, precomputed for its parameters.
+
+    support : (m,) int32 sorted vertex ids that any genome of this line can move
+    """
+
+    def __init__(self, mesh: Mesh, line: ActiveLine, distances: LineDistances, params: MaterialParams):
+        self.mesh, self.line, self.params = mesh, line, params
+        self.geometry = LineGeometry.of(mesh, line)
+        self.d_max = float(mesh.d_max)
+        self.R = params.elasticity * self.d_max
+        mu = params.mu
+        space, surface = distances.space, distances.surface
+        if space.shape != (line.n, mesh.n_vertices) or surface.shape != space.shape:
+            raise EvolutionError(f"line {line.name!r}: distances have shape {surface.shape}, expected {(line.n, mesh.n_vertices)}")
+        reach = (space < self.R) & np.isfinite(surface)
+        self.support = np.flatnonzero(reach.any(axis=0)).astype(np.int32)
+        r = space[:, self.support].T.astype(np.float64)  # (m, n)
+        d = surface[:, self.support].T.astype(np.float64)
+        with np.errstate(divide="ignore"):
+            sigma = np.where(np.isfinite(d), d ** -mu, 0.0)
+        zero = d <= 0.0  # data points (and vertices coinciding with one on the surface)
+        at_data = zero.any(axis=1)
+        sigma[at_data] = zero[at_data]
+        w = sigma / sigma.sum(axis=1, keepdims=True)
+        p = (np.maximum(self.R - r, 0.0) / self.R) ** mu
+        self._W = np.ascontiguousarray(w, dtype=np.float32)
+        self._Q = np.ascontiguousarray(w * p, dtype=np.float32)
+        # per data point i: support rows sorted by space distance, for the r < a_i prefixes
+        order = np.argsort(r, axis=0, kind="stable")  # (m, n)
+        self._order = np.ascontiguousarray(order.T)  # (n, m) row ids, nearest first
+        r_sorted = np.take_along_axis(r, order, axis=0).T  # (n, m)
+        # rows offset by 2·d_max·i so that one searchsorted answers all n prefix queries
+        self._offset = 2.0 * (self.d_max + self.R) * np.arange(line.n)
+        self._r_flat = np.ascontiguousarray((r_sorted + self._offset[:, None]).reshape(-1))
+
+    @property
+    def n_support(self) -> int:
+        return int(self.support.shape[0])
+
+    def coefficients(self, genome: Genome) -> np.ndarray:
+        """(n, S, 3) float64 polyline samples of the line vertices (eq. 4's c_i)."""
+        return self.geometry.line_samples(genome)
+
+    def _scales(self, coeffs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """a_i (n,) float64 and s_i = (R/(R−a_i))^µ (n,) for line samples `coeffs` (n, S, 3)."""
+        a = self.params.inner * np.linalg.norm(coeffs[:, -1, :], axis=1)
+        a = np.minimum(a, self.R * (1.0 - 1e-6))
+        return a, (self.R / (self.R - a)) ** self.params.mu
+
+    def _saturated(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of the (vertex, data point) pairs with r_i(x) < a_i, where λ_i = 1."""
+        m = self.n_support
+        ends = np.searchsorted(self._r_flat, a + self._offset, side="left")
+        counts = ends - m * np.arange(len(a))
+        total = int(counts.sum())
+        if total == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        cols = np.repeat(np.arange(len(a)), counts)
+        starts = np.cumsum(counts) - counts
+        pos = np.arange(total) - np.repeat(starts, counts)
+        return self._order[cols, pos], cols
+
+    def _interpolate(self, values: np.ndarray, a: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """(m, D) float32 Σ_i w_i λ_i values_i for data values (n, D) float64."""
+        out = self._Q @ (values * s[:, None]).astype(np.float32)
+        rows, cols = self._saturated(a)
+        if rows.size:
+            coef = self._W[rows, cols] - self._Q[rows, cols] * s[cols].astype(np.float32)
+            # (row, col) pairs are unique: scatter into a small dense block, no np.add.at
+            uniq, inv = np.unique(rows, return_inverse=True)
+            block = np.zeros((len(uniq), len(a)), np.float32)
+            block[inv, cols] = coef
+            out[uniq] += block @ values.astype(np.float32)
+        return out
+
+    def offsets(self, genome: Genome | np.ndarray) -> np.ndarray:
+        """(S, m, 3) float32 samples p(j/S) of every support vertex (mesh units)."""
+        c = self.coefficients(genome) if isinstance(genome, Genome) else np.asarray(genome, np.float64)
+        n, S, _ = c.shape
+        a, s = self._scales(c)
+        out = self._interpolate(c.reshape(n, S * 3), a, s)  # (m, 3S)
+        return np.ascontiguousarray(out.reshape(-1, S, 3).transpose(1, 0, 2))
+
+    def end_offsets(self, genome: Genome | np.ndarray) -> np.ndarray:
+        """(m, 3) float32 p(1) of every support vertex: the motion at weight 1, for scoring."""
+        c = self.coefficients(genome) if isinstance(genome, Genome) else np.asarray(genome, np.float64)
+        a, s = self._scales(c)
+        return self._interpolate(c[:, -1, :], a, s)
+
+    def motion(self, genome: Genome, name: str = "individual", meta: dict | None = None) -> BasicMotion:
+        """The Basic Motion of `genome` (sparse on `support`, S samples)."""
+        info = {"genome": genome.to_json(), "line": self.line.name, "material": self.params.to_json()}
+        info.update(meta or {})
+        return BasicMotion(name=name, indices=self.support, offsets=self.offsets(genome), meta=info)
+
+    def dense(self, genome: Genome, w: float = 1.0) -> np.ndarray:
+        """(V, 3) float64 displacement of every vertex at weight w."""
+        return self.motion(genome).dense(self.mesh.n_vertices, w)

@@ -1,0 +1,246 @@
+"""The evolutionary operators (§6.2): random generation with shape priors, mutation, mating.
+
+Every operator takes a numpy ``Generator`` and returns ``(genome, params)``; ``params``
+is the JSON-able record of what it did (shape prior, qualities, radii, weights), which
+the session stores as provenance — it is not part of the genome.
+
+Magnitudes are relative to the mesh's bounding-box diagonal d_max, so a rig of any
+size behaves alike.
+
+**random** draws one of the shape priors at fixed probabilities (``SHAPES``):
+``mirror`` 20 % (the paper's "20 % horizontally symmetric": a free motion made mirror-
+symmetric, one end the mirror image of the other), ``free`` 25 % (independent
+translations), ``lift`` 15 % (the whole line moves by one vector), ``bulge`` 15 % (open
+line: the middle moves, the ends stay; closed line: every main point moves away from or
+towards the line's centre by the same amount), ``pull`` 15 % (one end, or one main point
+of a closed line, moves; the rest stay), ``twist`` 10 % (a rigid rotation of the whole
+line about its chord, or for closed lines about its plane normal, pivoting on its
+centre). Sizes are log-uniform in [1.5 %, 10 %] of d_max; twists turn 0.1–0.5 rad.
+
+**Mirror plane.** With ``symmetry`` from the rig, a line that maps onto itself under
+that mirror (its main points land on main points) is symmetrised in the rig's plane —
+so a lip's two corners move as mirror images. A line that does not (a left brow) is
+symmetrised in its own plane: through the middle of its chord (closed lines: of main
+points 1 and 3), normal to it.
+
+**mutate** takes a quality q ∈ [0, 1] per main point. The step radius is drawn from a
+normal distribution with mean ``MUTATE_RADIUS·(1 − q)²·d_max`` (sd a quarter of the mean,
+folded to ≥ 0) and the new endpoint is uniform on the sphere of that radius around the
+old one; rigid paths also move ω by a rotation vector of length drawn the same way
+with mean ``MUTATE_ANGLE·(1 − q)²`` radians and the pivot by half the translation step.
+q = 1 pins a main point exactly. ``quality_for_radius`` inverts the mean for a caller
+who knows how far it wants to move.
+
+**mate** interpolates two or more parents path by path with random convex weights
+(uniform on the simplex, drawn independently per main point, so a child can take one
+parent's left end and another's right). A main point is rigid in the child if it is in
+any parent; translations then count as ω = 0 pivoting on their own main vertex.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import EvolutionError
+from .genome import Genome, LineGeometry, MainPath
+
+__all__ = ["LineFrame", "SHAPES", "random_genome", "mutate", "mate", "mirror_symmetric", "quality_for_radius",
+           "MUTATE_RADIUS", "MUTATE_ANGLE"]
+
+SHAPES: dict[str, float] = {"mirror": 0.20, "free": 0.25, "lift": 0.15, "bulge": 0.15, "pull": 0.15, "twist": 0.10}
+SIZE_RANGE = (0.015, 0.10)  # × d_max, log-uniform
+TWIST_RANGE = (0.1, 0.5)  # radians
+MUTATE_RADIUS = 0.12  # × d_max at q = 0
+MUTATE_ANGLE = 0.6  # radians at q = 0
+
+
+@dataclass(eq=False)
+class LineFrame:
+    """What the operators need of a line: its geometry, S, and its mirror plane and pairs.
+
+    normal, origin : the mirror plane (unit normal, a point on it), mesh units
+    pairs          : (k,) int, the main point each main point mirrors onto
+    """
+
+    geometry: LineGeometry
+    samples: int
+    normal: np.ndarray
+    origin: np.ndarray
+    pairs: np.ndarray
+    rig_plane: bool
+
+    @classmethod
+    def of(cls, mesh, line, samples: int, symmetry: dict | None = None) -> "LineFrame":
+        geo = LineGeometry.of(mesh, line)
+        main = geo.main_rest
+        if symmetry:
+            axis = "xyz".index(symmetry["axis"])
+            normal = np.eye(3)[axis]
+            origin = normal * float(symmetry.get("center", 0.0))
+            pairs = _pairs(main, normal, origin, geo.d_max)
+            if pairs is not None:
+                return cls(geo, samples, normal, origin, pairs, True)
+        a, b = (main[0], main[-1]) if not line.closed else (main[1], main[3])
+        chord = b - a
+        length = np.linalg.norm(chord)
+        normal = chord / length if length > 0 else np.array([1.0, 0.0, 0.0])
+        origin = 0.5 * (a + b)
+        k = len(main)
+        pairs = np.arange(k)[::-1].copy() if not line.closed else np.array([0, 3, 2, 1])
+        return cls(geo, samples, normal, origin, pairs, False)
+
+    @property
+    def d_max(self) -> float:
+        return self.geometry.d_max
+
+    @property
+    def k(self) -> int:
+        return self.geometry.line.n_main
+
+
+def _pairs(main: np.ndarray, normal: np.ndarray, origin: np.ndarray, d_max: float) -> np.ndarray | None:
+    mirrored = main - 2.0 * ((main - origin) @ normal)[:, None] * normal
+    d = np.linalg.norm(mirrored[:, None] - main[None], axis=2)
+    pairs = d.argmin(axis=1)
+    if d[np.arange(len(main)), pairs].max() > 1e-3 * d_max or not np.array_equal(pairs[pairs], np.arange(len(main))):
+        return None
+    return pairs
+
+
+def _unit(rng: np.random.Generator, n: int = 1) -> np.ndarray:
+    u = rng.normal(size=(n, 3))
+    return u / np.linalg.norm(u, axis=1, keepdims=True)
+
+
+def _size(rng: np.random.Generator, frame: LineFrame) -> float:
+    lo, hi = np.log(SIZE_RANGE[0]), np.log(SIZE_RANGE[1])
+    return float(np.exp(rng.uniform(lo, hi)) * frame.d_max)
+
+
+def mirror_symmetric(genome: Genome, frame: LineFrame) -> Genome:
+    """The genome made symmetric in the frame's plane: paired points mirror the first of each pair,
+    self-paired points are averaged with their own mirror image."""
+    paths = list(genome.paths)
+    n, o = frame.normal, frame.origin
+    for k, j in enumerate(frame.pairs.tolist()):
+        if j > k:
+            paths[j] = paths[k].mirrored(n, o)
+        elif j == k:
+            p, m = paths[k], paths[k].mirrored(n, o)
+            if p.kind == "translation":
+                paths[k] = MainPath("translation", 0.5 * (np.array(p.T) + m.T))
+            else:
+                paths[k] = MainPath("rigid", 0.5 * (np.array(p.T) + m.T), 0.5 * (np.array(p.omega) + m.omega),
+                                    0.5 * (np.array(p.pivot) + m.pivot))
+    return genome.with_paths(paths)
+
+
+def random_genome(frame: LineFrame, rng: np.random.Generator, shape: str | None = None) -> tuple[Genome, dict]:
+    """A new genome from a shape prior (drawn with the SHAPES probabilities unless `shape` is given)."""
+    names = list(SHAPES)
+    if shape is None:
+        shape = names[int(rng.choice(len(names), p=np.array(list(SHAPES.values()))))]
+    if shape not in SHAPES:
+        raise EvolutionError(f"random: unknown shape prior {shape!r} (expected one of {', '.join(names)})")
+    k = frame.k
+    line = frame.geometry.line
+    main = frame.geometry.main_rest
+    zero = MainPath()
+    size = _size(rng, frame)
+    params: dict = {"shape": shape, "size": size / frame.d_max}
+    if shape in ("free", "mirror"):
+        sizes = np.array([_size(rng, frame) for _ in range(k)])
+        paths = [MainPath("translation", s * u) for s, u in zip(sizes, _unit(rng, k))]
+        params["size"] = float(sizes.mean() / frame.d_max)
+    elif shape == "lift":
+        paths = [MainPath("translation", size * _unit(rng)[0])] * k
+    elif shape == "bulge":
+        if line.closed:
+            centre = main.mean(axis=0)
+            sign = 1.0 if rng.random() < 0.5 else -1.0
+            radial = main - centre
+            radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-30)
+            paths = [MainPath("translation", sign * size * r) for r in radial]
+        else:
+            paths = [zero, MainPath("translation", size * _unit(rng)[0]), zero]
+    elif shape == "pull":
+        ends = [0, k - 1] if not line.closed else list(range(k))
+        which = int(ends[int(rng.integers(len(ends)))])
+        paths = [MainPath("translation", size * _unit(rng)[0]) if j == which else zero for j in range(k)]
+        params["point"] = which
+    else:  # twist
+        if line.closed:
+            centred = main - main.mean(axis=0)
+            axis = np.linalg.svd(centred)[2][-1]
+        else:
+            axis = main[-1] - main[0]
+        axis = axis / max(np.linalg.norm(axis), 1e-30)
+        angle = rng.uniform(*TWIST_RANGE) * (1.0 if rng.random() < 0.5 else -1.0)
+        pivot = main.mean(axis=0)
+        paths = [MainPath("rigid", (0.0, 0.0, 0.0), angle * axis, pivot)] * k
+        params.update(angle=float(angle))
+    genome = Genome(line.name, tuple(paths), frame.samples)
+    if shape == "mirror":
+        genome = mirror_symmetric(genome, frame)
+        params["plane"] = "rig" if frame.rig_plane else "line"
+    return genome, params
+
+
+def _radius(rng: np.random.Generator, mean: float) -> float:
+    if mean <= 0.0:
+        return 0.0
+    return float(abs(rng.normal(mean, 0.25 * mean)))
+
+
+def quality_for_radius(radius: float, d_max: float) -> float:
+    """The quality q whose mean mutation radius is `radius` (mesh units); 1 for radius 0."""
+    return float(np.clip(1.0 - np.sqrt(max(radius, 0.0) / (MUTATE_RADIUS * d_max)), 0.0, 1.0))
+
+
+def mutate(genome: Genome, qualities, frame: LineFrame, rng: np.random.Generator) -> tuple[Genome, dict]:
+    """A mutant of `genome`; qualities (k,) in [0, 1], one per main point (a scalar applies to all)."""
+    k = len(genome.paths)
+    q = np.broadcast_to(np.asarray(qualities, np.float64), (k,)).copy()
+    if not np.all((q >= 0.0) & (q <= 1.0)):
+        raise EvolutionError(f"mutate: qualities must lie in [0, 1], got {q.tolist()}")
+    paths, radii = [], []
+    for p, qk in zip(genome.paths, q):
+        if qk >= 1.0:
+            paths.append(p)
+            radii.append(0.0)
+            continue
+        spread = (1.0 - qk) ** 2
+        r = _radius(rng, MUTATE_RADIUS * spread * frame.d_max)
+        T = np.array(p.T) + r * _unit(rng)[0]
+        radii.append(r / frame.d_max)
+        if p.kind == "translation":
+            paths.append(MainPath("translation", T))
+        else:
+            omega = np.array(p.omega) + _radius(rng, MUTATE_ANGLE * spread) * _unit(rng)[0]
+            pivot = np.array(p.pivot) + 0.5 * r * _unit(rng)[0]
+            paths.append(MainPath("rigid", T, omega, pivot))
+    return genome.with_paths(paths), {"qualities": q.tolist(), "radii": radii}
+
+
+def mate(parents: list[Genome], frame: LineFrame, rng: np.random.Generator) -> tuple[Genome, dict]:
+    """A child of two or more parents: per main point, a random convex combination of their paths."""
+    if len(parents) < 2:
+        raise EvolutionError(f"mate: needs at least 2 parents, got {len(parents)}")
+    k = len(parents[0].paths)
+    if any(len(g.paths) != k or g.line != parents[0].line for g in parents):
+        raise EvolutionError("mate: parents must be genomes of the same line")
+    main = frame.geometry.main_rest
+    weights = rng.dirichlet(np.ones(len(parents)), size=k)  # (k, P)
+    paths = []
+    for j in range(k):
+        ps = [g.paths[j] for g in parents]
+        y = np.stack([p.params(main[j]) for p in ps])  # (P, 9)
+        mix = weights[j] @ y
+        if any(p.kind == "rigid" for p in ps):
+            paths.append(MainPath("rigid", mix[0:3], mix[3:6], mix[6:9]))
+        else:
+            paths.append(MainPath("translation", mix[0:3]))
+    samples = parents[0].samples
+    return Genome(parents[0].line, tuple(paths), samples), {"weights": weights.round(12).tolist()}

@@ -1,0 +1,465 @@
+"""The Frog's body: a signed-distance cartoon frog, meshed with marching cubes.
+
+Everything here is deterministic numpy: the same source gives the same bytes.
+Frame: +Y up, the frog looks toward +Z, symmetric about x = 0; 1.0 ≈ head width.
+The frog's left is +x (ARKit convention: ``*_l`` motions act on x > 0).
+
+The model (all distances in head widths):
+
+* head, snout and jaw ellipsoids, cheeks, a vocal sac under the chin and a
+  shoulder/chest block cut flat at the bottom, joined by smooth unions;
+* eyes on top: a white eyeball sphere, an upper lid (a thicker spherical cap that
+  covers the top of the eyeball, cut by a plane so its margin is a crisp step) and a
+  small lower lid, blended into the head;
+* a brow ridge (a tube) over each upper lid;
+* a wide mouth: a curve found on the surface, upper and lower lip rolls along it
+  (tubes), and a deep wedge-shaped groove between them that opens when the jaw
+  drops (its walls are coloured as the inside of the mouth);
+* nostrils (small smooth dimples).
+
+`FrogBody` keeps the landmarks (eye frames, mouth curve, brow curves) that the
+provisional motions and the Active Lines are placed from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["FrogBody", "make_body", "EYE", "SPACING"]
+
+SPACING = 0.0165  # marching-cubes grid step (head widths)
+TAUBIN_ITERATIONS = 2
+RELAX_ITERATIONS = 6
+
+
+# ----------------------------------------------------------------------------- sdf helpers
+
+
+def smin(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
+    """Polynomial smooth minimum (smooth union) with blend radius k."""
+    h = np.clip(0.5 + 0.5 * (b - a) / k, 0.0, 1.0)
+    return b + (a - b) * h - k * h * (1.0 - h)
+
+
+def smax(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
+    """Smooth maximum (smooth intersection / subtraction with -b)."""
+    return -smin(-a, -b, k)
+
+
+def ellipsoid(p: np.ndarray, c, r) -> np.ndarray:
+    """Approximate signed distance to an axis-aligned ellipsoid (Quilez' bound)."""
+    q = (p - np.asarray(c, np.float64)) / np.asarray(r, np.float64)
+    k0 = np.linalg.norm(q, axis=-1)
+    k1 = np.linalg.norm(q / np.asarray(r, np.float64), axis=-1)
+    return k0 * (k0 - 1.0) / np.maximum(k1, 1e-12)
+
+
+def sphere(p: np.ndarray, c, r: float) -> np.ndarray:
+    return np.linalg.norm(p - np.asarray(c, np.float64), axis=-1) - r
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, np.float64)
+    return v / np.linalg.norm(v)
+
+
+def smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
+    t = np.clip((np.asarray(x, np.float64) - e0) / (e1 - e0), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def mirror(p: np.ndarray) -> np.ndarray:
+    """Points folded onto x >= 0 (paired features are modelled once, on the frog's left)."""
+    q = np.array(p, np.float64, copy=True)
+    q[..., 0] = np.abs(q[..., 0])
+    return q
+
+
+# ----------------------------------------------------------------------------- design
+
+
+@dataclass(frozen=True)
+class EyeDesign:
+    center: tuple = (0.245, 0.335, 0.12)    # the frog's left eye (x > 0)
+    radius: float = 0.178                    # eyeball
+    lid_radius: float = 0.197                # upper lid shell
+    lid_tilt_deg: float = 30.0               # lid pole: up, tilted back by this angle
+    lid_out_deg: float = 8.0                 # ... and outward
+    lid_edge_deg: float = 82.0               # lid margin: angle from the pole
+    low_radius: float = 0.187                # lower lid shell
+    low_edge_deg: float = 150.0              # lower lid margin: angle from the pole
+    gaze: tuple = (0.12, 0.02, 1.0)          # pupil direction (left eye)
+    pupil_deg: float = 25.0
+    highlight_offset: tuple = (0.6, 0.8)     # highlight direction: +outward, +up
+    highlight_deg: float = 8.0
+
+    @property
+    def pole(self) -> np.ndarray:
+        t, o = np.radians(self.lid_tilt_deg), np.radians(self.lid_out_deg)
+        return _unit([np.sin(o), np.cos(t), -np.sin(t)])
+
+    @property
+    def gaze_dir(self) -> np.ndarray:
+        return _unit(self.gaze)
+
+
+EYE = EyeDesign()
+
+HEAD = ((0.0, 0.06, 0.0), (0.5, 0.31, 0.41))
+SNOUT = ((0.0, 0.04, 0.13), (0.43, 0.25, 0.32))
+JAW = ((0.0, -0.09, 0.07), (0.47, 0.21, 0.37))
+CHEEK = ((0.33, -0.03, 0.17), (0.17, 0.14, 0.16))
+SAC = ((0.0, -0.235, 0.2), (0.26, 0.13, 0.2))
+CHEST = ((0.0, -0.52, -0.05), (0.7, 0.27, 0.37))
+NECK = ((0.0, -0.27, -0.06), (0.46, 0.24, 0.36))
+BOTTOM_Y = -0.66
+NOSTRIL = ((0.068, 0.205, 0.0), 0.024)      # z is found on the surface
+MOUTH_Y = -0.045                             # mouth height at the middle
+MOUTH_CORNER_RISE = 0.075                    # corners turn up (a smile at rest)
+MOUTH_HALF_ANGLE_DEG = 72.0                  # the mouth wraps round to here (from +z, about y)
+MOUTH_CENTER_Z = 0.0
+LIP_R = (0.026, 0.03)                        # upper, lower lip roll radii
+LIP_OFFSET = (0.03, 0.034)                   # their distance above / below the mouth line
+GROOVE_HALF = 0.0145                         # groove half height at the surface
+GROOVE_RISE = 0.45                           # slope of the slot (up per unit depth)
+GROOVE_DEPTH = 0.1                           # groove depth into the head
+BROW_R = 0.022
+
+
+# ----------------------------------------------------------------------------- curves
+
+
+def _surface_along(sdf, origin: np.ndarray, direction: np.ndarray, t_max: float = 1.2) -> np.ndarray:
+    """Where rays origin + t·direction (one per row) first leave the solid: bisection on `sdf`."""
+    origin = np.atleast_2d(origin).astype(np.float64)
+    direction = np.atleast_2d(direction).astype(np.float64)
+    lo = np.zeros(len(origin))
+    hi = np.full(len(origin), t_max)
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        inside = sdf(origin + mid[:, None] * direction) < 0
+        lo = np.where(inside, mid, lo)
+        hi = np.where(inside, hi, mid)
+    return origin + (0.5 * (lo + hi))[:, None] * direction
+
+
+def mouth_curve(base_sdf, n: int = 401) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mouth line on the pre-mouth surface: points (n,3), outward normals (n,3) in the xz plane, param t in [-1,1]."""
+    t = np.linspace(-1.0, 1.0, n)
+    phi = t * np.radians(MOUTH_HALF_ANGLE_DEG)
+    y = MOUTH_Y + MOUTH_CORNER_RISE * np.abs(t) ** 2.2
+    direction = np.stack([np.sin(phi), np.zeros_like(phi), np.cos(phi)], axis=1)
+    origin = np.stack([np.zeros_like(phi), y, np.full_like(phi, MOUTH_CENTER_Z)], axis=1)
+    pts = _surface_along(base_sdf, origin, direction)
+    # exact symmetry: the right half mirrors the left
+    half = n // 2
+    pts[:half] = pts[::-1][:half] * np.array([-1.0, 1.0, 1.0])
+    pts[half, 0] = 0.0
+    return pts, direction, t
+
+
+def brow_curve(n: int = 121) -> np.ndarray:
+    """The left brow ridge: an arc over the upper lid, above its margin (n,3)."""
+    e = EYE
+    c = np.asarray(e.center)
+    pole = e.pole
+    front = _unit(np.cross(np.cross(pole, e.gaze_dir), pole))  # gaze projected normal to the pole
+    side = np.cross(pole, front)
+    a = np.radians(np.linspace(-68.0, 58.0, n))  # around the pole, negative = toward the nose
+    theta = np.radians(e.lid_edge_deg - 26.0 - 8.0 * np.cos(a))
+    dirs = (np.cos(theta)[:, None] * pole + np.sin(theta)[:, None] * (np.cos(a)[:, None] * front - np.sin(a)[:, None] * side))
+    # which way is "toward the nose"? side = pole x front points to -x for the left eye; fix below
+    if dirs[0, 0] + c[0] > dirs[-1, 0] + c[0]:
+        dirs = dirs[::-1]
+    return c + dirs * (e.lid_radius + 0.004)
+
+
+# ----------------------------------------------------------------------------- model
+
+
+class _Model:
+    """The signed-distance function and its parts, with the curves it needs."""
+
+    def __init__(self) -> None:
+        self.mouth_pts, self.mouth_out, self.mouth_t = mouth_curve(self.face_sdf)
+        self._mouth_tree = cKDTree(self.mouth_pts)
+        seg = np.gradient(self.mouth_pts, axis=0)
+        self.mouth_tan = seg / np.linalg.norm(seg, axis=1, keepdims=True)
+        self.brow_pts = brow_curve()
+        self._brow_tree = cKDTree(self.brow_pts)
+        npts = np.array([[NOSTRIL[0][0], NOSTRIL[0][1], 0.0]])
+        self.nostril = _surface_along(self.face_sdf, npts, np.array([[0.15, 0.25, 1.0]]) / np.linalg.norm([0.15, 0.25, 1.0]))[0]
+
+    # parts ------------------------------------------------------------------
+    def face_sdf(self, p: np.ndarray) -> np.ndarray:
+        """Head, snout, jaw, cheeks, sac, neck and chest: the surface the mouth is drawn on."""
+        m = mirror(p)
+        d = smin(ellipsoid(p, *HEAD), ellipsoid(p, *SNOUT), 0.1)
+        d = smin(d, ellipsoid(p, *JAW), 0.08)
+        d = smin(d, ellipsoid(m, *CHEEK), 0.07)
+        d = smin(d, ellipsoid(p, *SAC), 0.07)
+        d = smin(d, ellipsoid(p, *NECK), 0.12)
+        d = smin(d, ellipsoid(p, *CHEST), 0.14)
+        d = smax(d, BOTTOM_Y - p[..., 1], 0.04)
+        return d
+
+    def eye_sdf(self, p: np.ndarray) -> np.ndarray:
+        e = EYE
+        m = mirror(p) - np.asarray(e.center)
+        r = np.linalg.norm(m, axis=-1)
+        ball = r - e.radius
+        cos_edge = np.cos(np.radians(e.lid_edge_deg))
+        along = m @ e.pole
+        lid = smax(r - e.lid_radius, cos_edge * e.lid_radius - along, 0.014)
+        cos_low = np.cos(np.radians(e.low_edge_deg))
+        low = smax(r - e.low_radius, along - cos_low * e.low_radius, 0.006)
+        return smin(smin(ball, lid, 0.016), low, 0.014)
+
+    def brow_sdf(self, p: np.ndarray) -> np.ndarray:
+        m = mirror(p)
+        dist, idx = self._brow_tree.query(m, workers=1)
+        n = len(self.brow_pts)
+        u = np.abs(idx / (n - 1) * 2.0 - 1.0)
+        taper = 1.0 - 0.45 * u ** 2
+        return dist - BROW_R * taper
+
+    def _mouth_frame(self, p: np.ndarray):
+        _, idx = self._mouth_tree.query(p, workers=1)
+        v = p - self.mouth_pts[idx]
+        depth = -np.einsum("ij,ij->i", v, self.mouth_out[idx])
+        vert = v[:, 1]
+        along = np.einsum("ij,ij->i", v, self.mouth_tan[idx])
+        ends = (idx == 0) | (idx == len(self.mouth_pts) - 1)
+        along = np.where(ends, along, 0.0)
+        t = np.abs(self.mouth_t[idx])
+        return depth, vert, along, t
+
+    def lips_groove(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        depth, vert, along, t = self._mouth_frame(p)
+        taper = 1.0 - 0.55 * t ** 3
+        ru, rl = LIP_R[0] * taper, LIP_R[1] * taper
+        ou, ol = LIP_OFFSET[0] * taper, LIP_OFFSET[1] * taper
+        up = np.sqrt((depth - 0.3 * ru) ** 2 + (vert - ou) ** 2 + along ** 2) - ru
+        lo = np.sqrt((depth - 0.3 * rl) ** 2 + (vert + ol) ** 2 + along ** 2) - rl
+        lips = smin(up, lo, 0.02)
+        gh = GROOVE_HALF * (1.0 - 0.4 * t ** 2)
+        gd = GROOVE_DEPTH * (1.0 - 0.5 * t ** 2)
+        # wedge: an ellipse profile (vertical half gh, depth gd) centred on the surface
+        # the slot rises as it goes in, so the upper lip hides the inside of the mouth at rest
+        vs = vert - GROOVE_RISE * np.clip(depth, 0.0, None)
+        q = np.sqrt((vs / gh) ** 2 + (depth / gd) ** 2 + (along / gh) ** 2)
+        groove = (q - 1.0) * gh
+        return lips, groove
+
+    def nostril_sdf(self, p: np.ndarray) -> np.ndarray:
+        return sphere(mirror(p), self.nostril, NOSTRIL[1])
+
+    def sdf(self, p: np.ndarray) -> np.ndarray:
+        d = self.face_sdf(p)
+        d = smin(d, self.eye_sdf(p), 0.06)
+        d = smin(d, self.brow_sdf(p), 0.025)
+        near_mouth = self._near_mouth(p)
+        if near_mouth.any():
+            lips, groove = self.lips_groove(p[near_mouth])
+            dm = d[near_mouth]
+            dm = smin(dm, lips, 0.024)
+            dm = smax(dm, -groove, 0.014)
+            d[near_mouth] = dm
+        d = smax(d, -self.nostril_sdf(p), 0.018)
+        return d
+
+    def _near_mouth(self, p: np.ndarray) -> np.ndarray:
+        lo = self.mouth_pts.min(axis=0) - 0.14
+        hi = self.mouth_pts.max(axis=0) + 0.14
+        return np.all((p >= lo) & (p <= hi), axis=-1)
+
+
+# ----------------------------------------------------------------------------- meshing
+
+
+@dataclass(eq=False)
+class FrogBody:
+    vertices: np.ndarray          # (V,3) float32
+    faces: np.ndarray             # (F,3) int32, counter-clockwise seen from outside
+    colors: np.ndarray            # (V,4) float32
+    model: _Model = field(repr=False)
+    parts: dict = field(repr=False, default_factory=dict)  # per-vertex region masks/fields
+
+
+def _grid(lo: float, hi: float, h: float) -> np.ndarray:
+    """Grid coordinates symmetric about 0 when lo = -hi (odd count, integer multiples of h)."""
+    i0 = int(np.floor(lo / h)) - 2
+    i1 = int(np.ceil(hi / h)) + 2
+    return np.arange(i0, i1 + 1, dtype=np.float64) * h
+
+
+def make_body(spacing: float = SPACING) -> FrogBody:
+    import trimesh
+    from skimage import measure
+
+    model = _Model()
+    xs = _grid(-0.7, 0.7, spacing)
+    ys = _grid(BOTTOM_Y - 0.02, 0.56, spacing)
+    zs = _grid(-0.48, 0.52, spacing)
+    X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
+    P = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    field_ = model.sdf(P).reshape(X.shape)
+    field_[field_ == 0.0] = 1e-9
+    verts, faces, _, _ = measure.marching_cubes(field_.astype(np.float64), level=0.0, spacing=(spacing,) * 3)
+    verts = verts + np.array([xs[0], ys[0], zs[0]])
+    tm = trimesh.Trimesh(verts, faces, process=False)
+    tm.merge_vertices()
+    tm.update_faces(tm.nondegenerate_faces())
+    tm.remove_unreferenced_vertices()
+    parts = tm.split(only_watertight=False)
+    if len(parts) > 1:
+        tm = max(parts, key=lambda m: (len(m.faces), float(m.bounds[1][1])))
+    if tm.volume < 0:
+        tm.invert()
+    trimesh.smoothing.filter_taubin(tm, lamb=0.5, nu=0.53, iterations=TAUBIN_ITERATIONS)
+    v = np.asarray(tm.vertices, np.float64)
+    f = np.asarray(tm.faces, np.int64)
+    v = _relax(v, f, model.sdf, RELAX_ITERATIONS)
+    v, f = _canonical_order(v, f)
+    colors, regions = _paint(model, v, f)
+    return FrogBody(v.astype(np.float32), f.astype(np.int32), colors.astype(np.float32), model, regions)
+
+
+def _relax(v: np.ndarray, f: np.ndarray, sdf, iterations: int) -> np.ndarray:
+    """Even out marching-cubes triangles: tangential Laplacian steps, each followed by a
+    Newton projection back onto the zero level set of `sdf` (keeps creases on the model)."""
+    import scipy.sparse as sp
+
+    from runtime.mesh import vertex_normals
+
+    nv = len(v)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    a = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(nv, nv)).tocsr()
+    a = ((a + a.T) > 0).astype(np.float64)
+    deg = np.asarray(a.sum(axis=1)).ravel()
+    eps = 1e-4
+    offs = np.eye(3) * eps
+    for _ in range(iterations):
+        n = vertex_normals(v.astype(np.float32), f.astype(np.int32)).astype(np.float64)
+        lap = (a @ v) / deg[:, None] - v
+        lap -= np.einsum("ij,ij->i", lap, n)[:, None] * n
+        v = v + 0.6 * lap
+        for _ in range(2):
+            d = sdf(v)
+            g = np.stack([(sdf(v + o) - sdf(v - o)) / (2 * eps) for o in offs], axis=1)
+            g2 = np.maximum(np.einsum("ij,ij->i", g, g), 1e-6)
+            step = (d / g2)[:, None] * g
+            # never jump far (gradient kinks at creases): at most a quarter grid step
+            lim = 0.25 * SPACING
+            ln = np.linalg.norm(step, axis=1, keepdims=True)
+            v = v - step * np.minimum(1.0, lim / np.maximum(ln, 1e-12))
+    return v
+
+
+def _canonical_order(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sort vertices top-to-bottom (then z, x) and faces by their vertices: a stable, readable order."""
+    key = np.lexsort((np.round(v[:, 0], 6), np.round(v[:, 2], 6), -np.round(v[:, 1], 6)))
+    inv = np.empty_like(key)
+    inv[key] = np.arange(len(key))
+    v2 = v[key]
+    f2 = inv[f]
+    # rotate each face so its smallest index comes first (keeps winding), then sort faces
+    r = np.argmin(f2, axis=1)
+    f2 = np.stack([f2[np.arange(len(f2)), (r + k) % 3] for k in range(3)], axis=1)
+    f2 = f2[np.lexsort((f2[:, 2], f2[:, 1], f2[:, 0]))]
+    return v2, f2
+
+
+# ----------------------------------------------------------------------------- colours
+
+SKIN = np.array([0.33, 0.66, 0.2])
+SKIN_DARK = np.array([0.2, 0.47, 0.14])
+BELLY = np.array([0.86, 0.9, 0.58])
+LIP = np.array([0.2, 0.42, 0.13])
+MOUTH_LINE = np.array([0.1, 0.06, 0.05])
+MOUTH_IN = np.array([0.78, 0.33, 0.38])
+WHITE = np.array([0.97, 0.97, 0.94])
+PUPIL = np.array([0.03, 0.03, 0.05])
+LID_EDGE = np.array([0.16, 0.38, 0.11])
+NOSTRIL_C = np.array([0.12, 0.25, 0.08])
+BLUSH = np.array([0.93, 0.56, 0.5])
+
+
+def _paint(model: _Model, v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, dict]:
+    from runtime.mesh import vertex_normals
+
+    n = vertex_normals(v.astype(np.float32), f.astype(np.int32)).astype(np.float64)
+    e = EYE
+    m = mirror(v)
+    mn = n.copy()
+    mn[:, 0] = np.where(v[:, 0] < 0, -n[:, 0], n[:, 0])
+    rel = m - np.asarray(e.center)
+    r = np.linalg.norm(rel, axis=1)
+    u = rel / np.maximum(r, 1e-12)[:, None]
+    ang_pole = np.degrees(np.arccos(np.clip(u @ e.pole, -1, 1)))
+
+    # skin: darker on top and back, lighter belly/throat in front below the mouth
+    top = smoothstep(-0.1, 0.45, v[:, 1]) * smoothstep(-0.2, 0.7, n[:, 1])
+    col = SKIN[None] * (1 - 0.55 * top[:, None]) + SKIN_DARK[None] * (0.55 * top[:, None])
+    back = smoothstep(0.05, -0.35, v[:, 2])
+    col = col * (1 - 0.25 * back[:, None]) + SKIN_DARK[None] * 0.25 * back[:, None]
+    depth, vert, along, t = model._mouth_frame(v)
+    below_mouth = smoothstep(-0.05, -0.13, vert) * smoothstep(-0.35, 0.1, v[:, 2] + 0.25 * n[:, 2])
+    belly = below_mouth * smoothstep(-0.15, 0.35, n[:, 2] - 0.4 * n[:, 1]) * smoothstep(0.5, 0.3, np.abs(v[:, 0]))
+    col = col * (1 - belly[:, None]) + BELLY[None] * belly[:, None]
+    # blush on the cheeks
+    blush = np.exp(-np.sum(((m - np.array([0.37, 0.02, 0.24])) / np.array([0.07, 0.05, 0.07])) ** 2, axis=1))
+    col = col * (1 - 0.35 * blush[:, None]) + BLUSH[None] * 0.35 * blush[:, None]
+
+    # lips: a darker roll along the mouth; groove walls: a dark mouth line, the pink inside deeper
+    near = (np.abs(vert) < 0.075) & (np.abs(depth) < 0.14) & (t < 0.999)
+    lip = near * smoothstep(0.07, 0.035, np.abs(vert)) * smoothstep(-0.05, 0.0, depth)
+    col = col * (1 - 0.6 * lip[:, None]) + LIP[None] * 0.6 * lip[:, None]
+    groove = np.full(len(v), 1.0)
+    nm = model._near_mouth(v)
+    groove[nm] = model.lips_groove(v[nm])[1]
+    in_groove = smoothstep(0.007, 0.001, groove)
+    line = near * in_groove * smoothstep(0.0, 0.01, depth)
+    mouth_in = near * in_groove * smoothstep(0.045, 0.075, depth)
+    col = col * (1 - line[:, None]) + MOUTH_LINE[None] * line[:, None]
+    col = col * (1 - mouth_in[:, None]) + MOUTH_IN[None] * mouth_in[:, None]
+
+    # eyes: the exposed eyeball is white with a pupil and a highlight; a darker lid margin
+    ball = (smoothstep(e.radius + 0.009, e.radius + 0.003, r)
+            * smoothstep(e.lid_edge_deg - 1.0, e.lid_edge_deg + 2.0, ang_pole)
+            * smoothstep(e.low_edge_deg + 1.0, e.low_edge_deg - 2.0, ang_pole))
+    on_ball = ball > 0.5
+    gaze = e.gaze_dir
+    ang_gaze = np.degrees(np.arccos(np.clip(u @ gaze, -1, 1)))
+    col = col * (1 - ball[:, None]) + WHITE[None] * ball[:, None]
+    pupil = ball * smoothstep(e.pupil_deg + 2.5, e.pupil_deg - 2.5, ang_gaze)
+    col = col * (1 - pupil[:, None]) + PUPIL[None] * pupil[:, None]
+    outward = _unit(np.cross([0.0, 1.0, 0.0], gaze))  # toward +x for the left eye
+    upw = _unit(np.cross(gaze, outward))
+    a = np.radians(e.pupil_deg * 0.5)
+    hdir = _unit(gaze * np.cos(a) + np.sin(a) * _unit(e.highlight_offset[0] * outward + e.highlight_offset[1] * upw))
+    ang_h = np.degrees(np.arccos(np.clip(u @ hdir, -1, 1)))
+    hl = ball * smoothstep(e.highlight_deg + 2.5, e.highlight_deg - 2.5, ang_h)
+    col = col * (1 - hl[:, None]) + WHITE[None] * hl[:, None]
+    lid_edge = (smoothstep(e.lid_radius + 0.014, e.lid_radius + 0.004, r) * smoothstep(e.radius + 0.002, e.radius + 0.008, r)
+                * smoothstep(7.0, 2.0, np.abs(ang_pole - e.lid_edge_deg)))
+    col = col * (1 - 0.6 * lid_edge[:, None]) + LID_EDGE[None] * 0.6 * lid_edge[:, None]
+    # nostrils
+    dn = model.nostril_sdf(v)
+    nos = smoothstep(0.012, -0.004, dn)
+    col = col * (1 - nos[:, None]) + NOSTRIL_C[None] * nos[:, None]
+
+    rgba = np.concatenate([np.clip(col, 0, 1), np.ones((len(v), 1))], axis=1)
+    regions = {
+        "normals": n,
+        "eye_r": r,
+        "eye_ang_pole": ang_pole,
+        "on_ball": on_ball,
+        "mouth_depth": depth,
+        "mouth_vert": vert,
+        "mouth_t": t,
+    }
+    return rgba, regions

@@ -1,0 +1,152 @@
+"""Runtime commands: ``demo``, ``render``, ``rig check`` and ``bench blend``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from .errors import RigError
+
+DEMO_VIDEO = "frog-demo.mp4"
+DEMO_SHEET = "frog-demo-contact.png"
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="the Frog performs its bundled timeline (window, or a video file)")
+    p.add_argument("--output", action="append", metavar="URL",
+                   help="output URL (default: window:// with a display, else video://frog-demo.mp4)")
+    p.add_argument("--duration", type=float, help="seconds (default: the timeline's length)")
+    _common(p)
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("render", help="render a weight timeline offline, deterministically")
+    p.add_argument("rig", help="rig directory or bundled rig name")
+    p.add_argument("--weights", required=True, metavar="TIMELINE.csv",
+                   help="CSV: first column 'time' (s), the others motion names")
+    p.add_argument("--output", action="append", required=True, metavar="URL",
+                   help="png://DIR/, video://OUT.mp4, keyfill://OUT.mov or null:// (repeatable)")
+    p.add_argument("--positions", metavar="OUT.npz", help="write positions (frames, V, 3) float32")
+    p.add_argument("--duration", type=float, help="seconds (default: the timeline's length)")
+    _common(p)
+    p.set_defaults(func=cmd_render)
+
+    rig = sub.add_parser("rig", help="rig directories")
+    rsub = rig.add_subparsers(dest="rig_command", metavar="ACTION")
+    p = rsub.add_parser("check", help="validate a rig directory")
+    p.add_argument("rig")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_rig_check)
+    rig.set_defaults(func=lambda a: (rig.print_help(), 2)[1])
+
+
+def register_bench(bench_sub) -> None:
+    from .bench import blend
+
+    blend.register(bench_sub)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--size", default="1280x720", type=_size, help="WIDTHxHEIGHT (default 1280x720)")
+    p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None,
+                   help="blend backend (default: auto, or $MIMESYS_BLEND)")
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must be WIDTHxHEIGHT, e.g. 1280x720, got {text!r}") from None
+    if not (16 <= w <= 16384 and 16 <= h <= 16384):
+        raise argparse.ArgumentTypeError(f"size {w}x{h} out of range 16..16384")
+    return w, h
+
+
+def _progress(i: int, n: int) -> None:
+    if os.isatty(2) and (i % 15 == 0 or i == n - 1):
+        print(f"\r  frame {i + 1}/{n}", end="\n" if i == n - 1 else "", flush=True, file=os.sys.stderr)
+
+
+def _report(report, what: str) -> None:
+    frames = [f for f in report.files if f.name.startswith("frame_") and f.suffix == ".png"]
+    for f in report.files:
+        if f not in frames:
+            print(f"wrote {f}")
+    for d in sorted({f.parent for f in frames}):
+        print(f"wrote {sum(1 for f in frames if f.parent == d)} PNG frames to {d}/")
+    print(f"{what}: {report.frames} frames in {report.seconds:.2f} s = {report.fps:.1f} frames/s")
+    print(f"blend: {report.backend}")
+    print(f"renderer: {report.renderer}" + (f", {report.msaa}x MSAA" if report.msaa else ""))
+    if report.dropped:
+        print(f"dropped frames: {report.dropped}")
+
+
+def cmd_render(args) -> int:
+    from .playback import render_timeline
+    from .rig import load_rig
+    from .timeline import read_timeline
+
+    rig = load_rig(args.rig)
+    tl = read_timeline(args.weights)
+    library = rig.library
+    tl.weight_vector(0.0, library)  # unknown columns fail before any file is opened
+    report = render_timeline(
+        rig.mesh, library, lambda t: tl.weight_vector(t, library),
+        duration=args.duration if args.duration is not None else tl.duration, fps=args.fps,
+        outputs=args.output, size=args.size, blend=args.blend, positions_path=args.positions,
+        on_frame=_progress,
+    )
+    _report(report, "render")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .playback import play_window, render_timeline
+    from .render import display_available
+    from .rig import load_rig
+    from .timeline import read_timeline
+
+    rig = load_rig("frog")
+    tl = read_timeline(rig.file("timeline") or rig.directory / "demo.csv")
+    library = rig.library
+    weights_at = lambda t: tl.weight_vector(t, library)  # noqa: E731
+    outputs = args.output
+    if not outputs:
+        outputs = ["window://"] if display_available() else [f"video://{DEMO_VIDEO}"]
+    print(f"the Frog: {rig.mesh.n_vertices} vertices, {len(library)} Basic Motions, "
+          f"timeline {tl.duration:.1f} s ({tl.source})")
+    if outputs == ["window://"]:
+        try:
+            report = play_window(rig.mesh, library, weights_at, duration=args.duration, loop_length=tl.duration,
+                                 size=args.size, blend=args.blend, title="Mimesys — the Frog")
+            _report(report, "window")
+            return 0
+        except RigError:
+            raise
+        except Exception as exc:  # no usable window after all: fall back to the file
+            print(f"no window ({exc}); writing {DEMO_VIDEO} instead")
+            outputs = [f"video://{DEMO_VIDEO}"]
+    sheet = DEMO_SHEET if any(u.startswith("video://") for u in outputs) else None
+    report = render_timeline(
+        rig.mesh, library, weights_at, duration=args.duration if args.duration is not None else tl.duration,
+        fps=args.fps, outputs=outputs, size=args.size, blend=args.blend, contact_sheet=sheet, on_frame=_progress,
+    )
+    _report(report, "demo")
+    return 0
+
+
+def cmd_rig_check(args) -> int:
+    from .rigcheck import check_rig
+
+    problems, info = check_rig(args.rig)
+    if args.json:
+        print(json.dumps({"ok": not problems, "problems": problems, **info}, indent=2))
+    else:
+        for k, v in info.items():
+            print(f"{k}: {v}")
+        for p in problems:
+            print(f"problem: {p}")
+        print("ok" if not problems else f"{len(problems)} problem(s)")
+    return 0 if not problems else 2

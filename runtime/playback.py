@@ -1,0 +1,200 @@
+"""Playing weights over time through blend → render → outputs.
+
+``render_timeline`` is the offline, deterministic path (every frame at t = i / fps,
+nothing dropped): golden data for testers and the demo's video. ``play_window``
+shows a timeline in a window in real time (frames sample the clock; the user
+orbits with the mouse and closes with Esc).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .blend import Blender
+from .mesh import Mesh
+from .motion import Library
+
+WeightsAt = Callable[[float], np.ndarray]
+
+
+@dataclass
+class PlaybackReport:
+    frames: int = 0
+    files: list[Path] = field(default_factory=list)
+    backend: str = ""
+    renderer: str = "none"
+    seconds: float = 0.0
+    msaa: int = 0
+    dropped: int = 0
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+
+def _null_only(urls: list[str]) -> bool:
+    from .outputs import parse_output_url
+
+    return all(parse_output_url(u).kind == "null" for u in urls)
+
+
+def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, duration: float, fps: float,
+                    outputs: list[str], size=(1280, 720), blend: str | None = None,
+                    positions_path: str | os.PathLike | None = None, contact_sheet: str | os.PathLike | None = None,
+                    transparent: bool | None = None, on_frame=None) -> PlaybackReport:
+    """Render frames i = 0 .. round(duration·fps) at t = i / fps to every output URL.
+
+    positions_path : write ``positions`` (frames, V, 3) float32 in the mesh's vertex order (npz)
+    transparent    : clear to alpha 0 (default: when an output is keyfill://)
+    Only null:// outputs and no contact sheet: blends on the cpu without any GL context.
+    """
+    from .outputs import open_output, parse_output_url
+
+    specs = [parse_output_url(u) for u in outputs]
+    if any(s.kind == "window" for s in specs):
+        raise ValueError("window:// plays in real time: use play_window (mimesys demo / perform)")
+    n_frames = int(round(duration * fps)) + 1
+    report = PlaybackReport()
+    headless = not (_null_only(outputs) and contact_sheet is None)
+    hc = renderer = reader = None
+    if headless:
+        from .render import HeadlessContext, Renderer
+
+        hc = HeadlessContext(size)
+    if transparent is None:
+        transparent = any(s.kind == "keyfill" for s in specs)
+    blender = Blender(mesh, library, backend=blend, ctx=hc.ctx if hc else None)
+    report.backend = blender.describe()
+    if hc:
+        renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=size, transparent=transparent)
+        reader = renderer.reader()
+        report.renderer = str(hc.ctx.info.get("GL_RENDERER"))
+        report.msaa = renderer.samples
+    outs = [open_output(s, width=size[0], height=size[1], fps=fps, alpha=transparent) for s in specs]
+    positions = np.empty((n_frames, mesh.n_vertices, 3), np.float32) if positions_path else None
+    sheet_frames = set(np.linspace(0, n_frames - 1, 12).round().astype(int).tolist()) if contact_sheet else set()
+    thumbs: list[np.ndarray] = []
+
+    def deliver(got) -> None:
+        index, image = got
+        for o in outs:
+            o.write(image)
+        if index in sheet_frames:
+            thumbs.append(image)
+
+    t0 = time.perf_counter()
+    try:
+        for i in range(n_frames):
+            t = i / fps
+            blender.update(weights_at(t))
+            if positions is not None:
+                positions[i] = blender.positions()
+            if renderer is not None:
+                got = reader.submit(renderer.render(), i)
+                if got is not None:
+                    deliver(got)
+            else:
+                for o in outs:
+                    o.write(_BLANK(size))
+            if on_frame:
+                on_frame(i, n_frames)
+        if reader is not None:
+            for got in reader.flush():
+                deliver(got)
+        for o in outs:
+            report.files += o.close()
+            report.dropped += o.dropped
+    except BaseException:
+        for o in outs:
+            o.abort()
+        raise
+    finally:
+        report.seconds = time.perf_counter() - t0
+        report.frames = n_frames
+        if renderer is not None:
+            reader.release()
+            renderer.release()
+        blender.release()
+        if hc:
+            hc.release()
+    if positions is not None:
+        report.files.append(_save_npz(positions_path, positions=positions))
+    if contact_sheet is not None and thumbs:
+        report.files.append(write_contact_sheet(contact_sheet, thumbs))
+    return report
+
+
+_blank_cache: dict = {}
+
+
+def _BLANK(size) -> np.ndarray:
+    if size not in _blank_cache:
+        _blank_cache[size] = np.zeros((size[1], size[0], 4), np.uint8)
+    return _blank_cache[size]
+
+
+def _save_npz(path, **arrays) -> Path:
+    """Write an npz atomically (temp file + rename)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(p.name + ".partial")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    os.replace(tmp, p)
+    return p
+
+
+def write_contact_sheet(path, images: list[np.ndarray], columns: int = 4, thumb_width: int = 400) -> Path:
+    """A grid of downscaled frames as one PNG (written atomically)."""
+    from PIL import Image
+
+    p = Path(path)
+    h, w = images[0].shape[:2]
+    tw, th = thumb_width, int(round(thumb_width * h / w))
+    rows = (len(images) + columns - 1) // columns
+    sheet = Image.new("RGB", (columns * tw, rows * th), (20, 24, 32))
+    for i, img in enumerate(images):
+        thumb = Image.fromarray(img[..., :3]).resize((tw, th), Image.LANCZOS)
+        sheet.paste(thumb, ((i % columns) * tw, (i // columns) * th))
+    tmp = p.with_name(p.name + ".partial.png")
+    sheet.save(tmp)
+    os.replace(tmp, p)
+    return p
+
+
+def play_window(mesh: Mesh, library: Library, weights_at: WeightsAt, *, duration: float | None, loop_length: float,
+                size=(1280, 720), blend: str | None = None, title: str = "Mimesys") -> PlaybackReport:
+    """Show the timeline in a window in real time, looping, until closed or `duration` seconds pass."""
+    from .render import Renderer, WindowContext
+
+    wc = WindowContext(size, title=title)
+    report = PlaybackReport()
+    blender = Blender(mesh, library, backend=blend, ctx=wc.ctx)
+    renderer = Renderer(wc.ctx, mesh, blender.vertex_buffer, size=wc.size)
+    report.backend = blender.describe()
+    report.renderer = str(wc.ctx.info.get("GL_RENDERER"))
+    report.msaa = renderer.samples
+    start = time.perf_counter()
+    try:
+        while wc.poll():
+            now = time.perf_counter() - start
+            if duration is not None and now >= duration:
+                break
+            d_yaw, d_pitch, zoom = wc.take_input()
+            renderer.camera.orbit(d_yaw, d_pitch)
+            renderer.camera.zoom(zoom)
+            blender.update(weights_at(now % loop_length if loop_length > 0 else now))
+            wc.present(renderer.render())
+            report.frames += 1
+    finally:
+        report.seconds = time.perf_counter() - start
+        renderer.release()
+        blender.release()
+        wc.release()
+    return report

@@ -1,0 +1,88 @@
+"""`mimesys rig check`: every problem of a rig directory, not just the first."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from .errors import MimesysError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+def check_rig(spec) -> tuple[list[str], dict]:
+    """(problems, info) for a rig: files present and inside the rig, anchors on the mesh,
+    the library matching the mesh, the mapping parseable."""
+    from .rig import load_rig
+
+    problems: list[str] = []
+    info: dict = {}
+    try:
+        rig = load_rig(spec)
+    except MimesysError as exc:
+        return [str(exc)], info
+    info["rig"] = rig.name
+    info["directory"] = str(rig.directory)
+    for key in ("mesh", "library", "mapping", "timeline"):
+        path = rig.file(key) if key in rig.raw else None
+        if path is not None and not path.is_file():
+            problems.append(f"{key} file {rig.raw[key]!r} not found in {rig.directory}")
+    try:
+        mesh = rig.mesh
+    except MimesysError as exc:
+        problems.append(str(exc))
+        return problems, info
+    info["vertices"] = mesh.n_vertices
+    info["faces"] = mesh.n_faces
+    info["d_max"] = round(mesh.d_max, 6)
+    for line in rig.lines.values():
+        bad = [a for a in line.anchors if not 0 <= a < mesh.n_vertices]
+        if bad:
+            problems.append(f"line {line.name}: anchor(s) {bad} are not vertices of the mesh (0..{mesh.n_vertices - 1})")
+    info["lines"] = len(rig.lines)
+    problems += _check_lines(rig, mesh)
+    if rig.library_path is not None and rig.library_path.is_file():
+        problems += _check_library(rig, mesh, info)
+    if rig.mapping_path is not None and rig.mapping_path.is_file():
+        try:
+            tomllib.loads(rig.mapping_path.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            problems.append(f"{rig.mapping_path}: not valid TOML: {exc}")
+    return problems, info
+
+
+def _check_library(rig, mesh, info) -> list[str]:
+    from .library import read_library_with_mesh
+
+    try:
+        base, library = read_library_with_mesh(rig.library_path)
+    except MimesysError as exc:
+        return [str(exc)]
+    info["motions"] = len(library)
+    if base.n_vertices != mesh.n_vertices:
+        return [f"library {rig.library_path.name} has {base.n_vertices} vertices, the mesh has {mesh.n_vertices}"]
+    err = float(np.abs(base.vertices.astype(np.float64) - mesh.vertices).max())
+    if err > 1e-6 * max(mesh.d_max, 1e-12):
+        return [f"library {rig.library_path.name}'s base mesh differs from the rig's mesh by up to {err:g}"]
+    if base.n_faces != mesh.n_faces or not np.array_equal(base.faces, mesh.faces):
+        return [f"library {rig.library_path.name}'s faces differ from the rig's mesh"]
+    return []
+
+
+def _check_lines(rig, mesh) -> list[str]:
+    """Build each Active Line where the evolution package is installed (edge paths, main points)."""
+    try:
+        from evolution.lines import build_line
+    except ImportError:
+        return []
+    out = []
+    for line in rig.lines.values():
+        try:
+            build_line(mesh, line)
+        except MimesysError as exc:
+            out.append(str(exc))
+    return out

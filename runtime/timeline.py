@@ -1,0 +1,94 @@
+"""Weight timelines (CSV): the first column is ``time`` in seconds, the others motion names.
+
+Frames sample the timeline by linear interpolation between rows; before the first
+row and after the last, the end rows hold. Motions without a column rest at 0.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MimesysError
+from .motion import Library
+
+__all__ = ["Timeline", "read_timeline", "TimelineError"]
+
+
+class TimelineError(MimesysError):
+    """A weight timeline is malformed or names motions the library lacks."""
+
+
+@dataclass
+class Timeline:
+    """times : (N,) float64 seconds, strictly increasing; values : (N, C) float64; names : C motion names."""
+
+    times: np.ndarray
+    names: list[str]
+    values: np.ndarray
+    source: str = "<timeline>"
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1]) if len(self.times) else 0.0
+
+    def sample(self, t: float) -> np.ndarray:
+        """(C,) float64 weights at time t (seconds)."""
+        if len(self.times) == 1:
+            return self.values[0].copy()
+        i = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
+        t0, t1 = self.times[i], self.times[i + 1]
+        a = float(np.clip((t - t0) / (t1 - t0), 0.0, 1.0))
+        return (1.0 - a) * self.values[i] + a * self.values[i + 1]
+
+    def weight_vector(self, t: float, library: Library) -> np.ndarray:
+        """(K,) weights in library order at time t."""
+        w = np.zeros(len(library))
+        w[self._columns(library)] = self.sample(t)
+        return w
+
+    def _columns(self, library: Library) -> np.ndarray:
+        missing = [n for n in self.names if n not in library]
+        if missing:
+            raise TimelineError(
+                f"{self.source}: column(s) {missing} name no motion of the library "
+                f"(it has {', '.join(library.names[:12])}{'...' if len(library) > 12 else ''})"
+            )
+        return np.array([library.index(n) for n in self.names], np.int64)
+
+
+def read_timeline(path: str | os.PathLike) -> Timeline:
+    p = Path(path)
+    if not p.is_file():
+        raise TimelineError(f"{p}: timeline file not found")
+    with p.open(newline="", encoding="utf-8") as fh:
+        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise TimelineError(f"{p}: empty timeline (expected a header 'time,MOTION,...' and rows)")
+    header = [h.strip() for h in rows[0]]
+    if header[0] != "time":
+        raise TimelineError(f"{p}: the first column must be 'time' (seconds), got {header[0]!r}")
+    if len(set(header)) != len(header):
+        raise TimelineError(f"{p}: duplicate column names in the header {header}")
+    data = []
+    for lineno, row in enumerate(rows[1:], 2):
+        if len(row) != len(header):
+            raise TimelineError(f"{p}:{lineno}: {len(row)} fields, the header has {len(header)}")
+        try:
+            values = [float(x) for x in row]
+        except ValueError:
+            raise TimelineError(f"{p}:{lineno}: not a number in {row}") from None
+        if not np.isfinite(values).all():
+            raise TimelineError(f"{p}:{lineno}: NaN or inf in {row}")
+        data.append(values)
+    if not data:
+        raise TimelineError(f"{p}: the timeline has a header but no rows")
+    arr = np.asarray(data, np.float64)
+    if (np.diff(arr[:, 0]) <= 0).any():
+        i = int(np.flatnonzero(np.diff(arr[:, 0]) <= 0)[0]) + 3
+        raise TimelineError(f"{p}:{i}: time must increase strictly from row to row")
+    return Timeline(times=arr[:, 0], names=header[1:], values=arr[:, 1:], source=str(p))

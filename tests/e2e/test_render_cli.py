@@ -1,0 +1,98 @@
+"""`mimesys render` end to end: golden positions for testers, clear errors for bad input."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from runtime.library import write_library
+from runtime.motion import Library
+from tests.helpers import random_library, reference_displacement, sphere
+
+CLI = [sys.executable, "-m", "runtime.cli"]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rig")
+    mesh = sphere(3)
+    lib = random_library(mesh, 6, seed=11)
+    write_library(d / "mesh.glb", Library(mesh.n_vertices), mesh)
+    write_library(d / "lib.glb", lib, mesh)
+    (d / "rig.toml").write_text('name = "ball"\nmesh = "mesh.glb"\nlibrary = "lib.glb"\n')
+    (d / "t.csv").write_text("time,m0,m1,m3,m5\n0,0,0,0,0\n1,1,0.5,-0.7,2\n2,0.25,1.7,1,-1\n")
+    return d, mesh, lib
+
+
+@pytest.mark.parametrize("output", ["null://", "png://frames/"])
+def test_positions_match_the_reference_at_every_frame(rig, tmp_path, output):
+    d, mesh, lib = rig
+    r = run("render", d, "--weights", d / "t.csv", "--output", output, "--fps", 4,
+            "--positions", tmp_path / "pos.npz", "--size", "160x90", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "blend: cpu" in r.stdout
+    pos = np.load(tmp_path / "pos.npz", allow_pickle=False)["positions"]
+    assert pos.shape == (9, mesh.n_vertices, 3) and pos.dtype == np.float32
+    keys = {"m0": [0, 1, 0.25], "m1": [0, 0.5, 1.7], "m3": [0, -0.7, 1], "m5": [0, 2, -1]}
+    for i in range(9):
+        t = i / 4
+        w = np.zeros(len(lib))
+        for name, vals in keys.items():
+            w[lib.index(name)] = np.interp(t, [0, 1, 2], vals)
+        ref = mesh.vertices + reference_displacement(lib, w)[0]
+        assert np.abs(pos[i] - ref).max() <= 1e-6 * mesh.d_max
+    if output.startswith("png"):
+        assert len(list((tmp_path / "frames").glob("frame_*.png"))) == 9
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--output", "vdeo://x.mp4"], "unknown output scheme 'vdeo'"),
+        (["--output", "video://x.mp4?crff=3"], "crff"),
+        (["--output", "null://", "--size", "12x"], "WIDTHxHEIGHT"),
+        (["--output", "null://", "--blend", "tpu"], "invalid choice: 'tpu'"),
+    ],
+)
+def test_bad_arguments_exit_2_with_a_message(rig, tmp_path, args, message):
+    d, _, _ = rig
+    r = run("render", d, "--weights", d / "t.csv", *args, cwd=tmp_path)
+    assert r.returncode == 2
+    assert message in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_unknown_motion_and_missing_rig(rig, tmp_path):
+    d, _, _ = rig
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,m0,nose_wiggle\n0,0,0\n")
+    r = run("render", d, "--weights", bad, "--output", "null://")
+    assert r.returncode == 2 and "['nose_wiggle'] name no motion" in r.stderr
+    r = run("render", tmp_path / "nowhere", "--weights", bad, "--output", "null://")
+    assert r.returncode == 2 and "no such rig directory" in r.stderr
+
+
+def test_rig_check_reports_each_problem(rig, tmp_path):
+    d, mesh, _ = rig
+    r = run("rig", "check", d)
+    assert r.returncode == 0 and "ok" in r.stdout
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "rig.toml").write_text(
+        'mesh = "../escape.obj"\n'
+    )
+    r = run("rig", "check", bad)
+    assert r.returncode == 2 and "escapes the rig directory" in r.stdout
+    (bad / "rig.toml").write_text(
+        'mesh = "m.glb"\nlibrary = "missing.glb"\n[lines.brow]\nanchors = [0, 99999]\n'
+    )
+    write_library(bad / "m.glb", Library(mesh.n_vertices), mesh)
+    r = run("rig", "check", bad, "--json")
+    assert r.returncode == 2
+    assert "library file 'missing.glb' not found" in r.stdout
+    assert "line brow: anchor(s) [99999] are not vertices" in r.stdout

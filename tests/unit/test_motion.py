@@ -1,0 +1,74 @@
+"""The motion model against its definitions (DESIGN.md "Core model")."""
+
+import numpy as np
+import pytest
+
+from runtime.errors import LibraryError
+from runtime.motion import BasicMotion, Library, parse_target_name, segment_weights, target_name
+from tests.helpers import random_library, reference_displacement, sphere
+
+
+def test_segment_weights_follow_the_definition():
+    # w_j = clamp(S·w − (j−1), 0, 1), first unclamped below, last unclamped above
+    for s in (1, 2, 4):
+        for w in np.linspace(-1.3, 2.4, 41):
+            got = segment_weights(w, s)
+            for j in range(1, s + 1):
+                x = s * w - (j - 1)
+                lo = -np.inf if j == 1 else 0.0
+                hi = np.inf if j == s else 1.0
+                assert got[j - 1] == pytest.approx(min(max(x, lo), hi))
+
+
+def test_increment_sum_equals_polyline_interpolation():
+    mesh = sphere(2)
+    lib = random_library(mesh, 8, seed=3)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        w = rng.uniform(-1.5, 2.5, len(lib))
+        ref, _ = reference_displacement(lib, w)
+        assert np.allclose(lib.displacement(w), ref, rtol=0, atol=1e-12)
+
+
+def test_polyline_samples_are_hit_exactly_at_j_over_s():
+    m = BasicMotion("m", [0, 3], np.arange(4 * 2 * 3, dtype=np.float32).reshape(4, 2, 3))
+    for j in range(1, 5):
+        assert np.array_equal(m.evaluate(j / 4), m.offsets[j - 1].astype(np.float64))
+    assert np.array_equal(m.evaluate(0.0), np.zeros((2, 3)))
+
+
+def test_clamp_applies_to_the_weight():
+    m = BasicMotion("m", [1], [[[1.0, 0, 0]]], clamp=(-0.5, 1.5))
+    assert m.evaluate(3.0)[0, 0] == pytest.approx(1.5)
+    assert m.evaluate(-2.0)[0, 0] == pytest.approx(-0.5)
+
+
+def test_target_names_round_trip():
+    assert target_name("jaw_open", 1, 1) == "jaw_open"
+    assert target_name("jaw_open", 2, 4) == "jaw_open#2/4"
+    assert parse_target_name("jaw_open#2/4") == ("jaw_open", 2, 4)
+    assert parse_target_name("mouthSmile_L") == ("mouthSmile_L", 1, 1)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(name="a b", indices=[0], offsets=[[[0, 0, 0]]]), "motion name"),
+        (dict(name="m", indices=[2, 1], offsets=np.zeros((1, 2, 3))), "strictly increasing"),
+        (dict(name="m", indices=[0], offsets=np.zeros((1, 2, 3))), "shape (S, 1, 3)"),
+        (dict(name="m", indices=[0], offsets=[[[np.nan, 0, 0]]]), "NaN or inf"),
+        (dict(name="m", indices=[0], offsets=[[[0, 0, 0]]], clamp=(1, 0)), "clamp"),
+    ],
+)
+def test_bad_motions_are_rejected_with_a_message(kwargs, message):
+    with pytest.raises(LibraryError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        BasicMotion(**kwargs)
+
+
+def test_library_rejects_duplicates_and_out_of_range_support():
+    lib = Library(4, [BasicMotion("a", [0], [[[1, 0, 0]]])])
+    with pytest.raises(LibraryError, match="duplicate motion name 'a'"):
+        lib.add(BasicMotion("a", [1], [[[1, 0, 0]]]))
+    with pytest.raises(LibraryError, match="out of range for a mesh of 4 vertices"):
+        lib.add(BasicMotion("b", [4], [[[1, 0, 0]]]))
+    assert lib.names == ["a"] and lib["a"].support == 1
