@@ -193,6 +193,7 @@ class Device:
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
         self._connected_once = False
+        self._live_since = 0
         self._last_log = 0.0
 
     # -- public API ---------------------------------------------------------
@@ -266,8 +267,6 @@ class Device:
         """Wake a blocked `_read` (close() calls it from another thread)."""
 
     # -- supervision ----------------------------------------------------------
-    _live_since = 0
-
     def _emit(self, samples: list, alias: str | None = None) -> None:
         """Hand a batch to the store and the listeners (device thread only)."""
         if not samples:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import importlib
 import re
 from dataclasses import dataclass
-from types import ModuleType
 from typing import Any, Callable
 from urllib.parse import parse_qsl, unquote, urlsplit
 
@@ -139,6 +138,3 @@ def channels(url: str) -> list[str]:
     fn = getattr(mod, "channels", None)
     return list(fn(parsed, opts)) if fn else []
 
-
-def check_module(mod: ModuleType) -> None:  # pragma: no cover - a development aid
-    register_scheme(mod.__name__.rsplit(".", 1)[-1], mod)

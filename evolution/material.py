@@ -44,6 +44,7 @@ within 1e-6·d_max.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,7 +57,27 @@ from .errors import EvolutionError
 from .genome import Genome, LineGeometry
 from .lines import ActiveLine
 
-__all__ = ["MaterialParams", "Material"]
+__all__ = ["MaterialParams", "Material", "single_threaded_blas"]
+
+_TRIPLE = np.dtype((np.void, 12))  # one float32 xyz triple
+DENSE_FRACTION = 0.15  # above this share of saturated (vertex, data point) pairs, evaluate densely
+
+
+@contextlib.contextmanager
+def single_threaded_blas():
+    """Limit BLAS to one thread for a batch of motions (needs threadpoolctl; else a no-op).
+
+    A motion's products are small ((m × n)·(n × 3S), a few MFLOP): BLAS threads cost more
+    in hand-over than they save, and on a busy 2-core machine they spin against other
+    processes (measured 4× slower). Entering costs ~0.1 ms, so wrap a batch, not one call.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        yield False
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield True
 
 
 @dataclass(frozen=True)
@@ -151,24 +172,49 @@ class Material:
 
     def _interpolate(self, values: np.ndarray, a: np.ndarray, s: np.ndarray) -> np.ndarray:
         """(m, D) float32 Σ_i w_i λ_i values_i for data values (n, D) float64."""
-        out = self._Q @ (values * s[:, None]).astype(np.float32)
         rows, cols = self._saturated(a)
+        if rows.size > DENSE_FRACTION * self._Q.size:  # large a_i: the dense min() is cheaper
+            buf = np.multiply(self._Q, s.astype(np.float32))
+            np.minimum(buf, self._W, out=buf)
+            return buf @ values.astype(np.float32)
+        v32 = values.astype(np.float32)
+        out = self._Q @ (values * s[:, None]).astype(np.float32)
         if rows.size:
-            coef = self._W[rows, cols] - self._Q[rows, cols] * s[cols].astype(np.float32)
-            # (row, col) pairs are unique: scatter into a small dense block, no np.add.at
-            uniq, inv = np.unique(rows, return_inverse=True)
+            flat = rows * len(a) + cols
+            coef = self._W.ravel()[flat] - self._Q.ravel()[flat] * s[cols].astype(np.float32)
+            # (row, col) pairs are unique: scatter into a small dense block, no np.add.at;
+            # the block's rows are found by marking, which is O(m) instead of a sort
+            mark = np.zeros(self.n_support, np.int32)
+            mark[rows] = 1
+            uniq = np.flatnonzero(mark)
+            inv = (np.cumsum(mark) - 1)[rows]
             block = np.zeros((len(uniq), len(a)), np.float32)
             block[inv, cols] = coef
-            out[uniq] += block @ values.astype(np.float32)
+            out[uniq] += block @ v32
         return out
 
     def offsets(self, genome: Genome | np.ndarray) -> np.ndarray:
-        """(S, m, 3) float32 samples p(j/S) of every support vertex (mesh units)."""
-        c = self.coefficients(genome) if isinstance(genome, Genome) else np.asarray(genome, np.float64)
+        """(S, m, 3) float32 samples p(j/S) of every support vertex (mesh units).
+
+        A genome of translations only has samples c_i(j/S) = (j/S)·c_i(1), and λ does not
+        depend on j, so f(j/S) = (j/S)·f(1): one product with 3 columns instead of 3·S.
+        """
+        if isinstance(genome, Genome):
+            c = self.coefficients(genome)
+            linear = all(p.kind == "translation" for p in genome.paths)
+        else:
+            c = np.asarray(genome, np.float64)
+            linear = False
         n, S, _ = c.shape
         a, s = self._scales(c)
-        out = self._interpolate(c.reshape(n, S * 3), a, s)  # (m, 3S)
-        return np.ascontiguousarray(out.reshape(-1, S, 3).transpose(1, 0, 2))
+        if linear:
+            end = self._interpolate(c[:, -1, :], a, s)  # (m, 3)
+            t = (np.arange(1, S + 1, dtype=np.float32) / np.float32(S))[:, None, None]
+            return t * end[None]
+        out = self._interpolate(c.reshape(n, S * 3), a, s)  # (m, 3S) = (m, S, 3)
+        # to (S, m, 3): move whole xyz triples as 12-byte items (4× faster than a float copy)
+        triples = np.ascontiguousarray(out).view(_TRIPLE)  # (m, S)
+        return np.ascontiguousarray(triples.T).view(np.float32).reshape(S, -1, 3)
 
     def end_offsets(self, genome: Genome | np.ndarray) -> np.ndarray:
         """(m, 3) float32 p(1) of every support vertex: the motion at weight 1, for scoring."""

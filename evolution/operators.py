@@ -26,10 +26,15 @@ points 1 and 3), normal to it.
 **mutate** takes a quality q ∈ [0, 1] per main point. The step radius is drawn from a
 normal distribution with mean ``MUTATE_RADIUS·(1 − q)²·d_max`` (sd a quarter of the mean,
 folded to ≥ 0) and the new endpoint is uniform on the sphere of that radius around the
-old one; rigid paths also move ω by a rotation vector of length drawn the same way
-with mean ``MUTATE_ANGLE·(1 − q)²`` radians and the pivot by half the translation step.
+old one; rigid paths also move ω by a rotation vector drawn the same way, whose mean
+angle is the translation step divided by half the line's length (so the rotation moves
+the line's ends about as far as the translation does; at most ``MUTATE_ANGLE`` radians),
+and the pivot by half the translation step.
 q = 1 pins a main point exactly. ``quality_for_radius`` inverts the mean for a caller
-who knows how far it wants to move.
+who knows how far it wants to move. Optionally (``link=``) the mutated points share one
+direction ("linked": the whole line varies together) or step as mirror images
+("mirrored": a symmetric motion stays symmetric); each point's step is still uniform on
+its sphere — only the correlation between points changes.
 
 **mate** interpolates two or more parents path by path with random convex weights
 (uniform on the simplex, drawn independently per main point, so a child can take one
@@ -53,7 +58,7 @@ SHAPES: dict[str, float] = {"mirror": 0.20, "free": 0.25, "lift": 0.15, "bulge":
 SIZE_RANGE = (0.015, 0.10)  # × d_max, log-uniform
 TWIST_RANGE = (0.1, 0.5)  # radians
 MUTATE_RADIUS = 0.12  # × d_max at q = 0
-MUTATE_ANGLE = 0.6  # radians at q = 0
+MUTATE_ANGLE = 0.6  # radians, the largest mean rotation step
 
 
 @dataclass(eq=False)
@@ -199,29 +204,72 @@ def quality_for_radius(radius: float, d_max: float) -> float:
     return float(np.clip(1.0 - np.sqrt(max(radius, 0.0) / (MUTATE_RADIUS * d_max)), 0.0, 1.0))
 
 
-def mutate(genome: Genome, qualities, frame: LineFrame, rng: np.random.Generator) -> tuple[Genome, dict]:
-    """A mutant of `genome`; qualities (k,) in [0, 1], one per main point (a scalar applies to all)."""
+def _directions(k: int, link: str | None, frame: LineFrame, rng: np.random.Generator) -> np.ndarray:
+    """(k, 3) unit step directions: independent, one shared, or mirror images across the plane."""
+    u = _unit(rng, k)
+    if link == "linked":
+        u[:] = u[0]
+    elif link == "mirrored":
+        n = frame.normal
+        for j, partner in enumerate(frame.pairs.tolist()):
+            if partner > j:
+                u[partner] = u[j] - 2.0 * np.dot(u[j], n) * n
+            elif partner == j:  # a point on the mirror plane stays on it
+                v = u[j] - np.dot(u[j], n) * n
+                u[j] = v / max(np.linalg.norm(v), 1e-30)
+    elif link is not None:
+        raise EvolutionError(f"mutate: link must be None, 'linked' or 'mirrored', got {link!r}")
+    return u
+
+
+def mutate(
+    genome: Genome, qualities, frame: LineFrame, rng: np.random.Generator, link: str | None = None
+) -> tuple[Genome, dict]:
+    """A mutant of `genome`; qualities (k,) in [0, 1], one per main point (a scalar applies to all).
+
+    link: None — each main point steps in its own uniform direction; "linked" — all
+    mutated points step in one uniform direction (the whole line varies together);
+    "mirrored" — paired points step as mirror images in the frame's plane and points on
+    the plane stay on it (a symmetric motion stays symmetric; each pair shares a radius).
+    """
     k = len(genome.paths)
     q = np.broadcast_to(np.asarray(qualities, np.float64), (k,)).copy()
     if not np.all((q >= 0.0) & (q <= 1.0)):
         raise EvolutionError(f"mutate: qualities must lie in [0, 1], got {q.tolist()}")
-    paths, radii = [], []
-    for p, qk in zip(genome.paths, q):
-        if qk >= 1.0:
+    dirs = _directions(k, link, frame, rng)
+    spread = (1.0 - q) ** 2
+    radii = np.array([_radius(rng, MUTATE_RADIUS * sp * frame.d_max) for sp in spread])
+    if link == "linked":
+        moving = np.flatnonzero(q < 1.0)
+        if moving.size:
+            radii[moving] = radii[moving[0]]
+    if link == "mirrored":
+        for j, partner in enumerate(frame.pairs.tolist()):
+            if partner > j:
+                radii[partner] = radii[j] if q[partner] < 1.0 else 0.0
+    lever = max(0.5 * frame.geometry.line.length, 1e-9 * frame.d_max)
+    # rotation and pivot steps: shared by all points when linked, else one per point
+    w_dirs = _directions(k, "linked" if link == "linked" else None, frame, rng)
+    c_dirs = _directions(k, "linked" if link == "linked" else None, frame, rng)
+    w_scale = abs(rng.normal(1.0, 0.25))
+    paths = []
+    for j, p in enumerate(genome.paths):
+        if q[j] >= 1.0:
+            radii[j] = 0.0
             paths.append(p)
-            radii.append(0.0)
             continue
-        spread = (1.0 - qk) ** 2
-        r = _radius(rng, MUTATE_RADIUS * spread * frame.d_max)
-        T = np.array(p.T) + r * _unit(rng)[0]
-        radii.append(r / frame.d_max)
+        T = np.array(p.T) + radii[j] * dirs[j]
         if p.kind == "translation":
             paths.append(MainPath("translation", T))
         else:
-            omega = np.array(p.omega) + _radius(rng, MUTATE_ANGLE * spread) * _unit(rng)[0]
-            pivot = np.array(p.pivot) + 0.5 * r * _unit(rng)[0]
+            angle = min(MUTATE_RADIUS * spread[j] * frame.d_max / lever, MUTATE_ANGLE)
+            omega = np.array(p.omega) + w_scale * angle * w_dirs[j]
+            pivot = np.array(p.pivot) + 0.5 * radii[j] * c_dirs[j]
             paths.append(MainPath("rigid", T, omega, pivot))
-    return genome.with_paths(paths), {"qualities": q.tolist(), "radii": radii}
+    params = {"qualities": q.tolist(), "radii": (radii / frame.d_max).tolist()}
+    if link:
+        params["link"] = link
+    return genome.with_paths(paths), params
 
 
 def mate(parents: list[Genome], frame: LineFrame, rng: np.random.Generator) -> tuple[Genome, dict]:

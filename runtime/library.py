@@ -27,7 +27,8 @@ also stores the samples in a bufferView named by ``samples`` and the reader uses
 Any other glTF with morph targets reads as linear motions (S = 1): the first mesh's
 primitives concatenated, each target's POSITION densified (dense or sparse, missing =
 zeros), support = vertices whose displacement is not exactly zero. Names come from
-``mesh.extras.targetNames`` (else ``target_N``); characters outside ``[A-Za-z0-9_.-]``
+``mesh.extras.targetNames``, else the names of the targets' POSITION accessors (when
+all are named and distinct, as Unity's exporter writes), else ``target_N``; characters outside ``[A-Za-z0-9_.-]``
 become ``_`` (the original is kept in ``meta["gltf_name"]``). Targets named
 ``x#j/S`` are grouped back into one motion of S segments. Their NORMAL targets are
 not read (normals are recomputed by the runtime).
@@ -375,7 +376,7 @@ def _read_foreign(doc: GltfDocument, mesh: Mesh) -> Library:
     if len(set(counts)) > 1:
         raise doc.fail(f"the primitives of meshes[0] have different numbers of morph targets: {counts}")
     n = counts[0]
-    raw_names = _target_names(doc, n) or [f"target_{i}" for i in range(n)]
+    raw_names = _target_names(doc, n) or _accessor_names(doc, prims[0]) or [f"target_{i}" for i in range(n)]
     sizes = [doc.item("accessors", pr["attributes"]["POSITION"]).get("count", 0) for pr in prims]
     groups: dict[str, dict[int, tuple[int, np.ndarray, np.ndarray]]] = {}
     order: list[str] = []
@@ -403,6 +404,17 @@ def _read_foreign(doc: GltfDocument, mesh: Mesh) -> Library:
             "gltf_name": parse_target_name(raw0)[0]}
         library.add(BasicMotion(name, idx, samples[:, idx].astype(np.float32), meta=meta))
     return library
+
+
+def _accessor_names(doc: GltfDocument, prim: dict) -> list[str] | None:
+    """Target names some exporters (Unity's glTF tools) put on the targets' POSITION accessors."""
+    names = []
+    for tgt in prim.get("targets", []) or []:
+        name = doc.item("accessors", tgt["POSITION"]).get("name") if "POSITION" in tgt else None
+        if not isinstance(name, str) or not name:
+            return None
+        names.append(name)
+    return names if names and len(set(names)) == len(names) else None
 
 
 def _dense_target(doc: GltfDocument, prims: list[dict], sizes: list[int], t: int, name: str) -> np.ndarray:

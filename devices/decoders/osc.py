@@ -69,7 +69,7 @@ def bundle_time(dgram: bytes) -> float | None:
 
 
 def _numeric(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) or isinstance(v, bool)
+    return isinstance(v, (int, float))  # bool (OSC T/F) is an int: 1.0 / 0.0
 
 
 class Osc(Decoder):

@@ -48,6 +48,8 @@ class LoopDevice(Device):
             item = self.queue.get(timeout=0.1)
         except queue.Empty:
             return []
+        if item is None:
+            return []  # close() woke us
         if isinstance(item, Exception):
             raise item
         if isinstance(item, Sample):
@@ -58,6 +60,9 @@ class LoopDevice(Device):
         out = self.decoder.feed(item, time.monotonic_ns())
         self.counters.parse_errors = self.decoder.errors
         return out
+
+    def _interrupt(self) -> None:
+        self.queue.put(None)
 
     def close(self, timeout: float = 2.0) -> None:
         super().close(timeout)

@@ -7,6 +7,7 @@ and decoded like a live port's bytes.
 
 from __future__ import annotations
 
+import os
 import time
 
 from ..base import ChannelStore, Device
@@ -66,6 +67,8 @@ class MidiFileDevice(Device):
 def make(url: URL, opts: dict, alias, store) -> MidiFileDevice:
     if not url.target:
         raise DeviceError(f"{url.text!r} names no file: expected {FORM}")
+    if not os.path.isfile(url.target):
+        raise DeviceError(f"MIDI file {url.target} not found (from {url.text!r})")
     return MidiFileDevice(url.text, url.target, opts["speed"], opts["loop"], alias, store)
 
 

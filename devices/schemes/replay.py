@@ -9,10 +9,11 @@ this device's alias. ``loop=1`` starts over at the end.
 
 from __future__ import annotations
 
+import os
 import time
 
 from ..base import ChannelStore, Device, Sample
-from ..errors import EndOfStream
+from ..errors import DeviceError, EndOfStream
 from ..registry import URL, Option, flag
 from ..take import read_take
 
@@ -73,6 +74,8 @@ class ReplayDevice(Device):
 def make(url: URL, opts: dict, alias, store) -> ReplayDevice:
     if not url.target:
         raise ValueError(f"{url.text!r} names no take: expected {FORM}")
+    if not os.path.isfile(url.target):
+        raise DeviceError(f"take {url.target} not found (from {url.text!r})")
     return ReplayDevice(url.text, url.target, opts["speed"], opts["loop"], opts["device"], alias, store)
 
 

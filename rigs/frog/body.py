@@ -213,10 +213,10 @@ class _Model:
         ball = r - e.radius
         cos_edge = np.cos(np.radians(e.lid_edge_deg))
         along = m @ e.pole
-        lid = smax(r - e.lid_radius, cos_edge * e.lid_radius - along, 0.014)
+        lid = smax(r - e.lid_radius, cos_edge * e.lid_radius - along, 0.02)
         cos_low = np.cos(np.radians(e.low_edge_deg))
         low = smax(r - e.low_radius, along - cos_low * e.low_radius, 0.006)
-        return smin(smin(ball, lid, 0.016), low, 0.014)
+        return smin(smin(ball, lid, 0.02), low, 0.016)
 
     def brow_sdf(self, p: np.ndarray) -> np.ndarray:
         m = mirror(p)
@@ -265,7 +265,7 @@ class _Model:
         if near_mouth.any():
             lips, groove = self.lips_groove(p[near_mouth])
             dm = d[near_mouth]
-            dm = smin(dm, lips, 0.024)
+            dm = smin(dm, lips, 0.032)
             dm = smax(dm, -groove, 0.014)
             d[near_mouth] = dm
         d = smax(d, -self.nostril_sdf(p), 0.018)
@@ -319,18 +319,35 @@ def make_body(spacing: float = SPACING) -> FrogBody:
         tm = max(parts, key=lambda m: (len(m.faces), float(m.bounds[1][1])))
     if tm.volume < 0:
         tm.invert()
-    trimesh.smoothing.filter_taubin(tm, lamb=0.5, nu=0.53, iterations=TAUBIN_ITERATIONS)
     v = np.asarray(tm.vertices, np.float64)
     f = np.asarray(tm.faces, np.int64)
-    v = _relax(v, f, model.sdf, RELAX_ITERATIONS)
+    v = _relax(v, f, model.sdf, _mirror_partners(v))
     v, f = _canonical_order(v, f)
     colors, regions = _paint(model, v, f)
     return FrogBody(v.astype(np.float32), f.astype(np.int32), colors.astype(np.float32), model, regions)
 
 
-def _relax(v: np.ndarray, f: np.ndarray, sdf, iterations: int) -> np.ndarray:
-    """Even out marching-cubes triangles: tangential Laplacian steps, each followed by a
-    Newton projection back onto the zero level set of `sdf` (keeps creases on the model)."""
+def _mirror_partners(v: np.ndarray) -> np.ndarray:
+    """For each vertex the index of its mirror image (x -> -x); itself on the plane x = 0.
+
+    The field is exactly symmetric and the grid is symmetric about x = 0, so marching
+    cubes puts its vertices symmetrically (its triangulation of ambiguous cells need
+    not be); smoothing keeps them so by averaging each vertex with its mirror."""
+    d, j = cKDTree(v).query(v * np.array([-1.0, 1.0, 1.0]), workers=1)
+    if (d > 1e-6).any():
+        raise RuntimeError(f"frog body: {int((d > 1e-6).sum())} vertices without a mirror image")
+    return j
+
+
+def _symmetrize(v: np.ndarray, partner: np.ndarray) -> np.ndarray:
+    out = 0.5 * (v + v[partner] * np.array([-1.0, 1.0, 1.0]))  # on the mirror plane: x = 0
+    return out
+
+
+def _relax(v: np.ndarray, f: np.ndarray, sdf, partner: np.ndarray) -> np.ndarray:
+    """Smooth the marching-cubes surface: Taubin steps, then tangential Laplacian steps,
+    each followed by a Newton projection back onto the zero level set of `sdf` (keeps the
+    creases of the model); mirror symmetry is restored after every step."""
     import scipy.sparse as sp
 
     from runtime.mesh import vertex_normals
@@ -340,9 +357,13 @@ def _relax(v: np.ndarray, f: np.ndarray, sdf, iterations: int) -> np.ndarray:
     a = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(nv, nv)).tocsr()
     a = ((a + a.T) > 0).astype(np.float64)
     deg = np.asarray(a.sum(axis=1)).ravel()
+    for _ in range(TAUBIN_ITERATIONS):
+        for factor in (0.5, -0.53):
+            v = v + factor * ((a @ v) / deg[:, None] - v)
+        v = _symmetrize(v, partner)
     eps = 1e-4
     offs = np.eye(3) * eps
-    for _ in range(iterations):
+    for _ in range(RELAX_ITERATIONS):
         n = vertex_normals(v.astype(np.float32), f.astype(np.int32)).astype(np.float64)
         lap = (a @ v) / deg[:, None] - v
         lap -= np.einsum("ij,ij->i", lap, n)[:, None] * n
@@ -356,6 +377,7 @@ def _relax(v: np.ndarray, f: np.ndarray, sdf, iterations: int) -> np.ndarray:
             lim = 0.25 * SPACING
             ln = np.linalg.norm(step, axis=1, keepdims=True)
             v = v - step * np.minimum(1.0, lim / np.maximum(ln, 1e-12))
+        v = _symmetrize(v, partner)
     return v
 
 
@@ -429,7 +451,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, dic
 
     # eyes: the exposed eyeball is white with a pupil and a highlight; a darker lid margin
     ball = (smoothstep(e.radius + 0.009, e.radius + 0.003, r)
-            * smoothstep(e.lid_edge_deg - 1.0, e.lid_edge_deg + 2.0, ang_pole)
+            * smoothstep(e.lid_edge_deg + 0.5, e.lid_edge_deg + 5.0, ang_pole)
             * smoothstep(e.low_edge_deg + 1.0, e.low_edge_deg - 2.0, ang_pole))
     on_ball = ball > 0.5
     gaze = e.gaze_dir

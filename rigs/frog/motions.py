@@ -106,8 +106,8 @@ def blink(side: _Side) -> np.ndarray:
     ball, r, ang = _ball_weight(v)
     psi = _elevation(v)
     psi_m = _lid_margin_elevation(e.lid_edge_deg)
-    psi_c = _lid_margin_elevation(e.low_edge_deg) + 3.0
-    alpha = psi_m - psi_c + 4.0
+    psi_c = _lid_margin_elevation(e.low_edge_deg) + 2.0
+    alpha = psi_m - psi_c + 7.0
     near_eye = smoothstep(e.lid_radius + 0.05, e.lid_radius + 0.012, r) * (v[:, 0] > 0.02)
     lid = (1.0 - smoothstep(0.2, 0.6, ball)) * near_eye * (ang < e.lid_edge_deg + 10.0)
     # lid: full turn near the margin, fading toward the back of the lid
@@ -146,7 +146,7 @@ def _brow_distance(v: np.ndarray, model) -> tuple[np.ndarray, np.ndarray]:
     return d, idx / (len(model.brow_pts) - 1)
 
 
-def brow(side: _Side, lift_deg: float, inner_only: bool, pull_in: float = 0.0) -> np.ndarray:
+def brow(side: _Side, lift: float, inner_only: bool, pull_in: float = 0.0) -> np.ndarray:
     e = EYE
     v = side.v
     c, g, lateral, up = _eye_frame()
@@ -155,7 +155,9 @@ def brow(side: _Side, lift_deg: float, inner_only: bool, pull_in: float = 0.0) -
     w = wendland(d, 0.13) * (1.0 - ball) * (v[:, 0] > 0.01) * smoothstep(e.lid_radius + 0.09, e.lid_radius, r)
     if inner_only:
         w = w * smoothstep(0.85, 0.1, u)
-    out = rotate(v, c, lateral, np.radians(lift_deg) * w)
+    out = v.copy()
+    out[:, 1] += lift * w
+    out[:, 2] += 0.3 * abs(lift) * w
     if pull_in:
         out[:, 0] -= pull_in * w
     return out
@@ -170,8 +172,8 @@ def mouth_corner(side: _Side, dy: float, dz: float, dx: float) -> np.ndarray:
     w = wendland(d, 0.3) * (v[:, 0] > -0.05)
     # the lips carry the motion further along the mouth
     depth, vert, t = side.parts["mouth_depth"], side.parts["mouth_vert"], side.parts["mouth_t"]
-    along = wendland(np.abs(vert), 0.09) * (depth < 0.12) * smoothstep(0.2, 0.95, t) * (v[:, 0] > 0)
-    w = np.maximum(w, 0.9 * along * wendland(d, 0.45))
+    along = wendland(np.abs(vert), 0.13) * (depth < 0.12) * smoothstep(0.15, 0.95, t) * (v[:, 0] > 0)
+    w = np.maximum(w, along * wendland(d, 0.55))
     out = v.copy()
     out[:, 0] += dx * w
     out[:, 1] += dy * w
@@ -184,9 +186,9 @@ def mouth_narrow(side: _Side) -> np.ndarray:
     model = side.model
     d, idx = model._mouth_tree.query(v, workers=1)
     t = np.abs(model.mouth_t[idx])
-    w = wendland(d, 0.16)
+    w = wendland(d, 0.12)
     out = v.copy()
-    out[:, 0] -= 0.2 * v[:, 0] * w
+    out[:, 0] -= 0.17 * v[:, 0] * w
     out[:, 2] += 0.045 * (1 - t ** 2) * w
     out[:, 1] += 0.01 * w * t
     return out
@@ -202,7 +204,7 @@ def jaw_open(side: _Side, angle_deg: float = 17.0) -> np.ndarray:
     split = vert - GROOVE_RISE * np.clip(depth, 0.0, 0.12)
     lower = smoothstep(-0.002, -0.016, split)
     hinge = np.array([0.0, model.mouth_pts[-1][1] + 0.01, model.mouth_pts[-1][2] - 0.12])
-    body_fade = smoothstep(-0.5, -0.33, v[:, 1]) * smoothstep(hinge[2] - 0.1, hinge[2] + 0.12, v[:, 2])
+    body_fade = smoothstep(-0.4, -0.22, v[:, 1]) * smoothstep(hinge[2] - 0.1, hinge[2] + 0.12, v[:, 2])
     w = lower * body_fade
     out = rotate(v, hinge, np.array([1.0, 0.0, 0.0]), np.radians(angle_deg) * w)
     return out
@@ -226,27 +228,30 @@ def throat_pulse(side: _Side) -> np.ndarray:
     d = np.linalg.norm((v - sc) / np.array([1.0, 1.2, 1.0]), axis=1)
     vert = side.parts["mouth_vert"]
     w = wendland(d, 0.38) * smoothstep(-0.07, -0.13, vert)
-    push = side.n + np.array([0.0, -0.35, 0.25])
-    return v + push * (0.1 * w)[:, None]
+    # a balloon: radially out from a point inside the sac, a little along the normal
+    c_in = np.asarray(SAC[0]) + np.array([0.0, 0.02, -0.02])
+    radial = (v - c_in) / np.maximum(np.linalg.norm(v - c_in, axis=1), 1e-9)[:, None]
+    push = 0.6 * radial + 0.4 * side.n
+    return v + push * (0.11 * w)[:, None]
 
 
 # name: (builder, sides, clamp)
 MOTION_SPECS = {
     "jaw_open": (lambda s: jaw_open(s), "sym", (-0.1, 1.25)),
-    "smile_l": (lambda s: mouth_corner(s, 0.085, -0.04, 0.02), "l", (-0.25, 1.3)),
-    "smile_r": (lambda s: mouth_corner(s, 0.085, -0.04, 0.02), "r", (-0.25, 1.3)),
+    "smile_l": (lambda s: mouth_corner(s, 0.1, -0.04, 0.02), "l", (-0.25, 1.3)),
+    "smile_r": (lambda s: mouth_corner(s, 0.1, -0.04, 0.02), "r", (-0.25, 1.3)),
     "frown_l": (lambda s: mouth_corner(s, -0.085, 0.015, -0.01), "l", (0.0, 1.2)),
     "frown_r": (lambda s: mouth_corner(s, -0.085, 0.015, -0.01), "r", (0.0, 1.2)),
     "mouth_narrow": (lambda s: mouth_narrow(s), "sym", (-0.3, 1.2)),
-    "brow_raise_l": (lambda s: brow(s, 24.0, False), "l", (-0.5, 1.5)),
-    "brow_raise_r": (lambda s: brow(s, 24.0, False), "r", (-0.5, 1.5)),
-    "brow_frown": (lambda s: brow(s, -22.0, True, pull_in=0.03), "both", (0.0, 1.3)),
+    "brow_raise_l": (lambda s: brow(s, 0.05, False), "l", (-0.5, 1.5)),
+    "brow_raise_r": (lambda s: brow(s, 0.05, False), "r", (-0.5, 1.5)),
+    "brow_frown": (lambda s: brow(s, -0.055, True, pull_in=0.035), "both", (0.0, 1.3)),
     "blink_l": (lambda s: blink(s), "l", (0.0, 1.0)),
     "blink_r": (lambda s: blink(s), "r", (0.0, 1.0)),
     "look_l": (lambda s: look(s, 24.0 * s.sign, 0.0), "both", (-1.0, 1.0)),
     "look_r": (lambda s: look(s, -24.0 * s.sign, 0.0), "both", (-1.0, 1.0)),
     "look_up": (lambda s: look(s, 0.0, 11.0), "both", (0.0, 1.0)),
-    "look_down": (lambda s: look(s, 0.0, -16.0), "both", (0.0, 1.0)),
+    "look_down": (lambda s: look(s, 0.0, -12.0), "both", (0.0, 1.0)),
     "cheek_puff": (lambda s: cheek_puff(s), "sym", (0.0, 1.5)),
     "throat_pulse": (lambda s: throat_pulse(s), "sym", (0.0, 1.5)),
 }

@@ -16,7 +16,7 @@ from fractions import Fraction
 from typing import Any
 
 from .base import Output, OutputError, frame_rate
-from .url import SCHEMES, OutputSpec, expected_forms, parse_output_url
+from .url import SCHEMES, OutputSpec, parse_output_url
 
 __all__ = ["Output", "OutputError", "OutputSpec", "SCHEMES", "frame_rate", "open_output", "parse_output_url"]
 

@@ -75,6 +75,7 @@ class Output:
     worker thread (or inline when ``threaded`` is False)."""
 
     threaded = True
+    workers = 1  # encoder threads; more than one only where frame order does not matter (PNG files)
 
     def __init__(self, spec: OutputSpec, *, width: int, height: int, fps: Any, alpha: bool = False,
                  block: bool | None = None):
@@ -101,7 +102,8 @@ class Output:
         self._error_index = -1
         self._lock = threading.Lock()
         self._queue: queue.Queue | None = None
-        self._worker: threading.Thread | None = None
+        self._threads: list[threading.Thread] = []
+        self._stats_lock = threading.Lock()
 
     # -- public -----------------------------------------------------------
     @property
@@ -207,16 +209,19 @@ class Output:
         return frame
 
     def _start_worker(self) -> None:
-        if self._worker is None:
+        if not self._threads:
             self._queue = queue.Queue(maxsize=self.spec.options.get("queue", 8))
-            self._worker = threading.Thread(target=self._run, name=f"output {self.url}", daemon=True)
-            self._worker.start()
+            for k in range(self.workers):
+                thread = threading.Thread(target=self._run, name=f"output {self.url} #{k}", daemon=True)
+                thread.start()
+                self._threads.append(thread)
 
     def _stop_worker(self) -> None:
-        if self._worker is not None:
+        for _ in self._threads:
             self._queue.put(_STOP)
-            self._worker.join()
-            self._worker = None
+        for thread in self._threads:
+            thread.join()
+        self._threads = []
 
     def _run(self) -> None:
         while True:
@@ -234,7 +239,8 @@ class Output:
     def _timed_encode(self, frame: np.ndarray, index: int) -> None:
         start = time.perf_counter()
         self._encode(frame, index)
-        self.encode_seconds += time.perf_counter() - start
+        with self._stats_lock:
+            self.encode_seconds += time.perf_counter() - start
 
     def _raise_worker_error(self) -> None:
         if self._error is not None:

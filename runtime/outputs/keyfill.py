@@ -2,7 +2,8 @@
 
 ``mode=alpha`` (default) writes one QuickTime file whose codec carries the
 alpha channel: ``codec=prores`` (default) is ProRes 4444 (``ap4h``, 10-bit
-4:4:4 colour, alpha coded losslessly); ``qtrle`` (Animation, lossless 8-bit
+4:4:4 colour; the 8-bit alpha comes back exactly from the stored 12/16-bit
+alpha plane); ``qtrle`` (Animation, lossless 8-bit
 ARGB, large files) and ``png`` (PNG-in-MOV, lossless, small, slower to decode)
 are the older lossless alternatives. One file cannot drift out of sync with
 itself, and it is what playout software reads as fill+key: CasparCG's FFmpeg
@@ -31,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .base import Output, OutputError
-from .pixels import even_size, pad_to, premultiplied_rgb, premultiplied_rgba
+from .pixels import even_size, pad_to, premultiplied_rgba
 from .stream import StreamWriter, _av
 
 # (encoder, pix_fmt, options) per codec. prores_aw is ~4x faster than prores_ks
@@ -57,9 +58,9 @@ def key_path(path: Path) -> Path:
 def prores_key_frame(alpha: np.ndarray):
     """(H, W) uint8 alpha -> yuv422p10le frame with luma = alpha in BT.709 limited range, no chroma.
 
-    Written directly (Y = 64 + round(876·a/255), Cb = Cr = 512) because swscale's
-    grey -> Y'CbCr path is off by up to 2 codes; this way a decoder's luma is
-    the alpha within one 8-bit step.
+    Written directly (Y' = 64 + round(876·a/255), Cb = Cr = 512): exact by
+    construction and one integer operation on one plane, where swscale would
+    convert three RGB channels.
     """
     from .stream import BT709, RANGE_MPEG
 
@@ -110,8 +111,8 @@ class KeyFillOutput(Output):
             pixels = premultiplied_rgba(frame) if self.premultiply else frame
             self._writers[0].write(pad_to(pixels, *size), "rgba", index)
             return
-        fill, fmt = (premultiplied_rgb(frame), "rgb24") if self.premultiply else (frame, "rgba")
-        self._writers[0].write(pad_to(fill, *size), fmt, index)
+        fill = premultiplied_rgba(frame) if self.premultiply else frame  # the fill's encoder drops alpha
+        self._writers[0].write(pad_to(fill, *size), "rgba", index)
         key = pad_to(np.ascontiguousarray(frame[..., 3]), *size)
         if self.codec == "prores":
             self._writers[1].write_frame(prores_key_frame(key), index)

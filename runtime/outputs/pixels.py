@@ -2,23 +2,50 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 
-def premultiplied_rgb(frame: np.ndarray) -> np.ndarray:
-    """(H, W, 4) uint8 straight RGBA -> (H, W, 3) uint8 colour × alpha (the fill over black).
+def premultiplied_rgba(frame: np.ndarray) -> np.ndarray:
+    """(H, W, 4) uint8 straight RGBA -> (H, W, 4) premultiplied: colour × alpha, alpha unchanged.
 
-    Exact round(c·a / 255) in uint16: t = c·a + 128; (t + (t >> 8)) >> 8.
+    Exact round(c·a / 255), computed two channels at a time in uint32 lanes
+    (t = c·a + 128; (t + (t >> 8)) >> 8): ~7 ms at 1280×720 here, against
+    ~11 ms for the same formula on (H, W, 3) uint16 views.
     """
+    if sys.byteorder != "little" or not frame.flags.c_contiguous:
+        return _premultiplied_slow(frame)
+    p = frame.view(np.uint32).reshape(frame.shape[:2])  # R | G << 8 | B << 16 | A << 24
+    a = p >> 24
+    rb = p & 0x00FF00FF
+    rb *= a
+    rb += 0x00800080
+    t = rb >> 8
+    t &= 0x00FF00FF
+    rb += t
+    rb >>= 8
+    rb &= 0x00FF00FF
+    g = p >> 8
+    g &= 0xFF
+    g *= a
+    g += 0x80
+    np.right_shift(g, 8, out=t)
+    g += t
+    g >>= 8
+    g &= 0xFF
+    g <<= 8
+    rb |= g
+    a <<= 24
+    rb |= a
+    return rb.view(np.uint8).reshape(frame.shape)
+
+
+def _premultiplied_slow(frame: np.ndarray) -> np.ndarray:
+    out = np.empty_like(frame)
     a = frame[..., 3:4].astype(np.uint16)
     t = frame[..., :3].astype(np.uint16) * a + 128
-    return ((t + (t >> 8)) >> 8).astype(np.uint8)
-
-
-def premultiplied_rgba(frame: np.ndarray) -> np.ndarray:
-    """(H, W, 4) straight RGBA -> (H, W, 4) premultiplied RGBA (alpha unchanged)."""
-    out = np.empty_like(frame)
-    out[..., :3] = premultiplied_rgb(frame)
+    out[..., :3] = (t + (t >> 8)) >> 8
     out[..., 3] = frame[..., 3]
     return out
 

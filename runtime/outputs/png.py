@@ -4,7 +4,8 @@ The number is the frame's index in the take (with ``every=N`` only every Nth
 frame is written, still under its own index, so a file name always says its
 time: index / fps). ``compress`` is zlib's level (default 1: 720p frames stay
 within a frame period; 9 is ~30 % smaller and several times slower). Frames are
-RGBA with ``alpha=True``, RGB otherwise. Each file is written as
+RGBA with ``alpha=True``, RGB otherwise. Two worker threads encode frames in
+parallel (each frame is its own file). Each file is written as
 ``frame_NNNNNN.png.partial`` and renamed, so every ``.png`` present is whole.
 Opening removes ``frame_NNNNNN.png`` files left by an earlier render into the
 same directory, so the directory never mixes two takes.
@@ -28,6 +29,7 @@ def frame_path(directory: Path, index: int) -> Path:
 
 
 class PngOutput(Output):
+    workers = 2  # frames are independent files and zlib runs without the GIL: two cores, two encoders
     def __init__(self, spec, **kw):
         super().__init__(spec, **kw)
         from ..errors import require
@@ -58,4 +60,4 @@ class PngOutput(Output):
         self._written.append(path)
 
     def _finish(self):
-        return list(self._written)
+        return sorted(self._written)

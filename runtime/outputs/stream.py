@@ -7,6 +7,7 @@ which is what HD players, NLEs and broadcast gear assume for HD material.
 
 from __future__ import annotations
 
+import os
 from fractions import Fraction
 from pathlib import Path
 
@@ -14,6 +15,10 @@ import numpy as np
 
 from ..errors import require
 from .base import finish_partial, partial_path
+
+# Encoders that gain from FFmpeg frame threads (ProRes 4444 at 720p: ~26 -> ~9 ms
+# per frame on 2 cores); libx264 runs its own threads, qtrle has none.
+FRAME_THREADED = {"prores_aw", "prores_ks", "png"}
 
 BT709 = 1          # AVCOL_PRI_BT709 == AVCOL_TRC_BT709 == AVCOL_SPC_BT709
 RANGE_MPEG = 1     # AVCOL_RANGE_MPEG: limited range
@@ -35,7 +40,7 @@ class StreamWriter:
 
     def __init__(self, path: Path, *, container: str, codec: str, pix_fmt: str, width: int, height: int,
                  rate: Fraction, options: dict[str, str] | None = None,
-                 container_options: dict[str, str] | None = None, threads: int = 0):
+                 container_options: dict[str, str] | None = None):
         av = _av()
         if codec not in av.codecs_available:
             raise RuntimeError(f"this PyAV/FFmpeg build has no encoder {codec!r}")
@@ -51,8 +56,8 @@ class StreamWriter:
             stream.time_base = Fraction(1) / rate
             cc = stream.codec_context
             cc.time_base = Fraction(1) / rate
-            if threads:
-                cc.thread_type, cc.thread_count = "AUTO", threads
+            if codec in FRAME_THREADED:
+                cc.thread_type, cc.thread_count = "FRAME", min(os.cpu_count() or 2, 8)
             if self._yuv:
                 cc.color_primaries = cc.color_trc = cc.colorspace = BT709
                 cc.color_range = RANGE_MPEG

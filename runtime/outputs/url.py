@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Callable, Mapping
-from urllib.parse import parse_qsl, unquote
+from urllib.parse import unquote
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Output, OutputError
-from .pixels import even_size, pad_to, premultiplied_rgb
+from .pixels import even_size, pad_to, premultiplied_rgba
 from .stream import StreamWriter
 
 ENCODERS = {"h264": "libx264", "hevc": "libx265"}
@@ -47,8 +47,8 @@ class VideoOutput(Output):
             raise OutputError(f"{spec.url}: cannot open {spec.path}: {exc}") from exc
 
     def _encode(self, frame: np.ndarray, index: int) -> None:
-        pixels, fmt = (premultiplied_rgb(frame), "rgb24") if self.alpha else (frame, "rgba")
-        self._writer.write(pad_to(pixels, *self.size), fmt, index)
+        pixels = premultiplied_rgba(frame) if self.alpha else frame  # the encoder drops alpha
+        self._writer.write(pad_to(pixels, *self.size), "rgba", index)
 
     def _finish(self):
         return [self._writer.finish()]

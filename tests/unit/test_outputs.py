@@ -146,8 +146,13 @@ def test_keyfill_prores_4444_carries_alpha(tmp_path, width, height):
     for want, have in zip(frames, got):
         assert np.abs(have[..., 3].astype(int) - want[..., 3]).max() <= 1  # alpha within 1 LSB
         assert np.abs(cell_means(have[..., :3].astype(float)) - cell_means(want[..., :3].astype(float))).max() < 1.5
-    with av.open(str(files[0])) as c:
+    with av.open(str(files[0])) as c:  # the stored alpha is exact: 8-bit alpha back by correct rounding
         assert c.streams.video[0].codec_context.codec_tag == "ap4h"
+        fr = next(c.decode(video=0))
+        assert fr.format.name == "yuva444p12le"
+        plane = fr.planes[3]
+        a12 = np.frombuffer(plane, np.uint16).reshape(plane.height, -1)[:, :plane.width]
+        np.testing.assert_array_equal(np.rint(a12.astype(np.int64) * 255 / 4095), frames[0][..., 3])
 
 
 @pytest.mark.parametrize("codec", ["qtrle", "png"])
@@ -288,3 +293,54 @@ def test_window_is_parsed_but_not_opened():
     assert dict(parse_output_url("window://").options) == {"title": "Mimesys", "vsync": True, "fullscreen": False}
     with pytest.raises(ValueError, match="the renderer opens windows"):
         open_output("window://", width=8, height=8, fps=30)
+
+
+def test_premultiply_is_exact_for_every_colour_and_alpha():
+    from runtime.outputs.pixels import premultiplied_rgba
+
+    a, c = np.meshgrid(np.arange(256), np.arange(256), indexing="ij")
+    f = np.stack([c, 255 - c, c, a], axis=-1).astype(np.uint8)
+    got = premultiplied_rgba(f)
+    np.testing.assert_array_equal(got[..., 3], a)
+    np.testing.assert_array_equal(got[..., 0], np.rint(c * a / 255))
+    np.testing.assert_array_equal(got[..., 1], np.rint((255 - c) * a / 255))
+    np.testing.assert_array_equal(premultiplied_rgba(f[:, ::2]), premultiplied_rgba(np.ascontiguousarray(f[:, ::2])))
+
+
+def test_views_are_copied_so_the_renderer_may_reuse_its_buffer(tmp_path):
+    """A GL readback is bottom-up; a flipped view goes in as is, and the buffer is reused."""
+    buf = gradient(16, 8, 0)[::-1]  # non-contiguous view
+    want = buf.copy()
+    out = open_output(f"png://{tmp_path}/v/", width=16, height=8, fps=30, alpha=True)
+    out.write(buf)
+    buf[...] = 0  # the renderer overwrites its buffer for the next frame
+    (path,) = out.close()
+    with Image.open(path) as im:
+        np.testing.assert_array_equal(np.asarray(im), want)
+
+
+def test_open_output_takes_a_parsed_spec(tmp_path):
+    spec = parse_output_url(f"keyfill://{tmp_path}/s.mov?codec=png")
+    files, frames = write_all(spec, 8, 6, 2)
+    got, _, _ = decode(files[0])
+    np.testing.assert_array_equal(got[1], frames[1])
+
+
+@pytest.mark.skipif("libx265" not in av.codecs_available, reason="FFmpeg built without libx265")
+def test_video_hevc(tmp_path):
+    files, frames = write_all(f"video://{tmp_path}/h.mp4?codec=hevc&preset=ultrafast", 64, 32, 3, alpha=False)
+    got, _, info = decode(files[0], "rgb24")
+    assert info["codec"] == "hevc" and len(got) == 3
+    assert np.abs(cell_means(got[2].astype(float)) - cell_means(frames[2][..., :3].astype(float))).max() < 6
+
+
+def test_importing_outputs_loads_no_codec_library():
+    import subprocess
+    import sys
+
+    code = ("import sys, runtime.outputs as o; o.parse_output_url('video://x.mp4');"
+            "o.open_output('null://', width=2, height=2, fps=30).close();"
+            "print(sorted(m for m in ('av', 'PIL') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[2])
+    assert out.stdout.strip() == "[]"

@@ -1,0 +1,152 @@
+"""``mimesys evolve`` and ``mimesys bench material``.
+
+``mimesys evolve RIG --auto --line NAME --target TARGET.obj --budget N [--seed K]
+[--goal G] [--save NAME] [--session DIR] [--export OUT.glb] [--json]`` runs the
+simulated user (``evolution.user``) on one line towards a target OBJ with the mesh's
+topology and prints ``{"individuals": n, "error_rel": e, "best": id, ...}``. Every
+individual is recorded in the session (``--session DIR``; with ``--save`` and no
+``--session``, a session under the cache directory). Without ``--auto`` the
+interactive studio would open: it is not built yet, so the command says so and exits 2.
+
+Heavy modules are imported inside the command functions so ``mimesys --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+__all__ = ["register", "register_bench", "bench_main"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("evolve", help="evolve Basic Motions on a rig's Active Lines (studio, or --auto batch)")
+    p.add_argument("rig", help="rig directory, its rig.toml, or a bundled rig name")
+    p.add_argument("--session", metavar="DIR", help="session directory (SQLite store; created if missing)")
+    p.add_argument("--auto", action="store_true", help="batch mode: the simulated user evolves towards --target")
+    p.add_argument("--line", metavar="NAME", help="the Active Line to evolve (a [lines.NAME] of rig.toml)")
+    p.add_argument("--target", metavar="TARGET.obj", help="target positions, an OBJ with the mesh's vertex order")
+    p.add_argument("--budget", type=int, default=60, metavar="N", help="most individuals to create (default 60)")
+    p.add_argument("--seed", type=int, default=0, metavar="K", help="random seed (default 0)")
+    p.add_argument("--goal", type=float, default=0.1, metavar="E", help="stop at error_rel <= E (default 0.1)")
+    p.add_argument("--save", metavar="NAME", help="save the best individual as Basic Motion NAME in the session")
+    p.add_argument("--export", metavar="OUT.glb", help="write the session's saved motions to a library file")
+    p.add_argument("--distances", choices=("heat", "exact", "dijkstra"), help="surface distance method (default heat)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_evolve)
+
+
+def register_bench(bench_subparsers) -> None:
+    p = bench_subparsers.add_parser("material", help="Basic Motions per second of the material function")
+    _bench_args(p)
+    p.set_defaults(func=_bench)
+
+
+def _bench_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("rig", nargs="?", help="rig (default: a synthetic 20k-vertex head)")
+    p.add_argument("--line", metavar="NAME", help="the rig's line (needed when it has several)")
+    p.add_argument("--motions", type=int, default=3000, help="motions to time (default 3000)")
+    p.add_argument("--rbf-motions", type=int, default=40, help="RBF interpolations to time (default 40)")
+    p.add_argument("--elasticity", type=float, help="override e (synthetic default 0.3)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print JSON only")
+
+
+def _bench(args) -> int:
+    from .bench import bench_material, bench_rig
+    from .material import MaterialParams
+
+    kw = dict(motions=args.motions, rbf_motions=args.rbf_motions, seed=args.seed)
+    if args.rig:
+        if args.elasticity is not None:
+            from runtime.rig import load_rig
+
+            m = dict(load_rig(args.rig).material, elasticity=args.elasticity)
+            kw["params"] = MaterialParams.of(m)
+        result = bench_rig(args.rig, args.line, **kw)
+    else:
+        if args.line:
+            raise ValueError("--line needs a RIG (the synthetic mesh has one line, 'mouth')")
+        if args.elasticity is not None:
+            kw["params"] = MaterialParams(elasticity=args.elasticity)
+        result = bench_material(**kw)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key:>22}: {value}")
+    return 0
+
+
+def bench_main(argv: list[str] | None = None) -> int:
+    """Entry of bench/material.py: the same arguments, always JSON."""
+    p = argparse.ArgumentParser(prog="bench/material.py")
+    _bench_args(p)
+    args = p.parse_args(argv)
+    args.json = True
+    return _bench(args)
+
+
+def _evolve(args) -> int:
+    if not args.auto:
+        print(
+            "mimesys evolve: the interactive studio is not built yet; use the batch mode: "
+            "mimesys evolve RIG --auto --line NAME --target TARGET.obj --budget N",
+            file=sys.stderr,
+        )
+        return 2
+    import numpy as np
+
+    from runtime.rig import cache_dir, load_rig
+
+    from .distances import line_distances
+    from .errors import EvolutionError
+    from .lines import line_from_rig
+    from .material import Material, MaterialParams, single_threaded_blas
+    from .operators import LineFrame
+    from .session import Session
+    from .user import SimulatedUser, target_from_obj
+
+    rig = load_rig(args.rig)
+    if not args.line:
+        raise EvolutionError(f"--auto needs --line NAME (lines of {rig.name}: {', '.join(sorted(rig.lines)) or 'none'})")
+    if not args.target:
+        raise EvolutionError("--auto needs --target TARGET.obj (the mesh's vertices in their target positions)")
+    if args.budget < 1:
+        raise EvolutionError(f"--budget must be >= 1, got {args.budget}")
+    line = line_from_rig(rig, args.line)
+    mesh = rig.mesh
+    params = MaterialParams.of(rig.material)
+    target = target_from_obj(mesh, args.target)
+    distances = line_distances(mesh, line, args.distances)
+    material = Material(mesh, line, distances, params)
+    frame = LineFrame.of(mesh, line, params.samples, rig.symmetry)
+    session_dir = args.session
+    if session_dir is None and (args.save or args.export):
+        session_dir = str(cache_dir() / "sessions" / f"{rig.name}-{line.name}")
+    session = None
+    if session_dir is not None:
+        session = Session(session_dir, meta={"rig": str(rig.directory), "line": line.name, "material": params.to_json(),
+                                             "mesh": mesh.content_hash})
+    try:
+        with single_threaded_blas():
+            user = SimulatedUser(material, frame, target, np.random.default_rng(args.seed), session=session, goal=args.goal)
+            result = user.run(args.budget)
+        out = result.to_json()
+        out.update(line=line.name, seed=args.seed, budget=args.budget, goal=args.goal, support=material.n_support,
+                   distance_method=distances.method, session=session_dir, saved=None, export=None)
+        if session is not None and args.save:
+            session.save(args.save, result.best)
+            out["saved"] = args.save
+        if session is not None and args.export:
+            session.export(args.export, material)
+            out["export"] = args.export
+    finally:
+        if session is not None:
+            session.close()
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{out['individuals']} individuals, error_rel {out['error_rel']:.4f} (goal {args.goal}), best #{out['best']}")
+    return 0

@@ -1,0 +1,291 @@
+"""The session store: one SQLite database (WAL mode) per evolution session.
+
+Tables (all JSON columns hold plain JSON text):
+
+- ``meta(key, value)``              rig, line, material, schema version
+- ``individuals(id, genome, parents, operator, params, created, action)``
+  every individual ever created, with its lineage and the operator's parameters
+  (the shape prior, qualities, radii, mating weights: provenance, not genome)
+- ``actions(id, kind, params, population, descendants, created, undone)``
+  one row per user action; ``population`` and ``descendants`` are the state *after* it
+- ``ratings(individual, rating, action)`` and ``saved(name, individual, action)``
+
+Every action is one transaction, committed before the call returns (``synchronous =
+FULL``): a process killed at any moment loses at most the action it was in, and
+reopening the directory restores exactly the last committed state. Undo marks the last
+live action undone; the individuals it created stay in the table (nothing is ever
+deleted), they just leave the population/descendants again, and ratings and saves
+made by undone actions stop counting.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sqlite3
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import EvolutionError
+from .genome import Genome
+
+__all__ = ["Session", "Individual", "NewIndividual", "SESSION_FILE"]
+
+SESSION_FILE = "session.sqlite"
+_NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")  # the same rule as runtime.motion's motion names
+SCHEMA_VERSION = 1
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS actions (
+    id INTEGER PRIMARY KEY, kind TEXT NOT NULL, params TEXT NOT NULL,
+    population TEXT NOT NULL, descendants TEXT NOT NULL, created REAL NOT NULL,
+    undone INTEGER NOT NULL DEFAULT 0);
+CREATE TABLE IF NOT EXISTS individuals (
+    id INTEGER PRIMARY KEY, genome TEXT NOT NULL, parents TEXT NOT NULL, operator TEXT NOT NULL,
+    params TEXT NOT NULL, created REAL NOT NULL, action INTEGER NOT NULL REFERENCES actions(id));
+CREATE TABLE IF NOT EXISTS ratings (
+    individual INTEGER NOT NULL REFERENCES individuals(id), rating REAL NOT NULL,
+    action INTEGER NOT NULL REFERENCES actions(id));
+CREATE TABLE IF NOT EXISTS saved (
+    name TEXT NOT NULL, individual INTEGER NOT NULL REFERENCES individuals(id),
+    action INTEGER NOT NULL REFERENCES actions(id));
+"""
+
+
+@dataclass(frozen=True)
+class NewIndividual:
+    """An individual to store: its genome, the operator that made it, its parameters and parents."""
+
+    genome: Genome
+    operator: str
+    params: dict
+    parents: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class Individual:
+    id: int
+    genome: Genome
+    parents: tuple[int, ...]
+    operator: str
+    params: dict
+    created: float
+
+
+class Session:
+    """An open session directory. Use as a context manager or call close()."""
+
+    def __init__(self, directory: str | Path, *, meta: dict | None = None, clock=time.time):
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.path = self.directory / SESSION_FILE
+        self._clock = clock
+        try:
+            self._db = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            self._db.executescript(_SCHEMA)
+        except sqlite3.DatabaseError as exc:
+            raise EvolutionError(f"{self.path}: not a usable session database: {exc}") from None
+        stored = self.meta()
+        if "version" in stored and int(stored["version"]) > SCHEMA_VERSION:
+            raise EvolutionError(f"{self.path}: session schema {stored['version']} is newer than this Mimesys")
+        if meta:
+            for key, value in meta.items():
+                if key in stored and stored[key] != value:
+                    raise EvolutionError(
+                        f"{self.path}: the session was made with {key} = {stored[key]!r}, not {value!r}; "
+                        "use another --session directory"
+                    )
+            with self._transaction():
+                for key, value in {"version": SCHEMA_VERSION, **meta}.items():
+                    self._db.execute("INSERT OR IGNORE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
+
+    # ------------------------------------------------------------------ plumbing
+    def close(self) -> None:
+        if self._db is not None:
+            self._db.close()
+            self._db = None
+
+    def __enter__(self) -> "Session":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _transaction(self):
+        db = self._db
+
+        class _Tx:
+            def __enter__(self_inner):
+                db.execute("BEGIN IMMEDIATE")
+
+            def __exit__(self_inner, exc_type, exc, tb):
+                db.execute("COMMIT" if exc_type is None else "ROLLBACK")
+
+        return _Tx()
+
+    def meta(self) -> dict:
+        return {k: json.loads(v) for k, v in self._db.execute("SELECT key, value FROM meta")}
+
+    def _live(self) -> tuple[int, list[int], list[int]] | None:
+        row = self._db.execute(
+            "SELECT id, population, descendants FROM actions WHERE undone = 0 ORDER BY id DESC LIMIT 1"
+        ).fetchone()
+        return None if row is None else (row[0], json.loads(row[1]), json.loads(row[2]))
+
+    def _action(self, kind: str, params: dict, population: list[int], descendants: list[int]) -> int:
+        cur = self._db.execute(
+            "INSERT INTO actions (kind, params, population, descendants, created) VALUES (?, ?, ?, ?, ?)",
+            (kind, json.dumps(params), json.dumps(population), json.dumps(descendants), self._clock()),
+        )
+        return int(cur.lastrowid)
+
+    def _check_ids(self, ids) -> list[int]:
+        ids = [int(i) for i in ids]
+        if ids:
+            q = ",".join("?" * len(ids))
+            found = {r[0] for r in self._db.execute(f"SELECT id FROM individuals WHERE id IN ({q})", ids)}
+            missing = [i for i in ids if i not in found]
+            if missing:
+                raise EvolutionError(f"{self.path}: no individual {missing[0]} in this session")
+        return ids
+
+    # ------------------------------------------------------------------ state
+    @property
+    def population(self) -> list[int]:
+        live = self._live()
+        return [] if live is None else live[1]
+
+    @property
+    def descendants(self) -> list[int]:
+        live = self._live()
+        return [] if live is None else live[2]
+
+    def individual(self, ident: int) -> Individual:
+        row = self._db.execute(
+            "SELECT id, genome, parents, operator, params, created FROM individuals WHERE id = ?", (int(ident),)
+        ).fetchone()
+        if row is None:
+            raise EvolutionError(f"{self.path}: no individual {ident} in this session")
+        return Individual(row[0], Genome.loads(row[1]), tuple(json.loads(row[2])), row[3], json.loads(row[4]), row[5])
+
+    def count(self) -> int:
+        return int(self._db.execute("SELECT COUNT(*) FROM individuals").fetchone()[0])
+
+    def ratings(self) -> dict[int, float]:
+        """Latest rating per individual among live actions."""
+        rows = self._db.execute(
+            "SELECT r.individual, r.rating FROM ratings r JOIN actions a ON a.id = r.action "
+            "WHERE a.undone = 0 ORDER BY r.action"
+        )
+        return {int(i): float(v) for i, v in rows}
+
+    def saved(self) -> dict[str, int]:
+        """name → individual for live saves (a later save of a name replaces the earlier)."""
+        rows = self._db.execute(
+            "SELECT s.name, s.individual FROM saved s JOIN actions a ON a.id = s.action "
+            "WHERE a.undone = 0 ORDER BY s.action"
+        )
+        return {name: int(i) for name, i in rows}
+
+    def history(self) -> list[tuple[int, str, bool]]:
+        return [(int(i), k, bool(u)) for i, k, u in self._db.execute("SELECT id, kind, undone FROM actions ORDER BY id")]
+
+    # ------------------------------------------------------------------ actions
+    def add(self, individuals: list[NewIndividual], *, kind: str | None = None, params: dict | None = None) -> list[int]:
+        """One action: store `individuals`; they become the descendants of the last operation."""
+        if not individuals:
+            raise EvolutionError("session: an operation must create at least one individual")
+        kind = kind or individuals[0].operator
+        with self._transaction():
+            live = self._live()
+            population = [] if live is None else live[1]
+            for ind in individuals:
+                self._check_ids(ind.parents)
+            action = self._action(kind, params or {}, population, [])
+            ids = []
+            now = self._clock()
+            for ind in individuals:
+                cur = self._db.execute(
+                    "INSERT INTO individuals (genome, parents, operator, params, created, action) VALUES (?, ?, ?, ?, ?, ?)",
+                    (ind.genome.dumps(), json.dumps(list(ind.parents)), ind.operator, json.dumps(ind.params), now, action),
+                )
+                ids.append(int(cur.lastrowid))
+            self._db.execute("UPDATE actions SET descendants = ? WHERE id = ?", (json.dumps(ids), action))
+        return ids
+
+    def set_population(self, ids, *, kind: str = "population") -> int:
+        """One action: the population becomes `ids` (in order); descendants are kept."""
+        with self._transaction():
+            ids = self._check_ids(ids)
+            live = self._live()
+            return self._action(kind, {"population": ids}, list(dict.fromkeys(ids)), [] if live is None else live[2])
+
+    def adopt(self, ids) -> int:
+        """One action: add individuals (e.g. chosen descendants) to the population."""
+        merged = list(dict.fromkeys(self.population + [int(i) for i in ids]))
+        return self.set_population(merged, kind="adopt")
+
+    def drop(self, ids) -> int:
+        gone = {int(i) for i in ids}
+        return self.set_population([i for i in self.population if i not in gone], kind="drop")
+
+    def rate(self, ident: int, rating: float) -> int:
+        with self._transaction():
+            self._check_ids([ident])
+            live = self._live()
+            pop, desc = ([], []) if live is None else (live[1], live[2])
+            action = self._action("rate", {"individual": int(ident), "rating": float(rating)}, pop, desc)
+            self._db.execute("INSERT INTO ratings VALUES (?, ?, ?)", (int(ident), float(rating), action))
+        return action
+
+    def save(self, name: str, ident: int) -> int:
+        """One action: keep individual `ident` as the named Basic Motion `name`."""
+        if not name or not _NAME_RE.match(name):
+            raise EvolutionError(f"session: motion name {name!r}: use letters, digits, '_', '-' or '.'")
+        with self._transaction():
+            self._check_ids([ident])
+            live = self._live()
+            pop, desc = ([], []) if live is None else (live[1], live[2])
+            action = self._action("save", {"name": name, "individual": int(ident)}, pop, desc)
+            self._db.execute("INSERT INTO saved VALUES (?, ?, ?)", (name, int(ident), action))
+        return action
+
+    def undo(self) -> bool:
+        """Undo the last live action; False when there is nothing to undo."""
+        with self._transaction():
+            live = self._live()
+            if live is None:
+                return False
+            self._db.execute("UPDATE actions SET undone = 1 WHERE id = ?", (live[0],))
+        return True
+
+    # ------------------------------------------------------------------ export
+    def saved_motions(self, material) -> list:
+        """The live saved individuals as BasicMotions (name → motion of its genome)."""
+        motions = []
+        for name, ident in sorted(self.saved().items()):
+            ind = self.individual(ident)
+            motions.append(
+                material.motion(ind.genome, name=name, meta={"individual": ind.id, "parents": list(ind.parents),
+                                                             "operator": ind.operator, "created": ind.created})
+            )
+        return motions
+
+    def export(self, path: str | Path, material) -> Path:
+        """Write the saved motions to a library .glb (runtime.library.write_library)."""
+        from runtime.library import write_library
+        from runtime.motion import Library
+
+        motions = self.saved_motions(material)
+        if not motions:
+            raise EvolutionError(f"{self.path}: no saved motions to export (save one first)")
+        mesh = material.mesh
+        library = Library(mesh.n_vertices, motions, meta={"session": str(self.directory)})
+        extras = {"lines": {material.line.name: material.line.to_json()}, "material": material.params.to_json()}
+        write_library(Path(path), library, mesh, extras=extras)
+        return Path(path)

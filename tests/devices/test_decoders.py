@@ -1,0 +1,233 @@
+"""Decoders against byte literals written from the layouts in reference/devices.md."""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+
+from devices.decoders import (CyberGlove, Fastrak, FiveDT16, FiveDTClassic, FiveDTUSB, Flock, Midi,
+                              OpenGloves, SpaceMouse)
+from devices.decoders.osc import Osc, Vmc
+
+
+def vals(samples):
+    return {s.channel: s.value for s in samples}
+
+
+# -- 5DT -------------------------------------------------------------------------
+CLASSIC = b"\x80\x00\x33\x66\x99\xff\x80\x00\x31"  # 0x31 = low byte of the sum of bytes 0..7
+
+
+def test_5dt_classic_report_scaling():
+    v = vals(FiveDTClassic().feed(CLASSIC, 7))
+    assert v == pytest.approx({"thumb": 0.0, "index": 0.2, "middle": 0.4, "ring": 0.6, "little": 1.0,
+                               "pitch": 180 * 128 / 255, "roll": 0.0})
+
+
+def test_5dt_classic_resyncs_and_skips_trailers_split_anywhere():
+    d = FiveDTClassic()
+    stream = b"\x12\x34" + CLASSIC + b"\x55" + CLASSIC + b"\x40" + CLASSIC
+    out = []
+    for i in range(0, len(stream), 4):
+        out += d.feed(stream[i:i + 4])
+    assert len(out) == 21 and d.frames == 3
+    assert d.dropped == 2  # the garbage, not the trailers
+
+
+def test_5dt_classic_checksum_only_when_asked():
+    bad = CLASSIC[:8] + b"\x00"
+    assert len(FiveDTClassic().feed(bad)) == 7
+    d = FiveDTClassic(checksum="sum8")
+    assert d.feed(bad + CLASSIC) == FiveDTClassic().feed(CLASSIC)
+    assert d.checksum_errors >= 1  # the bad frame, and any 0x80 inside it tried as a start
+
+
+def test_5dt16_data_and_info_packets():
+    raw = list(range(0, 1600, 100))
+    pkt = b"<D" + struct.pack(">16H", *raw) + b"\x00>"
+    info = b"<I\x01\x02\x01\x01>"
+    d = FiveDT16()
+    v = vals(d.feed(info + b"zz" + pkt))
+    assert v["thumb_near"] == 0.0 and v["thumb_far"] == pytest.approx(100 / 4095)
+    assert v["little_far"] == pytest.approx(1300 / 4095) and len(v) == 14
+    assert d.info == {"version": 0x0102, "right_hand": True, "wireless": False}
+    assert d.dropped == 2
+
+
+def test_5dt_usb_report_5_and_14_sensors():
+    report = struct.pack(">16h", *[4096 * k // 16 for k in range(16)]) + bytes(32)
+    five = vals(FiveDTUSB(sensors=5).feed(report))
+    assert five["thumb"] == 0.0 and five["index"] == pytest.approx(3 / 16) and five["little"] == pytest.approx(12 / 16)
+    assert len(FiveDTUSB().feed(report)) == 14
+    assert FiveDTUSB().feed(b"\x01\x02") == []
+
+
+# -- CyberGlove ---------------------------------------------------------------------
+def test_cyberglove_18_with_status_and_22_without():
+    rec18 = b"S" + bytes(range(1, 19)) + b"\x06" + b"\x00"
+    d = CyberGlove()
+    v = vals(d.feed(rec18))
+    assert v["s0"] == 0.0 and v["s17"] == pytest.approx(17 / 253)
+    assert v["thumb_roll"] == 0.0 and v["wrist_yaw"] == pytest.approx(17 / 253)
+    assert v["wrist_button"] == 1.0 and v["light"] == 1.0
+    rec22 = b"G" + bytes([254] * 22) + b"\x00"
+    v = vals(d.feed(rec22))
+    assert v["s21"] == 1.0 and "wrist_button" not in v and v["index_dip"] == 1.0
+
+
+def test_cyberglove_recovers_a_record_glued_to_garbage():
+    rec = b"S" + bytes([128] * 18) + b"\x00"
+    d = CyberGlove(sensors=18)
+    out = d.feed(b"\x01\x02\x03" + rec + rec)
+    assert len(out) == 2 * 36 and d.errors == 0
+
+
+# -- OpenGloves ------------------------------------------------------------------------
+def test_opengloves_alpha_encoding_flags_splay_joints():
+    line = b"A1023B0C512D256E768F511G0P1023HL(AB)512(BAC)1023\r\n"
+    v = vals(OpenGloves().feed(line))
+    assert v["thumb"] == 1.0 and v["index"] == 0.0 and v["middle"] == pytest.approx(512 / 1023)
+    assert v["joy_x"] == pytest.approx(511 / 1023) and v["trigger"] == 1.0
+    assert v["joy_click"] == 1.0 and v["grab"] == 1.0 and v["pinch"] == 0.0
+    assert v["thumb_splay"] == pytest.approx(512 / 1023) and v["index_joint2"] == 1.0
+
+
+def test_opengloves_configurable_maximum_and_bad_lines():
+    d = OpenGloves(maximum=4095)
+    out = d.feed(b"A4095B2048\nA12Q99\nB4095\n")
+    assert vals(out[:10])["thumb"] == 1.0 and d.errors == 1 and d.frames == 2
+
+
+# -- Trackers ---------------------------------------------------------------------------
+def test_fastrak_binary_record():
+    rec = b"01 " + struct.pack("<3f4f", 10.0, -20.0, 30.0, 1.0, 0.0, 0.0, 0.0) + b" "
+    assert len(rec) == 32
+    d = Fastrak()
+    v = vals(d.feed(b"\xff" + rec[:10]) + d.feed(rec[10:]))
+    assert v["s1.x"] == pytest.approx(0.254) and v["s1.y"] == pytest.approx(-0.508)
+    assert v["s1.qw"] == 1.0 and v["s1.qz"] == 0.0
+
+
+def test_flock_pos_angles_words():
+    # word 0x4000 (=16384): lsb byte = (0x4000>>2)&0x7F = 0x00, msb = (0x4000>>9)&0x7F = 0x20
+    rec = bytes([0x80, 0x20]) + bytes([0x00, 0x60]) * 2 + bytes([0x00, 0x20]) * 3
+    d = Flock()
+    v = vals(d.feed(b"\x01\x02" + rec))
+    assert v["s1.x"] == pytest.approx(16384 * 36 / 32768 * 0.0254)
+    assert v["s1.y"] == pytest.approx(-16384 * 36 / 32768 * 0.0254)  # 0x60<<9 = 0xC000 = -16384
+    assert v["s1.az"] == pytest.approx(90.0) and d.dropped == 2
+
+
+def test_flock_new_sync_byte_breaks_a_short_record():
+    d = Flock(format="pos")
+    out = d.feed(bytes([0x80, 0x20, 0x00]) + bytes([0x80, 0x20, 0x00, 0x20, 0x00, 0x20]))
+    assert len(out) == 3 and d.errors == 1
+
+
+# -- SpaceMouse ------------------------------------------------------------------------
+def test_spacemouse_classic_reports():
+    d = SpaceMouse()
+    t = vals(d.feed(bytes([1]) + struct.pack("<3h", 350, -175, 0)))
+    r = vals(d.feed(bytes([2]) + struct.pack("<3h", 0, 700, -700)))
+    b = vals(d.feed(b"\x03\x02\x00"))
+    assert t == {"tx": 1.0, "ty": -0.5, "tz": 0.0}
+    assert r == {"rx": 0.0, "ry": 1.0, "rz": -1.0}
+    assert b == {"b0": 0.0, "b1": 1.0}
+
+
+def test_spacemouse_single_report_layout_and_garbage():
+    d = SpaceMouse()
+    v = vals(d.feed(bytes([1]) + struct.pack("<6h", 35, 70, 105, 140, 175, 210)))
+    assert v == pytest.approx({"tx": 0.1, "ty": 0.2, "tz": 0.3, "rx": 0.4, "ry": 0.5, "rz": 0.6})
+    assert d.feed(b"\x02\x01") == [] and d.errors == 1
+    assert d.feed(b"\x99\x00") == [] and d.ignored == 1
+    assert vals(d.feed(b"\x17\x50")) == {"battery": 0.8}
+
+
+# -- OSC / VMC ---------------------------------------------------------------------------
+# "/glove/index" ,f 0.5  and  "/glove/xy" ,ffs 1.0 2.0 "x"
+MSG = b"/glove/index\x00\x00\x00\x00,f\x00\x00\x3f\x00\x00\x00"
+MSG3 = b"/glove/xy\x00\x00\x00,ffs\x00\x00\x00\x00\x3f\x80\x00\x00\x40\x00\x00\x00x\x00\x00\x00"
+
+
+def test_osc_address_to_channel_and_extra_arguments():
+    assert vals(Osc().feed(MSG)) == {"glove.index": 0.5}
+    assert vals(Osc().feed(MSG3)) == {"glove.xy": 1.0, "glove.xy.1": 2.0}
+    assert vals(Osc(vectors=True).feed(MSG3)) == {"glove.xy": (1.0, 2.0)}
+
+
+def test_osc_bundle_with_timetag_is_one_batch():
+    tag = struct.pack(">II", 2208988800 + 100, 2**31)  # Unix 100.5 s
+    bundle = b"#bundle\x00" + tag + struct.pack(">i", len(MSG)) + MSG + struct.pack(">i", len(MSG3)) + MSG3
+    out = Osc().feed(bundle, 5)
+    assert [s.channel for s in out] == ["glove.index", "glove.xy", "glove.xy.1"]
+    assert all(s.device_time == 100.5 and s.host_ns == 5 for s in out)
+
+
+def test_osc_parse_errors_are_counted():
+    d = Osc()
+    assert d.feed(b"/x\x00\x00,i\x00\x00") == [] and d.errors == 1  # int argument missing
+    assert d.feed(b"#bundle\x00\x00") == [] and d.errors == 2
+
+
+def _osc(address, tags, *payload):
+    def pad(b):
+        return b + b"\x00" * (4 - len(b) % 4)
+    return pad(address) + pad(b"," + tags) + b"".join(payload)
+
+
+def test_vmc_blend_values_apply_atomically_both_spellings():
+    d = Vmc()
+    val1 = _osc(b"/VMC/Ext/Blend/Val", b"sf", b"eyeBlink_L\x00\x00", struct.pack(">f", 0.25))
+    val2 = _osc(b"/VMC/Ext/Blend/Val", b"sf", b"jawOpen\x00", struct.pack(">f", 0.75))
+    apply = _osc(b"/VMC/Ext/Blend/Apply", b"")
+    assert d.feed(val1) == [] and d.feed(val2) == []
+    out = d.feed(apply)
+    assert vals(out) == {"eyeBlinkLeft": 0.25, "jawOpen": 0.75}
+    assert d.feed(apply) == []
+
+
+def test_vmc_bone_and_root_pose_ignoring_unknown_and_extra():
+    pose = struct.pack(">7f", 1, 2, 3, 0, 0, 0, 1)
+    bone = _osc(b"/VMC/Ext/Bone/Pos", b"sfffffff", b"Head\x00\x00\x00\x00", pose)
+    root = _osc(b"/VMC/Ext/Root/Pos", b"sffffffff", b"root\x00\x00\x00\x00", pose, struct.pack(">f", 9))
+    other = _osc(b"/VMC/Ext/Cam", b"f", struct.pack(">f", 1))
+    d = Vmc()
+    v = vals(d.feed(bone) + d.feed(root) + d.feed(other))
+    assert v["Head.px"] == 1.0 and v["Head.qw"] == 1.0 and v["root.pz"] == 3.0
+    assert len(v) == 14 and d.ignored == 1 and d.errors == 0
+
+
+# -- MIDI ----------------------------------------------------------------------------------
+def test_midi_notes_bend_program_running_status():
+    d = Midi()
+    out = d.feed(bytes([0x90, 36, 127, 38, 64, 0xF8, 36, 0, 0x80, 38, 10, 0xE1, 0x7F, 0x7F, 0xC2, 5]))
+    assert [(s.channel, round(s.value, 4)) for s in out] == [
+        ("note.36", 1.0), ("note.38", round(64 / 127, 4)), ("note.36", 0.0), ("note.38", 0.0),
+        ("bend.2", round(8191 / 8192, 4)), ("program.3", 5.0)]
+
+
+def test_midi_14bit_cc_pairs_and_msb_reset():
+    d = Midi()
+    out = d.feed(bytes([0xB0, 7, 100]))
+    assert vals(out) == {"cc.1.7": pytest.approx(100 / 127)}
+    out = d.feed(bytes([0xB0, 39, 64]))  # LSB of CC 7
+    assert vals(out) == {"cc.1.7": pytest.approx((100 << 7 | 64) / 16383)}
+    out = d.feed(bytes([0xB0, 7, 50]))  # new MSB resets the LSB
+    assert vals(out) == {"cc.1.7": pytest.approx((50 << 7) / 16383)}
+    assert vals(d.feed(bytes([0xB3, 74, 127]))) == {"cc.4.74": 1.0}
+
+
+def test_midi_nrpn():
+    d = Midi()
+    out = d.feed(bytes([0xB0, 99, 1, 98, 2, 6, 64, 38, 1]))
+    assert [s.channel for s in out] == ["nrpn.1.130", "nrpn.1.130"]
+    assert out[-1].value == pytest.approx((64 << 7 | 1) / 16383)
+    assert vals(d.feed(bytes([0xB0, 101, 0, 100, 0, 6, 2]))) == {"cc.1.6": pytest.approx(2 / 127)}
+
+
+def test_midi_sysex_and_cut_messages():
+    d = Midi()
+    out = d.feed(bytes([0xF0, 1, 2, 3, 0xF7, 0x90, 60, 0xB0, 1, 127]))
+    assert vals(out) == {"cc.1.1": 1.0} and d.errors == 1

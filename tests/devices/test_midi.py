@@ -1,0 +1,76 @@
+"""MIDI through real JACK MIDI ports (dummy driver), and MIDI files with their timing."""
+
+from __future__ import annotations
+
+import pytest
+
+import devices
+
+pytestmark = pytest.mark.devices
+
+
+def test_jack_port_cc14_nrpn_notes_bend_program(jack, store, wait):
+    mido = jack
+    out = mido.open_output("mimesys-desk", virtual=True)
+    try:
+        with devices.open("midi://mimesys-desk", alias="desk", store=store) as dev:
+            assert wait(lambda: dev.state.value == "live"), dev.last_error
+            M = mido.Message
+            for m in (M("control_change", channel=0, control=7, value=100),
+                      M("control_change", channel=0, control=39, value=64),
+                      M("control_change", channel=1, control=99, value=0),
+                      M("control_change", channel=1, control=98, value=5),
+                      M("control_change", channel=1, control=6, value=127),
+                      M("control_change", channel=1, control=38, value=127),
+                      M("note_on", note=36, velocity=127), M("note_off", note=38, velocity=0),
+                      M("pitchwheel", channel=2, pitch=-8192), M("program_change", channel=3, program=9)):
+                out.send(m)
+            assert wait(lambda: store.get("desk.program.4") is not None)
+            assert store.get("desk.cc.1.7").value == pytest.approx((100 << 7 | 64) / 16383)
+            assert store.get("desk.nrpn.2.5").value == 1.0
+            assert store.get("desk.note.36").value == 1.0 and store.get("desk.note.38").value == 0.0
+            assert store.get("desk.bend.3").value == -1.0 and store.get("desk.program.4").value == 9.0
+            assert dev.port_name and "mimesys-desk" in dev.port_name
+    finally:
+        out.close()
+
+
+def test_jack_port_unplug_replug(jack, store, wait):
+    mido = jack
+    out = mido.open_output("mimesys-replug", virtual=True)
+    dev = devices.open("midi://mimesys-replug?check=0.1&retry_max=0.2", alias="desk", store=store)
+    try:
+        assert wait(lambda: dev.state.value == "live"), dev.last_error
+        out.close()
+        assert wait(lambda: dev.state.value == "lost")
+        out = mido.open_output("mimesys-replug", virtual=True)
+        assert wait(lambda: dev.state.value == "live" and dev.counters.reconnects >= 1)
+        out.send(mido.Message("control_change", channel=0, control=1, value=127))
+        assert wait(lambda: store.get("desk.cc.1.1") is not None)
+    finally:
+        dev.close()
+        out.close()
+
+
+def test_midifile_plays_with_its_timing(tmp_path, store, wait):
+    mido = pytest.importorskip("mido")
+    mf = mido.MidiFile(ticks_per_beat=480)
+    track = mido.MidiTrack()
+    mf.tracks.append(track)
+    track.append(mido.MetaMessage("set_tempo", tempo=500000, time=0))  # 120 bpm: 480 ticks = 0.5 s
+    track.append(mido.Message("note_on", note=60, velocity=100, time=0))
+    track.append(mido.Message("control_change", control=1, value=64, time=48))  # 0.05 s
+    track.append(mido.Message("note_off", note=60, velocity=0, time=48))
+    path = str(tmp_path / "t.mid")
+    mf.save(path)
+    got = []
+    dev = devices.make(f"midifile://{path}?speed=1", alias="mf", store=store)
+    dev.subscribe(lambda alias, samples: got.extend((s.channel, s.value, s.host_ns) for s in samples))
+    dev.open()
+    assert dev.wait_ended(10)
+    assert [(c, round(v, 3)) for c, v, _ in got] == [("note.60", round(100 / 127, 3)), ("cc.1.1", round(64 / 127, 3)),
+                                                      ("note.60", 0.0)]
+    gaps = [(got[i + 1][2] - got[i][2]) / 1e9 for i in range(2)]
+    assert all(g >= 0.045 for g in gaps)  # never early; lateness is not asserted (shared CPUs)
+    fast = devices.open(f"midifile://{path}?speed=0", alias="mf2", store=store)
+    assert fast.wait_ended(10) and fast.counters.samples == 3

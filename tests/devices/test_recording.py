@@ -1,0 +1,188 @@
+"""Recording takes (MCAP), reading them back, replaying them, and surviving SIGKILL."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import time
+
+import pytest
+
+import devices
+from devices.recording import Recorder
+from devices.take import read_take, take_info
+
+pytest.importorskip("mcap")
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SIMS = {"glove": "sim://glove?seed=1&rate=120&noise=0.01", "body": "sim://tracker?seed=2&rate=120",
+        "face": "sim://face?seed=3&rate=60&noise=0.02"}
+
+
+def make_take(path: str, seconds: float) -> dict:
+    """Record the three simulated performers for `seconds` of virtual time (faster than realtime).
+
+    Returns what each device produced, in order: {alias: [(channel, value, host_ns), ...]}.
+    """
+    produced: dict = {a: [] for a in SIMS}
+    start = time.monotonic_ns()
+    store = devices.ChannelStore()
+    devs = []
+    with Recorder(path) as rec:
+        for alias, url in SIMS.items():
+            d = devices.make(f"{url}&realtime=0&duration={seconds}", alias=alias, store=store)
+            d.start_ns = start  # one virtual clock for all three
+            d.subscribe(lambda a, samples: produced[a].extend((s.channel, s.value, s.host_ns) for s in samples))
+            rec.attach(d)
+            devs.append(d)
+        for d in devs:
+            d.open()
+        for d in devs:
+            assert d.wait_ended(60)
+    return produced
+
+
+@pytest.fixture(scope="module")
+def take60(tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("take") / "take60.mcap")
+    return path, make_take(path, 60.0)
+
+
+def cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "runtime.cli", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_take_holds_every_sample_with_a_json_schema(take60):
+    path, produced = take60
+    take = read_take(path)
+    assert take.complete and take.error is None
+    assert take.devices == {a: f"{u}&realtime=0&duration=60.0" for a, u in SIMS.items()}
+    for alias, seq in produced.items():
+        assert [(s.channel, s.value, s.host_ns) for _, s in take.samples(alias)] == seq
+    assert take.duration_s == pytest.approx(60.0, abs=0.02)
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    schema = next(iter(summary.schemas.values()))
+    assert schema.encoding == "jsonschema" and json.loads(schema.data)["type"] == "object"
+    assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+    assert sorted(c.topic for c in summary.channels.values()) == sorted(SIMS)
+
+
+def test_60s_take_of_three_devices_replays_sample_exact(take60):
+    path, produced = take60
+    take = read_take(path)
+    order = [(a, s.channel, s.value) for a, s in take.samples()]
+    seen = []
+    store = devices.ChannelStore()
+    dev = devices.make(f"replay://{path}?speed=0", alias="replay", store=store)
+    dev.subscribe(lambda alias, samples: seen.extend((alias, s.channel, s.value) for s in samples))
+    dev.open()
+    assert dev.wait_ended(120)
+    assert seen == order  # values and order, all three devices interleaved by time
+    for alias, seq in produced.items():
+        assert [(c, v) for a, c, v in seen if a == alias] == [(c, v) for c, v, _ in seq]
+    assert store.get("face.jawOpen").value == [v for a, c, v in order if c == "jawOpen"][-1]
+
+
+def _timing_errors(path: str) -> list[float]:
+    """Replay at speed 1; per batch: |emitted offset - recorded offset| in ms."""
+    take = read_take(path)
+    emitted = []
+    dev = devices.make(f"replay://{path}?speed=1")
+    dev.subscribe(lambda alias, samples: emitted.append(samples[0].host_ns))
+    dev.open()
+    assert dev.wait_ended(take.duration_s * 3 + 30)
+    rec = [b.log_ns for b in take.batches]
+    assert len(emitted) == len(rec)
+    return [abs((e - emitted[0]) - (r - rec[0])) / 1e6 for e, r in zip(emitted, rec)]
+
+
+def test_replay_timing_within_2ms(tmp_path):
+    """Median timing error of a replay at speed 1 stays under 2 ms (robust to a loaded machine)."""
+    path = str(tmp_path / "take3.mcap")
+    make_take(path, 3.0)
+    errors = _timing_errors(path)
+    assert statistics.median(errors) < 2.0, f"median {statistics.median(errors):.3f} ms"
+
+
+@pytest.mark.slow
+def test_replay_timing_of_the_60s_take(take60):
+    errors = _timing_errors(take60[0])
+    assert statistics.median(errors) < 2.0, f"median {statistics.median(errors):.3f} ms"
+
+
+def test_replay_options(take60, wait):
+    path, produced = take60
+    with pytest.raises(ValueError, match="speed"):
+        devices.open(f"replay://{path}?speed=-1")
+    store = devices.ChannelStore()
+    d = devices.open(f"replay://{path}?speed=0&device=face", alias="f2", store=store)
+    assert d.wait_ended(60)
+    assert d.counters.samples == len(produced["face"])
+    assert all(c.startswith("f2.") for c in store.channels())
+    assert "glove.index" in devices.channels(f"replay://{path}")
+
+
+@pytest.mark.devices
+def test_recorder_killed_with_sigkill_leaves_a_readable_take(tmp_path):
+    pytest.importorskip("runtime.cli")
+    path = str(tmp_path / "killed.mcap")
+    proc = subprocess.Popen([sys.executable, "-m", "runtime.cli", "record", "--quiet",
+                             "--input", "g=sim://glove?rate=200", "--input", "b=sim://tracker?rate=100",
+                             "-o", path], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        def flushed():
+            try:
+                return take_info(path)["devices"].get("g", {}).get("samples", 0) > 0
+            except devices.DeviceError:
+                return False
+        deadline = time.monotonic() + 30
+        while not flushed() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.5)
+        kill_ns = time.monotonic_ns()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    r = cli("take", "info", path, "--json")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert info["complete"] is False and info["devices"]["g"]["samples"] > 0
+    assert info["devices"]["b"]["channels"]["s1.qw"] > 0
+    last = max(b.log_ns for b in read_take(path).batches)
+    # flushed every second; 1 s of slack for a loaded machine
+    assert kill_ns - last < 2.0e9, f"lost {(kill_ns - last) / 1e9:.2f} s"
+    text = cli("take", "info", path)
+    assert text.returncode == 0 and "unfinished, recovered" in text.stdout
+
+
+@pytest.mark.devices
+def test_record_cli_take_info_and_replay_to_osc(tmp_path, wait):
+    pytest.importorskip("runtime.cli")
+    path = str(tmp_path / "cli.mcap")
+    r = cli("record", "--input", "g=sim://glove?rate=100&duration=1&realtime=0",
+            "--input", "f=sim://face?rate=50&duration=1&realtime=0", "-o", path)
+    assert r.returncode == 0, r.stderr
+    assert "g: 700" in r.stderr  # the live line of counts per device
+    info = json.loads(cli("take", "info", path, "--json").stdout)
+    assert set(info) >= {"duration_s", "devices"}
+    assert info["devices"]["g"]["samples"] == 700 and info["devices"]["g"]["channels"]["index"] == 100
+    assert info["devices"]["f"]["url"].startswith("sim://face") and info["complete"]
+    store = devices.ChannelStore()
+    with devices.open("osc://127.0.0.1:0", alias="net", store=store) as rx:
+        r = cli("replay", path, "--to", f"osc://127.0.0.1:{rx.address[1]}", "--speed", "0")
+        assert r.returncode == 0, r.stderr
+        assert wait(lambda: rx.counters.samples == 700 + 50 * 52)
+    take = read_take(path)
+    last_index = [s.value for a, s in take.samples("g") if s.channel == "index"][-1]
+    assert store.get("net.g.index").value == pytest.approx(last_index, rel=1e-6)  # float32 on the wire
+    bad = cli("take", "info", str(tmp_path / "missing.mcap"))
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "error" in bad.stderr

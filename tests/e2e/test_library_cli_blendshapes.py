@@ -1,0 +1,157 @@
+"""A real morph-target set made by another tool, through ``mimesys library import`` and ``render``.
+
+Data: the Khronos sample "AnimatedMorphCube" (exported by glTF Tools for Unity: 24
+vertices, targets "thin" and "angle"), fetched by tests/data/fetch_blendshapes.sh from
+Debian's assimp-testmodels package into the git-ignored cache. The glTF is read here
+with plain json + numpy (not runtime.gltf) and written out as a blend-shape OBJ set:
+neutral.obj (with faces) and one OBJ per target holding neutral + target delta. That
+set is imported by the CLI and must reproduce each target to 1e-6·d_max and linear
+combinations to 1e-5·d_max — through the Library, and through ``mimesys render
+--positions``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+FETCH = REPO / "tests" / "data" / "fetch_blendshapes.sh"
+CTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+SIZES = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}
+
+
+def mimesys(*args) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "runtime.cli", *map(str, args)], capture_output=True, text=True,
+                          cwd=REPO, env=env, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def morph_cube() -> Path:
+    """The cached .gltf (fetched on first use); skip with the reason when it cannot be fetched."""
+    cache = Path(os.environ.get("MIMESYS_CACHE", REPO / ".cache" / "mimesys")) / "blendshapes"
+    gltf = cache / "AnimatedMorphCube" / "AnimatedMorphCube.gltf"
+    if not gltf.exists():
+        r = subprocess.run(["bash", str(FETCH), str(cache)], capture_output=True, text=True, timeout=600)
+        if r.returncode != 0 or not gltf.exists():
+            pytest.skip(f"real blend-shape set not available ({FETCH.name}: {r.stderr.strip() or r.returncode})")
+    return gltf
+
+
+def read_morph_set(path: Path):
+    """(neutral (V,3) float32, faces (F,3), {name: target positions (V,3) float32}) of mesh 0, primitive 0."""
+    doc = json.loads(path.read_text())
+    buffers = [(path.parent / b["uri"]).read_bytes() for b in doc["buffers"]]
+
+    def accessor(i):
+        a = doc["accessors"][i]
+        bv = doc["bufferViews"][a["bufferView"]]
+        dt = np.dtype(CTYPES[a["componentType"]])
+        n = SIZES[a["type"]]
+        assert bv.get("byteStride", dt.itemsize * n) == dt.itemsize * n  # tightly packed in this file
+        start = bv.get("byteOffset", 0) + a.get("byteOffset", 0)
+        return np.frombuffer(buffers[bv["buffer"]], dt, a["count"] * n, start).reshape(a["count"], n)
+
+    (prim,) = doc["meshes"][0]["primitives"]
+    neutral = accessor(prim["attributes"]["POSITION"]).astype(np.float32)
+    faces = accessor(prim["indices"]).reshape(-1, 3)
+    targets = {}
+    for t in prim["targets"]:
+        name = doc["accessors"][t["POSITION"]]["name"]
+        targets[name] = (neutral.astype(np.float64) + accessor(t["POSITION"])).astype(np.float32)
+    return neutral, faces, targets
+
+
+def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray | None = None) -> Path:
+    # %.9g round-trips float32 exactly, so the OBJ set is the glTF's data, not an approximation
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in verts]
+    if faces is not None:
+        lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def imported(morph_cube, tmp_path_factory):
+    neutral, faces, targets = read_morph_set(morph_cube)
+    assert neutral.shape == (24, 3) and sorted(targets) == ["angle", "thin"]
+    d = tmp_path_factory.mktemp("morphcube")
+    write_obj(d / "neutral.obj", neutral, faces)
+    objs = [write_obj(d / f"{name}.obj", pos) for name, pos in targets.items()]
+    r = mimesys("library", "import", d / "neutral.obj", *objs, "-o", d / "lib.glb")
+    assert r.returncode == 0, r.stderr
+    d_max = float(np.linalg.norm(neutral.max(0).astype(np.float64) - neutral.min(0)))
+    return d, neutral, targets, d_max
+
+
+def test_each_target_is_reproduced(imported):
+    from runtime.library import read_library
+
+    d, neutral, targets, d_max = imported
+    lib = read_library(d / "lib.glb")
+    assert lib.names == list(targets)
+    for name, pos in targets.items():
+        got = neutral.astype(np.float64) + lib[name].dense(len(neutral), 1.0)
+        err = np.abs(got - pos.astype(np.float64)).max()
+        print(f"{name}: support {lib[name].support}/{len(neutral)}, max error {err / d_max:.2e}·d_max")
+        assert err <= 1e-6 * d_max
+
+
+def test_linear_combinations(imported):
+    from runtime.library import read_library
+
+    d, neutral, targets, d_max = imported
+    lib = read_library(d / "lib.glb")
+    deltas = np.stack([targets[n].astype(np.float64) - neutral for n in lib.names])
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for w in rng.uniform(0, 1, (50, len(lib))):
+        want = np.tensordot(w, deltas, axes=1)
+        worst = max(worst, float(np.abs(lib.displacement(w) - want).max()))
+    print(f"linear combinations: max error {worst / d_max:.2e}·d_max")
+    assert worst <= 1e-5 * d_max
+
+
+def test_the_gltf_itself_reads_as_the_same_library(imported, morph_cube):
+    from runtime.library import read_library
+
+    d, neutral, targets, d_max = imported
+    direct = read_library(morph_cube)  # names from the Unity exporter's accessor names
+    ours = read_library(d / "lib.glb")
+    assert direct.names == ours.names
+    for a, b in zip(direct, ours):
+        np.testing.assert_allclose(a.dense(24), b.dense(24), rtol=0, atol=1e-6 * d_max)
+
+
+def test_through_mimesys_render_positions(imported):
+    d, neutral, targets, d_max = imported
+    help_text = mimesys("render", "--help")
+    if help_text.returncode != 0 or "--positions" not in help_text.stdout:
+        pytest.skip("`mimesys render --positions` is not available in this build")
+    names = list(targets)
+    rng = np.random.default_rng(1)
+    rows = np.concatenate([np.eye(len(names)), rng.uniform(0, 1, (6, len(names))), np.zeros((1, len(names)))])
+    (d / "rig.toml").write_text('name = "morphcube"\nmesh = "neutral.obj"\nlibrary = "lib.glb"\n')
+    csv = d / "weights.csv"
+    # one row per second and --fps 1: frame i samples row i exactly (no interpolation between rows)
+    csv.write_text("time," + ",".join(names) + "\n"
+                   + "".join(f"{i}," + ",".join(f"{x:.17g}" for x in row) + "\n" for i, row in enumerate(rows)))
+    out = d / "positions.npz"
+    r = mimesys("render", d, "--weights", csv, "--output", "null://", "--fps", "1", "--positions", out)
+    assert r.returncode == 0, r.stderr
+    with np.load(out, allow_pickle=False) as z:
+        positions = z["positions"]
+    assert positions.shape == (len(rows), 24, 3) and positions.dtype == np.float32
+    deltas = np.stack([targets[n].astype(np.float64) - neutral for n in names])
+    for i, w in enumerate(rows):
+        want = neutral + np.tensordot(w, deltas, axes=1)
+        err = float(np.abs(positions[i] - want).max())
+        limit = 1e-6 if np.count_nonzero(w) == 1 and w.max() == 1 else 1e-5
+        assert err <= limit * d_max, (i, w, err / d_max)
