@@ -26,7 +26,8 @@ class OscSender:
         self.sent = 0
         self.errors = 0
 
-    def _send(self, elements: list[bytes]) -> None:
+    def send_messages(self, elements: list[bytes]) -> None:
+        """Send encoded messages as bundles of at most MAX_DATAGRAM bytes."""
         packets, cur, size = [], [], 16
         for e in elements:  # split bundles that would exceed a safe datagram size
             if cur and size + len(e) + 4 > MAX_DATAGRAM:
@@ -51,7 +52,7 @@ class OscSender:
         return out
 
     def send(self, alias: str, samples: list) -> None:
-        self._send(self.messages(alias, samples))
+        self.send_messages(self.messages(alias, samples))
 
     def close(self) -> None:
         self.sock.close()

@@ -2,7 +2,9 @@
 
 Distances are computed (or read from the cache) before the clock starts, as in a
 session. The loop is what a session does: a population of random individuals, then
-random / mutate / mate in turn, each child turned into a ``BasicMotion``. Beside it,
+operations random / mutate / mate in turn, each making ``batch`` descendants (the
+studio's row of descendants, default 8) turned into ``BasicMotion``s by one
+``Material.motions`` call; ``motions_per_s_one_at_a_time`` is the same with batch 1. Beside it,
 scipy's ``RBFInterpolator`` (thin-plate spline) over the same data points (the line
 vertices) and values (their 3·S polyline samples), evaluated on the same support.
 
@@ -33,19 +35,29 @@ def synthetic_case(frequency: int = 45):
     return mesh, trace_line(mesh, "mouth", anchors), {"axis": "x", "center": 0.0}
 
 
-def _motion_rate(material: Material, frame: LineFrame, rng: np.random.Generator, n: int) -> float:
+def _motion_rate(material: Material, frame: LineFrame, rng: np.random.Generator, n: int, batch: int) -> float:
+    """Motions per second: operations of `batch` descendants each (random / mutate / mate in turn)."""
     population = [random_genome(frame, rng)[0] for _ in range(8)]
+    made = 0
     start = time.perf_counter()
-    for i in range(n):
-        op = i % 3
+    step = 0
+    while made < n:
+        op = step % 3
         if op == 0:
-            g, _ = random_genome(frame, rng)
+            children = [random_genome(frame, rng)[0] for _ in range(batch)]
         elif op == 1:
-            g, _ = mutate(population[i % 8], rng.uniform(0.3, 0.9, frame.k), frame, rng)
+            parent = population[step % 8]
+            children = [mutate(parent, rng.uniform(0.3, 0.9, frame.k), frame, rng)[0] for _ in range(batch)]
         else:
-            g, _ = mate([population[i % 8], population[(i + 3) % 8]], frame, rng)
-        material.motion(g)
-    return n / (time.perf_counter() - start)
+            a, b = population[step % 8], population[(step + 3) % 8]
+            children = [mate([a, b], frame, rng)[0] for _ in range(batch)]
+        if batch == 1:
+            material.motion(children[0])
+        else:
+            material.motions(children)
+        made += batch
+        step += 1
+    return made / (time.perf_counter() - start)
 
 
 def _rbf_rate(material: Material, frame: LineFrame, rng: np.random.Generator, n: int) -> float | None:
@@ -75,6 +87,7 @@ def bench_material(
     rbf_motions: int = 40,
     seed: int = 0,
     method: str | None = None,
+    batch: int = 8,
 ) -> dict:
     """Run the benchmark; returns the JSON-able result (see module docstring)."""
     name = "synthetic head"
@@ -91,8 +104,9 @@ def bench_material(
     frame = LineFrame.of(mesh, line, params.samples, symmetry)
     rng = np.random.default_rng(seed)
     with single_threaded_blas() as limited:
-        _motion_rate(material, frame, rng, min(200, motions))  # warm-up: caches, allocator
-        rate = _motion_rate(material, frame, rng, motions)
+        _motion_rate(material, frame, rng, min(200, motions), batch)  # warm-up: caches, allocator
+        rate = _motion_rate(material, frame, rng, motions, batch)
+        single = _motion_rate(material, frame, rng, max(motions // 4, 1), 1)
         rbf = _rbf_rate(material, frame, rng, rbf_motions)
     return {
         "mesh": name,
@@ -105,7 +119,9 @@ def bench_material(
         "inner": params.inner,
         "samples": params.samples,
         "motions": motions,
+        "batch": batch,
         "motions_per_s": round(rate, 1),
+        "motions_per_s_one_at_a_time": round(single, 1),
         "rbf_motions_per_s": None if rbf is None else round(rbf, 2),
         "speedup_vs_rbf": None if rbf is None else round(rate / rbf, 1),
         "target_motions_per_s": 1000,

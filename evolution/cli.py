@@ -50,6 +50,7 @@ def _bench_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rbf-motions", type=int, default=40, help="RBF interpolations to time (default 40)")
     p.add_argument("--elasticity", type=float, help="override e (synthetic default 0.3)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--batch", type=int, default=8, help="descendants per operation (default 8)")
     p.add_argument("--json", action="store_true", help="print JSON only")
 
 
@@ -57,7 +58,9 @@ def _bench(args) -> int:
     from .bench import bench_material, bench_rig
     from .material import MaterialParams
 
-    kw = dict(motions=args.motions, rbf_motions=args.rbf_motions, seed=args.seed)
+    if args.batch < 1 or args.motions < 1:
+        raise ValueError(f"--batch and --motions must be >= 1, got {args.batch} and {args.motions}")
+    kw = dict(motions=args.motions, rbf_motions=args.rbf_motions, seed=args.seed, batch=args.batch)
     if args.rig:
         if args.elasticity is not None:
             from runtime.rig import load_rig

@@ -170,15 +170,9 @@ class Material:
         pos = np.arange(total) - np.repeat(starts, counts)
         return self._order[cols, pos], cols
 
-    def _interpolate(self, values: np.ndarray, a: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """(m, D) float32 Σ_i w_i λ_i values_i for data values (n, D) float64."""
+    def _correct(self, out: np.ndarray, values: np.ndarray, a: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Turn out = Q·diag(s)·values (m, D) into Σ_i w_i λ_i values_i: fix the pairs with r_i < a_i."""
         rows, cols = self._saturated(a)
-        if rows.size > DENSE_FRACTION * self._Q.size:  # large a_i: the dense min() is cheaper
-            buf = np.multiply(self._Q, s.astype(np.float32))
-            np.minimum(buf, self._W, out=buf)
-            return buf @ values.astype(np.float32)
-        v32 = values.astype(np.float32)
-        out = self._Q @ (values * s[:, None]).astype(np.float32)
         if rows.size:
             flat = rows * len(a) + cols
             coef = self._W.ravel()[flat] - self._Q.ravel()[flat] * s[cols].astype(np.float32)
@@ -190,15 +184,45 @@ class Material:
             inv = (np.cumsum(mark) - 1)[rows]
             block = np.zeros((len(uniq), len(a)), np.float32)
             block[inv, cols] = coef
-            out[uniq] += block @ v32
+            out[uniq] += block @ values.astype(np.float32)
         return out
 
-    def offsets(self, genome: Genome | np.ndarray) -> np.ndarray:
-        """(S, m, 3) float32 samples p(j/S) of every support vertex (mesh units).
+    def _dense(self, values: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """(m, D) float32 by the full min(W, Q·s) — cheaper when most a_i are large."""
+        buf = np.multiply(self._Q, s.astype(np.float32))
+        np.minimum(buf, self._W, out=buf)
+        return buf @ values.astype(np.float32)
 
-        A genome of translations only has samples c_i(j/S) = (j/S)·c_i(1), and λ does not
-        depend on j, so f(j/S) = (j/S)·f(1): one product with 3 columns instead of 3·S.
+    def _interpolate_many(self, items: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[np.ndarray]:
+        """Σ_i w_i λ_i values_i (m, D_g) float32 for each (values (n, D_g), a (n,), s (n,)).
+
+        One matrix product Q @ [s_1∘values_1 | s_2∘values_2 | …] serves the whole batch:
+        Q (m × n float32, a few MB) is read once instead of once per motion.
         """
+        outs: list[np.ndarray | None] = [None] * len(items)
+        batch = []
+        for g, (values, a, s) in enumerate(items):
+            if self._saturated_count(a) > DENSE_FRACTION * self._Q.size:
+                outs[g] = self._dense(values, s)
+            else:
+                batch.append(g)
+        if batch:
+            stacked = np.concatenate([items[g][0] * items[g][2][:, None] for g in batch], axis=1).astype(np.float32)
+            product = self._Q @ stacked
+            col = 0
+            for g in batch:
+                values, a, s = items[g]
+                width = values.shape[1]
+                outs[g] = self._correct(np.ascontiguousarray(product[:, col : col + width]), values, a, s)
+                col += width
+        return outs
+
+    def _saturated_count(self, a: np.ndarray) -> int:
+        ends = np.searchsorted(self._r_flat, a + self._offset, side="left")
+        return int(np.sum(ends - self.n_support * np.arange(len(a))))
+
+    def _prepare(self, genome: Genome | np.ndarray):
+        """(values (n, D), a, s, S, linear) for one genome or one (n, S, 3) coefficient array."""
         if isinstance(genome, Genome):
             c = self.coefficients(genome)
             linear = all(p.kind == "translation" for p in genome.paths)
@@ -207,26 +231,57 @@ class Material:
             linear = False
         n, S, _ = c.shape
         a, s = self._scales(c)
-        if linear:
-            end = self._interpolate(c[:, -1, :], a, s)  # (m, 3)
-            t = (np.arange(1, S + 1, dtype=np.float32) / np.float32(S))[:, None, None]
-            return t * end[None]
-        out = self._interpolate(c.reshape(n, S * 3), a, s)  # (m, 3S) = (m, S, 3)
-        # to (S, m, 3): move whole xyz triples as 12-byte items (4× faster than a float copy)
-        triples = np.ascontiguousarray(out).view(_TRIPLE)  # (m, S)
-        return np.ascontiguousarray(triples.T).view(np.float32).reshape(S, -1, 3)
+        values = c[:, -1, :] if linear else c.reshape(n, S * 3)
+        return values, a, s, S, linear
+
+    def offsets_many(self, genomes) -> list[np.ndarray]:
+        """(S, m, 3) float32 samples p(j/S) of every support vertex (mesh units), per genome.
+
+        A genome of translations only has samples c_i(j/S) = (j/S)·c_i(1), and λ does not
+        depend on j, so f(j/S) = (j/S)·f(1): 3 columns in the product instead of 3·S.
+        """
+        prepared = [self._prepare(g) for g in genomes]
+        outs = self._interpolate_many([(v, a, s) for v, a, s, _, _ in prepared])
+        result = []
+        for out, (_, _, _, S, linear) in zip(outs, prepared):
+            if linear:
+                t = (np.arange(1, S + 1, dtype=np.float32) / np.float32(S))[:, None, None]
+                res = np.empty((S,) + out.shape, np.float32)
+                np.multiply(t, out[None], out=res)
+                result.append(res)
+            else:
+                # (m, S, 3) → (S, m, 3): move whole xyz triples as 12-byte items (4× faster)
+                triples = np.ascontiguousarray(out).view(_TRIPLE)  # (m, S)
+                result.append(np.ascontiguousarray(triples.T).view(np.float32).reshape(S, -1, 3))
+        return result
+
+    def offsets(self, genome: Genome | np.ndarray) -> np.ndarray:
+        """(S, m, 3) float32 samples p(j/S) of every support vertex (mesh units)."""
+        return self.offsets_many([genome])[0]
 
     def end_offsets(self, genome: Genome | np.ndarray) -> np.ndarray:
         """(m, 3) float32 p(1) of every support vertex: the motion at weight 1, for scoring."""
         c = self.coefficients(genome) if isinstance(genome, Genome) else np.asarray(genome, np.float64)
         a, s = self._scales(c)
-        return self._interpolate(c[:, -1, :], a, s)
+        return self._interpolate_many([(c[:, -1, :], a, s)])[0]
+
+    def motions(self, genomes, names=None, metas=None) -> list[BasicMotion]:
+        """Basic Motions of several genomes at once (one matrix product for the batch)."""
+        names = names or ["individual"] * len(genomes)
+        metas = metas or [None] * len(genomes)
+        return [
+            BasicMotion(name=nm, indices=self.support, offsets=off, meta=self._meta(g, md))
+            for g, off, nm, md in zip(genomes, self.offsets_many(genomes), names, metas)
+        ]
+
+    def _meta(self, genome: Genome, meta: dict | None) -> dict:
+        info = {"genome": genome.to_json(), "line": self.line.name, "material": self.params.to_json()}
+        info.update(meta or {})
+        return info
 
     def motion(self, genome: Genome, name: str = "individual", meta: dict | None = None) -> BasicMotion:
         """The Basic Motion of `genome` (sparse on `support`, S samples)."""
-        info = {"genome": genome.to_json(), "line": self.line.name, "material": self.params.to_json()}
-        info.update(meta or {})
-        return BasicMotion(name=name, indices=self.support, offsets=self.offsets(genome), meta=info)
+        return BasicMotion(name=name, indices=self.support, offsets=self.offsets(genome), meta=self._meta(genome, meta))
 
     def dense(self, genome: Genome, w: float = 1.0) -> np.ndarray:
         """(V, 3) float64 displacement of every vertex at weight w."""

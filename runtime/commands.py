@@ -128,7 +128,7 @@ def cmd_demo(args) -> int:
         except Exception as exc:  # no usable window after all: fall back to the file
             print(f"no window ({exc}); writing {DEMO_VIDEO} instead")
             outputs = [f"video://{DEMO_VIDEO}"]
-    sheet = DEMO_SHEET if any(u.startswith("video://") for u in outputs) else None
+    sheet = Path(DEMO_SHEET).resolve() if any(u.startswith("video://") for u in outputs) else None
     report = render_timeline(
         rig.mesh, library, weights_at, duration=args.duration if args.duration is not None else tl.duration,
         fps=args.fps, outputs=outputs, size=args.size, blend=args.blend, contact_sheet=sheet, on_frame=_progress,

@@ -17,19 +17,22 @@ Layout written by ``write_library`` (format version 1):
   all zero;
 - root ``extras.mimesys``: ``{version, generator, vertices, faces, targets, meta,
   extras, motions: [{name, segments, clamp, support, first_target, normals, meta,
-  samples?, normal_samples?}]}``.
+  fixups?, normal_fixups?}]}``.
 
 Bit-exact round trip: sparse indices are the support as stored; the samples
-``p(j/S)`` are rebuilt as the float32 running sum of the increments. Where that sum
-is not bit-identical to the motion's samples (float32 rounding, rare), the writer
-also stores the samples in a bufferView named by ``samples`` and the reader uses it.
+``p(j/S)`` are rebuilt as the float32 running sum of the stored increments. Float32
+rounding makes a few per cent of the sums miss by one ulp; those elements are listed
+in ``fixups`` ({count, indices, values}: two bufferViews of flat indices into
+(S, m, 3) and exact values, see ``exact_increments``), so the reader restores every
+sample bit for bit while viewers see increments within two ulps of the exact ones.
 
 Any other glTF with morph targets reads as linear motions (S = 1): the first mesh's
 primitives concatenated, each target's POSITION densified (dense or sparse, missing =
 zeros), support = vertices whose displacement is not exactly zero. Names come from
 ``mesh.extras.targetNames``, else the names of the targets' POSITION accessors (when
-all are named and distinct, as Unity's exporter writes), else ``target_N``; characters outside ``[A-Za-z0-9_.-]``
-become ``_`` (the original is kept in ``meta["gltf_name"]``). Targets named
+all are named and distinct, as Unity's exporter writes), else ``target_N``;
+characters outside ``[A-Za-z0-9_.-]`` become ``_`` (the original is kept in
+``meta["gltf_name"]``). Targets named
 ``x#j/S`` are grouped back into one motion of S segments. Their NORMAL targets are
 not read (normals are recomputed by the runtime).
 """
@@ -140,21 +143,21 @@ def write_library(path: str | os.PathLike, library: Library, mesh: Mesh, *, extr
 
 
 def _motion_targets(b: GlbBuilder, v: int, mesh: Mesh, motion: BasicMotion, desc: dict) -> list[dict]:
-    """The S morph targets of one motion; records fallback sample views in `desc`."""
-    inc = motion.increments()
+    """The S morph targets of one motion; records its fix-up views (if any) in `desc`."""
+    inc, fix, fixv = exact_increments(motion.offsets)
+    if fix.size:
+        desc["fixups"] = {"count": int(fix.size), "indices": b.view(fix), "values": b.view(fixv)}
     ictype, idx = _index_array(motion.indices, v)
     iview = b.view(idx) if motion.support else None
     if motion.normal_offsets is not None:
-        ninc = motion.normal_increments()
+        ninc, nfix, nfixv = exact_increments(motion.normal_offsets)
         nview, nictype = iview, ictype
-        if not _exact_running_sum(ninc, motion.normal_offsets):
-            desc["normal_samples"] = b.view(np.ascontiguousarray(motion.normal_offsets, "<f4"))
+        if nfix.size:
+            desc["normal_fixups"] = {"count": int(nfix.size), "indices": b.view(nfix), "values": b.view(nfixv)}
     else:
         nidx, ninc = computed_normal_increments(mesh, motion)
         nictype, nidx_arr = _index_array(nidx, v)
         nview = b.view(nidx_arr) if nidx.size else None
-    if not _exact_running_sum(inc, motion.offsets):
-        desc["samples"] = b.view(np.ascontiguousarray(motion.offsets, "<f4"))
     out = []
     for j in range(motion.segments):
         out.append({
@@ -171,10 +174,51 @@ def _index_array(indices: np.ndarray, v: int) -> tuple[int, np.ndarray]:
     return 5125, np.ascontiguousarray(indices, "<u4")
 
 
-def _exact_running_sum(increments: np.ndarray, samples: np.ndarray) -> bool:
-    """True when the float32 running sum of the increments equals the samples bit for bit."""
-    rebuilt = np.cumsum(increments, axis=0, dtype=np.float32)
-    return bool(np.array_equal(rebuilt.view(np.uint32), np.ascontiguousarray(samples, np.float32).view(np.uint32)))
+def exact_increments(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Float32 increments and the few fix-ups that rebuild the samples bit for bit.
+
+    samples : (S, m, 3) float32 p(j/S).
+    Returns (increments (S, m, 3) float32, fix_index (n,) uint32, fix_value (n,) float32).
+    Rebuilding is sequential: p'_1 = Δ_1, p'_j = p'_{j−1} + Δ_j in float32, then the
+    elements at fix_index (flat indices into (S, m, 3)) are set to fix_value. Where
+    fl(p_j − p_{j−1}) does not add back to p_j, a neighbour within two ulps (or a zero
+    of the other sign) often does; the rest (typically a few per cent: sums that
+    cross a power of two and land on an odd mantissa after ties-to-even) are fix-ups.
+    The increments differ from ``motion.increments()`` by at most two ulps.
+    """
+    p = np.ascontiguousarray(samples, np.float32)
+    inc = p.copy()
+    bad_all = np.zeros(p.shape, bool)
+    for j in range(1, p.shape[0]):
+        prev, want = p[j - 1], p[j].view(np.uint32)
+        d0 = p[j] - prev
+        best = d0.copy()
+        bad = (prev + d0).view(np.uint32) != want
+        if bad.any():
+            up, down = np.nextafter(d0, np.float32(np.inf)), np.nextafter(d0, np.float32(-np.inf))
+            candidates = [up, down, np.nextafter(up, np.float32(np.inf)), np.nextafter(down, np.float32(-np.inf)),
+                          np.where(d0 == 0, -d0, d0)]
+            for c in candidates:
+                ok = bad & ((prev + c).view(np.uint32) == want)
+                best[ok] = c[ok]
+                bad &= ~ok
+            bad_all[j] = bad
+        inc[j] = best
+    fix = np.flatnonzero(bad_all.ravel()).astype("<u4")
+    return inc, fix, p.ravel()[fix].astype("<f4")
+
+
+def rebuild_samples(increments: np.ndarray, fix_index: np.ndarray, fix_value: np.ndarray) -> np.ndarray:
+    """Inverse of exact_increments: (S, m, 3) float32 samples."""
+    out = np.empty_like(increments, dtype=np.float32)
+    flat_fix = np.asarray(fix_index, np.int64)
+    per = increments[0].size
+    for j in range(increments.shape[0]):
+        out[j] = increments[j] if j == 0 else out[j - 1] + increments[j]
+        sel = (flat_fix >= j * per) & (flat_fix < (j + 1) * per)
+        if sel.any():
+            out[j].reshape(-1)[flat_fix[sel] - j * per] = fix_value[sel]
+    return out
 
 
 def computed_normal_increments(mesh: Mesh, motion: BasicMotion) -> tuple[np.ndarray, np.ndarray]:
@@ -293,13 +337,13 @@ def _read_ours(doc: GltfDocument, mesh: Mesh, block: dict) -> tuple[Library, int
         idx, inc = _sparse_segments(doc, targets[t : t + s], "POSITION", name, v)
         if idx.size != d.get("support", idx.size):
             raise doc.fail(f"motion {name!r}: support {idx.size} != the recorded {d.get('support')}")
-        offsets = _samples(doc, d.get("samples"), inc, name)
+        offsets = _samples(doc, d.get("fixups"), inc, name)
         normal_offsets = None
         if d.get("normals") == "stored":
             nidx, ninc = _sparse_segments(doc, targets[t : t + s], "NORMAL", name, v)
             if not np.array_equal(nidx, idx):
                 raise doc.fail(f"motion {name!r}: stored normals do not share the position support")
-            normal_offsets = _samples(doc, d.get("normal_samples"), ninc, name)
+            normal_offsets = _samples(doc, d.get("normal_fixups"), ninc, name)
         if name in library:
             raise doc.fail(f"duplicate motion name {name!r}")
         try:
@@ -356,14 +400,22 @@ def _sparse_indices(doc: GltfDocument, ai: int, sp: dict, v: int) -> np.ndarray:
     return idx.astype(np.int32)
 
 
-def _samples(doc: GltfDocument, view: object, inc: np.ndarray, name: str) -> np.ndarray:
-    """p(j/S): the stored sample view when present, else the float32 running sum."""
-    if view is None:
-        return np.cumsum(inc, axis=0, dtype=np.float32)
-    data, _ = doc.view_bytes(view)
-    if len(data) != inc.nbytes:
-        raise doc.fail(f"motion {name!r}: samples view has {len(data)} bytes, expected {inc.nbytes}")
-    return np.frombuffer(bytes(data), "<f4").reshape(inc.shape).astype(np.float32)
+def _samples(doc: GltfDocument, fixups: object, inc: np.ndarray, name: str) -> np.ndarray:
+    """p(j/S) rebuilt from the increments and the motion's recorded fix-ups (see exact_increments)."""
+    if fixups is None:
+        return rebuild_samples(inc, np.zeros(0, np.uint32), np.zeros(0, np.float32))
+    try:
+        n = int(fixups["count"])
+        idx_bytes, _ = doc.view_bytes(fixups["indices"])
+        val_bytes, _ = doc.view_bytes(fixups["values"])
+    except (KeyError, TypeError, ValueError):
+        raise doc.fail(f"motion {name!r}: malformed fixups {fixups!r}") from None
+    if len(idx_bytes) != 4 * n or len(val_bytes) != 4 * n:
+        raise doc.fail(f"motion {name!r}: fixups need {4 * n} bytes per view, got {len(idx_bytes)}/{len(val_bytes)}")
+    idx = np.frombuffer(bytes(idx_bytes), "<u4")
+    if n and (idx.max() >= inc.size or (np.diff(idx.astype(np.int64)) <= 0).any()):
+        raise doc.fail(f"motion {name!r}: fixup indices must be increasing and below {inc.size}")
+    return rebuild_samples(inc, idx, np.frombuffer(bytes(val_bytes), "<f4"))
 
 
 _BAD_CHARS = re.compile(r"[^A-Za-z0-9_.\-]")

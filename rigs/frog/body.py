@@ -113,8 +113,9 @@ SNOUT = ((0.0, 0.04, 0.13), (0.43, 0.25, 0.32))
 JAW = ((0.0, -0.09, 0.07), (0.47, 0.21, 0.37))
 CHEEK = ((0.33, -0.03, 0.17), (0.17, 0.14, 0.16))
 SAC = ((0.0, -0.235, 0.2), (0.26, 0.13, 0.2))
-CHEST = ((0.0, -0.52, -0.05), (0.7, 0.27, 0.37))
+CHEST = ((0.0, -0.54, -0.04), (0.64, 0.25, 0.36))
 NECK = ((0.0, -0.27, -0.06), (0.46, 0.24, 0.36))
+SHOULDER = ((0.5, -0.47, -0.08), (0.24, 0.17, 0.27))
 BOTTOM_Y = -0.66
 NOSTRIL = ((0.068, 0.205, 0.0), 0.024)      # z is found on the surface
 MOUTH_Y = -0.045                             # mouth height at the middle
@@ -203,6 +204,7 @@ class _Model:
         d = smin(d, ellipsoid(p, *SAC), 0.07)
         d = smin(d, ellipsoid(p, *NECK), 0.12)
         d = smin(d, ellipsoid(p, *CHEST), 0.14)
+        d = smin(d, ellipsoid(m, *SHOULDER), 0.12)
         d = smax(d, BOTTOM_Y - p[..., 1], 0.04)
         return d
 

@@ -41,6 +41,9 @@ class _GpuBase:
         return np.frombuffer(self.out.read(), np.float32).reshape(self.n_vertices, 6).copy()
 
     def release(self) -> None:
+        from ..render.renderer import unbind_framebuffer
+
+        unbind_framebuffer(self.ctx)
         for obj in self._objects:
             obj.release()
         self._objects = []

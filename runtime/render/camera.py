@@ -42,19 +42,21 @@ class Camera:
     yaw: float = 0.0
     pitch: float = 8.0
     fov: float = 30.0
-    near: float = 0.01
-    far: float = 100.0
+    radius: float = 1.0  # of the framed object: sets the clip planes and the zoom range
 
     @classmethod
-    def framing(cls, bounds: np.ndarray, fov: float = 30.0, margin: float = 1.08, aspect: float = 16 / 9) -> "Camera":
-        """A camera whose view holds the bounding sphere of `bounds` (2, 3), at any orbit angle."""
+    def framing(cls, bounds: np.ndarray, fov: float = 30.0, margin: float = 1.12, aspect: float = 16 / 9) -> "Camera":
+        """A front camera whose view holds the bounding box `bounds` (2, 3) with a small margin
+        (a character fills the frame; orbiting may crop it, zoom out to see all)."""
         lo, hi = np.asarray(bounds, np.float64)
         center = (lo + hi) / 2.0
+        ex, ey, ez = (hi - lo) / 2.0
+        tan_y = math.tan(math.radians(fov) / 2.0)
+        tan_x = tan_y * aspect
+        # distance from the box's front face so that its half height / half width fit the view
+        dist = ez + margin * max(ey / tan_y, ex / tan_x)
         radius = float(np.linalg.norm(hi - lo)) / 2.0
-        half = math.radians(fov) / 2.0
-        half_x = math.atan(math.tan(half) * aspect)
-        dist = margin * radius / math.sin(min(half, half_x))
-        return cls(target=center, distance=dist, fov=fov, near=dist / 100.0, far=dist * 10.0)
+        return cls(target=center, distance=dist, pitch=4.0, fov=fov, radius=radius)
 
     def orbit(self, d_yaw: float, d_pitch: float) -> None:
         self.yaw = (self.yaw + d_yaw) % 360.0
@@ -62,7 +64,7 @@ class Camera:
 
     def zoom(self, factor: float) -> None:
         """factor > 1 moves closer."""
-        self.distance = float(np.clip(self.distance / factor, self.near * 2, self.far / 2))
+        self.distance = float(np.clip(self.distance / factor, self.radius * 0.05, self.radius * 50.0))
 
     @property
     def eye(self) -> np.ndarray:
@@ -74,4 +76,5 @@ class Camera:
         return look_at(self.eye, self.target, np.array([0.0, 1.0, 0.0]))
 
     def projection(self, aspect: float) -> np.ndarray:
-        return perspective(self.fov, aspect, self.near, self.far)
+        near = max(self.distance - 2.0 * self.radius, self.distance / 100.0)
+        return perspective(self.fov, aspect, near, self.distance + 4.0 * self.radius)

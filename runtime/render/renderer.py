@@ -167,9 +167,16 @@ class Renderer:
         return np.ascontiguousarray(img.reshape(self.size[1], self.size[0], 4)[::-1])
 
     def release(self) -> None:
+        unbind_framebuffer(self.ctx)
         for obj in (self.vao, self.bg_vao, self.program, self.bg_program, self.color_buffer, self.index_buffer,
                     self.msaa, self.resolved, self._color, self._depth, self._resolved_tex, *self._extra):
             obj.release()
+
+
+def unbind_framebuffer(ctx) -> None:
+    """Bind framebuffer 0 before releasing ours: moderngl re-binds the current framebuffer
+    after creating the next one, and a deleted one then raises GL_INVALID_OPERATION."""
+    (ctx.screen or ctx.detect_framebuffer(0)).use()
 
 
 def _unit(v) -> np.ndarray:

@@ -9,7 +9,6 @@ ambiguous (5DT classic data containing 0x80, 5DT 16 data containing '<'/'>').
 
 from __future__ import annotations
 
-import time
 
 import pytest
 from hypothesis import HealthCheck, assume, given, settings

@@ -82,7 +82,8 @@ def test_oscsend_from_liblo_is_understood(store, wait):
         p1, p2 = str(osc.address[1]), str(vmc.address[1])
         for args in (["/glove/index", "f", "0.5"], ["/glove/pair", "fi", "0.25", "3"], ["/glove/on", "T"]):
             subprocess.run(["oscsend", "127.0.0.1", p1, *args], check=True, timeout=20)
-        subprocess.run(["oscsend", "127.0.0.1", p2, "/VMC/Ext/Blend/Val", "sf", "eyeBlink_L", "0.8"], check=True, timeout=20)
+        subprocess.run(["oscsend", "127.0.0.1", p2, "/VMC/Ext/Blend/Val", "sf", "eyeBlink_L", "0.8"],
+                       check=True, timeout=20)
         subprocess.run(["oscsend", "127.0.0.1", p2, "/VMC/Ext/Blend/Apply"], check=True, timeout=20)
         assert wait(lambda: store.get("lo.glove.on") is not None and store.get("vmc.eyeBlinkLeft") is not None)
         assert store.get("lo.glove.index").value == 0.5

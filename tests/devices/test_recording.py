@@ -186,3 +186,41 @@ def test_record_cli_take_info_and_replay_to_osc(tmp_path, wait):
     assert store.get("net.g.index").value == pytest.approx(last_index, rel=1e-6)  # float32 on the wire
     bad = cli("take", "info", str(tmp_path / "missing.mcap"))
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "error" in bad.stderr
+
+
+@pytest.mark.devices
+def test_wire_level_take_of_three_devices_replays_sample_exact(tmp_path, jack, wait):
+    """A glove on a pty, a face tracker over VMC/UDP and a fader desk on a JACK port, recorded
+    for real; the replay gives back every sample, values and order, with the recorded spacing."""
+    from devices.sim.network import JackMidiDesk, UdpPerformer
+    from devices.sim.serial import PtyDevice
+
+    link = str(tmp_path / "ttyGLOVE")
+    path = str(tmp_path / "wire.mcap")
+    store = devices.ChannelStore()
+    with PtyDevice("5dt", link, rate=100) as glove_sim, JackMidiDesk("mimesys-take", rate=50) as desk_sim:
+        devs = [devices.make(f"serial://{link}?protocol=5dt", alias="glove", store=store),
+                devices.make("vmc://127.0.0.1:0", alias="face", store=store),
+                devices.make("midi://mimesys-take", alias="desk", store=store)]
+        with Recorder(path) as rec:
+            for d in devs:
+                rec.attach(d)
+                d.open()
+            with UdpPerformer("face", f"vmc://127.0.0.1:{devs[1].address[1]}", rate=60):
+                assert wait(lambda: all(d.counters.samples > 0 for d in devs))
+                time.sleep(2.0)
+            for d in devs:
+                d.close()
+    assert glove_sim.sent > 0 and desk_sim.sent > 0
+    take = read_take(path)
+    info = take_info(path)
+    assert {a: info["devices"][a]["samples"] for a in ("glove", "face", "desk")} == \
+        {d.alias: d.counters.samples for d in devs}
+    assert info["devices"]["desk"]["channels"]["cc.1.1"] > 0 and "jawOpen" in info["devices"]["face"]["channels"]
+    seen = []
+    r = devices.make(f"replay://{path}?speed=0")
+    r.subscribe(lambda alias, samples: seen.extend((alias, s.channel, s.value) for s in samples))
+    r.open()
+    assert r.wait_ended(60)
+    assert seen == [(a, s.channel, s.value) for a, s in take.samples()]
+    assert statistics.median(_timing_errors(path)) < 2.0

@@ -21,13 +21,16 @@ def _renderer(gl_ctx, mesh, **kw):
     return blender, Renderer(gl_ctx, mesh, blender.vertex_buffer, size=(320, 180), **kw)
 
 
-def test_camera_framing_keeps_every_vertex_in_view(mesh):
-    cam = Camera.framing(mesh.bounds, aspect=16 / 9)
-    for yaw in (0, 90, 200):
-        cam.yaw = yaw
-        clip = np.c_[mesh.vertices, np.ones(mesh.n_vertices)] @ (cam.projection(16 / 9) @ cam.view()).T
-        ndc = clip[:, :3] / clip[:, 3:]
-        assert (np.abs(ndc[:, :2]) < 1).all() and (clip[:, 3] > 0).all()
+@pytest.mark.parametrize("aspect", [16 / 9, 1.0, 9 / 16])
+def test_camera_framing_fills_the_view_with_the_whole_mesh(mesh, aspect):
+    cam = Camera.framing(mesh.bounds * [1.5, 1.0, 0.8], aspect=aspect)
+    verts = mesh.vertices * [1.5, 1.0, 0.8]
+    clip = np.c_[verts, np.ones(len(verts))] @ (cam.projection(aspect) @ cam.view()).T
+    ndc = clip[:, :3] / clip[:, 3:]
+    assert (np.abs(ndc) < 1).all() and (clip[:, 3] > 0).all()  # inside the frustum, near and far too
+    assert np.abs(ndc[:, :2]).max() > 0.75  # and fills it: no tiny character in a big frame
+    cam.zoom(2.0)
+    assert cam.distance == pytest.approx(Camera.framing(mesh.bounds * [1.5, 1.0, 0.8], aspect=aspect).distance / 2)
 
 
 def test_frame_shows_the_character_over_the_background(gl_ctx, mesh):

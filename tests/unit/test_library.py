@@ -370,3 +370,22 @@ def test_duplicate_motion_names_in_our_own_file(tmp_path):
 def test_a_missing_file(tmp_path):
     with pytest.raises(LibraryError, match=r"nope.glb: cannot read"):
         read_library(tmp_path / "nope.glb")
+
+
+def test_exact_increments_rebuild_any_samples_bit_for_bit():
+    from runtime.library import exact_increments, rebuild_samples
+
+    rng = np.random.default_rng(4)
+    # growing paths cross powers of two (the case float32 sums get wrong), plus ±0.0 and huge jumps
+    base = rng.normal(size=(1, 500, 3)) * np.logspace(-6, 3, 500)[None, :, None]
+    samples = (base * np.array([1, 1.7, 2.9, 4.4, 6.1])[:, None, None]).astype(np.float32)
+    samples[:, :5] = -0.0
+    samples[2, 5:10] = 1e30
+    inc, fix, val = exact_increments(samples)
+    got = rebuild_samples(inc, fix, val)
+    assert got.tobytes() == samples.tobytes()
+    assert fix.size < 0.1 * samples.size  # fix-ups are the exception
+    plain = np.diff(samples, axis=0, prepend=np.zeros_like(samples[:1]))
+    finite = np.isfinite(plain) & (np.abs(plain) < 1e29)
+    ulp = np.spacing(np.abs(plain[finite]))
+    assert (np.abs(inc[finite] - plain[finite]) <= 2 * ulp).all()  # viewers see (almost) the true increments

@@ -1,0 +1,104 @@
+"""Wire-level network and MIDI performers: a synthetic performer streamed as a real device would.
+
+- `UdpPerformer("face", "vmc://127.0.0.1:39539")`: a face tracker app (VMC Blend/Val
+  bundles + Apply); ``"tracker"`` sends ``/VMC/Ext/Bone/Pos Head``; an ``osc://``
+  target gets generic OSC (``/glove/index`` ...).
+- `JackMidiDesk("mimesys-desk")`: a fader desk on a virtual (JACK) MIDI port,
+  sending the glove channels as 14-bit CC pairs on CC 1..5 (+33..37).
+
+Both run one thread at `rate` frames per second and count what they sent.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from ..outputs import open_output
+from .performer import Performer
+
+
+class _Paced:
+    def __init__(self, rate: float) -> None:
+        self.rate = rate
+        self.sent = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self):
+        self._thread = threading.Thread(target=self._run, name=type(self).__name__, daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread:
+            self._thread.join(2)
+        self._close()
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def _run(self) -> None:
+        t0 = time.monotonic()
+        while not self._stop.is_set():
+            k = self.sent
+            self._frame(k, k / self.rate)
+            self.sent = k + 1
+            self._stop.wait(max(0.0, t0 + (k + 1) / self.rate - time.monotonic()))
+
+    def _frame(self, k: int, t: float) -> None:
+        raise NotImplementedError
+
+    def _close(self) -> None:
+        pass
+
+
+class UdpPerformer(_Paced):
+    """Streams a `Performer` to an ``osc://`` or ``vmc://`` URL."""
+
+    def __init__(self, kind: str, url: str, rate: float = 60.0, seed: int = 0, alias: str = "") -> None:
+        super().__init__(rate)
+        self.performer = Performer(kind, seed)
+        self.sender = open_output(url)
+        self.alias = alias or kind
+        self.vmc = url.startswith("vmc:")
+
+    def _frame(self, k: int, t: float) -> None:
+        from ..base import Sample
+
+        vals = self.performer.values(t)
+        if self.vmc and self.performer.kind == "tracker":
+            names = {"s1.x": "px", "s1.y": "py", "s1.z": "pz", "s1.qx": "qx", "s1.qy": "qy", "s1.qz": "qz",
+                     "s1.qw": "qw"}
+            vals = {f"Head.{names[k]}": v for k, v in vals.items()}
+        samples = [Sample(ch, v, 0) for ch, v in vals.items()]
+        self.sender.send_messages(self.sender.messages(self.alias, samples))
+
+    def _close(self) -> None:
+        self.sender.close()
+
+
+class JackMidiDesk(_Paced):
+    """A virtual MIDI output port (JACK with MIDO_BACKEND=...UNIX_JACK) moving five faders."""
+
+    def __init__(self, name: str = "mimesys-desk", rate: float = 100.0, seed: int = 0) -> None:
+        super().__init__(rate)
+        import mido
+
+        self.mido = mido
+        self.port = mido.open_output(name, virtual=True)
+        self.performer = Performer("glove", seed)
+
+    def _frame(self, k: int, t: float) -> None:
+        vals = list(self.performer.values(t).values())[:5]
+        for i, v in enumerate(vals):
+            raw = min(16383, int(v * 16383))
+            self.port.send(self.mido.Message("control_change", control=1 + i, value=raw >> 7))
+            self.port.send(self.mido.Message("control_change", control=33 + i, value=raw & 0x7F))
+
+    def _close(self) -> None:
+        self.port.close()
