@@ -215,7 +215,6 @@ class LineGeometry:
         """(K, D) Fritsch–Carlson derivatives at the knots for node values y (K, D)."""
         h = np.diff(self.knots)[:, None]
         delta = np.diff(y, axis=0) / h
-        K = y.shape[0]
         d = np.zeros_like(y)
         if self.line.closed:  # periodic: the node before knot 0 is knot K-2 (K-1 repeats 0)
             dl = np.concatenate([delta[-1:], delta], axis=0)  # left slope at nodes 0..K-1
@@ -266,7 +265,7 @@ def _harmonic(dl: np.ndarray, dr: np.ndarray, hl: np.ndarray, hr: np.ndarray) ->
     w1 = 2 * hr + hl
     w2 = hr + 2 * hl
     same = (dl * dr) > 0
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # tiny secants: the mean tends to 0
         d = (w1 + w2) / (w1 / dl + w2 / dr)
     return np.where(same, d, 0.0)
 

@@ -34,12 +34,16 @@ precompute W and Q = W∘P over the support (m × n, float32), and
 
     W∘λ = Q·diag(s)            except where r_i(x) < a_i, where it is W
 
-(P·s_i > 1 exactly when r_i < a_i). A motion is then one matrix product
+(P·s_i > 1 exactly when r_i < a_i). Columns whose a_i comes near R (s_i > 16) would
+make Q·s_i large and cancel against W in float32, so those few are summed directly as
+min(W, Q·s_i). A motion is then one matrix product
 Q @ (s ∘ C) with the (n × 3S) coefficients C, plus a sparse correction over the few
 (vertex, data point) pairs inside a_i, found as prefixes of each data point's vertices
 pre-sorted by space distance — no pass over the m × n matrix and no Python loop over
-vertices. float32 keeps the arrays small; the float64 reference in the tests agrees
-within 1e-6·d_max.
+vertices. A genome of translations has samples c_i(j/S) = (j/S)·c_i(1), so it needs 3
+columns instead of 3·S. ``motions``/``offsets_many`` evaluate a batch (an operation's
+descendants) with one product, reading Q once. float32 keeps the arrays small; the
+float64 reference in the tests agrees within 1e-6·d_max.
 """
 
 from __future__ import annotations
@@ -60,6 +64,7 @@ from .lines import ActiveLine
 __all__ = ["MaterialParams", "Material", "single_threaded_blas"]
 
 _TRIPLE = np.dtype((np.void, 12))  # one float32 xyz triple
+MAX_SCALE = 16.0  # s_i = (R/(R−a_i))^µ above this (a_i > 3/4·R at µ = 2): that column is summed exactly
 DENSE_FRACTION = 0.15  # above this share of saturated (vertex, data point) pairs, evaluate densely
 
 
@@ -200,20 +205,35 @@ class Material:
         Q (m × n float32, a few MB) is read once instead of once per motion.
         """
         outs: list[np.ndarray | None] = [None] * len(items)
-        batch = []
+        batch, steep = [], {}
         for g, (values, a, s) in enumerate(items):
-            if self._saturated_count(a) > DENSE_FRACTION * self._Q.size:
+            big = s > MAX_SCALE  # a_i near R: Q·s_i would be huge and cancel against W in float32
+            if big.sum() > DENSE_FRACTION * len(s) or self._saturated_count(a) > DENSE_FRACTION * self._Q.size:
                 outs[g] = self._dense(values, s)
             else:
                 batch.append(g)
+                steep[g] = np.flatnonzero(big)
         if batch:
-            stacked = np.concatenate([items[g][0] * items[g][2][:, None] for g in batch], axis=1).astype(np.float32)
-            product = self._Q @ stacked
+            scaled = []
+            for g in batch:
+                values, _, s = items[g]
+                v = values * s[:, None]
+                v[steep[g]] = 0.0  # those columns are added exactly below
+                scaled.append(v)
+            product = self._Q @ np.concatenate(scaled, axis=1).astype(np.float32)
             col = 0
             for g in batch:
                 values, a, s = items[g]
                 width = values.shape[1]
-                outs[g] = self._correct(np.ascontiguousarray(product[:, col : col + width]), values, a, s)
+                out = np.ascontiguousarray(product[:, col : col + width])
+                cols = steep[g]
+                a_fast = a.copy()
+                a_fast[cols] = -1.0  # no saturated pairs to correct in the exact columns
+                out = self._correct(out, values, a_fast, s)
+                if cols.size:  # W∘min(1, P·s) computed directly for the few steep columns
+                    lam = np.minimum(self._Q[:, cols] * s[cols].astype(np.float32), self._W[:, cols])
+                    out += lam @ values[cols].astype(np.float32)
+                outs[g] = out
                 col += width
         return outs
 

@@ -36,10 +36,12 @@ direction ("linked": the whole line varies together) or step as mirror images
 ("mirrored": a symmetric motion stays symmetric); each point's step is still uniform on
 its sphere — only the correlation between points changes.
 
-**mate** interpolates two or more parents path by path with random convex weights
-(uniform on the simplex, drawn independently per main point, so a child can take one
-parent's left end and another's right). A main point is rigid in the child if it is in
-any parent; translations then count as ω = 0 pivoting on their own main vertex.
+**mate** interpolates two or more parents with random convex weights (uniform on the
+simplex), one weight per parent applied to all its main-point paths: the child lies
+"between" its parents, and parents of one kind give a child of that kind (two lifts a
+lift, two symmetric motions a symmetric one, two twists a twist). A main point is rigid
+in the child if it is in any parent; translations then count as ω = 0 pivoting on their
+own main vertex.
 """
 
 from __future__ import annotations
@@ -273,19 +275,19 @@ def mutate(
 
 
 def mate(parents: list[Genome], frame: LineFrame, rng: np.random.Generator) -> tuple[Genome, dict]:
-    """A child of two or more parents: per main point, a random convex combination of their paths."""
+    """A child of two or more parents: a random convex combination of their main-point paths."""
     if len(parents) < 2:
         raise EvolutionError(f"mate: needs at least 2 parents, got {len(parents)}")
     k = len(parents[0].paths)
     if any(len(g.paths) != k or g.line != parents[0].line for g in parents):
         raise EvolutionError("mate: parents must be genomes of the same line")
     main = frame.geometry.main_rest
-    weights = rng.dirichlet(np.ones(len(parents)), size=k)  # (k, P)
+    weights = rng.dirichlet(np.ones(len(parents)))  # (P,)
     paths = []
     for j in range(k):
         ps = [g.paths[j] for g in parents]
         y = np.stack([p.params(main[j]) for p in ps])  # (P, 9)
-        mix = weights[j] @ y
+        mix = weights @ y
         if any(p.kind == "rigid" for p in ps):
             paths.append(MainPath("rigid", mix[0:3], mix[3:6], mix[6:9]))
         else:

@@ -8,21 +8,34 @@ judging each individual by its distance to the target:
 
 How it plays (the way the paper's animators worked, §7):
 
-1. **Explore first**: ``explore`` individuals from the random operator (its shape
-   priors are the good starting points); the best ``keep`` form the population.
-2. **Then refine**: mostly *mutate* the best individual. Like a person who sees which
-   part of the line is off, it looks at each main point's end position against the
-   target there and sets that point's quality so the mean step is about ``step`` times
-   that miss (``quality_for_radius``): far-off points get low quality (big changes),
-   points already within half of the worst miss are pinned (q = 1). As the error falls
-   the qualities rise by themselves. After a run of failures the step shrinks (a person
-   asks for subtler variations); a success restores it.
-3. Now and then (``mate_rate``) it *mates* the best with another member of the
-   population, keeping the child if it is better.
+1. **Recognise the kind of motion** the target is, as a person looking at it would:
+   which main points stay put, and whether the moving ones move alike ("linked": a
+   lift) or as mirror images in the rig's plane ("mirrored": a symmetric smile).
+2. **Explore first**: ``explore`` individuals from the random operator (its shape
+   priors are the good starting points) — up to twice that while none of them is of the
+   target's kind. The best of that kind becomes the individual worked on (else the best
+   of all); the best ``keep`` form the population.
+3. **Then refine**: mostly *mutate* that individual. Like a person who sees where the
+   line is off, it looks at each main point's end against the target there and sets
+   the quality so the mean step is about ``step`` times that miss
+   (``quality_for_radius``); points that should stay put are pinned (q = 1). A motion of
+   the target's kind is varied in kind (linked or mirrored mutation, still points
+   pinned); otherwise one main point at a time, the worse ones more often. As the error
+   falls the qualities rise by themselves; after a run of failures the step shrinks (a
+   person asks for subtler variations) and a success restores it.
+4. Now and then (``mate_rate``, ``kind_mate_rate`` for motions of the target's kind) it
+   *mates* the individual with another member of the population.
 
-An individual joins the population when it beats the worst member; the run stops at
-``goal`` or when ``budget`` individuals exist. Every individual counts, including
-those of the exploration. All randomness comes from the given ``Generator``.
+A child replaces the individual worked on when it is better (and still of the kind);
+it joins the population when it beats the worst member. The run stops at ``goal`` or
+when ``budget`` individuals exist; every individual counts, including those of the
+exploration. All randomness comes from the given ``Generator``.
+
+Measured (tests/evolution/test_evo_user.py, 2,562-vertex head, budget 60): targets of
+the lift / pull / bulge kinds reach a mean error_rel of 0.093 (9 of 12 ≤ 0.1, 42.7
+individuals); free 9-D targets mostly do not reach 0.1 within 60 — a (1+1) search with
+uniform random step directions needs about 22 individuals per main point per tenfold
+error reduction, even when it knows each point's exact miss.
 """
 
 from __future__ import annotations
@@ -91,6 +104,9 @@ class SimulatedUser:
         step: float = 0.75,
         mate_rate: float = 0.05,
         link_cos: float = 0.8,
+        kind_mate_rate: float = 0.25,
+        own_miss: bool = True,
+        explore_free: int = 6,
     ):
         target = np.asarray(target, np.float64)
         if target.shape != (material.mesh.n_vertices, 3):
@@ -98,6 +114,9 @@ class SimulatedUser:
         self.material, self.frame, self.rng, self.session = material, frame, rng, session
         self.explore, self.keep, self.goal, self.step, self.mate_rate = explore, keep, goal, step, mate_rate
         self.link_cos = link_cos
+        self.kind_mate_rate = kind_mate_rate
+        self.own_miss = own_miss
+        self.explore_free = explore_free
         self.norm = float(np.linalg.norm(target))
         if not self.norm > 0.0:
             raise EvolutionError("the target does not move any vertex (zero displacement)")
@@ -121,16 +140,21 @@ class SimulatedUser:
         return float(np.sqrt(float(np.sum(diff.astype(np.float64) ** 2)) + self._outside) / self.norm)
 
     def misses(self, genome: Genome, vectors: bool = False):
-        """(k,) how far (mesh units) each main point's part of the line ends from the target.
+        """(k,) how far (mesh units) each main point ends from the target there.
 
-        The largest miss of the line vertices nearest to that main point: the motion is
-        exact at the line vertices, so this is what a person sees of the line itself.
+        The motion is exact at the line vertices, so this is what a person sees of the line
+        itself. With ``own_miss=False``: the largest miss among the line vertices nearest
+        to each main point. ``vectors=True`` adds (k, 3): the offset still wanted, summed
+        over each main point's part of the line.
         """
         ends = self.frame.geometry.line_samples(genome)[:, -1, :]
         diff = self._t_line - ends
         err = np.linalg.norm(diff, axis=1)
-        out = np.zeros(len(genome.paths))
-        np.maximum.at(out, self._region, err)
+        if self.own_miss:
+            out = err[self.material.line.main]
+        else:
+            out = np.zeros(len(genome.paths))
+            np.maximum.at(out, self._region, err)
         if not vectors:
             return out
         # with vectors: also the mean offset still wanted in each part, (k, 3)
@@ -145,43 +169,41 @@ class SimulatedUser:
         return out / np.bincount(self._region, minlength=len(out))[:, None]
 
     def _target_structure(self) -> tuple[np.ndarray, str | None]:
-        """What kind of motion the target is, as a person would see it: which parts of the
-        line stay put (k,) bool, and whether the moving parts move alike ("linked") or as
-        mirror images ("mirrored")."""
-        t = self._parts(self._t_line)
-        mag = np.linalg.norm(t, axis=1)
+        """What kind of motion the target is, as a person would see it: which main points
+        stay put (k,) bool, and whether the line moves as one ("linked": all main points
+        alike) or as mirror images ("mirrored").
+        """
+        t_main = self._t_line[self.material.line.main]  # (k, 3)
+        mag = np.linalg.norm(t_main, axis=1)
         still = mag < 0.05 * mag.max()
         live = np.flatnonzero(~still)
-        unit = t / np.maximum(mag, 1e-30)[:, None]
-        if len(live) >= 2:
-            cos = unit[live] @ unit[live].T
-            if cos.min() > 0.97 and mag[live].max() < 1.2 * mag[live].min():
+        unit = t_main / np.maximum(mag, 1e-30)[:, None]
+        line_mag = np.linalg.norm(self._t_line, axis=1)
+        if len(live) >= 2 and (unit[live] @ unit[live].T).min() > 0.97 and mag[live].max() < 1.2 * mag[live].min():
+            if np.abs(line_mag - line_mag.mean()).max() < 0.2 * line_mag.mean():
                 return still, "linked"
         if self.frame.rig_plane and len(live) >= 2:
             n, pairs = self.frame.normal, self.frame.pairs
-            mirrored = t[pairs] - 2.0 * (t[pairs] @ n)[:, None] * n
-            if np.linalg.norm(mirrored - t, axis=1).max() < 0.1 * mag.max():
+            mirrored = t_main[pairs] - 2.0 * (t_main[pairs] @ n)[:, None] * n
+            if np.linalg.norm(mirrored - t_main, axis=1).max() < 0.1 * mag.max():
                 return still, "mirrored"
         return still, None
 
     def _fits(self, genome: Genome) -> bool:
-        """Whether `genome` is of the target's kind (same still parts, same linking)."""
+        """Whether `genome` is of the target's kind (same still points, same linking)."""
         still, link = self.structure
-        ends = self.frame.geometry.line_samples(genome)[:, -1, :]
-        parts = np.linalg.norm(self._parts(ends), axis=1)
         if any(p.kind != "translation" for p in genome.paths):
             return False
-        if np.any(parts[still] > 1e-9 * self.frame.d_max):
+        if any(any(p.T) for p, s in zip(genome.paths, still) if s):
             return False
         if link == "linked":
-            live = [p for p, s in zip(genome.paths, still) if not s]
-            return all(p == live[0] for p in live)
+            return len({p for p, s in zip(genome.paths, still) if not s}) == 1
         if link == "mirrored":
             from .operators import mirror_symmetric
 
             sym = mirror_symmetric(genome, self.frame)
-            a = np.stack([p.params(r) for p, r in zip(genome.paths, self.frame.geometry.main_rest)])
-            b = np.stack([p.params(r) for p, r in zip(sym.paths, self.frame.geometry.main_rest)])
+            a = np.array([p.T for p in genome.paths])
+            b = np.array([p.T for p in sym.paths])
             return bool(np.abs(a - b).max() < 1e-9 * self.frame.d_max)
         return bool(still.any())
 
@@ -209,10 +231,10 @@ class SimulatedUser:
                 # one pair (or the point on the plane) at a time
                 groups = sorted({tuple(sorted((j, int(pairs[j])))) for j in live})
                 weights = np.array([miss[list(g)].max() ** 2 for g in groups])
-                pick = groups[int(self.rng.choice(len(groups), p=weights / weights.sum()))]
+                pick = groups[self._pick(weights)]
                 q = np.where(np.isin(np.arange(k), pick), q, 1.0)
                 return q, "mirrored"
-            j = int(live[self.rng.choice(len(live), p=miss[live] ** 2 / np.sum(miss[live] ** 2))])
+            j = int(live[self._pick(miss[live] ** 2)])
             q = np.ones(k)
             q[j] = quality_for_radius(self.step * scale * miss[j], d_max)
             return q, None
@@ -223,10 +245,16 @@ class SimulatedUser:
         if self.frame.rig_plane and np.min(np.sum(mirrored * unit, axis=1)) > self.link_cos:
             q = np.array([quality_for_radius(self.step * scale * 0.5 * (miss[j] + miss[pairs[j]]), d_max) for j in range(k)])
             return q, "mirrored"
-        j = int(self.rng.choice(k, p=miss**2 / np.sum(miss**2)))
+        j = self._pick(miss**2)
         q = np.ones(k)
         q[j] = quality_for_radius(self.step * scale * miss[j], d_max)
         return q, None
+
+    def _pick(self, weights: np.ndarray) -> int:
+        """An index drawn with probability ∝ weights (uniform when they are all 0)."""
+        total = float(np.sum(weights))
+        p = weights / total if total > 0 else np.full(len(weights), 1.0 / len(weights))
+        return int(self.rng.choice(len(weights), p=p))
 
     def _store(self, made: list[tuple[Genome, str, dict, tuple[int, ...]]]) -> list[int]:
         if self.session is not None:
@@ -263,7 +291,7 @@ class SimulatedUser:
         structured = self.structure[1] is not None or bool(self.structure[0].any())
         # the individual being worked on: the best of the target's kind if one turns up
         parent: tuple[float, int, Genome] | None = None
-        limit = min(2 * self.explore if structured else self.explore, budget)
+        limit = min(2 * self.explore if structured else self.explore_free, budget)
         while self.created < limit:
             g, p = random_genome(self.frame, self.rng)
             (ident,) = self._store([(g, "random", p, ())])
@@ -272,7 +300,7 @@ class SimulatedUser:
                 err = self.error(g)
                 if parent is None or err < parent[0]:
                     parent = (err, ident, g)
-            if self.created >= self.explore and (parent is not None or not structured):
+            if self.created >= (self.explore if structured else self.explore_free) and (parent is not None or not structured):
                 break
         in_kind = parent is not None
         if parent is None:
@@ -283,8 +311,8 @@ class SimulatedUser:
             if not in_kind and self.population[0][0] < parent[0]:
                 parent = self.population[0]
             p_err, p_id, p_genome = parent
-            others = [x for x in self.population if x[1] != p_id]
-            if others and self.rng.random() < self.mate_rate:
+            others = [x for x in self.population if x[1] != p_id and (not in_kind or self._fits(x[2]))]
+            if others and self.rng.random() < (self.kind_mate_rate if in_kind else self.mate_rate):
                 other = others[int(self.rng.integers(len(others)))]
                 child, params = mate([p_genome, other[2]], self.frame, self.rng)
                 made = [(child, "mate", params, (p_id, other[1]))]

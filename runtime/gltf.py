@@ -26,12 +26,12 @@ import numpy as np
 from .errors import MimesysError, RigError
 
 __all__ = [
-    "GltfDocument",
-    "GlbBuilder",
-    "read_gltf",
-    "read_base_mesh",
-    "write_atomic",
     "COMPONENT_DTYPES",
+    "GlbBuilder",
+    "GltfDocument",
+    "read_base_mesh",
+    "read_gltf",
+    "write_atomic",
 ]
 
 GLB_MAGIC = 0x46546C67  # b"glTF"
@@ -207,7 +207,7 @@ def read_gltf(path: str | os.PathLike, error: type[MimesysError] = RigError) -> 
 def _parse_glb(p: Path, raw: bytes, error: type[MimesysError]) -> tuple[dict, bytes | None]:
     if len(raw) < 20:
         raise error(f"{p}: truncated GLB ({len(raw)} bytes, the header alone is 20)")
-    magic, version, length = struct.unpack_from("<III", raw, 0)
+    _magic, version, length = struct.unpack_from("<III", raw, 0)
     if version != 2:
         raise error(f"{p}: GLB version {version}, only glTF 2.0 is supported")
     if length > len(raw):
@@ -439,6 +439,8 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        # mkstemp makes 0600 files; a library is an ordinary file (0666 less the umask)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, p)
     except BaseException:
         try:
@@ -446,3 +448,17 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> None:
         except OSError:
             pass
         raise
+
+
+def _umask() -> int:
+    """The process umask, read without changing it where the OS allows (Linux)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old

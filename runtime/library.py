@@ -63,8 +63,14 @@ from .gltf import (
 from .mesh import Mesh, vertex_normals
 from .motion import BasicMotion, Library, parse_target_name, target_name
 
-__all__ = ["write_library", "read_library", "read_library_with_mesh", "read_library_file", "LibraryFile",
-           "FORMAT_VERSION"]
+__all__ = [
+    "FORMAT_VERSION",
+    "LibraryFile",
+    "read_library",
+    "read_library_file",
+    "read_library_with_mesh",
+    "write_library",
+]
 
 FORMAT_VERSION = 1
 

@@ -22,7 +22,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-__all__ = ["register", "find_validator", "khronos_validate"]
+__all__ = ["find_validator", "khronos_validate", "register"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -208,7 +208,7 @@ def find_validator() -> list[str] | None:
 
 def khronos_validate(paths: list[Path], validator: list[str]) -> list[dict]:
     """Run the validator on `paths`; one report dict per file (numErrors, numWarnings, messages)."""
-    proc = subprocess.run([*validator, *map(str, paths)], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([*validator, *map(str, paths)], capture_output=True, text=True, timeout=300, check=False)
     if proc.returncode not in (0, 1):
         raise RuntimeError(f"gltf validator failed (exit {proc.returncode}): {proc.stderr.strip()[:500]}")
     return [json.loads(line) for line in proc.stdout.splitlines() if line.strip()]

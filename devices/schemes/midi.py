@@ -1,10 +1,14 @@
 """``midi://PORT``: a MIDI input through mido (rtmidi); PORT matches a port name or part of it.
 
-mido's callback runs on the backend thread and only queues the message bytes
-with their arrival time; decoding (14-bit CC pairs, NRPN; see decoders.midi)
-happens on the device thread. A port that disappears from the port list is
-reported lost and reopened when it returns. The backend is mido's (set
-MIDO_BACKEND, e.g. ``mido.backends.rtmidi/UNIX_JACK``).
+With mido's rtmidi backend (the default) the port is opened through
+python-rtmidi *without* a Python callback and polled from the device thread
+(every 2 ms at most): a Python callback would run on JACK's/ALSA's thread and
+need the GIL, and closing the port while that thread waits for it deadlocks.
+Other mido backends use mido's callback, which only queues bytes. Decoding
+(14-bit CC pairs, NRPN; see decoders.midi) happens on the device thread. A port
+that disappears from the port list is reported lost and reopened when it
+returns. The backend is mido's (MIDO_BACKEND, e.g.
+``mido.backends.rtmidi/UNIX_JACK``).
 """
 
 from __future__ import annotations
@@ -53,20 +57,44 @@ class MidiDevice(Device):
         if name is None:
             raise DeviceError(f"no MIDI input port matching {self.wanted!r} "
                               f"(ports: {', '.join(names) or 'none'})")
-        self.port = mido.open_input(name, callback=self._callback)
+        if mido.backend.name == "mido.backends.rtmidi":
+            self.port = self._open_rtmidi(mido, name)
+        else:
+            self.port = mido.open_input(name, callback=self._callback)
         self.port_name = name
         self._next_check = time.monotonic() + self.check
 
+    def _open_rtmidi(self, mido, name: str):
+        rtmidi = require("rtmidi", "python-rtmidi", "midi", "MIDI input")
+        api = mido.backend.api
+        port = rtmidi.MidiIn(getattr(rtmidi, f"API_{api}") if api else rtmidi.API_UNSPECIFIED, name="mimesys")
+        ports = port.get_ports()
+        # mido lists the same ports in the same order (it may add " 1" to duplicates)
+        index = ports.index(name) if name in ports else mido.get_input_names().index(name)
+        port.ignore_types(sysex=True, timing=True, active_sense=True)
+        port.open_port(index, "mimesys-in")
+        return port
+
     def _read(self) -> list:
         out = []
-        try:
-            t, data = self.queue.get(timeout=0.1)
-            while True:
+        if self.port is not None and hasattr(self.port, "get_message"):  # polled python-rtmidi port
+            msg = self.port.get_message()
+            if msg is None:
+                self._stop.wait(0.002)
+            while msg is not None:
+                data = bytes(msg[0])
                 self.counters.bytes += len(data)
-                out += self.decoder.feed(bytes(data), t)
-                t, data = self.queue.get_nowait()
-        except queue.Empty:
-            pass
+                out += self.decoder.feed(data, time.monotonic_ns())
+                msg = self.port.get_message()
+        else:
+            try:
+                t, data = self.queue.get(timeout=0.1)
+                while True:
+                    self.counters.bytes += len(data)
+                    out += self.decoder.feed(bytes(data), t)
+                    t, data = self.queue.get_nowait()
+            except queue.Empty:
+                pass
         self.counters.parse_errors = self.decoder.errors
         if time.monotonic() >= self._next_check:
             self._next_check = time.monotonic() + self.check
@@ -79,7 +107,12 @@ class MidiDevice(Device):
 
     def _disconnect(self) -> None:
         port, self.port = self.port, None
-        if port is not None:
+        if port is None:
+            return
+        if hasattr(port, "close_port"):
+            port.close_port()
+            port.delete()
+        else:
             port.close()
 
 

@@ -17,7 +17,7 @@ REPO = Path(__file__).resolve().parents[2]
 def mimesys(*args, cwd=None) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     return subprocess.run([sys.executable, "-m", "runtime.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd or REPO, env=env, timeout=300)
+                          cwd=cwd or REPO, env=env, timeout=300, check=False)
 
 
 def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray | None = None) -> Path:
@@ -48,7 +48,7 @@ def obj_set(tmp_path):
 
 
 def test_import_info_check(tmp_path, obj_set):
-    neutral, targets, verts, moves = obj_set
+    neutral, targets, _, moves = obj_set
     out = tmp_path / "lib.glb"
     r = mimesys("library", "import", neutral, *targets, "-o", out)
     assert r.returncode == 0, r.stderr

@@ -30,7 +30,7 @@ SIZES = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}
 def mimesys(*args) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     return subprocess.run([sys.executable, "-m", "runtime.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=REPO, env=env, timeout=600)
+                          cwd=REPO, env=env, timeout=600, check=False)
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def morph_cube() -> Path:
     cache = Path(os.environ.get("MIMESYS_CACHE", REPO / ".cache" / "mimesys")) / "blendshapes"
     gltf = cache / "AnimatedMorphCube" / "AnimatedMorphCube.gltf"
     if not gltf.exists():
-        r = subprocess.run(["bash", str(FETCH), str(cache)], capture_output=True, text=True, timeout=600)
+        r = subprocess.run(["bash", str(FETCH), str(cache)], capture_output=True, text=True, timeout=600, check=False)
         if r.returncode != 0 or not gltf.exists():
             pytest.skip(f"real blend-shape set not available ({FETCH.name}: {r.stderr.strip() or r.returncode})")
     return gltf
@@ -122,7 +122,7 @@ def test_linear_combinations(imported):
 def test_the_gltf_itself_reads_as_the_same_library(imported, morph_cube):
     from runtime.library import read_library
 
-    d, neutral, targets, d_max = imported
+    d, _, _, d_max = imported
     direct = read_library(morph_cube)  # names from the Unity exporter's accessor names
     ours = read_library(d / "lib.glb")
     assert direct.names == ours.names

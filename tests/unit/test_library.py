@@ -19,7 +19,6 @@ from runtime.library import read_library, read_library_file, read_library_with_m
 from runtime.mesh import Mesh
 from runtime.motion import BasicMotion, Library
 
-
 # ----------------------------------------------------------------------------- fixtures
 
 
@@ -389,3 +388,15 @@ def test_exact_increments_rebuild_any_samples_bit_for_bit():
     finite = np.isfinite(plain) & (np.abs(plain) < 1e29)
     ulp = np.spacing(np.abs(plain[finite]))
     assert (np.abs(inc[finite] - plain[finite]) <= 2 * ulp).all()  # viewers see (almost) the true increments
+
+
+def test_written_files_get_ordinary_permissions(tmp_path):
+    import os
+
+    mesh = grid_mesh(4)
+    old = os.umask(0o027)
+    try:
+        write_library(tmp_path / "l.glb", Library(mesh.n_vertices), mesh)
+    finally:
+        os.umask(old)
+    assert (tmp_path / "l.glb").stat().st_mode & 0o777 == 0o640  # not mkstemp's 0600

@@ -18,7 +18,7 @@ from runtime.mesh import Mesh
 from runtime.motion import BasicMotion, Library
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_library import grid_mesh, random_motion, sample_library  # noqa: E402
+from test_library import grid_mesh, random_motion, sample_library
 
 
 @pytest.fixture(scope="module")
@@ -104,3 +104,12 @@ def test_the_foreign_fixtures_are_valid_gltf(tmp_path, validator):
                [dense(3, {0: (0, 0, -1)}), dense(3, {})], names=["x#1/2", "x#2/2"], sparse_first=True)
     reports = khronos_validate([tmp_path / "dense.glb", tmp_path / "sparse.glb"], validator)
     assert [r["numErrors"] for r in reports] == [0, 0], reports
+
+
+def test_the_bundled_frog_validates(validator):
+    from runtime.rig import load_rig
+
+    rig = load_rig("frog")  # built into the user's cache on first use
+    paths = [p for p in (rig.mesh_path, rig.library_path) if p is not None and p.suffix == ".glb"]
+    assert paths
+    _validate(validator, paths)

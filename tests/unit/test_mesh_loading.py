@@ -141,7 +141,7 @@ def test_gltf_primitives_concatenate_in_order_with_colors(tmp_path):
 
 def test_gltf_non_indexed_triangles(tmp_path):
     (tmp_path / "m.glb").write_bytes(make_glb([{"attributes": {"POSITION": 0}}], [TRI]))
-    v, f, c = read_base_mesh(tmp_path / "m.glb")
+    _, f, c = read_base_mesh(tmp_path / "m.glb")
     np.testing.assert_array_equal(f, [[0, 1, 2]])
     assert c is None
 
@@ -200,3 +200,46 @@ def test_external_buffer_may_not_escape_the_directory(tmp_path):
     p.write_text(json.dumps(doc))
     with pytest.raises(RigError, match=r"points outside the file's directory"):
         load_mesh(p)
+
+
+def _glb_from(doc: dict, blob: bytes) -> bytes:
+    js = json.dumps(doc).encode()
+    js += b" " * ((-len(js)) % 4)
+    blob += b"\0" * ((-len(blob)) % 4)
+    body = struct.pack("<II", len(js), 0x4E4F534A) + js + struct.pack("<II", len(blob), 0x004E4942) + blob
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body
+
+
+def test_interleaved_attributes_and_sparse_over_dense(tmp_path):
+    # POSITION and NORMAL interleaved with byteStride 24; a morph target that is a dense
+    # accessor with a sparse override on top (both allowed by glTF 2.0)
+    normals = np.tile(np.array([[0, 0, 1]], np.float32), (3, 1))
+    inter = np.concatenate([TRI, normals], axis=1).astype(np.float32)  # (3, 6)
+    dense = np.full((3, 3), 0.5, np.float32)
+    idx = np.array([2], np.uint32)
+    val = np.array([[9, 8, 7]], np.float32)
+    blob = inter.tobytes() + dense.tobytes() + idx.tobytes() + val.tobytes()
+    o1, o2, o3 = inter.nbytes, inter.nbytes + dense.nbytes, inter.nbytes + dense.nbytes + 4
+    doc = {
+        "asset": {"version": "2.0"},
+        "buffers": [{"byteLength": len(blob) + (-len(blob)) % 4}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": inter.nbytes, "byteStride": 24},
+                        {"buffer": 0, "byteOffset": o1, "byteLength": dense.nbytes},
+                        {"buffer": 0, "byteOffset": o2, "byteLength": 4},
+                        {"buffer": 0, "byteOffset": o3, "byteLength": 12}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
+                      {"bufferView": 0, "byteOffset": 12, "componentType": 5126, "count": 3, "type": "VEC3"},
+                      {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3",
+                       "sparse": {"count": 1, "indices": {"bufferView": 2, "componentType": 5125},
+                                  "values": {"bufferView": 3}}}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1}, "targets": [{"POSITION": 2}]}],
+                    "extras": {"targetNames": ["t"]}}],
+    }
+    (tmp_path / "i.glb").write_bytes(_glb_from(doc, blob))
+    v, f, _ = read_base_mesh(tmp_path / "i.glb")
+    np.testing.assert_array_equal(v, TRI)
+    from runtime.library import read_library
+
+    t = read_library(tmp_path / "i.glb")["t"]
+    np.testing.assert_array_equal(t.indices, [0, 1, 2])
+    np.testing.assert_array_equal(t.offsets[0], [[0.5, 0.5, 0.5], [0.5, 0.5, 0.5], [9, 8, 7]])

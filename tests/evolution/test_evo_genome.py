@@ -73,3 +73,20 @@ def test_mirrored_path_of_a_rotation_is_the_reflected_motion():
     v = np.array([0.4, -0.1, 0.3])
     M = np.diag([-1.0, 1.0, 1.0])
     assert np.allclose(m.end(M @ v), M @ p.end(v))
+
+
+def test_closed_line_interpolation_is_periodic_and_exact_at_main_points():
+    from evolution.lines import trace_line
+    from evolution.synthetic import geodesic_sphere, nearest_vertex
+
+    mesh = geodesic_sphere(10)
+    anchors = [nearest_vertex(mesh, p) for p in [(1, 0, 0.3), (0, 1, 0.3), (-1, 0, 0.3), (0, -1, 0.3)]]
+    line = trace_line(mesh, "loop", anchors, closed=True)
+    geo = LineGeometry.of(mesh, line)
+    y = np.array([[0.0], [1.0], [0.5], [-0.2]])
+    out = geo.interpolate(y)[:, 0]
+    assert np.allclose(out[line.main], y[:, 0])
+    assert out.max() <= 1.0 + 1e-12 and out.min() >= -0.2 - 1e-12
+    # across the closing edge the values join up like anywhere else on the loop
+    steps = np.abs(np.diff(np.concatenate([out, out[:1]])))
+    assert steps[-1] <= 2 * np.median(steps) + 0.2

@@ -5,13 +5,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
+
 
 from evolution.distances import line_distances
 from evolution.genome import Genome, MainPath
 from evolution.lines import trace_line
 from evolution.material import Material, MaterialParams
-from evolution.operators import SHAPES, LineFrame, mate, mutate, random_genome
+from evolution.operators import SHAPES, mate, mutate, random_genome
 from evolution.synthetic import mirror_map, nearest_vertex, two_spheres
 
 
@@ -132,3 +132,40 @@ def test_other_components_get_zero_weight_never_nan():
     assert (right & space_near).any()  # within R in space ...
     assert (dense[right] == 0).all()  # ... but on another component: untouched
     assert not np.isin(np.flatnonzero(right), mat.support).any()
+
+
+# --------------------------------------------------------------------------- property test
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from evolution.synthetic import head  # noqa: E402
+
+_SMALL = {}
+
+
+def _small_material():
+    if not _SMALL:
+        mesh = head(8)
+        anchors = [nearest_vertex(mesh, p) for p in [(-0.5, -0.3, 0.6), (0.0, -0.35, 0.85), (0.5, -0.3, 0.6)]]
+        line = trace_line(mesh, "mouth", anchors)
+        for e in (0.15, 0.3, 0.6):
+            _SMALL[e] = Material(mesh, line, line_distances(mesh, line, "heat", disk_cache=False),
+                                 MaterialParams(elasticity=e, mu=2.0, inner=0.5, samples=3))
+    return _SMALL
+
+
+_vec = st.tuples(*[st.floats(-0.3, 0.3, allow_nan=False)] * 3)
+_path = st.one_of(
+    st.builds(lambda t: MainPath("translation", t), _vec),
+    st.builds(lambda t, w, c: MainPath("rigid", t, w, c), _vec, st.tuples(*[st.floats(-1.0, 1.0)] * 3), _vec),
+)
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(paths=st.tuples(_path, _path, _path), e=st.sampled_from([0.15, 0.3, 0.6]))
+def test_property_fast_equals_reference_on_arbitrary_genomes(paths, e):
+    mat = _small_material()[e]
+    g = Genome("mouth", paths, samples=3)
+    ref = reference(mat, g)
+    fast = np.zeros_like(ref)
+    fast[mat.support] = mat.offsets(g).transpose(1, 0, 2)
+    assert np.abs(fast - ref).max() <= 1e-6 * mat.mesh.d_max

@@ -94,13 +94,19 @@ def test_linked_and_mirrored_mutations(mouth_frame, rng):
     assert child != sym
 
 
-def test_mate_is_a_random_convex_combination_per_main_point(mouth_frame, rng):
+def test_mate_is_a_random_convex_combination_of_the_parents(mouth_frame, rng):
     parents = [random_genome(mouth_frame, rng, "free")[0] for _ in range(3)]
     child, params = mate(parents, mouth_frame, rng)
     w = np.array(params["weights"])
-    assert w.shape == (3, 3) and np.allclose(w.sum(axis=1), 1) and (w >= 0).all()
+    assert w.shape == (3,) and np.isclose(w.sum(), 1) and (w >= 0).all()
     for k in range(3):
-        expect = sum(w[k, j] * np.array(parents[j].paths[k].T) for j in range(3))
+        expect = sum(w[j] * np.array(parents[j].paths[k].T) for j in range(3))
         assert np.allclose(child.paths[k].T, expect)
+    # parents of one kind give a child of that kind
+    lifts = [random_genome(mouth_frame, rng, "lift")[0] for _ in range(2)]
+    assert len({p.T for p in mate(lifts, mouth_frame, rng)[0].paths}) == 1
+    twists = [random_genome(mouth_frame, rng, "twist")[0] for _ in range(2)]
+    kid = mate(twists, mouth_frame, rng)[0]
+    assert all(p.kind == "rigid" for p in kid.paths) and len(set(kid.paths)) == 1
     with pytest.raises(EvolutionError, match="at least 2 parents"):
         mate(parents[:1], mouth_frame, rng)
