@@ -63,14 +63,17 @@ class Snapshot:
     taken_ns: int
     _device_last: dict = field(repr=False, default_factory=dict)
     _stale_after: dict = field(repr=False, default_factory=dict)
+    _lost: frozenset = field(repr=False, default=frozenset())
 
     def value(self, name: str, default: Value = 0.0) -> Value:
         entry = self.values.get(name)
         return default if entry is None else entry.value
 
     def stale(self, name: str) -> bool:
-        """True when the channel's device sent nothing for longer than its `stale_after`."""
+        """True when the channel's device is lost, or sent nothing for longer than its `stale_after`."""
         alias = name.split(".", 1)[0]
+        if alias in self._lost:
+            return True
         last = self._device_last.get(alias)
         limit = self._stale_after.get(alias)
         if last is None:
@@ -93,6 +96,12 @@ class ChannelStore:
         self._seq = 0
         self._device_last: dict[str, int] = {}
         self._stale_after: dict[str, int] = {}
+        self._lost: set[str] = set()
+
+    def set_lost(self, alias: str, lost: bool) -> None:
+        """Mark every channel of `alias` stale while its device is lost (values are kept)."""
+        with self._lock:
+            (self._lost.add if lost else self._lost.discard)(alias)
 
     def set_stale_after(self, alias: str, seconds: float | None) -> None:
         """Mark `alias`'s channels stale after `seconds` without a sample (None: never)."""
@@ -119,7 +128,7 @@ class ChannelStore:
     def snapshot(self) -> Snapshot:
         with self._lock:
             return Snapshot(dict(self._values), self._seq, time.monotonic_ns(),
-                            dict(self._device_last), dict(self._stale_after))
+                            dict(self._device_last), dict(self._stale_after), frozenset(self._lost))
 
     def get(self, name: str) -> Entry | None:
         with self._lock:
@@ -297,6 +306,7 @@ class Device:
                 self._connected_once = True
                 self._live_since = time.monotonic_ns()
                 self._state = DeviceState.LIVE
+                self.store.set_lost(self.alias, False)
                 delay = self.retry_min
                 while not self._stop.is_set():
                     samples = self._read()
@@ -309,6 +319,7 @@ class Device:
                 self.last_error = f"{type(exc).__name__}: {exc}"
                 if not self._stop.is_set():
                     self._state = DeviceState.LOST
+                    self.store.set_lost(self.alias, True)
                     self._log_limited("%s lost: %s", self.alias, self.last_error)
             finally:
                 try:

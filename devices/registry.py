@@ -120,7 +120,9 @@ def make(url: str, alias: str | None = None, store: ChannelStore | None = None) 
     mod = scheme_module(parsed.scheme)
     opts = parsed.options(mod.OPTIONS, mod.FORM)
     dev = mod.make(parsed, opts, alias, store)
-    dev.stale_after = opts["stale"]
+    given = {k for k, _ in parsed.query}
+    if "stale" in given or dev.stale_after is not None:
+        dev.stale_after = opts["stale"]  # sources that may be silent (MIDI desks, takes) default to never
     dev.retry_max = opts["retry_max"]
     return dev
 

@@ -175,9 +175,9 @@ class Material:
         pos = np.arange(total) - np.repeat(starts, counts)
         return self._order[cols, pos], cols
 
-    def _correct(self, out: np.ndarray, values: np.ndarray, a: np.ndarray, s: np.ndarray) -> np.ndarray:
+    def _correct(self, out: np.ndarray, values: np.ndarray, a: np.ndarray, s: np.ndarray, pairs) -> np.ndarray:
         """Turn out = Q·diag(s)·values (m, D) into Σ_i w_i λ_i values_i: fix the pairs with r_i < a_i."""
-        rows, cols = self._saturated(a)
+        rows, cols = pairs
         if rows.size:
             flat = rows * len(a) + cols
             coef = self._W.ravel()[flat] - self._Q.ravel()[flat] * s[cols].astype(np.float32)
@@ -205,14 +205,20 @@ class Material:
         Q (m × n float32, a few MB) is read once instead of once per motion.
         """
         outs: list[np.ndarray | None] = [None] * len(items)
-        batch, steep = [], {}
+        batch, steep, pairs = [], {}, {}
         for g, (values, a, s) in enumerate(items):
             big = s > MAX_SCALE  # a_i near R: Q·s_i would be huge and cancel against W in float32
-            if big.sum() > DENSE_FRACTION * len(s) or self._saturated_count(a) > DENSE_FRACTION * self._Q.size:
+            if big.sum() > DENSE_FRACTION * len(s):
                 outs[g] = self._dense(values, s)
-            else:
-                batch.append(g)
-                steep[g] = np.flatnonzero(big)
+                continue
+            a_fast = np.where(big, -1.0, a)  # no saturated pairs to correct in the exact columns
+            rows, cols = self._saturated(a_fast)
+            if rows.size > DENSE_FRACTION * self._Q.size:
+                outs[g] = self._dense(values, s)
+                continue
+            batch.append(g)
+            steep[g] = np.flatnonzero(big)
+            pairs[g] = (rows, cols)
         if batch:
             scaled = []
             for g in batch:
@@ -227,19 +233,13 @@ class Material:
                 width = values.shape[1]
                 out = np.ascontiguousarray(product[:, col : col + width])
                 cols = steep[g]
-                a_fast = a.copy()
-                a_fast[cols] = -1.0  # no saturated pairs to correct in the exact columns
-                out = self._correct(out, values, a_fast, s)
+                out = self._correct(out, values, a, s, pairs[g])
                 if cols.size:  # W∘min(1, P·s) computed directly for the few steep columns
                     lam = np.minimum(self._Q[:, cols] * s[cols].astype(np.float32), self._W[:, cols])
                     out += lam @ values[cols].astype(np.float32)
                 outs[g] = out
                 col += width
         return outs
-
-    def _saturated_count(self, a: np.ndarray) -> int:
-        ends = np.searchsorted(self._r_flat, a + self._offset, side="left")
-        return int(np.sum(ends - self.n_support * np.arange(len(a))))
 
     def _prepare(self, genome: Genome | np.ndarray):
         """(values (n, D), a, s, S, linear) for one genome or one (n, S, 3) coefficient array."""

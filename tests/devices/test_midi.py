@@ -43,6 +43,7 @@ def test_jack_port_unplug_replug(jack, store, wait):
         assert wait(lambda: dev.state.value == "live"), dev.last_error
         out.close()
         assert wait(lambda: dev.state.value == "lost")
+        assert store.snapshot().stale("desk.anything")
         out = mido.open_output("mimesys-replug", virtual=True)
         assert wait(lambda: dev.state.value == "live" and dev.counters.reconnects >= 1)
         out.send(mido.Message("control_change", channel=0, control=1, value=127))

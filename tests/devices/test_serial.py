@@ -70,7 +70,7 @@ def test_unplug_and_replug_survived_without_restart(link, store, wait):
         sim.unplug()
         assert wait(lambda: dev.state.value == "lost")
         before = store.get("glove.index")
-        assert store.snapshot().stale("glove.index") or wait(lambda: store.snapshot().stale("glove.index"))
+        assert store.snapshot().stale("glove.index")  # lost: stale at once
         assert store.get("glove.index") == before  # the last value is kept while lost
         sim.plug()  # a new pty behind the same path; the glove must be asked again (A -> U, D)
         assert wait(lambda: dev.state.value == "live" and store.get("glove.index").seq > before.seq)

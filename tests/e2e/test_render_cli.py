@@ -96,3 +96,16 @@ def test_rig_check_reports_each_problem(rig, tmp_path):
     assert r.returncode == 2
     assert "library file 'missing.glb' not found" in r.stdout
     assert "line brow: anchor(s) [99999] are not vertices" in r.stdout
+
+
+def test_keyfill_output_carries_the_alpha_a_keyer_needs(rig, tmp_path):
+    av = pytest.importorskip("av")
+    d, _, _ = rig
+    out = tmp_path / "key.mov"
+    r = run("render", d, "--weights", d / "t.csv", "--output", f"keyfill://{out}", "--fps", 2, "--size", "160x90")
+    assert r.returncode == 0, r.stderr
+    with av.open(str(out)) as c:
+        frame = next(c.decode(c.streams.video[0])).to_ndarray(format="rgba")
+    assert frame.shape == (90, 160, 4)
+    assert frame[0, 0, 3] == 0 and frame[2, 80, 3] <= 2  # the studio background is keyed out
+    assert frame[45, 80, 3] >= 253  # the character is opaque
