@@ -76,13 +76,15 @@ def _check_library(rig, mesh, info) -> list[str]:
 def _check_lines(rig, mesh) -> list[str]:
     """Build each Active Line where the evolution package is installed (edge paths, main points)."""
     try:
-        from evolution.lines import build_line
+        from evolution.lines import trace_line
     except ImportError:
         return []
     out = []
     for line in rig.lines.values():
+        if not all(0 <= a < mesh.n_vertices for a in line.anchors):
+            continue  # reported above
         try:
-            build_line(mesh, line)
+            trace_line(mesh, line.name, line.anchors, line.closed)
         except MimesysError as exc:
             out.append(str(exc))
     return out

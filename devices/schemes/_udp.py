@@ -13,7 +13,7 @@ from __future__ import annotations
 import socket
 import time
 
-from ..base import ChannelStore, Device
+from ..base import ChannelStore, Device, log
 from ..decoders.base import Decoder
 from ..errors import DeviceError
 
@@ -30,6 +30,7 @@ class UdpDevice(Device):
         self.rcvbuf_effective = 0
         self.sock: socket.socket | None = None
         self._bound = None
+        self._warned = False
 
     @property
     def address(self) -> tuple[str, int] | None:
@@ -48,6 +49,11 @@ class UdpDevice(Device):
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.rcvbuf)
             # Linux reports twice the granted size (bookkeeping overhead included)
             self.rcvbuf_effective = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) // 2
+            if self.rcvbuf_effective < self.rcvbuf and not self._warned:
+                self._warned = True
+                log.warning("udp %s:%s: receive buffer is %d bytes, not %d: bursts may be lost "
+                            "(sysctl -w net.core.rmem_max=%d)", self.host, self.port,
+                            self.rcvbuf_effective, self.rcvbuf, self.rcvbuf)
             if self._bound is not None and self.port == 0:
                 sock.bind(self._bound)  # rebind the port we had, so senders keep reaching us
             else:

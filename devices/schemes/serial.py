@@ -5,7 +5,8 @@ Opens the port with pyserial (any pyserial URL works as the path too, e.g.
 
 - 5dt: ``A`` -> expects ``U`` (0x55) within `answer` seconds, then ``D`` (stream);
 - cyberglove: ``S`` (stream), 0x03 on close;
-- fastrak: ``f`` (binary) + ``C`` (continuous), ``c`` on close;
+- fastrak: ``O<n>,2,11,0\\r`` per station (xyz + quaternion), ``f`` (binary) + ``C``
+  (continuous), ``c`` on close;
 - flock: the format command (``Y`` for pos_angles...) + ``@`` (stream), ``?`` on close;
 - 5dt16, opengloves: stream unasked.
 
@@ -97,7 +98,9 @@ class SerialDevice(Device):
         elif proto == "cyberglove":
             p.write(b"S")
         elif proto == "fastrak":
-            p.write(b"fC")
+            # per station: output list xyz (2), quaternion (11), space (0); then binary, continuous
+            lists = b"".join(b"O%d,2,11,0\r" % n for n in range(1, self.opts["stations"] + 1))
+            p.write(lists + b"fC")
         elif proto == "flock":
             p.write(FLOCK_FORMATS[self.opts["format"]][0] + b"@")
 

@@ -68,6 +68,9 @@ def test_osc_burst_of_20000_arrives_without_loss(store, wait):
     dev = devices.make("osc://127.0.0.1:0", alias="b", store=store)
     dev.subscribe(lambda alias, samples: seen.extend(int(s.value) for s in samples))
     with dev:
+        if dev.address and dev.rcvbuf_effective < 4 << 20:
+            pytest.skip(f"UDP receive buffer capped at {dev.rcvbuf_effective} bytes: "
+                        "run as root or sysctl -w net.core.rmem_max=4194304")
         r = subprocess.run([sys.executable, "-c", _BURST, str(dev.address[1]), "20000"], timeout=120)
         assert r.returncode == 0
         assert wait(lambda: len(seen) >= 20000, timeout=30)

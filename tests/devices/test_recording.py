@@ -224,3 +224,28 @@ def test_wire_level_take_of_three_devices_replays_sample_exact(tmp_path, jack, w
     assert r.wait_ended(60)
     assert seen == [(a, s.channel, s.value) for a, s in take.samples()]
     assert statistics.median(_timing_errors(path)) < 2.0
+
+
+@pytest.mark.devices
+def test_record_stops_cleanly_on_sigterm_and_replay_prints(tmp_path):
+    pytest.importorskip("runtime.cli")
+    path = str(tmp_path / "term.mcap")
+    proc = subprocess.Popen([sys.executable, "-m", "runtime.cli", "record", "--input", "g=sim://glove?rate=50",
+                             "-o", path], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (not os.path.exists(path) or os.path.getsize(path) < 2000):
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "g: " in err and "samples from 1 devices" in out  # the live line, then the summary
+    info = take_info(path)
+    assert info["complete"] and info["devices"]["g"]["samples"] > 0
+    r = cli("replay", path, "--speed", "0")
+    assert r.returncode == 0
+    lines = r.stdout.splitlines()
+    assert len(lines) == info["devices"]["g"]["samples"] and lines[0].split()[1] == "g.thumb"

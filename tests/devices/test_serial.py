@@ -17,7 +17,7 @@ EXPECT = {  # protocol: (bytes the host must send, a channel that must arrive)
     "5dt16": (b"", "glove.index_near"),
     "cyberglove": (b"S", "glove.s17"),
     "opengloves": (b"", "glove.pinky"),
-    "fastrak": (b"fC", "glove.s1.qz"),
+    "fastrak": (b"O1,2,11,0\rO2,2,11,0\rO3,2,11,0\rO4,2,11,0\rfC", "glove.s1.qz"),
     "flock": (b"Y@", "glove.s1.roll"),
 }
 
