@@ -37,11 +37,19 @@ direction ("linked": the whole line varies together) or step as mirror images
 its sphere — only the correlation between points changes.
 
 **mate** interpolates two or more parents with random convex weights (uniform on the
-simplex), one weight per parent applied to all its main-point paths: the child lies
-"between" its parents, and parents of one kind give a child of that kind (two lifts a
-lift, two symmetric motions a symmetric one, two twists a twist). A main point is rigid
-in the child if it is in any parent; translations then count as ω = 0 pivoting on their
-own main vertex.
+simplex, Dirichlet(1, …, 1)) — "randomly weighted interpolation between the main paths"
+(§6.2). Two readings, both kept:
+
+- ``weights="per_point"`` (the default): every main point draws its own weights, so the
+  child's left end is a random blend of the parents' left ends, its right end an
+  independent blend of their right ends — an animator mates "the one with the good left
+  end" with "the one with the good right end" and may get both.
+- ``weights="shared"``: one weight per parent applied to all its main-point paths: the
+  child lies "between" its parents as a whole, and parents of one kind give a child of
+  that kind (two lifts a lift, two symmetric motions a symmetric one, two twists a twist).
+
+A main point is rigid in the child if it is in any parent; translations then count as
+ω = 0 pivoting on their own main vertex.
 """
 
 from __future__ import annotations
@@ -54,7 +62,7 @@ from .errors import EvolutionError
 from .genome import Genome, LineGeometry, MainPath
 
 __all__ = ["LineFrame", "SHAPES", "random_genome", "mutate", "mate", "mirror_symmetric", "quality_for_radius",
-           "MUTATE_RADIUS", "MUTATE_ANGLE"]
+           "MUTATE_RADIUS", "MUTATE_ANGLE", "MATE_WEIGHTS"]
 
 SHAPES: dict[str, float] = {"mirror": 0.20, "free": 0.25, "lift": 0.15, "bulge": 0.15, "pull": 0.15, "twist": 0.10}
 SIZE_RANGE = (0.015, 0.10)  # × d_max, log-uniform
@@ -274,23 +282,39 @@ def mutate(
     return genome.with_paths(paths), params
 
 
-def mate(parents: list[Genome], frame: LineFrame, rng: np.random.Generator) -> tuple[Genome, dict]:
-    """A child of two or more parents: a random convex combination of their main-point paths."""
+MATE_WEIGHTS = ("per_point", "shared")
+
+
+def mate(
+    parents: list[Genome], frame: LineFrame, rng: np.random.Generator, weights: str = "per_point"
+) -> tuple[Genome, dict]:
+    """A child of two or more parents: a random convex combination of their main-point paths.
+
+    weights: "per_point" — each main point its own Dirichlet(1) weights over the parents;
+    "shared" — one Dirichlet(1) weight per parent for all main points. ``params["weights"]``
+    is (k, P) per point, or (P,) shared.
+    """
     if len(parents) < 2:
         raise EvolutionError(f"mate: needs at least 2 parents, got {len(parents)}")
+    if weights not in MATE_WEIGHTS:
+        raise EvolutionError(f"mate: weights must be 'per_point' or 'shared', got {weights!r}")
     k = len(parents[0].paths)
     if any(len(g.paths) != k or g.line != parents[0].line for g in parents):
         raise EvolutionError("mate: parents must be genomes of the same line")
     main = frame.geometry.main_rest
-    weights = rng.dirichlet(np.ones(len(parents)))  # (P,)
+    if weights == "shared":
+        w = np.broadcast_to(rng.dirichlet(np.ones(len(parents))), (k, len(parents)))
+    else:
+        w = rng.dirichlet(np.ones(len(parents)), size=k)  # (k, P)
     paths = []
     for j in range(k):
         ps = [g.paths[j] for g in parents]
         y = np.stack([p.params(main[j]) for p in ps])  # (P, 9)
-        mix = weights @ y
+        mix = w[j] @ y
         if any(p.kind == "rigid" for p in ps):
             paths.append(MainPath("rigid", mix[0:3], mix[3:6], mix[6:9]))
         else:
             paths.append(MainPath("translation", mix[0:3]))
     samples = parents[0].samples
-    return Genome(parents[0].line, tuple(paths), samples), {"weights": weights.round(12).tolist()}
+    record = w[0] if weights == "shared" else w
+    return Genome(parents[0].line, tuple(paths), samples), {"weights": record.round(12).tolist(), "mode": weights}

@@ -6,6 +6,11 @@ a free one, see `address`), asks for a receive buffer of `rcvbuf` bytes
 net.core.rmem_max), and reads datagrams on the device thread. Each datagram is
 decoded as a unit (a bundle is applied atomically); datagrams that are already
 waiting are drained and applied in one store update.
+
+The default buffer is 16 MiB: on Linux loopback one small datagram costs about
+400 bytes of buffer, so 4 MiB (the least that keeps a burst loss-free while the
+receiver keeps up) holds ~10,000 messages and 16 MiB ~40,000, which keeps a
+20,000-message burst whole even while the receiver thread is not scheduled.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ from ._udp import UdpDevice
 
 FORM = "osc://HOST:PORT[?rcvbuf=BYTES&vectors=0|1]"
 OPTIONS = {
-    "rcvbuf": Option(int, 4 << 20, "UDP receive buffer in bytes (>= 4 MiB keeps bursts loss-free)"),
+    "rcvbuf": Option(int, 16 << 20, "UDP receive buffer in bytes (16 MiB holds a 20,000-message burst)"),
     "vectors": Option(flag, False, "several numeric arguments as one vector value"),
 }
 

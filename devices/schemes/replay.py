@@ -37,7 +37,6 @@ class ReplayDevice(Device):
         self.batches: list | None = None
         self.index = 0
         self.t0 = 0
-        self.lateness_ns: list[int] = []  # emission time minus schedule, per batch (diagnostics)
         self.stale_after = None
 
     def _connect(self) -> None:
@@ -63,7 +62,6 @@ class ReplayDevice(Device):
             if wait > 0:
                 if self._stop.wait(min(wait, 0.1)) or wait > 0.1:
                     return []
-            self.lateness_ns.append(int(time.monotonic_ns() - due))
         self.index += 1
         now = time.monotonic_ns()
         out = [Sample(s.channel, s.value, now, s.device_time) for s in b.samples]

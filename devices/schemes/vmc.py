@@ -8,7 +8,7 @@ from ._udp import UdpDevice
 from .osc import host_port
 
 FORM = "vmc://HOST:PORT[?rcvbuf=BYTES]"
-OPTIONS = {"rcvbuf": Option(int, 4 << 20, "UDP receive buffer in bytes")}
+OPTIONS = {"rcvbuf": Option(int, 16 << 20, "UDP receive buffer in bytes (16 MiB holds a 20,000-message burst)")}
 
 
 def make(url: URL, opts: dict, alias, store) -> UdpDevice:
