@@ -19,7 +19,8 @@ set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 cache="${1:-${MIMESYS_CACHE:-$repo/.cache/mimesys}/blendshapes}"
 dest="$cache/AnimatedMorphCube"
-if [[ -f "$dest/AnimatedMorphCube.gltf" && -f "$dest/AnimatedMorphCube.bin" ]]; then
+md2="$cache/sydney"
+if [[ -f "$dest/AnimatedMorphCube.gltf" && -f "$dest/AnimatedMorphCube.bin" && -f "$md2/sydney.md2" ]]; then
     echo "$dest"
     exit 0
 fi
@@ -52,4 +53,12 @@ cp "$src/AnimatedMorphCube.gltf" "$src/AnimatedMorphCube.bin" "$dest.tmp/"
 } >"$dest.tmp/SOURCE.txt"
 rm -rf "$dest"
 mv "$dest.tmp" "$dest"
+# Irrlicht's "Sydney" (Quake II MD2, from Irrlicht's media, zlib-style Irrlicht licence, see
+# sidney-source.txt): 198 key frames of one mesh in one vertex order, i.e. a vertex-animation
+# blend-shape set made in another tool.
+mkdir -p "$md2.tmp"
+cp x/usr/share/assimp/models/MD2/sydney.md2 x/usr/share/assimp/models/MD2/sidney-source.txt "$md2.tmp/"
+(cd "$md2.tmp" && sha256sum sydney.md2 >SOURCE.txt)
+rm -rf "$md2"
+mv "$md2.tmp" "$md2"
 echo "$dest"

@@ -154,4 +154,5 @@ def test_through_mimesys_render_positions(imported):
         want = neutral + np.tensordot(w, deltas, axes=1)
         err = float(np.abs(positions[i] - want).max())
         limit = 1e-6 if np.count_nonzero(w) == 1 and w.max() == 1 else 1e-5
+        print(f"render frame {i}: max error {err / d_max:.2e}·d_max")
         assert err <= limit * d_max, (i, w, err / d_max)

@@ -236,7 +236,7 @@ def test_interleaved_attributes_and_sparse_over_dense(tmp_path):
                     "extras": {"targetNames": ["t"]}}],
     }
     (tmp_path / "i.glb").write_bytes(_glb_from(doc, blob))
-    v, f, _ = read_base_mesh(tmp_path / "i.glb")
+    v, _, _ = read_base_mesh(tmp_path / "i.glb")
     np.testing.assert_array_equal(v, TRI)
     from runtime.library import read_library
 
