@@ -1,49 +1,58 @@
 """The simulated user: a stand-in for the animator, for benchmarks and batch libraries.
 
 It is given a target displacement field (V, 3) — e.g. a target OBJ with the mesh's
-topology, minus the rest positions — and drives the same operators a person would,
-judging each individual by its distance to the target:
+topology, minus the rest positions — and drives the same operators a person would.
 
-    error_rel = ‖motion(1) − target‖ / ‖target‖   over all vertices, weight 1
+**What it may see.** Like a person comparing each descendant with the expression they
+imagine, it observes, for every individual *it created* (and only those):
 
-How it plays (the way the paper's animators worked, §7):
+- the total error ``error_rel = ‖motion(1) − target‖ / ‖target‖`` over all vertices at
+  weight 1, and
+- per main point j its *miss* — how far the line is off at that main point (mesh units)
+  — and its *region error*, the part of the error in the vertices nearest to that main
+  point's part of the line.
 
-1. **Recognise the kind of motion** the target is, as a person looking at it would:
-   which main points stay put, and whether the moving ones move alike ("linked": a
-   lift) or as mirror images in the rig's plane ("mirrored": a symmetric smile).
-2. **Explore first**: ``explore`` individuals from the random operator (its shape
-   priors are the good starting points) — up to twice that while none of them is of the
-   target's kind. The best of that kind becomes the individual worked on (else the best
-   of all); the best ``keep`` form the population.
-3. **Then refine**: mostly *mutate* that individual. Like a person who sees where the
-   line is off, it looks at each main point's end against the target there and sets
-   the quality so the mean step is about ``step`` times that miss
-   (``quality_for_radius``); points that should stay put are pinned (q = 1). A motion of
-   the target's kind is varied in kind (linked or mirrored mutation, still points
-   pinned); otherwise one main point at a time, the worse ones more often. As the error
-   falls the qualities rise by themselves; after a run of failures the step shrinks (a
-   person asks for subtler variations) and a success restores it.
-4. Now and then (``mate_rate``, ``kind_mate_rate`` for motions of the target's kind) it
-   *mates* the individual with another member of the population.
+It also knows its own individuals (their genomes, hence where their main points end).
+It never reads the hidden genome, nor the target field itself outside these errors.
 
-A child replaces the individual worked on when it is better (and still of the kind);
-it joins the population when it beats the worst member. The run stops at ``goal`` or
-when ``budget`` individuals exist; every individual counts, including those of the
-exploration. All randomness comes from the given ``Generator``.
+**How it plays** (explore first, then refine, the way the paper's animators worked, §7):
 
-Measured (tests/evolution/test_evo_user.py, 2,562-vertex head, budget 60): targets of
-the lift / pull / bulge kinds reach a mean error_rel of 0.093 (9 of 12 ≤ 0.1, 42.7
-individuals); free 9-D targets mostly do not reach 0.1 within 60 — a (1+1) search with
-uniform random step directions needs about 22 individuals per main point per tenfold
-error reduction, even when it knows each point's exact miss.
+1. *Explore*: ``explore`` individuals from the random operator (its shape priors are
+   the good starting points).
+2. *Locate*: a person sees where each main point should go; the user infers the same
+   from the misses alone: a miss is a distance from a known point (the individual's
+   main-point end) to the wanted end, so four or more individuals locate it
+   (trilateration, least squares). Region errors against misses give each main point's
+   weight in the total error.
+3. *Refine*: before every operation it weighs its options by the outcome it expects —
+   in its head, from the operators' stated distributions (a mutation step is uniform on
+   a sphere of a normally drawn radius; mating weights are uniform on the simplex), not
+   by trying them: mutate the best individual at one main point (the others pinned,
+   q = 1), at several points independently, linked (the whole line varies together) or
+   mirrored; with the radius, i.e. the quality, set from that point's miss; or mate two
+   or three members of the population (per-main-point or shared weights). It picks the
+   option with the largest expected log-improvement of the best error. Every option it
+   carries out creates one individual, which counts.
+4. *Explore again* when stuck: if the best error stays high although the main points are
+   nearly where they should be (the target is not a translation of the main points: a
+   twist), it asks for more random individuals, up to ``explore_cap``.
+
+The run stops at ``goal`` or when ``budget`` individuals exist; every individual counts,
+including those of the exploration. All randomness of the operators comes from the given
+``Generator``; the user's expectations use a private, fixed-seed one, so a run is
+reproducible from its seed.
+
+Measured (tests/evolution/test_evo_user.py and the note of issue 3): see the tests.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from runtime.mesh import Mesh, read_obj_positions
 
@@ -54,6 +63,8 @@ from .operators import LineFrame, mate, mutate, quality_for_radius, random_genom
 from .session import NewIndividual, Session
 
 __all__ = ["SimulatedUser", "UserResult", "target_from_obj"]
+
+_MC = 384  # samples of the user's expectations
 
 
 def target_from_obj(mesh: Mesh, path: str | Path) -> np.ndarray:
@@ -76,6 +87,12 @@ class UserResult:
     reached: bool
     operators: dict = field(default_factory=dict)
     errors: list = field(default_factory=list)  # best error after each individual
+    goal: float = 0.1
+
+    @property
+    def reached_at(self) -> int | None:
+        """How many individuals it took to reach the goal (None if it did not)."""
+        return next((i + 1 for i, e in enumerate(self.errors) if e <= self.goal), None)
 
     def to_json(self) -> dict:
         return {
@@ -83,8 +100,22 @@ class UserResult:
             "error_rel": self.error_rel,
             "best": self.best,
             "reached": self.reached,
+            "reached_at": self.reached_at,
             "operators": self.operators,
         }
+
+
+@dataclass(eq=False)
+class _Seen:
+    """What the user knows of one of its individuals."""
+
+    ident: int
+    genome: Genome
+    ends: np.ndarray  # (k, 3) where its main points end (mesh units), from its own genome
+    total: float  # error_rel
+    miss: np.ndarray  # (k,) mesh units
+    region2: np.ndarray  # (k,) squared region errors, relative to ‖target‖²
+    rigid: bool
 
 
 class SimulatedUser:
@@ -98,238 +129,269 @@ class SimulatedUser:
         rng: np.random.Generator,
         *,
         session: Session | None = None,
-        explore: int = 6,
-        keep: int = 4,
         goal: float = 0.1,
-        step: float = 0.75,
-        mate_rate: float = 0.05,
-        link_cos: float = 0.8,
-        kind_mate_rate: float = 0.25,
-        own_miss: bool = True,
-        explore_free: int = 6,
+        explore: int = 5,
+        pool: int = 6,
+        radii: tuple[float, ...] = (0.5, 0.8, 1.1),
+        explore_more: float = 0.3,
+        explore_cap: int = 30,
     ):
         target = np.asarray(target, np.float64)
         if target.shape != (material.mesh.n_vertices, 3):
             raise EvolutionError(f"target must have shape ({material.mesh.n_vertices}, 3), got {target.shape}")
         self.material, self.frame, self.rng, self.session = material, frame, rng, session
-        self.explore, self.keep, self.goal, self.step, self.mate_rate = explore, keep, goal, step, mate_rate
-        self.link_cos = link_cos
-        self.kind_mate_rate = kind_mate_rate
-        self.own_miss = own_miss
-        self.explore_free = explore_free
+        self.goal, self.explore, self.pool = goal, explore, pool
+        self.radii = tuple(radii)
+        self.explore_more, self.explore_cap = explore_more, explore_cap
         self.norm = float(np.linalg.norm(target))
         if not self.norm > 0.0:
             raise EvolutionError("the target does not move any vertex (zero displacement)")
-        self._t_support = target[material.support].astype(np.float32)
-        self._outside = max(self.norm**2 - float(np.sum(target[material.support] ** 2)), 0.0)
-        self._t_line = target[material.line.vertices]  # (n, 3)
-        # each line vertex belongs to the region of the main point nearest to it along the line
-        arc, main = material.line.arc, material.line.main
+        sup = material.support
+        self._t = target[sup].astype(np.float64)
+        self._outside = max(self.norm**2 - float(np.sum(self._t**2)), 0.0)
+        line = material.line
+        self.k = line.n_main
+        # the region of a main point: the vertices nearest to its part of the line
+        arc, main = line.arc, line.main
         gap = np.abs(arc[:, None] - arc[main][None, :])
-        if material.line.closed:
-            gap = np.minimum(gap, material.line.length - gap)
-        self._region = gap.argmin(axis=1)  # (n,)
-        self.population: list[tuple[float, int, Genome]] = []
+        if line.closed:
+            gap = np.minimum(gap, line.length - gap)
+        pos = material.mesh.vertices.astype(np.float64)
+        nearest = cKDTree(pos[line.vertices]).query(pos[sup])[1]
+        self._region = gap.argmin(axis=1)[nearest]  # (m,)
+        self._main_rows = np.searchsorted(sup, line.vertices[main])
+        self.seen: list[_Seen] = []
         self.created = 0
         self.counts = {"random": 0, "mutate": 0, "mate": 0}
         self.errors: list[float] = []
+        think = np.random.default_rng(0x5EED)  # the user's imagination: fixed, not the operators' RNG
+        c = think.uniform(-1.0, 1.0, (_MC, self.k))
+        phi = think.uniform(0.0, 2 * np.pi, (_MC, self.k))
+        s = np.sqrt(1.0 - c**2)
+        self._u = np.stack([s * np.cos(phi), s * np.sin(phi), c], axis=-1)  # (MC, k, 3) uniform directions
+        self._z = np.abs(think.normal(1.0, 0.25, (_MC, self.k)))  # radius factors
+        self._dir = {P: think.dirichlet(np.ones(P), size=(_MC, self.k)) for P in range(2, 5)}
 
+    # ------------------------------------------------------------------ observing
     def error(self, genome: Genome) -> float:
         """error_rel of a genome's motion at weight 1."""
-        diff = self.material.end_offsets(genome) - self._t_support
-        return float(np.sqrt(float(np.sum(diff.astype(np.float64) ** 2)) + self._outside) / self.norm)
+        diff = self.material.end_offsets(genome).astype(np.float64) - self._t
+        return float(np.sqrt(float(np.sum(diff**2)) + self._outside) / self.norm)
 
-    def misses(self, genome: Genome, vectors: bool = False):
-        """(k,) how far (mesh units) each main point ends from the target there.
+    def _observe(self, ident: int, genome: Genome) -> _Seen:
+        diff = self.material.end_offsets(genome).astype(np.float64) - self._t
+        sq = np.einsum("ij,ij->i", diff, diff)
+        region2 = np.bincount(self._region, weights=sq, minlength=self.k) / self.norm**2
+        total = float(np.sqrt(float(sq.sum()) + self._outside) / self.norm)
+        miss = np.linalg.norm(diff[self._main_rows], axis=1)
+        main = self.frame.geometry.main_rest
+        ends = np.stack([p.end(main[j]) for j, p in enumerate(genome.paths)])
+        s = _Seen(ident, genome, ends, total, miss, region2, any(p.kind == "rigid" for p in genome.paths))
+        self.seen.append(s)
+        self.errors.append(min(self.errors[-1], total) if self.errors else total)
+        return s
 
-        The motion is exact at the line vertices, so this is what a person sees of the line
-        itself. With ``own_miss=False``: the largest miss among the line vertices nearest
-        to each main point. ``vectors=True`` adds (k, 3): the offset still wanted, summed
-        over each main point's part of the line.
-        """
-        ends = self.frame.geometry.line_samples(genome)[:, -1, :]
-        diff = self._t_line - ends
-        err = np.linalg.norm(diff, axis=1)
-        if self.own_miss:
-            out = err[self.material.line.main]
-        else:
-            out = np.zeros(len(genome.paths))
-            np.maximum.at(out, self._region, err)
-        if not vectors:
-            return out
-        # with vectors: also the mean offset still wanted in each part, (k, 3)
-        vec = np.zeros((len(out), 3))
-        np.add.at(vec, self._region, diff)
-        return out, vec
-
-    def _parts(self, ends: np.ndarray) -> np.ndarray:
-        """(k, 3) mean end offset of each main point's part of the line, from (n, 3) line ends."""
-        out = np.zeros((self.material.line.n_main, 3))
-        np.add.at(out, self._region, ends)
-        return out / np.bincount(self._region, minlength=len(out))[:, None]
-
-    def _target_structure(self) -> tuple[np.ndarray, str | None]:
-        """What kind of motion the target is, as a person would see it: which main points
-        stay put (k,) bool, and whether the line moves as one ("linked": all main points
-        alike) or as mirror images ("mirrored").
-        """
-        t_main = self._t_line[self.material.line.main]  # (k, 3)
-        mag = np.linalg.norm(t_main, axis=1)
-        still = mag < 0.05 * mag.max()
-        live = np.flatnonzero(~still)
-        unit = t_main / np.maximum(mag, 1e-30)[:, None]
-        line_mag = np.linalg.norm(self._t_line, axis=1)
-        if len(live) >= 2 and (unit[live] @ unit[live].T).min() > 0.97 and mag[live].max() < 1.2 * mag[live].min():
-            if np.abs(line_mag - line_mag.mean()).max() < 0.2 * line_mag.mean():
-                return still, "linked"
-        if self.frame.rig_plane and len(live) >= 2:
-            n, pairs = self.frame.normal, self.frame.pairs
-            mirrored = t_main[pairs] - 2.0 * (t_main[pairs] @ n)[:, None] * n
-            if np.linalg.norm(mirrored - t_main, axis=1).max() < 0.1 * mag.max():
-                return still, "mirrored"
-        return still, None
-
-    def _fits(self, genome: Genome) -> bool:
-        """Whether `genome` is of the target's kind (same still points, same linking)."""
-        still, link = self.structure
-        if any(p.kind != "translation" for p in genome.paths):
-            return False
-        if any(any(p.T) for p, s in zip(genome.paths, still) if s):
-            return False
-        if link == "linked":
-            return len({p for p, s in zip(genome.paths, still) if not s}) == 1
-        if link == "mirrored":
-            from .operators import mirror_symmetric
-
-            sym = mirror_symmetric(genome, self.frame)
-            a = np.array([p.T for p in genome.paths])
-            b = np.array([p.T for p in sym.paths])
-            return bool(np.abs(a - b).max() < 1e-9 * self.frame.d_max)
-        return bool(still.any())
-
-    def _qualities(self, genome: Genome, scale: float) -> tuple[np.ndarray, str | None]:
-        """Qualities (k,) and link for the next mutation of `genome`, from what is off where.
-
-        If every part of the line is off the same way, vary the whole line together
-        ("linked"); if the parts are off as mirror images, vary it symmetrically
-        ("mirrored"); otherwise vary one part, the worse parts more often.
-        """
-        miss, vec = self.misses(genome, vectors=True)
-        k = len(miss)
-        unit = vec / np.maximum(np.linalg.norm(vec, axis=1, keepdims=True), 1e-30)
-        d_max = self.frame.d_max
-        still, link = self.structure
-        if self._fits(genome) and (link or still.any()):
-            # vary the motion in kind: still parts pinned, linked parts together, mirrored parts mirrored
-            live = np.flatnonzero(~still)
-            if link == "linked":
-                q = np.where(still, 1.0, quality_for_radius(self.step * scale * miss[live].mean(), d_max))
-                return q, "linked"
-            if link == "mirrored":
-                pairs = self.frame.pairs
-                q = np.array([quality_for_radius(self.step * scale * 0.5 * (miss[j] + miss[pairs[j]]), d_max) for j in range(k)])
-                # one pair (or the point on the plane) at a time
-                groups = sorted({tuple(sorted((j, int(pairs[j])))) for j in live})
-                weights = np.array([miss[list(g)].max() ** 2 for g in groups])
-                pick = groups[self._pick(weights)]
-                q = np.where(np.isin(np.arange(k), pick), q, 1.0)
-                return q, "mirrored"
-            j = int(live[self._pick(miss[live] ** 2)])
-            q = np.ones(k)
-            q[j] = quality_for_radius(self.step * scale * miss[j], d_max)
-            return q, None
-        if np.min(unit @ unit.T) > self.link_cos:
-            return np.full(k, quality_for_radius(self.step * scale * miss.mean(), d_max)), "linked"
-        n, pairs = self.frame.normal, self.frame.pairs
-        mirrored = unit[pairs] - 2.0 * (unit[pairs] @ n)[:, None] * n
-        if self.frame.rig_plane and np.min(np.sum(mirrored * unit, axis=1)) > self.link_cos:
-            q = np.array([quality_for_radius(self.step * scale * 0.5 * (miss[j] + miss[pairs[j]]), d_max) for j in range(k)])
-            return q, "mirrored"
-        j = self._pick(miss**2)
-        q = np.ones(k)
-        q[j] = quality_for_radius(self.step * scale * miss[j], d_max)
-        return q, None
-
-    def _pick(self, weights: np.ndarray) -> int:
-        """An index drawn with probability ∝ weights (uniform when they are all 0)."""
-        total = float(np.sum(weights))
-        p = weights / total if total > 0 else np.full(len(weights), 1.0 / len(weights))
-        return int(self.rng.choice(len(weights), p=p))
-
-    def _store(self, made: list[tuple[Genome, str, dict, tuple[int, ...]]]) -> list[int]:
+    def _store(self, genome: Genome, op: str, params: dict, parents: tuple[int, ...]) -> _Seen:
         if self.session is not None:
-            ids = self.session.add([NewIndividual(g, op, p, parents) for g, op, p, parents in made])
+            (ident,) = self.session.add([NewIndividual(genome, op, params, parents)])
         else:
-            ids = list(range(self.created + 1, self.created + 1 + len(made)))
-        self.created += len(made)
-        for _, op, _, _ in made:
-            self.counts[op] += 1
-        return ids
+            ident = self.created + 1
+        self.created += 1
+        self.counts[op] += 1
+        return self._observe(ident, genome)
 
-    def _offer(self, ident: int, genome: Genome) -> bool:
-        err = self.error(genome)
-        better = len(self.population) < self.keep or err < self.population[-1][0]
-        improved = not self.population or err < self.population[0][0]
-        if better:
-            self.population.append((err, ident, genome))
-            self.population.sort(key=lambda x: (x[0], x[1]))
-            del self.population[self.keep :]
-        self.errors.append(self.population[0][0])
-        return improved
+    def _ranked(self) -> list[_Seen]:
+        return sorted(self.seen, key=lambda s: (s.total, s.ident))
 
     def _sync_population(self) -> None:
         if self.session is not None:
-            ids = [i for _, i, _ in self.population]
+            ids = [s.ident for s in self._ranked()[: self.pool]]
             if ids != self.session.population:
                 self.session.set_population(ids)
 
+    # ------------------------------------------------------------------ understanding
+    def _locate(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """(k, 3) where each main point should end (None where not yet determined), from the misses.
+
+        |x_i − t|² = miss_i² for the known ends x_i: differences of these are linear in t.
+        """
+        out = np.full((self.k, 3), np.nan)
+        X = np.stack([s.ends for s in self.seen])  # (N, k, 3)
+        m2 = np.stack([s.miss for s in self.seen]) ** 2  # (N, k)
+        scale = self.frame.d_max
+        for j in range(self.k):
+            x = X[:, j] / scale
+            b = (np.sum(x * x, axis=1) - m2[:, j] / scale**2)
+            A = 2.0 * (x - x.mean(axis=0))
+            rhs = b - b.mean()
+            sol, _, rank, sv = np.linalg.lstsq(A, rhs, rcond=None)
+            if rank < 3 or sv[-1] < 1e-4 * sv[0]:
+                continue
+            t = sol
+            for _ in range(3):  # Gauss–Newton on the distances themselves
+                d = np.linalg.norm(x - t, axis=1)
+                J = (t - x) / np.maximum(d, 1e-12)[:, None]
+                r = d - np.sqrt(m2[:, j]) / scale
+                step = np.linalg.lstsq(J, -r, rcond=None)[0]
+                t = t + step
+            out[j] = t * scale
+        ok = np.isfinite(out).all(axis=1)
+        return out, ok
+
+    def _metric(self, t: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """(k, k) M with error_rel² ≈ Σ_jl M_jl (x_j − t_j)·(x_l − t_l) / ‖target‖² + const, fitted to
+        what it has seen (least squares over its individuals; diagonal from the misses alone while
+        the wanted ends are not all located)."""
+        k = self.k
+        e2 = np.array([s.total**2 for s in self.seen]) * self.norm**2
+        if ok.all() and len(self.seen) >= 2 * k + 2:
+            D = np.stack([s.ends for s in self.seen]) - t[None]  # (N, k, 3)
+            pairs = [(j, l) for j in range(k) for l in range(j, k)]
+            A = np.stack([np.einsum("nc,nc->n", D[:, j], D[:, l]) * (1.0 if j == l else 2.0) for j, l in pairs], axis=1)
+        else:
+            m2 = np.stack([s.miss for s in self.seen]) ** 2
+            pairs = [(j, j) for j in range(k)]
+            A = m2
+        A = np.concatenate([A, np.ones((len(e2), 1))], axis=1)
+        # a weak prior (every point alike) keeps the fit sane while few individuals exist
+        scale = float(np.mean(A[:, :-1][A[:, :-1] > 0])) if np.any(A[:, :-1] > 0) else 1.0
+        ridge = 1e-3 * len(e2)
+        prior = np.array([1.0 if j == l else 0.0 for j, l in pairs] + [0.0])
+        prior_y = float(np.median(e2) / max(scale * k, 1e-300))
+        A_aug = np.concatenate([A / scale, np.sqrt(ridge) * np.eye(len(prior))], axis=0)
+        y_aug = np.concatenate([e2 / scale, np.sqrt(ridge) * prior * prior_y])
+        coef = np.linalg.lstsq(A_aug, y_aug, rcond=None)[0]
+        M = np.zeros((k, k))
+        for (j, l), c in zip(pairs, coef[:-1]):
+            M[j, l] = M[l, j] = c
+        w, V = np.linalg.eigh(M)  # keep it a metric
+        M = (V * np.maximum(w, 1e-3 * max(w.max(), 1e-30))) @ V.T
+        return M / self.norm**2
+
+    # ------------------------------------------------------------------ expecting
+    def _gain(self, child_q: np.ndarray, best_q: float, best: _Seen) -> float:
+        """Expected log-improvement of the best error for children of model error child_q (MC,)."""
+        e2 = best.total**2
+        child = np.maximum(e2 + child_q - best_q, 1e-6 * e2)
+        return float(np.mean(np.maximum(0.0, 0.5 * np.log(e2 / child))))
+
+    @staticmethod
+    def _q(M: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """Σ_jl M_jl D_j·D_l for offsets D (..., k, 3)."""
+        return np.einsum("...jc,jl,...lc->...", D, M, D)
+
+    def _mutation_options(self, best: _Seen, M: np.ndarray, t: np.ndarray, located: bool):
+        k, m, d_max = self.k, best.miss, self.frame.d_max
+        out = []
+        if located:
+            delta = best.ends - t  # (k, 3) how far off each main point is
+            best_q = float(self._q(M, delta))
+            share = np.diag(M) * np.sum(delta**2, axis=1)
+        else:
+            best_q = float(np.sum(np.diag(M) * m**2))
+            share = np.diag(M) * m**2
+        live = [j for j in range(k) if share[j] > 1e-3 * share.sum()]
+        for rho in self.radii:
+            # one or two points, independently, the others pinned
+            for size in (1, 2):
+                for S in itertools.combinations(live, size):
+                    S = list(S)
+                    q = np.ones(k)
+                    q[S] = [quality_for_radius(rho * m[j], d_max) for j in S]
+                    r = rho * m[S] * self._z[:, S]  # (MC, |S|)
+                    if located:
+                        D = np.broadcast_to(delta, (_MC, k, 3)).copy()
+                        D[:, S] += r[:, :, None] * self._u[:, S]
+                        child_q = self._q(M, D)
+                    else:
+                        c = self._u[:, S, 2]
+                        new = np.tile(m**2, (_MC, 1))
+                        new[:, S] = m[S] ** 2 + r**2 - 2 * r * m[S] * c
+                        child_q = new @ np.diag(M)
+                    out.append((self._gain(child_q, best_q, best), "mutate", (q, None)))
+            if located and len(live) >= 2:
+                # linked: one direction, one radius for all moving points
+                mean_d = float(np.mean(m[live]))
+                q = np.ones(k)
+                q[live] = quality_for_radius(rho * mean_d, d_max)
+                r = rho * mean_d * self._z[:, 0]
+                D = np.broadcast_to(delta, (_MC, k, 3)).copy()
+                D[:, live] += (r[:, None] * self._u[:, 0])[:, None, :]
+                out.append((self._gain(self._q(M, D), best_q, best), "mutate", (q, "linked")))
+                if self.frame.rig_plane:
+                    out.append(self._mirrored(best, M, delta, best_q, rho))
+        return out
+
+    def _mirrored(self, best: _Seen, M, delta, best_q, rho):
+        k, n, pairs = self.k, self.frame.normal, self.frame.pairs
+        d = best.miss
+        q = np.array([quality_for_radius(rho * 0.5 * (d[j] + d[pairs[j]]), self.frame.d_max) for j in range(k)])
+        D = np.broadcast_to(delta, (_MC, k, 3)).copy()
+        for j in range(k):
+            pj = int(pairs[j])
+            r = (rho * 0.5 * (d[j] + d[pj]) * self._z[:, j])[:, None]
+            u = self._u[:, j]
+            if pj > j:
+                D[:, j] += r * u
+                D[:, pj] += r * (u - 2.0 * (u @ n)[:, None] * n)
+            elif pj == j:  # a point on the plane steps in the plane
+                v = u - (u @ n)[:, None] * n
+                D[:, j] += r * v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-30)
+        return (self._gain(self._q(M, D), best_q, best), "mutate", (q, "mirrored"))
+
+    def _mate_options(self, best: _Seen, M, t, pool: list[_Seen]):
+        out = []
+        best_q = float(self._q(M, best.ends - t))
+        for P in (2, 3):
+            W = self._dir[P]  # (MC, k, P)
+            for S in itertools.combinations(range(len(pool)), P):
+                X = np.stack([pool[i].ends for i in S])  # (P, k, 3)
+                for mode in ("per_point", "shared"):
+                    w = W if mode == "per_point" else np.broadcast_to(W[:, :1, :], W.shape)
+                    child = np.einsum("mkp,pkc->mkc", w, X)
+                    out.append((self._gain(self._q(M, child - t), best_q, best), "mate", ([pool[i] for i in S], mode)))
+        return out
+
+    # ------------------------------------------------------------------ playing
     def run(self, budget: int) -> UserResult:
         """Create up to `budget` individuals (stopping at the goal); the best is the result."""
         if budget < 1:
             raise EvolutionError(f"budget must be >= 1 individual, got {budget}")
-        self.structure = self._target_structure()
-        structured = self.structure[1] is not None or bool(self.structure[0].any())
-        # the individual being worked on: the best of the target's kind if one turns up
-        parent: tuple[float, int, Genome] | None = None
-        limit = min(2 * self.explore if structured else self.explore_free, budget)
-        while self.created < limit:
+        randoms = 0
+        while self.created < min(self.explore, budget):
             g, p = random_genome(self.frame, self.rng)
-            (ident,) = self._store([(g, "random", p, ())])
-            self._offer(ident, g)
-            if structured and self._fits(g):
-                err = self.error(g)
-                if parent is None or err < parent[0]:
-                    parent = (err, ident, g)
-            if self.created >= (self.explore if structured else self.explore_free) and (parent is not None or not structured):
-                break
-        in_kind = parent is not None
-        if parent is None:
-            parent = self.population[0]
+            self._store(g, "random", p, ())
+            randoms += 1
         self._sync_population()
-        scale, failures = 1.0, 0
-        while self.created < budget and self.population[0][0] > self.goal:
-            if not in_kind and self.population[0][0] < parent[0]:
-                parent = self.population[0]
-            p_err, p_id, p_genome = parent
-            others = [x for x in self.population if x[1] != p_id and (not in_kind or self._fits(x[2]))]
-            if others and self.rng.random() < (self.kind_mate_rate if in_kind else self.mate_rate):
-                other = others[int(self.rng.integers(len(others)))]
-                child, params = mate([p_genome, other[2]], self.frame, self.rng)
-                made = [(child, "mate", params, (p_id, other[1]))]
+        while self.created < budget and self.errors[-1] > self.goal:
+            ranked = self._ranked()
+            best = ranked[0]
+            t, ok = self._locate()
+            located = bool(ok.all())
+            M = self._metric(t, ok)
+            # the best error is high although the main points are nearly right: the target is not a
+            # translation of the main points (a twist); look for other starting points
+            model = float(np.sqrt(np.sum(np.diag(M) * best.miss**2)))
+            stuck = best.total > self.explore_more and model < 0.5 * best.total
+            if stuck and randoms < self.explore_cap and self.rng.random() < 0.5:
+                g, p = random_genome(self.frame, self.rng)
+                self._store(g, "random", p, ())
+                randoms += 1
+                self._sync_population()
+                continue
+            options = self._mutation_options(best, M, t, located)
+            if located:
+                options += self._mate_options(best, M, t, ranked[: self.pool])
+            gain, op, what = max(options, key=lambda o: o[0])
+            if op == "mate":
+                parents, mode = what
+                child, params = mate([s.genome for s in parents], self.frame, self.rng, weights=mode)
+                self._store(child, "mate", params, tuple(s.ident for s in parents))
             else:
-                q, link = self._qualities(p_genome, scale)
-                child, params = mutate(p_genome, q, self.frame, self.rng, link=link)
-                made = [(child, "mutate", params, (p_id,))]
-            (ident,) = self._store(made)
-            self._offer(ident, child)
-            err = self.error(child)
-            if err < p_err and (not in_kind or self._fits(child)):
-                parent = (err, ident, child)
-                scale, failures = 1.0, 0
-            else:
-                failures += 1
-                if failures % 8 == 0:
-                    scale *= 0.7
+                q, link = what
+                child, params = mutate(best.genome, q, self.frame, self.rng, link=link)
+                self._store(child, "mutate", params, (best.ident,))
             self._sync_population()
-        err, best_id, best = self.population[0]
-        return UserResult(self.created, err, best_id, best, err <= self.goal, dict(self.counts), list(self.errors))
+        b = self._ranked()[0]
+        return UserResult(self.created, b.total, b.ident, b.genome, b.total <= self.goal, dict(self.counts),
+                          list(self.errors), self.goal)

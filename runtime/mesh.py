@@ -157,8 +157,11 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
     raise RigError(f"{p}: unknown mesh format '{ext}' (expected .obj, .ply, .gltf or .glb)")
 
 
-def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (V,3) and fan-triangulated faces (F,3) exactly as the OBJ's ``v``/``f`` lines."""
+def read_obj(path: Path, with_faces: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (V,3) and fan-triangulated faces (F,3) exactly as the OBJ's ``v``/``f`` lines.
+
+    with_faces : False reads positions only (blend-shape target files) and returns (V,3), (0,3)
+    """
     verts: list[list[float]] = []
     faces: list[tuple[int, int, int]] = []
     try:
@@ -172,7 +175,7 @@ def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
                 verts.append([float(parts[1]), float(parts[2]), float(parts[3])])
             except (IndexError, ValueError):
                 raise RigError(f"{path}:{lineno}: bad vertex line {line.strip()!r} (expected 'v x y z')") from None
-        elif line.startswith("f "):
+        elif with_faces and line.startswith("f "):
             idx = []
             for tok in line.split()[1:]:
                 head = tok.split("/", 1)[0]
@@ -188,9 +191,10 @@ def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
                 faces.append((idx[0], idx[k], idx[k + 1]))
     if not verts:
         raise RigError(f"{path}: no vertices ('v' lines) in the OBJ file")
-    if not faces:
+    if with_faces and not faces:
         raise RigError(f"{path}: the mesh has no faces ('f' lines)")
-    return np.asarray(verts, np.float64).astype(np.float32), np.asarray(faces, np.int64).astype(np.int32)
+    return (np.asarray(verts, np.float64).astype(np.float32),
+            np.asarray(faces, np.int64).reshape(-1, 3).astype(np.int32))
 
 
 def read_obj_positions(path: str | os.PathLike) -> np.ndarray:
@@ -198,17 +202,7 @@ def read_obj_positions(path: str | os.PathLike) -> np.ndarray:
     p = Path(path)
     if not p.exists():
         raise RigError(f"{p}: file not found")
-    verts = []
-    for lineno, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
-        if line.startswith("v "):
-            parts = line.split()
-            try:
-                verts.append([float(parts[1]), float(parts[2]), float(parts[3])])
-            except (IndexError, ValueError):
-                raise RigError(f"{p}:{lineno}: bad vertex line {line.strip()!r} (expected 'v x y z')") from None
-    if not verts:
-        raise RigError(f"{p}: no vertices ('v' lines) in the OBJ file")
-    out = np.asarray(verts, np.float64).astype(np.float32)
+    out = read_obj(p, with_faces=False)[0]
     if not np.isfinite(out).all():
         raise RigError(f"{p}: vertex positions contain NaN or inf")
     return out

@@ -57,3 +57,50 @@ def reference_displacement(library, weights) -> tuple[np.ndarray, np.ndarray]:
             t = x - j
             out[m.indices] += (1 - t) * pts[j] + t * pts[j + 1]
     return dp, dn
+
+
+def write_obj(path, verts, faces=None):
+    """An OBJ with `v` lines (and 1-based `f` lines); %.9g round-trips float32 exactly."""
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in verts]
+    if faces is not None:
+        lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def fetched_blendshapes(relative: str):
+    """A file of the real blend-shape sets (tests/data/fetch_blendshapes.sh fetches them into
+    the cache on first use); skips the test with the reason when they cannot be had."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    import pytest
+
+    repo = Path(__file__).resolve().parents[1]
+    fetch = repo / "tests" / "data" / "fetch_blendshapes.sh"
+    cache = Path(os.environ.get("MIMESYS_CACHE", repo / ".cache" / "mimesys")) / "blendshapes"
+    path = cache / relative
+    if not path.exists():
+        r = subprocess.run(["bash", str(fetch), str(cache)], capture_output=True, text=True, timeout=600)
+        if r.returncode != 0 or not path.exists():
+            pytest.skip(f"real blend-shape set not available ({fetch.name}: {r.stderr.strip() or r.returncode})")
+    return path
+
+
+def render_positions(rig_dir, names, rows):
+    """Run ``mimesys render RIG --positions`` on a timeline with one row per second at --fps 1,
+    so frame i is row i exactly; returns positions (frames, V, 3) float32."""
+    import subprocess
+    import sys
+
+    csv = rig_dir / "weights.csv"
+    csv.write_text("time," + ",".join(names) + "\n"
+                   + "".join(f"{i}," + ",".join(f"{x:.17g}" for x in row) + "\n" for i, row in enumerate(rows)))
+    out = rig_dir / "positions.npz"
+    r = subprocess.run([sys.executable, "-m", "runtime.cli", "render", str(rig_dir), "--weights", str(csv),
+                        "--output", "null://", "--fps", "1", "--positions", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    with np.load(out, allow_pickle=False) as z:
+        return z["positions"]

@@ -21,8 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import fetched_blendshapes, render_positions, write_obj
+
 REPO = Path(__file__).resolve().parents[2]
-FETCH = REPO / "tests" / "data" / "fetch_blendshapes.sh"
 CTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
 SIZES = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}
 
@@ -35,14 +36,7 @@ def mimesys(*args) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def morph_cube() -> Path:
-    """The cached .gltf (fetched on first use); skip with the reason when it cannot be fetched."""
-    cache = Path(os.environ.get("MIMESYS_CACHE", REPO / ".cache" / "mimesys")) / "blendshapes"
-    gltf = cache / "AnimatedMorphCube" / "AnimatedMorphCube.gltf"
-    if not gltf.exists():
-        r = subprocess.run(["bash", str(FETCH), str(cache)], capture_output=True, text=True, timeout=600, check=False)
-        if r.returncode != 0 or not gltf.exists():
-            pytest.skip(f"real blend-shape set not available ({FETCH.name}: {r.stderr.strip() or r.returncode})")
-    return gltf
+    return fetched_blendshapes("AnimatedMorphCube/AnimatedMorphCube.gltf")
 
 
 def read_morph_set(path: Path):
@@ -67,15 +61,6 @@ def read_morph_set(path: Path):
         name = doc["accessors"][t["POSITION"]]["name"]
         targets[name] = (neutral.astype(np.float64) + accessor(t["POSITION"])).astype(np.float32)
     return neutral, faces, targets
-
-
-def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray | None = None) -> Path:
-    # %.9g round-trips float32 exactly, so the OBJ set is the glTF's data, not an approximation
-    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in verts]
-    if faces is not None:
-        lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
-    path.write_text("\n".join(lines) + "\n")
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -139,15 +124,7 @@ def test_through_mimesys_render_positions(imported):
     rng = np.random.default_rng(1)
     rows = np.concatenate([np.eye(len(names)), rng.uniform(0, 1, (6, len(names))), np.zeros((1, len(names)))])
     (d / "rig.toml").write_text('name = "morphcube"\nmesh = "neutral.obj"\nlibrary = "lib.glb"\n')
-    csv = d / "weights.csv"
-    # one row per second and --fps 1: frame i samples row i exactly (no interpolation between rows)
-    csv.write_text("time," + ",".join(names) + "\n"
-                   + "".join(f"{i}," + ",".join(f"{x:.17g}" for x in row) + "\n" for i, row in enumerate(rows)))
-    out = d / "positions.npz"
-    r = mimesys("render", d, "--weights", csv, "--output", "null://", "--fps", "1", "--positions", out)
-    assert r.returncode == 0, r.stderr
-    with np.load(out, allow_pickle=False) as z:
-        positions = z["positions"]
+    positions = render_positions(d, names, rows)
     assert positions.shape == (len(rows), 24, 3) and positions.dtype == np.float32
     deltas = np.stack([targets[n].astype(np.float64) - neutral for n in names])
     for i, w in enumerate(rows):

@@ -9,7 +9,6 @@ of later frames are the targets (whole-body deformations: dense, large, real).
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -17,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import fetched_blendshapes, render_positions, write_obj
+
 REPO = Path(__file__).resolve().parents[2]
-FETCH = REPO / "tests" / "data" / "fetch_blendshapes.sh"
 CLI = [sys.executable, "-m", "runtime.cli"]
 
 
@@ -28,13 +28,7 @@ def mimesys(*args):
 
 @pytest.fixture(scope="module")
 def md2_path() -> Path:
-    cache = Path(os.environ.get("MIMESYS_CACHE", REPO / ".cache" / "mimesys")) / "blendshapes"
-    path = cache / "sydney" / "sydney.md2"
-    if not path.exists():
-        r = subprocess.run(["bash", str(FETCH), str(cache)], capture_output=True, text=True, timeout=600)
-        if r.returncode != 0 or not path.exists():
-            pytest.skip(f"real blend-shape set not available ({FETCH.name}: {r.stderr.strip() or r.returncode})")
-    return path
+    return fetched_blendshapes("sydney/sydney.md2")
 
 
 def read_md2(path: Path):
@@ -54,14 +48,6 @@ def read_md2(path: Path):
         v = np.frombuffer(raw, np.uint8, n_verts * 4, o + 40).reshape(n_verts, 4)[:, :3]
         frames.append((v * scale + translate).astype(np.float32))
     return np.stack(frames), names, tris
-
-
-def write_obj(path: Path, verts, faces=None) -> Path:
-    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in verts]  # %.9g round-trips float32
-    if faces is not None:
-        lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
-    path.write_text("\n".join(lines) + "\n")
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -88,14 +74,7 @@ def test_targets_and_combinations_through_render_positions(imported):
     k = len(names)
     rng = np.random.default_rng(2)
     rows = np.concatenate([np.eye(k), rng.uniform(0, 1, (8, k)) / 4, np.zeros((1, k))])
-    csv = d / "weights.csv"
-    csv.write_text("time," + ",".join(names) + "\n"
-                   + "".join(f"{i}," + ",".join(f"{x:.17g}" for x in row) + "\n" for i, row in enumerate(rows)))
-    out = d / "positions.npz"
-    r = mimesys("render", d, "--weights", csv, "--output", "null://", "--fps", "1", "--positions", out)
-    assert r.returncode == 0, r.stderr
-    with np.load(out, allow_pickle=False) as z:
-        positions = z["positions"].astype(np.float64)
+    positions = render_positions(d, names, rows).astype(np.float64)
     assert positions.shape == (len(rows), len(neutral), 3)
     deltas = np.stack([targets[n].astype(np.float64) - neutral for n in names])
     worst_target = worst_combo = 0.0
