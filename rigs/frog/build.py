@@ -22,7 +22,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import body as B
-from .motions import MOTION_SPECS, build_motions
+from .motions import build_motions
 
 __all__ = ["build", "build_body", "line_anchors", "LINE_NAMES"]
 

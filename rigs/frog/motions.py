@@ -198,7 +198,7 @@ def jaw_open(side: _Side, angle_deg: float = 17.0) -> np.ndarray:
     """The lower jaw (with the chin and the vocal sac) turns down about a hinge behind the mouth."""
     v = side.v
     model = side.model
-    depth, vert, t = side.parts["mouth_depth"], side.parts["mouth_vert"], side.parts["mouth_t"]
+    depth, vert = side.parts["mouth_depth"], side.parts["mouth_vert"]
     from .body import GROOVE_RISE
 
     split = vert - GROOVE_RISE * np.clip(depth, 0.0, 0.12)
@@ -275,7 +275,6 @@ def target_positions(body: FrogBody, name: str) -> np.ndarray:
 
 
 def build_motions(body: FrogBody) -> list[BasicMotion]:
-    rest = body.vertices.astype(np.float64)
     out = []
     for name, (_, sides, clamp) in MOTION_SPECS.items():
         target = target_positions(body, name)
