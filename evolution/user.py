@@ -164,6 +164,7 @@ class SimulatedUser:
         self.created = 0
         self.counts = {"random": 0, "mutate": 0, "mate": 0}
         self.errors: list[float] = []
+        self._misfit = 0.0
         think = np.random.default_rng(0x5EED)  # the user's imagination: fixed, not the operators' RNG
         c = think.uniform(-1.0, 1.0, (_MC, self.k))
         phi = think.uniform(0.0, 2 * np.pi, (_MC, self.k))
@@ -243,13 +244,14 @@ class SimulatedUser:
         what it has seen (least squares over its individuals; diagonal from the misses alone while
         the wanted ends are not all located)."""
         k = self.k
-        e2 = np.array([s.total**2 for s in self.seen]) * self.norm**2
-        if ok.all() and len(self.seen) >= 2 * k + 2:
-            D = np.stack([s.ends for s in self.seen]) - t[None]  # (N, k, 3)
+        seen = [s for s in self.seen if not s.rigid] or self.seen
+        e2 = np.array([s.total**2 for s in seen]) * self.norm**2
+        if ok.all() and len(seen) >= 2 * k + 2:
+            D = np.stack([s.ends for s in seen]) - t[None]  # (N, k, 3)
             pairs = [(j, l) for j in range(k) for l in range(j, k)]
             A = np.stack([np.einsum("nc,nc->n", D[:, j], D[:, l]) * (1.0 if j == l else 2.0) for j, l in pairs], axis=1)
         else:
-            m2 = np.stack([s.miss for s in self.seen]) ** 2
+            m2 = np.stack([s.miss for s in seen]) ** 2
             pairs = [(j, j) for j in range(k)]
             A = m2
         A = np.concatenate([A, np.ones((len(e2), 1))], axis=1)
@@ -266,6 +268,7 @@ class SimulatedUser:
             M[j, l] = M[l, j] = c
         w, V = np.linalg.eigh(M)  # keep it a metric
         M = (V * np.maximum(w, 1e-3 * max(w.max(), 1e-30))) @ V.T
+        self._misfit = float(np.sqrt(max(coef[-1], 0.0)) / self.norm)  # what translations cannot explain
         return M / self.norm**2
 
     # ------------------------------------------------------------------ expecting
@@ -365,23 +368,35 @@ class SimulatedUser:
         self._sync_population()
         while self.created < budget and self.errors[-1] > self.goal:
             ranked = self._ranked()
-            best = ranked[0]
             t, ok = self._locate()
             located = bool(ok.all())
             M = self._metric(t, ok)
-            # the best error is high although the main points are nearly right: the target is not a
-            # translation of the main points (a twist); look for other starting points
-            model = float(np.sqrt(np.sum(np.diag(M) * best.miss**2)))
-            stuck = best.total > self.explore_more and model < 0.5 * best.total
-            if stuck and randoms < self.explore_cap and self.rng.random() < 0.5:
+            moving = [s for s in ranked if not s.rigid]
+            # translations of the main points explain the target: work on those (a rigid individual's
+            # line between its main points follows its rotation, which the misses do not show)
+            translating = located and len(moving) >= 2 and self._misfit < 0.5 * moving[0].total
+            if not translating and ranked[0].total > self.explore_more and randoms < self.explore_cap \
+                    and (self.rng.random() < 0.5 or not any(s.rigid for s in ranked[: self.pool])):
+                # nothing explains the target yet (a twist?): look for other starting points
                 g, p = random_genome(self.frame, self.rng)
                 self._store(g, "random", p, ())
                 randoms += 1
                 self._sync_population()
                 continue
+            if not translating and any(s.rigid for s in ranked[:2]):
+                # a rigid motion is the best lead: vary it by mating it with the others, as a whole
+                rigid = [s for s in ranked if s.rigid]
+                lead = rigid[0]
+                others = [s for s in ranked[: self.pool + 2] if s is not lead]
+                other = others[int(self.rng.integers(len(others)))]
+                child, params = mate([lead.genome, other.genome], self.frame, self.rng, weights="shared")
+                self._store(child, "mate", params, (lead.ident, other.ident))
+                self._sync_population()
+                continue
+            best = moving[0] if translating else ranked[0]
             options = self._mutation_options(best, M, t, located)
             if located:
-                options += self._mate_options(best, M, t, ranked[: self.pool])
+                options += self._mate_options(best, M, t, (moving if translating else ranked)[: self.pool])
             gain, op, what = max(options, key=lambda o: o[0])
             if op == "mate":
                 parents, mode = what

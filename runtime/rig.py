@@ -116,6 +116,7 @@ def _build_bundled(name: str) -> Path:
     if (out / "rig.toml").is_file():
         return out
     builder = importlib.import_module(f"rigs.{name}.build")
+    print(f"building the bundled rig '{name}' into {out} (first use only)", file=sys.stderr)
     tmp = out.with_name(out.name + f".tmp{os.getpid()}")
     tmp.mkdir(parents=True, exist_ok=True)
     builder.build(tmp)
