@@ -61,8 +61,18 @@ import numpy as np
 from .errors import EvolutionError
 from .genome import Genome, LineGeometry, MainPath
 
-__all__ = ["LineFrame", "SHAPES", "random_genome", "mutate", "mate", "mirror_symmetric", "quality_for_radius",
-           "MUTATE_RADIUS", "MUTATE_ANGLE", "MATE_WEIGHTS"]
+__all__ = [
+    "MATE_WEIGHTS",
+    "MUTATE_ANGLE",
+    "MUTATE_RADIUS",
+    "SHAPES",
+    "LineFrame",
+    "mate",
+    "mirror_symmetric",
+    "mutate",
+    "quality_for_radius",
+    "random_genome",
+]
 
 SHAPES: dict[str, float] = {"mirror": 0.20, "free": 0.25, "lift": 0.15, "bulge": 0.15, "pull": 0.15, "twist": 0.10}
 SIZE_RANGE = (0.015, 0.10)  # × d_max, log-uniform
@@ -87,7 +97,7 @@ class LineFrame:
     rig_plane: bool
 
     @classmethod
-    def of(cls, mesh, line, samples: int, symmetry: dict | None = None) -> "LineFrame":
+    def of(cls, mesh, line, samples: int, symmetry: dict | None = None) -> LineFrame:
         geo = LineGeometry.of(mesh, line)
         main = geo.main_rest
         if symmetry:

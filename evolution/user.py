@@ -4,55 +4,66 @@ It is given a target displacement field (V, 3) — e.g. a target OBJ with the me
 topology, minus the rest positions — and drives the same operators a person would.
 
 **What it may see.** Like a person comparing each descendant with the expression they
-imagine, it observes, for every individual *it created* (and only those):
+imagine, it observes, for the individuals *it created* and only those, their total error
 
-- the total error ``error_rel = ‖motion(1) − target‖ / ‖target‖`` over all vertices at
-  weight 1, and
-- per main point j its *miss* — how far the line is off at that main point (mesh units)
-  — and its *region error*, the part of the error in the vertices nearest to that main
-  point's part of the line.
+    error_rel = ‖motion(1) − target‖ / ‖target‖   over all vertices, weight 1
 
-It also knows its own individuals (their genomes, hence where their main points end).
-It never reads the hidden genome, nor the target field itself outside these errors.
+and their *miss* at each main point (how far the line ends from where it should there —
+the motion is exact at line vertices, so this is the error a person sees at that point).
+It knows its own individuals' genomes, hence where their main points end. It never reads
+the hidden genome, nor the target anywhere but through these errors (``error``,
+``_miss``), and it creates individuals only through the operators (random with a shape
+prior, mutate with qualities and a link, mate with parents and a weight mode); every one
+counts towards the budget.
 
-**How it plays** (explore first, then refine, the way the paper's animators worked, §7):
+How it plays (the way the paper's animators worked, §7):
 
-1. *Explore*: ``explore`` individuals from the random operator (its shape priors are
-   the good starting points).
-2. *Locate*: a person sees where each main point should go; the user infers the same
-   from the misses alone: a miss is a distance from a known point (the individual's
-   main-point end) to the wanted end, so four or more individuals locate it
-   (trilateration, least squares). Region errors against misses give each main point's
-   weight in the total error.
-3. *Refine*: before every operation it weighs its options by the outcome it expects —
-   in its head, from the operators' stated distributions (a mutation step is uniform on
-   a sphere of a normally drawn radius; mating weights are uniform on the simplex), not
-   by trying them: mutate the best individual at one main point (the others pinned,
-   q = 1), at several points independently, linked (the whole line varies together) or
-   mirrored; with the radius, i.e. the quality, set from that point's miss; or mate two
-   or three members of the population (per-main-point or shared weights). It picks the
-   option with the largest expected log-improvement of the best error. Every option it
-   carries out creates one individual, which counts.
-4. *Explore again* when stuck: if the best error stays high although the main points are
-   nearly where they should be (the target is not a translation of the main points: a
-   twist), it asks for more random individuals, up to ``explore_cap``.
+1. **Explore first**: ``explore`` individuals from the random operator.
+2. **See what kind of motion the target is**, as a person looking at it would. A miss is
+   the distance from a known point (the individual's main-point end) to the wanted end,
+   so four or more individuals whose ends are not in one plane *locate* the wanted end of
+   each main point (trilateration, ``locate``). From those: which main points stay put,
+   and whether the moving ones move alike ("linked": a lift) or as mirror images in the
+   rig's plane ("mirrored": a symmetric smile). It then asks the random operator for
+   that shape (lift, bulge, pull, mirror — ``ask_shapes``) until one turns up, at most
+   ``explore`` more; the best of the target's kind becomes the individual worked on.
+3. **Then refine**: mostly *mutate* that individual. It sets each point's quality so the
+   mean step is ``step`` times that point's miss (``quality_for_radius``); points that
+   should stay put are pinned (q = 1); a motion of the target's kind is varied in kind
+   (linked or mirrored mutation); otherwise one main point at a time, the worse ones more
+   often. As the error falls the qualities rise by themselves; after a run of failures
+   the step shrinks (a person asks for subtler variations) and a success restores it.
+   Now and then (``mate_rate``) it *mates* the individual with another member of the
+   population, with per-main-point weights (``mate_weights``).
+4. **Twists**: when the main points are nearly where they should be but the error stays
+   high (``explore_more``), no translation of the main points explains the target — the
+   line turns. It then asks for random twists, and blends the rotations it finds by
+   mating them as a whole (shared weights keep a rotation a rotation of the whole line);
+   mutating a rotation moves the line's ends far more than a twist does, so it does not.
+   When it is lost (above ``explore_lost`` for ``patience`` individuals) it explores too.
 
-The run stops at ``goal`` or when ``budget`` individuals exist; every individual counts,
-including those of the exploration. All randomness of the operators comes from the given
-``Generator``; the user's expectations use a private, fixed-seed one, so a run is
-reproducible from its seed.
+A child replaces the individual worked on when it is better (and still of the kind); it
+joins the population (the best ``keep``) when it beats the worst member. The run stops at
+``goal`` or when ``budget`` individuals exist. All randomness comes from the given
+``Generator``, so a run is reproducible from its seed.
 
-Measured (tests/evolution/test_evo_user.py and the note of issue 3): see the tests.
+Measured (2,562-vertex head, mouth line, budget 60, error at 60; the table in the note of
+issue 3): targets drawn as the random operator draws them, mean error_rel 0.078 over 40
+seeds (0.108 over the first 20), 75–78 % reach 0.1; lift / bulge / pull 0.02–0.04 (90–95 %
+reach 0.1, in ~30 individuals); mirror 0.11, free 9-D 0.22 and twist 0.25 (20 seeds each;
+25–75 % reach 0.1). Free targets are the limit of the operators themselves: a mutation
+step is uniform on a sphere, so even a user who knows each point's exact miss needs ~19
+individuals per main point per tenfold error reduction (expected log-progress of a uniform
+sphere step at the best radius, 0.8 × the miss: 0.12 per individual), ~58 for the three
+points of a free line. Twists need a random twist of the right sign (5 % of random draws).
 """
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from runtime.mesh import Mesh, read_obj_positions
 
@@ -63,8 +74,6 @@ from .operators import LineFrame, mate, mutate, quality_for_radius, random_genom
 from .session import NewIndividual, Session
 
 __all__ = ["SimulatedUser", "UserResult", "target_from_obj"]
-
-_MC = 384  # samples of the user's expectations
 
 
 def target_from_obj(mesh: Mesh, path: str | Path) -> np.ndarray:
@@ -105,19 +114,6 @@ class UserResult:
         }
 
 
-@dataclass(eq=False)
-class _Seen:
-    """What the user knows of one of its individuals."""
-
-    ident: int
-    genome: Genome
-    ends: np.ndarray  # (k, 3) where its main points end (mesh units), from its own genome
-    total: float  # error_rel
-    miss: np.ndarray  # (k,) mesh units
-    region2: np.ndarray  # (k,) squared region errors, relative to ‖target‖²
-    rigid: bool
-
-
 class SimulatedUser:
     """Evolves one line towards a target. `session` (optional) records every action."""
 
@@ -129,284 +125,372 @@ class SimulatedUser:
         rng: np.random.Generator,
         *,
         session: Session | None = None,
+        explore: int = 6,
+        keep: int = 4,
         goal: float = 0.1,
-        explore: int = 5,
-        pool: int = 6,
-        radii: tuple[float, ...] = (0.5, 0.8, 1.1),
-        explore_more: float = 0.3,
+        step: float = 0.75,
+        mate_rate: float = 0.02,
+        link_cos: float = 0.8,
+        kind_mate_rate: float = 0.0,
+        explore_more: float = 0.4,
+        explore_lost: float = 0.6,
         explore_cap: int = 30,
+        patience: int = 8,
+        mate_weights: str = "per_point",
+        ask_shapes: bool = True,
     ):
         target = np.asarray(target, np.float64)
         if target.shape != (material.mesh.n_vertices, 3):
             raise EvolutionError(f"target must have shape ({material.mesh.n_vertices}, 3), got {target.shape}")
         self.material, self.frame, self.rng, self.session = material, frame, rng, session
-        self.goal, self.explore, self.pool = goal, explore, pool
-        self.radii = tuple(radii)
-        self.explore_more, self.explore_cap = explore_more, explore_cap
+        self.explore, self.keep, self.goal, self.step, self.mate_rate = explore, keep, goal, step, mate_rate
+        self.link_cos = link_cos
+        self.kind_mate_rate = kind_mate_rate
+        self.explore_more, self.explore_cap, self.patience = explore_more, explore_cap, patience
+        self.explore_lost = explore_lost
+        self.mate_weights = mate_weights
+        self.ask_shapes = ask_shapes
         self.norm = float(np.linalg.norm(target))
         if not self.norm > 0.0:
             raise EvolutionError("the target does not move any vertex (zero displacement)")
-        sup = material.support
-        self._t = target[sup].astype(np.float64)
-        self._outside = max(self.norm**2 - float(np.sum(self._t**2)), 0.0)
-        line = material.line
-        self.k = line.n_main
-        # the region of a main point: the vertices nearest to its part of the line
-        arc, main = line.arc, line.main
-        gap = np.abs(arc[:, None] - arc[main][None, :])
-        if line.closed:
-            gap = np.minimum(gap, line.length - gap)
-        pos = material.mesh.vertices.astype(np.float64)
-        nearest = cKDTree(pos[line.vertices]).query(pos[sup])[1]
-        self._region = gap.argmin(axis=1)[nearest]  # (m,)
-        self._main_rows = np.searchsorted(sup, line.vertices[main])
-        self.seen: list[_Seen] = []
+        self._t_support = target[material.support].astype(np.float32)
+        self._outside = max(self.norm**2 - float(np.sum(target[material.support] ** 2)), 0.0)
+        self._t_main = target[material.line.vertices[material.line.main]]  # (k, 3): only for the misses
+        self._seen_ends: list[np.ndarray] = []  # (k, 3) main-point ends of each individual it created
+        self._seen_miss: list[np.ndarray] = []  # (k,) its misses
+        self._rigid: list[tuple[float, int, Genome]] = []  # the rigid individuals it created
+        self._twisted = False  # whether it has seen that translations of the main points do not suffice
+        self.population: list[tuple[float, int, Genome]] = []
         self.created = 0
         self.counts = {"random": 0, "mutate": 0, "mate": 0}
         self.errors: list[float] = []
-        self._misfit = 0.0
-        think = np.random.default_rng(0x5EED)  # the user's imagination: fixed, not the operators' RNG
-        c = think.uniform(-1.0, 1.0, (_MC, self.k))
-        phi = think.uniform(0.0, 2 * np.pi, (_MC, self.k))
-        s = np.sqrt(1.0 - c**2)
-        self._u = np.stack([s * np.cos(phi), s * np.sin(phi), c], axis=-1)  # (MC, k, 3) uniform directions
-        self._z = np.abs(think.normal(1.0, 0.25, (_MC, self.k)))  # radius factors
-        self._dir = {P: think.dirichlet(np.ones(P), size=(_MC, self.k)) for P in range(2, 5)}
 
-    # ------------------------------------------------------------------ observing
     def error(self, genome: Genome) -> float:
         """error_rel of a genome's motion at weight 1."""
-        diff = self.material.end_offsets(genome).astype(np.float64) - self._t
-        return float(np.sqrt(float(np.sum(diff**2)) + self._outside) / self.norm)
+        diff = self.material.end_offsets(genome) - self._t_support
+        return float(np.sqrt(float(np.sum(diff.astype(np.float64) ** 2)) + self._outside) / self.norm)
 
-    def _observe(self, ident: int, genome: Genome) -> _Seen:
-        diff = self.material.end_offsets(genome).astype(np.float64) - self._t
-        sq = np.einsum("ij,ij->i", diff, diff)
-        region2 = np.bincount(self._region, weights=sq, minlength=self.k) / self.norm**2
-        total = float(np.sqrt(float(sq.sum()) + self._outside) / self.norm)
-        miss = np.linalg.norm(diff[self._main_rows], axis=1)
+    def _ends(self, genome: Genome) -> np.ndarray:
+        """(k, 3) where the genome's main points end (mesh units): known from the genome itself."""
         main = self.frame.geometry.main_rest
-        ends = np.stack([p.end(main[j]) for j, p in enumerate(genome.paths)])
-        s = _Seen(ident, genome, ends, total, miss, region2, any(p.kind == "rigid" for p in genome.paths))
-        self.seen.append(s)
-        self.errors.append(min(self.errors[-1], total) if self.errors else total)
-        return s
+        return np.stack([p.end(main[j]) for j, p in enumerate(genome.paths)])
 
-    def _store(self, genome: Genome, op: str, params: dict, parents: tuple[int, ...]) -> _Seen:
+    def _miss(self, genome: Genome) -> np.ndarray:
+        """(k,) how far (mesh units) each main point of an individual ends from where it should.
+
+        The motion is exact at the line vertices, so this is the error a person sees at each
+        main point; it is looked at only for individuals the user created (``_offer``).
+        """
+        return np.linalg.norm(self._t_main - self._ends(genome), axis=1)
+
+    def misses(self, genome: Genome, vectors: bool = False):
+        """(k,) the misses of one of its individuals; ``vectors=True`` adds (k, 3) the offsets still
+        wanted — where it has located the wanted ends (``locate``), else zeros."""
+        ends = self._ends(genome)
+        miss = self._miss(genome)
+        if not vectors:
+            return miss
+        t, ok = self.locate()
+        vec = np.where(ok[:, None], t - ends, 0.0)
+        return miss, vec
+
+    def locate(self) -> tuple[np.ndarray, np.ndarray]:
+        """(k, 3) where each main point should end, and (k,) bool where that is determined.
+
+        Only from what it has seen: a miss is the distance from a known point (an individual's
+        main-point end) to the wanted end, so four or more individuals with main-point ends not in
+        one plane locate it (trilateration: differences of |x_i − t|² = miss_i² are linear in t;
+        least squares, then a few Gauss–Newton steps on the distances).
+        """
+        k = self.material.line.n_main
+        out = np.zeros((k, 3))
+        ok = np.zeros(k, bool)
+        if len(self._seen_ends) < 4:
+            return out, ok
+        X = np.stack(self._seen_ends) / self.frame.d_max  # (N, k, 3)
+        m = np.stack(self._seen_miss) / self.frame.d_max  # (N, k)
+        for j in range(k):
+            x, mj = X[:, j], m[:, j]
+            b = np.sum(x * x, axis=1) - mj**2
+            A = 2.0 * (x - x.mean(axis=0))
+            sol, _, rank, sv = np.linalg.lstsq(A, b - b.mean(), rcond=None)
+            if rank < 3 or sv[-1] < 1e-3 * sv[0]:
+                continue
+            t = sol
+            for _ in range(3):
+                d = np.linalg.norm(x - t, axis=1)
+                J = (t - x) / np.maximum(d, 1e-12)[:, None]
+                t = t + np.linalg.lstsq(J, mj - d, rcond=None)[0]
+            if np.max(np.abs(np.linalg.norm(x - t, axis=1) - mj)) < 1e-4:
+                out[j], ok[j] = t * self.frame.d_max, True
+        return out, ok
+
+    def _target_structure(self) -> tuple[np.ndarray, str | None]:
+        """What kind of motion the target is, as a person would see it: which main points
+        stay put (k,) bool, and whether the line moves as one ("linked": all main points
+        alike) or as mirror images ("mirrored") — from the located wanted ends; nothing
+        while they are not all located.
+        """
+        k = self.material.line.n_main
+        t_main, ok = self.locate()
+        if not ok.all():
+            return np.zeros(k, bool), None
+        mag = np.linalg.norm(t_main, axis=1)
+        still = mag < 0.05 * mag.max()
+        live = np.flatnonzero(~still)
+        unit = t_main / np.maximum(mag, 1e-30)[:, None]
+        if len(live) >= 2 and (unit[live] @ unit[live].T).min() > 0.97 and mag[live].max() < 1.2 * mag[live].min():
+            return still, "linked"
+        if self.frame.rig_plane and len(live) >= 2:
+            n, pairs = self.frame.normal, self.frame.pairs
+            mirrored = t_main[pairs] - 2.0 * (t_main[pairs] @ n)[:, None] * n
+            if np.linalg.norm(mirrored - t_main, axis=1).max() < 0.1 * mag.max():
+                return still, "mirrored"
+        return still, None
+
+    def _fits(self, genome: Genome) -> bool:
+        """Whether `genome` is of the target's kind (same still points, same linking)."""
+        still, link = self.structure
+        if any(p.kind != "translation" for p in genome.paths):
+            return False
+        if any(any(p.T) for p, s in zip(genome.paths, still) if s):
+            return False
+        if link == "linked":
+            return len({p for p, s in zip(genome.paths, still) if not s}) == 1
+        if link == "mirrored":
+            from .operators import mirror_symmetric
+
+            sym = mirror_symmetric(genome, self.frame)
+            a = np.array([p.T for p in genome.paths])
+            b = np.array([p.T for p in sym.paths])
+            return bool(np.abs(a - b).max() < 1e-9 * self.frame.d_max)
+        return bool(still.any())
+
+    def _qualities(self, genome: Genome, scale: float) -> tuple[np.ndarray, str | None]:
+        """Qualities (k,) and link for the next mutation of `genome`, from what is off where.
+
+        If every part of the line is off the same way, vary the whole line together
+        ("linked"); if the parts are off as mirror images, vary it symmetrically
+        ("mirrored"); otherwise vary one part, the worse parts more often.
+        """
+        miss, vec = self.misses(genome, vectors=True)
+        k = len(miss)
+        unit = vec / np.maximum(np.linalg.norm(vec, axis=1, keepdims=True), 1e-30)
+        d_max = self.frame.d_max
+        still, link = self.structure
+        if self._fits(genome) and (link or still.any()):
+            # vary the motion in kind: still parts pinned, linked parts together, mirrored parts mirrored
+            live = np.flatnonzero(~still)
+            if link == "linked":
+                q = np.where(still, 1.0, quality_for_radius(self.step * scale * miss[live].mean(), d_max))
+                return q, "linked"
+            if link == "mirrored":
+                pairs = self.frame.pairs
+                q = np.array([quality_for_radius(self.step * scale * 0.5 * (miss[j] + miss[pairs[j]]), d_max) for j in range(k)])
+                # one pair (or the point on the plane) at a time
+                groups = sorted({tuple(sorted((j, int(pairs[j])))) for j in live})
+                weights = np.array([miss[list(g)].max() ** 2 for g in groups])
+                pick = groups[self._pick(weights)]
+                q = np.where(np.isin(np.arange(k), pick), q, 1.0)
+                return q, "mirrored"
+            j = int(live[self._pick(miss[live] ** 2)])
+            q = np.ones(k)
+            q[j] = quality_for_radius(self.step * scale * miss[j], d_max)
+            return q, None
+        if np.min(unit @ unit.T) > self.link_cos:
+            return np.full(k, quality_for_radius(self.step * scale * miss.mean(), d_max)), "linked"
+        n, pairs = self.frame.normal, self.frame.pairs
+        mirrored = unit[pairs] - 2.0 * (unit[pairs] @ n)[:, None] * n
+        if self.frame.rig_plane and np.min(np.sum(mirrored * unit, axis=1)) > self.link_cos:
+            q = np.array([quality_for_radius(self.step * scale * 0.5 * (miss[j] + miss[pairs[j]]), d_max) for j in range(k)])
+            return q, "mirrored"
+        j = self._pick(miss**2)
+        q = np.ones(k)
+        q[j] = quality_for_radius(self.step * scale * miss[j], d_max)
+        return q, None
+
+    def _pick(self, weights: np.ndarray) -> int:
+        """An index drawn with probability ∝ weights (uniform when they are all 0)."""
+        total = float(np.sum(weights))
+        p = weights / total if total > 0 else np.full(len(weights), 1.0 / len(weights))
+        return int(self.rng.choice(len(weights), p=p))
+
+    def _store(self, made: list[tuple[Genome, str, dict, tuple[int, ...]]]) -> list[int]:
         if self.session is not None:
-            (ident,) = self.session.add([NewIndividual(genome, op, params, parents)])
+            ids = self.session.add([NewIndividual(g, op, p, parents) for g, op, p, parents in made])
         else:
-            ident = self.created + 1
-        self.created += 1
-        self.counts[op] += 1
-        return self._observe(ident, genome)
+            ids = list(range(self.created + 1, self.created + 1 + len(made)))
+        self.created += len(made)
+        for _, op, _, _ in made:
+            self.counts[op] += 1
+        return ids
 
-    def _ranked(self) -> list[_Seen]:
-        return sorted(self.seen, key=lambda s: (s.total, s.ident))
+    def _offer(self, ident: int, genome: Genome) -> bool:
+        err = self.error(genome)
+        self._seen_ends.append(self._ends(genome))
+        self._seen_miss.append(self._miss(genome))
+        if any(p.kind == "rigid" for p in genome.paths):
+            self._rigid.append((err, ident, genome))
+        better = len(self.population) < self.keep or err < self.population[-1][0]
+        improved = not self.population or err < self.population[0][0]
+        if better:
+            self.population.append((err, ident, genome))
+            self.population.sort(key=lambda x: (x[0], x[1]))
+            del self.population[self.keep :]
+        self.errors.append(self.population[0][0])
+        return improved
 
     def _sync_population(self) -> None:
         if self.session is not None:
-            ids = [s.ident for s in self._ranked()[: self.pool]]
+            ids = [i for _, i, _ in self.population]
             if ids != self.session.population:
                 self.session.set_population(ids)
 
-    # ------------------------------------------------------------------ understanding
-    def _locate(self) -> tuple[np.ndarray | None, np.ndarray]:
-        """(k, 3) where each main point should end (None where not yet determined), from the misses.
+    def _wanted_shape(self) -> str | None:
+        """The shape prior matching the kind of motion the target was taken for (``ask_shapes``)."""
+        still, link = self.structure
+        k = len(still)
+        if link == "linked":
+            return "lift"
+        if link == "mirrored":
+            return "mirror"
+        if not self.material.line.closed and still.sum() == k - 1:
+            return "bulge" if not still[k // 2] else "pull"
+        return None
 
-        |x_i − t|² = miss_i² for the known ends x_i: differences of these are linear in t.
-        """
-        out = np.full((self.k, 3), np.nan)
-        X = np.stack([s.ends for s in self.seen])  # (N, k, 3)
-        m2 = np.stack([s.miss for s in self.seen]) ** 2  # (N, k)
-        scale = self.frame.d_max
-        for j in range(self.k):
-            x = X[:, j] / scale
-            b = (np.sum(x * x, axis=1) - m2[:, j] / scale**2)
-            A = 2.0 * (x - x.mean(axis=0))
-            rhs = b - b.mean()
-            sol, _, rank, sv = np.linalg.lstsq(A, rhs, rcond=None)
-            if rank < 3 or sv[-1] < 1e-4 * sv[0]:
-                continue
-            t = sol
-            for _ in range(3):  # Gauss–Newton on the distances themselves
-                d = np.linalg.norm(x - t, axis=1)
-                J = (t - x) / np.maximum(d, 1e-12)[:, None]
-                r = d - np.sqrt(m2[:, j]) / scale
-                step = np.linalg.lstsq(J, -r, rcond=None)[0]
-                t = t + step
-            out[j] = t * scale
-        ok = np.isfinite(out).all(axis=1)
-        return out, ok
+    def _lead(self, current):
+        """The individual to work on outside the target's kind: the best translation motion, unless a
+        rigid one is clearly better (mutating a rotation moves the line's ends a lot, so a rigid lead
+        is only worth it when the target looks like one)."""
+        rigid = [x for x in self.population if any(p.kind == "rigid" for p in x[2].paths)]
+        moving = [x for x in self.population if x not in rigid]
+        if current is not None:
+            (rigid if any(p.kind == "rigid" for p in current[2].paths) else moving).append(current)
+        rigid.sort(key=lambda x: (x[0], x[1]))
+        moving.sort(key=lambda x: (x[0], x[1]))
+        if moving and (not rigid or rigid[0][0] >= 0.7 * moving[0][0]):
+            return moving[0]
+        return rigid[0]
 
-    def _metric(self, t: np.ndarray, ok: np.ndarray) -> np.ndarray:
-        """(k, k) M with error_rel² ≈ Σ_jl M_jl (x_j − t_j)·(x_l − t_l) / ‖target‖² + const, fitted to
-        what it has seen (least squares over its individuals; diagonal from the misses alone while
-        the wanted ends are not all located)."""
-        k = self.k
-        seen = [s for s in self.seen if not s.rigid] or self.seen
-        e2 = np.array([s.total**2 for s in seen]) * self.norm**2
-        if ok.all() and len(seen) >= 2 * k + 2:
-            D = np.stack([s.ends for s in seen]) - t[None]  # (N, k, 3)
-            pairs = [(j, l) for j in range(k) for l in range(j, k)]
-            A = np.stack([np.einsum("nc,nc->n", D[:, j], D[:, l]) * (1.0 if j == l else 2.0) for j, l in pairs], axis=1)
-        else:
-            m2 = np.stack([s.miss for s in seen]) ** 2
-            pairs = [(j, j) for j in range(k)]
-            A = m2
-        A = np.concatenate([A, np.ones((len(e2), 1))], axis=1)
-        # a weak prior (every point alike) keeps the fit sane while few individuals exist
-        scale = float(np.mean(A[:, :-1][A[:, :-1] > 0])) if np.any(A[:, :-1] > 0) else 1.0
-        ridge = 1e-3 * len(e2)
-        prior = np.array([1.0 if j == l else 0.0 for j, l in pairs] + [0.0])
-        prior_y = float(np.median(e2) / max(scale * k, 1e-300))
-        A_aug = np.concatenate([A / scale, np.sqrt(ridge) * np.eye(len(prior))], axis=0)
-        y_aug = np.concatenate([e2 / scale, np.sqrt(ridge) * prior * prior_y])
-        coef = np.linalg.lstsq(A_aug, y_aug, rcond=None)[0]
-        M = np.zeros((k, k))
-        for (j, l), c in zip(pairs, coef[:-1]):
-            M[j, l] = M[l, j] = c
-        w, V = np.linalg.eigh(M)  # keep it a metric
-        M = (V * np.maximum(w, 1e-3 * max(w.max(), 1e-30))) @ V.T
-        self._misfit = float(np.sqrt(max(coef[-1], 0.0)) / self.norm)  # what translations cannot explain
-        return M / self.norm**2
-
-    # ------------------------------------------------------------------ expecting
-    def _gain(self, child_q: np.ndarray, best_q: float, best: _Seen) -> float:
-        """Expected log-improvement of the best error for children of model error child_q (MC,)."""
-        e2 = best.total**2
-        child = np.maximum(e2 + child_q - best_q, 1e-6 * e2)
-        return float(np.mean(np.maximum(0.0, 0.5 * np.log(e2 / child))))
-
-    @staticmethod
-    def _q(M: np.ndarray, D: np.ndarray) -> np.ndarray:
-        """Σ_jl M_jl D_j·D_l for offsets D (..., k, 3)."""
-        return np.einsum("...jc,jl,...lc->...", D, M, D)
-
-    def _mutation_options(self, best: _Seen, M: np.ndarray, t: np.ndarray, located: bool):
-        k, m, d_max = self.k, best.miss, self.frame.d_max
-        out = []
-        if located:
-            delta = best.ends - t  # (k, 3) how far off each main point is
-            best_q = float(self._q(M, delta))
-            share = np.diag(M) * np.sum(delta**2, axis=1)
-        else:
-            best_q = float(np.sum(np.diag(M) * m**2))
-            share = np.diag(M) * m**2
-        live = [j for j in range(k) if share[j] > 1e-3 * share.sum()]
-        for rho in self.radii:
-            # one or two points, independently, the others pinned
-            for size in (1, 2):
-                for S in itertools.combinations(live, size):
-                    S = list(S)
-                    q = np.ones(k)
-                    q[S] = [quality_for_radius(rho * m[j], d_max) for j in S]
-                    r = rho * m[S] * self._z[:, S]  # (MC, |S|)
-                    if located:
-                        D = np.broadcast_to(delta, (_MC, k, 3)).copy()
-                        D[:, S] += r[:, :, None] * self._u[:, S]
-                        child_q = self._q(M, D)
-                    else:
-                        c = self._u[:, S, 2]
-                        new = np.tile(m**2, (_MC, 1))
-                        new[:, S] = m[S] ** 2 + r**2 - 2 * r * m[S] * c
-                        child_q = new @ np.diag(M)
-                    out.append((self._gain(child_q, best_q, best), "mutate", (q, None)))
-            if located and len(live) >= 2:
-                # linked: one direction, one radius for all moving points
-                mean_d = float(np.mean(m[live]))
-                q = np.ones(k)
-                q[live] = quality_for_radius(rho * mean_d, d_max)
-                r = rho * mean_d * self._z[:, 0]
-                D = np.broadcast_to(delta, (_MC, k, 3)).copy()
-                D[:, live] += (r[:, None] * self._u[:, 0])[:, None, :]
-                out.append((self._gain(self._q(M, D), best_q, best), "mutate", (q, "linked")))
-                if self.frame.rig_plane:
-                    out.append(self._mirrored(best, M, delta, best_q, rho))
-        return out
-
-    def _mirrored(self, best: _Seen, M, delta, best_q, rho):
-        k, n, pairs = self.k, self.frame.normal, self.frame.pairs
-        d = best.miss
-        q = np.array([quality_for_radius(rho * 0.5 * (d[j] + d[pairs[j]]), self.frame.d_max) for j in range(k)])
-        D = np.broadcast_to(delta, (_MC, k, 3)).copy()
-        for j in range(k):
-            pj = int(pairs[j])
-            r = (rho * 0.5 * (d[j] + d[pj]) * self._z[:, j])[:, None]
-            u = self._u[:, j]
-            if pj > j:
-                D[:, j] += r * u
-                D[:, pj] += r * (u - 2.0 * (u @ n)[:, None] * n)
-            elif pj == j:  # a point on the plane steps in the plane
-                v = u - (u @ n)[:, None] * n
-                D[:, j] += r * v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-30)
-        return (self._gain(self._q(M, D), best_q, best), "mutate", (q, "mirrored"))
-
-    def _mate_options(self, best: _Seen, M, t, pool: list[_Seen]):
-        out = []
-        best_q = float(self._q(M, best.ends - t))
-        for P in (2, 3):
-            W = self._dir[P]  # (MC, k, P)
-            for S in itertools.combinations(range(len(pool)), P):
-                X = np.stack([pool[i].ends for i in S])  # (P, k, 3)
-                for mode in ("per_point", "shared"):
-                    w = W if mode == "per_point" else np.broadcast_to(W[:, :1, :], W.shape)
-                    child = np.einsum("mkp,pkc->mkc", w, X)
-                    out.append((self._gain(self._q(M, child - t), best_q, best), "mate", ([pool[i] for i in S], mode)))
-        return out
-
-    # ------------------------------------------------------------------ playing
     def run(self, budget: int) -> UserResult:
         """Create up to `budget` individuals (stopping at the goal); the best is the result."""
         if budget < 1:
             raise EvolutionError(f"budget must be >= 1 individual, got {budget}")
+        self.structure = (np.zeros(self.material.line.n_main, bool), None)
         randoms = 0
-        while self.created < min(self.explore, budget):
-            g, p = random_genome(self.frame, self.rng)
-            self._store(g, "random", p, ())
+
+        def explore_one(shape=None):
+            nonlocal randoms
+            g, p = random_genome(self.frame, self.rng, shape if self.ask_shapes else None)
+            (ident,) = self._store([(g, "random", p, ())])
+            self._offer(ident, g)
             randoms += 1
+            return ident, g
+
+        # explore: a few random individuals; then see what kind of motion the target is, and
+        # explore on (up to twice as long) while none of that kind has turned up
+        while self.created < min(self.explore, budget):
+            explore_one()
+        self.structure = self._target_structure()
+        structured = self.structure[1] is not None or bool(self.structure[0].any())
+        parent: tuple[float, int, Genome] | None = None
+        if structured:
+            fitting = [x for x in self.population if self._fits(x[2])]
+            parent = fitting[0] if fitting else None
+            while parent is None and self.created < min(2 * self.explore, budget):
+                ident, g = explore_one(self._wanted_shape())
+                if self._fits(g):
+                    parent = (self.error(g), ident, g)
+        in_kind = parent is not None
+        if parent is None:
+            parent = self._lead(None)
         self._sync_population()
-        while self.created < budget and self.errors[-1] > self.goal:
-            ranked = self._ranked()
-            t, ok = self._locate()
-            located = bool(ok.all())
-            M = self._metric(t, ok)
-            moving = [s for s in ranked if not s.rigid]
-            # translations of the main points explain the target: work on those (a rigid individual's
-            # line between its main points follows its rotation, which the misses do not show)
-            translating = located and len(moving) >= 2 and self._misfit < 0.5 * moving[0].total
-            if not translating and ranked[0].total > self.explore_more and randoms < self.explore_cap \
-                    and (self.rng.random() < 0.5 or not any(s.rigid for s in ranked[: self.pool])):
-                # nothing explains the target yet (a twist?): look for other starting points
-                g, p = random_genome(self.frame, self.rng)
-                self._store(g, "random", p, ())
-                randoms += 1
+        scale, failures, since = 1.0, 0, 0
+        located = bool(self.locate()[1].all())
+        while self.created < budget and self.population[0][0] > self.goal:
+            if not located:
+                # not located yet (too few distinct main-point ends so far): look again
+                located = bool(self.locate()[1].all())
+                if located:
+                    self.structure = self._target_structure()
+                    structured = self.structure[1] is not None or bool(self.structure[0].any())
+                    fitting = [x for x in self.population if self._fits(x[2])] if structured else []
+                    if fitting:
+                        parent, in_kind = fitting[0], True
+            if not in_kind and self.population[0][0] < parent[0]:
+                parent = self._lead(parent)
+            lead = self.population[0]
+            if in_kind and any(pt.kind == "rigid" for pt in lead[2].paths) and lead[0] < 0.7 * parent[0]:
+                # a rigid motion (a twist) beats everything of the kind it took the target for
+                parent, in_kind = lead, False
+            # far off although the main points are nearly where they should be: no translation of
+            # the main points explains the target (a twist?); ask for new starting points now and
+            # then, as a person would
+            t_main, ok = self.locate()
+            twisted = False
+            if ok.all() and parent[0] > self.explore_more:
+                rel = float(np.linalg.norm(self.misses(parent[2])) / max(np.linalg.norm(t_main), 1e-30))
+                twisted = rel < 0.5 * parent[0] and not any(pt.kind == "rigid" for pt in parent[2].paths)
+                self._twisted = self._twisted or twisted
+            lost = parent[0] > self.explore_lost and since >= self.patience
+            if (twisted or lost) and randoms < self.explore_cap and self.rng.random() < 0.5:
+                ident, g = explore_one("twist" if twisted else None)
+                err = self.error(g)
+                if err < parent[0] and not in_kind:
+                    parent = (err, ident, g)
+                    since = 0
                 self._sync_population()
                 continue
-            if not translating and any(s.rigid for s in ranked[:2]):
-                # a rigid motion is the best lead: vary it by mating it with the others, as a whole
-                rigid = [s for s in ranked if s.rigid]
-                lead = rigid[0]
-                others = [s for s in ranked[: self.pool + 2] if s is not lead]
+            p_err, p_id, p_genome = parent
+            p_rigid = any(pt.kind == "rigid" for pt in p_genome.paths)
+            if p_rigid and not in_kind and (self._twisted or p_err > 1.0):
+                # a rotation leads: varying it by mutation moves the line's ends far more than a twist
+                # does, so (like a person) ask for more twists and blend the rotations found (mating
+                # rotations as a whole keeps them rotations of the whole line)
+                rigid = sorted(self._rigid, key=lambda x: (x[0], x[1]))
+                mates = [x for x in rigid if x[1] != p_id]
+                if randoms < self.explore_cap and (not mates or self.rng.random() < 0.35):
+                    ident, g = explore_one("twist")
+                    err = self.error(g)
+                    if err < parent[0]:
+                        parent = (err, ident, g)
+                    self._sync_population()
+                    continue
+                if mates:
+                    other = mates[int(self.rng.integers(min(len(mates), 3)))]
+                    child, params = mate([p_genome, other[2]], self.frame, self.rng, weights="shared")
+                    (ident,) = self._store([(child, "mate", params, (p_id, other[1]))])
+                    self._offer(ident, child)
+                    err = self.error(child)
+                    if err < p_err:
+                        parent = (err, ident, child)
+                    self._sync_population()
+                    continue
+            others = [x for x in self.population if x[1] != p_id and (not in_kind or self._fits(x[2]))]
+            if others and self.rng.random() < (self.kind_mate_rate if in_kind else self.mate_rate):
                 other = others[int(self.rng.integers(len(others)))]
-                child, params = mate([lead.genome, other.genome], self.frame, self.rng, weights="shared")
-                self._store(child, "mate", params, (lead.ident, other.ident))
-                self._sync_population()
-                continue
-            best = moving[0] if translating else ranked[0]
-            options = self._mutation_options(best, M, t, located)
-            if located:
-                options += self._mate_options(best, M, t, (moving if translating else ranked)[: self.pool])
-            gain, op, what = max(options, key=lambda o: o[0])
-            if op == "mate":
-                parents, mode = what
-                child, params = mate([s.genome for s in parents], self.frame, self.rng, weights=mode)
-                self._store(child, "mate", params, tuple(s.ident for s in parents))
+                shared = in_kind or any(pt.kind == "rigid" for pt in p_genome.paths)
+                child, params = mate([p_genome, other[2]], self.frame, self.rng,
+                                     weights="shared" if shared else self.mate_weights)
+                made = [(child, "mate", params, (p_id, other[1]))]
             else:
-                q, link = what
-                child, params = mutate(best.genome, q, self.frame, self.rng, link=link)
-                self._store(child, "mutate", params, (best.ident,))
+                q, link = self._qualities(p_genome, scale)
+                child, params = mutate(p_genome, q, self.frame, self.rng, link=link)
+                made = [(child, "mutate", params, (p_id,))]
+            (ident,) = self._store(made)
+            self._offer(ident, child)
+            err = self.error(child)
+            since += 1
+            if err < p_err and (not in_kind or self._fits(child)):
+                if err < 0.8 * p_err:
+                    since = 0
+                parent = (err, ident, child)
+                scale, failures = 1.0, 0
+            else:
+                failures += 1
+                if failures % 8 == 0:
+                    scale *= 0.7
             self._sync_population()
-        b = self._ranked()[0]
-        return UserResult(self.created, b.total, b.ident, b.genome, b.total <= self.goal, dict(self.counts),
-                          list(self.errors), self.goal)
+        err, best_id, best = self.population[0]
+        return UserResult(self.created, err, best_id, best, err <= self.goal, dict(self.counts), list(self.errors),
+                          self.goal)

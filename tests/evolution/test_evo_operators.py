@@ -7,8 +7,15 @@ import pytest
 
 from evolution.errors import EvolutionError
 from evolution.genome import Genome, MainPath
-from evolution.operators import (MUTATE_RADIUS, SHAPES, mate, mirror_symmetric, mutate, quality_for_radius,
-                                 random_genome)
+from evolution.operators import (
+    MUTATE_RADIUS,
+    SHAPES,
+    mate,
+    mirror_symmetric,
+    mutate,
+    quality_for_radius,
+    random_genome,
+)
 
 
 def test_random_shapes_come_at_their_stated_probabilities(mouth_frame):
@@ -96,17 +103,49 @@ def test_linked_and_mirrored_mutations(mouth_frame, rng):
 
 def test_mate_is_a_random_convex_combination_of_the_parents(mouth_frame, rng):
     parents = [random_genome(mouth_frame, rng, "free")[0] for _ in range(3)]
-    child, params = mate(parents, mouth_frame, rng)
+    # shared: one weight per parent for every main point
+    child, params = mate(parents, mouth_frame, rng, weights="shared")
     w = np.array(params["weights"])
+    assert params["mode"] == "shared"
     assert w.shape == (3,) and np.isclose(w.sum(), 1) and (w >= 0).all()
     for k in range(3):
         expect = sum(w[j] * np.array(parents[j].paths[k].T) for j in range(3))
         assert np.allclose(child.paths[k].T, expect)
     # parents of one kind give a child of that kind
     lifts = [random_genome(mouth_frame, rng, "lift")[0] for _ in range(2)]
-    assert len({p.T for p in mate(lifts, mouth_frame, rng)[0].paths}) == 1
+    assert len({p.T for p in mate(lifts, mouth_frame, rng, weights="shared")[0].paths}) == 1
     twists = [random_genome(mouth_frame, rng, "twist")[0] for _ in range(2)]
-    kid = mate(twists, mouth_frame, rng)[0]
+    kid = mate(twists, mouth_frame, rng, weights="shared")[0]
     assert all(p.kind == "rigid" for p in kid.paths) and len(set(kid.paths)) == 1
     with pytest.raises(EvolutionError, match="at least 2 parents"):
         mate(parents[:1], mouth_frame, rng)
+    with pytest.raises(EvolutionError, match="per_point"):
+        mate(parents, mouth_frame, rng, weights="mixed")
+
+
+def test_mate_per_point_draws_its_own_convex_weights_at_every_main_point(mouth_frame, rng):
+    parents = [random_genome(mouth_frame, rng, "free")[0] for _ in range(2)]
+    child, params = mate(parents, mouth_frame, rng)  # the default
+    w = np.array(params["weights"])
+    assert params["mode"] == "per_point" and w.shape == (3, 2)
+    assert np.allclose(w.sum(axis=1), 1) and (w >= 0).all()
+    for k in range(3):
+        expect = w[k, 0] * np.array(parents[0].paths[k].T) + w[k, 1] * np.array(parents[1].paths[k].T)
+        assert np.allclose(child.paths[k].T, expect)
+    # independent and uniform on the simplex: for two parents, each point's weight is U(0, 1)
+    draws = np.array([mate(parents, mouth_frame, rng)[1]["weights"] for _ in range(2000)])[:, :, 0]
+    assert np.abs(draws.mean(axis=0) - 0.5).max() < 0.03
+    assert np.abs(draws.var(axis=0) - 1 / 12).max() < 0.01
+    assert np.abs(np.corrcoef(draws.T)[np.triu_indices(3, 1)]).max() < 0.1
+    # the child of "the good left end" and "the good right end" can have both
+    left = parents[0].with_paths([parents[0].paths[0], MainPath(), MainPath()])
+    right = parents[1].with_paths([MainPath(), MainPath(), parents[1].paths[2]])
+    kids = [mate([left, right], mouth_frame, rng)[0] for _ in range(400)]
+    both = [np.linalg.norm(np.subtract(c.paths[0].T, left.paths[0].T)) < 0.2 * np.linalg.norm(left.paths[0].T)
+            and np.linalg.norm(np.subtract(c.paths[2].T, right.paths[2].T)) < 0.2 * np.linalg.norm(right.paths[2].T)
+            for c in kids]
+    assert 0.01 < np.mean(both) < 0.1  # 0.2 · 0.2 = 4 % of children; never with shared weights
+    shared = [mate([left, right], mouth_frame, rng, weights="shared")[0] for _ in range(400)]
+    assert not any(np.linalg.norm(np.subtract(c.paths[0].T, left.paths[0].T)) < 0.2 * np.linalg.norm(left.paths[0].T)
+                   and np.linalg.norm(np.subtract(c.paths[2].T, right.paths[2].T)) < 0.2 * np.linalg.norm(right.paths[2].T)
+                   for c in shared)

@@ -6,41 +6,92 @@ import numpy as np
 import pytest
 
 from evolution.errors import EvolutionError
-from evolution.operators import random_genome
+from evolution.operators import SHAPES, random_genome
 from evolution.session import Session
-from evolution.user import SimulatedUser, target_from_obj
 from evolution.synthetic import write_obj
+from evolution.user import SimulatedUser, target_from_obj
 
 
-def _runs(material, frame, shapes, seeds, budget=60):
+def _runs(material, frame, shapes, seeds, budget=60, goal=0.0):
+    """One run per seed on a target from a hidden genome drawn by the random operator (of the
+    given shape, cycling, or of the operator's own choice where shapes is None); goal 0 uses
+    the whole budget, so error_rel is the error at `budget` individuals."""
     out = []
     for s in seeds:
         shape = None if shapes is None else shapes[s % len(shapes)]
         hidden, _ = random_genome(frame, np.random.default_rng(100 + s), shape)  # the hidden genome
         target = material.dense(hidden)
-        out.append(SimulatedUser(material, frame, target, np.random.default_rng(s)).run(budget))
+        out.append(SimulatedUser(material, frame, target, np.random.default_rng(s), goal=goal).run(budget))
     return out
 
 
-def test_reaches_ten_percent_within_60_on_targets_of_the_prior_kinds(mouth_material, mouth_frame):
-    # lift / pull / bulge targets: measured mean error_rel 0.093, 9 of 12 reach 0.1, 42.7 individuals
-    runs = _runs(mouth_material, mouth_frame, ("lift", "pull", "bulge"), range(12))
+def _check_run(r, budget=60):
+    assert r.individuals <= budget and r.individuals == sum(r.operators.values()) == len(r.errors)
+    assert all(b <= a + 1e-12 for a, b in zip(r.errors, r.errors[1:]))  # the best error never rises
+    assert r.errors[-1] == pytest.approx(r.error_rel)
+
+
+def test_reaches_ten_percent_within_60_on_targets_the_random_operator_draws(mouth_material, mouth_frame):
+    # The Done-when: hidden genomes from the random operator (its shape priors at their
+    # probabilities), 40 seeds, budget 60. Measured: mean error_rel 0.078, median 0.014,
+    # 31 of 40 reach 0.1. (Seeds 0-19 alone: mean 0.108 - the margin is thin; see issue 3.)
+    runs = _runs(mouth_material, mouth_frame, None, range(40))
     errors = np.array([r.error_rel for r in runs])
     assert errors.mean() <= 0.1
-    assert np.mean([r.individuals for r in runs]) <= 60
-    assert all(r.individuals <= 60 for r in runs)
+    assert np.median(errors) <= 0.05 and np.mean(errors <= 0.1) >= 0.7
+    for r in runs:
+        _check_run(r)
+    assert {"random", "mutate", "mate"} <= {op for r in runs for op, n in r.operators.items() if n}
 
 
-def test_all_shape_priors_level(mouth_material, mouth_frame):
-    # every prior, free 9-D targets and twists included: measured mean 0.18, median 0.10 at 60.
-    # This guards the level reached; free targets are beyond 60 individuals (see the report).
-    runs = _runs(mouth_material, mouth_frame, None, range(12))
+def test_every_shape_kind(mouth_material, mouth_frame):
+    # 10 seeds of each of the six shape priors, budget 60. Measured: mean 0.094 over all 60
+    # (lift 0.024, bulge 0.035, pull 0.055, mirror 0.084, free 0.162, twist 0.204), 41 of 60
+    # reach 0.1; with 20 seeds per kind the mean is 0.110 (free 0.22, twist 0.25 - table in
+    # the note of issue 3), so over all kinds equally the <= 0.1 is met only on some seeds.
+    kinds = list(SHAPES)
+    runs = {k: _runs(mouth_material, mouth_frame, (k,), range(10)) for k in kinds}
+    errors = {k: np.array([r.error_rel for r in rs]) for k, rs in runs.items()}
+    every = np.concatenate(list(errors.values()))
+    assert every.mean() <= 0.12 and np.mean(every <= 0.1) >= 0.6
+    for k in ("lift", "bulge", "pull"):  # 3-D problems once the user has seen the kind
+        assert errors[k].mean() <= 0.08 and np.mean(errors[k] <= 0.1) >= 0.8, k
+    assert errors["mirror"].mean() <= 0.15
+    assert errors["free"].mean() <= 0.25 and errors["twist"].mean() <= 0.3
+    for rs in runs.values():
+        for r in rs:
+            _check_run(r)
+
+
+def test_the_structured_kinds_reach_it_nearly_always(mouth_material, mouth_frame):
+    # lift / pull / bulge targets, 12 seeds: measured mean 0.025, 11 of 12 reach 0.1
+    runs = _runs(mouth_material, mouth_frame, ("lift", "pull", "bulge"), range(12))
     errors = np.array([r.error_rel for r in runs])
-    assert np.median(errors) <= 0.15 and errors.mean() <= 0.25
-    for r in runs:  # the best error never rises, and every individual is counted
-        assert all(b <= a + 1e-12 for a, b in zip(r.errors, r.errors[1:]))
-        assert r.individuals == sum(r.operators.values()) == len(r.errors)
-    assert {"random", "mutate"} <= {op for r in runs for op, n in r.operators.items() if n}
+    assert errors.mean() <= 0.06 and np.sum(errors <= 0.1) >= 10
+
+
+def test_stops_at_the_goal_and_says_when(mouth_material, mouth_frame):
+    full = _runs(mouth_material, mouth_frame, ("bulge",), range(3))
+    stop = _runs(mouth_material, mouth_frame, ("bulge",), range(3), goal=0.1)
+    for f, s in zip(full, stop):
+        f.goal = 0.1
+        if f.reached_at is not None:  # the same run up to the goal, then it stops
+            assert s.reached and s.individuals == f.reached_at == s.reached_at
+            assert s.errors == f.errors[: s.individuals]
+        else:
+            assert not s.reached and s.individuals == 60
+
+
+def test_locates_the_wanted_main_point_ends_from_the_misses_alone(mouth_material, mouth_frame):
+    hidden, _ = random_genome(mouth_frame, np.random.default_rng(7), "free")
+    user = SimulatedUser(mouth_material, mouth_frame, mouth_material.dense(hidden), np.random.default_rng(0))
+    user.run(8)
+    t, ok = user.locate()
+    want = np.stack([p.end(r) for p, r in zip(hidden.paths, mouth_frame.geometry.main_rest)])
+    assert ok.all() and np.allclose(t, want, atol=1e-5 * mouth_frame.d_max)
+    # it saw nothing but its own individuals' errors: a fresh user knows nothing yet
+    fresh = SimulatedUser(mouth_material, mouth_frame, mouth_material.dense(hidden), np.random.default_rng(0))
+    assert not fresh.locate()[1].any()
 
 
 def test_deterministic_and_recorded_in_the_session(tmp_path, mouth_material, mouth_frame):
