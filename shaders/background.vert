@@ -4,6 +4,5 @@ out vec2 v_uv;
 void main() {
     vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);
     v_uv = p;
-    gl_Position = vec4(p * 2.0 - 1.0, 1.0, 1.0);  // on the far plane: drawn after the character,
-                                                 // the depth test skips the pixels it covers
+    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
 }

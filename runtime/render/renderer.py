@@ -143,16 +143,13 @@ class Renderer:
         if self.transparent:
             self.msaa.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         else:
+            # (drawing it after the character on the far plane measured no faster on llvmpipe)
             self.msaa.clear(*BACKGROUND_BOTTOM, 1.0, depth=1.0)
+            self.bg_vao.render(ctx.TRIANGLES, vertices=3)
         ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE)
-        ctx.depth_func = "<="
         self.program["u_view"].write(cam.view().T.tobytes())
         self.program["u_proj"].write(cam.projection(self.size[0] / self.size[1]).T.tobytes())
         self.vao.render(ctx.TRIANGLES)
-        if not self.transparent:
-            # after the character, on the far plane: early depth rejection skips covered pixels
-            ctx.disable(ctx.CULL_FACE)
-            self.bg_vao.render(ctx.TRIANGLES, vertices=3)
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
         ctx.copy_framebuffer(self.resolved, self.msaa)
         if self.transparent:
