@@ -105,10 +105,10 @@ def cmd_render(args) -> int:
 def cmd_demo(args) -> int:
     from .playback import play_window, render_timeline
     from .render import display_available
-    from .rig import load_rig
+    from .rig import bundled_rig, load_rig
     from .timeline import read_timeline
 
-    rig = load_rig("frog")
+    rig = load_rig(bundled_rig("frog"))
     tl = read_timeline(rig.file("timeline") or rig.directory / "demo.csv")
     library = rig.library
     weights_at = lambda t: tl.weight_vector(t, library)  # noqa: E731

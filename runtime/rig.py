@@ -24,7 +24,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Rig", "Line", "load_rig", "resolve_rig", "bundled_rigs", "cache_dir"]
+__all__ = ["Rig", "Line", "load_rig", "resolve_rig", "bundled_rig", "bundled_rigs", "cache_dir"]
 
 MATERIAL_DEFAULTS = {"elasticity": 0.3, "mu": 2.0, "inner": 0.5, "samples": 4}
 
@@ -97,12 +97,21 @@ def resolve_rig(spec: str | os.PathLike) -> Path:
     p = Path(spec)
     if p.is_file() and p.name == "rig.toml":
         return p.parent
-    if p.is_dir():
+    if p.is_dir() and (p / "rig.toml").is_file():
         return p
     name = str(spec)
-    if name in bundled_rigs():
+    if name in bundled_rigs():  # a stray folder named like a bundled rig does not hide it
         return _build_bundled(name)
+    if p.is_dir():
+        return p  # load_rig says what is missing
     raise RigError(f"{spec}: no such rig directory, and not a bundled rig ({', '.join(bundled_rigs())})")
+
+
+def bundled_rig(name: str) -> Path:
+    """The directory of the bundled rig `name`, built on first use."""
+    if name not in bundled_rigs():
+        raise RigError(f"no bundled rig {name!r} (bundled: {', '.join(bundled_rigs())})")
+    return _build_bundled(name)
 
 
 def _build_bundled(name: str) -> Path:
