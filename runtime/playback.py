@@ -101,7 +101,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
                     deliver(got)
             else:
                 for o in outs:
-                    o.write(_BLANK(size))
+                    o.write(_blank(size))
             if on_frame:
                 on_frame(i, n_frames)
         if reader is not None:
@@ -133,7 +133,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
 _blank_cache: dict = {}
 
 
-def _BLANK(size) -> np.ndarray:
+def _blank(size) -> np.ndarray:
     if size not in _blank_cache:
         _blank_cache[size] = np.zeros((size[1], size[0], 4), np.uint8)
     return _blank_cache[size]

@@ -91,7 +91,7 @@ def _weights(rng, k: int, active_fraction: float) -> np.ndarray:
     return w
 
 
-def bench_case(name, mesh, library, active_fraction, hc, renderer_cache, reps=40, with_dense=True):
+def bench_case(name, mesh, library, active_fraction, hc, reps=40, with_dense=True):
     from ..blend import Blender
     from ..blend.cpu import CpuBlend
 
@@ -135,12 +135,12 @@ def bench_case(name, mesh, library, active_fraction, hc, renderer_cache, reps=40
     except Exception as exc:  # e.g. exceeds this GL's storage limits
         result["gpu_ms"] = None
         result["gpu_note"] = str(exc)
-    result.update(frame_timings(mesh, library, weights, hc, renderer_cache))
+    result.update(frame_timings(mesh, library, weights, hc))
     cpu_blender.release()
     return result
 
 
-def frame_timings(mesh, library, weights, hc, renderer_cache, reps: int = 30) -> dict:
+def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
     """blend (auto backend) + render 1280×720, against render only, both finished."""
     from ..blend import Blender
     from ..render import Renderer
@@ -194,7 +194,7 @@ def run(quick: bool = False, rig: str | None = "frog", reps: int = 40) -> dict:
         lib = synthetic_library(mesh, k, s)
         big = mesh.n_vertices * 6 * k * s * 4 > 6 * 2**30  # dense matrix over 6 GiB: skip it
         for active in (1.0, 0.15):
-            r = bench_case(f"sphere V={v} K={k} S={s}", mesh, lib, active, hc, None,
+            r = bench_case(f"sphere V={v} K={k} S={s}", mesh, lib, active, hc,
                            reps=reps if v <= 20_000 else max(5, reps // 4), with_dense=not big)
             cases.append(r)
         del lib
@@ -204,7 +204,7 @@ def run(quick: bool = False, rig: str | None = "frog", reps: int = 40) -> dict:
 
         r = load_rig(rig)
         for active in (1.0, 0.15):
-            cases.append(bench_case(f"rig {r.name}", r.mesh, r.library, active, hc, None, reps=reps))
+            cases.append(bench_case(f"rig {r.name}", r.mesh, r.library, active, hc, reps=reps))
     return {"benchmark": "blend", "renderer": str(hc.ctx.info.get("GL_RENDERER")), "cases": cases}
 
 
