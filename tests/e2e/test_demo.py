@@ -31,6 +31,7 @@ def test_demo_writes_a_video_in_which_the_face_moves(tmp_path):
     # the face is in the upper middle of the frame; the rest pose does not move the background
     face = (slice(20, 180), slice(140, 340))
     changes = [np.abs(frames[i][face] - frames[0][face]).mean() for i in range(0, 181, 15)]
+    print("face change per sampled frame:", [round(float(c), 1) for c in changes])
     assert max(changes) > 4.0, changes  # eyes open, lids and mouth move
     corner = (slice(0, 20), slice(0, 40))
     assert np.abs(frames[-1][corner] - frames[0][corner]).mean() < 2.0  # the backdrop holds still
