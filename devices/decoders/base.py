@@ -43,6 +43,14 @@ class Decoder:
             self.dropped += n
             del self.buf[:n]
 
+    def _seek(self, at: int) -> bool:
+        """Drop the garbage before a sync found at index `at` (−1: none, drop all); True if found."""
+        if at < 0:
+            self._skip(len(self.buf))
+            return False
+        self._skip(at)
+        return True
+
     def channels(self) -> list[str]:
         return []
 

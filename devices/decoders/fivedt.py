@@ -88,11 +88,8 @@ class FiveDT16(Decoder):
     def _decode(self, t_ns: int) -> list[Sample]:
         buf, out = self.buf, []
         while buf:
-            i = buf.find(b"<")
-            if i < 0:
-                self._skip(len(buf))
+            if not self._seek(buf.find(b"<")):
                 break
-            self._skip(i)
             if len(buf) < 2:
                 break
             kind = buf[1]

@@ -35,11 +35,8 @@ class Fastrak(Decoder):
     def _decode(self, t_ns: int) -> list[Sample]:
         buf, out = self.buf, []
         while buf:
-            i = buf.find(b"0")
-            if i < 0:
-                self._skip(len(buf))
+            if not self._seek(buf.find(b"0")):
                 break
-            self._skip(i)
             if len(buf) < 32:
                 # a partial record can only start with '0' digit status
                 if len(buf) >= 2 and not 0x31 <= buf[1] <= 0x39 or len(buf) >= 3 and buf[2] not in b" ABCDEF":
@@ -109,11 +106,8 @@ class Flock(Decoder):
     def _decode(self, t_ns: int) -> list[Sample]:
         buf, out, size = self.buf, [], self.size
         while buf:
-            i = next((k for k, b in enumerate(buf) if b & 0x80), -1)
-            if i < 0:
-                self._skip(len(buf))
+            if not self._seek(next((k for k, b in enumerate(buf) if b & 0x80), -1)):
                 break
-            self._skip(i)
             if len(buf) < size:
                 j = next((k for k in range(1, len(buf)) if buf[k] & 0x80), -1)
                 if j > 0:  # a new record started early: the partial one is broken
