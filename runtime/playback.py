@@ -186,6 +186,11 @@ def play_window(mesh: Mesh, library: Library, weights_at: WeightsAt, *, duration
             now = time.perf_counter() - start
             if duration is not None and now >= duration:
                 break
+            if tuple(wc.size) != renderer.size and min(wc.size) > 0:  # the window was resized
+                camera = renderer.camera
+                renderer.release()
+                renderer = Renderer(wc.ctx, mesh, blender.vertex_buffer, size=wc.size)
+                renderer.camera = camera
             d_yaw, d_pitch, zoom = wc.take_input()
             renderer.camera.orbit(d_yaw, d_pitch)
             renderer.camera.zoom(zoom)

@@ -108,6 +108,7 @@ class WindowContext:
 
     def poll(self) -> bool:
         self.glfw.poll_events()
+        self.size = tuple(self.glfw.get_framebuffer_size(self.window))
         return not self.glfw.window_should_close(self.window)
 
     def present(self, fbo) -> None:
