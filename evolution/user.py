@@ -25,22 +25,38 @@ How it plays (the way the paper's animators worked, §7):
    each main point (trilateration, ``locate``). From those: which main points stay put,
    and whether the moving ones move alike ("linked": a lift) or as mirror images in the
    rig's plane ("mirrored": a symmetric smile). It then asks the random operator for
-   that shape (lift, bulge, pull, mirror — ``ask_shapes``) until one turns up, at most
-   ``explore`` more; the best of the target's kind becomes the individual worked on.
-3. **Then refine**: mostly *mutate* that individual. It sets each point's quality so the
+   that shape (lift, bulge, pull, mirror — ``ask_shapes``) until one turns up that is
+   no worse than no motion at all (error ≤ ``start_ok``; at most ``start_cap``
+   individuals in all by then); the best of the target's kind becomes the individual
+   worked on. (Refining from a start worse than the rest pose costs more than it gains: a
+   symmetric target a sixth the size of a random mirror prior is ~3 away from it.)
+3. **Is it a turn?** (``twists``, with ``ask_shapes``) A target that is neither still anywhere nor linked may
+   be a whole-line twist — and a twist about the line's chord is mirror-symmetric, so it
+   looks "mirrored" by its main points alone. The user asks for one random twist if it
+   has none (one individual), which tells it how the operator's twists turn the line
+   (axis and pivot, from that individual's own genome), and checks whether turning the
+   main points by one angle about that axis lands them on the located wanted ends
+   (``_twist_fit``, within 2 %). If so it has the target's angle θ, and it closes in on it
+   (``_twist_step``): of its whole-line twists it mates the two that bracket θ most tightly
+   (shared weights: the child turns by a uniform angle between its parents', about the
+   same axis and pivot — still a twist), or asks for another twist while none bracket θ.
+   Each blend shrinks the bracket; the error falls about tenfold in 5–8 individuals.
+   Mutating a rotation would tilt its axis and move the pivot (the line's ends far more
+   than the twist itself), so for twists it does not mutate.
+4. **Then refine**: mostly *mutate* that individual. It sets each point's quality so the
    mean step is ``step`` times that point's miss (``quality_for_radius``); points that
    should stay put are pinned (q = 1); a motion of the target's kind is varied in kind
    (linked or mirrored mutation); otherwise one main point at a time, the worse ones more
    often. As the error falls the qualities rise by themselves; after a run of failures
    the step shrinks (a person asks for subtler variations) and a success restores it.
    Now and then (``mate_rate``) it *mates* the individual with another member of the
-   population, with per-main-point weights (``mate_weights``).
-4. **Twists**: when the main points are nearly where they should be but the error stays
-   high (``explore_more``), no translation of the main points explains the target — the
-   line turns. It then asks for random twists, and blends the rotations it finds by
-   mating them as a whole (shared weights keep a rotation a rotation of the whole line);
-   mutating a rotation moves the line's ends far more than a twist does, so it does not.
-   When it is lost (above ``explore_lost`` for ``patience`` individuals) it explores too.
+   population, with per-main-point weights (``mate_weights``). Once the wanted ends are
+   located it does not explore at random any more (a random individual is far from ends it
+   already knows).
+5. **Without the twist check** (``twists=False``, the earlier strategy): when the main
+   points are nearly where they should be but the error stays high (``explore_more``) it
+   takes the line for turning, asks for random twists and blends the ones it finds; when
+   it is lost (above ``explore_lost`` for ``patience`` individuals) it explores too.
 
 A child replaces the individual worked on when it is better (and still of the kind); it
 joins the population (the best ``keep``) when it beats the worst member. The run stops at
@@ -48,14 +64,17 @@ joins the population (the best ``keep``) when it beats the worst member. The run
 ``Generator``, so a run is reproducible from its seed.
 
 Measured (2,562-vertex head, mouth line, budget 60, error at 60; the table in the note of
-issue 3): targets drawn as the random operator draws them, mean error_rel 0.078 over 40
-seeds (0.108 over the first 20), 75–78 % reach 0.1; lift / bulge / pull 0.02–0.04 (90–95 %
-reach 0.1, in ~30 individuals); mirror 0.11, free 9-D 0.22 and twist 0.25 (20 seeds each;
-25–75 % reach 0.1). Free targets are the limit of the operators themselves: a mutation
-step is uniform on a sphere, so even a user who knows each point's exact miss needs ~19
-individuals per main point per tenfold error reduction (expected log-progress of a uniform
-sphere step at the best radius, 0.8 × the miss: 0.12 per individual), ~58 for the three
-points of a free line. Twists need a random twist of the right sign (5 % of random draws).
+issue 3): targets drawn as the random operator draws them, mean error_rel 0.022 over seeds
+0–19 and 0.024 over 0–39 (median 0.001 / 0.004; 90 % reach 0.1), 0.039 over 40–79. Per kind
+(20 seeds): twist 0.002 (all reach 0.1, in ~15 individuals), lift 0.008, bulge 0.009,
+pull 0.008 (95–100 % reach it), mirror 0.060 (80 %), free 9-D 0.154 (20 %). Free targets
+are the limit of the operators themselves: a mutation step is uniform on a sphere, so even
+a user who knows each point's exact miss needs ~19 individuals per main point per tenfold
+error reduction (expected log-progress of a uniform sphere step at the best radius, 0.8 ×
+the miss: 0.12 per individual), ~58 for the three points of a free line. (Blending near
+misses that err on different sides does not beat that: planned Dirichlet blends gained
+what was expected at the main points but little in the error, which weighs the middle of
+the line ~3× its ends, and made free and mirror targets worse — measured, not kept.)
 """
 
 from __future__ import annotations
@@ -68,7 +87,7 @@ import numpy as np
 from runtime.mesh import Mesh, read_obj_positions
 
 from .errors import EvolutionError
-from .genome import Genome
+from .genome import Genome, rotate
 from .material import Material
 from .operators import LineFrame, mate, mutate, quality_for_radius, random_genome
 from .session import NewIndividual, Session
@@ -138,6 +157,9 @@ class SimulatedUser:
         patience: int = 8,
         mate_weights: str = "per_point",
         ask_shapes: bool = True,
+        twists: bool = True,
+        start_ok: float = 0.9,
+        start_cap: int = 12,
     ):
         target = np.asarray(target, np.float64)
         if target.shape != (material.mesh.n_vertices, 3):
@@ -150,6 +172,8 @@ class SimulatedUser:
         self.explore_lost = explore_lost
         self.mate_weights = mate_weights
         self.ask_shapes = ask_shapes
+        self.twists = twists
+        self.start_ok, self.start_cap = start_ok, start_cap
         self.norm = float(np.linalg.norm(target))
         if not self.norm > 0.0:
             raise EvolutionError("the target does not move any vertex (zero displacement)")
@@ -160,6 +184,9 @@ class SimulatedUser:
         self._seen_miss: list[np.ndarray] = []  # (k,) its misses
         self._rigid: list[tuple[float, int, Genome]] = []  # the rigid individuals it created
         self._twisted = False  # whether it has seen that translations of the main points do not suffice
+        self._made: list[tuple[float, int, Genome]] = []  # every individual it created, with its error
+        self.twist_angle: float | None = None  # the target's turn, once it has taken it for a twist
+        self._checked_twist = False  # whether it has checked if the target is a twist
         self.population: list[tuple[float, int, Genome]] = []
         self.created = 0
         self.counts = {"random": 0, "mutate": 0, "mate": 0}
@@ -202,6 +229,15 @@ class SimulatedUser:
         one plane locate it (trilateration: differences of |x_i − t|² = miss_i² are linear in t;
         least squares, then a few Gauss–Newton steps on the distances).
         """
+        n_seen = len(self._seen_ends)
+        cached = getattr(self, "_located", None)
+        if cached is not None and cached[0] == n_seen:
+            return cached[1].copy(), cached[2].copy()
+        out, ok = self._locate()
+        self._located = (n_seen, out, ok)
+        return out.copy(), ok.copy()
+
+    def _locate(self) -> tuple[np.ndarray, np.ndarray]:
         k = self.material.line.n_main
         out = np.zeros((k, 3))
         ok = np.zeros(k, bool)
@@ -331,6 +367,7 @@ class SimulatedUser:
         self._seen_miss.append(self._miss(genome))
         if any(p.kind == "rigid" for p in genome.paths):
             self._rigid.append((err, ident, genome))
+        self._made.append((err, ident, genome))
         better = len(self.population) < self.keep or err < self.population[-1][0]
         improved = not self.population or err < self.population[0][0]
         if better:
@@ -372,6 +409,119 @@ class SimulatedUser:
             return moving[0]
         return rigid[0]
 
+    # ------------------------------------------------------------------ twists
+
+    @staticmethod
+    def _whole_twist(genome: Genome) -> tuple[np.ndarray, np.ndarray] | None:
+        """(ω, pivot) if `genome` turns the whole line rigidly (every main point the same rotation,
+        no translation), else None — read off its own genome."""
+        p0 = genome.paths[0]
+        if p0.kind != "rigid" or any(p0.T) or not any(p0.omega):
+            return None
+        for p in genome.paths[1:]:
+            if p.kind != "rigid" or any(p.T) or not np.allclose(p.omega, p0.omega, rtol=0, atol=1e-12) \
+                    or not np.allclose(p.pivot, p0.pivot, rtol=0, atol=1e-9):
+                return None
+        return np.array(p0.omega), np.array(p0.pivot)
+
+    def _twist_frame(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(unit axis, pivot) of the first whole-line twist it created (None before it has one)."""
+        for _, _, g in self._made:
+            tw = self._whole_twist(g)
+            if tw is not None:
+                return tw[0] / np.linalg.norm(tw[0]), tw[1]
+        return None
+
+    def _twists(self) -> list[tuple[float, float, int, Genome]]:
+        """(signed angle, error, id, genome) of its whole-line twists about the first one's axis."""
+        fr = self._twist_frame()
+        out = []
+        if fr is None:
+            return out
+        axis, pivot = fr
+        for err, ident, g in self._made:
+            tw = self._whole_twist(g)
+            if tw is None or not np.allclose(tw[1], pivot, rtol=0, atol=1e-9 * self.frame.d_max):
+                continue
+            a = float(tw[0] @ axis)
+            if np.linalg.norm(tw[0] - a * axis) <= 1e-9 * max(abs(a), 1e-12):
+                out.append((a, err, ident, g))
+        return out
+
+    def _twist_fit(self) -> float | None:
+        """The angle of a whole-line twist (about its own twists' axis and pivot) whose main-point ends
+        are the located wanted ends, if one fits them (within 2 % of their size); else None.
+
+        A person sees the line turn; the user sees it as: the wanted ends (``locate``) lie where turning
+        the line by one angle about that axis takes the main points."""
+        fr = self._twist_frame()
+        t, ok = self.locate()
+        if fr is None or not ok.all():
+            return None
+        axis, pivot = fr
+        v = self.frame.geometry.main_rest
+
+        def resid(phi):
+            phi = np.atleast_1d(phi)[:, None, None]
+            ends = rotate(phi * axis, (v - pivot)[None]) + pivot - v[None]
+            return np.sum((ends - t[None]) ** 2, axis=(1, 2))
+
+        grid = np.linspace(-np.pi, np.pi, 2001)
+        r = resid(grid)
+        i = int(np.argmin(r))
+        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        for _ in range(60):  # golden-section refinement
+            a, b = lo + 0.382 * (hi - lo), lo + 0.618 * (hi - lo)
+            if resid(a)[0] < resid(b)[0]:
+                hi = b
+            else:
+                lo = a
+        phi = 0.5 * (lo + hi)
+        size = float(np.linalg.norm(t))
+        if size > 0 and np.sqrt(resid(phi)[0]) < 0.02 * size:
+            return float(phi)
+        return None
+
+    def _check_twist(self, budget: int, explore_one) -> None:
+        """Whether the target is a turn of the whole line (sets ``twist_angle``). Only a target whose
+        wanted ends are neither still nor linked can be one; to know how its twists turn, it asks the
+        random operator for a twist first if it has none yet (one individual)."""
+        if not (self.twists and self.ask_shapes) or self.twist_angle is not None:
+            return
+        still, link = self.structure
+        if link == "linked" or still.any() or not self.locate()[1].all():
+            return
+        if self._twist_frame() is None:
+            if self.created >= budget:
+                return
+            explore_one("twist")
+        self.twist_angle = self._twist_fit()
+        self._checked_twist = True  # it has looked: a turn or not, it knows
+
+    def _twist_step(self, theta: float) -> None:
+        """One individual towards a twist by `theta`: mate the two twists that bracket it most tightly
+        (shared weights: the child turns by a uniform angle between theirs), else ask for a twist."""
+        tw = self._twists()
+        below = [x for x in tw if x[0] <= theta]
+        above = [x for x in tw if x[0] >= theta]
+        best, pair = np.inf, None
+        for a in below:
+            for b in above:
+                if b[0] - a[0] <= 0:
+                    continue
+                e = ((theta - a[0]) ** 2 + (b[0] - theta) ** 2) / (2.0 * (b[0] - a[0]))
+                if e < best:
+                    best, pair = e, (a, b)
+        if pair is None:
+            g, p = random_genome(self.frame, self.rng, "twist")
+            (ident,) = self._store([(g, "random", p, ())])
+            self._offer(ident, g)
+            return
+        a, b = pair
+        child, params = mate([a[3], b[3]], self.frame, self.rng, weights="shared")
+        (ident,) = self._store([(child, "mate", params, (a[2], b[2]))])
+        self._offer(ident, child)
+
     def run(self, budget: int) -> UserResult:
         """Create up to `budget` individuals (stopping at the goal); the best is the result."""
         if budget < 1:
@@ -392,15 +542,19 @@ class SimulatedUser:
         while self.created < min(self.explore, budget):
             explore_one()
         self.structure = self._target_structure()
+        self._check_twist(budget, explore_one)
         structured = self.structure[1] is not None or bool(self.structure[0].any())
         parent: tuple[float, int, Genome] | None = None
-        if structured:
-            fitting = [x for x in self.population if self._fits(x[2])]
+        if structured and self.twist_angle is None:
+            fitting = sorted((x for x in self._made if self._fits(x[2])), key=lambda x: (x[0], x[1]))
             parent = fitting[0] if fitting else None
-            while parent is None and self.created < min(2 * self.explore, budget):
+            # one of the kind that is not worse than no motion at all (error 1) is a start worth refining
+            while (parent is None or parent[0] > self.start_ok) and self.created < min(self.start_cap, budget):
                 ident, g = explore_one(self._wanted_shape())
                 if self._fits(g):
-                    parent = (self.error(g), ident, g)
+                    err = self.error(g)
+                    if parent is None or err < parent[0]:
+                        parent = (err, ident, g)
         in_kind = parent is not None
         if parent is None:
             parent = self._lead(None)
@@ -413,14 +567,21 @@ class SimulatedUser:
                 located = bool(self.locate()[1].all())
                 if located:
                     self.structure = self._target_structure()
+                    self._check_twist(budget, explore_one)
                     structured = self.structure[1] is not None or bool(self.structure[0].any())
                     fitting = [x for x in self.population if self._fits(x[2])] if structured else []
                     if fitting:
                         parent, in_kind = fitting[0], True
+            if self.twist_angle is not None:
+                # the target turns the line: close in on its angle by blending bracketing twists
+                self._twist_step(self.twist_angle)
+                self._sync_population()
+                continue
             if not in_kind and self.population[0][0] < parent[0]:
                 parent = self._lead(parent)
             lead = self.population[0]
-            if in_kind and any(pt.kind == "rigid" for pt in lead[2].paths) and lead[0] < 0.7 * parent[0]:
+            if in_kind and any(pt.kind == "rigid" for pt in lead[2].paths) and lead[0] < 0.7 * parent[0] \
+                    and not self._checked_twist:
                 # a rigid motion (a twist) beats everything of the kind it took the target for
                 parent, in_kind = lead, False
             # far off although the main points are nearly where they should be: no translation of
@@ -428,11 +589,11 @@ class SimulatedUser:
             # then, as a person would
             t_main, ok = self.locate()
             twisted = False
-            if ok.all() and parent[0] > self.explore_more:
+            if ok.all() and parent[0] > self.explore_more and not self.twists:
                 rel = float(np.linalg.norm(self.misses(parent[2])) / max(np.linalg.norm(t_main), 1e-30))
                 twisted = rel < 0.5 * parent[0] and not any(pt.kind == "rigid" for pt in parent[2].paths)
                 self._twisted = self._twisted or twisted
-            lost = parent[0] > self.explore_lost and since >= self.patience
+            lost = parent[0] > self.explore_lost and since >= self.patience and not (self.twists and located)
             if (twisted or lost) and randoms < self.explore_cap and self.rng.random() < 0.5:
                 ident, g = explore_one("twist" if twisted else None)
                 err = self.error(g)

@@ -33,41 +33,63 @@ def _check_run(r, budget=60):
 
 def test_reaches_ten_percent_within_60_on_targets_the_random_operator_draws(mouth_material, mouth_frame):
     # The Done-when: hidden genomes from the random operator (its shape priors at their
-    # probabilities), 40 seeds, budget 60. Measured: mean error_rel 0.078, median 0.014,
-    # 31 of 40 reach 0.1. (Seeds 0-19 alone: mean 0.108 - the margin is thin; see issue 3.)
+    # probabilities), 40 seeds, budget 60. Measured: mean error_rel 0.024, median 0.004,
+    # 36 of 40 reach 0.1; seeds 0-19 alone: mean 0.022, 18 of 20 (seeds 40-79: 0.039).
     runs = _runs(mouth_material, mouth_frame, None, range(40))
     errors = np.array([r.error_rel for r in runs])
-    assert errors.mean() <= 0.1
-    assert np.median(errors) <= 0.05 and np.mean(errors <= 0.1) >= 0.7
+    assert errors.mean() <= 0.05 and errors[:20].mean() <= 0.05  # robust on either seed set
+    assert np.median(errors) <= 0.02 and np.mean(errors <= 0.1) >= 0.85
     for r in runs:
         _check_run(r)
     assert {"random", "mutate", "mate"} <= {op for r in runs for op, n in r.operators.items() if n}
 
 
 def test_every_shape_kind(mouth_material, mouth_frame):
-    # 10 seeds of each of the six shape priors, budget 60. Measured: mean 0.094 over all 60
-    # (lift 0.024, bulge 0.035, pull 0.055, mirror 0.084, free 0.162, twist 0.204), 41 of 60
-    # reach 0.1; with 20 seeds per kind the mean is 0.110 (free 0.22, twist 0.25 - table in
-    # the note of issue 3), so over all kinds equally the <= 0.1 is met only on some seeds.
+    # 10 seeds of each of the six shape priors, budget 60. Measured: mean 0.042 over all 60
+    # (lift 0.010, bulge 0.013, pull 0.008, mirror 0.067, free 0.152, twist 0.003), 50 of 60
+    # reach 0.1; with 20 seeds per kind: mirror 0.049, free 0.154 (the operators' own limit:
+    # uniform sphere steps in 9-D), twist 0.002 (table in the note of issue 3).
     kinds = list(SHAPES)
     runs = {k: _runs(mouth_material, mouth_frame, (k,), range(10)) for k in kinds}
     errors = {k: np.array([r.error_rel for r in rs]) for k, rs in runs.items()}
     every = np.concatenate(list(errors.values()))
-    assert every.mean() <= 0.12 and np.mean(every <= 0.1) >= 0.6
+    assert every.mean() <= 0.07 and np.mean(every <= 0.1) >= 0.75
     for k in ("lift", "bulge", "pull"):  # 3-D problems once the user has seen the kind
-        assert errors[k].mean() <= 0.08 and np.mean(errors[k] <= 0.1) >= 0.8, k
-    assert errors["mirror"].mean() <= 0.15
-    assert errors["free"].mean() <= 0.25 and errors["twist"].mean() <= 0.3
+        assert errors[k].mean() <= 0.04 and np.mean(errors[k] <= 0.1) >= 0.9, k
+    assert errors["mirror"].mean() <= 0.12
+    assert errors["free"].mean() <= 0.22
+    assert errors["twist"].mean() <= 0.02 and np.all(errors["twist"] <= 0.1)  # 1-D once seen as a turn
     for rs in runs.values():
         for r in rs:
             _check_run(r)
 
 
 def test_the_structured_kinds_reach_it_nearly_always(mouth_material, mouth_frame):
-    # lift / pull / bulge targets, 12 seeds: measured mean 0.025, 11 of 12 reach 0.1
+    # lift / pull / bulge targets, 12 seeds: measured mean 0.008, 12 of 12 reach 0.1
     runs = _runs(mouth_material, mouth_frame, ("lift", "pull", "bulge"), range(12))
     errors = np.array([r.error_rel for r in runs])
-    assert errors.mean() <= 0.06 and np.sum(errors <= 0.1) >= 10
+    assert errors.mean() <= 0.03 and np.sum(errors <= 0.1) >= 11
+
+
+def test_takes_a_twist_for_a_twist_and_only_a_twist(mouth_material, mouth_frame):
+    # A twist about the chord is mirror-symmetric at its main points; the user tells it from a
+    # symmetric translation by whether one turn of the line lands the main points on the located
+    # wanted ends, and then closes in on the angle by blending twists that bracket it.
+    for seed in range(4):
+        hidden, _ = random_genome(mouth_frame, np.random.default_rng(100 + seed), "twist")
+        user = SimulatedUser(mouth_material, mouth_frame, mouth_material.dense(hidden), np.random.default_rng(seed))
+        r = user.run(60)
+        # the hidden turn about the axis of the user's own twists (read here for the check only)
+        angle = float(np.dot(hidden.paths[0].omega, user._twist_frame()[0]))
+        assert user.twist_angle == pytest.approx(angle, abs=1e-6)
+        assert r.reached and r.individuals <= 30
+        assert all(p.kind == "rigid" for p in r.genome.paths)
+        assert r.operators["mutate"] == 0  # turns are blended, never mutated
+    for shape in ("mirror", "free"):
+        hidden, _ = random_genome(mouth_frame, np.random.default_rng(101), shape)
+        user = SimulatedUser(mouth_material, mouth_frame, mouth_material.dense(hidden), np.random.default_rng(1))
+        user.run(12)
+        assert user._checked_twist and user.twist_angle is None, shape
 
 
 def test_stops_at_the_goal_and_says_when(mouth_material, mouth_frame):
