@@ -60,7 +60,7 @@ from .gltf import (
     read_gltf,
     write_atomic,
 )
-from .mesh import Mesh, vertex_normals
+from .mesh import Mesh, displaced_normals
 from .motion import BasicMotion, Library, parse_target_name, target_name
 
 __all__ = [
@@ -236,22 +236,10 @@ def computed_normal_increments(mesh: Mesh, motion: BasicMotion) -> tuple[np.ndar
     """
     if motion.support == 0:
         return np.zeros(0, np.int32), np.zeros((motion.segments, 0, 3), np.float32)
-    moved = np.zeros(mesh.n_vertices, bool)
-    moved[motion.indices] = True
-    ring_faces = moved[mesh.faces].any(axis=1)
-    ring = np.zeros(mesh.n_vertices, bool)
-    ring[mesh.faces[ring_faces].ravel()] = True
-    # every face incident to a ring vertex: a ring vertex's normal needs all its faces
-    local_faces = mesh.faces[ring[mesh.faces].any(axis=1)]
-    local_verts, inverse = np.unique(local_faces, return_inverse=True)
-    local_faces = inverse.reshape(-1, 3).astype(np.int32)
-    pos = np.repeat(mesh.vertices[local_verts][None], motion.segments + 1, axis=0)
-    where = np.searchsorted(local_verts, motion.indices)
-    pos[1:, where] += motion.offsets
-    normals = np.stack([vertex_normals(pos[s], local_faces) for s in range(pos.shape[0])])
+    local, ring, normals = displaced_normals(mesh.vertices, mesh.faces, motion.indices, motion.offsets)
     inc = np.diff(normals, axis=0)
-    keep = ring[local_verts] & (inc != 0).any(axis=(0, 2))
-    return local_verts[keep].astype(np.int32), np.ascontiguousarray(inc[:, keep], np.float32)
+    keep = ring & (inc != 0).any(axis=(0, 2))
+    return local[keep].astype(np.int32), np.ascontiguousarray(inc[:, keep], np.float32)
 
 
 def _jsonable(path: Path, owner: str, value: dict) -> dict:

@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import RigError
 
-__all__ = ["Mesh", "load_mesh", "vertex_normals", "read_obj_positions"]
+__all__ = ["Mesh", "load_mesh", "vertex_normals", "displaced_normals", "read_obj_positions"]
 
 
 @dataclass(eq=False)
@@ -118,22 +118,42 @@ def validate(vertices: np.ndarray, faces: np.ndarray, name: str, colors: np.ndar
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(V, 3) float32 area-weighted unit normals; isolated vertices get (0, 0, 1).
 
-    vertices : (V, 3) or (B, V, 3) positions
+    vertices : (V, 3) positions
     """
     v = np.asarray(vertices, dtype=np.float32)
-    tri = v[..., faces, :]  # (..., F, 3, 3)
-    fn = np.cross(tri[..., 1, :] - tri[..., 0, :], tri[..., 2, :] - tri[..., 0, :])
+    tri = v[faces]  # (F, 3, 3)
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n = np.zeros_like(v)
-    if v.ndim == 2:
-        for k in range(3):
-            np.add.at(n, faces[:, k], fn)
-    else:
-        for b in range(v.shape[0]):
-            for k in range(3):
-                np.add.at(n[b], faces[:, k], fn[b])
+    for k in range(3):
+        np.add.at(n, faces[:, k], fn)
     length = np.linalg.norm(n, axis=-1, keepdims=True)
     out = np.where(length > 0, n / np.maximum(length, 1e-30), np.array([0, 0, 1], np.float32))
     return out.astype(np.float32)
+
+
+def displaced_normals(vertices: np.ndarray, faces: np.ndarray, indices: np.ndarray,
+                      offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertex normals of a mesh displaced on a sparse support, computed locally.
+
+    vertices : (V, 3), faces : (F, 3), indices : (m,) sorted support, offsets : (S, m, 3)
+    Returns local (n,) int64 vertex ids (the support's faces' vertices and their
+    neighbours), ring (n,) bool (vertices whose normal can change: the support and its
+    one-ring) and normals (S + 1, n, 3) float32 at rest (0) and at each sample.
+    Only the faces touching the ring are summed, so a motion costs its region, not the mesh.
+    """
+    n_vertices = vertices.shape[0]
+    moved = np.zeros(n_vertices, bool)
+    moved[indices] = True
+    ring = np.zeros(n_vertices, bool)
+    ring[faces[moved[faces].any(axis=1)].ravel()] = True
+    # every face incident to a ring vertex: a ring vertex's normal needs all its faces
+    local_faces = faces[ring[faces].any(axis=1)]
+    local, inverse = np.unique(local_faces, return_inverse=True)
+    local_faces = inverse.reshape(-1, 3).astype(np.int32)
+    pos = np.repeat(np.asarray(vertices, np.float32)[local][None], offsets.shape[0] + 1, axis=0)
+    pos[1:, np.searchsorted(local, indices)] += offsets
+    normals = np.stack([vertex_normals(p, local_faces) for p in pos])
+    return local, ring[local], normals
 
 
 # ----------------------------------------------------------------------------- loading

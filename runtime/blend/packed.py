@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mesh import vertex_normals
+from ..mesh import displaced_normals
 from ..motion import Library
 
 __all__ = ["MotionPack", "frame_params", "normal_samples"]
@@ -33,12 +33,11 @@ def normal_samples(library: Library, motion_index: int, rest: np.ndarray, faces:
     m = library[motion_index]
     if m.normal_offsets is not None:
         return m.normal_offsets
-    out = np.empty_like(m.offsets)
-    for j in range(m.segments):
-        v = rest.astype(np.float32).copy()
-        v[m.indices] += m.offsets[j]
-        out[j] = vertex_normals(v, faces)[m.indices] - rest_normals[m.indices]
-    return out
+    if m.support == 0:
+        return np.zeros_like(m.offsets)
+    local, _, normals = displaced_normals(rest, faces, m.indices, m.offsets)
+    at = np.searchsorted(local, m.indices)
+    return (normals[1:, at] - rest_normals[m.indices][None]).astype(np.float32)
 
 
 @dataclass
