@@ -38,12 +38,6 @@ class PlaybackReport:
         return self.frames / self.seconds if self.seconds > 0 else 0.0
 
 
-def _null_only(urls: list[str]) -> bool:
-    from .outputs import parse_output_url
-
-    return all(parse_output_url(u).kind == "null" for u in urls)
-
-
 def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, duration: float, fps: float,
                     outputs: list[str], size=(1280, 720), blend: str | None = None,
                     positions_path: str | os.PathLike | None = None, contact_sheet: str | os.PathLike | None = None,
@@ -61,7 +55,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
         raise ValueError("window:// plays in real time: use play_window (mimesys demo / perform)")
     n_frames = int(round(duration * fps)) + 1
     report = PlaybackReport()
-    headless = not (_null_only(outputs) and contact_sheet is None)
+    headless = not (all(s.kind == "null" for s in specs) and contact_sheet is None)
     hc = renderer = reader = None
     if headless:
         from .render import HeadlessContext, Renderer
