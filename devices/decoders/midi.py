@@ -38,7 +38,8 @@ class Midi(Decoder):
             if b >= 0xF8:
                 continue  # realtime: may appear anywhere
             if b == 0xF0:
-                self.in_sysex, self.status, self.data = True, 0, []
+                self._status(b)
+                self.in_sysex = True
                 continue
             if self.in_sysex:
                 if b == 0xF7:
@@ -65,9 +66,10 @@ class Midi(Decoder):
         return out
 
     def _status(self, b: int) -> None:
-        if self.data:
-            self.errors += 1  # a message cut short
+        if self.data or self.skip:
+            self.errors += 1  # a message (channel or system common) cut short
         self.data = []
+        self.skip = 0  # a status byte ends pending system-common data too
         if b < 0xF0:
             self.status = b
         else:

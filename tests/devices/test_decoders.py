@@ -227,6 +227,18 @@ def test_midi_nrpn():
     assert vals(d.feed(bytes([0xB0, 101, 0, 100, 0, 6, 2]))) == {"cc.1.6": pytest.approx(2 / 127)}
 
 
+def test_midi_status_byte_ends_pending_system_common_data():
+    # Song Position Pointer (F2) wants 2 data bytes; a program change cuts it short.
+    # Found by the fuzz test: the skipped data used to swallow the next messages' bytes.
+    d = Midi()
+    out = d.feed(bytes([0xF2, 0xC0, 0x00, 0xC0, 0x05]))
+    assert [(s.channel, s.value) for s in out] == [("program.1", 0.0), ("program.1", 5.0)]
+    assert d.errors == 1
+    d = Midi()
+    out = d.feed(bytes([0xF3, 0xF0, 0x01, 0xF7, 0xC0, 0x02]))  # Song Select cut by SysEx
+    assert [(s.channel, s.value) for s in out] == [("program.1", 2.0)] and d.errors == 1
+
+
 def test_midi_sysex_and_cut_messages():
     d = Midi()
     out = d.feed(bytes([0xF0, 1, 2, 3, 0xF7, 0x90, 60, 0xB0, 1, 127]))
