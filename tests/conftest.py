@@ -6,6 +6,16 @@ import os
 
 import pytest
 
+try:  # fuzzing explores new inputs on developers' runs; CI replays a fixed set, so a
+    # landing never fails on an input nobody saw (put new finds in byte-literal tests)
+    from hypothesis import settings as _hsettings
+
+    _hsettings.register_profile("ci", derandomize=True, print_blob=True)
+    if os.environ.get("CI"):
+        _hsettings.load_profile("ci")
+except ImportError:  # pragma: no cover
+    pass
+
 os.environ.setdefault("MIMESYS_CACHE", os.path.join(os.path.dirname(__file__), "..", ".cache", "mimesys"))
 
 
