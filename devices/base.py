@@ -90,7 +90,16 @@ class ChannelStore:
     atomically.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], int] = time.monotonic_ns, stamp: bool = False) -> None:
+        """clock : the time (ns) snapshots are taken at; a virtual clock for offline replays.
+        stamp : restamp every sample's ``host_ns`` with `clock` under the store's lock as it
+                enters (the show's store). Then a sample is in a snapshot exactly when its
+                stamp is <= the snapshot's ``taken_ns``, so a take replayed on a virtual
+                clock sees, frame for frame, the samples the live show saw.
+        """
+        self.clock = clock
+        self.stamp = stamp
+        self._last_taken = -1
         self._lock = threading.Lock()
         self._values: dict[str, Entry] = {}
         self._seq = 0
@@ -111,9 +120,14 @@ class ChannelStore:
             else:
                 self._stale_after[alias] = int(seconds * 1e9)
 
-    def update(self, alias: str, samples: Iterable[Sample]) -> None:
-        """Apply a batch of samples of device `alias` atomically."""
+    def update(self, alias: str, samples: Iterable[Sample]) -> list:
+        """Apply a batch of samples of device `alias` atomically; returns the batch as stored
+        (restamped when the store stamps)."""
         with self._lock:
+            if self.stamp:
+                # strictly after the last snapshot: inclusion <=> stamp <= taken_ns
+                now = max(self.clock(), self._last_taken + 1)
+                samples = [s._replace(host_ns=now) for s in samples]
             seq = self._seq
             values = self._values
             last = None
@@ -124,10 +138,12 @@ class ChannelStore:
             self._seq = seq
             if last is not None:
                 self._device_last[alias] = last
+        return samples
 
     def snapshot(self) -> Snapshot:
         with self._lock:
-            return Snapshot(dict(self._values), self._seq, time.monotonic_ns(),
+            taken = self._last_taken = self.clock()
+            return Snapshot(dict(self._values), self._seq, taken,
                             dict(self._device_last), dict(self._stale_after), frozenset(self._lost))
 
     def get(self, name: str) -> Entry | None:
@@ -287,7 +303,7 @@ class Device:
         if self.first_sample_ns is None:
             self.first_sample_ns = samples[0].host_ns
         self.last_sample_ns = t
-        self.store.update(alias, samples)
+        samples = self.store.update(alias, samples)
         for listener in self._listeners:
             try:
                 listener(alias, samples)
