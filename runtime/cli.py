@@ -21,6 +21,7 @@ from .errors import MimesysError
 COMMAND_MODULES = [
     "runtime.commands",
     "runtime.library_cli",
+    "runtime.show.cli",
     "evolution.cli",
     "devices.cli",
 ]
@@ -33,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=_version())
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    bench = sub.add_parser("bench", help="benchmarks printing JSON (blend, material, ingest)")
+    bench = sub.add_parser("bench", help="benchmarks printing JSON (blend, material, ingest, latency, soak, ...)")
     bench_sub = bench.add_subparsers(dest="bench_kind", metavar="KIND")
     bench.set_defaults(func=lambda a: (bench.print_help(), 2)[1])
     for name in COMMAND_MODULES:

@@ -1,0 +1,117 @@
+"""``mimesys bench latency``: how long a sample takes from the wire to a frame handed to the outputs.
+
+A sender thread sends OSC messages ``/probe i ID`` over real UDP to a running
+show on the Frog, at random phases against the frame clock (gaps drawn from
+1.2–2.5 frame periods, so a frame never holds two probes), and notes the
+monotonic time just before each ``sendto``. The show maps ``probe.probe`` onto
+a motion; each frame callback sees which probe its snapshot holds. Reported:
+
+* ``input_to_weights_ms``: send → weights of the frame that first held it;
+* ``input_to_output_ms``: send → that frame handed to the outputs (rendered,
+  read back and queued to ``null://``);
+* ``late_samples``: probes that entered the store before some frame's start
+  but first appear in a later frame (0 unless the loop samples its inputs
+  somewhere other than the frame start, or queues frames);
+* ``unseen_samples``: probes no frame ever held (lost on the wire);
+* ``mapping_us``: the mapping's cost per frame for 80 and 500 motions.
+"""
+
+from __future__ import annotations
+
+import random
+import socket
+import threading
+import time
+
+import numpy as np
+
+from devices import oscwire
+
+from .stats import percentiles
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: str | None = None,
+            seed: int = 1, rig_name: str = "frog") -> dict:
+    from ..rig import load_rig
+    from .loop import Show
+    from .mapping import bench_mapping, parse_mapping
+
+    rig = load_rig(rig_name)
+    names = rig.library.names
+    port = _free_udp_port()
+    text = (f'[devices]\nprobe = "osc://127.0.0.1:{port}"\n\n'
+            f'[[motion]]\nname = "{names[0]}"\ninput = "probe.probe / 1e6"\n')
+    mapping = parse_mapping(text, names, source="<bench latency>", clamps=[m.clamp for m in rig.library])
+    show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=["null://"], fps=fps, size=size,
+                blend=blend, live_line=False)
+    sent: dict[int, int] = {}
+    seen: dict[int, tuple] = {}  # id -> (frame index, start, weights, output, arrival stamp)
+    starts: list[int] = []
+
+    def on_frame(f) -> None:
+        starts.append(f.start_ns)
+        e = f.snapshot.values.get("probe.probe")
+        if e is not None:
+            pid = int(e.value)
+            if pid not in seen:
+                seen[pid] = (len(starts) - 1, f.start_ns, f.weights_ns, f.output_ns, e.host_ns)
+
+    show.on_frame.append(on_frame)
+    stop = threading.Event()
+    period = 1.0 / fps
+
+    def sender() -> None:
+        rng = random.Random(seed)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        pid = 0
+        stop.wait(0.5)  # let the show settle
+        while not stop.is_set():
+            pid += 1
+            data = oscwire.message("/probe", pid)
+            sent[pid] = time.monotonic_ns()
+            sock.sendto(data, ("127.0.0.1", port))
+            stop.wait(rng.uniform(1.2, 2.5) * period)
+        sock.close()
+
+    thread = threading.Thread(target=sender, name="latency-sender", daemon=True)
+    show.start()
+    try:
+        thread.start()
+        show.run(seconds)
+    finally:
+        stop.set()
+        thread.join(2)
+        stats = show.close()
+    to_weights, to_output, late = [], [], 0
+    for pid, (j, start, w_ns, out_ns, arrival) in seen.items():
+        to_weights.append((w_ns - sent[pid]) / 1e6)
+        to_output.append((out_ns - sent[pid]) / 1e6)
+        if j > 0 and starts[j - 1] >= arrival:
+            late += 1
+    js = stats.to_json()
+    return {
+        "rig": rig_name,
+        "vertices": rig.mesh.n_vertices,
+        "motions": len(names),
+        "size": f"{size[0]}x{size[1]}",
+        "blend": show.backend_description,
+        "fps_target": fps,
+        "fps": js["fps"],
+        "frames": js["frames"],
+        "dropped": js["dropped"],
+        "frame_ms": js["frame_ms"],
+        "samples": len(sent),
+        "input_to_weights_ms": percentiles(to_weights),
+        "input_to_output_ms": percentiles(to_output),
+        "late_samples": late,
+        "unseen_samples": len(sent) - len(seen),
+        "period_ms": round(1000 / fps, 3),
+        "target_input_to_output_p99_ms": round(1000 / fps + (js["frame_ms"]["p99"] or 0), 3),
+        "mapping_us": {"motions_80": round(bench_mapping(80), 2), "motions_500": round(bench_mapping(500), 2)},
+    }

@@ -1,0 +1,142 @@
+"""``mimesys perform`` (the live show), the take form of ``mimesys render``, and ``bench latency``."""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+from ..errors import MimesysError
+
+
+def register(sub) -> None:
+    from ..commands import _size
+
+    p = sub.add_parser("perform", help="perform a character live: mapped device inputs drive its motions")
+    p.add_argument("rig", help="rig directory or bundled rig name (frog)")
+    p.add_argument("--input", action="append", default=[], metavar="ALIAS=URL",
+                   help="a device (repeatable); overrides or adds to the mapping's [devices]")
+    p.add_argument("--mapping", metavar="MAPPING.toml", help="performance mapping (default: the rig's)")
+    p.add_argument("--output", action="append", default=[], metavar="URL",
+                   help="window://, video://OUT.mp4, keyfill://OUT.mov, png://DIR/, null://, "
+                        "vmc://HOST:PORT, osc://HOST:PORT (repeatable; default window:// on a display)")
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    p.add_argument("--record", metavar="TAKE.mcap", help="record every input sample and each frame's weights")
+    p.add_argument("--stats", metavar="STATS.json", help="write frame, latency and device statistics")
+    p.add_argument("--size", default="1280x720", type=_size, help="WIDTHxHEIGHT (default 1280x720)")
+    p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None)
+    p.add_argument("--msaa", type=int, default=None, metavar="N", help="MSAA samples (default: the renderer's)")
+    p.add_argument("--quiet", action="store_true", help="no live status line")
+    p.set_defaults(func=cmd_perform)
+
+
+def register_bench(bench_sub) -> None:
+    p = bench_sub.add_parser("latency", help="input → weights → output latency of a running show on the Frog")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--fps", type=float, default=60.0)
+    p.add_argument("--size", default="1280x720")
+    p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None)
+    p.set_defaults(func=cmd_bench_latency)
+
+
+def parse_inputs(items: list[str]) -> dict[str, str]:
+    from devices.cli import parse_inputs as parse
+
+    return dict(parse(items))
+
+
+def load_show_mapping(rig, path: str | None, inputs: dict[str, str]):
+    """The mapping for `rig` (its own, or `path`), with `inputs` overriding its [devices]."""
+    from .mapping import load_mapping
+
+    library = rig.library
+    source = path or rig.file("mapping")
+    if source is None:
+        raise MimesysError(f"rig {rig.name!r} has no mapping file: pass --mapping MAPPING.toml")
+    return load_mapping(source, library.names, aliases=inputs, clamps=[m.clamp for m in library])
+
+
+def cmd_perform(args) -> int:
+    from ..render import display_available
+    from ..rig import load_rig
+    from .loop import Show
+
+    rig = load_rig(args.rig)
+    inputs = parse_inputs(args.input)
+    mapping = load_show_mapping(rig, args.mapping, inputs)
+    outputs = args.output or (["window://"] if display_available() else [])
+    if not outputs:
+        raise MimesysError("no display here: name an output, e.g. --output video://show.mp4, "
+                           "--output keyfill://show.mov, --output vmc://127.0.0.1:39540 or --output null://")
+    if not mapping.devices:
+        print("perform: the mapping names no devices; add --input ALIAS=URL", file=sys.stderr)
+    for w in mapping.warnings:
+        print(f"perform: warning: {w}", file=sys.stderr)
+    show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=outputs, fps=args.fps,
+                size=args.size, blend=args.blend, record=args.record, rig_name=rig.name,
+                live_line=None if not args.quiet else False, msaa=args.msaa,
+                title=f"Mimesys — {rig.name}")
+    old = signal.signal(signal.SIGTERM, lambda *_: show.stop())
+    try:
+        show.start()
+        print(f"perform: {rig.name}, {len(rig.library)} motions, {len(show.devices)} inputs "
+              f"({', '.join(f'{d.alias}={d.url}' for d in show.devices) or 'none'}) → {', '.join(outputs)}; "
+              f"blend {show.blender.describe()}", file=sys.stderr)
+        stats = show.run(args.duration)
+    finally:
+        stats = show.close()
+        signal.signal(signal.SIGTERM, old)
+    for name in show.state.missing_channels(show.store.channels()):
+        stats.warnings.append(name)
+    for w in stats.warnings:
+        print(f"perform: {w}", file=sys.stderr)
+    if args.stats:
+        stats.write(args.stats)
+    summary = stats.to_json()
+    print(f"perform: {summary['frames']} frames in {summary['seconds']:.1f} s = {summary['fps']:.1f} frames/s, "
+          f"{summary['dropped']} dropped; frame {summary['frame_ms']['p50']} ms p50, "
+          f"{summary['frame_ms']['p99']} ms p99")
+    for alias, d in summary["devices"].items():
+        print(f"  {alias}: {d['state']}, {d['samples']} samples, {d['parse_errors']} parse errors, "
+              f"{d['reconnects']} reconnects")
+    for o in summary["outputs"]:
+        for f in o.get("files", []):
+            print(f"wrote {f}")
+    if args.record:
+        print(f"wrote {args.record}")
+    if args.stats:
+        print(f"wrote {args.stats}")
+    return 0
+
+
+def cmd_render_take(args) -> int:
+    """``mimesys render RIG TAKE.mcap``: replay a take offline, deterministically."""
+    from ..commands import _progress, _report
+    from ..playback import render_timeline
+    from ..rig import load_rig
+    from .takes import take_timeline
+
+    rig = load_rig(args.rig)
+    timeline = take_timeline(rig, args.take, mapping_path=args.mapping, fps=args.fps_given,
+                             recorded=args.recorded_weights)
+    report = render_timeline(rig.mesh, rig.library, timeline.weights_at, duration=timeline.duration,
+                             fps=timeline.fps, outputs=args.output, size=args.size, blend=args.blend,
+                             positions_path=args.positions, on_frame=_progress)
+    _report(report, "render")
+    return 0
+
+
+def cmd_bench_latency(args) -> int:
+    import json
+
+    from ..commands import _size
+    from .bench import latency
+
+    result = latency(seconds=args.seconds, fps=args.fps, size=_size(args.size), blend=args.blend)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for k, v in result.items():
+            print(f"{k}: {v}")
+    return 0

@@ -1,0 +1,356 @@
+"""The show loop: device channels → mapping → weights → blend → render → outputs, live.
+
+Each frame slot k has a deadline ``t0 + k / fps`` on the monotonic clock. At
+the start of a frame the loop takes one snapshot of the `ChannelStore` (devices
+write to it from their own threads; the loop never waits on a device), maps it
+to weights, lets the layers (expressions, overrides, ...) adjust them, blends,
+renders, and hands the frame to every output without blocking (a full encoder
+queue drops that frame for that output and counts it). A frame that starts
+more than a period late skips the slots it missed: they are counted as
+dropped, never queued, so a slow moment costs frames, not latency.
+
+The store stamps every sample as it enters (under its lock), so "a sample
+that arrives before a frame starts is in that frame" holds by construction,
+and a recorded take replays frame for frame (see `runtime.show.takes`).
+
+Outputs: ``window://`` (a glfw window: drag orbits, wheel zooms, Esc closes
+the show), ``png://``, ``video://``, ``keyfill://``, ``null://`` (frames), and
+``vmc://`` / ``osc://`` (weights over UDP, `runtime.show.netout`). With only
+network outputs no GL context is made at all.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from devices.base import ChannelStore, Device, DeviceState, Snapshot
+
+from ..blend import Blender
+from ..mesh import Mesh
+from ..motion import Library
+from .netout import is_weight_output, open_weight_output
+from .stats import LiveLine, ShowStats, device_stats
+from .takes import SHOW_SCHEMA, SHOW_SCHEMA_NAME, SHOW_TOPIC, WEIGHTS_SCHEMA, WEIGHTS_SCHEMA_NAME, WEIGHTS_TOPIC, \
+    encode_frame
+
+log = logging.getLogger("mimesys.show")
+_KEEP = 1_000_000  # samples kept per statistic before thinning (memory stays flat in long shows)
+
+
+@dataclass
+class Frame:
+    """What one frame did, handed to `Show.on_frame` callbacks (tests, benchmarks, monitors)."""
+
+    index: int              # frame slot: its deadline is t0 + index / fps
+    snapshot: Snapshot
+    weights: np.ndarray     # (K,) float64 weights blended this frame (after the layers)
+    start_ns: int           # snapshot time (monotonic ns)
+    weights_ns: int         # when mapping and layers were done
+    output_ns: int          # when the frame was handed to the outputs
+
+
+Layer = Callable[[Snapshot, np.ndarray, float], None]
+"""``layer(snapshot, weights, t)`` adjusts the (K,) weights in place at show time t (s)."""
+
+
+class Show:
+    """A live show of one character.
+
+    mesh, library : the character; mapping : a `runtime.show.mapping.Mapping`
+    inputs  : alias -> device URL (the mapping's [devices] merged with --input)
+    outputs : output URLs (frames and/or weights)
+    record  : a take path: every device sample plus a weights message per frame
+    """
+
+    def __init__(self, mesh: Mesh, library: Library, mapping, *, inputs: dict[str, str], outputs: list[str],
+                 fps: float = 30.0, size=(1280, 720), blend: str | None = None, record: str | None = None,
+                 rig_name: str = "", live_line: bool | None = None, title: str = "Mimesys",
+                 msaa: int | None = None):
+        if not np.isfinite(fps) or not 0 < fps <= 1000:
+            raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
+        self.mesh, self.library, self.mapping = mesh, library, mapping
+        self.names = library.names
+        self.inputs = dict(inputs)
+        self.output_urls = list(outputs)
+        self.fps = float(fps)
+        self.period_ns = int(round(1e9 / self.fps))
+        self.size = tuple(size)
+        self.blend = blend
+        self.msaa = msaa
+        self.record_path = record
+        self.rig_name = rig_name
+        self.title = title
+        self.layers: list[Layer] = []
+        self.on_frame: list[Callable[[Frame], None]] = []
+        self.stats = ShowStats(fps_target=self.fps)
+        self.live = LiveLine(enabled=live_line)
+        self.store = ChannelStore(stamp=True)
+        self.state = mapping.state()
+        self.devices: list[Device] = []
+        self.recorder = None
+        self.frame_outputs: list = []
+        self.weight_outputs: list = []
+        self.window = None
+        self.gl = None
+        self.renderer = None
+        self.blender: Blender | None = None
+        self.t0_ns = 0
+        self._stop = threading.Event()
+        self._reported: set[str] = set()
+        self._started = False
+        self.backend_description = ""
+
+    # -- set-up ---------------------------------------------------------------
+    def start(self) -> "Show":
+        """Open devices, the take, the outputs and GL. Errors here are the user's to fix (exit 2)."""
+        from devices import registry
+
+        from ..outputs import open_output, parse_output_url
+
+        specs, weight_urls = [], []
+        for url in self.output_urls:
+            (weight_urls if is_weight_output(url) else specs).append(url)
+        specs = [parse_output_url(u) for u in specs]
+        # devices are built (URLs checked) before anything is opened
+        self.devices = [registry.make(url, alias=alias, store=self.store) for alias, url in self.inputs.items()]
+        try:
+            self.weight_outputs = [open_weight_output(u, self.names) for u in weight_urls]
+            windows = [s for s in specs if s.kind == "window"]
+            if len(windows) > 1:
+                raise ValueError("one window:// output per show")
+            files = [s for s in specs if s.kind != "window"]
+            transparent = any(s.kind == "keyfill" for s in files)
+            if windows:
+                from ..render import WindowContext
+
+                self.window = WindowContext(self.size, title=self.title, vsync=False)
+                self.gl = self.window
+            elif files:
+                from ..render import HeadlessContext
+
+                self.gl = HeadlessContext(self.size)
+            ctx = self.gl.ctx if self.gl else None
+            self.blender = Blender(self.mesh, self.library, backend=self.blend, ctx=ctx)
+            self.backend_description = self.blender.describe()
+            if ctx is not None:
+                self._make_renderer(transparent)
+            size = self.renderer.size if self.renderer else self.size
+            self.frame_outputs = [open_output(s, width=size[0], height=size[1], fps=self.fps, alpha=transparent,
+                                              block=False) for s in files]
+            if self.record_path:
+                self._open_take()
+            for d in self.devices:
+                d.open()
+        except BaseException:
+            self.close(aborted=True)
+            raise
+        self._started = True
+        return self
+
+    def _make_renderer(self, transparent: bool) -> None:
+        from ..render import Renderer
+
+        kw = {} if self.msaa is None else {"samples": self.msaa}
+        size = tuple(self.window.size) if self.window else self.size
+        camera = self.renderer.camera if self.renderer else None
+        if self.renderer:
+            self.renderer.release()
+        self.renderer = Renderer(self.gl.ctx, self.mesh, self.blender.vertex_buffer, size=size,
+                                 transparent=transparent, **kw)
+        if camera is not None:
+            self.renderer.camera = camera
+
+    def _open_take(self) -> None:
+        import json
+
+        from devices.recording import Recorder
+
+        from .. import __version__
+
+        rec = Recorder(self.record_path)
+        self.recorder = rec
+        rec.add_topic(WEIGHTS_TOPIC, WEIGHTS_SCHEMA_NAME, WEIGHTS_SCHEMA)
+        rec.add_topic(SHOW_TOPIC, SHOW_SCHEMA_NAME, SHOW_SCHEMA)
+        text = getattr(self.mapping, "text", None)
+        info = {"rig": self.rig_name, "fps": self.fps, "motions": self.names, "devices": self.inputs,
+                "stale_after": {d.alias: d.stale_after for d in self.devices},
+                "mapping_source": str(getattr(self.mapping, "source", "")), "version": __version__}
+        if text is not None:
+            info["mapping"] = text
+        rec.write_message(SHOW_TOPIC, time.monotonic_ns(), json.dumps(info).encode())
+        for d in self.devices:
+            rec.attach(d)
+
+    # -- running --------------------------------------------------------------
+    def stop(self) -> None:
+        """Ask the loop to end after the current frame (any thread, a signal handler)."""
+        self._stop.set()
+
+    def run(self, duration: float | None = None) -> ShowStats:
+        """Run frames until `duration` seconds pass, the window closes, stop() or Ctrl-C."""
+        if not self._started:
+            self.start()
+        stats = self.stats
+        period = self.period_ns
+        clock = time.monotonic_ns
+        self.t0_ns = t0 = clock()
+        end_slot = None if duration is None else max(1, int(round(duration * self.fps)))
+        k = 0
+        last_start = None
+        last_seq = -1
+        try:
+            while not self._stop.is_set():
+                if end_slot is not None and k >= end_slot:
+                    break
+                due = t0 + k * period
+                now = clock()
+                if now < due:
+                    time.sleep((due - now) / 1e9)
+                    now = clock()
+                missed = (now - due) // period
+                if missed > 0:  # this slot (and those after it) passed while we were busy: drop, never queue
+                    if end_slot is not None:
+                        missed = min(missed, end_slot - k)
+                    stats.dropped += int(missed)
+                    k += int(missed)
+                    if end_slot is not None and k >= end_slot:
+                        break
+                if self.window is not None and not self._poll_window():
+                    break
+                frame = self._frame(k, t0)
+                if last_start is not None:
+                    stats.max_gap_ms = max(stats.max_gap_ms, (frame.start_ns - last_start) / 1e6)
+                last_start = frame.start_ns
+                if frame.snapshot.seq != last_seq:
+                    self._input_ages(frame.snapshot, last_seq)
+                    last_seq = frame.snapshot.seq
+                k += 1
+        except KeyboardInterrupt:  # the performer ends the show: a clean stop, take closed, stats written
+            stats.warnings.append("stopped by Ctrl-C")
+        finally:
+            stats.seconds = (clock() - t0) / 1e9
+            self.live.close()
+        return stats
+
+    def _frame(self, k: int, t0: int) -> Frame:
+        snap = self.store.snapshot()
+        start = snap.taken_ns
+        t = (start - t0) / 1e9
+        w = self.state.evaluate(snap)
+        for layer in self.layers:
+            layer(snap, w, t)
+        np.nan_to_num(w, copy=False, nan=0.0, posinf=0.0, neginf=0.0)  # a layer's fault never reaches the mesh
+        weights_ns = time.monotonic_ns()
+        self.blender.update(w)
+        if self.renderer is not None:
+            fbo = self.renderer.render()
+            if self.window is not None:
+                self.window.present(fbo)
+            if self.frame_outputs:
+                image = self.renderer.read()
+                for out in self.frame_outputs:
+                    out.write(image)
+        for sender in self.weight_outputs:
+            sender.send_frame(k, t, w)
+        output_ns = time.monotonic_ns()
+        if self.recorder is not None:
+            lost = getattr(snap, "_lost", ())
+            self.recorder.write_message(WEIGHTS_TOPIC, start, encode_frame(k, t, self.names, w, lost))
+        st = self.stats
+        st.frames += 1
+        st.frame_ms.append((output_ns - start) / 1e6)
+        if len(st.frame_ms) > _KEEP:
+            del st.frame_ms[::2]
+        frame = Frame(k, snap, w, start, weights_ns, output_ns)
+        for cb in self.on_frame:
+            cb(frame)
+        self._watch_devices()
+        self.live.update(st, self.devices, self.names, w)
+        return frame
+
+    def _input_ages(self, snap: Snapshot, last_seq: int) -> None:
+        ages = self.stats.input_to_frame_ms
+        taken = snap.taken_ns
+        ages.extend((taken - e.host_ns) / 1e6 for e in snap.values.values() if e.seq > last_seq)
+        if len(ages) > _KEEP:
+            del ages[::2]
+
+    def _poll_window(self) -> bool:
+        w = self.window
+        if not w.poll():
+            return False
+        if tuple(w.size) != self.renderer.size and min(w.size) > 0:  # resized: frame outputs keep their size
+            if not self.frame_outputs:
+                self._make_renderer(self.renderer.transparent)
+        d_yaw, d_pitch, zoom = w.take_input()
+        self.renderer.camera.orbit(d_yaw, d_pitch)
+        self.renderer.camera.zoom(zoom)
+        return True
+
+    def _watch_devices(self) -> None:
+        """Report each device that failed for good once; the show goes on with the others."""
+        failed = getattr(DeviceState, "FAILED", None)
+        for d in self.devices:
+            if d.alias in self._reported:
+                continue
+            if failed is not None and d.state is failed:
+                self._reported.add(d.alias)
+                msg = f"input {d.alias} ({d.url}) cannot open: {d.last_error}; the show goes on without it"
+                self.stats.warnings.append(msg)
+                log.error(msg)
+
+    # -- ending ---------------------------------------------------------------
+    def close(self, aborted: bool = False) -> ShowStats:
+        """Close devices, outputs, the take and GL (idempotent); fills the stats' device counters."""
+        st = self.stats
+        states = {d.alias: d.state.value for d in self.devices}  # as the show ended, not "closed"
+        for d in self.devices:
+            d.close()
+        st.devices = {d.alias: {**device_stats(d), "state": states[d.alias]} for d in self.devices}
+        st.nonfinite_inputs = int(getattr(self.state, "nonfinite", 0)) + sum(
+            int(getattr(d.counters, "nonfinite", 0)) for d in self.devices)
+        outs, self.frame_outputs = self.frame_outputs, []
+        for out in outs:
+            if aborted:
+                out.abort()
+                continue
+            try:
+                files = out.close()
+                st.outputs.append({"url": out.url, "frames": out.frames, "dropped": out.dropped,
+                                   "files": [str(f) for f in files]})
+                st.output_dropped += out.dropped
+            except Exception as exc:  # one output failing must not lose the take or the others
+                st.warnings.append(f"output {out.url} failed: {exc}")
+        for s in self.weight_outputs:
+            st.outputs.append(s.stats())
+            s.close()
+        self.weight_outputs = []
+        if self.recorder is not None:
+            rec, self.recorder = self.recorder, None
+            try:
+                rec.close()
+            except Exception as exc:
+                st.warnings.append(f"take {self.record_path}: {exc}")
+        if self.renderer is not None:
+            self.renderer.release()
+            self.renderer = None
+        if self.blender is not None:
+            self.blender.release()
+            self.blender = None
+        if self.gl is not None:
+            self.gl.release()
+            self.gl = None
+            self.window = None
+        return st
+
+    def __enter__(self) -> "Show":
+        return self.start()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(aborted=exc_type is not None and not issubclass(exc_type, KeyboardInterrupt))

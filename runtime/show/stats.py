@@ -1,0 +1,128 @@
+"""Show statistics: frame times, input ages, device counters, and the live terminal line."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+def percentiles(values, qs=(50, 99)) -> dict:
+    """{"p50": .., "p99": ..} of `values` (ms), None for an empty list."""
+    if len(values) == 0:
+        return {f"p{q}": None for q in qs}
+    a = np.asarray(values, np.float64)
+    return {f"p{q}": round(float(np.percentile(a, q)), 3) for q in qs}
+
+
+@dataclass
+class ShowStats:
+    """What a show counts. Times in ms; `frame_ms` is snapshot → frame handed to the outputs."""
+
+    fps_target: float = 0.0
+    frames: int = 0
+    dropped: int = 0
+    seconds: float = 0.0
+    frame_ms: list = field(default_factory=list)
+    input_to_frame_ms: list = field(default_factory=list)
+    max_gap_ms: float = 0.0
+    nonfinite_inputs: int = 0
+    output_dropped: int = 0
+    devices: dict = field(default_factory=dict)
+    outputs: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+    def to_json(self) -> dict:
+        return {
+            "frames": self.frames,
+            "dropped": self.dropped,
+            "fps": round(self.fps, 3),
+            "fps_target": self.fps_target,
+            "seconds": round(self.seconds, 3),
+            "frame_ms": percentiles(self.frame_ms),
+            "input_to_frame_ms": percentiles(self.input_to_frame_ms),
+            "max_frame_gap_ms": round(self.max_gap_ms, 3),
+            "nonfinite_inputs": self.nonfinite_inputs,
+            "output_dropped_frames": self.output_dropped,
+            "devices": self.devices,
+            "outputs": self.outputs,
+            "warnings": self.warnings,
+        }
+
+    def write(self, path) -> Path:
+        """Write the stats JSON atomically."""
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_name(p.name + ".partial")
+        tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        os.replace(tmp, p)
+        return p
+
+
+def device_stats(dev) -> dict:
+    c = dev.counters
+    out = {"state": dev.state.value, "samples": c.samples, "parse_errors": c.parse_errors,
+           "reconnects": c.reconnects, "errors": c.errors, "url": dev.url}
+    if dev.last_error:
+        out["last_error"] = dev.last_error
+    for extra in ("nonfinite",):
+        if hasattr(c, extra):
+            out[extra] = getattr(c, extra)
+    return out
+
+
+class LiveLine:
+    """One refreshing terminal line: fps, dropped frames, each device's state and rate, busiest motions.
+
+    Written to a tty only (a pipe or CI log gets nothing), at most `every` seconds apart.
+    """
+
+    def __init__(self, stream=None, every: float = 0.25, enabled: bool | None = None):
+        self.stream = stream or sys.stderr
+        self.every = every
+        self.enabled = self.stream.isatty() if enabled is None else enabled
+        self._last = 0.0
+        self._counts: dict[str, tuple[float, int]] = {}
+        self._frames = (time.monotonic(), 0)
+        self._width = 0
+
+    def update(self, stats: ShowStats, devices, names: list[str], weights: np.ndarray) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self._last < self.every:
+            return
+        self._last = now
+        self.stream.write("\r" + self.render(stats, devices, names, weights, now) + "\x1b[K")
+        self.stream.flush()
+
+    def render(self, stats: ShowStats, devices, names, weights, now: float) -> str:
+        t0, f0 = self._frames
+        fps = (stats.frames - f0) / (now - t0) if now > t0 else 0.0
+        self._frames = (now, stats.frames)
+        parts = [f"{fps:5.1f} fps", f"dropped {stats.dropped}"]
+        for d in devices:
+            tp, n0 = self._counts.get(d.alias, (now, d.counters.samples))
+            rate = (d.counters.samples - n0) / (now - tp) if now > tp else 0.0
+            self._counts[d.alias] = (now, d.counters.samples)
+            parts.append(f"{d.alias} {d.state.value} {rate:.0f}/s")
+        if len(weights):
+            top = np.argsort(-np.abs(weights), kind="stable")[:4]
+            parts.append(" ".join(f"{names[k]} {weights[k]:.2f}" for k in top if abs(weights[k]) > 0.005) or "at rest")
+        width = shutil.get_terminal_size((120, 20)).columns - 1
+        return " | ".join(parts)[:width]
+
+    def close(self) -> None:
+        if self.enabled and self._last:
+            self.stream.write("\n")
+            self.stream.flush()

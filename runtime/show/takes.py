@@ -1,0 +1,230 @@
+"""Takes of a show: what `perform --record` adds to a take, and replaying a take offline.
+
+A show's take holds every device sample (as ``mimesys record`` writes them) and:
+
+* ``/mimesys/show``: one message at the start: the rig, fps, the motions in
+  library order, the devices, each device's ``stale`` time and the mapping's
+  text, so a take re-renders with the mapping it was performed with;
+* ``/mimesys/weights``: one message per frame, logged at the frame's start
+  (the instant its snapshot was taken): ``{"frame": i, "t": seconds since the
+  show started, "weights": {name: w}}`` plus ``"lost": [alias, ...]`` while a
+  device is lost (device state is an input of the mapping, so it is recorded).
+
+Replaying (``mimesys render RIG TAKE.mcap``) runs the take's samples through
+the same mapping code on a virtual clock: the samples go into a stamping
+`ChannelStore` in log-time order, and frame i snapshots it at its recorded
+time, so it sees exactly the samples the live frame saw (the live store stamps
+samples under its lock, see `devices.base.ChannelStore`). A take without
+frames (from ``mimesys record``) is sampled at t = i / fps from its first
+sample. Nothing depends on the wall clock: two replays give identical bytes.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from devices.base import ChannelStore
+
+WEIGHTS_TOPIC = "/mimesys/weights"
+SHOW_TOPIC = "/mimesys/show"
+
+WEIGHTS_SCHEMA_NAME = "mimesys.Weights"
+WEIGHTS_SCHEMA = {
+    "title": WEIGHTS_SCHEMA_NAME,
+    "description": "The Basic Motion weights of one show frame, after mapping",
+    "type": "object",
+    "properties": {
+        "frame": {"type": "integer", "minimum": 0, "description": "frame slot (t0 + frame / fps)"},
+        "t": {"type": "number", "description": "seconds since the show started"},
+        "weights": {"type": "object", "additionalProperties": {"type": "number"}},
+        "lost": {"type": "array", "items": {"type": "string"}, "description": "devices lost at this frame"},
+    },
+    "required": ["frame", "t", "weights"],
+}
+SHOW_SCHEMA_NAME = "mimesys.Show"
+SHOW_SCHEMA = {
+    "title": SHOW_SCHEMA_NAME,
+    "description": "How a show was set up: rig, frame rate, motions, devices and mapping",
+    "type": "object",
+    "properties": {
+        "rig": {"type": "string"},
+        "fps": {"type": "number"},
+        "motions": {"type": "array", "items": {"type": "string"}},
+        "devices": {"type": "object", "additionalProperties": {"type": "string"}},
+        "stale_after": {"type": "object", "additionalProperties": {"type": ["number", "null"]}},
+        "mapping": {"type": "string", "description": "the mapping file's text"},
+        "mapping_source": {"type": "string"},
+        "version": {"type": "string"},
+    },
+    "required": ["fps", "motions"],
+}
+
+
+def encode_frame(index: int, t: float, names: list[str], weights: np.ndarray, lost=()) -> bytes:
+    """One ``/mimesys/weights`` message. Floats are written with repr precision (exact float64)."""
+    msg = {"frame": int(index), "t": float(t), "weights": dict(zip(names, map(float, weights)))}
+    if lost:
+        msg["lost"] = sorted(lost)
+    return json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+
+
+@dataclass
+class ShowTake:
+    """A take read for replay: samples, recorded frames and the show's set-up."""
+
+    take: object                      # devices.take.Take
+    info: dict = field(default_factory=dict)          # the /mimesys/show message ({} for plain takes)
+    frame_ns: list[int] = field(default_factory=list)  # recorded frame times (log time, ns)
+    frames: list[dict] = field(default_factory=list)   # recorded /mimesys/weights messages
+
+    @property
+    def has_frames(self) -> bool:
+        return bool(self.frames)
+
+
+def read_show_take(path: str) -> ShowTake:
+    from devices.take import read_take
+
+    take = read_take(path)
+    topics = getattr(take, "topics", {}) or {}
+    info: dict = {}
+    for _, data in topics.get(SHOW_TOPIC, [])[:1]:
+        info = json.loads(data)
+    recorded = sorted(topics.get(WEIGHTS_TOPIC, []), key=lambda m: m[0])
+    return ShowTake(take, info, [t for t, _ in recorded], [json.loads(d) for _, d in recorded])
+
+
+def frame_times(st: ShowTake, fps: float | None) -> tuple[list[int], float]:
+    """(frame times in log ns, fps): the recorded frames, or t = i / fps over a plain take."""
+    rate = float(fps or st.info.get("fps") or 30.0)
+    if st.has_frames and fps is None:
+        return list(st.frame_ns), rate
+    batches = st.take.batches
+    if not batches:
+        return [], rate
+    t0, t1 = batches[0].log_ns, batches[-1].log_ns
+    if st.has_frames:  # a new frame rate over a show's take: resample its span
+        t0, t1 = st.frame_ns[0], st.frame_ns[-1]
+    from fractions import Fraction
+
+    step = Fraction(10**9) / Fraction(rate).limit_denominator(1001)  # ns per frame, exact
+    n = int((t1 - t0) / step) + 1
+    return [t0 + int(i * step) for i in range(n)], rate
+
+
+def recorded_weights(st: ShowTake, names: list[str]) -> np.ndarray:
+    """(frames, K) float64 weights as recorded, in library order (a motion not recorded: 0)."""
+    index = {n: k for k, n in enumerate(names)}
+    out = np.zeros((len(st.frames), len(names)))
+    for i, f in enumerate(st.frames):
+        for name, w in f["weights"].items():
+            k = index.get(name)
+            if k is not None:
+                out[i, k] = w
+    return out
+
+
+def _stale_after(st: ShowTake) -> dict:
+    """Each recorded device's stale time: as the show recorded it, else what its URL asks for."""
+    recorded = st.info.get("stale_after") or {}
+    out = {}
+    for alias, url in st.take.devices.items():
+        if alias in recorded:
+            out[alias] = recorded[alias]
+            continue
+        try:
+            from devices import registry
+
+            out[alias] = registry.make(url, alias=alias).stale_after
+        except Exception:  # a URL this machine cannot build (no pyserial...): the registry's default
+            out[alias] = 1.0
+    return out
+
+
+def replay_weights(st: ShowTake, state, times_ns: list[int]) -> np.ndarray:
+    """(frames, K) weights of `state` (a MappingState) re-mapped from the take's samples.
+
+    Frame i sees every sample logged at or before ``times_ns[i]``, and the devices
+    recorded as lost at that frame are lost.
+    """
+    now = [0]
+    store = ChannelStore(clock=lambda: now[0], stamp=True)
+    for alias, s in _stale_after(st).items():
+        store.set_stale_after(alias, s)
+    lost_at = {}
+    if st.has_frames:
+        lost_at = {t: set(f.get("lost", ())) for t, f in zip(st.frame_ns, st.frames)}
+    batches = st.take.batches
+    b = 0
+    lost: set = set()
+    out = []
+    for t in times_ns:
+        while b < len(batches) and batches[b].log_ns <= t:
+            batch = batches[b]
+            now[0] = batch.log_ns
+            store.update(batch.alias, batch.samples)
+            b += 1
+        want = lost_at.get(t, lost)
+        for alias in lost - want:
+            store.set_lost(alias, False)
+        for alias in want - lost:
+            store.set_lost(alias, True)
+        lost = want
+        now[0] = t
+        out.append(state.evaluate(store.snapshot()))
+    return np.asarray(out, np.float64).reshape(len(times_ns), -1)
+
+
+@dataclass
+class TakeTimeline:
+    """A take's frames as weights: frame i at ``i / fps`` (render_timeline's clock)."""
+
+    weights: np.ndarray  # (frames, K) float64
+    fps: float
+    times_ns: list[int]
+    mapping_source: str
+
+    @property
+    def duration(self) -> float:
+        return (len(self.weights) - 1) / self.fps if len(self.weights) else 0.0
+
+    def weights_at(self, t: float) -> np.ndarray:
+        i = min(max(int(round(t * self.fps)), 0), len(self.weights) - 1)
+        return self.weights[i]
+
+
+def take_timeline(rig, take_path: str, *, mapping_path: str | None = None, fps: float | None = None,
+                  recorded: bool = False) -> TakeTimeline:
+    """The weights of every frame of a take on `rig`: re-mapped from its samples, or as recorded.
+
+    The mapping is `mapping_path`, else the one recorded in the take, else the rig's.
+    """
+    from ..errors import MimesysError
+    from .mapping import load_mapping, parse_mapping
+
+    st = read_show_take(take_path)
+    names = rig.library.names
+    if recorded:
+        if not st.has_frames:
+            raise MimesysError(f"{take_path} holds no recorded weights ({WEIGHTS_TOPIC}): it was not recorded by "
+                               "`mimesys perform --record`; render it without --recorded-weights")
+        if fps is not None:
+            raise MimesysError("--recorded-weights renders the recorded frames: --fps cannot resample them")
+        return TakeTimeline(recorded_weights(st, names), float(st.info.get("fps") or 30.0), list(st.frame_ns),
+                            "recorded weights")
+    clamps = [m.clamp for m in rig.library]
+    if mapping_path:
+        mapping = load_mapping(mapping_path, names, clamps=clamps)
+    elif st.info.get("mapping") is not None:
+        mapping = parse_mapping(st.info["mapping"], names, source=f"{take_path} ({SHOW_TOPIC})", clamps=clamps)
+    elif rig.file("mapping") is not None:
+        mapping = load_mapping(rig.file("mapping"), names, clamps=clamps)
+    else:
+        raise MimesysError(f"no mapping for {take_path}: pass --mapping MAPPING.toml")
+    times, rate = frame_times(st, fps)
+    if not times:
+        raise MimesysError(f"{take_path} holds no samples and no frames: nothing to render")
+    return TakeTimeline(replay_weights(st, mapping.state(), times), rate, times, str(mapping.source))
