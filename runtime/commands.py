@@ -21,16 +21,22 @@ def register(sub) -> None:
     _common(p)
     p.set_defaults(func=cmd_demo)
 
-    p = sub.add_parser("render", help="render a weight timeline offline, deterministically")
+    p = sub.add_parser("render", help="render a weight timeline or a recorded take offline, deterministically")
     p.add_argument("rig", help="rig directory or bundled rig name")
-    p.add_argument("--weights", required=True, metavar="TIMELINE.csv",
+    p.add_argument("take", nargs="?", metavar="TAKE.mcap",
+                   help="a take (mimesys perform --record / mimesys record): its samples re-mapped frame by frame")
+    p.add_argument("--weights", metavar="TIMELINE.csv",
                    help="CSV: first column 'time' (s), the others motion names")
+    p.add_argument("--mapping", metavar="MAPPING.toml",
+                   help="with TAKE: re-map with this file (default: the take's own mapping, else the rig's)")
+    p.add_argument("--recorded-weights", action="store_true",
+                   help="with TAKE: render the weights the show recorded instead of re-mapping its samples")
     p.add_argument("--output", action="append", required=True, metavar="URL",
                    help="png://DIR/, video://OUT.mp4, keyfill://OUT.mov or null:// (repeatable)")
     p.add_argument("--positions", metavar="OUT.npz", help="write positions (frames, V, 3) float32")
     p.add_argument("--duration", type=float, help="seconds (default: the timeline's length)")
     _common(p)
-    p.set_defaults(func=cmd_render)
+    p.set_defaults(func=cmd_render, fps=None)  # None: 30, or a take's recorded frames
 
     rig = sub.add_parser("rig", help="rig directories")
     rsub = rig.add_subparsers(dest="rig_command", metavar="ACTION")
@@ -84,6 +90,16 @@ def _report(report, what: str) -> None:
 
 
 def cmd_render(args) -> int:
+    if (args.take is None) == (args.weights is None):
+        raise ValueError("render takes either TAKE.mcap or --weights TIMELINE.csv")
+    if args.take is not None:
+        from .show.cli import cmd_render_take
+
+        return cmd_render_take(args)
+    if args.mapping or args.recorded_weights:
+        raise ValueError("--mapping and --recorded-weights go with TAKE.mcap, not --weights")
+    if args.fps is None:
+        args.fps = 30.0
     from .playback import render_timeline
     from .rig import load_rig
     from .timeline import read_timeline

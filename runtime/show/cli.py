@@ -118,7 +118,7 @@ def cmd_render_take(args) -> int:
     from .takes import take_timeline
 
     rig = load_rig(args.rig)
-    timeline = take_timeline(rig, args.take, mapping_path=args.mapping, fps=args.fps_given,
+    timeline = take_timeline(rig, args.take, mapping_path=args.mapping, fps=args.fps,
                              recorded=args.recorded_weights)
     report = render_timeline(rig.mesh, rig.library, timeline.weights_at, duration=timeline.duration,
                              fps=timeline.fps, outputs=args.output, size=args.size, blend=args.blend,
