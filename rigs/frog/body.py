@@ -300,20 +300,10 @@ def _grid(lo: float, hi: float, h: float) -> np.ndarray:
 
 def make_body(spacing: float = SPACING) -> FrogBody:
     import trimesh
-    from skimage import measure
 
     model = _Model()
-    xs = _grid(-0.7, 0.7, spacing)
-    ys = _grid(BOTTOM_Y - 0.02, 0.56, spacing)
-    zs = _grid(-0.48, 0.52, spacing)
-    X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
-    P = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
-    field_ = model.sdf(P).reshape(X.shape)
-    field_[field_ == 0.0] = 1e-9
-    verts, faces, _, _ = measure.marching_cubes(field_.astype(np.float64), level=0.0, spacing=(spacing,) * 3)
-    verts = verts + np.array([xs[0], ys[0], zs[0]])
-    tm = trimesh.Trimesh(verts, faces, process=False)
-    tm.merge_vertices()
+    v, f = _mirrored_surface(model.sdf, spacing)
+    tm = trimesh.Trimesh(v, f, process=False)
     tm.update_faces(tm.nondegenerate_faces())
     tm.remove_unreferenced_vertices()
     parts = tm.split(only_watertight=False)
@@ -323,21 +313,76 @@ def make_body(spacing: float = SPACING) -> FrogBody:
         tm.invert()
     v = np.asarray(tm.vertices, np.float64)
     f = np.asarray(tm.faces, np.int64)
-    v = _relax(v, f, model.sdf, _mirror_partners(v))
+    partner = _mirror_partners(v)
+    v = _relax(v, f, model.sdf, partner)
     v, f = _canonical_order(v, f)
+    _check_mirror(v, f)
     colors, regions = _paint(model, v, f)
     return FrogBody(v.astype(np.float32), f.astype(np.int32), colors.astype(np.float32), model, regions)
 
 
-def _mirror_partners(v: np.ndarray) -> np.ndarray:
-    """For each vertex the index of its mirror image (x -> -x); itself on the plane x = 0.
+def _mirrored_surface(sdf, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """The zero level set of `sdf`, meshed on the frog's left (x >= 0) and mirrored.
 
-    The field is exactly symmetric and the grid is symmetric about x = 0, so marching
-    cubes puts its vertices symmetrically (its triangulation of ambiguous cells need
-    not be); smoothing keeps them so by averaging each vertex with its mirror."""
+    Marching cubes triangulates ambiguous cells by their corner values, which need not
+    follow the mirror: meshing the whole grid left ~25 % of the edges without a mirror
+    twin. Meshing the half x >= 0 (the plane x = 0 is a grid plane) and reflecting it
+    gives a mesh that is symmetric vertex for vertex and edge for edge; the halves share
+    the vertices that marching cubes puts on grid edges inside the plane (x is exactly 0
+    there, computed from the same corner values on both sides)."""
+    from skimage import measure
+
+    xs = _grid(-0.7, 0.7, spacing)
+    xs = xs[xs >= 0.0]  # starts at exactly 0.0
+    ys = _grid(BOTTOM_Y - 0.02, 0.56, spacing)
+    zs = _grid(-0.48, 0.52, spacing)
+    X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
+    P = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    field_ = sdf(P).reshape(X.shape)
+    field_[field_ == 0.0] = 1e-9  # no vertex exactly on a grid point: plane vertices come from plane edges
+    verts, faces, _, _ = measure.marching_cubes(field_.astype(np.float64), level=0.0, spacing=(spacing,) * 3)
+    verts = verts + np.array([xs[0], ys[0], zs[0]])
+    verts, faces = _merge_exact(verts, faces)
+    on_plane = verts[:, 0] == 0.0
+    n = len(verts)
+    # the mirror half: off-plane vertices get new ids, plane vertices are shared
+    mirror_id = np.where(on_plane, np.arange(n), n + np.cumsum(~on_plane) - 1)
+    mv = verts[~on_plane] * np.array([-1.0, 1.0, 1.0])
+    mf = mirror_id[faces][:, ::-1]  # reflection reverses the winding
+    v = np.concatenate([verts, mv])
+    f = np.concatenate([faces, mf])
+    # a triangle lying in the plane would meet its own reflection (a two-sided fin): drop both
+    flat = on_plane[faces].all(axis=1)
+    if flat.any():
+        keep = np.concatenate([~flat, ~flat])
+        f = f[keep]
+    return v, f
+
+
+def _merge_exact(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices at bit-identical positions merged (first occurrence kept), faces remapped."""
+    _, first, inverse = np.unique(v, axis=0, return_index=True, return_inverse=True)
+    order = np.sort(first)
+    new_id = np.empty(len(first), np.int64)
+    new_id[np.argsort(first)] = np.arange(len(first))
+    return v[order], new_id[inverse.reshape(-1)][f]
+
+
+def _check_mirror(v: np.ndarray, f: np.ndarray) -> None:
+    """RuntimeError unless every vertex and every face has an exact mirror twin."""
+    partner = _mirror_partners(v, tol=0.0)
+    faces = {tuple(x) for x in np.sort(f, axis=1).tolist()}
+    mirrored = np.sort(partner[f], axis=1)
+    missing = sum(1 for x in mirrored.tolist() if tuple(x) not in faces)
+    if missing:
+        raise RuntimeError(f"frog body: {missing} faces without a mirror twin")
+
+
+def _mirror_partners(v: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """For each vertex the index of its mirror image (x -> -x); itself on the plane x = 0."""
     d, j = cKDTree(v).query(v * np.array([-1.0, 1.0, 1.0]), workers=1)
-    if (d > 1e-6).any():
-        raise RuntimeError(f"frog body: {int((d > 1e-6).sum())} vertices without a mirror image")
+    if (d > tol).any():
+        raise RuntimeError(f"frog body: {int((d > tol).sum())} vertices without a mirror image")
     return j
 
 

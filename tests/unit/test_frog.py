@@ -98,6 +98,25 @@ def test_symmetric_about_x(mesh):
     assert d.max() < 1e-3 * mesh.d_max
 
 
+def test_mirror_symmetric_vertex_for_vertex_and_edge_for_edge(mesh):
+    """Catches a mesh whose triangulation is not its own mirror image (marching cubes on the
+    whole grid left 18,958 of 74,682 edges without a twin, so left and right lines differed)."""
+    v = mesh.vertices
+    twin_pos = v * np.array([-1.0, 1.0, 1.0], np.float32)
+    d, twin = cKDTree(v).query(twin_pos)
+    assert d.max() == 0.0  # every vertex has a twin at exactly the mirrored position
+    assert np.array_equal(twin[twin], np.arange(mesh.n_vertices))
+    on_plane = twin == np.arange(mesh.n_vertices)
+    assert np.all(v[on_plane, 0] == 0.0) and not np.any(v[~on_plane, 0] == 0.0)
+    edges = {tuple(e) for e in mesh.edges.tolist()}
+    mirrored_edges = {tuple(sorted(e)) for e in twin[mesh.edges].tolist()}
+    assert mirrored_edges == edges
+    # faces too, with the winding reversed by the reflection
+    faces = {tuple(np.roll(f, -int(np.argmin(f)))) for f in mesh.faces.tolist()}
+    flipped = twin[mesh.faces][:, ::-1]
+    assert {tuple(np.roll(f, -int(np.argmin(f)))) for f in flipped.tolist()} == faces
+
+
 def test_deterministic(rig_dir, tmp_path):
     frog_build.build(tmp_path)
     for name in ("frog.glb", "motions.glb", "rig.toml", "demo.csv", "mapping.toml"):
