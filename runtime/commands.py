@@ -33,7 +33,7 @@ def register(sub) -> None:
                    help="with TAKE: render the weights the show recorded instead of re-mapping its samples")
     p.add_argument("--output", action="append", required=True, metavar="URL",
                    help="png://DIR/, video://OUT.mp4, keyfill://OUT.mov or null:// (repeatable)")
-    p.add_argument("--positions", metavar="OUT.npz", help="write positions (frames, V, 3) float32")
+    p.add_argument("--positions", metavar="OUT.npz", help="write positions and normals (frames, V, 3) float32")
     p.add_argument("--duration", type=float, help="seconds (default: the timeline's length)")
     _common(p)
     p.set_defaults(func=cmd_render, fps=None)  # None: 30, or a take's recorded frames

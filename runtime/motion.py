@@ -4,6 +4,10 @@ A vertex path ``p: [0,1] -> R^3`` with ``p(0) = 0`` is stored as the S samples
 ``p(j/S)``, j = 1..S. A motion at weight ``w`` is first clamped to its clamp range,
 then interpolated piecewise-linearly; outside [0, 1] the end segments extrapolate.
 
+Weights that are not numbers follow one rule everywhere (``clamp_weights``): NaN
+means the motion rests (no displacement, whatever its clamp) and is counted by the
+blender; +inf is the top of the clamp range and −inf its bottom.
+
 Equivalently (what the GPU and any glTF viewer sum) the motion is S *increment
 targets* ``Δ_j = p(j/S) − p((j−1)/S)`` with *segment weights*
 ``w_j = clamp(S·w − (j−1), 0, 1)``, where the first segment is not clamped below
@@ -24,6 +28,7 @@ __all__ = [
     "BasicMotion",
     "Library",
     "segment_weights",
+    "clamp_weights",
     "target_name",
     "parse_target_name",
     "motion_from_targets",
@@ -46,6 +51,22 @@ def segment_weights(w: float | np.ndarray, segments: int) -> np.ndarray:
     lo[0] = -np.inf
     hi[-1] = np.inf
     return np.clip(x, lo, hi)
+
+
+def clamp_weights(weights, clamp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The weight rule of every blend path and of the float64 reference.
+
+    weights : (K,) raw weights (devices may send NaN or ±inf); clamp : (K, 2) ranges.
+    Returns (w (K,) float64 clamped, with NaN entries set to exactly 0 = rest, not
+    clamped; resting (K,) bool, True where the weight was NaN). ±inf clamp to the
+    range's ends like any other out-of-range value.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    clamp = np.asarray(clamp, dtype=np.float64).reshape(-1, 2)
+    resting = np.isnan(w)
+    out = np.clip(np.where(resting, 0.0, w), clamp[:, 0], clamp[:, 1])
+    out[resting] = 0.0
+    return out, resting
 
 
 def target_name(motion: str, j: int, segments: int) -> str:
@@ -133,6 +154,10 @@ class BasicMotion:
         return np.diff(self.normal_offsets, axis=0, prepend=np.zeros_like(self.normal_offsets[:1]))
 
     def clamp_weight(self, w: float) -> float:
+        """w clamped to the motion's range; NaN is 0 (rest), see ``clamp_weights``."""
+        w = float(w)
+        if w != w:
+            return 0.0
         lo, hi = self.clamp
         return float(min(max(w, lo), hi))
 

@@ -44,7 +44,8 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
                     transparent: bool | None = None, on_frame=None) -> PlaybackReport:
     """Render frames i = 0 .. round(duration·fps) at t = i / fps to every output URL.
 
-    positions_path : write ``positions`` (frames, V, 3) float32 in the mesh's vertex order (npz)
+    positions_path : write ``positions`` and ``normals`` (frames, V, 3) float32 in the mesh's
+                     vertex order (npz): the normals are those the renderer shades with
     transparent    : clear to alpha 0 (default: when an output is keyfill://)
     Only null:// outputs and no contact sheet: blends on the cpu without any GL context.
     """
@@ -72,6 +73,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
         report.msaa = renderer.samples
     outs = [open_output(s, width=size[0], height=size[1], fps=fps, alpha=transparent) for s in specs]
     positions = np.empty((n_frames, mesh.n_vertices, 3), np.float32) if positions_path else None
+    normals = np.empty((n_frames, mesh.n_vertices, 3), np.float32) if positions_path else None
     sheet_frames = set(np.linspace(0, n_frames - 1, 12).round().astype(int).tolist()) if contact_sheet else set()
     thumbs: list[np.ndarray] = []
 
@@ -88,7 +90,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
             t = i / fps
             blender.update(weights_at(t))
             if positions is not None:
-                positions[i] = blender.positions()
+                positions[i], normals[i] = blender.frame()
             if renderer is not None:
                 got = reader.submit(renderer.render(), i)
                 if got is not None:
@@ -118,7 +120,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
         if hc:
             hc.release()
     if positions is not None:
-        report.files.append(_save_npz(positions_path, positions=positions))
+        report.files.append(_save_npz(positions_path, positions=positions, normals=normals))
     if contact_sheet is not None and thumbs:
         report.files.append(write_contact_sheet(contact_sheet, thumbs))
     return report

@@ -36,27 +36,52 @@ def random_library(mesh, n_motions: int = 9, seed: int = 0, normals: bool = True
     return lib
 
 
-def reference_displacement(library, weights) -> tuple[np.ndarray, np.ndarray]:
-    """float64 (V, 3) position and normal displacement straight from the definitions:
-    clamp the weight, find the polyline segment of p (samples p(j/S), p(0) = 0), and
-    interpolate linearly on it; below 0 the first segment and above 1 the last extends."""
-    v = library.n_vertices
-    dp = np.zeros((v, 3))
-    dn = np.zeros((v, 3))
+def reference_displacement(library, weights) -> np.ndarray:
+    """float64 (V, 3) merged displacement from the definitions, written here independently:
+    a motion of S segments is the sum of its increment targets Δ_j = p(j/S) − p((j−1)/S)
+    (p(0) = 0), target j weighted by S·w − (j−1) limited to [0, 1], except that the first
+    target has no lower limit and the last no upper one (so the end segments extrapolate).
+    The weight is first limited to the motion's clamp range; a NaN weight leaves the
+    motion at rest; ±inf are the ends of the clamp range."""
+    out = np.zeros((library.n_vertices, 3))
     for m, w in zip(library, weights):
+        w = float(w)
+        if w != w:  # NaN: at rest
+            continue
         lo, hi = m.clamp
-        w = min(max(float(w), lo), hi)
+        w = lo if w < lo else hi if w > hi else w
         s = m.segments
-        for arr, out in ((m.offsets, dp), (m.normal_offsets, dn)):
-            if arr is None:
-                continue
-            pts = np.concatenate([np.zeros((1,) + arr.shape[1:]), arr.astype(np.float64)])  # p(0..S)
-            x = w * s
-            j = int(np.floor(x))
-            j = min(max(j, 0), s - 1)  # segment [j, j+1], extended at the ends
-            t = x - j
-            out[m.indices] += (1 - t) * pts[j] + t * pts[j + 1]
-    return dp, dn
+        previous = np.zeros((m.support, 3))
+        for j in range(1, s + 1):
+            sample = m.offsets[j - 1].astype(np.float64)
+            x = s * w - (j - 1)
+            if j > 1:
+                x = max(x, 0.0)
+            if j < s:
+                x = min(x, 1.0)
+            out[m.indices] += x * (sample - previous)
+            previous = sample
+    return out
+
+
+def reference_normals(positions, faces) -> np.ndarray:
+    """(V, 3) float64 unit area-weighted vertex normals: the sum over a vertex's faces of
+    (p1 − p0) × (p2 − p0), normalised; computed in float64 from the positions given."""
+    p = np.asarray(positions, np.float64)
+    f = np.asarray(faces, np.int64)
+    fn = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
+    n = np.zeros_like(p)
+    for k in range(3):
+        np.add.at(n, f[:, k], fn)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def angles_deg(a, b) -> np.ndarray:
+    """(N,) angles in degrees between the rows of a and b (any lengths)."""
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    cos = (a * b).sum(1) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def write_obj(path, verts, faces=None):

@@ -4,9 +4,12 @@ Synthetic cases: a sphere of V vertices, K motions of S segments, each supported
 a ball holding ~20 % of the vertices (what the material function's R produces),
 with all motions active or 15 % active. For each case, in one run:
 
-* ``cpu_ms``          — our cpu kernel (positions + normals, host side)
-* ``numpy_dense_ms``  — dense ``w @ D`` over all K·S increment targets of positions and
-                        normals (6·V floats each), BLAS-threaded: what one writes first
+* ``cpu_ms``          — our cpu kernel (positions, and the normals of the blended surface
+                        recomputed on the active motions' supports + one-rings; host side)
+* ``numpy_dense_ms``  — dense ``w @ D`` over all K·S increment targets of positions
+                        (3·V floats each), BLAS-threaded: what one writes first
+* ``numpy_normals_ms``— what that dense path needs besides: vertex normals of the whole
+                        blended mesh in numpy (``mesh.vertex_normals``)
 * ``gpu_ms``          — the gpu backend's blend, finished (on this GL, whatever it is)
 * ``frame_ms``        — blend with the chosen backend + upload + render 1280×720
 * ``render_only_ms``  — the same render with no blend
@@ -52,20 +55,19 @@ def synthetic_library(mesh, n_motions: int, segments: int, support: float = 0.2,
         falloff = (1.0 - d[idx] / d[idx].max())[None, :, None]
         steps = rng.normal(0.0, 0.02, (segments, 1, 3)) + rng.normal(0.0, 0.002, (segments, m, 3))
         offsets = np.cumsum(steps, axis=0) * falloff
-        normals = rng.normal(0.0, 0.05, (segments, m, 3)) * falloff
-        lib.add(BasicMotion(f"m{k}", idx, offsets, normal_offsets=normals))
+        lib.add(BasicMotion(f"m{k}", idx, offsets))
     return lib
 
 
 def dense_targets(pack) -> np.ndarray:
-    """(K·S, 6·V) float32 increment targets of positions and normals, from the same pack."""
+    """(K·S, 3·V) float32 increment targets of positions, from the same pack."""
     n_targets = int(pack.segments.sum())
-    dense = np.zeros((n_targets, pack.n_vertices, 6), np.float32)
+    dense = np.zeros((n_targets, pack.n_vertices, 3), np.float32)
     t = 0
     for k in range(pack.n_motions):
         m, s = int(pack.counts[k]), int(pack.segments[k])
         idx = pack.indices[pack.idx_start[k] : pack.idx_start[k] + m]
-        block = pack.levels[pack.level_start[k] : pack.level_start[k] + m * s].reshape(s, m, 6)
+        block = pack.levels[pack.level_start[k] : pack.level_start[k] + m * s].reshape(s, m, 3)
         inc = np.diff(block, axis=0, prepend=np.zeros_like(block[:1]))
         for j in range(s):
             dense[t + j, idx] = inc[j]
@@ -123,6 +125,11 @@ def bench_case(name, mesh, library, active_fraction, hc, reps=40, with_dense=Tru
         gc.collect()
     else:
         result["numpy_dense_ms"] = None
+    from ..mesh import vertex_normals
+
+    blended = [mesh.vertices + library.displacement(w).astype(np.float32) for w in weights[: min(reps, 10)]]
+    result["numpy_normals_ms"] = _median_ms(lambda p: vertex_normals(p, mesh.faces), len(blended),
+                                            lambda i: blended[i])
     result["cpu_vs_dense"] = (round(result["cpu_ms"] / result["numpy_dense_ms"], 3)
                               if result["numpy_dense_ms"] else None)
     try:

@@ -2,7 +2,9 @@
 
 ``Blender(mesh, library, backend="auto", ctx=None)`` packs the library once; each
 ``update(weights)`` merges the motions at their weights into a (V, 6) float32
-vertex buffer of positions and normals that the renderer draws from.
+vertex buffer of positions and normals that the renderer draws from. The normals
+are those of the blended surface: recomputed each frame on the supports of the
+active motions and their one-rings (see packed.py).
 
 * ``cpu`` — a compiled scatter over the sparse supports of the active motions,
   then one VBO upload. Wins on software renderers.
@@ -20,6 +22,7 @@ import os
 
 import numpy as np
 
+from ..gl import SOFTWARE_RENDERERS, is_software, renderer_name
 from ..mesh import Mesh
 from ..motion import Library
 from .cpu import CpuBlend
@@ -27,12 +30,7 @@ from .packed import MotionPack, frame_params
 
 __all__ = ["Blender", "choose_backend", "MotionPack", "frame_params", "SOFTWARE_RENDERERS"]
 
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
 BACKENDS = ("auto", "cpu", "gpu")
-
-
-def renderer_name(ctx) -> str:
-    return "none" if ctx is None else str(ctx.info.get("GL_RENDERER", "unknown"))
 
 
 def choose_backend(ctx, requested: str | None = None) -> tuple[str, str]:
@@ -47,8 +45,7 @@ def choose_backend(ctx, requested: str | None = None) -> tuple[str, str]:
         return req, f"requested by {source}"
     if ctx is None:
         return "cpu", "no GL context"
-    name = renderer_name(ctx).lower()
-    if any(s in name for s in SOFTWARE_RENDERERS):
+    if is_software(ctx):
         return "cpu", f"{renderer_name(ctx)} is a software renderer"
     return "gpu", f"{renderer_name(ctx)} is a hardware renderer"
 
@@ -78,6 +75,7 @@ class Blender:
             self.impl = cls(ctx, self.pack)
             self._vbo = self.impl.out
         self.kernel = self.impl.kernel
+        self.nan_weights = 0  # NaN weights seen (each rests its motion for that frame)
         self.update(np.zeros(len(library)))
 
     def describe(self) -> str:
@@ -89,10 +87,15 @@ class Blender:
         return self._vbo
 
     def update(self, weights) -> None:
-        """Blend at `weights` (K,) motion weights in library order (or a name → weight dict)."""
+        """Blend at `weights` (K,) motion weights in library order (or a name → weight dict).
+
+        NaN rests its motion (and is counted in ``nan_weights``); ±inf is the end of the
+        motion's clamp range (``motion.clamp_weights``).
+        """
         if isinstance(weights, dict):
             weights = self.library.weight_vector(weights)
         w = np.asarray(weights, dtype=np.float64)
+        self.nan_weights += int(np.count_nonzero(np.isnan(w)))
         if self.backend == "cpu":
             host = self.impl.blend(w)
             if self._vbo is not None:
@@ -101,7 +104,7 @@ class Blender:
             self.impl.blend(w)
 
     def vertices(self) -> np.ndarray:
-        """(V, 6) float32 positions and (unnormalised) normals of the last update."""
+        """(V, 6) float32 positions and unit normals of the last update."""
         if self.backend == "cpu":
             return self.impl.out.copy()
         return self.impl.read()
@@ -111,10 +114,13 @@ class Blender:
         return self.vertices()[:, :3].copy()
 
     def normals(self) -> np.ndarray:
-        """(V, 3) float32 unit normals of the last update."""
-        n = self.vertices()[:, 3:]
-        length = np.linalg.norm(n, axis=1, keepdims=True)
-        return (n / np.maximum(length, 1e-30)).astype(np.float32)
+        """(V, 3) float32 unit normals of the last update: exactly what the renderer shades with."""
+        return self.vertices()[:, 3:].copy()
+
+    def frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (V, 3), normals (V, 3)) float32 of the last update, from one read."""
+        v = self.vertices()
+        return np.ascontiguousarray(v[:, :3]), np.ascontiguousarray(v[:, 3:])
 
     def release(self) -> None:
         if self.backend == "gpu":

@@ -1,8 +1,15 @@
-"""GPU blending through moderngl: a compute shader on GL >= 4.3, transform feedback on 3.3.
+"""GPU blending through moderngl: compute shaders on GL >= 4.3, transform feedback on 3.3.
 
-Both gather per vertex from the vertex-major layout (see packed.py) and write the
-(V, 6) float32 positions+normals straight into the buffer the renderer draws from,
-so nothing crosses the bus per frame but the K (level, f) pairs.
+Both run two passes per frame. The first gathers per vertex from the vertex-major
+layout (see packed.py) and writes blended positions; the second recomputes each
+vertex's normal from the blended positions of its faces. The result is the (V, 6)
+float32 positions+normals in the buffer the renderer draws from, so nothing crosses
+the bus per frame but the K (level, f) pairs.
+
+Compute-shader writes to a buffer are incoherent: the passes are separated by a
+shader-storage barrier, and the frame ends with the vertex-attribute and
+buffer-update barriers the draw and ``read()`` need (``runtime.gl``). Transform
+feedback writes are ordinary GL commands and need none.
 """
 
 from __future__ import annotations
@@ -10,11 +17,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import RenderError
+from ..gl import SHADER_STORAGE_BARRIER_BIT, barrier_after_compute_write, unbind_framebuffer
 from ..shaders import load_shader
 from .packed import MotionPack, frame_params
 
 TEX_WIDTH = 4096
 LOCAL_SIZE = 128
+GL_NEAREST = 0x2600
 
 
 def _params_array(pack: MotionPack, weights: np.ndarray) -> np.ndarray:
@@ -41,8 +50,6 @@ class _GpuBase:
         return np.frombuffer(self.out.read(), np.float32).reshape(self.n_vertices, 6).copy()
 
     def release(self) -> None:
-        from ..render.renderer import unbind_framebuffer
-
         unbind_framebuffer(self.ctx)
         for obj in self._objects:
             obj.release()
@@ -56,7 +63,7 @@ class ComputeBlend(_GpuBase):
     def __init__(self, ctx, pack: MotionPack):
         super().__init__(ctx, pack)
         limit = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
-        nbytes = pack.indices.shape[0] * self.s_max * 24
+        nbytes = max(pack.indices.shape[0] * self.s_max * 12, pack.adj.nbytes)
         if nbytes > limit:
             raise RenderError(
                 f"gpu blend: {nbytes / 2**20:.0f} MiB of motion data exceeds this GL's "
@@ -66,14 +73,18 @@ class ComputeBlend(_GpuBase):
         self.program = ctx.compute_shader(load_shader("blend.comp"))
         self.program["n_vertices"] = self.n_vertices
         self.program["s_max"] = self.s_max
+        self.normals = ctx.compute_shader(load_shader("normals.comp"))
+        self.normals["n_vertices"] = self.n_vertices
+        self.rest = ctx.buffer(pack.rest.tobytes())
         self.buffers = [
-            ctx.buffer(pack.rest.tobytes()),
+            self.rest,
             ctx.buffer(row_start.astype(np.int32).tobytes()),
             ctx.buffer(entry_motion.astype(np.int32).tobytes() or b"\0" * 4),
             ctx.buffer(entry_levels.tobytes() or b"\0" * 4),
             ctx.buffer(reserve=max(8, pack.n_motions * 8)),
         ]
-        self._objects += [self.program, *self.buffers]
+        self.adj_buffers = [ctx.buffer(pack.adj_start.astype(np.int32).tobytes()), ctx.buffer(pack.adj.tobytes())]
+        self._objects += [self.program, self.normals, *self.buffers, *self.adj_buffers]
         self.groups = (self.n_vertices + LOCAL_SIZE - 1) // LOCAL_SIZE
 
     def blend(self, weights: np.ndarray):
@@ -84,6 +95,12 @@ class ComputeBlend(_GpuBase):
             buf.bind_to_storage_buffer(binding)
         self.out.bind_to_storage_buffer(5)
         self.program.run(group_x=self.groups)
+        self.ctx.memory_barrier(SHADER_STORAGE_BARRIER_BIT)  # pass 2 reads the positions pass 1 wrote
+        self.rest.bind_to_storage_buffer(0)
+        self.adj_buffers[0].bind_to_storage_buffer(1)
+        self.adj_buffers[1].bind_to_storage_buffer(2)
+        self.normals.run(group_x=self.groups)
+        barrier_after_compute_write(self.ctx)
         return self.out
 
 
@@ -95,48 +112,72 @@ class FeedbackBlend(_GpuBase):
         super().__init__(ctx, pack)
         row_start, entry_motion, entry_levels = pack.vertex_major()
         e = entry_motion.shape[0]
-        texels = np.zeros((max(e, 1), self.s_max, 2, 4), np.float32)
-        texels[:e, :, 0, :3] = entry_levels[:, :, :3]
-        texels[:e, :, 0, 3] = entry_motion[:, None]
-        texels[:e, :, 1, :3] = entry_levels[:, :, 3:]
-        self.entries = self._texture(texels.reshape(-1, 4), 4)
-        self.params_tex = ctx.texture((max(pack.n_motions, 1), 1), 2, dtype="f4")
-        self.params_tex.filter = (0x2600, 0x2600)  # GL_NEAREST
-        self.program = ctx.program(vertex_shader=load_shader("blend_tf.vert"), varyings=["out_pos", "out_nrm"])
+        texels = np.zeros((max(e, 1), self.s_max, 4), np.float32)
+        texels[:e, :, :3] = entry_levels
+        texels[:e, :, 3] = entry_motion[:, None]  # exact in float32 below 2^24 motions
+        self.entries = self._texture(texels.reshape(-1, 4), 4, "f4")
+        # params are laid out like the entries, TEX_WIDTH per row: motion k at (k % W, k // W)
+        self._params_rows = (max(pack.n_motions, 1) + TEX_WIDTH - 1) // TEX_WIDTH
+        self.params_tex = self._texture(np.zeros((max(pack.n_motions, 1), 2), np.float32), 2, "f4")
+        self.program = ctx.program(vertex_shader=load_shader("blend_tf.vert"), varyings=["out_pos"])
         self.program["entries"] = 0
         self.program["params"] = 1
         self.program["s_max"] = self.s_max
         self.program["tex_width"] = TEX_WIDTH
         rows = np.stack([row_start[:-1], row_start[1:]], axis=1).astype(np.int32)
-        self.vbo = ctx.buffer(pack.rest.tobytes())
+        self.vbo = ctx.buffer(np.ascontiguousarray(pack.rest[:, :3]).tobytes())
         self.rows = ctx.buffer(rows.tobytes())
-        self.vao = ctx.vertex_array(
-            self.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (self.rows, "2i", "in_rows")]
-        )
-        # transform feedback writes nothing without a bound framebuffer on EGL (see geometry-gl.md)
+        self.vao = ctx.vertex_array(self.program, [(self.vbo, "3f", "in_pos"), (self.rows, "2i", "in_rows")])
+        # pass 2: positions as a texture (copied on the GPU from what pass 1 wrote), adjacency too
+        v_rows = (self.n_vertices + TEX_WIDTH - 1) // TEX_WIDTH
+        self.pos_buf = ctx.buffer(reserve=TEX_WIDTH * v_rows * 16)
+        self.pos_tex = ctx.texture((TEX_WIDTH, v_rows), 4, dtype="f4")
+        self.pos_tex.filter = (GL_NEAREST, GL_NEAREST)
+        if pack.adj.shape[0] >= 2**31 or self.n_vertices >= 2**31:
+            raise RenderError("gpu blend: mesh too large for 32-bit adjacency; use --blend cpu")
+        self.adj_tex = self._texture(pack.adj.astype(np.int32), 2, "i4")
+        self.n_program = ctx.program(vertex_shader=load_shader("normals_tf.vert"), varyings=["out_pos", "out_nrm"])
+        self.n_program["positions"] = 2
+        self.n_program["adj"] = 3
+        self.n_program["tex_width"] = TEX_WIDTH
+        adj_rows = np.stack([pack.adj_start[:-1], pack.adj_start[1:]], axis=1).astype(np.int32)
+        self.adj_rows = ctx.buffer(adj_rows.tobytes())
+        self.rest_nrm = ctx.buffer(np.ascontiguousarray(pack.rest[:, 3:]).tobytes())
+        self.n_vao = ctx.vertex_array(self.n_program, [(self.adj_rows, "2i", "in_adj"),
+                                                       (self.rest_nrm, "3f", "in_rest_nrm")])
+        # transform feedback writes nothing without a bound framebuffer on EGL (see docs/architecture.md)
         self.fbo = ctx.simple_framebuffer((1, 1))
-        self._objects += [self.entries, self.params_tex, self.program, self.vbo, self.rows, self.vao, self.fbo]
+        self._objects += [self.entries, self.params_tex, self.program, self.vbo, self.rows, self.vao,
+                          self.pos_buf, self.pos_tex, self.adj_tex, self.n_program, self.adj_rows,
+                          self.rest_nrm, self.n_vao, self.fbo]
 
-    def _texture(self, rgba: np.ndarray, components: int):
-        n = rgba.shape[0]
+    def _texture(self, data: np.ndarray, components: int, dtype: str):
+        """A TEX_WIDTH-wide 2D texture holding `data` (n, components) row after row."""
+        n = data.shape[0]
         height = (n + TEX_WIDTH - 1) // TEX_WIDTH
         if height > int(self.ctx.info.get("GL_MAX_TEXTURE_SIZE", 16384)):
             raise RenderError(f"gpu blend: {n} texels of motion data exceed this GL's texture size; use --blend cpu")
-        padded = np.zeros((height * TEX_WIDTH, components), np.float32)
-        padded[:n] = rgba
-        tex = self.ctx.texture((TEX_WIDTH, height), components, padded.tobytes(), dtype="f4")
-        tex.filter = (0x2600, 0x2600)  # GL_NEAREST: texelFetch ignores it, but keep it honest
+        padded = np.zeros((height * TEX_WIDTH, components), data.dtype)
+        padded[:n] = data
+        tex = self.ctx.texture((TEX_WIDTH, height), components, padded.tobytes(), dtype=dtype)
+        tex.filter = (GL_NEAREST, GL_NEAREST)
         return tex
 
     def blend(self, weights: np.ndarray):
         params = _params_array(self.pack, weights)
         if params.size:
-            self.params_tex.write(params.tobytes())
+            padded = np.zeros((self._params_rows * TEX_WIDTH, 2), np.float32)
+            padded[: params.shape[0]] = params
+            self.params_tex.write(padded.tobytes())
         self.entries.use(0)
         self.params_tex.use(1)
         previous = self.ctx.fbo
         self.fbo.use()
-        self.vao.transform(self.out, mode=self.ctx.POINTS, vertices=self.n_vertices)
+        self.vao.transform(self.pos_buf, mode=self.ctx.POINTS, vertices=self.n_vertices)
+        self.pos_tex.write(self.pos_buf)  # buffer → texture on the GPU (pixel unpack)
+        self.pos_tex.use(2)
+        self.adj_tex.use(3)
+        self.n_vao.transform(self.out, mode=self.ctx.POINTS, vertices=self.n_vertices)
         if previous is not None:
             previous.use()
         return self.out

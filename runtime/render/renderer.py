@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import RenderError
+from ..gl import is_software, unbind_framebuffer
 from ..mesh import Mesh
 from ..shaders import load_shader
 from .camera import Camera
@@ -85,10 +86,7 @@ class Renderer:
         self.transparent = transparent
         max_samples = int(ctx.info.get("GL_MAX_SAMPLES", 4) or 0)
         if samples is None:
-            from ..blend import SOFTWARE_RENDERERS
-
-            software = any(s in str(ctx.info.get("GL_RENDERER", "")).lower() for s in SOFTWARE_RENDERERS)
-            samples = 0 if software else 4
+            samples = 0 if is_software(ctx) else 4
         self.samples = min(int(samples), max_samples) if samples else 0
         w, h = self.size
         try:
@@ -171,12 +169,6 @@ class Renderer:
         for obj in (self.vao, self.bg_vao, self.program, self.bg_program, self.color_buffer, self.index_buffer,
                     self.msaa, self.resolved, self._color, self._depth, self._resolved_tex, *self._extra):
             obj.release()
-
-
-def unbind_framebuffer(ctx) -> None:
-    """Bind framebuffer 0 before releasing ours: moderngl re-binds the current framebuffer
-    after creating the next one, and a deleted one then raises GL_INVALID_OPERATION."""
-    (ctx.screen or ctx.detect_framebuffer(0)).use()
 
 
 def _unit(v) -> np.ndarray:

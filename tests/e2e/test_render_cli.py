@@ -8,7 +8,7 @@ import pytest
 
 from runtime.library import write_library
 from runtime.motion import Library
-from tests.helpers import random_library, reference_displacement, sphere
+from tests.helpers import angles_deg, random_library, reference_displacement, reference_normals, sphere
 
 CLI = [sys.executable, "-m", "runtime.cli"]
 
@@ -31,21 +31,25 @@ def rig(tmp_path_factory):
 
 @pytest.mark.parametrize("output", ["null://", "png://frames/"])
 def test_positions_match_the_reference_at_every_frame(rig, tmp_path, output):
+    """Catches a wrong frame time, weight interpolation or blend in the golden positions, and
+    normals in the file that are not those of the blended surface (or missing)."""
     d, mesh, lib = rig
     r = run("render", d, "--weights", d / "t.csv", "--output", output, "--fps", 4,
             "--positions", tmp_path / "pos.npz", "--size", "160x90", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "blend: cpu" in r.stdout
-    pos = np.load(tmp_path / "pos.npz", allow_pickle=False)["positions"]
-    assert pos.shape == (9, mesh.n_vertices, 3) and pos.dtype == np.float32
+    with np.load(tmp_path / "pos.npz", allow_pickle=False) as z:
+        pos, nrm = z["positions"], z["normals"]
+    assert pos.shape == nrm.shape == (9, mesh.n_vertices, 3) and pos.dtype == nrm.dtype == np.float32
     keys = {"m0": [0, 1, 0.25], "m1": [0, 0.5, 1.7], "m3": [0, -0.7, 1], "m5": [0, 2, -1]}
     for i in range(9):
         t = i / 4
         w = np.zeros(len(lib))
         for name, vals in keys.items():
             w[lib.index(name)] = np.interp(t, [0, 1, 2], vals)
-        ref = mesh.vertices + reference_displacement(lib, w)[0]
+        ref = mesh.vertices + reference_displacement(lib, w)
         assert np.abs(pos[i] - ref).max() <= 1e-6 * mesh.d_max
+        assert angles_deg(nrm[i], reference_normals(ref, mesh.faces)).max() <= 0.1
     if output.startswith("png"):
         assert len(list((tmp_path / "frames").glob("frame_*.png"))) == 9
 

@@ -1,4 +1,4 @@
-"""The motion model against its definitions (DESIGN.md "Core model")."""
+"""The motion model against its definitions (docs/architecture.md, "The motion model")."""
 
 import numpy as np
 import pytest
@@ -8,16 +8,30 @@ from runtime.motion import BasicMotion, Library, parse_target_name, segment_weig
 from tests.helpers import random_library, reference_displacement, sphere
 
 
-def test_segment_weights_follow_the_definition():
-    # w_j = clamp(S·w − (j−1), 0, 1), first unclamped below, last unclamped above
-    for s in (1, 2, 4):
-        for w in np.linspace(-1.3, 2.4, 41):
-            got = segment_weights(w, s)
-            for j in range(1, s + 1):
-                x = s * w - (j - 1)
-                lo = -np.inf if j == 1 else 0.0
-                hi = np.inf if j == s else 1.0
-                assert got[j - 1] == pytest.approx(min(max(x, lo), hi))
+def _polyline(points: np.ndarray, w: float) -> np.ndarray:
+    """The polyline through points (S+1, n) at parameters 0, 1/S, .., 1, evaluated at w by
+    np.interp inside [0, 1] and by the end segments' lines outside (written without
+    segment weights)."""
+    s = points.shape[0] - 1
+    knots = np.linspace(0.0, 1.0, s + 1)
+    if w < 0:
+        return points[0] + (points[1] - points[0]) * (w * s)
+    if w > 1:
+        return points[s] + (points[s] - points[s - 1]) * ((w - 1) * s)
+    return np.array([np.interp(w, knots, points[:, c]) for c in range(points.shape[1])])
+
+
+def test_segment_weights_sum_the_increments_to_the_polyline():
+    """Catches segment weights that do not reproduce the polyline (a wrong clamp, an end
+    segment that stops instead of extrapolating, an off-by-one segment)."""
+    rng = np.random.default_rng(2)
+    for s in (1, 2, 3, 5):
+        samples = rng.normal(size=(s, 4))
+        points = np.concatenate([np.zeros((1, 4)), samples])
+        increments = np.diff(points, axis=0)
+        for w in np.concatenate([np.linspace(-1.3, 2.4, 37), np.arange(s + 1) / s]):
+            got = segment_weights(w, s) @ increments
+            np.testing.assert_allclose(got, _polyline(points, w), rtol=0, atol=1e-12)
 
 
 def test_increment_sum_equals_polyline_interpolation():
@@ -26,7 +40,7 @@ def test_increment_sum_equals_polyline_interpolation():
     rng = np.random.default_rng(5)
     for _ in range(20):
         w = rng.uniform(-1.5, 2.5, len(lib))
-        ref, _ = reference_displacement(lib, w)
+        ref = reference_displacement(lib, w)
         assert np.allclose(lib.displacement(w), ref, rtol=0, atol=1e-12)
 
 
