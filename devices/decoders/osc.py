@@ -1,4 +1,4 @@
-"""OSC and VMC decoders: one UDP datagram per `feed`, parsed by python-osc.
+"""OSC and VMC decoders: one UDP datagram per `feed`, checked by `oscframe`, parsed by python-osc.
 
 Generic OSC: the address without its leading slash, ``/`` -> ``.``
 (``/glove/index`` -> ``glove.index``); the first numeric argument is the value,
@@ -12,6 +12,9 @@ and ``/VMC/Ext/Root/Pos`` give ``Bone.px py pz qx qy qz qw`` (``root.*`` for the
 root); unknown addresses and extra arguments are ignored. ARKit blend shape
 names are accepted in both spellings (``eyeBlink_L``) and stored camelCase.
 Parse errors are counted, never raised; nothing ever sleeps on a timetag.
+The structure (sizes, padding, nesting, type tags) is checked before python-osc
+sees a byte (see `oscframe`): a malformed datagram is dropped whole and counted
+in `errors`, with the reason in `last_error`.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 from ..base import Sample
 from ..errors import require
 from .base import Decoder
+from .oscframe import OscFormatError, split
 
 ARKIT52 = (
     "eyeBlinkLeft eyeLookDownLeft eyeLookInLeft eyeLookOutLeft eyeLookUpLeft eyeSquintLeft "
@@ -79,18 +83,23 @@ class Osc(Decoder):
 
     def __init__(self, vectors: bool = False) -> None:
         super().__init__()
-        self._packet = require("pythonosc.osc_packet", "python-osc", "osc", "OSC input").OscPacket
+        self._message_cls = require("pythonosc.osc_message", "python-osc", "osc", "OSC input").OscMessage
         self.vectors = vectors
         self.ignored = 0
+        self.last_error: str | None = None
 
     def messages(self, dgram: bytes):
-        """python-osc messages of one datagram, or None (counted) when it does not parse."""
+        """python-osc messages of one datagram, or None (counted) when it is not well-formed OSC."""
         try:
-            return [m.message for m in self._packet(dgram).messages]
-        except Exception:  # python-osc raises ParseError, and others on some garbage: all counted
-            self.errors += 1
-            self.dropped += len(dgram)
-            return None
+            return [self._message_cls(m) for m in split(dgram)]
+        except OscFormatError as exc:
+            reason = str(exc)
+        except Exception as exc:  # python-osc's ParseError on what the structure check let through
+            reason = f"{type(exc).__name__}: {exc}"
+        self.errors += 1
+        self.dropped += len(dgram)
+        self.last_error = reason
+        return None
 
     def feed(self, data: bytes, t_ns: int = 0) -> list[Sample]:
         msgs = self.messages(bytes(data))

@@ -1,9 +1,11 @@
-"""Fixtures for device tests: a JACK server for MIDI, polling helpers, temp symlinks for ptys."""
+"""Fixtures for device tests: a JACK server for MIDI, polling helpers, a hang guard."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -91,3 +93,38 @@ def store():
     from devices import ChannelStore
 
     return ChannelStore()
+
+
+class _Hang(BaseException):
+    """Raised by the alarm: a BaseException, so no `except Exception` under test swallows it."""
+
+
+@pytest.fixture(scope="session")
+def hang_guard():
+    """`with hang_guard(5): ...` fails the test if the block runs longer (an endless loop).
+
+    SIGALRM interrupts even a pure-Python endless loop (python-osc's bundle parser
+    on a negative size), so a hang fails one example instead of stalling the run.
+    pytest-timeout's own alarm (same signal) is put back with the time it had left.
+    """
+
+    @contextlib.contextmanager
+    def guard(seconds: float = 5.0):
+        def boom(*_):
+            raise _Hang()
+
+        t0 = time.monotonic()
+        old_handler = signal.signal(signal.SIGALRM, boom)
+        old_delay, old_interval = signal.setitimer(signal.ITIMER_REAL, seconds)
+        try:
+            yield
+        except _Hang:
+            pytest.fail(f"did not return within {seconds} s: an endless loop", pytrace=False)
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, old_handler)
+            if old_delay > 0:
+                left = max(0.001, old_delay - (time.monotonic() - t0))
+                signal.setitimer(signal.ITIMER_REAL, left, old_interval)
+
+    return guard
