@@ -1,11 +1,17 @@
-"""MIDI byte-stream decoder with 14-bit CC pairs and NRPN.
+"""MIDI byte-stream decoder: CCs (14-bit pairs where asked), notes, NRPN.
 
-Channels (CH is 1..16): ``cc.CH.N`` (0..1; CC 0-31 joined with their LSB CC
-32-63 into 14 bits once an LSB was seen; a new MSB resets the LSB),
-``note.N`` (velocity/127, 0 on release), ``bend.CH`` (-1..1), ``nrpn.CH.N``
-(CC99/98 select, CC6/38 data), ``program.CH`` (program number), ``pressure.CH``.
-Running status, realtime bytes and SysEx are handled; a status byte cutting a
-message short counts as an error.
+Channels (CH is the MIDI channel 1..16): ``cc.CH.N`` (value/127), ``note.CH.N``
+(velocity/127, 0 on release), ``aftertouch.CH.N`` (polyphonic pressure/127),
+``bend.CH`` (-1..1), ``nrpn.CH.N`` (CC99/98 select, CC6/38 data),
+``program.CH`` (program number), ``pressure.CH`` (channel pressure/127).
+
+Every CC is its own channel unless `hires` names it: many desks use CC 32-63
+as ordinary controls (a factory nanoKONTROL2 has faders on CC 0-7 and Solo
+buttons on CC 32-39), so a 14-bit pair (MSB CC n, LSB CC n+32) is joined only
+for the controllers n in `hires` (0..31): ``cc.CH.n`` = (MSB << 7 | LSB)/16383,
+the MSB alone (a new MSB resets the LSB) as (MSB << 7)/16383; an LSB before any
+MSB only waits for it. Running status, realtime bytes and SysEx are handled; a
+status byte cutting a message short counts as an error.
 """
 
 from __future__ import annotations
@@ -20,14 +26,17 @@ _SYSCOM = {0xF1: 1, 0xF2: 2, 0xF3: 1, 0xF6: 0}
 class Midi(Decoder):
     name = "midi"
 
-    def __init__(self) -> None:
+    def __init__(self, hires: frozenset[int] | set[int] = frozenset()) -> None:
         super().__init__()
+        bad = sorted(n for n in hires if not 0 <= n <= 31)
+        if bad:
+            raise ValueError(f"hires={bad}: 14-bit controllers are MSB CC numbers 0..31")
+        self.hires = frozenset(hires)
         self.status = 0
         self.data: list[int] = []
         self.skip = 0  # system-common data bytes to skip
         self.in_sysex = False
-        self.msb: dict = {}     # (ch, cc) -> msb
-        self.wide: set = set()  # (ch, cc) known to be 14-bit
+        self.msb: dict = {}     # (ch, cc) -> msb of a hires controller
         self.nrpn_sel: dict = {}  # ch -> [msb, lsb]
         self.nrpn_val: dict = {}  # (ch, n) -> msb
         self.nrpn_on: dict = {}   # ch -> True when an NRPN (not RPN) is selected
@@ -79,9 +88,9 @@ class Midi(Decoder):
     def _message(self, st: int, d: list, t: int, out: list) -> None:
         kind, ch = st & 0xF0, (st & 0x0F) + 1
         if kind == 0x90 and d[1]:
-            out.append(Sample(f"note.{d[0]}", d[1] / 127.0, t))
+            out.append(Sample(f"note.{ch}.{d[0]}", d[1] / 127.0, t))
         elif kind in (0x80, 0x90):
-            out.append(Sample(f"note.{d[0]}", 0.0, t))
+            out.append(Sample(f"note.{ch}.{d[0]}", 0.0, t))
         elif kind == 0xE0:
             v = ((d[1] << 7 | d[0]) - 8192) / 8192.0
             out.append(Sample(f"bend.{ch}", max(-1.0, v), t))
@@ -90,7 +99,7 @@ class Midi(Decoder):
         elif kind == 0xD0:
             out.append(Sample(f"pressure.{ch}", d[0] / 127.0, t))
         elif kind == 0xA0:
-            out.append(Sample(f"aftertouch.{d[0]}", d[1] / 127.0, t))
+            out.append(Sample(f"aftertouch.{ch}.{d[0]}", d[1] / 127.0, t))
         elif kind == 0xB0:
             self._cc(ch, d[0], d[1], t, out)
 
@@ -113,15 +122,27 @@ class Midi(Decoder):
                 msb = self.nrpn_val.get((ch, n), 0)
                 out.append(Sample(f"nrpn.{ch}.{n}", (msb << 7 | v) / 16383.0, t))
             return
-        if cc < 32:
+        if cc in self.hires:
             self.msb[(ch, cc)] = v
-            if (ch, cc) in self.wide:
-                out.append(Sample(f"cc.{ch}.{cc}", (v << 7) / 16383.0, t))
-            else:
-                out.append(Sample(f"cc.{ch}.{cc}", v / 127.0, t))
-        elif cc < 64 and (ch, cc - 32) in self.msb:
-            self.wide.add((ch, cc - 32))
-            msb = self.msb[(ch, cc - 32)]
-            out.append(Sample(f"cc.{ch}.{cc - 32}", (msb << 7 | v) / 16383.0, t))
+            out.append(Sample(f"cc.{ch}.{cc}", (v << 7) / 16383.0, t))
+        elif 32 <= cc < 64 and cc - 32 in self.hires:
+            msb = self.msb.get((ch, cc - 32))
+            if msb is not None:
+                out.append(Sample(f"cc.{ch}.{cc - 32}", (msb << 7 | v) / 16383.0, t))
         else:
             out.append(Sample(f"cc.{ch}.{cc}", v / 127.0, t))
+
+
+def parse_hires(text: str) -> frozenset[int]:
+    """``0-31`` / ``1,7,10-12`` -> the MSB controller numbers whose CC n+32 is their LSB."""
+    out: set[int] = set()
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        lo, sep, hi = part.partition("-")
+        try:
+            a, b = int(lo), int(hi) if sep else int(lo)
+        except ValueError:
+            raise ValueError(f"hires={text!r}: expected controller numbers 0..31 like 0-31 or 1,7,10-12") from None
+        if not 0 <= a <= b <= 31:
+            raise ValueError(f"hires={text!r}: {part} is not a range within 0..31 (MSB controllers)")
+        out.update(range(a, b + 1))
+    return frozenset(out)

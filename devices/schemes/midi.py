@@ -1,4 +1,8 @@
-"""``midi://PORT``: a MIDI input through mido (rtmidi); PORT matches a port name or part of it.
+"""``midi://PORT?hires=0-31``: a MIDI input through mido (rtmidi); PORT matches a port name or part of it.
+
+``hires`` names the controllers (MSB CC 0..31) sent as 14-bit pairs with
+their LSB on CC n+32; by default none, every CC is its own channel (see
+decoders.midi).
 
 With mido's rtmidi backend (the default) the port is opened through
 python-rtmidi *without* a Python callback and polled from the device thread
@@ -17,12 +21,17 @@ import queue
 import time
 
 from ..base import ChannelStore, Device
-from ..decoders.midi import Midi
+from ..decoders.midi import Midi, parse_hires
 from ..errors import DeviceError, DeviceLost, require
 from ..registry import URL, Option
 
-FORM = "midi://PORT (a port name, or a part of one; see `mimesys devices`)"
-OPTIONS = {"check": Option(float, 1.0, "seconds between checks that the port still exists")}
+FORM = "midi://PORT[?hires=0-31] (a port name, or a part of one; see `mimesys devices`)"
+OPTIONS = {
+    "check": Option(float, 1.0, "seconds between checks that the port still exists"),
+    "hires": Option(parse_hires, frozenset(), "14-bit controllers: MSB CC numbers (0-31, or 1,7,10-12) "
+                    "whose CC n+32 is their LSB (default: none)"),
+}
+CHANNELS = ["cc.CH.N", "note.CH.N", "bend.CH", "nrpn.CH.N", "program.CH", "pressure.CH", "aftertouch.CH.N"]
 
 
 def find_port(names: list[str], wanted: str) -> str | None:
@@ -37,10 +46,10 @@ class MidiDevice(Device):
     scheme = "midi"
 
     def __init__(self, url: str, wanted: str, check: float, alias: str | None = None,
-                 store: ChannelStore | None = None) -> None:
+                 store: ChannelStore | None = None, hires: frozenset[int] = frozenset()) -> None:
         super().__init__(url, alias, store)
         self.wanted, self.check = wanted, check
-        self.decoder = Midi()
+        self.decoder = Midi(hires)
         self.queue: queue.SimpleQueue = queue.SimpleQueue()
         self.port = None
         self.port_name: str | None = None
@@ -119,8 +128,8 @@ class MidiDevice(Device):
 def make(url: URL, opts: dict, alias, store) -> MidiDevice:
     if not url.target:
         raise ValueError(f"{url.text!r} names no port: expected {FORM}")
-    return MidiDevice(url.text, url.target, opts["check"], alias, store)
+    return MidiDevice(url.text, url.target, opts["check"], alias, store, hires=opts["hires"])
 
 
 def channels(url: URL, opts: dict) -> list[str]:
-    return ["cc.CH.N", "note.N", "bend.CH", "nrpn.CH.N", "program.CH", "pressure.CH", "aftertouch.N"]
+    return list(CHANNELS)

@@ -1,8 +1,8 @@
-"""``midifile://take.mid?speed=1&loop=0``: a Standard MIDI File played with its timing.
+"""``midifile://take.mid?speed=1&loop=0&hires=``: a Standard MIDI File played with its timing.
 
 mido yields the messages with delta times in seconds (tempo applied); they are
 scheduled against the host clock divided by `speed` (0: as fast as possible)
-and decoded like a live port's bytes.
+and decoded like a live port's bytes (``hires`` as for ``midi://``).
 """
 
 from __future__ import annotations
@@ -11,14 +11,15 @@ import os
 import time
 
 from ..base import ChannelStore, Device
-from ..decoders.midi import Midi
+from ..decoders.midi import Midi, parse_hires
 from ..errors import DeviceError, EndOfStream, require
 from ..registry import URL, Option, flag
 
-FORM = "midifile://FILE.mid[?speed=1&loop=0]"
+FORM = "midifile://FILE.mid[?speed=1&loop=0&hires=0-31]"
 OPTIONS = {
     "speed": Option(float, 1.0, "time factor (0: as fast as possible)"),
     "loop": Option(flag, False, "start over at the end"),
+    "hires": Option(parse_hires, frozenset(), "14-bit controllers (MSB CC numbers 0-31; default none)"),
 }
 
 
@@ -26,11 +27,11 @@ class MidiFileDevice(Device):
     scheme = "midifile"
 
     def __init__(self, url: str, path: str, speed: float, loop: bool, alias: str | None = None,
-                 store: ChannelStore | None = None) -> None:
+                 store: ChannelStore | None = None, hires: frozenset[int] = frozenset()) -> None:
         super().__init__(url, alias, store)
         self.path, self.speed, self.loop = path, speed, loop
         self.events: list | None = None  # (seconds from start, bytes)
-        self.decoder = Midi()
+        self.decoder = Midi(hires)
         self.index, self.t0 = 0, 0
         self.stale_after = None
 
@@ -69,8 +70,10 @@ def make(url: URL, opts: dict, alias, store) -> MidiFileDevice:
         raise DeviceError(f"{url.text!r} names no file: expected {FORM}")
     if not os.path.isfile(url.target):
         raise DeviceError(f"MIDI file {url.target} not found (from {url.text!r})")
-    return MidiFileDevice(url.text, url.target, opts["speed"], opts["loop"], alias, store)
+    return MidiFileDevice(url.text, url.target, opts["speed"], opts["loop"], alias, store, hires=opts["hires"])
 
 
 def channels(url: URL, opts: dict) -> list[str]:
-    return ["cc.CH.N", "note.N", "bend.CH", "nrpn.CH.N", "program.CH"]
+    from .midi import CHANNELS
+
+    return list(CHANNELS)

@@ -4,7 +4,10 @@
   bundles + Apply); ``"tracker"`` sends ``/VMC/Ext/Bone/Pos Head``; an ``osc://``
   target gets generic OSC (``/glove/index`` ...).
 - `JackMidiDesk("mimesys-desk")`: a fader desk on a virtual (JACK) MIDI port,
-  sending the glove channels as 14-bit CC pairs on CC 1..5 (+33..37).
+  sending the glove channels as 14-bit CC pairs on CC 1..5 (+33..37): read it
+  with ``midi://mimesys-desk?hires=1-5``.
+- `NANOKONTROL2`: a Korg nanoKONTROL2's factory CC layout (control -> CC), which
+  uses CC 32-63 as ordinary buttons.
 
 Both run one thread at `rate` frames per second and count what they sent.
 """
@@ -80,6 +83,18 @@ class UdpPerformer(_Paced):
 
     def _close(self) -> None:
         self.sender.close()
+
+
+NANOKONTROL2 = {
+    # factory scene, CC mode, global MIDI channel 1 (Korg's parameter guide); buttons send 127 / 0
+    **{f"slider{k + 1}": k for k in range(8)},
+    **{f"knob{k + 1}": 16 + k for k in range(8)},
+    **{f"solo{k + 1}": 32 + k for k in range(8)},
+    **{f"mute{k + 1}": 48 + k for k in range(8)},
+    **{f"rec{k + 1}": 64 + k for k in range(8)},
+    "track_prev": 58, "track_next": 59, "cycle": 46, "marker_set": 60, "marker_prev": 61,
+    "marker_next": 62, "rewind": 43, "forward": 44, "stop": 42, "play": 41, "record": 45,
+}
 
 
 class JackMidiDesk(_Paced):

@@ -204,19 +204,47 @@ def test_midi_notes_bend_program_running_status():
     d = Midi()
     out = d.feed(bytes([0x90, 36, 127, 38, 64, 0xF8, 36, 0, 0x80, 38, 10, 0xE1, 0x7F, 0x7F, 0xC2, 5]))
     assert [(s.channel, round(s.value, 4)) for s in out] == [
-        ("note.36", 1.0), ("note.38", round(64 / 127, 4)), ("note.36", 0.0), ("note.38", 0.0),
+        ("note.1.36", 1.0), ("note.1.38", round(64 / 127, 4)), ("note.1.36", 0.0), ("note.1.38", 0.0),
         ("bend.2", round(8191 / 8192, 4)), ("program.3", 5.0)]
 
 
-def test_midi_14bit_cc_pairs_and_msb_reset():
+def test_midi_same_note_on_two_channels_does_not_cancel():
+    """Bug: notes were named without their MIDI channel, so a release on channel 2 ended a note held on 1."""
     d = Midi()
+    out = d.feed(bytes([0x90, 36, 127, 0x81, 36, 0, 0xA0, 60, 64, 0xA3, 60, 32]))
+    assert [(s.channel, s.value) for s in out] == [("note.1.36", 1.0), ("note.2.36", 0.0),
+                                                   ("aftertouch.1.60", 64 / 127), ("aftertouch.4.60", 32 / 127)]
+
+
+def test_midi_cc_32_63_are_plain_controls_by_default():
+    """Bug: any CC 32-63 after CC n-32 was taken as its LSB: a nanoKONTROL2's Solo 1 (CC 32) moved fader 1."""
+    d = Midi()
+    out = d.feed(bytes([0xB0, 0, 127, 0xB0, 32, 127, 0xB0, 0, 64, 0xB0, 32, 0]))
+    assert [(s.channel, s.value) for s in out] == [("cc.1.0", 1.0), ("cc.1.32", 1.0), ("cc.1.0", 64 / 127),
+                                                   ("cc.1.32", 0.0)]
+
+
+def test_midi_14bit_cc_pairs_where_asked_and_msb_reset():
+    d = Midi(hires={7})
     out = d.feed(bytes([0xB0, 7, 100]))
-    assert vals(out) == {"cc.1.7": pytest.approx(100 / 127)}
+    assert vals(out) == {"cc.1.7": pytest.approx((100 << 7) / 16383)}
     out = d.feed(bytes([0xB0, 39, 64]))  # LSB of CC 7
     assert vals(out) == {"cc.1.7": pytest.approx((100 << 7 | 64) / 16383)}
     out = d.feed(bytes([0xB0, 7, 50]))  # new MSB resets the LSB
     assert vals(out) == {"cc.1.7": pytest.approx((50 << 7) / 16383)}
+    assert vals(d.feed(bytes([0xB0, 40, 5]))) == {"cc.1.40": 5 / 127}  # CC 8 is not 14-bit: 40 is its own
+    assert d.feed(bytes([0xB1, 39, 1])) == []  # an LSB before its MSB (channel 2) waits for it
     assert vals(d.feed(bytes([0xB3, 74, 127]))) == {"cc.4.74": 1.0}
+
+
+def test_midi_hires_option_parses_ranges_and_rejects_non_msb_controllers():
+    from devices.decoders.midi import parse_hires
+
+    assert parse_hires("0-31") == frozenset(range(32))
+    assert parse_hires("1,7,10-12") == {1, 7, 10, 11, 12} and parse_hires("") == frozenset()
+    for bad in ("32", "5-40", "x", "7-3"):
+        with pytest.raises(ValueError, match="hires="):
+            parse_hires(bad)
 
 
 def test_midi_nrpn():

@@ -13,7 +13,7 @@ def test_jack_port_cc14_nrpn_notes_bend_program(jack, store, wait):
     mido = jack
     out = mido.open_output("mimesys-desk", virtual=True)
     try:
-        with devices.open("midi://mimesys-desk", alias="desk", store=store) as dev:
+        with devices.open("midi://mimesys-desk?hires=7", alias="desk", store=store) as dev:
             assert wait(lambda: dev.state.value == "live"), dev.last_error
             M = mido.Message
             for m in (M("control_change", channel=0, control=7, value=100),
@@ -23,14 +23,42 @@ def test_jack_port_cc14_nrpn_notes_bend_program(jack, store, wait):
                       M("control_change", channel=1, control=6, value=127),
                       M("control_change", channel=1, control=38, value=127),
                       M("note_on", note=36, velocity=127), M("note_off", note=38, velocity=0),
+                      M("note_off", channel=1, note=36, velocity=0),
                       M("pitchwheel", channel=2, pitch=-8192), M("program_change", channel=3, program=9)):
                 out.send(m)
             assert wait(lambda: store.get("desk.program.4") is not None)
             assert store.get("desk.cc.1.7").value == pytest.approx((100 << 7 | 64) / 16383)
             assert store.get("desk.nrpn.2.5").value == 1.0
-            assert store.get("desk.note.36").value == 1.0 and store.get("desk.note.38").value == 0.0
+            assert store.get("desk.note.1.36").value == 1.0 and store.get("desk.note.1.38").value == 0.0
+            assert store.get("desk.note.2.36").value == 0.0  # the same note on channel 2 is another note
             assert store.get("desk.bend.3").value == -1.0 and store.get("desk.program.4").value == 9.0
             assert dev.port_name and "mimesys-desk" in dev.port_name
+    finally:
+        out.close()
+
+
+def test_nanokontrol2_factory_layout_on_jack_gives_every_control_a_channel(jack, store, wait):
+    """Bug: CC 32-63 were paired with CC 0-31 as 14-bit LSBs, so a factory nanoKONTROL2's Solo and
+    Mute buttons moved its faders and knobs instead of appearing."""
+    from devices.sim.network import NANOKONTROL2
+
+    mido = jack
+    out = mido.open_output("nanoKONTROL2 MIDI 1", virtual=True)
+    try:
+        with devices.open("midi://nanoKONTROL2", alias="desk", store=store) as dev:
+            assert wait(lambda: dev.state.value == "live"), dev.last_error
+            # every control once, in the order a performer might touch them: a fader to a value of
+            # its own, a button pressed (127); the last message is a known one to wait for
+            want = {}
+            for k, (name, cc) in enumerate(NANOKONTROL2.items()):
+                value = 10 + k if name.startswith(("slider", "knob")) else 127
+                out.send(mido.Message("control_change", channel=0, control=cc, value=value))
+                want[f"desk.cc.1.{cc}"] = value / 127
+            out.send(mido.Message("control_change", channel=15, control=127, value=1))
+            assert wait(lambda: store.get("desk.cc.16.127") is not None)
+            got = {c: store.get(c).value for c in store.channels() if c != "desk.cc.16.127"}
+            assert got == want and len(got) == len(NANOKONTROL2) == 51
+            assert dev.counters.samples == 52 and dev.decoder.errors == 0
     finally:
         out.close()
 
@@ -69,8 +97,8 @@ def test_midifile_plays_with_its_timing(tmp_path, store, wait):
     dev.subscribe(lambda alias, samples: got.extend((s.channel, s.value, s.host_ns) for s in samples))
     dev.open()
     assert dev.wait_ended(10)
-    assert [(c, round(v, 3)) for c, v, _ in got] == [("note.60", round(100 / 127, 3)), ("cc.1.1", round(64 / 127, 3)),
-                                                      ("note.60", 0.0)]
+    assert [(c, round(v, 3)) for c, v, _ in got] == [("note.1.60", round(100 / 127, 3)), ("cc.1.1", round(64 / 127, 3)),
+                                                      ("note.1.60", 0.0)]
     gaps = [(got[i + 1][2] - got[i][2]) / 1e9 for i in range(2)]
     assert all(g >= 0.045 for g in gaps)  # never early; lateness is not asserted (shared CPUs)
     fast = devices.open(f"midifile://{path}?speed=0", alias="mf2", store=store)

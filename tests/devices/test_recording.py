@@ -201,7 +201,7 @@ def test_wire_level_take_of_three_devices_replays_sample_exact(tmp_path, jack, w
     with PtyDevice("5dt", link, rate=100) as glove_sim, JackMidiDesk("mimesys-take", rate=50) as desk_sim:
         devs = [devices.make(f"serial://{link}?protocol=5dt", alias="glove", store=store),
                 devices.make("vmc://127.0.0.1:0", alias="face", store=store),
-                devices.make("midi://mimesys-take", alias="desk", store=store)]
+                devices.make("midi://mimesys-take?hires=1-5", alias="desk", store=store)]
         with Recorder(path) as rec:
             for d in devs:
                 rec.attach(d)
