@@ -89,10 +89,11 @@ class Call:
 
 Node = Union[Num, Chan, Neg, Bin, Call]
 
-_NUM = re.compile(r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_NUM = re.compile(r"(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # ASCII digits only: '²'.isdigit()
 _HEAD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _PART = re.compile(r"[A-Za-z0-9_]+")
 _WS = " \t\r\n"
+_DIGITS = "0123456789"
 _HINTS = {
     "'": "strings are not part of the language",
     '"': "strings are not part of the language",
@@ -126,15 +127,27 @@ def _dunder(part: str, pos: int) -> None:
 
 
 def _tokens(text: str) -> list[tuple[str, object, int]]:
-    """(kind, value, offset) tokens; kinds: num name op end."""
+    """(kind, value, offset) tokens; kinds: num name op end, or a final "bad" carrying its ExprError.
+
+    A bad character ends the list instead of raising, so the parser reports
+    whichever problem comes first in the text.
+    """
     out: list[tuple[str, object, int]] = []
+    try:
+        _scan(text, out)
+    except ExprError as exc:
+        out.append(("bad", exc, exc.offset))
+    return out
+
+
+def _scan(text: str, out: list) -> None:
     i, n = 0, len(text)
     while i < n:
         c = text[i]
         if c in _WS:
             i += 1
             continue
-        if c.isdigit() or (c == "." and i + 1 < n and text[i + 1].isdigit()):
+        if c in _DIGITS or (c == "." and i + 1 < n and text[i + 1] in _DIGITS):
             m = _NUM.match(text, i)
             value = float(m.group())
             if not math.isfinite(value):
@@ -177,7 +190,6 @@ def _tokens(text: str) -> list[tuple[str, object, int]]:
             hint = f"unexpected character {c!r} (expected a number, a channel ALIAS.CHANNEL, a function, + - * / or parentheses)"
         raise ExprError(i, hint)
     out.append(("end", None, n))
-    return out
 
 
 class _Parser:
@@ -187,10 +199,13 @@ class _Parser:
         self.depth = 0
 
     def peek(self) -> tuple[str, object, int]:
-        return self.toks[self.i]
+        tok = self.toks[self.i]
+        if tok[0] == "bad":
+            raise tok[1]
+        return tok
 
     def take(self) -> tuple[str, object, int]:
-        tok = self.toks[self.i]
+        tok = self.peek()
         self.i += 1
         return tok
 
@@ -251,7 +266,7 @@ class _Parser:
             self.depth -= 1
             return node
         if kind == "name":
-            nxt = self.peek()
+            nxt = self.toks[self.i]  # a look only: a bad token after an unknown name is the second problem
             is_call = nxt[0] == "op" and nxt[1] == "("
             if "." in value:
                 if is_call:
@@ -261,7 +276,7 @@ class _Parser:
                 return self.call(value, pos)
             if value in FUNCTIONS:
                 raise ExprError(pos, f"function '{value}' needs arguments: {FUNCTIONS[value][2]}")
-            raise ExprError(pos, f"unknown name '{value}' (a channel is written ALIAS.CHANNEL, e.g. glove.thumb)")
+            raise ExprError(pos, f"unknown name '{value}' (a channel is written ALIAS.CHANNEL without spaces, e.g. glove.thumb)")
         raise ExprError(pos, f"expected a number, a channel or '(', found {_describe(kind, value)}")
 
     def call(self, name: str, pos: int) -> Node:
