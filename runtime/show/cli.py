@@ -26,6 +26,11 @@ def register(sub) -> None:
     p.add_argument("--size", default="1280x720", type=_size, help="WIDTHxHEIGHT (default 1280x720)")
     p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None)
     p.add_argument("--msaa", type=int, default=None, metavar="N", help="MSAA samples (default: the renderer's)")
+    p.add_argument("--control", metavar="osc://HOST:PORT",
+                   help="director control over OSC (e.g. osc://127.0.0.1:9100): expressions, motion overrides, "
+                        "mute, record punch in/out, mapping reload, state")
+    p.add_argument("--mirror", action="store_true", help="swap left and right (a performer facing the camera)")
+    p.add_argument("--no-reload", action="store_true", help="do not reload the mapping file when it changes")
     p.add_argument("--quiet", action="store_true", help="no live status line")
     p.set_defaults(func=cmd_perform)
 
@@ -46,15 +51,38 @@ def parse_inputs(items: list[str]) -> dict[str, str]:
     return dict(parse(items))
 
 
-def load_show_mapping(rig, path: str | None, inputs: dict[str, str]):
-    """The mapping for `rig` (its own, or `path`), with `inputs` overriding its [devices]."""
-    from .mapping import load_mapping
-
-    library = rig.library
+def mapping_path(rig, path: str | None) -> str:
     source = path or rig.file("mapping")
     if source is None:
         raise MimesysError(f"rig {rig.name!r} has no mapping file: pass --mapping MAPPING.toml")
-    return load_mapping(source, library.names, aliases=inputs, clamps=[m.clamp for m in library])
+    return str(source)
+
+
+def load_show_mapping(rig, path: str | None, inputs: dict[str, str]):
+    """The mapping for `rig` (its own, or `path`), with `inputs` overriding its [devices]."""
+    from .expressions import parse_expressions
+    from .mapping import load_mapping
+
+    library = rig.library
+    mapping = load_mapping(mapping_path(rig, path), library.names, aliases=inputs,
+                           clamps=[m.clamp for m in library])
+    parse_expressions(mapping)  # errors in [[expression]] tables stop the show before it starts
+    return mapping
+
+
+def mapping_loader(rig, path: str, inputs: dict[str, str]):
+    """(text) -> Mapping for hot reload: the same checks as at start."""
+    from .expressions import parse_expressions
+    from .mapping import parse_mapping
+
+    library = rig.library
+
+    def load(text: str):
+        m = parse_mapping(text, library.names, source=path, aliases=inputs, clamps=[x.clamp for x in library])
+        parse_expressions(m)
+        return m
+
+    return load
 
 
 def cmd_perform(args) -> int:
@@ -73,10 +101,13 @@ def cmd_perform(args) -> int:
         print("perform: the mapping names no devices; add --input ALIAS=URL", file=sys.stderr)
     for w in mapping.warnings:
         print(f"perform: warning: {w}", file=sys.stderr)
+    path = mapping_path(rig, args.mapping)
     show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=outputs, fps=args.fps,
                 size=args.size, blend=args.blend, record=args.record, rig_name=rig.name,
                 live_line=None if not args.quiet else False, msaa=args.msaa,
-                title=f"Mimesys — {rig.name}")
+                title=f"Mimesys — {rig.name}", mirror=args.mirror, control=args.control,
+                mapping_path=None if args.no_reload else path,
+                mapping_loader=None if args.no_reload else mapping_loader(rig, path, inputs))
     old = signal.signal(signal.SIGTERM, lambda *_: show.stop())
     try:
         show.start()

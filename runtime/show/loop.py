@@ -22,6 +22,7 @@ network outputs no GL context is made at all.
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 from dataclasses import dataclass
@@ -35,6 +36,7 @@ from ..blend import Blender
 from ..mesh import Mesh
 from ..motion import Library
 from .netout import is_weight_output, open_weight_output
+from .pipeline import CONTROL, WINDOW, WeightPipeline
 from .stats import LiveLine, ShowStats, device_stats
 from .takes import SHOW_SCHEMA, SHOW_SCHEMA_NAME, SHOW_TOPIC, WEIGHTS_SCHEMA, WEIGHTS_SCHEMA_NAME, WEIGHTS_TOPIC, \
     encode_frame
@@ -71,7 +73,8 @@ class Show:
     def __init__(self, mesh: Mesh, library: Library, mapping, *, inputs: dict[str, str], outputs: list[str],
                  fps: float = 30.0, size=(1280, 720), blend: str | None = None, record: str | None = None,
                  rig_name: str = "", live_line: bool | None = None, title: str = "Mimesys",
-                 msaa: int | None = None):
+                 msaa: int | None = None, mirror: bool = False, control: str | None = None,
+                 mapping_path: str | None = None, mapping_loader=None):
         if not np.isfinite(fps) or not 0 < fps <= 1000:
             raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
         self.mesh, self.library, self.mapping = mesh, library, mapping
@@ -87,11 +90,23 @@ class Show:
         self.rig_name = rig_name
         self.title = title
         self.layers: list[Layer] = []
+        self.control_url = control
+        self.control = None
+        self.mapping_path = mapping_path
+        self.mapping_loader = mapping_loader  # (text) -> Mapping, for hot reload
+        self.watcher = None
+        self.commands: queue.SimpleQueue = queue.SimpleQueue()
+        self.takes: list[str] = []
+        self._state_lock = threading.Lock()
+        self._state: dict = {}
+        self._keys_down: dict[int, str] = {}
         self.on_frame: list[Callable[[Frame], None]] = []
         self.stats = ShowStats(fps_target=self.fps)
         self.live = LiveLine(enabled=live_line)
         self.store = ChannelStore(stamp=True)
-        self.state = mapping.state()
+        self.mirror = mirror
+        self.pipeline = WeightPipeline(mapping, self.names, [m.clamp for m in library], mirror=mirror)
+        self.state = self.pipeline.state
         self.devices: list[Device] = []
         self.recorder = None
         self.frame_outputs: list = []
@@ -143,8 +158,24 @@ class Show:
             size = self.renderer.size if self.renderer else self.size
             self.frame_outputs = [open_output(s, width=size[0], height=size[1], fps=self.fps, alpha=transparent,
                                               block=False) for s in files]
+            for d in self.devices:
+                if d.alias in (CONTROL, WINDOW):
+                    raise ValueError(f"input alias {d.alias!r} is reserved (director messages, window keys)")
+                d.subscribe(self._on_samples)
             if self.record_path:
-                self._open_take()
+                self._start_take(self.record_path)
+            if self.control_url:
+                from .control import ControlServer
+
+                self.control = ControlServer(
+                    self.control_url, store=self.store, names=self.names,
+                    expressions=[e.name for e in self.pipeline.expressions.exprs],
+                    aliases=[d.alias for d in self.devices], commands=self.commands, state=self.public_state,
+                    on_samples=self._on_samples).start()
+            if self.mapping_path and self.mapping_loader:
+                from .control import MappingWatcher
+
+                self.watcher = MappingWatcher(self.mapping_path, self.mapping_loader, self.commands).start()
             for d in self.devices:
                 d.open()
         except BaseException:
@@ -166,26 +197,56 @@ class Show:
         if camera is not None:
             self.renderer.camera = camera
 
-    def _open_take(self) -> None:
+    def _on_samples(self, alias: str, samples: list) -> None:
+        """Every stored batch (device threads, the control server, window keys): into the take, if one is open."""
+        rec = self.recorder
+        if rec is not None:
+            rec.write(alias, samples)
+
+    def _start_take(self, path: str) -> None:
         import json
 
         from devices.recording import Recorder
 
         from .. import __version__
 
-        rec = Recorder(self.record_path)
-        self.recorder = rec
+        rec = Recorder(path)
         rec.add_topic(WEIGHTS_TOPIC, WEIGHTS_SCHEMA_NAME, WEIGHTS_SCHEMA)
         rec.add_topic(SHOW_TOPIC, SHOW_SCHEMA_NAME, SHOW_SCHEMA)
-        text = getattr(self.mapping, "text", None)
+        for d in self.devices:
+            rec.add_device(d.alias, d.url)
+        rec.write_message(SHOW_TOPIC, time.monotonic_ns(), json.dumps(self._show_info(__version__)).encode())
+        self.recorder = rec
+        self.takes.append(path)
+
+    def _show_info(self, version: str) -> dict:
         info = {"rig": self.rig_name, "fps": self.fps, "motions": self.names, "devices": self.inputs,
-                "stale_after": {d.alias: d.stale_after for d in self.devices},
-                "mapping_source": str(getattr(self.mapping, "source", "")), "version": __version__}
+                "stale_after": {**{d.alias: d.stale_after for d in self.devices}, CONTROL: None, WINDOW: None},
+                "mirror": self.mirror, "mapping_source": str(getattr(self.mapping, "source", "")),
+                "version": version}
+        text = getattr(self.mapping, "text", None)
         if text is not None:
             info["mapping"] = text
-        rec.write_message(SHOW_TOPIC, time.monotonic_ns(), json.dumps(info).encode())
-        for d in self.devices:
-            rec.attach(d)
+        return info
+
+    def _stop_take(self) -> None:
+        rec, self.recorder = self.recorder, None
+        if rec is not None:
+            try:
+                rec.close()
+            except Exception as exc:
+                self.stats.warnings.append(f"take {rec.path}: {exc}")
+
+    def _punch_path(self) -> str:
+        from pathlib import Path
+
+        base = Path(self.record_path or "take.mcap")
+        k = len(self.takes)
+        while True:
+            k += 1
+            p = base.with_name(f"{base.stem}-{k:03d}{base.suffix or '.mcap'}")
+            if not p.exists():
+                return str(p)
 
     # -- running --------------------------------------------------------------
     def stop(self) -> None:
@@ -239,10 +300,12 @@ class Show:
         return stats
 
     def _frame(self, k: int, t0: int) -> Frame:
+        if not self.commands.empty():
+            self._run_commands()
         snap = self.store.snapshot()
         start = snap.taken_ns
         t = (start - t0) / 1e9
-        w = self.state.evaluate(snap)
+        w = self.pipeline.evaluate(snap)
         for layer in self.layers:
             layer(snap, w, t)
         np.nan_to_num(w, copy=False, nan=0.0, posinf=0.0, neginf=0.0)  # a layer's fault never reaches the mesh
@@ -272,7 +335,81 @@ class Show:
             cb(frame)
         self._watch_devices()
         self.live.update(st, self.devices, self.names, w)
+        if self.control is not None:
+            self._publish_state(k, w)
         return frame
+
+    # -- show control ---------------------------------------------------------
+    def _run_commands(self) -> None:
+        """Commands from the control server and the mapping watcher, between frames."""
+        while True:
+            try:
+                cmd = self.commands.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                self._command(cmd)
+            except Exception as exc:  # a command that fails is reported; the show goes on
+                msg = f"command {cmd[0]} failed: {type(exc).__name__}: {exc}"
+                self.stats.warnings.append(msg)
+                log.error(msg)
+
+    def _command(self, cmd: tuple) -> None:
+        kind = cmd[0]
+        if kind == "mapping":
+            self.swap_mapping(cmd[1])
+        elif kind == "mapping-error":
+            self.stats.warnings.append(f"mapping not reloaded: {cmd[1]}")
+            log.error("mapping not reloaded (the running one stays): %s", cmd[1])
+        elif kind == "reload":
+            if self.watcher is not None:
+                self.watcher.check(force=True)
+        elif kind == "record":
+            if cmd[1] == "start" and self.recorder is None:
+                self._start_take(self.record_path if not self.takes and self.record_path else self._punch_path())
+            elif cmd[1] == "stop":
+                self._stop_take()
+        elif kind == "calibrate":
+            hook = getattr(self, "on_calibrate", None)
+            if hook is None:
+                raise ValueError("calibration is run by `mimesys calibrate`")
+            hook(cmd[1], cmd[2])
+
+    def swap_mapping(self, mapping) -> None:
+        """Use `mapping` from the next frame on (devices stay as they are; a take records the change)."""
+        self.mapping = mapping
+        self.pipeline = WeightPipeline(mapping, self.names, [m.clamp for m in self.library], mirror=self.mirror)
+        self.state = self.pipeline.state
+        if self.control is not None:
+            self.control.expressions = {e.name for e in self.pipeline.expressions.exprs}
+        if self.recorder is not None:
+            import json
+
+            from .. import __version__
+
+            self.recorder.write_message(SHOW_TOPIC, time.monotonic_ns(),
+                                        json.dumps(self._show_info(__version__)).encode())
+        changed = set(mapping.devices) - set(self.inputs)
+        if changed:
+            self.stats.warnings.append(f"mapping reload names new devices {sorted(changed)}: restart the show "
+                                       "to open them")
+        log.info("mapping reloaded from %s", getattr(mapping, "source", "?"))
+
+    def public_state(self) -> dict:
+        """What /mimesys/state answers (any thread)."""
+        with self._state_lock:
+            return dict(self._state)
+
+    def _publish_state(self, k: int, w: np.ndarray) -> None:
+        st = self.stats
+        state = {"frame": k, "frames": st.frames, "dropped": st.dropped,
+                 "fps": round(st.frames / max(1e-9, (time.monotonic_ns() - self.t0_ns) / 1e9), 2),
+                 "devices": {d.alias: d.state.value for d in self.devices},
+                 "expressions": self.pipeline.expressions.active(),
+                 "overrides": {self.names[i]: v for i, v in self.pipeline.overrides.active().items()},
+                 "recording": self.recorder.path if self.recorder is not None else None}
+        with self._state_lock:
+            self._state = state
 
     def _input_ages(self, snap: Snapshot, last_seq: int) -> None:
         ages = self.stats.input_to_frame_ms
@@ -288,10 +425,30 @@ class Show:
         if tuple(w.size) != self.renderer.size and min(w.size) > 0:  # resized: frame outputs keep their size
             if not self.frame_outputs:
                 self._make_renderer(self.renderer.transparent)
+        self._window_keys(w)
         d_yaw, d_pitch, zoom = w.take_input()
         self.renderer.camera.orbit(d_yaw, d_pitch)
         self.renderer.camera.zoom(zoom)
         return True
+
+    def _window_keys(self, w) -> None:
+        """Key presses and releases in the show window become ``window.key.NAME`` samples (1 / 0)."""
+        from devices.base import Sample
+
+        glfw = w.glfw
+        samples = []
+        pressed, w.keys = list(w.keys), []
+        for key in pressed:
+            name = key_name(glfw, key)
+            if name and key not in self._keys_down:
+                self._keys_down[key] = name
+                samples.append(Sample(f"key.{name}", 1.0, 0))
+        for key, name in list(self._keys_down.items()):
+            if glfw.get_key(w.window, key) == glfw.RELEASE:
+                del self._keys_down[key]
+                samples.append(Sample(f"key.{name}", 0.0, 0))
+        if samples:
+            self._on_samples(WINDOW, self.store.update(WINDOW, samples))
 
     def _watch_devices(self) -> None:
         """Report each device that failed for good once; the show goes on with the others."""
@@ -313,7 +470,7 @@ class Show:
         for d in self.devices:
             d.close()
         st.devices = {d.alias: {**device_stats(d), "state": states[d.alias]} for d in self.devices}
-        st.nonfinite_inputs = int(getattr(self.state, "nonfinite", 0)) + sum(
+        st.nonfinite_inputs = self.pipeline.nonfinite + sum(
             int(getattr(d.counters, "nonfinite", 0)) for d in self.devices)
         outs, self.frame_outputs = self.frame_outputs, []
         for out in outs:
@@ -331,12 +488,11 @@ class Show:
             st.outputs.append(s.stats())
             s.close()
         self.weight_outputs = []
-        if self.recorder is not None:
-            rec, self.recorder = self.recorder, None
-            try:
-                rec.close()
-            except Exception as exc:
-                st.warnings.append(f"take {self.record_path}: {exc}")
+        for server in (self.control, self.watcher):
+            if server is not None:
+                server.close()
+        self.control = self.watcher = None
+        self._stop_take()
         if self.renderer is not None:
             self.renderer.release()
             self.renderer = None
@@ -354,3 +510,17 @@ class Show:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close(aborted=exc_type is not None and not issubclass(exc_type, KeyboardInterrupt))
+
+
+def key_name(glfw, key: int) -> str:
+    """A key's trigger name: printable keys by their character ("h", "1"), others by glfw's name ("f1")."""
+    try:
+        printable = glfw.get_key_name(key, 0)
+    except Exception:
+        printable = None
+    if printable:
+        return printable.lower()
+    for attr in dir(glfw):
+        if attr.startswith("KEY_") and getattr(glfw, attr) == key:
+            return attr[4:].lower()
+    return ""

@@ -145,7 +145,7 @@ def _stale_after(st: ShowTake) -> dict:
 
 
 def replay_weights(st: ShowTake, state, times_ns: list[int]) -> np.ndarray:
-    """(frames, K) weights of `state` (a MappingState) re-mapped from the take's samples.
+    """(frames, K) weights of `state` (a WeightPipeline or MappingState) re-mapped from the take's samples.
 
     Frame i sees every sample logged at or before ``times_ns[i]``, and the devices
     recorded as lost at that frame are lost.
@@ -227,4 +227,7 @@ def take_timeline(rig, take_path: str, *, mapping_path: str | None = None, fps: 
     times, rate = frame_times(st, fps)
     if not times:
         raise MimesysError(f"{take_path} holds no samples and no frames: nothing to render")
-    return TakeTimeline(replay_weights(st, mapping.state(), times), rate, times, str(mapping.source))
+    from .pipeline import WeightPipeline
+
+    pipeline = WeightPipeline(mapping, names, clamps, mirror=bool(st.info.get("mirror", False)))
+    return TakeTimeline(replay_weights(st, pipeline, times), rate, times, str(mapping.source))

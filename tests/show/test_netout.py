@@ -97,9 +97,10 @@ def test_vmc_output_sends_every_motion_before_each_apply(n_motions):
     for got, w in zip(frames, sent):
         assert set(got) == set(names)
         np.testing.assert_array_equal(np.float32([got[n] for n in names]), w)
-    # the last frames carry the pushed values, read through the mapping
-    np.testing.assert_allclose([frames[-1][n] for n in names], [(k + 1) / (n_motions + 1) for k in range(n_motions)],
-                               rtol=1e-6)
+    # the last frames carry the pushed values, read through the mapping, within each motion's clamp
+    pushed = [(k + 1) / (n_motions + 1) for k in range(n_motions)]
+    lo, hi = np.array([m.clamp for m in library]).T
+    np.testing.assert_allclose([frames[-1][n] for n in names], np.clip(pushed, lo, hi), rtol=1e-6)
     assert any(a == "/VMC/Ext/OK" for a, _ in rx.log) and any(a == "/VMC/Ext/T" for a, _ in rx.log)
     if n_motions == 400:
         sender = open_weight_output("vmc://127.0.0.1:9", names)
