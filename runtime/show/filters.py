@@ -33,6 +33,7 @@ __all__ = ["Filter", "parse_filter", "FilterBank", "one_euro_alpha", "FILTER_FOR
 
 FILTER_FORMS = "one_euro:min_cutoff=F,beta=B,d_cutoff=D, ema:alpha=A or none"
 _ONE_EURO = {"min_cutoff": 1.0, "beta": 0.0, "d_cutoff": 1.0}
+_NO_TIME = np.iinfo(np.int64).min  # t_last of an entry without a sample time
 
 
 class Filter(NamedTuple):
@@ -128,11 +129,12 @@ class FilterBank:
     def reset(self) -> None:
         self.value = np.full(self.n, np.nan)
         self.dx = np.zeros(self.n)
-        self.t_last = np.full(self.n, np.iinfo(np.int64).min, dtype=np.int64)
+        self.t_last = np.full(self.n, _NO_TIME, dtype=np.int64)
         self.started = np.zeros(self.n, dtype=bool)
 
     def update(self, upd: np.ndarray, x: np.ndarray, t_ns: np.ndarray, first: np.ndarray) -> None:
-        first = first | ~self.started
+        # restart also where no sample time is known yet (started by a fresh() switch without samples)
+        first = first | ~self.started | (self.t_last == _NO_TIME)
         go = upd & ~first
         if len(self.euro):
             m = go[self.euro]

@@ -40,7 +40,7 @@ def synthetic_mapping(n: int) -> tuple[str, list[str], list[tuple[float, float]]
     from devices.decoders.osc import ARKIT52
 
     lines = ['[devices]', 'face = "vmc://127.0.0.1:39539"', 'glove = "serial:///dev/ttyUSB0?protocol=5dt16"',
-             'body = "vmc://127.0.0.1:39540"', 'desk = "midi://nanoKONTROL2"', '']
+             'body = "vmc://127.0.0.1:39540"', 'desk = "midi://nanoKONTROL2"', '', '[auto]', 'face = "arkit"', '']
     names: list[str] = []
     n_auto = min(len(ARKIT52), n // 3)
     names += list(ARKIT52[:n_auto])  # auto-driven, no entry
@@ -107,9 +107,9 @@ def _euler(conv: str, angle: str, q: dict) -> float:
     else:
         w, x, y, z = q["qw"], q["qx"], q["qy"], q["qz"]
     n = x * x + y * y + z * z + w * w
-    if n == 0 or not math.isfinite(n):
+    s = 2.0 / n if n else math.inf
+    if not math.isfinite(s):  # a zero (or denormal) quaternion has no orientation
         return math.nan
-    s = 2.0 / n
     if conv == "unity":
         if angle == "yaw":
             return math.degrees(math.atan2(s * (x * z + w * y), 1 - s * (x * x + y * y)))
@@ -297,7 +297,7 @@ class LoopState:
 
     @staticmethod
     def _filter(flt, s: dict, u: float, t_new, restart: bool) -> None:
-        if restart or s["x"] != s["x"]:
+        if restart or s["x"] != s["x"] or s["t"] is None:
             s["x"], s["dx"] = u, 0.0
         elif flt.kind == "ema":
             s["x"] = flt.alpha * u + (1 - flt.alpha) * s["x"]
