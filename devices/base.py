@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import enum
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -179,6 +180,15 @@ class Counters:
     reconnects: int = 0
     errors: int = 0
     listener_errors: int = 0
+    nonfinite: int = 0
+    """Values dropped for being NaN or infinite (by the decoder, or at the store's door)."""
+
+
+def finite(value: Value) -> bool:
+    """True when a sample value (a float or a tuple of floats) holds no NaN or infinity."""
+    if isinstance(value, tuple):
+        return all(map(math.isfinite, value))
+    return math.isfinite(value)
 
 
 Listener = Callable[[str, list], None]
@@ -199,6 +209,8 @@ class Device:
     """
 
     scheme = "?"
+    decoder = None
+    """The adapter's byte decoder, if it has one: its error and non-finite counts become the device's."""
 
     def __init__(self, url: str, alias: str | None = None, store: ChannelStore | None = None,
                  stale_after: float = 1.0, retry_min: float = 0.05, retry_max: float = 2.0) -> None:
@@ -220,6 +232,7 @@ class Device:
         self._connected_once = False
         self._live_since = 0
         self._last_log = 0.0
+        self._nonfinite_emit = 0
 
     # -- public API ---------------------------------------------------------
     def subscribe(self, listener: Listener) -> None:
@@ -298,6 +311,13 @@ class Device:
             return
         alias = alias or self.alias
         c = self.counters
+        clean = [s for s in samples if finite(s.value)]
+        if len(clean) != len(samples):  # NaN/inf never reach the store or a take (strict JSON has none)
+            self._nonfinite_emit += len(samples) - len(clean)
+            self._sync_counts()
+            samples = clean
+            if not samples:
+                return
         c.samples += len(samples)
         t = samples[-1].host_ns
         if self.first_sample_ns is None:
@@ -326,6 +346,8 @@ class Device:
                 delay = self.retry_min
                 while not self._stop.is_set():
                     samples = self._read()
+                    if self.decoder is not None:
+                        self._sync_counts()
                     if samples:
                         self._emit(samples)
             except EndOfStream:
@@ -349,6 +371,12 @@ class Device:
             if self._stop.wait(delay):
                 break
             delay = min(delay * 2, self.retry_max)
+
+    def _sync_counts(self) -> None:
+        c, dec = self.counters, self.decoder
+        c.nonfinite = self._nonfinite_emit + (getattr(dec, "nonfinite", 0) if dec is not None else 0)
+        if dec is not None:
+            c.parse_errors = dec.errors
 
     def _log_limited(self, fmt: str, *args) -> None:
         now = time.monotonic()

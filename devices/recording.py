@@ -20,7 +20,7 @@ import queue
 import threading
 import time
 
-from .base import Device
+from .base import Device, finite
 from .errors import DeviceError, require
 
 SCHEMA_NAME = "mimesys.Samples"
@@ -48,12 +48,22 @@ SCHEMA = {
 _TICK = object()
 
 
+def _json(obj) -> bytes:
+    # allow_nan=False: strict readers (Foxglove's) reject NaN/Infinity, so a take never holds them
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
 def encode_batch(samples: list) -> list[tuple[int, bytes]]:
-    """Group consecutive samples with the same host time: ``[(host_ns, json bytes), ...]``."""
+    """Group consecutive samples with the same host time: ``[(host_ns, json bytes), ...]``.
+
+    Samples whose value is NaN or infinite are left out (count them with `finite`).
+    """
     out, group, t = [], [], None
     for s in samples:
+        if not finite(s.value):
+            continue
         if s.host_ns != t and group:
-            out.append((t, json.dumps({"samples": group}, separators=(",", ":")).encode()))
+            out.append((t, _json({"samples": group})))
             group = []
         t = s.host_ns
         v = list(s.value) if isinstance(s.value, tuple) else s.value
@@ -62,7 +72,7 @@ def encode_batch(samples: list) -> list[tuple[int, bytes]]:
             item["device_time"] = s.device_time
         group.append(item)
     if group:
-        out.append((t, json.dumps({"samples": group}, separators=(",", ":")).encode()))
+        out.append((t, _json({"samples": group})))
     return out
 
 
@@ -86,6 +96,7 @@ class Recorder:
         self.flush_interval = flush_interval
         self.counts: dict[str, int] = {}
         self.errors = 0
+        self.nonfinite = 0
         self.last_error: str | None = None
         try:
             self._file = open(path, "wb")
@@ -154,6 +165,7 @@ class Recorder:
             return
         alias, samples = item
         cid = self._channel(alias)
+        self.nonfinite += sum(not finite(s.value) for s in samples)
         for t, data in encode_batch(samples):
             self._writer.add_message(cid, log_time=t, publish_time=t, data=data)
 

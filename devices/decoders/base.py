@@ -2,7 +2,8 @@
 
 A stream decoder keeps unconsumed bytes between calls, resynchronises after
 garbage and counts what it drops: `dropped` (bytes skipped while looking for a
-frame), `errors` (frames rejected as malformed), `frames` (frames decoded).
+frame), `errors` (frames rejected as malformed), `frames` (frames decoded),
+`nonfinite` (NaN or infinite values left out of a decoded frame).
 `feed` never raises on any input.
 """
 
@@ -24,6 +25,7 @@ class Decoder:
         self.dropped = 0
         self.errors = 0
         self.frames = 0
+        self.nonfinite = 0
 
     def feed(self, data: bytes, t_ns: int = 0) -> list[Sample]:
         """Decode `data` (any chunking); samples are stamped with host time `t_ns`."""
@@ -56,7 +58,8 @@ class Decoder:
 
     @property
     def stats(self) -> dict:
-        return {"frames": self.frames, "errors": self.errors, "dropped": self.dropped}
+        return {"frames": self.frames, "errors": self.errors, "dropped": self.dropped,
+                "nonfinite": self.nonfinite}
 
 
 def sum8(data: bytes) -> int:

@@ -12,12 +12,16 @@ and ``/VMC/Ext/Root/Pos`` give ``Bone.px py pz qx qy qz qw`` (``root.*`` for the
 root); unknown addresses and extra arguments are ignored. ARKit blend shape
 names are accepted in both spellings (``eyeBlink_L``) and stored camelCase.
 Parse errors are counted, never raised; nothing ever sleeps on a timetag.
+NaN and infinite arguments are left out and counted in `nonfinite` (a value
+of several arguments - a vector, a pose - is left out whole).
 The structure (sizes, padding, nesting, type tags) is checked before python-osc
 sees a byte (see `oscframe`): a malformed datagram is dropped whole and counted
 in `errors`, with the reason in `last_error`.
 """
 
 from __future__ import annotations
+
+import math
 
 from ..base import Sample
 from ..errors import require
@@ -118,12 +122,21 @@ class Osc(Decoder):
             self.ignored += 1
             return
         ch = address.lstrip("/").replace("/", ".")
+        bad = sum(not math.isfinite(v) for v in nums)
+        self.nonfinite += bad
         if self.vectors and len(nums) > 1:
-            out.append(Sample(ch, tuple(nums), t, dt))
+            if not bad:
+                out.append(Sample(ch, tuple(nums), t, dt))
             return
-        out.append(Sample(ch, nums[0], t, dt))
-        for k in range(1, len(nums)):
-            out.append(Sample(f"{ch}.{k}", nums[k], t, dt))
+        for k, v in enumerate(nums):  # a NaN argument leaves a gap: the others keep their names
+            if not bad or math.isfinite(v):
+                out.append(Sample(f"{ch}.{k}" if k else ch, v, t, dt))
+
+    def _finite(self, vals: list) -> bool:
+        """True when all of `vals` are finite; else counts the bad ones (the caller drops the group)."""
+        bad = sum(not math.isfinite(v) for v in vals)
+        self.nonfinite += bad
+        return not bad
 
 
 class Vmc(Osc):
@@ -138,8 +151,11 @@ class Vmc(Osc):
     def _message(self, address: str, p: list, t: int, dt, out: list) -> None:
         try:
             if address == "/VMC/Ext/Blend/Val":
+                v = float(p[1])
+                if not self._finite([v]):
+                    return
                 if len(self.pending) < 4096:
-                    self.pending[arkit_name(str(p[0]))] = float(p[1])
+                    self.pending[arkit_name(str(p[0]))] = v
             elif address == "/VMC/Ext/Blend/Apply":
                 out += [Sample(k, v, t, dt) for k, v in self.pending.items()]
                 self.pending.clear()
@@ -149,14 +165,21 @@ class Vmc(Osc):
                 vals = [float(v) for v in p[1:8]]
                 if len(vals) < 7:
                     raise ValueError("pose needs 7 floats")
-                out += [Sample(f"{prefix}.{c}", v, t, dt) for c, v in zip(POSE, vals)]
+                if self._finite(vals):
+                    out += [Sample(f"{prefix}.{c}", v, t, dt) for c, v in zip(POSE, vals)]
                 if root and len(p) >= 14:
-                    out += [Sample(f"root.{c}", float(v), t, dt) for c, v in zip(ROOT_EXTRA, p[8:14])]
+                    extra = [float(v) for v in p[8:14]]
+                    if self._finite(extra):
+                        out += [Sample(f"root.{c}", v, t, dt) for c, v in zip(ROOT_EXTRA, extra)]
             elif address == "/VMC/Ext/OK":
                 names = ("loaded", "calibration_state", "calibration_mode")
-                out += [Sample(n, float(v), t, dt) for n, v in zip(names, p[:3])]
+                vals = [float(v) for v in p[:3]]
+                if self._finite(vals):
+                    out += [Sample(n, v, t, dt) for n, v in zip(names, vals)]
             elif address == "/VMC/Ext/T":
-                out.append(Sample("time", float(p[0]), t, float(p[0])))
+                v = float(p[0])
+                if self._finite([v]):
+                    out.append(Sample("time", v, t, v))
             else:
                 self.ignored += 1
         except (IndexError, TypeError, ValueError):
