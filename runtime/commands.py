@@ -58,6 +58,10 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", default="1280x720", type=_size, help="WIDTHxHEIGHT (default 1280x720)")
     p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None,
                    help="blend backend (default: auto, or $MIMESYS_BLEND)")
+    p.add_argument("--msaa", type=_msaa, default=None, metavar="N",
+                   help="MSAA samples per pixel, 0 = off (default: 2x supersampling, with 4x MSAA on a GPU)")
+    p.add_argument("--supersample", type=_supersample, default=None, metavar="F",
+                   help="render F times the pixels and filter down, 1 = off (e.g. 2 or 4)")
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -68,6 +72,26 @@ def _size(text: str) -> tuple[int, int]:
     if not (16 <= w <= 16384 and 16 <= h <= 16384):
         raise argparse.ArgumentTypeError(f"size {w}x{h} out of range 16..16384")
     return w, h
+
+
+def _msaa(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--msaa takes a sample count (0, 2, 4, 8...), got {text!r}") from None
+    if not 0 <= n <= 64:
+        raise argparse.ArgumentTypeError(f"--msaa {n}: expected 0 (off) to 64")
+    return n
+
+
+def _supersample(text: str) -> float:
+    try:
+        f = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--supersample takes a factor (1 = off, 2, 4), got {text!r}") from None
+    if not (f == f and 1.0 <= f <= 16.0):
+        raise argparse.ArgumentTypeError(f"--supersample {text}: expected a factor from 1 (off) to 16")
+    return f
 
 
 def _progress(i: int, n: int) -> None:
@@ -84,7 +108,7 @@ def _report(report, what: str) -> None:
         print(f"wrote {sum(1 for f in frames if f.parent == d)} PNG frames to {d}/")
     print(f"{what}: {report.frames} frames in {report.seconds:.2f} s = {report.fps:.1f} frames/s")
     print(f"blend: {report.backend}")
-    print(f"renderer: {report.renderer}" + (f", {report.msaa}x MSAA" if report.msaa else ""))
+    print(f"renderer: {report.renderer}" + (f", anti-aliasing: {report.aa}" if report.renderer != "none" else ""))
     if report.dropped:
         print(f"dropped frames: {report.dropped}")
 
@@ -112,7 +136,7 @@ def cmd_render(args) -> int:
         rig.mesh, library, lambda t: tl.weight_vector(t, library),
         duration=args.duration if args.duration is not None else tl.duration, fps=args.fps,
         outputs=args.output, size=args.size, blend=args.blend, positions_path=args.positions,
-        on_frame=_progress,
+        on_frame=_progress, msaa=args.msaa, supersample=args.supersample,
     )
     _report(report, "render")
     return 0
@@ -136,7 +160,8 @@ def cmd_demo(args) -> int:
     if outputs == ["window://"]:
         try:
             report = play_window(rig.mesh, library, weights_at, duration=args.duration, loop_length=tl.duration,
-                                 size=args.size, blend=args.blend, title="Mimesys — the Frog")
+                                 size=args.size, blend=args.blend, title="Mimesys — the Frog",
+                                 msaa=args.msaa, supersample=args.supersample)
             _report(report, "window")
             return 0
         except RigError:
@@ -148,6 +173,7 @@ def cmd_demo(args) -> int:
     report = render_timeline(
         rig.mesh, library, weights_at, duration=args.duration if args.duration is not None else tl.duration,
         fps=args.fps, outputs=outputs, size=args.size, blend=args.blend, contact_sheet=sheet, on_frame=_progress,
+        msaa=args.msaa, supersample=args.supersample,
     )
     _report(report, "demo")
     return 0

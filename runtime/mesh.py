@@ -18,7 +18,8 @@ import numpy as np
 
 from .errors import RigError
 
-__all__ = ["Mesh", "load_mesh", "vertex_normals", "displaced_normals", "read_obj_positions"]
+__all__ = ["Mesh", "load_mesh", "vertex_normals", "displaced_normals", "read_obj_positions", "srgb_to_linear",
+           "linear_to_srgb"]
 
 
 @dataclass(eq=False)
@@ -27,7 +28,8 @@ class Mesh:
 
     vertices : (V, 3) float32, in the file's order
     faces    : (F, 3) int32, counter-clockwise
-    colors   : (V, 4) float32 in 0..1, optional per-vertex RGBA
+    colors   : (V, 4) float32 in 0..1, optional per-vertex RGBA, **linear** RGB (glTF's
+               COLOR_0 convention; 8-bit sRGB colours of PLY files are decoded on load)
     name     : where it came from (a path or a generator name), for messages
     """
 
@@ -129,6 +131,18 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     length = np.linalg.norm(n, axis=-1, keepdims=True)
     out = np.where(length > 0, n / np.maximum(length, 1e-30), np.array([0, 0, 1], np.float32))
     return out.astype(np.float32)
+
+
+def srgb_to_linear(c) -> np.ndarray:
+    """sRGB-encoded values in 0..1 → linear light (IEC 61966-2-1), float64 array."""
+    c = np.asarray(c, np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(c) -> np.ndarray:
+    """Linear light in 0..1 → sRGB-encoded values (IEC 61966-2-1), float64 array."""
+    c = np.clip(np.asarray(c, np.float64), 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
 
 
 def displaced_normals(vertices: np.ndarray, faces: np.ndarray, indices: np.ndarray,
@@ -241,6 +255,7 @@ def _load_trimesh(path: Path, kind: str) -> Mesh:
     vc = getattr(getattr(tm, "visual", None), "vertex_colors", None)
     if vc is not None and len(vc) == len(verts) and getattr(tm.visual, "kind", None) == "vertex":
         colors = np.asarray(vc, np.float32) / 255.0
+        colors[:, :3] = srgb_to_linear(colors[:, :3])  # PLY's 8-bit colours are display (sRGB) values
     return Mesh(verts, faces, colors=colors, name=str(path))
 
 

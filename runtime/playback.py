@@ -31,6 +31,7 @@ class PlaybackReport:
     renderer: str = "none"
     seconds: float = 0.0
     msaa: int = 0
+    aa: str = "off"  # the renderer's anti-aliasing in words
     dropped: int = 0
 
     @property
@@ -41,12 +42,14 @@ class PlaybackReport:
 def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, duration: float, fps: float,
                     outputs: list[str], size=(1280, 720), blend: str | None = None,
                     positions_path: str | os.PathLike | None = None, contact_sheet: str | os.PathLike | None = None,
-                    transparent: bool | None = None, on_frame=None) -> PlaybackReport:
+                    transparent: bool | None = None, on_frame=None, msaa: int | None = None,
+                    supersample: float | None = None) -> PlaybackReport:
     """Render frames i = 0 .. round(duration·fps) at t = i / fps to every output URL.
 
     positions_path : write ``positions`` and ``normals`` (frames, V, 3) float32 in the mesh's
                      vertex order (npz): the normals are those the renderer shades with
     transparent    : clear to alpha 0 (default: when an output is keyfill://)
+    msaa, supersample : anti-aliasing (see Renderer; both None = the renderer's auto choice)
     Only null:// outputs and no contact sheet: blends on the cpu without any GL context.
     """
     from .outputs import open_output, parse_output_url
@@ -67,10 +70,12 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
     blender = Blender(mesh, library, backend=blend, ctx=hc.ctx if hc else None)
     report.backend = blender.describe()
     if hc:
-        renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=size, transparent=transparent)
+        renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=size, transparent=transparent,
+                            samples=msaa, supersample=supersample)
         reader = renderer.reader()
         report.renderer = str(hc.ctx.info.get("GL_RENDERER"))
         report.msaa = renderer.samples
+        report.aa = renderer.aa
     outs = [open_output(s, width=size[0], height=size[1], fps=fps, alpha=transparent) for s in specs]
     positions = np.empty((n_frames, mesh.n_vertices, 3), np.float32) if positions_path else None
     normals = np.empty((n_frames, mesh.n_vertices, 3), np.float32) if positions_path else None
@@ -165,17 +170,24 @@ def write_contact_sheet(path, images: list[np.ndarray], columns: int = 4, thumb_
 
 
 def play_window(mesh: Mesh, library: Library, weights_at: WeightsAt, *, duration: float | None, loop_length: float,
-                size=(1280, 720), blend: str | None = None, title: str = "Mimesys") -> PlaybackReport:
-    """Show the timeline in a window in real time, looping, until closed or `duration` seconds pass."""
+                size=(1280, 720), blend: str | None = None, title: str = "Mimesys", msaa: int | None = None,
+                supersample: float | None = None, on_frame=None) -> PlaybackReport:
+    """Show the timeline in a window in real time, looping, until closed or `duration` seconds pass.
+
+    on_frame(i, window) : called after frame i is on the window's back buffer, before the
+    swap (``window.read_screen()`` reads what is shown).
+    """
     from .render import Renderer, WindowContext
 
     wc = WindowContext(size, title=title)
     report = PlaybackReport()
     blender = Blender(mesh, library, backend=blend, ctx=wc.ctx)
-    renderer = Renderer(wc.ctx, mesh, blender.vertex_buffer, size=wc.size)
+    aa = dict(samples=msaa, supersample=supersample)
+    renderer = Renderer(wc.ctx, mesh, blender.vertex_buffer, size=wc.size, **aa)
     report.backend = blender.describe()
     report.renderer = str(wc.ctx.info.get("GL_RENDERER"))
     report.msaa = renderer.samples
+    report.aa = renderer.aa
     start = time.perf_counter()
     try:
         while wc.poll():
@@ -185,13 +197,16 @@ def play_window(mesh: Mesh, library: Library, weights_at: WeightsAt, *, duration
             if tuple(wc.size) != renderer.size and min(wc.size) > 0:  # the window was resized
                 camera = renderer.camera
                 renderer.release()
-                renderer = Renderer(wc.ctx, mesh, blender.vertex_buffer, size=wc.size)
+                renderer = Renderer(wc.ctx, mesh, blender.vertex_buffer, size=wc.size, **aa)
                 renderer.camera = camera
             d_yaw, d_pitch, zoom = wc.take_input()
             renderer.camera.orbit(d_yaw, d_pitch)
             renderer.camera.zoom(zoom)
             blender.update(weights_at(now % loop_length if loop_length > 0 else now))
-            wc.present(renderer.render())
+            wc.show(renderer.render())
+            if on_frame:
+                on_frame(report.frames, wc)
+            wc.swap()
             report.frames += 1
     finally:
         report.seconds = time.perf_counter() - start

@@ -129,3 +129,9 @@ def render_positions(rig_dir, names, rows):
     assert r.returncode == 0, r.stderr
     with np.load(out, allow_pickle=False) as z:
         return z["positions"]
+
+
+def srgb_decode(c) -> np.ndarray:
+    """sRGB-encoded 0..1 → linear light, from IEC 61966-2-1 (written here, not imported)."""
+    c = np.asarray(c, np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)

@@ -112,8 +112,24 @@ class WindowContext:
         return not self.glfw.window_should_close(self.window)
 
     def present(self, fbo) -> None:
+        """Show the frame in `fbo` (the renderer's output): copy it to the window and swap."""
+        self.show(fbo)
+        self.swap()
+
+    def show(self, fbo) -> None:
+        """Copy the frame to the window's back buffer (``swap()`` shows it)."""
         self.ctx.copy_framebuffer(self.ctx.screen, fbo)
+
+    def swap(self) -> None:
         self.glfw.swap_buffers(self.window)
+
+    def read_screen(self) -> "np.ndarray":
+        """(H, W, 3) uint8 of the window's back buffer, top row first (after show(), before swap())."""
+        import numpy as np
+
+        w, h = self.glfw.get_framebuffer_size(self.window)
+        data = self.ctx.screen.read(viewport=(0, 0, w, h), components=3, alignment=1)
+        return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1].copy()
 
     def release(self) -> None:
         self.ctx.release()

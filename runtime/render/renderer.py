@@ -1,4 +1,4 @@
-"""Draws a blended character: MSAA target, toon shading with rim light, async readback.
+"""Draws a blended character: anti-aliased target, toon shading with rim light, async readback.
 
 The renderer draws from the blender's vertex buffer ((V, 6) float32 positions and
 normals) plus a static colour buffer and index buffer; it never copies vertices.
@@ -12,14 +12,14 @@ import numpy as np
 
 from ..errors import RenderError
 from ..gl import is_software, unbind_framebuffer
-from ..mesh import Mesh
+from ..mesh import Mesh, srgb_to_linear
 from ..shaders import load_shader
 from .camera import Camera
 
-__all__ = ["Renderer", "FrameReader", "DEFAULT_COLOR"]
+__all__ = ["Renderer", "FrameReader", "DEFAULT_COLOR", "resolve_aa", "srgb_to_linear"]
 
-DEFAULT_COLOR = (0.62, 0.78, 0.55, 1.0)
-BACKGROUND_TOP = (0.36, 0.52, 0.72)
+DEFAULT_COLOR = (0.62, 0.78, 0.55, 1.0)  # sRGB-encoded, for meshes without vertex colours
+BACKGROUND_TOP = (0.36, 0.52, 0.72)  # the studio gradient, sRGB-encoded (drawn as is)
 BACKGROUND_BOTTOM = (0.10, 0.14, 0.22)
 
 
@@ -71,60 +71,116 @@ class FrameReader:
 
 
 class Renderer:
-    """Renders one mesh from a (V, 6) vertex buffer into an MSAA framebuffer and resolves it.
+    """Renders one mesh from a (V, 6) vertex buffer, anti-aliased, into a single-sample RGBA8 target.
 
-    size        : (width, height) pixels
-    samples     : MSAA samples (clamped to what the GL allows; 0 = off); None = auto: 4 on a
-                  hardware GL, 0 on a software renderer, where 4x MSAA costs ~10 ms a 720p frame
-    transparent : clear to alpha 0 (key+fill) instead of drawing the studio background
+    size        : (width, height) output pixels
+    samples     : MSAA samples per pixel (clamped to what the GL allows; 0 = off)
+    supersample : render at this many times the output's pixels (√f per axis) and area-filter
+                  down (1 = off); 4 is an exact 2×2 box
+    (both None = auto: 2× supersampling, plus MSAA 4 on a hardware GL, where it costs next
+    to nothing; naming one turns the other off). Few samples on a regular grid (MSAA 4,
+    4× supersampling) leave short 0|255 runs where an edge runs almost along a pixel row;
+    the 2× area filter's footprint (√2 render pixels a side) never lines up with the
+    render grid, so every outline pixel has partial coverage nearby.
+    transparent : clear to alpha 0 (key+fill) instead of drawing the studio background;
+                  the output has straight alpha with soft (partial) edges
+    background  : optional (H, W, 3|4) uint8 plate (top row first) drawn instead of the
+                  studio gradient on opaque frames; what a keyer's background would be
+    cull        : cull back faces; None = unless the mesh is double-sided or open
+
+    Shading is in linear light (glTF vertex colours are linear) and the output is
+    sRGB-encoded; edges are averaged in that encoded space, as keyers mix. The character
+    is always drawn premultiplied over a transparent clear and the background is added
+    in the last pass at output resolution, so an opaque frame is exactly the key+fill
+    frame composited over the same background (see compose.frag).
     """
 
     def __init__(self, ctx, mesh: Mesh, vertex_buffer, *, size=(1280, 720), samples: int | None = None,
-                 transparent: bool = False, toon: bool = True):
+                 supersample: float | None = None, transparent: bool = False, background=None,
+                 cull: bool | None = None, toon: bool = True):
         self.ctx = ctx
         self.size = (int(size[0]), int(size[1]))
         self.transparent = transparent
-        max_samples = int(ctx.info.get("GL_MAX_SAMPLES", 4) or 0)
-        if samples is None:
-            samples = 0 if is_software(ctx) else 4
-        self.samples = min(int(samples), max_samples) if samples else 0
+        self.samples, self.supersample = resolve_aa(ctx, samples, supersample)
+        scale = float(np.sqrt(self.supersample))
+        self.render_size = (max(1, int(round(self.size[0] * scale))), max(1, int(round(self.size[1] * scale))))
+        self.cull = (not getattr(mesh, "double_sided", False)) if cull is None else bool(cull)
         w, h = self.size
+        self._objects: list = []
         try:
-            self._color = ctx.renderbuffer(self.size, 4, samples=self.samples)
-            self._depth = ctx.depth_renderbuffer(self.size, samples=self.samples)
+            # RGBA8 throughout: half floats measured no closer to the keyed composite (both
+            # within 1 LSB) and slower on llvmpipe
+            self._color = ctx.renderbuffer(self.render_size, 4, samples=self.samples)
+            self._depth = ctx.depth_renderbuffer(self.render_size, samples=self.samples)
             self.msaa = ctx.framebuffer(color_attachments=[self._color], depth_attachment=self._depth)
-            self._resolved_tex = ctx.texture(self.size, 4)
+            self._resolved_tex = ctx.texture(self.render_size, 4)
+            self._resolved_tex.filter = (ctx.NEAREST, ctx.NEAREST)
             self.resolved = ctx.framebuffer(color_attachments=[self._resolved_tex])
-            self._extra = []
-            if transparent:  # a second pass turns the premultiplied resolve into straight alpha
-                self._straight_rb = ctx.renderbuffer(self.size, 4)
-                self.output = ctx.framebuffer(color_attachments=[self._straight_rb])
-                self.un_program = ctx.program(vertex_shader=load_shader("background.vert"),
-                                              fragment_shader=load_shader("unpremultiply.frag"))
-                self.un_vao = ctx.vertex_array(self.un_program, [])
-                self._extra = [self.un_vao, self.un_program, self.output, self._straight_rb]
-            else:
-                self.output = self.resolved
+            self._out_rb = ctx.renderbuffer(self.size, 4)
+            self.output = ctx.framebuffer(color_attachments=[self._out_rb])
+            self._objects += [self.msaa, self.resolved, self.output, self._color, self._depth,
+                              self._resolved_tex, self._out_rb]
         except Exception as exc:
-            raise RenderError(f"cannot create a {w}x{h} framebuffer with {self.samples} samples: {exc}") from exc
+            raise RenderError(f"cannot create a {self.render_size[0]}x{self.render_size[1]} framebuffer with "
+                              f"{self.samples} samples: {exc}") from exc
         self.program = ctx.program(vertex_shader=load_shader("character.vert"),
                                    fragment_shader=load_shader("character.frag"))
-        self.bg_program = ctx.program(vertex_shader=load_shader("background.vert"),
-                                      fragment_shader=load_shader("background.frag"))
-        self.bg_program["u_top"] = BACKGROUND_TOP
-        self.bg_program["u_bottom"] = BACKGROUND_BOTTOM
-        self.bg_vao = ctx.vertex_array(self.bg_program, [])
-        colors = mesh.colors if mesh.colors is not None else np.tile(np.float32(DEFAULT_COLOR), (mesh.n_vertices, 1))
-        self.color_buffer = ctx.buffer(np.ascontiguousarray(colors, np.float32).tobytes())
+        scale_max = max(self.render_size[0] / w, self.render_size[1] / h)
+        taps = 1 if self.render_size == self.size else int(np.ceil(scale_max - 1e-9)) + (scale_max % 1 > 1e-9)
+        self._plate = None
+        if not transparent and background is not None:
+            self._plate = self._plate_texture(background)
+            self._objects.append(self._plate)
+        mode = 0 if transparent else 2 if self._plate is not None else 1
+        source = load_shader("compose.frag").replace(
+            "#version 330\n", f"#version 330\n#define TAPS {taps}\n#define MODE {mode}\n", 1)
+        self.compose = ctx.program(vertex_shader=load_shader("fullscreen.vert"), fragment_shader=source)
+        uniforms = {"u_frame": 0, "u_plate": 1, "u_scale": (self.render_size[0] / w, self.render_size[1] / h),
+                    "u_top": BACKGROUND_TOP, "u_bottom": BACKGROUND_BOTTOM}
+        for name, value in uniforms.items():
+            if name in self.compose:  # the compiler drops what this variant does not use
+                self.compose[name] = value
+        self.compose_vao = ctx.vertex_array(self.compose, [])
+        self._objects += [self.compose_vao, self.compose, self.program]
+        if mesh.colors is not None:
+            colors = np.ascontiguousarray(mesh.colors, np.float32)
+        else:
+            colors = np.tile(np.float32([*srgb_to_linear(DEFAULT_COLOR[:3]), DEFAULT_COLOR[3]]), (mesh.n_vertices, 1))
+        self.color_buffer = ctx.buffer(colors.tobytes())
         self.index_buffer = ctx.buffer(mesh.faces.astype(np.uint32).tobytes())
+        self._objects += [self.color_buffer, self.index_buffer]
+        self.vao = None
         self.set_vertex_buffer(vertex_buffer)
         self.program["u_key_dir"] = tuple(_unit([0.45, 0.65, 0.62]))
-        self.program["u_rim_color"] = (0.75, 0.9, 1.0)
+        self.program["u_rim_color"] = tuple(srgb_to_linear((0.75, 0.9, 1.0)))
         self.program["u_rim_strength"] = 0.45
         self.program["u_toon"] = 1.0 if toon else 0.0
         self.camera = Camera.framing(mesh.bounds, aspect=w / h)
 
+    def _plate_texture(self, image):
+        img = np.asarray(image)
+        w, h = self.size
+        if img.dtype != np.uint8 or img.ndim != 3 or img.shape[:2] != (h, w) or img.shape[2] not in (3, 4):
+            raise ValueError(f"background must be ({h}, {w}, 3|4) uint8, got {img.shape} {img.dtype}")
+        rgba = np.full((h, w, 4), 255, np.uint8)
+        rgba[..., : img.shape[2]] = img
+        tex = self.ctx.texture(self.size, 4, np.ascontiguousarray(rgba[::-1]).tobytes())
+        tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+        return tex
+
+    @property
+    def aa(self) -> str:
+        """What anti-aliasing this renderer does, in words ('4x MSAA', '2x supersampling', 'off')."""
+        parts = []
+        if self.samples:
+            parts.append(f"{self.samples}x MSAA")
+        if self.supersample > 1:
+            parts.append(f"{self.supersample:g}x supersampling ({self.render_size[0]}x{self.render_size[1]})")
+        return " + ".join(parts) or "off"
+
     def set_vertex_buffer(self, vertex_buffer) -> None:
+        if self.vao is not None:
+            self.vao.release()
         self.vao = self.ctx.vertex_array(
             self.program,
             [(vertex_buffer, "3f 3f", "in_pos", "in_nrm"), (self.color_buffer, "4f", "in_color")],
@@ -137,23 +193,20 @@ class Renderer:
         cam = camera or self.camera
         ctx = self.ctx
         self.msaa.use()
-        ctx.viewport = (0, 0, *self.size)
-        if self.transparent:
-            self.msaa.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        else:
-            # (drawing it after the character on the far plane measured no faster on llvmpipe)
-            self.msaa.clear(*BACKGROUND_BOTTOM, 1.0, depth=1.0)
-            self.bg_vao.render(ctx.TRIANGLES, vertices=3)
-        ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+        ctx.viewport = (0, 0, *self.render_size)
+        self.msaa.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE if self.cull else ctx.DEPTH_TEST)
         self.program["u_view"].write(cam.view().T.tobytes())
         self.program["u_proj"].write(cam.projection(self.size[0] / self.size[1]).T.tobytes())
         self.vao.render(ctx.TRIANGLES)
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
-        ctx.copy_framebuffer(self.resolved, self.msaa)
-        if self.transparent:
-            self.output.use()
-            self._resolved_tex.use(0)
-            self.un_vao.render(ctx.TRIANGLES, vertices=3)
+        ctx.copy_framebuffer(self.resolved, self.msaa)  # the MSAA resolve (a blit) when samples > 0
+        self.output.use()
+        ctx.viewport = (0, 0, *self.size)
+        self._resolved_tex.use(0)
+        if self._plate is not None:
+            self._plate.use(1)
+        self.compose_vao.render(ctx.TRIANGLES, vertices=3)
         return self.output
 
     def reader(self) -> FrameReader:
@@ -166,9 +219,25 @@ class Renderer:
 
     def release(self) -> None:
         unbind_framebuffer(self.ctx)
-        for obj in (self.vao, self.bg_vao, self.program, self.bg_program, self.color_buffer, self.index_buffer,
-                    self.msaa, self.resolved, self._color, self._depth, self._resolved_tex, *self._extra):
+        for obj in (self.vao, *self._objects):
             obj.release()
+        self._objects = []
+
+
+def resolve_aa(ctx, samples: int | None, supersample: float | None) -> tuple[int, float]:
+    """(MSAA samples, supersampling factor) for a context: the auto choice when both are
+    None (see Renderer), otherwise what was asked with the other off; samples are clamped
+    to GL_MAX_SAMPLES."""
+    if samples is None and supersample is None:
+        samples, supersample = (0, 2.0) if is_software(ctx) else (4, 2.0)
+    samples = int(samples or 0)
+    supersample = float(1.0 if supersample is None else supersample)
+    if samples < 0:
+        raise ValueError(f"MSAA samples must be 0 (off) or more, got {samples}")
+    if not (np.isfinite(supersample) and 1.0 <= supersample <= 16.0):
+        raise ValueError(f"supersample must be a factor from 1 (off) to 16, got {supersample:g}")
+    max_samples = int(ctx.info.get("GL_MAX_SAMPLES", 4) or 0)
+    return (min(samples, max_samples) if samples else 0), supersample
 
 
 def _unit(v) -> np.ndarray:

@@ -102,14 +102,54 @@ def test_rig_check_reports_each_problem(rig, tmp_path):
     assert "line brow: anchor(s) [99999] are not vertices" in r.stdout
 
 
-def test_keyfill_output_carries_the_alpha_a_keyer_needs(rig, tmp_path):
-    av = pytest.importorskip("av")
+def _first_frame(path):
+    import av
+
+    with av.open(str(path)) as c:
+        return next(c.decode(c.streams.video[0])).to_ndarray(format="rgba")
+
+
+def test_keyfill_straight_and_premultiplied_fills_differ_as_a_keyer_expects(rig, tmp_path):
+    """Catches a key with only hard 0/255 edges (so straight and premultiplied fills would be the
+    same file), and a premultiplied fill that is not colour × alpha of the straight one."""
+    pytest.importorskip("av")
     d, _, _ = rig
-    out = tmp_path / "key.mov"
-    r = run("render", d, "--weights", d / "t.csv", "--output", f"keyfill://{out}", "--fps", 2, "--size", "160x90")
+    straight, premul = tmp_path / "straight.mov", tmp_path / "premul.mov"
+    r = run("render", d, "--weights", d / "t.csv", "--fps", 2, "--size", "160x90",
+            "--output", f"keyfill://{straight}?codec=png", "--output", f"keyfill://{premul}?codec=png&fill=premultiplied")
     assert r.returncode == 0, r.stderr
-    with av.open(str(out)) as c:
-        frame = next(c.decode(c.streams.video[0])).to_ndarray(format="rgba")
-    assert frame.shape == (90, 160, 4)
-    assert frame[0, 0, 3] == 0 and frame[2, 80, 3] <= 2  # the studio background is keyed out
-    assert frame[45, 80, 3] >= 253  # the character is opaque
+    assert "anti-aliasing: 2x supersampling" in r.stdout or "MSAA" in r.stdout
+    s, p = _first_frame(straight), _first_frame(premul)
+    assert s.shape == p.shape == (90, 160, 4)
+    assert s[0, 0, 3] == 0 and s[2, 80, 3] == 0  # the studio background is keyed out
+    assert s[45, 80, 3] == 255  # the character is opaque
+    np.testing.assert_array_equal(s[..., 3], p[..., 3])  # one key for both fills
+    a = s[..., 3:4].astype(np.int64)
+    partial = (a[..., 0] > 0) & (a[..., 0] < 255)
+    assert partial.sum() > 100  # soft edges along the outline
+    expect = (s[..., :3].astype(np.int64) * a + 127) // 255  # round(c·a/255), written out here
+    assert np.abs(p[..., :3].astype(np.int64) - expect).max() <= 1
+    assert (np.abs(p[..., :3].astype(int) - s[..., :3])[partial].max(axis=1) > 8).mean() > 0.5
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--msaa", "x"], "--msaa takes a sample count"),
+    (["--supersample", "0.5"], "expected a factor from 1 (off) to 16"),
+])
+def test_bad_anti_aliasing_arguments(rig, tmp_path, args, message):
+    """Catches AA options that crash or are silently ignored when malformed."""
+    d, _, _ = rig
+    r = run("render", d, "--weights", d / "t.csv", "--output", "null://", *args)
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_msaa_and_supersample_reach_the_renderer(rig, tmp_path):
+    """Catches --msaa / --supersample parsed but not used."""
+    d, _, _ = rig
+    r = run("render", d, "--weights", d / "t.csv", "--fps", 1, "--size", "64x36", "--output",
+            f"png://{tmp_path}/f/", "--msaa", "0", "--supersample", "4")
+    assert r.returncode == 0, r.stderr
+    assert "anti-aliasing: 4x supersampling (128x72)" in r.stdout
+    r = run("render", d, "--weights", d / "t.csv", "--fps", 1, "--size", "64x36", "--output",
+            f"png://{tmp_path}/g/", "--msaa", "0")
+    assert r.returncode == 0 and "anti-aliasing: off" in r.stdout

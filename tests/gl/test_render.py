@@ -23,6 +23,7 @@ def _renderer(gl_ctx, mesh, **kw):
 
 @pytest.mark.parametrize("aspect", [16 / 9, 1.0, 9 / 16])
 def test_camera_framing_fills_the_view_with_the_whole_mesh(mesh, aspect):
+    """Catches a camera that crops the character or leaves it tiny."""
     cam = Camera.framing(mesh.bounds * [1.5, 1.0, 0.8], aspect=aspect)
     verts = mesh.vertices * [1.5, 1.0, 0.8]
     clip = np.c_[verts, np.ones(len(verts))] @ (cam.projection(aspect) @ cam.view()).T
@@ -34,6 +35,7 @@ def test_camera_framing_fills_the_view_with_the_whole_mesh(mesh, aspect):
 
 
 def test_frame_shows_the_character_over_the_background(gl_ctx, mesh):
+    """Catches a frame without the character or the studio background where they belong."""
     blender, r = _renderer(gl_ctx, mesh, samples=4)
     r.render()
     img = r.read()
@@ -47,6 +49,7 @@ def test_frame_shows_the_character_over_the_background(gl_ctx, mesh):
 
 
 def test_transparent_frames_have_straight_alpha_for_keying(gl_ctx, mesh):
+    """Catches premultiplied colour leaking into the straight-alpha output (dark fringes)."""
     blender, r = _renderer(gl_ctx, mesh, samples=4, transparent=True)
     r.render()
     img = r.read()
@@ -59,7 +62,74 @@ def test_transparent_frames_have_straight_alpha_for_keying(gl_ctx, mesh):
     r.release(), blender.release()
 
 
+@pytest.fixture(scope="module")
+def frog():
+    from runtime.rig import load_rig
+
+    rig = load_rig("frog")
+    return rig.mesh, rig.library
+
+
+AA = [{}, {"samples": 4}, {"supersample": 4}, {"supersample": 2}]
+
+
+def _frog_frames(gl_ctx, frog, size, background, **aa):
+    mesh, lib = frog
+    blender = Blender(mesh, lib, backend="cpu", ctx=gl_ctx)
+    blender.update(lib.weight_vector({"jaw_open": 0.6, "smile_l": 0.7}))
+    key = Renderer(gl_ctx, mesh, blender.vertex_buffer, size=size, transparent=True, **aa)
+    opaque = Renderer(gl_ctx, mesh, blender.vertex_buffer, size=size, background=background, **aa)
+    key.render()
+    opaque.render()
+    frames = key.read(), opaque.read(), key.aa
+    key.release(), opaque.release(), blender.release()
+    return frames
+
+
+def _test_plate(w, h) -> np.ndarray:
+    y, x = np.mgrid[0:h, 0:w]
+    return np.stack([x * 255 / w, y * 255 / h, 128 + 100 * np.sin(x / 9.0) * np.cos(y / 7.0)], -1).round().astype(np.uint8)
+
+
+@pytest.mark.parametrize("aa, whole", [({}, True), ({"supersample": 2}, True), ({"samples": 4}, False),
+                                       ({"supersample": 4}, False)], ids=["auto", "ss2", "msaa4", "ss4"])
+def test_key_has_partial_alpha_along_the_whole_silhouette(gl_ctx, frog, aa, whole):
+    """Catches a key whose alpha is only 0 or 255 along the outline (stair-stepped edges in a
+    broadcast keyer): with the default, every outline pixel has partly covered pixels within
+    2 pixels; regular 4-sample grids may miss short runs along near-horizontal edges (< 5 %)."""
+    from scipy import ndimage
+
+    key, _, what = _frog_frames(gl_ctx, frog, (320, 180), None, **aa)
+    assert what != "off"
+    a = key[..., 3]
+    inside = a > 0
+    outline = inside & ndimage.binary_dilation(~inside, np.ones((3, 3), bool))
+    partial = (a > 0) & (a < 255)
+    near = ndimage.binary_dilation(partial, np.ones((5, 5), bool))
+    assert outline.sum() > 500
+    missed = int((outline & ~near).sum())
+    allowed = 0 if whole else 0.05 * outline.sum()
+    assert missed <= allowed, f"{what}: {missed} of {int(outline.sum())} outline pixels have hard edges"
+
+
+@pytest.mark.parametrize("aa", AA, ids=["auto", "msaa4", "ss4", "ss2"])
+def test_key_and_fill_composite_to_the_opaque_frame_within_one_lsb(gl_ctx, frog, aa):
+    """Catches a fill or key that a keyer cannot composite back into the picture (wrong
+    premultiplication, a key from other samples than the fill, a background mixed in):
+    fill·key + plate·(1 − key) must equal the opaque frame over the same plate within 1 LSB."""
+    w, h = 320, 180
+    plate = _test_plate(w, h)
+    key, opaque, what = _frog_frames(gl_ctx, frog, (w, h), plate, **aa)
+    a = key[..., 3:4].astype(np.float64) / 255.0
+    composite = np.round(key[..., :3] * a + plate * (1.0 - a))
+    err = np.abs(composite - opaque[..., :3])
+    assert ((a > 0) & (a < 1)).sum() > 300  # the edges really are soft
+    assert err.max() <= 1, f"{what}: {int((err > 1).sum())} channels off by more than 1, max {err.max()}"
+    assert (opaque[..., 3] == 255).all()
+
+
 def test_double_buffered_reader_returns_every_frame_in_order(gl_ctx, mesh):
+    """Catches the pixel-buffer ping-pong losing, repeating or reordering frames."""
     blender, r = _renderer(gl_ctx, mesh)
     reader = r.reader()
     got = []
@@ -74,3 +144,25 @@ def test_double_buffered_reader_returns_every_frame_in_order(gl_ctx, mesh):
     r.render()
     assert np.array_equal(got[-1][1], r.read())  # the same frame read synchronously
     reader.release(), r.release(), blender.release()
+
+
+def test_vertex_colours_are_linear_light_and_the_output_is_srgb(gl_ctx, mesh):
+    """Catches glTF's linear COLOR_0 shown as if it were sRGB: at the sphere's centre (no rim, no
+    specular with alpha 0) two colours' decoded outputs keep the ratio of their linear values."""
+    from runtime.mesh import Mesh
+    from tests.helpers import srgb_decode
+
+    out = []
+    for level in (0.2, 0.6):
+        colors = np.zeros((mesh.n_vertices, 4), np.float32)
+        colors[:, :3] = level  # alpha 0: no specular
+        m = Mesh(mesh.vertices, mesh.faces, colors=colors)
+        blender = Blender(m, Library(m.n_vertices), backend="cpu", ctx=gl_ctx)
+        r = Renderer(gl_ctx, m, blender.vertex_buffer, size=(64, 64), samples=0, toon=False)
+        r.camera.yaw, r.camera.pitch = 0.0, 0.0
+        r.render()
+        out.append(r.read()[32, 32, :3].astype(np.float64) / 255.0)
+        r.release(), blender.release()
+    ratio = srgb_decode(out[0]) / srgb_decode(out[1])
+    assert np.allclose(ratio, 0.2 / 0.6, atol=0.02), ratio
+    assert not np.allclose(out[0] / out[1], 0.2 / 0.6, atol=0.05)  # encoded values are not linear

@@ -1,5 +1,5 @@
 #version 330
-// Full-screen triangle (background gradient, post passes).
+// Full-screen triangle for the compose pass; v_uv is 0..1 across the output.
 out vec2 v_uv;
 void main() {
     vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);
