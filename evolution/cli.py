@@ -5,8 +5,8 @@
 simulated user (``evolution.user``) on one line towards a target OBJ with the mesh's
 topology and prints ``{"individuals": n, "error_rel": e, "best": id, ...}``. Every
 individual is recorded in the session (``--session DIR``; with ``--save`` and no
-``--session``, a session under the cache directory). Without ``--auto`` the
-interactive studio would open: it is not built yet, so the command says so and exits 2.
+``--session``, a session under the cache directory). Without ``--auto`` the studio
+opens (``evolution.studio``; ``--script EVENTS.jsonl --screenshot-dir DIR`` plays input).
 
 Heavy modules are imported inside the command functions so ``mimesys --help`` stays fast.
 """
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 __all__ = ["register", "register_bench", "bench_main"]
 
@@ -34,6 +33,8 @@ def register(subparsers) -> None:
     p.add_argument("--export", metavar="OUT.glb", help="write the session's saved motions to a library file")
     p.add_argument("--distances", choices=("heat", "exact", "dijkstra"), help="surface distance method (default heat)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--script", metavar="EVENTS.jsonl", help="studio: play these input events, then quit")
+    p.add_argument("--screenshot-dir", metavar="DIR", help="studio: where the script's screenshots go")
     p.set_defaults(func=_evolve)
 
 
@@ -41,6 +42,9 @@ def register_bench(bench_subparsers) -> None:
     p = bench_subparsers.add_parser("material", help="Basic Motions per second of the material function")
     _bench_args(p)
     p.set_defaults(func=_bench)
+    from .studio.bench import register_bench as register_studio_bench
+
+    register_studio_bench(bench_subparsers)
 
 
 def _bench_args(p: argparse.ArgumentParser) -> None:
@@ -93,12 +97,9 @@ def bench_main(argv: list[str] | None = None) -> int:
 
 def _evolve(args) -> int:
     if not args.auto:
-        print(
-            "mimesys evolve: the interactive studio is not built yet; use the batch mode: "
-            "mimesys evolve RIG --auto --line NAME --target TARGET.obj --budget N",
-            file=sys.stderr,
-        )
-        return 2
+        from .studio import studio_main
+
+        return studio_main(args)
     import numpy as np
 
     from runtime.rig import cache_dir, load_rig

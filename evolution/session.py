@@ -264,6 +264,75 @@ class Session:
             self._db.execute("UPDATE actions SET undone = 1 WHERE id = ?", (live[0],))
         return True
 
+    # ------------------------------------------------------------------ the studio: redo, replace
+    # Added for the studio; the methods above behave exactly as before. ``undo_step``
+    # marks an undone action with its undo's sequence number (2, 3, …) instead of 1;
+    # every reader above treats any non-zero mark as undone.
+    def live_action(self) -> int | None:
+        """The id of the last live action (the current state), None before the first."""
+        live = self._live()
+        return None if live is None else live[0]
+
+    def undo_step(self) -> bool:
+        """Undo the last live action, as undo() does, remembering the order for redo_step()."""
+        with self._transaction():
+            live = self._live()
+            if live is None:
+                return False
+            seq = self._db.execute("SELECT MAX(undone) FROM actions").fetchone()[0] or 0
+            self._db.execute("UPDATE actions SET undone = ? WHERE id = ?", (max(2, seq + 1), live[0]))
+        return True
+
+    def _redoable(self) -> int | None:
+        # The last action undone by undo_step comes back, unless an action was made after
+        # it: that new action is newer than every action undone before it, so it is either
+        # live (then it is newer than this one and blocks it) or undone later (then it is
+        # the one with the larger mark). Actions undone by plain undo() never come back.
+        row = self._db.execute("SELECT id FROM actions WHERE undone > 1 ORDER BY undone DESC LIMIT 1").fetchone()
+        if row is None:
+            return None
+        live = self._live()
+        return int(row[0]) if live is None or row[0] > live[0] else None
+
+    def can_redo(self) -> bool:
+        return self._redoable() is not None
+
+    def redo_step(self) -> bool:
+        """Make the action the last undo_step undid live again; False when there is none
+        (nothing undone, or an action was made since)."""
+        with self._transaction():
+            ident = self._redoable()
+            if ident is None:
+                return False
+            self._db.execute("UPDATE actions SET undone = 0 WHERE id = ?", (ident,))
+        return True
+
+    def replace(self, old: int, new: NewIndividual, *, kind: str | None = None, params: dict | None = None) -> int:
+        """One action: store `new` and put it in the place of individual `old` in the population
+        and the descendants (appended to the descendants when `old` is in neither). Returns its id."""
+        kind = kind or new.operator
+        with self._transaction():
+            self._check_ids([old, *new.parents])
+            live = self._live()
+            population, descendants = ([], []) if live is None else (live[1], live[2])
+            action = self._action(kind, params or {}, population, descendants)
+            cur = self._db.execute(
+                "INSERT INTO individuals (genome, parents, operator, params, created, action) VALUES (?, ?, ?, ?, ?, ?)",
+                (new.genome.dumps(), json.dumps(list(new.parents)), new.operator, json.dumps(new.params),
+                 self._clock(), action),
+            )
+            ident = int(cur.lastrowid)
+            pop = [ident if i == old else i for i in population]
+            desc = [ident if i == old else i for i in descendants]
+            if int(old) not in population and int(old) not in descendants:
+                desc.append(ident)
+            self._db.execute(
+                "UPDATE actions SET population = ?, descendants = ?, params = ? WHERE id = ?",
+                (json.dumps(pop), json.dumps(desc), json.dumps({**(params or {}), "replaced": int(old), "by": ident}),
+                 action),
+            )
+        return ident
+
     # ------------------------------------------------------------------ export
     def saved_motions(self, material) -> list:
         """The live saved individuals as BasicMotions (name → motion of its genome)."""

@@ -1,0 +1,293 @@
+"""What the studio draws with GL: the thumbnails' flipbooks and the large 3D view.
+
+Both draw with the runtime's ``Renderer`` (toon shading, its camera) into textures
+that the UI shows. Shapes come from the line's ``RegionShapes`` (positions and
+recomputed normals of one motion at one weight); a preview combined with library
+motions goes through the runtime's ``Blender``.
+
+**Flipbooks.** On a software renderer a 50k-triangle frame costs ≈6 ms whatever its
+size, so nine thumbnails redrawn every UI frame would take the whole frame. A
+thumbnail's motion is a function of one number, its weight, so each thumbnail is
+rendered once at ``frames`` weights w = k/(frames − 1) and played back (0 → 1 → 0,
+or the frame nearest the shared time slider). A new generation first renders every
+thumbnail at w = 1 (the whole motion: what a still should show), then the other
+frames a few per UI frame, nearest to the current weight first. Each flipbook
+draws only the faces that can be seen from the thumbnail camera while its motion
+plays (``pick.visible_faces``): the image is the same, the cost is the visible part.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+
+import numpy as np
+
+from runtime.motion import BasicMotion, Library
+from runtime.render import Renderer
+from runtime.render.renderer import DEFAULT_COLOR
+
+from .pick import FaceCuller, line_camera
+
+__all__ = ["Thumbnails", "MainView", "reach"]
+
+TINT = np.float32([1.0, 0.55, 0.15, 1.0])
+
+
+def reach(motion: BasicMotion, n_vertices: int) -> np.ndarray:
+    """(V,) float64 how far each vertex can move while the motion plays over [0, 1] (mesh units).
+
+    The path is piecewise linear between its samples (and 0 at w = 0), so every position
+    on it is within the largest sample's length of the rest position.
+    """
+    r = np.zeros(n_vertices, np.float64)
+    r[motion.indices] = np.linalg.norm(motion.offsets.astype(np.float64), axis=2).max(axis=0)
+    return r
+
+
+class _Book:
+    def __init__(self, ctx, ident: int, motion: BasicMotion, work, ibo, vao, size, frames: int):
+        self.ident, self.motion, self.work = ident, motion, work
+        self.ibo, self.vao = ibo, vao
+        self.textures = [ctx.texture(size, 4) for _ in range(frames)]
+        self.done = np.zeros(frames, bool)
+
+    def release(self) -> None:
+        for t in self.textures:
+            t.release()
+        self.vao.release()
+        self.ibo.release()
+
+
+class Thumbnails:
+    """Flipbooks of the grid's individuals.
+
+    size   : (w, h) pixels of a thumbnail
+    frames : rendered weights per flipbook, w = k/(frames − 1)
+    """
+
+    def __init__(self, ctx, mesh, size: tuple[int, int] = (184, 184), frames: int = 17):
+        self.ctx, self.mesh = ctx, mesh
+        self.size = (int(size[0]), int(size[1]))
+        self.frames = int(frames)
+        self.vbo = ctx.buffer(reserve=mesh.n_vertices * 24, dynamic=True)
+        self.renderer = Renderer(ctx, mesh, self.vbo, size=self.size)
+        self._own_vao = self.renderer.vao  # each flipbook swaps in its own; restored before release
+        self.books: dict[int, _Book] = {}
+        self._cameras: dict[str, object] = {}
+        self._cullers: dict[str, FaceCuller] = {}
+        self.rendered = 0  # thumbnail frames rendered so far
+        self.faces_drawn: list[float] = []  # share of the mesh's faces each flipbook draws
+
+    @property
+    def weights(self) -> np.ndarray:
+        return np.linspace(0.0, 1.0, self.frames)
+
+    def camera(self, work):
+        cam = self._cameras.get(work.line.name)
+        if cam is None:
+            cam = self._cameras[work.line.name] = line_camera(self.mesh, work.line)
+        return cam
+
+    def culler(self, work) -> FaceCuller:
+        got = self._cullers.get(work.line.name)
+        if got is None:
+            got = self._cullers[work.line.name] = FaceCuller(self.mesh.vertices, self.mesh.faces, self.camera(work),
+                                                             self.size[0] / self.size[1])
+        return got
+
+    def set_grid(self, entries) -> list[int]:
+        """Show `entries` [(ident, motion, work)]; returns the idents that got a new flipbook."""
+        keep = {ident for ident, _, _ in entries}
+        for ident in [i for i in self.books if i not in keep]:
+            self.books.pop(ident).release()
+        new = []
+        for ident, motion, work in entries:
+            if ident in self.books:
+                continue
+            faces = self.culler(work).visible(reach(motion, self.mesh.n_vertices))
+            self.faces_drawn.append(faces.size / self.mesh.n_faces)
+            ibo = self.ctx.buffer(self.mesh.faces[faces].astype(np.uint32).tobytes())
+            r = self.renderer
+            vao = self.ctx.vertex_array(
+                r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
+                index_buffer=ibo, index_element_size=4)
+            self.books[ident] = _Book(self.ctx, ident, motion, work, ibo, vao, self.size, self.frames)
+            new.append(ident)
+        return new
+
+    def _render(self, jobs: list[tuple[_Book, int]]) -> None:
+        """Render flipbook frames [(book, k)]; shapes of one line are computed in one batch."""
+        by_line: dict[str, list[tuple[_Book, int]]] = {}
+        for book, k in jobs:
+            by_line.setdefault(book.work.line.name, []).append((book, k))
+        w = self.weights
+        r = self.renderer
+        for group in by_line.values():
+            shapes = group[0][0].work.shapes.vertices([b.motion for b, _ in group], [w[k] for _, k in group])
+            for (book, k), shape in zip(group, shapes):
+                self.vbo.write(shape)
+                r.vao = book.vao
+                out = r.render(self.camera(book.work))
+                self.ctx.copy_framebuffer(book.textures[k], out)
+                book.done[k] = True
+                self.rendered += 1
+
+    def prime(self) -> None:
+        """Render the w = 1 frame of every flipbook that lacks it (a new generation's stills)."""
+        last = self.frames - 1
+        self._render([(b, last) for b in self.books.values() if not b.done[last]])
+
+    def step(self, budget_s: float, w_now: float, clock=time.perf_counter) -> int:
+        """Render missing frames, nearest to `w_now` first, until `budget_s` is spent; returns how many."""
+        start = clock()
+        count = 0
+        order = np.argsort(np.abs(self.weights - w_now), kind="stable")
+        while count == 0 or clock() - start < budget_s:  # at least one frame per call
+            job = None
+            for book in self.books.values():
+                missing = [k for k in order if not book.done[k]]
+                if missing:
+                    job = (book, int(missing[0]))
+                    break
+            if job is None:
+                break
+            self._render([job])
+            count += 1
+        return count
+
+    def complete(self) -> bool:
+        return all(b.done.all() for b in self.books.values())
+
+    def texture(self, ident: int, w: float):
+        """The texture of the rendered frame nearest weight w, or None."""
+        book = self.books.get(ident)
+        if book is None or not book.done.any():
+            return None
+        done = np.flatnonzero(book.done)
+        k = done[np.argmin(np.abs(self.weights[done] - w))]
+        return book.textures[int(k)]
+
+    def release(self) -> None:
+        for b in self.books.values():
+            b.release()
+        self.books.clear()
+        self.renderer.vao = self._own_vao
+        self.renderer.release()
+        self.vbo.release()
+
+
+class MainView:
+    """The large view: one shape (or two side by side) into textures, the support tinted.
+
+    size : (w, h) pixels of the whole view
+    """
+
+    def __init__(self, ctx, mesh, size: tuple[int, int] = (640, 480)):
+        self.ctx, self.mesh = ctx, mesh
+        self.size = (int(size[0]), int(size[1]))
+        v = mesh.n_vertices
+        self.vbo = ctx.buffer(reserve=v * 24, dynamic=True)
+        self.vbo.write(np.ascontiguousarray(np.concatenate([mesh.vertices, mesh.normals], axis=1), np.float32))
+        self.base_colors = (mesh.colors if mesh.colors is not None else
+                            np.tile(np.float32(DEFAULT_COLOR), (v, 1))).astype(np.float32)
+        self.tint = ctx.buffer(self.base_colors.tobytes(), dynamic=True)
+        self._renderers: dict[tuple[int, int], tuple[Renderer, object, object]] = {}
+        self.camera = None  # shared by both halves; made by the first renderer
+        self._tinted_for = None
+        self._blend = None  # (key, Blender) of a preview with library motions
+        self._cache: OrderedDict = OrderedDict()  # key → texture: frames already drawn
+        self.renders = 0
+
+    def _renderer(self, size):
+        got = self._renderers.get(size)
+        if got is None:
+            r = Renderer(self.ctx, self.mesh, self.vbo, size=size)
+            tinted = self.ctx.vertex_array(
+                r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (self.tint, "4f", "in_color")],
+                index_buffer=r.index_buffer, index_element_size=4)
+            got = self._renderers[size] = (r, r.vao, tinted)
+            if self.camera is None:
+                self.camera = r.camera
+        return got
+
+    def set_tint(self, motion: BasicMotion | None) -> None:
+        """Tint the support of `motion`: lightly everywhere it reaches, strongly where it moves most."""
+        key = None if motion is None else id(motion)
+        if key == self._tinted_for:
+            return
+        colors = self.base_colors.copy()
+        if motion is not None and motion.support:
+            amount = np.linalg.norm(motion.offsets[-1].astype(np.float64), axis=1)
+            strength = 0.12 + 0.45 * amount / max(float(amount.max()), 1e-30)
+            s = strength[:, None].astype(np.float32)
+            colors[motion.indices] = (1.0 - s) * colors[motion.indices] + s * TINT
+            colors[motion.indices, 3] = self.base_colors[motion.indices, 3]
+        self.tint.write(colors.tobytes())
+        self._tinted_for = key
+
+    def blended(self, motions: list[BasicMotion], weights) -> np.ndarray:
+        """(V, 6) float32 through the runtime's Blender: a motion with library motions."""
+        key = tuple(id(m) for m in motions)
+        if self._blend is None or self._blend[0] != key:
+            from runtime.blend import Blender
+
+            named = [BasicMotion(f"m{i}_{m.name}", m.indices, m.offsets, clamp=m.clamp) for i, m in enumerate(motions)]
+            self._blend = (key, Blender(self.mesh, Library(self.mesh.n_vertices, named), backend="cpu"))
+        blender = self._blend[1]
+        blender.update(np.asarray(weights, np.float64))
+        return blender.vertices()
+
+    CACHE = 48  # frames kept: a whole play (17 weights) of a view and its comparison, and some
+
+    def cached(self, key):
+        """The texture drawn earlier under `key` (a hashable description of everything drawn), or None."""
+        tex = self._cache.get(key)
+        if tex is not None:
+            self._cache.move_to_end(key)
+        return tex
+
+    def draw(self, shape: np.ndarray | None, *, key, half: bool = False, tinted: bool = True,
+             wireframe: bool = False):
+        """Render `shape` (V, 6) (None: the rest pose) and keep it under `key`; returns the texture.
+
+        The key must describe the picture (shape, weight, camera, size, flags): a view that does
+        not change, or plays the same weights again, is then shown without drawing.
+        """
+        w, h = self.size
+        size = (w // 2, h) if half else (w, h)
+        r, plain, tint = self._renderer(size)
+        if shape is None:
+            shape = np.concatenate([self.mesh.vertices, self.mesh.normals], axis=1)
+        self.vbo.write(np.ascontiguousarray(shape, np.float32))
+        r.vao = tint if tinted else plain
+        ctx = self.ctx
+        if wireframe:
+            ctx.wireframe = True
+        try:
+            out = r.render(self.camera)
+        finally:
+            ctx.wireframe = False
+        self.renders += 1
+        tex = None
+        if len(self._cache) >= self.CACHE:
+            old_key, tex = self._cache.popitem(last=False)
+            if tex.size != size:
+                tex.release()
+                tex = None
+        if tex is None:
+            tex = ctx.texture(size, 4)
+        ctx.copy_framebuffer(tex, out)
+        self._cache[key] = tex
+        return tex
+
+    def release(self) -> None:
+        for r, plain, tint in self._renderers.values():
+            r.vao = plain
+            tint.release()
+            r.release()
+        for t in self._cache.values():
+            t.release()
+        self._cache.clear()
+        self.tint.release()
+        self.vbo.release()
