@@ -54,6 +54,11 @@ same way (and restarts the filter at the new branch's value). An entry that has
 never had a usable sample rests. Values of stale channels inside a live entry
 are the last ones received: wrap them in ``fresh(x, 0)`` to drop them.
 
+**Angles.** ``BASE.yaw``, ``BASE.pitch``, ``BASE.roll`` (degrees) derive from the
+quaternion channels ``BASE.qx qy qz qw``: Unity's order for VMC bones, the
+trackers' azimuth/elevation/roll for FASTRAK and Flock stations
+(`runtime.show.euler`). Tuple-valued channels expose ``.x .y .z .w`` and ``.0 .1 ...``.
+
 **Non-finite values** (NaN/inf samples, 1/0) are counted in
 `MappingState.nonfinite` and never reach a weight: the entry holds its last
 value.
@@ -580,6 +585,7 @@ class MappingState:
         c = self._c
         E = len(c.entries)
         self.nonfinite = 0
+        self.inputs = np.full(E, np.nan)
         self._buf = np.zeros(c.program.n_slots)
         self._buf[c.const_slots] = c.const_vals
         self._bank = FilterBank(c.filters)
@@ -650,6 +656,7 @@ class MappingState:
                 buf[c.live_slots] = live[c.live_cols]
             c.program.run(buf)
             x = buf[c.roots]
+            self.inputs = x  # (E,) raw input values of the entries this frame (calibration reads them)
             u = np.minimum(np.maximum((x - c.range_lo) * c.range_inv, 0.0), 1.0)
 
             # which devices are there: lost entries, and fresh() switches
@@ -763,4 +770,4 @@ def bench_mapping(n_motions: int) -> float:
     """Median µs per `MappingState.evaluate` for a realistic mapping of `n_motions` motions."""
     from .mapping_bench import bench
 
-    return bench(n_motions)["vector_us"]
+    return bench(n_motions, loop=False)["vector_us"]

@@ -18,6 +18,17 @@ __all__ = ["Positions"]
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
 
 
+def _unquote(quoted: str) -> str:
+    """The key a quoted TOML key names (basic keys may hold escapes: tomllib decodes them)."""
+    if quoted[0] == "'" or "\\" not in quoted:
+        return quoted[1:-1]
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+    return tomllib.loads(f"k = {quoted}")["k"]
+
+
 class Positions:
     """Offsets in `text` of table headers, keys and values.
 
@@ -158,7 +169,7 @@ class Positions:
                 j = i + 1
                 while t[j] != c:
                     j += 2 if (c == '"' and t[j] == "\\") else 1
-                parts.append(t[i + 1:j])
+                parts.append(_unquote(t[i:j + 1]))
                 i = j + 1
             else:
                 m = _BARE.match(t, i)
@@ -212,7 +223,10 @@ class Positions:
                     j += 1
                     while t[j] in " \t":
                         j += 1
-                j = self._skip_value(j)
+                nj = self._skip_value(j)
+                if nj <= j:  # no progress: text this scanner does not follow (never loop)
+                    raise ValueError("stuck")
+                j = nj
         j = i
         while j < len(t) and t[j] not in ",]}\n#":
             j += 1

@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from runtime.errors import MimesysError
 from runtime.show.mapping import MappingError, load_mapping, parse_mapping
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 NAMES = ["jaw_open", "smile_l", "smile_r", "jawOpen"]
 HEAD = '[devices]\nglove = "sim://glove"\nface = "vmc://127.0.0.1:39539"\n'
@@ -162,3 +169,73 @@ def test_document_round_trips_edits_with_comments():
     out = doc.as_string()
     assert "# the jaw" in out and "# thumb" in out and "range = [0.2, 0.8]" in out
     parse_mapping(out, NAMES)
+
+
+def test_positions_in_the_frog_mapping_and_tricky_toml():
+    """Catches the position scanner losing its place after comments, inline tables or strings with '#', '[', '='."""
+    from pathlib import Path
+
+    from runtime.show.tomlpos import Positions
+
+    frog = (Path(__file__).parents[2] / "rigs" / "frog" / "mapping.toml").read_text(encoding="utf-8")
+    tricky = ('# [[motion]] in a comment\n'
+              'title = "a # not a comment [x] = 1"\n'
+              "path = 'C:\\dir\\' # literal\n"
+              'deep = [[1, "]"], {a = "}", b = [2, 3]}, """\n[[motion]]\nname = "fake"\n"""]\n'
+              'multi = """ "quoted" "" \\""" ok"""\n'
+              '"quoted key" = 1\n'
+              'dotted.key = { x = [1,\n  2, # c\n  3] }\n'
+              '[[motion]]\nname = "first"\ninput = \'\'\'a.b\'\'\'\n'
+              '[ devices ]\nglove = "x"\n'
+              '[[motion]]\n  name   =   "second"  # two\n')
+    for text in (frog, tricky):
+        data = tomllib.loads(text)
+        pos = Positions(text)
+        motions = data.get("motion", [])
+        assert motions
+        for k, m in enumerate(motions):
+            at = pos.value("motion", k, "name")
+            assert text[at:at + len(m["name"]) + 2] == f'"{m["name"]}"', (k, m["name"])
+            assert text[pos.table("motion", k):].startswith("[[motion]]")
+    pos = Positions(tricky)
+    assert tricky[pos.value("devices", None, "glove"):].startswith('"x"')
+    assert tricky[pos.key("", None, "quoted key"):].startswith('"quoted key"')
+    assert ("", None, "dotted.key") in pos.keys
+
+
+_scalars = st.one_of(st.integers(-10**6, 10**6), st.floats(allow_nan=False, allow_infinity=False), st.booleans(),
+                     st.text(max_size=12))
+_values = st.recursive(_scalars, lambda c: st.one_of(st.lists(c, max_size=4),
+                                                     st.dictionaries(st.text(min_size=1, max_size=6), c, max_size=3)),
+                       max_leaves=8)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.dictionaries(st.text(min_size=1, max_size=8), _values, min_size=1, max_size=5),
+       st.lists(st.dictionaries(st.text(min_size=1, max_size=8), _values, min_size=1, max_size=4), max_size=3))
+def test_positions_scanner_finds_every_key_of_written_toml(root, motions):
+    """Catches the scanner stopping early (every later error reported at 1:1) or looping on valid TOML."""
+    import tomlkit
+
+    from runtime.show.tomlpos import Positions
+
+    doc = tomlkit.document()
+    for k, v in root.items():
+        doc[k] = v
+    if motions:
+        aot = tomlkit.aot()
+        for m in motions:
+            aot.append(tomlkit.item(m))
+        doc["motion"] = aot
+    text = tomlkit.dumps(doc)
+    try:
+        tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return  # tomlkit wrote something TOML does not accept: not our concern here
+    pos = Positions(text)
+    for table, idx, data in [("", None, {k: v for k, v in root.items() if not isinstance(v, dict)})] + \
+            [("motion", i, m) for i, m in enumerate(motions)]:
+        for key, value in data.items():
+            if isinstance(value, dict) or (isinstance(value, list) and value and all(isinstance(x, dict) for x in value)):
+                continue  # written as a sub-table
+            assert (table, idx, key) in pos.keys, (table, idx, key, text)
