@@ -13,9 +13,9 @@ Imports nothing else of Mimesys; hardware libraries are imported when used.
 from __future__ import annotations
 
 from .base import ChannelStore, Counters, Device, DeviceState, Entry, Sample, Snapshot
-from .errors import DeviceError, DeviceLost, EndOfStream, MissingDependency, ProtocolError
+from .errors import DeviceError, DeviceFailed, DeviceLost, EndOfStream, MissingDependency, ProtocolError
 from .registry import SCHEMES, URL, Option, channels, make, open, register_scheme  # noqa: A004
 
 __all__ = ["ChannelStore", "Counters", "Device", "DeviceState", "Entry", "Sample", "Snapshot",
-           "DeviceError", "DeviceLost", "EndOfStream", "MissingDependency", "ProtocolError",
+           "DeviceError", "DeviceFailed", "DeviceLost", "EndOfStream", "MissingDependency", "ProtocolError",
            "SCHEMES", "URL", "Option", "channels", "make", "open", "register_scheme"]

@@ -6,6 +6,14 @@ listeners (the recorder). Every exception of the adapter stops at the thread's
 supervision boundary: it is counted, the device is marked lost, and the
 connection is retried with exponential backoff. The consumer (the render loop)
 only ever calls `ChannelStore.snapshot()`, which takes one short lock.
+
+Permanent failures are told from transient ones: an adapter raises
+`DeviceFailed` when its URL can never open (a path that does not exist at
+start, a file of the wrong format, an address in use at start, a MIDI port
+missing at start); the device then ends ``failed`` with a one-line
+`failure` and is not retried. Everything else (an unplugged pty, a sender gone,
+a port that disappears after it was open) is ``lost`` and retried.
+`wait_connected(timeout)` waits for the first outcome.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, NamedTuple, Union
 
-from .errors import DeviceLost, EndOfStream
+from .errors import DeviceFailed, DeviceLost, EndOfStream
 
 log = logging.getLogger("mimesys.devices")
 
@@ -166,6 +174,8 @@ class DeviceState(str, enum.Enum):
     STALE = "stale"
     LOST = "lost"
     ENDED = "ended"
+    FAILED = "failed"
+    """The URL can never open (see `DeviceFailed`): not retried; `Device.failure` says why."""
     CLOSED = "closed"
 
 
@@ -198,10 +208,11 @@ Listener = Callable[[str, list], None]
 class Device:
     """Base class of every adapter.
 
-    Subclasses implement `_connect` (raise to retry), `_read` (return a list of
-    samples, waiting at most ~0.1 s; raise `DeviceLost` on loss, `EndOfStream`
-    when a finite source is done) and `_disconnect`. `open()`/`close()` are
-    idempotent; the device is a context manager.
+    Subclasses implement `_connect` (raise to retry; raise `DeviceFailed` when
+    retrying cannot help), `_read` (return a list of samples, waiting at most
+    ~0.1 s; raise `DeviceLost` on loss, `EndOfStream` when a finite source is
+    done) and `_disconnect`. `open()`/`close()` are idempotent; the device is a
+    context manager. `failure` holds the one-line reason of a ``failed`` device.
 
     url : the URL it was opened from. alias : prefix of its channels in the store.
     stale_after : seconds without a sample before the state reads ``stale``.
@@ -222,6 +233,7 @@ class Device:
         self.retry_max = retry_max
         self.counters = Counters()
         self.last_error: str | None = None
+        self.failure: str | None = None
         self.first_sample_ns: int | None = None
         self.last_sample_ns: int | None = None
         self._listeners: list[Listener] = []
@@ -229,6 +241,7 @@ class Device:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
+        self._outcome = threading.Event()  # set at the first live / lost / failed / ended
         self._connected_once = False
         self._live_since = 0
         self._last_log = 0.0
@@ -244,6 +257,7 @@ class Device:
             if self._thread is not None:
                 return self
             self._stop.clear()
+            self._outcome.clear()
             self._state = DeviceState.OPENING
             self.store.set_stale_after(self.alias, self.stale_after)
             self._thread = threading.Thread(target=self._run, name=f"device-{self.alias}", daemon=True)
@@ -259,6 +273,18 @@ class Device:
         self._interrupt()
         thread.join(timeout)
         self._state = DeviceState.CLOSED
+        self._outcome.set()
+
+    def wait_connected(self, timeout: float | None = None) -> DeviceState:
+        """Wait (at most `timeout` s) for the first outcome of `open()`; return the state then.
+
+        ``live`` (or ``stale``): connected; ``failed``: never will be (see `failure`);
+        ``lost``: the first try failed and is being retried; ``ended``: a finite source
+        already finished; ``opening``: still trying when the time ran out.
+        """
+        if self._thread is not None:
+            self._outcome.wait(timeout)
+        return self.state
 
     def wait_ended(self, timeout: float | None = None) -> bool:
         """Block until a finite source has ended (or the device closed); True if it did."""
@@ -334,7 +360,7 @@ class Device:
     def _run(self) -> None:
         delay = self.retry_min
         while not self._stop.is_set():
-            ended = False
+            ended = failed = False
             try:
                 self._connect()
                 if self._connected_once:
@@ -343,6 +369,7 @@ class Device:
                 self._live_since = time.monotonic_ns()
                 self._state = DeviceState.LIVE
                 self.store.set_lost(self.alias, False)
+                self._outcome.set()
                 delay = self.retry_min
                 while not self._stop.is_set():
                     samples = self._read()
@@ -352,6 +379,13 @@ class Device:
                         self._emit(samples)
             except EndOfStream:
                 ended = True
+            except DeviceFailed as exc:  # retrying cannot help: say why once, and stop
+                failed = True
+                self.counters.errors += 1
+                self.failure = self.last_error = str(exc)
+                self._state = DeviceState.FAILED
+                self.store.set_lost(self.alias, True)
+                log.info("%s failed: %s", self.alias, self.failure)  # the caller reports it (record, show)
             except Exception as exc:  # supervision boundary: never reaches the consumer
                 self.counters.errors += 1
                 self.last_error = f"{type(exc).__name__}: {exc}"
@@ -359,6 +393,7 @@ class Device:
                     self._state = DeviceState.LOST
                     self.store.set_lost(self.alias, True)
                     self._log_limited("%s lost: %s", self.alias, self.last_error)
+                self._outcome.set()
             finally:
                 try:
                     self._disconnect()
@@ -367,6 +402,10 @@ class Device:
                     self._log_limited("%s disconnect failed: %r", self.alias, exc)
             if ended:
                 self._state = DeviceState.ENDED
+                self._outcome.set()
+                return
+            if failed:
+                self._outcome.set()
                 return
             if self._stop.wait(delay):
                 break
@@ -386,4 +425,4 @@ class Device:
 
 
 __all__ = ["Sample", "Entry", "Snapshot", "ChannelStore", "DeviceState", "Counters", "Device",
-           "DeviceLost", "EndOfStream"]
+           "DeviceFailed", "DeviceLost", "EndOfStream", "finite"]

@@ -1,7 +1,9 @@
 """Commands: ``mimesys devices``, ``record``, ``take info``, ``replay``, ``bench ingest``.
 
 Each command catches the devices package's own errors (and OSError) and turns
-them into one line on stderr and exit status 2.
+them into one line on stderr and exit status 2. `record` also waits briefly for
+each input's first connect: an input that can never open (see DeviceFailed)
+is that one line and status 2, and no take is left behind.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import os
 import signal
 import sys
 import threading
@@ -113,6 +116,21 @@ def _status_line(devs) -> str:
     return "  ".join(f"{d.alias}: {d.counters.samples} ({d.state.value})" for d in devs)
 
 
+CONNECT_WAIT = 3.0
+"""Seconds `record` waits for every input's first connect before it calls a failed one fatal."""
+
+
+def failed_inputs(devs, timeout: float = CONNECT_WAIT) -> str | None:
+    """One line naming every input of `devs` that failed for good at start, or None."""
+    from .base import DeviceState
+
+    deadline = time.monotonic() + timeout
+    for d in devs:
+        d.wait_connected(max(0.0, deadline - time.monotonic()))
+    bad = [f"{d.alias}={d.url}: {d.failure}" for d in devs if d.state is DeviceState.FAILED]
+    return "; ".join(bad) or None
+
+
 def cmd_record(args: argparse.Namespace) -> int:
     from . import registry
     from .base import ChannelStore, DeviceState
@@ -125,17 +143,19 @@ def cmd_record(args: argparse.Namespace) -> int:
     old = signal.signal(signal.SIGTERM, lambda *_: stop.set())
     rec = Recorder(args.output, flush_interval=args.flush, compression=args.compression)
     tty = sys.stderr.isatty()
+    failure = None
     try:
         for d in devs:
             rec.attach(d)
             d.open()
+        failure = failed_inputs(devs)
         t_end = time.monotonic() + args.duration if args.duration > 0 else None
         last_line = 0.0
         try:
-            while not stop.is_set():
+            while not stop.is_set() and failure is None:
                 if t_end is not None and time.monotonic() >= t_end:
                     break
-                if all(d.state is DeviceState.ENDED for d in devs):
+                if all(d.state in (DeviceState.ENDED, DeviceState.FAILED) for d in devs):
                     break
                 now = time.monotonic()
                 if not args.quiet and now - last_line >= (0.5 if tty else 1.0):
@@ -150,6 +170,12 @@ def cmd_record(args: argparse.Namespace) -> int:
             d.close()
         rec.close()
         signal.signal(signal.SIGTERM, old)
+    if failure is not None:
+        try:
+            os.unlink(args.output)  # a take of an input that never opened would only mislead
+        except OSError:
+            pass
+        raise DeviceError(f"cannot record: {failure}")
     if not args.quiet:
         print(("\r" if tty else "") + _status_line(devs), file=sys.stderr)
     total = sum(rec.counts.values())

@@ -3,6 +3,7 @@
 `DeviceError` is the base of everything raised here on purpose; `ProtocolError`
 is a malformed frame (decoders count these instead of raising them out of
 `feed`); `DeviceLost` marks a connection that went away (the supervisor retries);
+`DeviceFailed` one that can never be made (the device ends ``failed``, no retry);
 `MissingDependency` names the extra to install.
 """
 
@@ -19,6 +20,12 @@ class ProtocolError(DeviceError):
 
 class DeviceLost(DeviceError):
     """The connection to a device went away (pty closed, USB pulled, socket error)."""
+
+
+class DeviceFailed(DeviceError):
+    """The device can never open as given: a path that does not exist, a file that is not of
+    its format, an address already in use or a port missing when the device starts. Retrying
+    cannot help; the message is one line a performer can act on."""
 
 
 class EndOfStream(DeviceError):

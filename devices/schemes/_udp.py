@@ -1,7 +1,9 @@
 """The UDP adapter shared by ``osc://`` and ``vmc://``.
 
 Binds HOST:PORT (127.0.0.1 unless the URL names another address; port 0 picks
-a free one, see `address`), asks for a receive buffer of `rcvbuf` bytes
+a free one, see `address`; an address that cannot be bound when the device
+starts - in use, not this host's - fails it for good, a rebind after a loss is
+retried), asks for a receive buffer of `rcvbuf` bytes
 (SO_RCVBUFFORCE where permitted, else SO_RCVBUF: the kernel caps that at
 net.core.rmem_max), and reads datagrams on the device thread. Each datagram is
 decoded as a unit (a bundle is applied atomically); datagrams that are already
@@ -20,7 +22,7 @@ import time
 
 from ..base import ChannelStore, Device, log
 from ..decoders.base import Decoder
-from ..errors import DeviceError
+from ..errors import DeviceError, DeviceFailed
 
 DRAIN = 256  # datagrams read per store update at most
 
@@ -66,7 +68,10 @@ class UdpDevice(Device):
             sock.settimeout(0.1)
         except OSError as exc:
             sock.close()
-            raise DeviceError(f"cannot listen on udp {self.host}:{self.port}: {exc}") from exc
+            why = f"cannot listen on udp {self.host}:{self.port}: {exc.strerror or exc}"
+            if not self._connected_once:
+                raise DeviceFailed(why) from exc  # another program holds it, or a typo: say so
+            raise DeviceError(why) from exc
         self._bound = sock.getsockname()[:2]
         self.sock = sock
 

@@ -1,7 +1,8 @@
 """``hid://VID:PID?profile=spacemouse|5dt`` or ``hid://PATH?profile=...``: HID through hidapi.
 
 Reads are non-blocking with a 50 ms timeout on the device thread; an IOError
-(unplugged, permissions) marks the device lost and it is reopened with backoff.
+(unplugged) marks the device lost and it is reopened with backoff. A device that
+is not attached, or cannot be opened (permissions), when it starts fails it.
 The profile is chosen from the known vendor/product table when not given.
 Tests replace the hidapi module at the `backend` seam (devices.sim.hid).
 """
@@ -13,7 +14,7 @@ import time
 from ..base import ChannelStore, Device
 from ..decoders.fivedt import FiveDTUSB
 from ..decoders.spacemouse import KNOWN, SpaceMouse
-from ..errors import DeviceError, require
+from ..errors import DeviceError, DeviceFailed, require
 from ..registry import URL, Option
 
 FORM = "hid://VID:PID[?profile=spacemouse|5dt&scale=350&buttons=2&sensors=14] (ids in hex)"
@@ -64,7 +65,11 @@ class HidDevice(Device):
             dev.set_nonblocking(1)
         except (IOError, OSError, ValueError) as exc:
             what = f"{self.ids[0]:04x}:{self.ids[1]:04x}" if self.ids else self.path
-            raise DeviceError(f"cannot open HID device {what}: {exc} (permissions of /dev/hidraw*?)") from exc
+            if self._connected_once:
+                raise DeviceError(f"cannot open HID device {what}: {exc}") from exc
+            attached = self.ids is None or any(True for _ in hid.enumerate(*self.ids))
+            raise DeviceFailed(f"cannot open HID device {what}: {exc} "
+                               + ("(permissions of /dev/hidraw*?)" if attached else "(not attached)")) from exc
         self.dev = dev
 
     def _read(self) -> list:

@@ -10,8 +10,8 @@ python-rtmidi *without* a Python callback and polled from the device thread
 need the GIL, and closing the port while that thread waits for it deadlocks.
 Other mido backends use mido's callback, which only queues bytes. Decoding
 (14-bit CC pairs, NRPN; see decoders.midi) happens on the device thread. A port
-that disappears from the port list is reported lost and reopened when it
-returns. The backend is mido's (MIDO_BACKEND, e.g.
+missing when the device starts fails it (one line listing the ports there
+are); one that disappears later is reported lost and reopened when it returns. The backend is mido's (MIDO_BACKEND, e.g.
 ``mido.backends.rtmidi/UNIX_JACK``).
 """
 
@@ -22,7 +22,7 @@ import time
 
 from ..base import ChannelStore, Device
 from ..decoders.midi import Midi, parse_hires
-from ..errors import DeviceError, DeviceLost, require
+from ..errors import DeviceError, DeviceFailed, DeviceLost, require
 from ..registry import URL, Option
 
 FORM = "midi://PORT[?hires=0-31] (a port name, or a part of one; see `mimesys devices`)"
@@ -64,8 +64,8 @@ class MidiDevice(Device):
         names = mido.get_input_names()
         name = find_port(names, self.wanted)
         if name is None:
-            raise DeviceError(f"no MIDI input port matching {self.wanted!r} "
-                              f"(ports: {', '.join(names) or 'none'})")
+            why = f"no MIDI input port matching {self.wanted!r} (ports: {', '.join(names) or 'none'})"
+            raise (DeviceError if self._connected_once else DeviceFailed)(why)
         if mido.backend.name == "mido.backends.rtmidi":
             self.port = self._open_rtmidi(mido, name)
         else:

@@ -12,7 +12,7 @@ import time
 
 from ..base import ChannelStore, Device
 from ..decoders.midi import Midi, parse_hires
-from ..errors import DeviceError, EndOfStream, require
+from ..errors import DeviceError, DeviceFailed, EndOfStream, require
 from ..registry import URL, Option, flag
 
 FORM = "midifile://FILE.mid[?speed=1&loop=0&hires=0-31]"
@@ -40,8 +40,8 @@ class MidiFileDevice(Device):
             mido = require("mido", "mido", "midi", "MIDI files")
             try:
                 mf = mido.MidiFile(self.path)
-            except (OSError, ValueError, EOFError) as exc:
-                raise ValueError(f"cannot read MIDI file {self.path}: {exc}") from exc
+            except (OSError, ValueError, EOFError, KeyError, IndexError) as exc:  # mido on garbage
+                raise DeviceFailed(f"{self.path} is not a readable MIDI file: {exc}") from exc
             t, events = 0.0, []
             for msg in mf:
                 t += msg.time

@@ -13,7 +13,7 @@ import os
 import time
 
 from ..base import ChannelStore, Device, Sample
-from ..errors import DeviceError, EndOfStream
+from ..errors import DeviceError, DeviceFailed, EndOfStream
 from ..registry import URL, Option, flag
 from ..take import read_take
 
@@ -41,11 +41,14 @@ class ReplayDevice(Device):
 
     def _connect(self) -> None:
         if self.batches is None:
-            take = read_take(self.path)
-            self.batches = [b for b in take.batches if not self.only or b.alias == self.only]
+            try:
+                take = read_take(self.path)
+            except DeviceError as exc:
+                raise DeviceFailed(str(exc)) from exc
             if self.only and self.only not in take.devices:
-                raise ValueError(f"take {self.path} has no device {self.only!r} "
-                                 f"(it has {', '.join(take.devices) or 'none'})")
+                raise DeviceFailed(f"take {self.path} has no device {self.only!r} "
+                                   f"(it has {', '.join(take.devices) or 'none'})")
+            self.batches = [b for b in take.batches if not self.only or b.alias == self.only]
         self.index = 0
         self.t0 = time.monotonic_ns()
 

@@ -11,17 +11,20 @@ Opens the port with pyserial (any pyserial URL works as the path too, e.g.
 - 5dt16, opengloves: stream unasked.
 
 A closed or vanished port (pty closed, USB pulled) raises in the read; the
-supervisor reopens the same path with backoff, handshake included.
+supervisor reopens the same path with backoff, handshake included. A port that
+cannot be opened when the device starts (no such path, not a serial port,
+busy, no permission) fails the device for good with one line saying so.
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 from ..base import ChannelStore, Device
 from ..decoders import SERIAL, CyberGlove, Fastrak, FiveDT16, FiveDTClassic, Flock, OpenGloves
 from ..decoders.trackers import FLOCK_FORMATS
-from ..errors import DeviceError, require
+from ..errors import DeviceError, DeviceFailed, require
 from ..registry import URL, Option, flag
 
 FORM = "serial:///dev/ttyUSB0?protocol=" + "|".join(SERIAL)
@@ -67,6 +70,7 @@ class SerialDevice(Device):
         self.baud = opts["baud"] or BAUD[protocol]
         self.decoder = decoder_for(protocol, opts)
         self.port = None
+        self._opened_once = False  # the port opened once: a later failure to open is an unplug
 
     def channels(self) -> list[str]:
         return self.decoder.channels()
@@ -77,7 +81,12 @@ class SerialDevice(Device):
             self.port = serial.serial_for_url(self.path, baudrate=self.baud, timeout=0.05,
                                               write_timeout=0.5)
         except (serial.SerialException, OSError, ValueError) as exc:
+            if not self._opened_once:
+                errno_ = getattr(exc, "errno", None)
+                why = os.strerror(errno_) if errno_ else str(exc)
+                raise DeviceFailed(f"cannot open serial port {self.path}: {why}") from exc
             raise DeviceError(f"cannot open serial port {self.path}: {exc}") from exc
+        self._opened_once = True
         self.decoder.buf.clear()  # bytes of a previous connection are not part of this one
         if self.opts["handshake"]:
             self._handshake()

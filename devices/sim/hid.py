@@ -31,8 +31,8 @@ class FakeDevice:
 
     def _open(self, key) -> None:
         entry = self.owner.entries.get(key)
-        if entry is None or not entry["plugged"]:
-            raise IOError("open failed")
+        if entry is None or not entry["plugged"] or entry["denied"]:
+            raise IOError("open failed")  # hidapi says no more, whether absent or not permitted
         self.key, self.opened = key, True
 
     def set_nonblocking(self, flag: int) -> int:
@@ -66,10 +66,11 @@ class FakeHid:
         self.lock = threading.Lock()
 
     def add(self, vid: int, pid: int, reports: list[bytes], rate: float = 1000.0,
-            product: str = "Simulated") -> None:
+            product: str = "Simulated", denied: bool = False) -> None:
+        """denied: listed by enumerate() but open fails, as without permission on /dev/hidraw*."""
         self.entries[(vid, pid)] = {"queue": deque(reports), "plugged": True, "rate": rate,
                                     "path": f"/dev/hidraw-sim-{vid:04x}-{pid:04x}".encode(),
-                                    "product": product}
+                                    "product": product, "denied": denied}
 
     def feed(self, vid: int, pid: int, reports: list[bytes]) -> None:
         with self.lock:

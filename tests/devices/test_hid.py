@@ -7,6 +7,7 @@ import struct
 import pytest
 
 import devices
+from devices import DeviceState
 from devices.schemes import hid as hid_scheme
 from devices.sim.hid import FakeHid
 
@@ -58,10 +59,18 @@ def test_unknown_hid_device_needs_a_profile(fake):
     assert devices.channels("hid://046d:c62b")[:3] == ["tx", "ty", "tz"]
 
 
-def test_open_failure_is_retried(fake, wait):
-    dev = devices.open("hid://046d:c627?retry_max=0.1", alias="x")
+def test_absent_or_forbidden_at_start_fails_once_with_the_reason(fake):
+    """Bug: a HID device that could never open was retried forever and a recording went on empty;
+    the old message always blamed permissions, whether or not the device was there."""
+    fake.add(0x046D, 0xC62B, [], denied=True)
+    absent = devices.open("hid://046d:c627?retry_max=0.1", alias="x")
+    denied = devices.open("hid://046d:c62b?retry_max=0.1", alias="y")
     try:
-        assert wait(lambda: dev.counters.errors >= 2)
-        assert "permissions" in dev.last_error
+        assert absent.wait_connected(5) is DeviceState.FAILED and denied.wait_connected(5) is DeviceState.FAILED
+        assert absent.wait_ended(5) and denied.wait_ended(5)  # the threads stop: no retry
+        assert absent.counters.errors == 1 and denied.counters.errors == 1
+        assert absent.failure.endswith("(not attached)") and "permissions" not in absent.failure
+        assert denied.failure.endswith("(permissions of /dev/hidraw*?)")
     finally:
-        dev.close()
+        absent.close()
+        denied.close()

@@ -10,7 +10,7 @@ import sys
 import pytest
 
 import devices
-from devices import oscwire
+from devices import DeviceState, oscwire
 
 pytestmark = pytest.mark.devices
 
@@ -94,20 +94,48 @@ def test_oscsend_from_liblo_is_understood(store, wait):
         assert store.get("vmc.eyeBlinkLeft").value == pytest.approx(0.8)
 
 
-def test_socket_error_is_retried_with_backoff(wait):
-    """A port that is taken: the device reports lost and keeps retrying; it never raises to us."""
+def test_address_in_use_at_start_fails_once(wait):
+    """Bug: a port another program holds was retried forever (record exited 0 with an empty take)."""
     blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     blocker.bind(("127.0.0.1", 0))
     port = blocker.getsockname()[1]
     dev = devices.open(f"osc://127.0.0.1:{port}?retry_max=0.1", alias="x")
     try:
-        assert wait(lambda: dev.counters.errors >= 2)
-        assert dev.state.value == "lost" and "cannot listen" in dev.last_error
+        assert dev.wait_connected(5) is DeviceState.FAILED
+        assert dev.wait_ended(5) and dev.counters.errors == 1
+        assert dev.failure == f"cannot listen on udp 127.0.0.1:{port}: Address already in use"
+        assert dev.store.snapshot().stale("x.anything")
+    finally:
         blocker.close()
-        assert wait(lambda: dev.state.value in ("live", "stale"))
-        s = sender()
-        s.sendto(oscwire.message("/ok", 1.0), ("127.0.0.1", port))
+        dev.close()
+
+
+def test_rebind_after_a_loss_is_retried_until_the_port_is_free(wait):
+    """Bug: a transient failure (the port taken while the device reconnects) must not end the device."""
+    dev = devices.open("osc://127.0.0.1:0", alias="x")
+    blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        assert dev.wait_connected(5) is DeviceState.LIVE
+        port = dev.address[1]
+        dev.retry_min = dev.retry_max = 0.5  # a window to take the port while the device is down
+        feed = dev.decoder.feed
+
+        def boom(data, t):
+            dev.decoder.feed = feed
+            raise RuntimeError("socket went away")
+
+        dev.decoder.feed = boom
+        sender().sendto(oscwire.message("/a", 1.0), ("127.0.0.1", port))
+        assert wait(lambda: dev.state is DeviceState.LOST)
+        blocker.bind(("127.0.0.1", port))
+        assert wait(lambda: dev.counters.errors >= 3)  # the loss, then rebinds that failed
+        assert dev.state is DeviceState.LOST and "Address already in use" in dev.last_error
+        assert dev.failure is None
+        blocker.close()
+        assert wait(lambda: dev.state is DeviceState.LIVE)
+        sender().sendto(oscwire.message("/ok", 1.0), ("127.0.0.1", port))
         assert wait(lambda: dev.store.get("x.ok") is not None)
+        assert dev.counters.reconnects == 1
     finally:
         blocker.close()
         dev.close()
