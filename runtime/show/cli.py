@@ -30,9 +30,21 @@ def register(sub) -> None:
                    help="director control over OSC (e.g. osc://127.0.0.1:9100): expressions, motion overrides, "
                         "mute, record punch in/out, mapping reload, state")
     p.add_argument("--mirror", action="store_true", help="swap left and right (a performer facing the camera)")
+    p.add_argument("--profile", metavar="NAME", help="a performer's calibrated ranges ([profiles.NAME])")
     p.add_argument("--no-reload", action="store_true", help="do not reload the mapping file when it changes")
     p.add_argument("--quiet", action="store_true", help="no live status line")
     p.set_defaults(func=cmd_perform)
+
+
+    p = sub.add_parser("calibrate", help="measure a performer's ranges and write them into the mapping")
+    p.add_argument("rig", help="rig directory or bundled rig name")
+    p.add_argument("--input", action="append", required=True, metavar="ALIAS=URL",
+                   help="the device to calibrate (repeatable); its mapping entries get new ranges")
+    p.add_argument("--mapping", metavar="MAPPING.toml", help="the mapping file to write (default: the rig's)")
+    p.add_argument("--rest", type=float, default=3.0, metavar="S", help="seconds of the rest phase (default 3)")
+    p.add_argument("--range", type=float, default=8.0, metavar="S", help="seconds of the range phase (default 8)")
+    p.add_argument("--profile", metavar="NAME", help="write under [profiles.NAME] (perform --profile NAME)")
+    p.set_defaults(func=cmd_calibrate)
 
 
 def register_bench(bench_sub) -> None:
@@ -58,20 +70,16 @@ def mapping_path(rig, path: str | None) -> str:
     return str(source)
 
 
-def load_show_mapping(rig, path: str | None, inputs: dict[str, str]):
+def load_show_mapping(rig, path: str | None, inputs: dict[str, str], profile: str | None = None):
     """The mapping for `rig` (its own, or `path`), with `inputs` overriding its [devices]."""
-    from .expressions import parse_expressions
-    from .mapping import load_mapping
-
-    library = rig.library
-    mapping = load_mapping(mapping_path(rig, path), library.names, aliases=inputs,
-                           clamps=[m.clamp for m in library])
-    parse_expressions(mapping)  # errors in [[expression]] tables stop the show before it starts
-    return mapping
+    source = mapping_path(rig, path)
+    with open(source, encoding="utf-8") as fh:
+        return mapping_loader(rig, source, inputs, profile)(fh.read())
 
 
-def mapping_loader(rig, path: str, inputs: dict[str, str]):
-    """(text) -> Mapping for hot reload: the same checks as at start."""
+def mapping_loader(rig, path: str, inputs: dict[str, str], profile: str | None = None):
+    """(text) -> Mapping, for the start and for hot reload: the same checks both times."""
+    from .calibrate import apply_profile
     from .expressions import parse_expressions
     from .mapping import parse_mapping
 
@@ -79,7 +87,9 @@ def mapping_loader(rig, path: str, inputs: dict[str, str]):
 
     def load(text: str):
         m = parse_mapping(text, library.names, source=path, aliases=inputs, clamps=[x.clamp for x in library])
-        parse_expressions(m)
+        if profile:
+            m = apply_profile(m, profile)
+        parse_expressions(m)  # errors in [[expression]] tables stop the show before it starts
         return m
 
     return load
@@ -92,7 +102,7 @@ def cmd_perform(args) -> int:
 
     rig = load_rig(args.rig)
     inputs = parse_inputs(args.input)
-    mapping = load_show_mapping(rig, args.mapping, inputs)
+    mapping = load_show_mapping(rig, args.mapping, inputs, args.profile)
     outputs = args.output or (["window://"] if display_available() else [])
     if not outputs:
         raise MimesysError("no display here: name an output, e.g. --output video://show.mp4, "
@@ -107,7 +117,8 @@ def cmd_perform(args) -> int:
                 live_line=None if not args.quiet else False, msaa=args.msaa,
                 title=f"Mimesys — {rig.name}", mirror=args.mirror, control=args.control,
                 mapping_path=None if args.no_reload else path,
-                mapping_loader=None if args.no_reload else mapping_loader(rig, path, inputs))
+                mapping_loader=None if args.no_reload else mapping_loader(rig, path, inputs, args.profile),
+                profile=args.profile)
     old = signal.signal(signal.SIGTERM, lambda *_: show.stop())
     try:
         show.start()
@@ -138,6 +149,26 @@ def cmd_perform(args) -> int:
         print(f"wrote {args.record}")
     if args.stats:
         print(f"wrote {args.stats}")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from ..rig import cache_dir, load_rig
+    from . import calibrate
+
+    rig = load_rig(args.rig)
+    inputs = parse_inputs(args.input)
+    path = mapping_path(rig, args.mapping)
+    if cache_dir() in __import__("pathlib").Path(path).resolve().parents:
+        raise MimesysError(f"{rig.name} is a bundled rig: its mapping is rebuilt from the package. Copy it "
+                           f"(cp {path} my-mapping.toml) and calibrate that: --mapping my-mapping.toml")
+    if args.rest < 0 or args.range <= 0:
+        raise ValueError("--rest must be >= 0 and --range > 0 seconds")
+    found = calibrate.run(rig, inputs, path, rest_s=args.rest, range_s=args.range, profile=args.profile)
+    where = f"[profiles.{args.profile}] of " if args.profile else ""
+    print(f"calibrate: wrote {len(found)} ranges into {where}{path} (previous file: {path}.bak)")
+    for name, (lo, hi) in found.items():
+        print(f"  {name}: [{lo}, {hi}]")
     return 0
 
 

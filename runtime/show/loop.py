@@ -74,7 +74,7 @@ class Show:
                  fps: float = 30.0, size=(1280, 720), blend: str | None = None, record: str | None = None,
                  rig_name: str = "", live_line: bool | None = None, title: str = "Mimesys",
                  msaa: int | None = None, mirror: bool = False, control: str | None = None,
-                 mapping_path: str | None = None, mapping_loader=None):
+                 mapping_path: str | None = None, mapping_loader=None, profile: str | None = None):
         if not np.isfinite(fps) or not 0 < fps <= 1000:
             raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
         self.mesh, self.library, self.mapping = mesh, library, mapping
@@ -100,6 +100,8 @@ class Show:
         self._state_lock = threading.Lock()
         self._state: dict = {}
         self._keys_down: dict[int, str] = {}
+        self._captures: dict = {}
+        self.profile = profile
         self.on_frame: list[Callable[[Frame], None]] = []
         self.stats = ShowStats(fps_target=self.fps)
         self.live = LiveLine(enabled=live_line)
@@ -306,6 +308,13 @@ class Show:
         start = snap.taken_ns
         t = (start - t0) / 1e9
         w = self.pipeline.evaluate(snap)
+        if self._captures:
+            for cap in self._captures.values():
+                vals = self.state.inputs.copy()
+                for i in cap.entries:
+                    if any(snap.stale(n) for n in self.mapping.entries[i].refs):
+                        vals[i] = np.nan
+                cap.add(vals)
         for layer in self.layers:
             layer(snap, w, t)
         np.nan_to_num(w, copy=False, nan=0.0, posinf=0.0, neginf=0.0)  # a layer's fault never reaches the mesh
@@ -370,10 +379,29 @@ class Show:
             elif cmd[1] == "stop":
                 self._stop_take()
         elif kind == "calibrate":
-            hook = getattr(self, "on_calibrate", None)
-            if hook is None:
-                raise ValueError("calibration is run by `mimesys calibrate`")
-            hook(cmd[1], cmd[2])
+            self._calibrate(cmd[1], cmd[2])
+
+    def _calibrate(self, alias: str, action: str) -> None:
+        """Live calibration: capture the entries of `alias` between start and stop, then write their ranges."""
+        from .calibrate import Capture, calibratable, ranges, write_ranges
+
+        if action == "start":
+            entries = calibratable(self.mapping, {alias})
+            if not entries:
+                raise ValueError(f"no mapping entry reads only {alias}: nothing to calibrate")
+            self._captures[alias] = Capture(entries)
+            log.info("calibrating %s: move through the whole range, then send stop", alias)
+            return
+        cap = self._captures.pop(alias, None)
+        if cap is None:
+            raise ValueError(f"calibrate/{alias} stop without start")
+        if not self.mapping_path:
+            raise ValueError("calibration needs the mapping file (perform without --no-reload)")
+        found = ranges(self.mapping, cap.entries, None, cap.array())
+        if not found:
+            raise ValueError(f"{alias} did not move between start and stop: nothing written")
+        write_ranges(self.mapping_path, found, self.profile)
+        self.stats.warnings.append(f"calibrated {alias}: {found} written to {self.mapping_path}")
 
     def swap_mapping(self, mapping) -> None:
         """Use `mapping` from the next frame on (devices stay as they are; a take records the change)."""
