@@ -164,3 +164,24 @@ def test_glove_unplugged_mid_show_releases_its_motion_and_picks_up_on_replug(tmp
     assert len(back) > 5 and back.min() >= 0.19                   # and follows the glove again
     assert np.diff(t).max() < 1.0                                 # frames never stopped while it was gone
     assert show.stats.devices["glove"]["reconnects"] >= 1
+
+
+def test_an_input_that_can_never_open_is_reported_and_the_show_goes_on(tmp_path):
+    """Catches: one bad --input (a typo in a serial path) stopping the show, or failing silently while the
+    performer waits for a glove that will never come."""
+    from devices.schemes.loop import _loops
+
+    show = _show(f'[devices]\nglove = "serial://{tmp_path}/ttyNOPE?protocol=5dt"\n'
+                 'src = "loop://goes-on?protocol=samples"\n'
+                 '[[motion]]\nname = "m0"\ninput = "glove.thumb"\n'
+                 '[[motion]]\nname = "m1"\ninput = "src.x"\nrelease = 0\n', fps=30)
+    seen = []
+    show.on_frame.append(lambda f: seen.append(f.weights.copy()))
+    show.start()
+    _loops["goes-on"].push("x", 0.7)
+    stats = show.run(1.0)
+    show.close()
+    assert stats.frames + stats.dropped == 30
+    assert seen[-1][1] == pytest.approx(0.7) and seen[-1][0] == 0
+    assert stats.devices["glove"]["state"] == "failed"
+    assert any("glove" in w and "ttyNOPE" in w and "goes on" in w for w in stats.warnings), stats.warnings
