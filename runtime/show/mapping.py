@@ -508,7 +508,8 @@ class _Compiled:
         self.fallback_idx = [i for i, lf in enumerate(prog.leaves) if lf.alt or lf.parent]
         self.leaf_defaults = [_LOOK_AGAIN if lf.alt or lf.parent else _MISSING for lf in prog.leaves]
         self.pres_slots = np.array([s for s, _ in prog.presence], dtype=np.intp)
-        self.pres_leaf = [i for _, i in prog.presence]
+        self.pres_leaf = np.array([i for _, i in prog.presence], dtype=np.intp)
+        assert not any(prog.leaves[i].alt or prog.leaves[i].parent for i in self.pres_leaf)
         self.const_slots = np.array([s for s, _ in prog.consts], dtype=np.intp)
         self.const_vals = np.array([v for _, v in prog.consts], dtype=np.float64)
         # per entry: its leaves (flattened for reduceat) and devices
@@ -571,7 +572,13 @@ def _scalar(v) -> float:
 
 
 class MappingState:
-    """The evaluator of one mapping: filter state, loss easing, counters. One per show (or replay)."""
+    """The evaluator of one mapping: filter state, loss easing, counters. One per show (or replay).
+
+    driven : (K,) bool, motions with an entry; channels : the channel names referenced;
+    nonfinite : non-finite samples and results seen; inputs : (E,) float64, each entry's
+    raw input (its expression's value before `range`, entry order of `Mapping.entries`)
+    at the last `evaluate` (NaN before the first, or where non-finite).
+    """
 
     def __init__(self, mapping: Mapping) -> None:
         self.mapping = mapping
@@ -606,8 +613,6 @@ class MappingState:
         # dict.get with a per-leaf default in C: leaves without another spelling get _MISSING at once,
         # the few with one get a marker and are looked up again
         ents = list(map(values.get, c.leaf_names, c.leaf_defaults))
-        present = np.array([ents[i] is not _MISSING and ents[i] is not _LOOK_AGAIN for i in c.pres_leaf],
-                           dtype=np.float64)
         for i in c.fallback_idx:
             if ents[i] is _LOOK_AGAIN:
                 ents[i] = self._fallback(i, values)
@@ -616,7 +621,8 @@ class MappingState:
         except (TypeError, ValueError):  # a tuple-valued channel read whole, or a stray non-number
             vals = np.array([_scalar(e[0]) for e in ents], dtype=np.float64)
         t = np.fromiter(map(_second, ents), np.int64, len(ents))
-        return vals, t, present
+        # presence leaves are raw angle names and quaternion parts, which have no other spelling
+        return vals, t, (t[c.pres_leaf] != MISSING_NS).astype(np.float64)
 
     def _fallback(self, i: int, values: dict):
         alt, parent, comp = self._c.fallback[i]

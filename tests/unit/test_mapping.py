@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -112,10 +113,12 @@ def test_unmapped_motions_are_zero_and_expressions_compute():
     names = ["free"] + [f"m{i}" for i in range(len(body))] + ["free2"]
     show = Show(entries(*body), names)
     assert show.state.driven.tolist() == [False] + [True] * len(body) + [False]
+    assert np.isnan(show.state.inputs).all() and show.state.inputs.shape == (len(body),)
     a, b = 0.2, 0.9
     show.send("g", 0, {"a": a, "b": b})
     want = [0.0, (a + 2 * b - 1 + 1) / 4, -(a - b) / 4 + 0.5, 0.2, 0.9, 0.7, 0.6, a + (b - a) * 0.25, 0.375, 0.0]
     assert list(show.frame(0.001).values()) == pytest.approx(want, rel=1e-14)
+    assert show.state.inputs[:2] == pytest.approx([a + 2 * b - 1, -(a - b) / 4 + 0.5])  # before range: calibration
 
 
 # -- fresh, loss, release, hold --------------------------------------------------------
@@ -358,9 +361,9 @@ def test_the_frog_mapping_loads_as_shipped_and_drives_every_motion():
     from devices.sim.performer import Performer
     from runtime.rig import load_rig
 
-    rig = load_rig("frog")
-    lib = rig.library
-    m = parse_mapping(open(rig.file("mapping"), encoding="utf-8").read(), lib.names, source="frog/mapping.toml",
+    lib = load_rig("frog").library
+    shipped = Path(__file__).parents[2] / "rigs" / "frog" / "mapping.toml"  # the file as it is in the repo
+    m = parse_mapping(shipped.read_text(encoding="utf-8"), lib.names, source=str(shipped),
                       clamps=[x.clamp for x in lib])
     assert m.devices and not m.warnings
     assert {e.name for e in m.entries} <= set(lib.names)
