@@ -31,6 +31,9 @@ def register(sub) -> None:
                         "mute, record punch in/out, mapping reload, state")
     p.add_argument("--mirror", action="store_true", help="swap left and right (a performer facing the camera)")
     p.add_argument("--profile", metavar="NAME", help="a performer's calibrated ranges ([profiles.NAME])")
+    p.add_argument("--monitor", action="store_true",
+                   help="devices, one device's channels as bars and the active expressions: over the window "
+                        "(F1 toggles, Tab picks the device) and in the terminal")
     p.add_argument("--no-reload", action="store_true", help="do not reload the mapping file when it changes")
     p.add_argument("--quiet", action="store_true", help="no live status line")
     p.set_defaults(func=cmd_perform)
@@ -118,7 +121,7 @@ def cmd_perform(args) -> int:
                 title=f"Mimesys — {rig.name}", mirror=args.mirror, control=args.control,
                 mapping_path=None if args.no_reload else path,
                 mapping_loader=None if args.no_reload else mapping_loader(rig, path, inputs, args.profile),
-                profile=args.profile)
+                profile=args.profile, monitor=args.monitor)
     old = signal.signal(signal.SIGTERM, lambda *_: show.stop())
     try:
         show.start()

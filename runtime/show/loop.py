@@ -74,7 +74,8 @@ class Show:
                  fps: float = 30.0, size=(1280, 720), blend: str | None = None, record: str | None = None,
                  rig_name: str = "", live_line: bool | None = None, title: str = "Mimesys",
                  msaa: int | None = None, mirror: bool = False, control: str | None = None,
-                 mapping_path: str | None = None, mapping_loader=None, profile: str | None = None):
+                 mapping_path: str | None = None, mapping_loader=None, profile: str | None = None,
+                 monitor: bool = False):
         if not np.isfinite(fps) or not 0 < fps <= 1000:
             raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
         self.mesh, self.library, self.mapping = mesh, library, mapping
@@ -101,6 +102,10 @@ class Show:
         self._state: dict = {}
         self._keys_down: dict[int, str] = {}
         self._captures: dict = {}
+        self.monitor = monitor
+        self.window_monitor = None
+        self.terminal_monitor = None
+        self.monitor_device = 0
         self.profile = profile
         self.on_frame: list[Callable[[Frame], None]] = []
         self.stats = ShowStats(fps_target=self.fps)
@@ -157,6 +162,13 @@ class Show:
             self.backend_description = self.blender.describe()
             if ctx is not None:
                 self._make_renderer(transparent)
+            if self.monitor:
+                from .monitor import TerminalMonitor, WindowMonitor
+
+                self.terminal_monitor = TerminalMonitor()
+                self.live.enabled = False
+                if self.window is not None:
+                    self.window_monitor = WindowMonitor(ctx)
             size = self.renderer.size if self.renderer else self.size
             self.frame_outputs = [open_output(s, width=size[0], height=size[1], fps=self.fps, alpha=transparent,
                                               block=False) for s in files]
@@ -323,7 +335,7 @@ class Show:
         if self.renderer is not None:
             fbo = self.renderer.render()
             if self.window is not None:
-                self.window.present(fbo)
+                self._present(fbo)
             if self.frame_outputs:
                 image = self.renderer.read()
                 for out in self.frame_outputs:
@@ -344,6 +356,8 @@ class Show:
             cb(frame)
         self._watch_devices()
         self.live.update(st, self.devices, self.names, w)
+        if self.terminal_monitor is not None:
+            self.terminal_monitor.update(self, self.monitor_device)
         if self.control is not None:
             self._publish_state(k, w)
         return frame
@@ -459,6 +473,16 @@ class Show:
         self.renderer.camera.zoom(zoom)
         return True
 
+    def _present(self, fbo) -> None:
+        """Show the frame in the window, with the monitor panel over it (the window only, never an output)."""
+        w = self.window
+        if self.window_monitor is None:
+            w.present(fbo)
+            return
+        w.ctx.copy_framebuffer(w.ctx.screen, fbo)
+        self.window_monitor.draw(self, tuple(w.size))
+        w.glfw.swap_buffers(w.window)
+
     def _window_keys(self, w) -> None:
         """Key presses and releases in the show window become ``window.key.NAME`` samples (1 / 0)."""
         from devices.base import Sample
@@ -471,6 +495,12 @@ class Show:
             if name and key not in self._keys_down:
                 self._keys_down[key] = name
                 samples.append(Sample(f"key.{name}", 1.0, 0))
+                if name == "f1" and self.window_monitor is not None:
+                    self.window_monitor.visible = not self.window_monitor.visible
+                elif name == "tab":
+                    self.monitor_device += 1
+                    if self.window_monitor is not None:
+                        self.window_monitor.device = self.monitor_device
         for key, name in list(self._keys_down.items()):
             if glfw.get_key(w.window, key) == glfw.RELEASE:
                 del self._keys_down[key]
@@ -521,6 +551,9 @@ class Show:
                 server.close()
         self.control = self.watcher = None
         self._stop_take()
+        if self.window_monitor is not None:
+            self.window_monitor.release()
+            self.window_monitor = None
         if self.renderer is not None:
             self.renderer.release()
             self.renderer = None
