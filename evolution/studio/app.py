@@ -40,19 +40,20 @@ class StudioApp:
     """The window around a ``Studio``; run() returns the exit status."""
 
     def __init__(self, studio: Studio, *, script=None, screenshot_dir: str | Path | None = None,
-                 export_path: str | Path | None = None, size: tuple[int, int] = (1600, 900), log=print):
+                 export_path: str | Path | None = None, size: tuple[int, int] = (1600, 900), log=None):
         self.studio = studio
         self.size = size
         self.script = script
         self.shots = Path(screenshot_dir) if screenshot_dir is not None else None
         self.export_path = str(export_path or (studio.session.directory / "library.glb"))
-        self.log = log
+        self.log = log or (lambda line: print(line, flush=True))
         self.player = None
         self.exit_code = 0
         self.ctx = None
         self.rects: dict[str, tuple[float, float, float, float]] = {}
         self._next_rects: dict[str, tuple[float, float, float, float]] = {}
-        self.status = "R random · M mutate · X mate · Ctrl+Z undo · Ctrl+Y redo · P pin · Space play"
+        self.status = studio.problems[0] if studio.problems else \
+            "R random · M mutate · X mate · Ctrl+Z undo · Ctrl+Y redo · P pin · Space play"
         self.play = True
         self.phase = 0.0
         self.time = 1.0
@@ -152,7 +153,9 @@ class StudioApp:
             x0, y0, x1, y1 = (int(round(v)) for v in r)
             img = img[max(y0, 0):y1, max(x0, 0):x1]
         Image.fromarray(np.ascontiguousarray(img)).save(self.shots / name)
-        (self.shots / "layout.json").write_text(json.dumps(self._layout(), indent=1))
+        layout = json.dumps(self._layout(), indent=1)
+        (self.shots / "layout.json").write_text(layout)
+        (self.shots / (Path(name).stem + ".layout.json")).write_text(layout)
 
     def _layout(self) -> dict:
         s = self.studio
@@ -520,6 +523,9 @@ class StudioApp:
             else:
                 imgui.text_disabled("empty")
             imgui.end_group()
+        cells = [self._next_rects[f"grid.{c}"] for c in range(s.cells)]
+        self._next_rects["grid"] = (min(r[0] for r in cells), min(r[1] for r in cells),
+                                    max(r[2] for r in cells), max(r[3] for r in cells))
         imgui.text_disabled("click: focus · Ctrl+click: select for mating · right-click: compare · 1-9 keys")
 
     def _lineage(self) -> None:

@@ -94,13 +94,15 @@ class Studio:
         self.focus: int | None = None
         self.timings: dict[str, float] = {}
         self.line: str | None = None
+        self.problems: list[str] = []  # lines that did not trace (shown, not fatal)
         last = session.descendants + session.population
-        lines = list(rig.lines)
-        start = self.individual(last[0]).genome.line if last else (lines[0] if lines else None)
-        if start is not None and start in rig.lines:
-            self.set_line(start)
-        elif lines:
-            self.set_line(lines[0])
+        start = [self.individual(last[0]).genome.line] if last else []
+        for name in [n for n in start if n in rig.lines] + [n for n in rig.lines if n not in start]:
+            try:
+                self.set_line(name)
+                break
+            except EvolutionError as exc:
+                self.problems.append(str(exc))
 
     # ------------------------------------------------------------------ lines
     @property

@@ -1,0 +1,146 @@
+"""Shapes and normals of a line's motions, screen geometry, picking, and the thumbnails' face culling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from evolution.distances import line_distances
+from evolution.lines import line_from_rig
+from evolution.material import Material, MaterialParams
+from evolution.operators import LineFrame, random_genome
+from evolution.studio.normals import RegionShapes
+from evolution.studio.pick import FaceCuller, line_camera, pick_vertex, project, ray, screen_delta_to_world
+from evolution.studio.views import reach
+from runtime.rig import load_rig
+
+
+@pytest.fixture
+def rig_material(head_rig):
+    rig = load_rig(head_rig)
+    line = line_from_rig(rig, "mouth")
+    mat = Material(rig.mesh, line, line_distances(rig.mesh, line), MaterialParams.of(rig.material))
+    frame = LineFrame.of(rig.mesh, line, 4, rig.symmetry)
+    motions = mat.motions([random_genome(frame, np.random.default_rng(s))[0] for s in range(4)])
+    return rig.mesh, line, mat, motions
+
+
+def _normals64(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals in float64, from the definition."""
+    v = vertices.astype(np.float64)
+    n = np.zeros_like(v)
+    fn = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+    for k in range(3):
+        np.add.at(n, faces[:, k], fn)
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("use_numba", [True, False])
+def test_shapes_are_the_displaced_mesh_with_its_own_normals(rig_material, use_numba):
+    """Bug caught: normals kept from rest on the one-ring, or positions off the motion's evaluation."""
+    mesh, line, mat, motions = rig_material
+    shapes = RegionShapes(mesh, mat.support, use_numba=use_numba)
+    weights = [1.0, 0.37, 0.0, 0.8]
+    out = shapes.vertices(motions, weights)
+    assert out.shape == (4, mesh.n_vertices, 6)
+    for m, w, got in zip(motions, weights, out):
+        pos = mesh.vertices.astype(np.float64) + m.dense(mesh.n_vertices, w)
+        np.testing.assert_allclose(got[:, :3], pos, atol=1e-6)
+        np.testing.assert_allclose(got[:, 3:], _normals64(pos, mesh.faces), atol=2e-5)
+    outside = np.setdiff1d(np.arange(mesh.n_vertices), shapes.ring)
+    assert outside.size > 0 and np.array_equal(out[0][outside, 3:], mesh.normals[outside])
+
+
+def test_project_and_ray_are_inverse(rig_material):
+    """Bug caught: a y flip or an aspect mix-up between what is drawn and what is picked."""
+    mesh, line, _, _ = rig_material
+    cam = line_camera(mesh, line, aspect=640 / 480)
+    rect = (100.0, 50.0, 640.0, 480.0)
+    pts = mesh.vertices[line.vertices].astype(np.float64)
+    screen, depth = project(cam, rect, pts)
+    assert (depth > 0).all()
+    for p, (sx, sy) in zip(pts, screen):
+        o, d = ray(cam, rect, sx, sy)
+        miss = np.linalg.norm(np.cross(p - o, d))
+        assert miss < 1e-6 * mesh.d_max  # the camera matrices are float32
+
+
+def test_pick_finds_the_vertex_under_the_pointer_and_misses_off_the_mesh(rig_material):
+    """Bug caught: picking a vertex on the far side of the head, or of the wrong triangle."""
+    mesh, line, _, _ = rig_material
+    cam = line_camera(mesh, line)
+    rect = (0.0, 0.0, 400.0, 400.0)
+    target = int(line.main_vertices[1])  # on the front, facing the camera
+    ((sx, sy),), _ = project(cam, rect, mesh.vertices[[target]])
+    o, d = ray(cam, rect, sx + 0.2, sy - 0.2)
+    assert pick_vertex(mesh.vertices, mesh.faces, o, d) == target
+    o, d = ray(cam, rect, 1.0, 1.0)  # a corner of the view: background
+    assert pick_vertex(mesh.vertices, mesh.faces, o, d) is None
+
+
+def test_screen_delta_moves_the_projection_by_that_many_pixels(rig_material):
+    """Bug caught: a drag that moves the main point slower or faster than the pointer."""
+    mesh, line, _, _ = rig_material
+    cam = line_camera(mesh, line, aspect=1.5)
+    cam.orbit(25.0, -10.0)
+    rect = (10.0, 20.0, 600.0, 400.0)
+    p = mesh.vertices[line.main_vertices[0]].astype(np.float64)
+    for dx, dy in [(40.0, -25.0), (-3.0, 0.0), (0.0, 17.5)]:
+        delta = screen_delta_to_world(cam, rect, p, dx, dy)
+        (a, b), _ = project(cam, rect, np.stack([p, p + delta]))
+        np.testing.assert_allclose(b - a, [dx, dy], atol=1e-6)
+
+
+def test_culler_keeps_faces_that_can_move_into_view():
+    """Bug caught: culling by rest position only (a face that a motion brings into view went missing)."""
+    from runtime.render import Camera
+
+    cam = Camera(target=np.zeros(3), distance=5.0, fov=30.0, radius=1.0)
+    # two triangles facing the camera (+z): one in view, one far left of the frustum
+    v = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [-9, 0, 0], [-8.9, 0, 0], [-9, 0.1, 0],
+                  [0, 0, 0.5], [0, 0.1, 0.5], [0.1, 0, 0.5]], float)  # the last faces away
+    f = np.array([[0, 1, 2], [3, 4, 5], [6, 7, 8]])
+    culler = FaceCuller(v, f, cam, 1.0)
+    assert culler.visible(np.zeros(9)).tolist() == [0]
+    far = np.zeros(9)
+    far[3:6] = 10.0  # the far-left face may come 10 units closer: keep it
+    assert culler.visible(far).tolist() == [0, 1]
+    turn = np.zeros(9)
+    turn[6:9] = 0.2  # corners that move 0.2 can flip a 0.1 triangle: keep it
+    assert culler.visible(turn).tolist() == [0, 2]
+
+
+@pytest.mark.gl
+def test_culled_thumbnails_are_pixel_identical(gl_ctx, rig_material):
+    """Bug caught: a culled face that would have covered pixels (a different thumbnail picture)."""
+    from runtime.render import Renderer
+
+    mesh, line, mat, motions = rig_material
+    shapes = RegionShapes(mesh, mat.support)
+    cam = line_camera(mesh, line)
+    culler = FaceCuller(mesh.vertices, mesh.faces, cam, 1.0)
+    vbo = gl_ctx.buffer(reserve=mesh.n_vertices * 24, dynamic=True)
+    r = Renderer(gl_ctx, mesh, vbo, size=(160, 160), samples=0)
+    full_vao = r.vao
+    checked = 0
+    for m in motions:
+        faces = culler.visible(reach(m, mesh.n_vertices))
+        assert faces.size < 0.8 * mesh.n_faces  # the test means something: faces do go
+        ibo = gl_ctx.buffer(mesh.faces[faces].astype(np.uint32).tobytes())
+        vao = gl_ctx.vertex_array(r.program, [(vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
+                                  index_buffer=ibo, index_element_size=4)
+        for w in (0.0, 0.5, 1.0):
+            vbo.write(shapes.vertices([m], [w])[0])
+            r.vao = full_vao
+            a = r.render(cam) and r.read()
+            r.vao = vao
+            b = r.render(cam) and r.read()
+            assert np.array_equal(a, b)
+            assert a[..., :3].std() > 5  # a picture, not a blank
+            checked += 1
+        vao.release()
+        ibo.release()
+    r.vao = full_vao
+    r.release()
+    vbo.release()
+    assert checked == 12
