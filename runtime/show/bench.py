@@ -23,7 +23,6 @@ import socket
 import threading
 import time
 
-import numpy as np
 
 from devices import oscwire
 

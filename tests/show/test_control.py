@@ -17,7 +17,6 @@ pytest.importorskip("pythonosc")
 from pythonosc.osc_message_builder import OscMessageBuilder  # noqa: E402
 from pythonosc.udp_client import SimpleUDPClient  # noqa: E402
 
-from runtime.show.cli import mapping_loader  # noqa: E402,F401  (the CLI's loader is what perform uses)
 from runtime.show.loop import Show  # noqa: E402
 from runtime.show.mapping import parse_mapping  # noqa: E402
 

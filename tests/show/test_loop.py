@@ -4,7 +4,6 @@ devices never stop it. Devices are real (in-process loop:// and a 5DT glove on a
 from __future__ import annotations
 
 import math
-import os
 import threading
 import time
 

@@ -63,7 +63,6 @@ def test_monitor_panel_is_on_the_window_and_never_in_the_outputs(tmp_path):
                        timeout=240)
     assert r.returncode == 0, r.stderr
     import numpy as np
-    from PIL import Image
 
     corner = (slice(20, 120), slice(20, 300))  # where the panel sits (top left)
     for k, shown in ((20, True), (30, False)):
