@@ -17,7 +17,7 @@ def register(sub) -> None:
     p = sub.add_parser("demo", help="the Frog performs its bundled timeline (window, or a video file)")
     p.add_argument("--output", action="append", metavar="URL",
                    help="output URL (default: window:// with a display, else video://frog-demo.mp4)")
-    p.add_argument("--duration", type=float, help="seconds (default: the timeline's length)")
+    p.add_argument("--duration", type=_duration, help="seconds (default: the timeline's length)")
     _common(p)
     p.set_defaults(func=cmd_demo)
 
@@ -54,7 +54,7 @@ def register_bench(bench_sub) -> None:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--fps", type=_fps, default=30.0, help=f"frames per second, {MIN_FPS:g} to {MAX_FPS:g} (default 30)")
     p.add_argument("--size", default="1280x720", type=_size, help="WIDTHxHEIGHT (default 1280x720)")
     p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None,
                    help="blend backend (default: auto, or $MIMESYS_BLEND)")
@@ -62,6 +62,29 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="MSAA samples per pixel, 0 = off (default: 2x supersampling, with 4x MSAA on a GPU)")
     p.add_argument("--supersample", type=_supersample, default=None, metavar="F",
                    help="render F times the pixels and filter down, 1 = off (e.g. 2 or 4)")
+
+
+MIN_FPS, MAX_FPS = 0.01, 1000.0  # video containers need a rate of at most 1000 and at least 1/1001
+
+
+def _fps(text: str) -> float:
+    try:
+        fps = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--fps takes frames per second, e.g. 30 or 59.94, got {text!r}") from None
+    if not (fps == fps and MIN_FPS <= fps <= MAX_FPS):  # NaN fails the first test
+        raise argparse.ArgumentTypeError(f"--fps {text}: expected {MIN_FPS:g} to {MAX_FPS:g} frames per second")
+    return fps
+
+
+def _duration(text: str) -> float:
+    try:
+        d = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--duration takes seconds, got {text!r}") from None
+    if not (d == d and 0.0 <= d < float("inf")):
+        raise argparse.ArgumentTypeError(f"--duration {text}: expected a finite number of seconds >= 0")
+    return d
 
 
 def _size(text: str) -> tuple[int, int]:

@@ -47,7 +47,8 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
     """Render frames i = 0 .. round(duration·fps) at t = i / fps to every output URL.
 
     positions_path : write ``positions`` and ``normals`` (frames, V, 3) float32 in the mesh's
-                     vertex order (npz): the normals are those the renderer shades with
+                     vertex order (npz, streamed to disk frame by frame: memory stays flat);
+                     the normals are those the renderer shades with
     transparent    : clear to alpha 0 (default: when an output is keyfill://)
     msaa, supersample : anti-aliasing (see Renderer; both None = the renderer's auto choice)
     Only null:// outputs and no contact sheet: blends on the cpu without any GL context.
@@ -57,6 +58,10 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
     specs = [parse_output_url(u) for u in outputs]
     if any(s.kind == "window" for s in specs):
         raise ValueError("window:// plays in real time: use play_window (mimesys demo / perform)")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    if not (np.isfinite(duration) and duration >= 0):
+        raise ValueError(f"duration must be a finite number of seconds >= 0, got {duration!r}")
     n_frames = int(round(duration * fps)) + 1
     report = PlaybackReport()
     headless = not (all(s.kind == "null" for s in specs) and contact_sheet is None)
@@ -77,8 +82,17 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
         report.msaa = renderer.samples
         report.aa = renderer.aa
     outs = [open_output(s, width=size[0], height=size[1], fps=fps, alpha=transparent) for s in specs]
-    positions = np.empty((n_frames, mesh.n_vertices, 3), np.float32) if positions_path else None
-    normals = np.empty((n_frames, mesh.n_vertices, 3), np.float32) if positions_path else None
+    positions = None
+    if positions_path:
+        from .outputs.npz import FrameArrays
+
+        try:
+            positions = FrameArrays(positions_path, n_frames, positions=(mesh.n_vertices, 3),
+                                    normals=(mesh.n_vertices, 3))
+        except BaseException:
+            for o in outs:
+                o.abort()
+            raise
     sheet_frames = set(np.linspace(0, n_frames - 1, 12).round().astype(int).tolist()) if contact_sheet else set()
     thumbs: list[np.ndarray] = []
 
@@ -95,7 +109,8 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
             t = i / fps
             blender.update(weights_at(t))
             if positions is not None:
-                positions[i], normals[i] = blender.frame()
+                p, n = blender.frame()
+                positions.write(positions=p, normals=n)
             if renderer is not None:
                 got = reader.submit(renderer.render(), i)
                 if got is not None:
@@ -111,9 +126,13 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
         for o in outs:
             report.files += o.close()
             report.dropped += o.dropped
+        if positions is not None:
+            report.files.append(positions.close())
     except BaseException:
         for o in outs:
             o.abort()
+        if positions is not None:
+            positions.abort()
         raise
     finally:
         report.seconds = time.perf_counter() - t0
@@ -124,8 +143,6 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
         blender.release()
         if hc:
             hc.release()
-    if positions is not None:
-        report.files.append(_save_npz(positions_path, positions=positions, normals=normals))
     if contact_sheet is not None and thumbs:
         report.files.append(write_contact_sheet(contact_sheet, thumbs))
     return report
@@ -138,17 +155,6 @@ def _blank(size) -> np.ndarray:
     if size not in _blank_cache:
         _blank_cache[size] = np.zeros((size[1], size[0], 4), np.uint8)
     return _blank_cache[size]
-
-
-def _save_npz(path, **arrays) -> Path:
-    """Write an npz atomically (temp file + rename)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(p.name + ".partial")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-    os.replace(tmp, p)
-    return p
 
 
 def write_contact_sheet(path, images: list[np.ndarray], columns: int = 4, thumb_width: int = 400) -> Path:

@@ -96,21 +96,36 @@ def thread_split(pack: MotionPack, threads: int) -> tuple[np.ndarray, np.ndarray
     return bounds, split, ring_split
 
 
+# Below this many support + ring entries a frame runs on one thread. Measured on the Frog
+# (33k vertices, 17 motions) on 2 cores: 0.9 ms on one thread, 0.5 ms on two when the
+# machine is idle, but a median of 18 ms on two when other processes keep the cores busy
+# (a parallel region waits for its slowest thread's next time slice): a dropped frame
+# to save half a millisecond. Large libraries gain more than they risk.
+PARALLEL_ENTRIES = 2_000_000
+
+
 class CpuBlend:
     """Blends on the host into ``out`` (V, 6) float32: positions, then unit normals of the
-    blended surface."""
+    blended surface.
+
+    threads : numba threads for a frame (None = 1 below PARALLEL_ENTRIES entries, else all)
+    """
 
     backend = "cpu"
 
-    def __init__(self, pack: MotionPack, use_numba: bool | None = None):
+    def __init__(self, pack: MotionPack, use_numba: bool | None = None, threads: int | None = None):
         self.pack = pack
         self.use_numba = HAVE_NUMBA if use_numba is None else (use_numba and HAVE_NUMBA)
         self.out = pack.rest.copy()
         self._flat_levels = pack.levels.reshape(-1)
         self._flags = np.zeros(pack.n_vertices, np.uint8)
         self.kernel = "numba" if self.use_numba else "numpy"
+        self.threads = 1
         if self.use_numba:
-            self.threads = int(numba.get_num_threads())
+            if threads is None:
+                big = pack.indices.shape[0] + pack.ring.shape[0] >= PARALLEL_ENTRIES
+                threads = int(numba.get_num_threads()) if big else 1
+            self.threads = max(1, min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))
             self._bounds, self._split, self._ring_split = thread_split(pack, self.threads)
 
     def blend(self, weights: np.ndarray) -> np.ndarray:
@@ -118,11 +133,16 @@ class CpuBlend:
         p = self.pack
         active, level, f = frame_params(weights, p.segments, p.clamp)
         if self.use_numba:
-            _blend(
-                self.out.reshape(-1), p.rest.reshape(-1), p.indices, p.idx_start, p.counts,
-                p.level_start, self._flat_levels, active, level, f, self._split, self._bounds,
-                p.ring, p.ring_start, self._ring_split, self._flags, p.adj_start, p.adj,
-            )
+            previous = numba.get_num_threads()  # thread-local in numba: restore the caller's
+            numba.set_num_threads(self.threads)
+            try:
+                _blend(
+                    self.out.reshape(-1), p.rest.reshape(-1), p.indices, p.idx_start, p.counts,
+                    p.level_start, self._flat_levels, active, level, f, self._split, self._bounds,
+                    p.ring, p.ring_start, self._ring_split, self._flags, p.adj_start, p.adj,
+                )
+            finally:
+                numba.set_num_threads(previous)
         else:
             self._blend_numpy(active, level, f)
         return self.out

@@ -153,3 +153,55 @@ def test_msaa_and_supersample_reach_the_renderer(rig, tmp_path):
     r = run("render", d, "--weights", d / "t.csv", "--fps", 1, "--size", "64x36", "--output",
             f"png://{tmp_path}/g/", "--msaa", "0")
     assert r.returncode == 0 and "anti-aliasing: off" in r.stdout
+
+
+MAXRSS = """
+import resource, sys
+from runtime.cli import main
+rc = main(sys.argv[1:])
+print("maxrss_kb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+sys.exit(rc)
+"""
+
+
+def test_positions_stream_to_disk_in_flat_memory(tmp_path_factory):
+    """Catches --positions holding every frame in memory: 20x the frames (140 MB more data)
+    must not raise the render's peak RSS by more than 40 MB."""
+    d = tmp_path_factory.mktemp("bigrig")
+    mesh = sphere(5)  # 10,242 vertices: 246 KB of positions and normals a frame
+    write_library(d / "mesh.glb", Library(mesh.n_vertices), mesh)
+    write_library(d / "lib.glb", random_library(mesh, 4, seed=2, normals=False, radius=0.5), mesh)
+    (d / "rig.toml").write_text('mesh = "mesh.glb"\nlibrary = "lib.glb"\n')
+    (d / "t.csv").write_text("time,m0,m1\n0,0,0\n1,1,0.5\n2,0,1\n")
+    peak = {}
+    for seconds in (0.5, 10):
+        out = d / f"p{seconds}.npz"
+        r = subprocess.run([sys.executable, "-c", MAXRSS, "render", str(d), "--weights", str(d / "t.csv"),
+                            "--output", "null://", "--fps", "60", "--duration", str(seconds), "--positions", str(out)],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        peak[seconds] = int(r.stdout.split("maxrss_kb")[1]) / 1024
+        with np.load(out, allow_pickle=False) as z:
+            assert z["positions"].shape == z["normals"].shape == (int(seconds * 60) + 1, mesh.n_vertices, 3)
+    print(f"peak RSS: {peak[0.5]:.0f} MB for 31 frames, {peak[10]:.0f} MB for 601 frames")
+    assert peak[10] - peak[0.5] < 40
+
+
+def test_a_positions_request_too_big_for_the_disk_is_one_line_and_exit_2(rig, tmp_path):
+    """Catches a huge --positions request ending in a MemoryError traceback (or a full disk)."""
+    d, _, _ = rig
+    r = run("render", d, "--weights", d / "t.csv", "--output", "null://", "--duration", "1e9", "--fps", "60",
+            "--positions", tmp_path / "huge.npz")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "GiB while writing" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("fps, message", [("nan", "--fps nan: expected 0.01 to 1000"),
+                                          ("1e-9", "--fps 1e-9: expected 0.01 to 1000"),
+                                          ("inf", "--fps inf: expected")])
+def test_bad_fps_is_one_clear_line(rig, fps, message):
+    """Catches --fps nan / 1e-9 / inf ending in a traceback or an encoder's obscure error."""
+    d, _, _ = rig
+    r = run("render", d, "--weights", d / "t.csv", "--output", "null://", "--fps", fps)
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr

@@ -13,7 +13,7 @@ from tests.helpers import angles_deg, random_library, reference_displacement, re
 
 pytestmark = pytest.mark.gl
 
-BACKENDS = ["numba", "numpy", "compute", "feedback"]
+BACKENDS = ["numba", "numba-threads", "numpy", "compute", "feedback"]
 
 
 def _weights(rng, k):
@@ -25,6 +25,8 @@ def _weights(rng, k):
 def _make(kind, ctx, pack):
     if kind in ("numba", "numpy"):
         return CpuBlend(pack, use_numba=kind == "numba")
+    if kind == "numba-threads":  # vertex ranges split over threads: a seam bug shows here
+        return CpuBlend(pack, use_numba=True, threads=2)
     if ctx is None:
         pytest.skip("needs GL")
     return (ComputeBlend if kind == "compute" else FeedbackBlend)(ctx, pack)
@@ -121,6 +123,16 @@ def test_nan_rests_and_inf_is_the_clamp_end_on_every_path(gl_ctx, case, kind):
     # the runtime's float64 reference reads the weights the same way
     assert np.abs(lib.displacement(w) - reference_displacement(lib, w)).max() <= 1e-12
     assert np.abs(lib.displacement(w) - reference_displacement(lib, [0, 1.5, -1, 0.4] + [np.nan] * 6)).max() <= 1e-12
+
+
+def test_threads_give_the_same_bits(case):
+    """Catches results that depend on the thread split (a vertex range boundary summed twice or
+    not at all, faces of a ring summed in another order)."""
+    mesh, lib, pack = case
+    w = _weights(np.random.default_rng(9), len(lib))
+    one = CpuBlend(pack, threads=1).blend(w).copy()
+    for t in (2, 3):
+        np.testing.assert_array_equal(CpuBlend(pack, threads=t).blend(w), one)
 
 
 def test_blender_counts_nan_weights():
