@@ -64,7 +64,7 @@ def test_calibrate_writes_known_ranges_keeping_the_file(tmp_path, capsys, profil
     pytest.importorskip("tomlkit")
     from devices.sim.serial import PtyDevice
 
-    from tests.show.rigs import make_rig
+    from tests.show.rig_dirs import make_rig
 
     rig = make_rig(tmp_path / "ball")
     names = [f"m{k}" for k in range(4)]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.show.rigs import make_rig
+from tests.show.rig_dirs import make_rig
 
 
 @pytest.fixture

@@ -17,7 +17,7 @@ SCRIPT = r"""
 import sys
 import numpy as np
 from pathlib import Path
-from tests.show.rigs import make_rig
+from tests.show.rig_dirs import make_rig
 from runtime.rig import load_rig
 from runtime.show.cli import load_show_mapping
 from runtime.show.loop import Show
