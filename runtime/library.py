@@ -133,6 +133,7 @@ def write_library(path: str | os.PathLike, library: Library, mesh: Mesh, *, extr
         "vertices": v,
         "faces": mesh.n_faces,
         "targets": len(targets),
+        "mesh": mesh.fingerprint,
         "meta": _jsonable(p, "<library>", library.meta),
         "extras": _jsonable(p, "<extras>", extras or {}),
         "motions": described,
@@ -286,6 +287,7 @@ def read_library_file(path: str | os.PathLike) -> LibraryFile:
         library, version, extras = _read_ours(doc, mesh, block)
     else:
         library, version, extras = _read_foreign(doc, mesh), None, {}
+    library.base_mesh = mesh
     return LibraryFile(doc.path, mesh, library, extras, version, generator, doc)
 
 
@@ -347,6 +349,11 @@ def _read_ours(doc: GltfDocument, mesh: Mesh, block: dict) -> tuple[Library, int
         t += s
     if t != len(targets):
         raise doc.fail(f"extras.mimesys describes {t} targets, the mesh has {len(targets)}")
+    recorded = block.get("mesh")
+    if isinstance(recorded, dict) and recorded.get("sha256") not in (None, mesh.content_hash):
+        raise doc.fail("the base mesh in the file is not the one its motions were made on (its fingerprint "
+                       f"{str(recorded.get('sha256'))[:12]}… was recorded, the file's mesh is "
+                       f"{mesh.content_hash[:12]}…): was it re-exported by another tool?")
     extras = block.get("extras") or {}
     return library, version, extras if isinstance(extras, dict) else {}
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import RigError
 
-__all__ = ["Mesh", "load_mesh", "vertex_normals", "displaced_normals", "read_obj_positions", "srgb_to_linear",
+__all__ = ["Mesh", "load_mesh", "mesh_mismatch", "vertex_normals", "displaced_normals", "read_obj_positions", "srgb_to_linear",
            "linear_to_srgb"]
 
 
@@ -89,10 +89,41 @@ class Mesh:
         h.update(self.faces.tobytes())
         return h.hexdigest()
 
+    @property
+    def fingerprint(self) -> dict:
+        """What a library records of its base mesh: counts and ``content_hash``."""
+        return {"vertices": self.n_vertices, "faces": self.n_faces, "sha256": self.content_hash}
+
     def to_trimesh(self):
         import trimesh
 
         return trimesh.Trimesh(self.vertices, self.faces, process=False, validate=False)
+
+
+MESH_TOLERANCE = 1e-6  # of d_max: float32 round trips through text formats stay far below
+
+
+def mesh_mismatch(base: "Mesh", mesh: "Mesh", what: str = "the library") -> str | None:
+    """Why `mesh` is not the mesh `base` (a library's) was made for, or None when it is.
+
+    Motions are stored per vertex index, so the meshes must have the same vertices in
+    the same order and the same faces; positions may differ by MESH_TOLERANCE · d_max
+    (a mesh re-exported by another tool). A permuted or re-meshed file fails here.
+    """
+    if base.n_vertices != mesh.n_vertices:
+        return f"{what} is for {base.n_vertices} vertices, the mesh has {mesh.n_vertices}"
+    if base.content_hash == mesh.content_hash:
+        return None
+    dev = np.linalg.norm(base.vertices.astype(np.float64) - mesh.vertices.astype(np.float64), axis=1)
+    worst = int(np.argmax(dev))
+    limit = MESH_TOLERANCE * max(base.d_max, 1e-12)
+    if dev[worst] > limit:
+        return (f"{what}'s base mesh differs from the mesh by up to {dev[worst]:.3g} at vertex {worst} "
+                f"({int((dev > limit).sum())} vertices beyond {limit:.2g}): the vertices are not the same or "
+                f"not in the same order, and the motions would move the wrong vertices")
+    if base.n_faces != mesh.n_faces or not np.array_equal(base.faces, mesh.faces):
+        return f"{what}'s base mesh has other faces than the mesh ({base.n_faces} vs {mesh.n_faces})"
+    return None
 
 
 def validate(vertices: np.ndarray, faces: np.ndarray, name: str, colors: np.ndarray | None = None) -> None:

@@ -181,6 +181,9 @@ class Library:
     def __init__(self, n_vertices: int, motions: Iterable[BasicMotion] = (), meta: dict | None = None):
         self.n_vertices = int(n_vertices)
         self.meta: dict = dict(meta or {})
+        # the mesh the motions were made on, where known (a library read from a file):
+        # blenders and rigs check theirs against it (mesh.mesh_mismatch)
+        self.base_mesh = None
         self._motions: list[BasicMotion] = []
         self._index: dict[str, int] = {}
         for m in motions:

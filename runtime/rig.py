@@ -63,13 +63,19 @@ class Rig:
 
     @property
     def library(self):
-        """The rig's Library (loaded once); RigError if the rig has none yet."""
+        """The rig's Library (loaded once); RigError if the rig has none yet, or if the
+        library was made for another mesh than the rig's (see mesh.mesh_mismatch)."""
         if self._library is None:
             if self.library_path is None:
                 raise RigError(f"{self.directory / 'rig.toml'}: the rig has no library yet")
             from .library import read_library
+            from .mesh import mesh_mismatch
 
-            self._library = read_library(self.library_path)
+            library = read_library(self.library_path)
+            problem = mesh_mismatch(library.base_mesh, self.mesh, f"library {self.library_path.name}")
+            if problem:
+                raise RigError(f"{self.directory / 'rig.toml'}: {problem} ({self.mesh_path.name})")
+            self._library = library
         return self._library
 
     def file(self, key: str) -> Path | None:

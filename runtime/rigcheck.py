@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
-
 from .errors import MimesysError
 
 if sys.version_info >= (3, 11):
@@ -63,14 +61,10 @@ def _check_library(rig, mesh, info) -> list[str]:
     except MimesysError as exc:
         return [str(exc)]
     info["motions"] = len(library)
-    if base.n_vertices != mesh.n_vertices:
-        return [f"library {rig.library_path.name} has {base.n_vertices} vertices, the mesh has {mesh.n_vertices}"]
-    err = float(np.abs(base.vertices.astype(np.float64) - mesh.vertices).max())
-    if err > 1e-6 * max(mesh.d_max, 1e-12):
-        return [f"library {rig.library_path.name}'s base mesh differs from the rig's mesh by up to {err:g}"]
-    if base.n_faces != mesh.n_faces or not np.array_equal(base.faces, mesh.faces):
-        return [f"library {rig.library_path.name}'s faces differ from the rig's mesh"]
-    return []
+    from .mesh import mesh_mismatch
+
+    problem = mesh_mismatch(base, mesh, f"library {rig.library_path.name}")
+    return [problem] if problem else []
 
 
 def _check_lines(rig, mesh) -> list[str]:

@@ -23,7 +23,8 @@ import os
 import numpy as np
 
 from ..gl import SOFTWARE_RENDERERS, is_software, renderer_name
-from ..mesh import Mesh
+from ..errors import RigError
+from ..mesh import Mesh, mesh_mismatch
 from ..motion import Library
 from .cpu import CpuBlend
 from .packed import MotionPack, frame_params
@@ -58,6 +59,10 @@ class Blender:
             raise ValueError(
                 f"library has {library.n_vertices} vertices but the mesh has {mesh.n_vertices}"
             )
+        if getattr(library, "base_mesh", None) is not None:  # read from a file: same vertices, same order?
+            problem = mesh_mismatch(library.base_mesh, mesh)
+            if problem:
+                raise RigError(f"{mesh.name}: {problem}")
         self.mesh = mesh
         self.library = library
         self.ctx = ctx

@@ -205,3 +205,31 @@ def test_bad_fps_is_one_clear_line(rig, fps, message):
     d, _, _ = rig
     r = run("render", d, "--weights", d / "t.csv", "--output", "null://", "--fps", fps)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_mesh_with_its_vertices_permuted_is_refused(rig, tmp_path):
+    """Catches render/perform comparing only vertex counts: the same surface with its vertices in
+    another order would play every motion on the wrong vertices with exit 0."""
+    from tests.helpers import write_obj
+
+    d, mesh, lib = rig
+    perm = np.random.default_rng(4).permutation(mesh.n_vertices)  # new vertex i is old vertex perm[i]
+    inverse = np.argsort(perm)
+    bad = tmp_path / "permuted"
+    bad.mkdir()
+    write_obj(bad / "mesh.obj", mesh.vertices[perm], inverse[mesh.faces])
+    (bad / "lib.glb").write_bytes((d / "lib.glb").read_bytes())
+    (bad / "rig.toml").write_text('mesh = "mesh.obj"\nlibrary = "lib.glb"\n')
+    r = run("render", bad, "--weights", d / "t.csv", "--output", "null://")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "library lib.glb's base mesh differs from the mesh" in r.stderr and "wrong vertices" in r.stderr
+    r = run("rig", "check", bad)
+    assert r.returncode == 2 and "base mesh differs" in r.stdout
+    # the same mesh through another format (float32 exact in OBJ text) is the same mesh
+    good = tmp_path / "same"
+    good.mkdir()
+    write_obj(good / "mesh.obj", mesh.vertices, mesh.faces)
+    (good / "lib.glb").write_bytes((d / "lib.glb").read_bytes())
+    (good / "rig.toml").write_text('mesh = "mesh.obj"\nlibrary = "lib.glb"\n')
+    r = run("render", good, "--weights", d / "t.csv", "--output", "null://", "--fps", 1)
+    assert r.returncode == 0, r.stderr

@@ -400,3 +400,30 @@ def test_written_files_get_ordinary_permissions(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "l.glb").stat().st_mode & 0o777 == 0o640  # not mkstemp's 0600
+
+
+def test_a_library_records_its_base_mesh_and_blenders_check_theirs(tmp_path):
+    """Catches a library applied to a mesh whose vertices are in another order (motions on the
+    wrong vertices) because only the vertex counts were compared."""
+    import json
+
+    from runtime.blend import Blender
+    from runtime.errors import RigError
+    from runtime.gltf import read_gltf
+    from runtime.library import read_library
+    from runtime.mesh import Mesh
+    from tests.helpers import random_library, sphere
+
+    mesh = sphere(2)
+    write_library(tmp_path / "l.glb", random_library(mesh, 3, seed=1), mesh)
+    block = read_gltf(tmp_path / "l.glb").json["extras"]["mimesys"]
+    assert block["mesh"] == {"vertices": mesh.n_vertices, "faces": mesh.n_faces, "sha256": mesh.content_hash}
+    lib = read_library(tmp_path / "l.glb")
+    Blender(mesh, lib, backend="cpu").release()  # its own mesh: fine
+    nudged = Mesh(mesh.vertices + np.float32(1e-8), mesh.faces)  # far below 1e-6 of d_max: the same mesh
+    Blender(nudged, lib, backend="cpu").release()
+    perm = np.roll(np.arange(mesh.n_vertices), 1)
+    permuted = Mesh(mesh.vertices[perm], np.argsort(perm)[mesh.faces])
+    with pytest.raises(RigError, match="differs from the mesh by up to .* at vertex"):
+        Blender(permuted, lib, backend="cpu")
+    assert json.dumps(block["mesh"])  # plain JSON
