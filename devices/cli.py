@@ -1,4 +1,4 @@
-"""Commands: ``mimesys devices``, ``record``, ``take info``, ``replay``, ``bench ingest``.
+"""Commands: ``mimesys devices``, ``record``, ``take info|import|export``, ``replay``, ``bench ingest``.
 
 Each command catches the devices package's own errors (and OSError) and turns
 them into one line on stderr and exit status 2. `record` also waits briefly for
@@ -55,6 +55,9 @@ def register(sub) -> None:
     info.add_argument("take", metavar="TAKE.mcap")
     info.add_argument("--json", action="store_true")
     info.set_defaults(func=_guarded("take info", cmd_take_info))
+    from .livelinkcsv import register as register_livelink_csv
+
+    register_livelink_csv(take_sub, _guarded)  # take import FILE.csv, take export --format livelink-csv
 
     p = sub.add_parser("replay", help="replay a take: print it, or re-send it over OSC/VMC")
     p.add_argument("take", metavar="TAKE.mcap")
