@@ -45,7 +45,11 @@ class StudioApp:
         self.size = size
         self.script = script
         self.shots = Path(screenshot_dir) if screenshot_dir is not None else None
-        self.export_path = str(export_path or (studio.session.directory / "library.glb"))
+        # a rig without a library gets its first one in its own folder (and rig.toml names it on
+        # export); a rig that has one keeps it, the session's export goes beside the session
+        default = (studio.session.directory / "library.glb") if studio.rig.library_path is not None \
+            else (studio.rig.directory / "motions.glb")
+        self.export_path = str(export_path or default)
         self.log = log or (lambda line: print(line, flush=True))
         self.player = None
         self.exit_code = 0
@@ -73,6 +77,7 @@ class StudioApp:
         self._shown: list[int] = []
         self._pending_shot = None
         self._frame_times: list[float] = []
+        self._marks: dict[str, int] = {}
         self._generations: list[dict] = []
         self._last_frame = None
         self._library = None
@@ -113,8 +118,16 @@ class StudioApp:
         return call
 
     def _resolve(self, widget: str):
-        r = self.rects.get(widget)
-        return None if r is None else (0.5 * (r[0] + r[2]), 0.5 * (r[1] + r[3]))
+        """A widget id → the window pixel at its centre (or at fractions: ``view@0.25,0.5``)."""
+        name, _, at = widget.partition("@")
+        fx, fy = 0.5, 0.5
+        if at:
+            try:
+                fx, fy = (float(v) for v in at.split(","))
+            except ValueError:
+                raise EvolutionError(f"widget position {widget!r}: expected NAME@FX,FY with two fractions") from None
+        r = self.rects.get(name)
+        return None if r is None else (r[0] + fx * (r[2] - r[0]), r[1] + fy * (r[3] - r[1]))
 
     def _pre_new_frame(self) -> None:
         now = time.perf_counter()
@@ -167,7 +180,8 @@ class StudioApp:
             return
         self.shots.mkdir(parents=True, exist_ok=True)
         (self.shots / "stats.json").write_text(json.dumps(
-            {"frame_ms": [round(1e3 * t, 3) for t in self._frame_times], "generations": self._generations}))
+            {"frame_ms": [round(1e3 * t, 3) for t in self._frame_times], "generations": self._generations,
+             "marks": self._marks}))
 
     # ------------------------------------------------------------------ per frame
     def _setup_gl(self) -> None:
@@ -179,10 +193,21 @@ class StudioApp:
         self.screen = self.ctx.detect_framebuffer()
         self.thumbs = Thumbnails(self.ctx, self.studio.mesh, (GRID_TILE, GRID_TILE))
         self.view = MainView(self.ctx, self.studio.mesh, (640, 480))
+        if self.studio.line is not None:  # load the compiled kernels and the line's culler before the first click
+            from runtime.motion import BasicMotion
+
+            work = self.studio.work()
+            rest = BasicMotion("rest", work.shapes.support, np.zeros((1, work.shapes.support.size, 3), np.float32))
+            work.shapes.vertices([rest], [1.0])
+            self.thumbs.culler(work).visible(np.zeros(self.studio.mesh.n_vertices))
 
     def _reg(self, widget: str) -> None:
+        """Record the last item's rectangle under `widget` (only when it is on screen: a script
+        clicking a scrolled-away item would click whatever is drawn there)."""
         from imgui_bundle import imgui
 
+        if not imgui.is_item_visible():
+            return
         a, b = imgui.get_item_rect_min(), imgui.get_item_rect_max()
         self._next_rects[widget] = (a.x, a.y, b.x, b.y)
 
@@ -239,7 +264,15 @@ class StudioApp:
             self._generations.append({"op": what, "ms": round(ms, 2), **{k: round(v, 2) for k, v in self.studio.timings.items()}})
             self.status = f"{what}: {len(self.studio.grid())} in the grid, ready in {ms:.0f} ms"
         elif what == "export":
+            from .rigedit import set_library
+
             self.status = f"exported {len(self.studio.session.saved())} motion(s) to {result}"
+            try:
+                if set_library(self.studio.rig, result) is not None:
+                    self.status += "; rig.toml now names it as the rig's library"
+                    self._library = None
+            except EvolutionError as exc:
+                self.status += f" (rig.toml not changed: {exc})"
         elif what == "keep":
             self.status = f"kept #{self.studio.focus} as {self.keep_name}"
             self.keep_name = self.studio.default_name()
@@ -327,7 +360,7 @@ class StudioApp:
         imgui.text(f"{s.rig.name}: {s.mesh.n_vertices} vertices")
         imgui.text_disabled(str(s.session.directory))
         imgui.separator()
-        if imgui.begin_combo("Line", s.line or "(none)"):
+        if imgui.begin_combo("Line", s.line or "(none)", imgui.ComboFlags_.height_largest):
             for name in s.lines:
                 if imgui.selectable(name, name == s.line)[0]:
                     self._do(f"line {name}", s.set_line, name)
@@ -596,7 +629,9 @@ class StudioApp:
                 self.view.camera.target, self.view.camera.distance = cam.target, cam.distance
                 self.view.camera.yaw, self.view.camera.pitch = cam.yaw, cam.pitch
         motion, work = self._focused()
-        who = s.focus
+        if self.editing:  # anchors are picked on the rest pose: show that
+            motion, work = None, None
+        who = s.focus if motion is not None else None
         if self._drag is not None and "motion" in self._drag:
             motion, who = self._drag["motion"], ("drag", id(self._drag["motion"]))
         w = self._shown_weight()
@@ -646,13 +681,14 @@ class StudioApp:
         imgui.invisible_button("view", (w, h), imgui.ButtonFlags_.mouse_button_left | imgui.ButtonFlags_.mouse_button_right)
         self._reg("view")
         hovered, active = imgui.is_item_hovered(), imgui.is_item_active()
-        cam = self.view.camera
+        cam = self.view.camera  # what orbit and zoom change
+        shown = self.view.view_camera(self.compare != "off")  # what the left picture was drawn with
         mx, my = io.mouse_pos.x, io.mouse_pos.y
         if hovered and io.mouse_wheel:
             cam.zoom(1.1 ** io.mouse_wheel)
         if self.editing:
             if hovered and imgui.is_mouse_clicked(0):
-                o, d = ray(cam, rect, mx, my)
+                o, d = ray(shown, rect, mx, my)
                 v = pick_vertex(self.studio.mesh.vertices, self.studio.mesh.faces, o, d)
                 if v is None:
                     self.status = "no mesh under the mouse"
@@ -677,7 +713,7 @@ class StudioApp:
         if self._drag is not None:
             d = self._drag
             dx, dy = mx - d["start"][0], my - d["start"][1]
-            delta = screen_delta_to_world(cam, rect, d["end"], dx, dy)
+            delta = screen_delta_to_world(shown, rect, d["end"], dx, dy)
             if imgui.is_mouse_down(0):
                 d["motion"] = self.studio.motion_of(self.studio.dragged(d["ident"], d["point"], delta))
                 d["delta"], d["pixels"] = delta, (dx, dy)
@@ -703,7 +739,7 @@ class StudioApp:
         return self._line_positions(motion, work, w)[work.line.main]
 
     def _handle_at(self, rect, motion, work, w, mx, my) -> int | None:
-        pts, _ = project(self.view.camera, rect, self._main_positions(motion, work, w))
+        pts, _ = project(self.view.view_camera(self.compare != "off"), rect, self._main_positions(motion, work, w))
         d = np.hypot(pts[:, 0] - mx, pts[:, 1] - my)
         k = int(np.argmin(d))
         return k if d[k] <= 9.0 else None
@@ -712,7 +748,7 @@ class StudioApp:
         from imgui_bundle import imgui
 
         dl = imgui.get_window_draw_list()
-        cam = self.view.camera
+        cam = self.view.view_camera(self.compare != "off")
         x, y, w, h = rect
         dl.push_clip_rect((x, y), (x + w, y + h), True)
         if self.editing:
@@ -728,8 +764,12 @@ class StudioApp:
             dl.pop_clip_rect()
             return
         line = work.line
-        pts, _ = project(cam, rect, self._line_positions(motion, work, w))
-        self._polyline(dl, pts, line.closed, YELLOW)
+        positions = self._line_positions(motion, work, w)
+        pts, _ = project(cam, rect, positions)
+        # the part of the line on the far side of the surface is drawn faint (rest normals)
+        normals = self.studio.mesh.normals[line.vertices].astype(np.float64)
+        facing = ((np.asarray(cam.eye) - positions) * normals).sum(1) > 0
+        self._polyline(dl, pts, line.closed, YELLOW, facing)
         main = pts[line.main]
         locks = self.studio._locks.get(line.name, [False] * line.n_main)
         for k, q in enumerate(main):
@@ -741,11 +781,14 @@ class StudioApp:
         dl.pop_clip_rect()
 
     @staticmethod
-    def _polyline(dl, pts, closed, colour) -> None:
+    def _polyline(dl, pts, closed, colour, facing=None) -> None:
         n = len(pts)
+        faint = (colour & 0x00FFFFFF) | 0x50000000
         for i in range(n - 1 + int(closed)):
-            a, b = pts[i], pts[(i + 1) % n]
-            dl.add_line((a[0], a[1]), (b[0], b[1]), colour, 2.0)
+            j = (i + 1) % n
+            a, b = pts[i], pts[j]
+            seen = facing is None or (facing[i] and facing[j])
+            dl.add_line((a[0], a[1]), (b[0], b[1]), colour if seen else faint, 2.0 if seen else 1.0)
 
     def _view_controls(self, half) -> None:
         from imgui_bundle import imgui
@@ -784,7 +827,7 @@ class StudioApp:
             self._reg(f"compare.{mode}")
         names = self._preview_names()
         imgui.set_next_item_width(200)
-        if imgui.begin_combo("with", self.preview or "no library motion"):
+        if imgui.begin_combo("with", self.preview or "no library motion", imgui.ComboFlags_.height_largest):
             if imgui.selectable("no library motion", self.preview is None)[0]:
                 self.preview = None
             for name in names:
@@ -889,6 +932,9 @@ class _Sink:
 
     def settled(self):
         return self.app.thumbs.complete() if self.app.ctx is not None else False
+
+    def mark(self, note):
+        self.app._marks[note] = len(self.app._frame_times)
 
 
 def _ignore(*_args) -> None:

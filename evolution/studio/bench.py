@@ -1,5 +1,254 @@
-"""``mimesys bench studio`` (placeholder while the studio is built)."""
+"""``mimesys bench studio``: how fast a generation is ready, and how fast the window draws.
+
+``generation_ms`` is what a click on random / mutate / mate costs until the grid shows
+the new descendants: the operator, the session commit, the material function for each
+descendant, their shapes (positions and recomputed normals) and one rendered thumbnail
+each (at weight 1, the frame the grid shows first), up to ``ctx.finish()``, offscreen
+(EGL) with the studio's own classes. Beside it, side by side on the same genomes:
+
+- ``material_ms``: the material function alone (``Material.motions`` of the descendants);
+- ``blender_generation_ms``: the obvious alternative for the thumbnails — one runtime
+  ``Blender`` per descendant (its pack, rings and per-frame normals) and an uncull draw;
+- ``flipbook_fill_ms``: rendering the rest of the thumbnails' flipbooks (done a few per
+  UI frame after the generation, so it does not delay it).
+
+``ui_frame_ms`` is measured in the real window (imgui-bundle's runner, under $DISPLAY or
+a private Xvfb): the studio plays a script (random, wait until every flipbook is
+rendered, then ``--ui-seconds`` of thumbnails and the 3D view playing) and reports the
+frame intervals of that last part; ``ui_frame_ms_filling`` are the frames while the
+flipbooks were still being rendered; ``bare_imgui_frame_ms`` is an empty imgui-bundle
+window of the same size on the same display — what the UI toolkit alone costs here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["register_bench", "bench_studio"]
 
 
 def register_bench(bench_subparsers) -> None:
-    pass
+    p = bench_subparsers.add_parser("studio", help="studio: generation (material + normals + thumbnails) and UI frame times")
+    p.add_argument("rig", nargs="?", default="frog", help="rig (default: the Frog)")
+    p.add_argument("--line", metavar="NAME", help="the line (default: the rig's first line that traces)")
+    p.add_argument("--generations", type=int, default=24, help="generations to time (default 24)")
+    p.add_argument("--ui-seconds", type=float, default=4.0, help="seconds of UI frames to time (0: skip the window)")
+    p.add_argument("--json", action="store_true", help="print JSON only")
+    p.set_defaults(func=_main)
+
+
+def _stats(values) -> dict:
+    v = np.asarray(values, np.float64)
+    if v.size == 0:
+        return {"p50": None, "p99": None, "n": 0}
+    return {"p50": round(float(np.percentile(v, 50)), 2), "p99": round(float(np.percentile(v, 99)), 2), "n": int(v.size)}
+
+
+def _main(args) -> int:
+    result = bench_studio(args.rig, args.line, generations=args.generations, ui_seconds=args.ui_seconds)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key:>28}: {value}")
+    return 0
+
+
+def _generations(rig_spec: str, line: str | None, n: int) -> dict:
+    from runtime.blend import Blender
+    from runtime.motion import Library
+    from runtime.render import HeadlessContext, Renderer
+
+    from ..material import MaterialParams, single_threaded_blas
+    from ..session import Session
+    from . import open_rig
+    from .model import Studio, session_meta
+    from .views import Thumbnails
+
+    rig = open_rig(rig_spec)
+    tmp = tempfile.mkdtemp(prefix="mimesys-bench-studio-")
+    session = Session(tmp, meta=session_meta(rig, MaterialParams.of(rig.material)))
+    try:
+        studio = Studio(rig, session)
+        if line:
+            studio.set_line(line)
+        work = studio.work()
+        hc = HeadlessContext((64, 64))
+        ctx = hc.ctx
+        thumbs = Thumbnails(ctx, rig.mesh)
+        # warm-up: compiled kernels, the line's camera and culler, the GL pipeline
+        studio.random()
+        grid = studio.grid()
+        thumbs.set_grid([(i, m, work) for i, m in zip(grid, studio.motions(grid))])
+        thumbs.prime()
+        ctx.finish()
+        total, parts, material, genomes_of = [], {"operator_ms": [], "commit_ms": [], "material_ms": [],
+                                                   "thumbnails_ms": []}, [], []
+        fills = []
+        for g in range(n):
+            op = ("random", "mutate", "mate")[g % 3]
+            grid = studio.grid()
+            if op == "mutate":
+                studio.select(grid[g % len(grid)])
+            elif op == "mate":
+                studio.select(grid[0])
+                studio.select(grid[1 + g % (len(grid) - 1)], add=True)
+            t0 = time.perf_counter()
+            ids = getattr(studio, op)()
+            t1 = time.perf_counter()
+            grid = studio.grid()
+            thumbs.set_grid([(i, m, work) for i, m in zip(grid, studio.motions(grid))])
+            thumbs.prime()
+            ctx.finish()
+            t2 = time.perf_counter()
+            total.append(1e3 * (t2 - t0))
+            for k in ("operator_ms", "commit_ms", "material_ms"):
+                parts[k].append(studio.timings[k])
+            parts["thumbnails_ms"].append(1e3 * (t2 - t1))
+            genomes = [studio.individual(i).genome for i in ids]
+            genomes_of.append(genomes)
+            with single_threaded_blas():
+                t3 = time.perf_counter()
+                work.material.motions(genomes)
+                material.append(1e3 * (time.perf_counter() - t3))
+            if g < 3:  # the rest of the flipbooks, as the UI renders them after the generation
+                t4 = time.perf_counter()
+                while not thumbs.complete():
+                    thumbs.step(1.0, 1.0)
+                ctx.finish()
+                fills.append(1e3 * (time.perf_counter() - t4))
+        # the alternative: the runtime's Blender per descendant, whole mesh drawn
+        blender_ms = []
+        vbo_r = Renderer(ctx, rig.mesh, thumbs.vbo, size=thumbs.size)
+        cam = thumbs.camera(work)
+        for genomes in genomes_of[:3]:
+            t0 = time.perf_counter()
+            with single_threaded_blas():
+                motions = work.material.motions(genomes)
+            for m in motions:
+                b = Blender(rig.mesh, Library(rig.mesh.n_vertices, [m]), backend="cpu")
+                b.update(np.ones(1))
+                thumbs.vbo.write(b.vertices())
+                vbo_r.render(cam)
+            ctx.finish()
+            blender_ms.append(1e3 * (time.perf_counter() - t0))
+        info = {
+            "rig": rig.name, "vertices": rig.mesh.n_vertices, "faces": rig.mesh.n_faces, "line": studio.line,
+            "support": work.material.n_support, "cells": studio.cells, "thumbnail_px": list(thumbs.size),
+            "thumbnail_aa": thumbs.renderer.aa, "renderer": ctx.info.get("GL_RENDERER"),
+            "generations": n, "generation_ms": _stats(total), "target_generation_ms": 100,
+            "generation_breakdown_ms_p50": {k: round(float(np.median(v)), 2) for k, v in parts.items()},
+            "material_ms": _stats(material), "blender_generation_ms": _stats(blender_ms),
+            "flipbook_fill_ms": _stats(fills), "flipbook_frames": thumbs.frames,
+            "faces_drawn_mean": round(float(np.mean(thumbs.faces_drawn)), 3),
+        }
+        vbo_r.release()
+        thumbs.release()
+        hc.release()
+        return info
+    finally:
+        session.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+class _Display:
+    """$DISPLAY, or a private Xvfb for the measurement."""
+
+    def __init__(self):
+        self.proc = None
+        self.name = os.environ.get("DISPLAY")
+
+    def __enter__(self):
+        if self.name:
+            return self.name
+        if not shutil.which("Xvfb"):
+            return None
+        num = 40 + os.getpid() % 40
+        self.proc = subprocess.Popen(["Xvfb", f":{num}", "-screen", "0", "2400x1400x24", "-nolisten", "tcp"],
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for _ in range(100):
+            if Path(f"/tmp/.X11-unix/X{num}").exists():
+                break
+            time.sleep(0.05)
+        self.name = f":{num}"
+        return self.name
+
+    def __exit__(self, *exc):
+        if self.proc is not None:
+            self.proc.terminate()
+            self.proc.wait(timeout=10)
+
+
+_BARE = """
+import sys, time, numpy as np
+from imgui_bundle import hello_imgui, imgui
+w, h, n = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+t = []
+def gui():
+    t.append(time.perf_counter())
+    imgui.text("an empty imgui-bundle window")
+    if len(t) > n + 10:
+        hello_imgui.get_runner_params().app_shall_exit = True
+rp = hello_imgui.RunnerParams()
+rp.callbacks.show_gui = gui
+rp.fps_idling.enable_idling = False
+rp.ini_disable = True
+rp.app_window_params.window_geometry.size = (w, h)
+hello_imgui.run(rp)
+print(" ".join(f"{1e3 * d:.3f}" for d in np.diff(t[10:])))
+"""
+
+
+def _ui(rig_spec: str, line: str | None, seconds: float) -> dict:
+    with _Display() as display:
+        if display is None:
+            return {"ui_frame_ms": None, "ui_skipped": "no display and no Xvfb"}
+        env = dict(os.environ, DISPLAY=display)
+        tmp = Path(tempfile.mkdtemp(prefix="mimesys-bench-ui-"))
+        try:
+            events = [{"click": "op.random"}, {"settle": 60}, {"note": "measure"}, {"wait": seconds}]
+            script = tmp / "bench.jsonl"
+            script.write_text("".join(json.dumps(e) + "\n" for e in events))
+            cmd = [sys.executable, "-c", "import sys; from runtime.cli import main; sys.exit(main(sys.argv[1:]))",
+                   "evolve", rig_spec, "--session", str(tmp / "session"), "--script", str(script),
+                   "--screenshot-dir", str(tmp / "shots")]
+            if line:
+                cmd += ["--line", line]
+            r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+            if r.returncode != 0:
+                return {"ui_frame_ms": None, "ui_skipped": f"studio exited {r.returncode}: {r.stderr.strip()[-300:]}"}
+            stats = json.loads((tmp / "shots" / "stats.json").read_text())
+            frames = np.asarray(stats["frame_ms"])
+            mark = stats["marks"]["measure"]
+            played = frames[mark + 2:]  # after every flipbook was rendered: playing
+            filling = frames[3:mark]  # after the generation's frame, flipbooks being rendered
+            filling = filling[filling < np.percentile(filling, 99.9)] if filling.size else filling
+            b = subprocess.run([sys.executable, "-c", _BARE, "1600", "900", str(max(30, played.size))], env=env,
+                               capture_output=True, text=True, timeout=300)
+            bare = [float(x) for x in b.stdout.split()] if b.returncode == 0 else []
+            p50 = float(np.median(played)) if played.size else None
+            return {"ui_frame_ms": _stats(played), "ui_fps_p50": None if not p50 else round(1e3 / p50, 1),
+                    "ui_frame_ms_filling": _stats(filling), "bare_imgui_frame_ms": _stats(bare),
+                    "window_px": [1600, 900], "target_ui_fps": 30}
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def bench_studio(rig_spec: str = "frog", line: str | None = None, *, generations: int = 24,
+                 ui_seconds: float = 4.0) -> dict:
+    """Run the benchmark; returns the JSON-able result (see the module docstring)."""
+    result = _generations(rig_spec, line, generations)
+    if ui_seconds > 0:
+        result.update(_ui(rig_spec, result["line"], ui_seconds))
+    result["load_avg_1min"] = round(os.getloadavg()[0], 2)
+    result["cpus"] = os.cpu_count()
+    return result

@@ -94,3 +94,21 @@ def rig_for_mesh(mesh_path: str | Path) -> Path:
     doc.add("mesh", mesh_path.name)
     _write_checked(toml, tomlkit.dumps(doc))
     return directory
+
+
+def set_library(rig, library_path: str | Path) -> Path | None:
+    """Name `library_path` as the rig's library in rig.toml when the rig has none yet and the file
+    lies in the rig's folder (so ``mimesys perform`` loads what the studio exported); returns the
+    rig.toml written, or None when nothing needed changing."""
+    import tomlkit
+
+    library_path = Path(library_path).resolve()
+    directory = Path(rig.directory).resolve()
+    if rig.library_path is not None or not library_path.is_relative_to(directory):
+        return None
+    path = directory / "rig.toml"
+    doc = tomlkit.parse(path.read_text(encoding="utf-8"))
+    doc["library"] = library_path.relative_to(directory).as_posix()
+    _write_checked(path, tomlkit.dumps(doc))
+    rig.library_path = library_path
+    return path

@@ -4,7 +4,8 @@ Each line is one object; blank lines and lines starting with ``#`` are skipped.
 Positions are window pixels ``[x, y]`` (y down) or the id of a widget, which is
 resolved to its centre in the frame before the event (every button, slider, cell
 and main-point handle registers its rectangle; ``layout.json`` in the screenshot
-directory lists them). Either way the studio receives ordinary mouse and keyboard
+directory lists them); ``"view@0.25,0.5"`` is the point at those fractions of the
+widget's width and height. Either way the studio receives ordinary mouse and keyboard
 events at window coordinates, so a script exercises exactly what a person's clicks do.
 
     {"click": "op.random"}                        left click on a widget
@@ -271,7 +272,7 @@ class Player:
         if ev.kind == "text":
             return [lambda: sink.text(a["text"]) or True, announce(), idle]
         if ev.kind == "note":
-            return [announce(note=a["note"])]
+            return [lambda: (sink.mark(a["note"]) if hasattr(sink, "mark") else None) or "next", announce(note=a["note"])]
         if ev.kind == "frames":
             return [idle] * a["frames"] + [announce()]
         if ev.kind == "wait":

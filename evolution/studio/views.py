@@ -177,6 +177,21 @@ class Thumbnails:
         self.vbo.release()
 
 
+class _Wireframe:
+    """A vertex array that draws its triangles as lines: only the character's pass, not the
+    renderer's compose pass, is drawn in wireframe."""
+
+    def __init__(self, ctx, vao):
+        self.ctx, self.vao = ctx, vao
+
+    def render(self, mode, *args, **kwargs):
+        self.ctx.wireframe = True
+        try:
+            self.vao.render(mode, *args, **kwargs)
+        finally:
+            self.ctx.wireframe = False
+
+
 class MainView:
     """The large view: one shape (or two side by side) into textures, the support tinted.
 
@@ -197,6 +212,7 @@ class MainView:
         self._tinted_for = None
         self._blend = None  # (key, Blender) of a preview with library motions
         self._cache: OrderedDict = OrderedDict()  # key → texture: frames already drawn
+        self.half_backoff = 1.6  # a half-width picture (comparison) looks from this much farther
         self.renders = 0
 
     def _renderer(self, size):
@@ -238,6 +254,14 @@ class MainView:
         blender.update(np.asarray(weights, np.float64))
         return blender.vertices()
 
+    def view_camera(self, half: bool = False):
+        """The camera a picture is drawn with: the view's, backed off for a half-width picture."""
+        if not half or self.camera is None:
+            return self.camera
+        from dataclasses import replace
+
+        return replace(self.camera, distance=self.camera.distance * self.half_backoff)
+
     CACHE = 48  # frames kept: a whole play (17 weights) of a view and its comparison, and some
 
     def cached(self, key):
@@ -260,14 +284,13 @@ class MainView:
         if shape is None:
             shape = np.concatenate([self.mesh.vertices, self.mesh.normals], axis=1)
         self.vbo.write(np.ascontiguousarray(shape, np.float32))
-        r.vao = tint if tinted else plain
+        vao = tint if tinted else plain
+        r.vao = _Wireframe(self.ctx, vao) if wireframe else vao
         ctx = self.ctx
-        if wireframe:
-            ctx.wireframe = True
         try:
-            out = r.render(self.camera)
+            out = r.render(self.view_camera(half))
         finally:
-            ctx.wireframe = False
+            r.vao = vao
         self.renders += 1
         tex = None
         if len(self._cache) >= self.CACHE:

@@ -173,3 +173,36 @@ def test_kill_9_loses_nothing_committed_and_the_studio_resumes_there(tmp_path, d
     assert final["grid"] == first  # the undo took the mutation back: the pin and the random ones
     with Session(session_dir) as s:
         assert [u for _, _, u in s.history()] == [False, False, True]
+
+
+def test_a_line_clicked_on_the_mesh_is_saved_into_rig_toml_and_evolves(tmp_path, display, head_rig):
+    """Bug caught: anchors picked off the clicked spot (a flipped ray), a line not written to rig.toml, or
+    the new line not usable until a restart."""
+    from runtime.render import Camera
+
+    events = [{"click": "lines.edit"},
+              {"click": "line.name"}, {"key": "a", "mods": ["ctrl"]}, {"text": "brow"},
+              {"click": "view@0.40,0.35"}, {"click": "view@0.50,0.32"}, {"click": "view@0.60,0.35"},
+              {"click": "line.save"}, {"click": "op.random"}]
+    proc = _studio([head_rig, "--session", tmp_path / "session", "--script", _script(tmp_path / "e.jsonl", events),
+                    "--screenshot-dir", tmp_path / "shots"], display)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err[-3000:]
+    log = _events(out)
+    saved = next(e for e in log if e.get("done") == "save line")
+    rig = load_rig(head_rig)
+    assert rig.lines["brow"].anchors == saved["anchors"] and len(set(saved["anchors"])) == 3
+    assert line_from_rig(rig, "brow").n >= 3
+    # each anchor lies under its click: project it with the view's camera (the renderer's framing)
+    layout = json.loads((tmp_path / "shots" / "layout.json").read_text())
+    x0, y0, x1, y1 = layout["widgets"]["view"]
+    w, h = x1 - x0, y1 - y0
+    cam = Camera.framing(rig.mesh.bounds, aspect=w / h)
+    clip_from_world = cam.projection(w / h).astype(np.float64) @ cam.view().astype(np.float64)
+    clicks = [e["at"] for e in log if e.get("event") == "click"][2:5]
+    for anchor, (cx, cy) in zip(saved["anchors"], clicks):
+        p = clip_from_world @ np.append(rig.mesh.vertices[anchor].astype(np.float64), 1.0)
+        sx, sy = x0 + (p[0] / p[3] + 1) * w / 2, y0 + (1 - p[1] / p[3]) * h / 2
+        assert np.hypot(sx - cx, sy - cy) < 20, (anchor, (sx, sy), (cx, cy))
+    with Session(tmp_path / "session") as s:
+        assert s.count() == 9 and {s.individual(i).genome.line for i in s.descendants} == {"brow"}

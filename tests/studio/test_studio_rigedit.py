@@ -84,3 +84,16 @@ def test_a_bare_obj_becomes_a_rig_that_lines_can_be_added_to(tmp_path, head_mesh
     other.write_bytes(obj.read_bytes())
     with pytest.raises(EvolutionError, match="for mesh 'face.obj', not 'other.obj'"):
         open_rig(str(other))
+
+
+def test_the_first_export_of_a_rig_without_a_library_becomes_its_library(head_rig, tmp_path):
+    """Bug caught: a new character's evolved motions exported where `mimesys perform` never looks."""
+    from evolution.studio.rigedit import set_library
+
+    rig = load_rig(head_rig)
+    assert rig.library_path is None
+    assert set_library(rig, tmp_path / "elsewhere.glb") is None  # outside the rig: rig.toml untouched
+    (head_rig / "motions.glb").write_bytes(b"")
+    assert set_library(rig, head_rig / "motions.glb") == head_rig / "rig.toml"
+    assert load_rig(head_rig).library_path == (head_rig / "motions.glb").resolve()
+    assert set_library(load_rig(head_rig), head_rig / "other.glb") is None  # it has one now: kept
