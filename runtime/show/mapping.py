@@ -89,6 +89,7 @@ from ..errors import MimesysError
 from .curves import Curve, CurveBank, SpecError, deadzone, parse_curve
 from .euler import ANGLES, convention_for
 from .expr import Call, Chan, ExprError, Num, channels_of, parse_expr
+from . import kernels
 from .filters import Filter, FilterBank, parse_filter
 from .program import Program
 from .tomlpos import Positions
@@ -469,8 +470,9 @@ class Mapping:
         """Every channel name the entries reference, as written ("glove.thumb", "body.Head.yaw")."""
         return set(self._compiled.refs)
 
-    def state(self) -> "MappingState":
-        return MappingState(self)
+    def state(self, use_numba: bool | None = None) -> "MappingState":
+        """A fresh evaluator (see MappingState; use_numba picks the compiled or the numpy path)."""
+        return MappingState(self, use_numba)
 
     def document(self):
         """The file as a tomlkit document (edits round-trip with comments and layout kept)."""
@@ -512,18 +514,11 @@ class _Compiled:
         assert not any(prog.leaves[i].alt or prog.leaves[i].parent for i in self.pres_leaf)
         self.const_slots = np.array([s for s, _ in prog.consts], dtype=np.intp)
         self.const_vals = np.array([v for _, v in prog.consts], dtype=np.float64)
-        # per entry: its leaves (flattened for reduceat) and devices
+        # per entry: its leaves and devices
         leaves = [sorted(c.leaves) for c in codes]
         self.has_leaves = np.array([bool(lv) for lv in leaves], dtype=bool)
         self.all_have_leaves = bool(self.has_leaves.all()) and E > 0
         self.no_entries = np.zeros(E, dtype=bool)
-        self.leaf_flat = np.array([i for lv in leaves for i in lv], dtype=np.intp)
-        starts, at = [], 0
-        for lv in leaves:
-            if lv:
-                starts.append(at)
-                at += len(lv)
-        self.leaf_starts = np.array(starts, dtype=np.intp)
         width = max([len(lv) for lv in leaves] + [1])
         pad = len(prog.leaves)  # index of an extra slot that always holds MISSING_NS
         self.leaf_table = np.array([lv + [pad] * (width - len(lv)) for lv in leaves], dtype=np.intp).reshape(E, width)
@@ -557,6 +552,22 @@ class _Compiled:
         self.hold = np.array([e.on_loss == "hold" for e in m.entries], dtype=bool)
         self.driven = np.zeros(self.n_motions, dtype=bool)
         self.driven[self.motion] = True
+        # the same constants packed for the compiled pipeline (runtime.show.kernels.run_tail)
+        fl = self.filters
+        cv = [e.curve for e in m.entries]
+        self.prm = np.column_stack([
+            lo, self.range_inv, self.dead, self.gain, self.clamp_lo, self.clamp_hi, self.rest, self.release_ns,
+            [c.gamma for c in cv], [f.alpha for f in fl], [f.min_cutoff for f in fl], [f.beta for f in fl],
+            [f.d_cutoff for f in fl], self.hold.astype(np.float64)]).reshape(E, 14).astype(np.float64)
+        width = max([len(c.points) for c in cv] + [2])
+        self.px, self.py = np.zeros((E, width)), np.zeros((E, width))
+        for i, c in enumerate(cv):
+            if c.points:
+                p = np.asarray(c.points, dtype=np.float64)
+                self.px[i, :len(p)], self.py[i, :len(p)] = p[:, 0], p[:, 1]
+                self.px[i, len(p):], self.py[i, len(p):] = p[-1, 0], p[-1, 1]
+        self.kinds = np.array([[kernels.CURVES[c.kind], kernels.FILTERS[f.kind], max(len(c.points) - 2, 0)]
+                               for c, f in zip(cv, fl)], dtype=np.int64).reshape(E, 3)
 
 
 _MISSING = (0.0, int(MISSING_NS), 0)
@@ -580,9 +591,13 @@ class MappingState:
     at the last `evaluate` (NaN before the first, or where non-finite).
     """
 
-    def __init__(self, mapping: Mapping) -> None:
+    def __init__(self, mapping: Mapping, use_numba: bool | None = None) -> None:
+        """use_numba : the compiled kernels (default: where numba imports), else the numpy path."""
         self.mapping = mapping
         self._c = mapping._compiled
+        self._numba = kernels.HAVE_NUMBA if use_numba is None else bool(use_numba and kernels.HAVE_NUMBA)
+        if self._numba:
+            kernels.warm_up()  # compile (or load) now, not on the show's first frame
         self.driven = self._c.driven.copy()
         self.channels = mapping.channels
         self.reset()
@@ -598,6 +613,7 @@ class MappingState:
         self._bank = FilterBank(c.filters)
         self._leaf_t = np.full(len(c.leaf_names), MISSING_NS, dtype=np.int64)
         self._t_ext = np.full(len(c.leaf_names) + 1, MISSING_NS, dtype=np.int64)
+        self._bad_ext = np.zeros(len(c.leaf_names) + 1, dtype=bool)
         self._first = True
         self._lost = np.zeros(E, dtype=bool)
         self._live = np.zeros(len(c.aliases), dtype=bool)
@@ -640,101 +656,111 @@ class MappingState:
     def evaluate(self, snap) -> np.ndarray:
         """(K,) float64 weights in library order for snapshot `snap` at frame time ``snap.taken_ns``."""
         c = self._c
-        K = c.n_motions
-        out = np.zeros(K)
+        out = np.zeros(c.n_motions)
         if not len(c.entries):
             return out
         now = snap.taken_ns
         buf = self._buf
         with np.errstate(all="ignore"):
+            bad_leaf = None
             if c.leaf_names:
                 vals, t, present = self._gather(snap.values)
                 buf[c.leaf_slots] = vals
                 if len(c.pres_slots):
                     buf[c.pres_slots] = present
-                new = t > self._leaf_t
-                bad_leaf = ~np.isfinite(vals)
-                if (new & bad_leaf).any():
-                    self.nonfinite += int((new & bad_leaf).sum())
-                self._leaf_t = np.maximum(self._leaf_t, t)
+                if not np.isfinite(vals).all():
+                    bad_leaf = ~np.isfinite(vals)
+                    self.nonfinite += int((bad_leaf & (t > self._leaf_t)).sum())  # new samples only
+                    self._leaf_t = np.maximum(self._leaf_t, t)
+                else:
+                    self._leaf_t = t
+                self._t_ext[:-1] = t
             live = np.array([not snap.stale(a) for a in c.aliases], dtype=bool)
             if len(c.live_slots):
                 buf[c.live_slots] = live[c.live_cols]
-            c.program.run(buf)
-            x = buf[c.roots]
-            self.inputs = x  # (E,) raw input values of the entries this frame (calibration reads them)
-            u = np.minimum(np.maximum((x - c.range_lo) * c.range_inv, 0.0), 1.0)
-
-            # which devices are there: lost entries, and fresh() switches
-            if len(c.aliases):
-                lost = c.has_dev & ~(c.inc & live).any(axis=1)
+            if self._numba:
+                kernels.run_program(buf, *c.program.flat)
+                x = buf[c.roots]
+                self.inputs = x  # (E,) raw input values of the entries this frame (calibration reads them)
+                if bad_leaf is not None:
+                    self._bad_ext[:-1] = bad_leaf
+                res = np.empty(len(c.entries))
+                b = self._bank
+                self.nonfinite += kernels.run_tail(
+                    x, self._t_ext, c.leaf_table, self._bad_ext, c.inc, c.cond, live,
+                    live if self._first else self._live, now, self._first, c.has_leaves, c.prm, c.kinds, c.px,
+                    c.py, b.value, b.dx, b.t_last, b.started, self._fade_from, self._fade_t0, self._out, self._lost,
+                    res)
+                if bad_leaf is not None:
+                    self._bad_ext[:] = False
             else:
-                lost = np.zeros(len(c.entries), dtype=bool)
-            if self._first:
-                self._lost, self._live = lost, live
-            if c.any_fresh:
-                switched = (c.cond & (live != self._live)).any(axis=1) & ~lost
-                trans = (lost != self._lost) | switched
-            else:
-                switched = c.no_entries
-                trans = lost != self._lost
-
-            # filters advance on new samples (and restart on a fresh() switch)
-            bank = self._bank
-            # newest sample per entry: its leaves' times in an (E, Lmax) table padded with MISSING_NS
-            if len(c.leaf_names):
-                self._t_ext[:-1] = t
-                t_entry = self._t_ext[c.leaf_table].max(axis=1)
-            else:
-                t_entry = np.full(len(c.entries), MISSING_NS, dtype=np.int64)
-            upd = (t_entry > bank.t_last) | switched
-            if not c.all_have_leaves:
-                upd |= ~c.has_leaves & ~bank.started
-            if upd.any():
-                ok = np.isfinite(x)  # not u: the range's clip would turn inf into 1
-                bad = upd & ~ok
-                if bad.any():
-                    self._count_results(bad, bad_leaf if c.leaf_names else None)
-                    upd &= ok
-                bank.update(upd, u, np.maximum(t_entry, bank.t_last), switched)
-            y = bank.value
-            if c.any_dead:
-                y = deadzone(y, c.dead)
-            w = c.gain * c.curves.apply(y)
-            w = np.where(np.isfinite(w), w, c.rest)  # never started: rest
-
-            # loss easing: smoothstep in time from the weight at the last change to the target
-            if trans.any() and not self._first:
-                self._fade_from[trans] = self._out[trans]
-                self._fade_t0[trans] = now
-                self._fade_end = max(self._fade_end, float((now + c.release_ns[trans]).max()))
-            any_lost = lost.any()
-            target = np.where(lost, np.where(c.hold, self._fade_from, c.rest), w) if any_lost else w
-            if now < self._fade_end:
-                tau = np.ones(len(c.entries))
-                np.divide(now - self._fade_t0, c.release_ns, out=tau, where=c.release_ns > 0)
-                tau = np.minimum(np.maximum(tau, 0.0), 1.0)
-                res = self._fade_from + (target - self._fade_from) * (tau * tau * (3.0 - 2.0 * tau))
-            else:
-                res = target
-            res = np.minimum(np.maximum(res, c.clamp_lo), c.clamp_hi)
-            if not np.isfinite(res).all():
-                res = np.where(np.isfinite(res), res, c.rest)
-        self._out = res
-        self._lost, self._live = lost, live
+                c.program.run(buf)
+                x = buf[c.roots]
+                self.inputs = x
+                res = self._tail(x, live, now, bad_leaf)
+        self._live = live
         self._first = False
         out[c.motion] = res
         return out
 
-    def _count_results(self, bad: np.ndarray, bad_leaf: np.ndarray | None) -> None:
-        """Count entries whose result is non-finite although all their inputs are finite (1/0, ...)."""
+    def _entry_any(self, leaf_flags: np.ndarray) -> np.ndarray:
+        """(E,) True where any leaf of the entry has its flag set."""
+        ext = np.zeros(len(leaf_flags) + 1, dtype=bool)
+        ext[:-1] = leaf_flags
+        return ext[self._c.leaf_table].any(axis=1)
+
+    def _tail(self, x, live, now: int, bad_leaf) -> np.ndarray:
+        """The numpy path of range → filter → deadzone → curve → gain → loss easing → clamp; (E,) weights."""
         c = self._c
-        if bad_leaf is None or not len(c.leaf_starts):
-            self.nonfinite += int(bad.sum())
-            return
-        leaf_bad = np.zeros(len(c.entries), dtype=bool)
-        leaf_bad[c.has_leaves] = np.logical_or.reduceat(bad_leaf[c.leaf_flat], c.leaf_starts)
-        self.nonfinite += int((bad & ~leaf_bad).sum())
+        E = len(c.entries)
+        t_entry = self._t_ext[c.leaf_table].max(axis=1)  # newest sample per entry (padding: MISSING_NS)
+        leaf_bad = c.no_entries if bad_leaf is None else self._entry_any(bad_leaf)
+        # which devices are there: lost entries, and fresh() switches
+        lost = c.has_dev & ~(c.inc & live).any(axis=1) if len(c.aliases) else np.zeros(E, dtype=bool)
+        if self._first:
+            self._lost, self._live = lost, live
+        switched = (c.cond & (live != self._live)).any(axis=1) & ~lost if c.any_fresh else c.no_entries
+        u = np.minimum(np.maximum((x - c.range_lo) * c.range_inv, 0.0), 1.0)
+        trans = (lost != self._lost) | switched
+
+        # filters advance on new samples (and restart on a fresh() switch)
+        bank = self._bank
+        upd = (t_entry > bank.t_last) | switched
+        if not c.all_have_leaves:
+            upd |= ~c.has_leaves & ~bank.started
+        if upd.any():
+            ok = np.isfinite(x)  # not u: the range's clip would turn inf into 1
+            bad = upd & ~ok
+            if bad.any():
+                self.nonfinite += int((bad & ~leaf_bad).sum())  # 1/0 from finite inputs; bad samples counted
+                upd &= ok
+            bank.update(upd, u, np.maximum(t_entry, bank.t_last), switched)
+        y = bank.value
+        if c.any_dead:
+            y = deadzone(y, c.dead)
+        w = c.gain * c.curves.apply(y)
+        w = np.where(np.isfinite(w), w, c.rest)  # never started: rest
+
+        # loss easing: smoothstep in time from the weight at the last change to the target
+        if trans.any() and not self._first:
+            self._fade_from[trans] = self._out[trans]
+            self._fade_t0[trans] = now
+            self._fade_end = max(self._fade_end, float((now + c.release_ns[trans]).max()))
+        target = np.where(lost, np.where(c.hold, self._fade_from, c.rest), w) if lost.any() else w
+        if now < self._fade_end:
+            tau = np.ones(len(c.entries))
+            np.divide(now - self._fade_t0, c.release_ns, out=tau, where=c.release_ns > 0)
+            tau = np.minimum(np.maximum(tau, 0.0), 1.0)
+            eased = self._fade_from + (target - self._fade_from) * (tau * tau * (3.0 - 2.0 * tau))
+            res = np.where(tau >= 1.0, target, eased)
+        else:
+            res = target
+        res = np.minimum(np.maximum(res, c.clamp_lo), c.clamp_hi)
+        if not np.isfinite(res).all():
+            res = np.where(np.isfinite(res), res, c.rest)
+        self._out = res
+        self._lost = lost
+        return res
 
     def missing_channels(self, known: Iterable[str]) -> list[str]:
         """A warning per referenced channel that `known` (channels seen) lacks, with the nearest known names."""

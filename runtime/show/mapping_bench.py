@@ -1,8 +1,9 @@
-"""Mapping cost per frame: the compiled array evaluator against a per-motion Python loop.
+"""Mapping cost per frame: the compiled evaluator, its numpy path and a per-motion Python loop.
 
 ``python -m runtime.show.mapping_bench [--motions 80,500] [--frames N]`` prints JSON:
-``{"motions_80": {"vector_us": ..., "loop_us": ..., "ratio": ...}, ...}``, medians
-of per-frame `evaluate` times over the same snapshots, the two run alternately.
+``{"motions_80": {"vector_us": ..., "numpy_us": ..., "loop_us": ..., ...}, ...}``:
+medians of per-frame `evaluate` times (wall clock, and this thread's CPU time) over
+the same snapshots, the evaluators run alternately (see `bench`).
 
 The mapping is synthetic but shaped like a real show: ARKit-named motions
 auto-driven by a VMC face, glove/face maxima with One Euro filters, head and
@@ -289,7 +290,7 @@ class LoopState:
             else:
                 target = w
             tau = 1.0 if e.release <= 0 else min(max((now - s["t0"]) / (e.release * 1e9), 0.0), 1.0)
-            v = s["ff"] + (target - s["ff"]) * tau * tau * (3 - 2 * tau)
+            v = target if tau >= 1.0 else s["ff"] + (target - s["ff"]) * (tau * tau * (3 - 2 * tau))
             v = min(max(v, e.clamp[0]), e.clamp[1])
             s["out"] = v
             out[e.motion] = v
@@ -339,29 +340,39 @@ def _curve(c, u: float) -> float:
 # -- the benchmark ----------------------------------------------------------------
 
 def bench(n_motions: int, frames: int = 240, seed: int = 0, loop: bool = True) -> dict:
-    """Median µs per evaluate (array program, and the per-motion loop) on the synthetic show of n motions."""
+    """Median µs per evaluate on the synthetic show of n motions, the evaluators run alternately frame by frame.
+
+    vector_us : `MappingState` as a show gets it (compiled kernels where numba imports);
+    numpy_us : its numpy path; loop_us : the per-motion Python loop (`loop=False` skips
+    both alternatives). ``*_cpu_us`` are this thread's CPU time (other processes' load left out).
+    """
     from .mapping import parse_mapping
 
     text, names, clamps = synthetic_mapping(n_motions)
     m = parse_mapping(text, names, source=f"<synthetic {n_motions}>", clamps=clamps)
     snaps = synthetic_snapshots(frames, seed)
-    vec, ref = m.state(), LoopState(m)
-    tv, tl = [], []
-    for k, snap in enumerate(snaps):
-        t0 = time.perf_counter_ns()
-        vec.evaluate(snap)
-        t1 = time.perf_counter_ns()
-        if loop:
-            ref.evaluate(snap)
-        t2 = time.perf_counter_ns()
-        if k >= 10:  # warm-up frames start filters and fill caches
-            tv.append(t1 - t0)
-            tl.append(t2 - t1)
-    out = {"motions": n_motions, "entries": len(m.entries), "channels": len(m.channels),
-           "vector_us": float(np.median(tv)) / 1e3}
+    runs = {"vector": m.state()}
     if loop:
-        out["loop_us"] = float(np.median(tl)) / 1e3
-        out["ratio"] = out["loop_us"] / out["vector_us"]
+        runs.update(numpy=m.state(use_numba=False), loop=LoopState(m))
+    wall, cpu = time.perf_counter_ns, time.thread_time_ns
+    times: dict[str, list] = {k: [] for k in runs}
+    cpus: dict[str, list] = {k: [] for k in runs}
+    for k, snap in enumerate(snaps):
+        for name, st in runs.items():
+            t0, c0 = wall(), cpu()
+            st.evaluate(snap)
+            t1, c1 = wall(), cpu()
+            if k >= 10:  # warm-up frames start filters and fill caches
+                times[name].append(t1 - t0)
+                cpus[name].append(c1 - c0)
+    med = lambda xs: float(np.median(xs)) / 1e3  # noqa: E731 - ns -> µs
+    out = {"motions": n_motions, "entries": len(m.entries), "channels": len(m.channels),
+           "compiled": bool(runs["vector"]._numba)}
+    for name in runs:
+        out[f"{name}_us"] = med(times[name])
+        out[f"{name}_cpu_us"] = med(cpus[name])
+    if loop:
+        out["loop_over_vector"] = out["loop_us"] / out["vector_us"]
     return out
 
 

@@ -228,12 +228,30 @@ class Program:
         return self.node(("select",), [self._present(i), slot, derived])
 
     def finish(self) -> None:
-        """Order the steps by depth (after the last compile)."""
+        """Order the steps by depth (after the last compile); also the flat node list for the compiled kernel.
+
+        flat : (codes (N,), outs (N,), args (N, W), nargs (N,)) int64, nodes in depth order,
+        codes from `runtime.show.kernels.OPCODES`.
+        """
+        from .kernels import OPCODES
+
         self.steps = []
+        codes, outs, args_flat = [], [], []
         for (level, key, arity), items in sorted(self._groups.items(), key=lambda kv: (kv[0][0], repr(kv[0][1]))):
             out = np.array([s for s, _ in items], dtype=np.intp)
             args = np.array([a for _, a in items], dtype=np.intp).T.copy()  # (arity, m)
             self.steps.append((_OPS[key[0]], key, out, args))
+            code = OPCODES[key if key[0].startswith("euler") else key[0]]
+            for s, a in items:
+                codes.append(code)
+                outs.append(s)
+                args_flat.append(list(a))
+        width = max([len(a) for a in args_flat] + [4])
+        table = np.zeros((len(codes), width), dtype=np.int64)
+        for n, a in enumerate(args_flat):
+            table[n, :len(a)] = a
+        self.flat = (np.array(codes, dtype=np.int64), np.array(outs, dtype=np.int64), table,
+                     np.array([len(a) for a in args_flat], dtype=np.int64))
 
     def run(self, buf: np.ndarray) -> None:
         """Evaluate every step in place on `buf` (n_slots,) whose leaf/live/const slots are filled."""

@@ -145,19 +145,24 @@ def store_and_clock():
     return store, clock
 
 
-def one_entry(body: str, aliases=("g",)):
+@pytest.fixture(params=[True, False], ids=["numba", "numpy"])
+def use_numba(request):
+    return request.param
+
+
+def one_entry(body: str, use_numba: bool, aliases=("g",)):
     devices = "\n".join(f'{a} = "osc://127.0.0.1:9"' for a in aliases)
     m = parse_mapping(f"[devices]\n{devices}\n[[motion]]\nname = \"m\"\n{body}\n", ["m"])
-    return m.state()
+    return m.state(use_numba=use_numba)
 
 
-def test_mapping_filters_on_sample_times_and_holds_between_samples():
+def test_mapping_filters_on_sample_times_and_holds_between_samples(use_numba):
     """Catches filters advanced on every frame (dt from frames), or frames without samples changing the weight."""
     rng = np.random.default_rng(3)
     ts = np.cumsum(rng.uniform(0.004, 0.04, 120))
     ts_ns = np.round(ts * 1e9).astype(np.int64)
     xs = np.clip(0.5 + 0.4 * np.sin(5 * ts) + rng.normal(0, 0.05, len(ts)), 0, 1)
-    st = one_entry('input = "g.a"\nfilter = "one_euro:min_cutoff=1.2,beta=0.3,d_cutoff=2"')
+    st = one_entry('input = "g.a"\nfilter = "one_euro:min_cutoff=1.2,beta=0.3,d_cutoff=2"', use_numba)
     store, clock = store_and_clock()
     want = one_euro_paper(list(xs), list(ts_ns / 1e9), 1.2, 0.3, 2.0)
     for x, t, w in zip(xs, ts_ns, want):
@@ -167,11 +172,11 @@ def test_mapping_filters_on_sample_times_and_holds_between_samples():
             assert st.evaluate(store.snapshot())[0] == pytest.approx(w, rel=1e-12)
 
 
-def test_frames_that_skip_samples_filter_what_they_saw_at_its_time():
+def test_frames_that_skip_samples_filter_what_they_saw_at_its_time(use_numba):
     """Catches dt measured from the previous frame instead of the previous sample the entry used."""
     ts_ns = np.arange(1, 61) * 7_000_000  # 143 Hz samples, a frame after every third
     xs = np.linspace(0.1, 0.9, 60) ** 2
-    st = one_entry('input = "g.a"\nfilter = "one_euro:min_cutoff=1,beta=0.5"')
+    st = one_entry('input = "g.a"\nfilter = "one_euro:min_cutoff=1,beta=0.5"', use_numba)
     store, clock = store_and_clock()
     seen_x, seen_t, got = [], [], []
     for k, (x, t) in enumerate(zip(xs, ts_ns)):
@@ -184,9 +189,9 @@ def test_frames_that_skip_samples_filter_what_they_saw_at_its_time():
     assert got == pytest.approx(one_euro_paper(seen_x, seen_t, 1.0, 0.5, 1.0), rel=1e-12)
 
 
-def test_dt_is_the_newest_sample_among_an_entrys_channels():
+def test_dt_is_the_newest_sample_among_an_entrys_channels(use_numba):
     """Catches an entry of two channels taking its time from the first channel only."""
-    st = one_entry('input = "max(g.a, g.b)"\nfilter = "one_euro:min_cutoff=1,beta=1"')
+    st = one_entry('input = "max(g.a, g.b)"\nfilter = "one_euro:min_cutoff=1,beta=1"', use_numba)
     store, clock = store_and_clock()
     store.update("g", [Sample("a", 0.2, 10_000_000), Sample("b", 0.1, 10_000_000)])
     clock[0] = 11_000_000
@@ -197,9 +202,9 @@ def test_dt_is_the_newest_sample_among_an_entrys_channels():
     assert got == pytest.approx(one_euro_paper([0.2, 0.8], [0.010, 0.030], 1.0, 1.0, 1.0)[1], rel=1e-12)
 
 
-def test_ema_is_once_per_new_sample():
+def test_ema_is_once_per_new_sample(use_numba):
     """Catches an EMA stepped on every frame (a replay at another frame rate would differ)."""
-    st = one_entry('input = "g.a"\nfilter = "ema:alpha=0.25"')
+    st = one_entry('input = "g.a"\nfilter = "ema:alpha=0.25"', use_numba)
     store, clock = store_and_clock()
     store.update("g", [Sample("a", 0.0, 1)])
     clock[0] = 2

@@ -13,6 +13,14 @@ from runtime.show.curves import Curve, CurveBank, SpecError, parse_curve
 from runtime.show.mapping import parse_mapping
 
 S = 1_000_000_000  # ns per second
+PATH = {"numba": True}
+
+
+@pytest.fixture(autouse=True, params=["numba", "numpy"])
+def evaluator(request):
+    """Every test here runs on the compiled kernels and on the numpy path: both must give these weights."""
+    PATH["numba"] = request.param == "numba"
+    yield request.param
 
 
 class Show:
@@ -20,7 +28,8 @@ class Show:
 
     def __init__(self, text: str, names, clamps=None, stale: dict | None = None, aliases=None) -> None:
         self.mapping = parse_mapping(text, names, clamps=clamps, aliases=aliases)
-        self.state = self.mapping.state()
+        self.state = self.mapping.state(use_numba=PATH["numba"])
+        assert self.state._numba == PATH["numba"]
         self.now = 0
         self.store = ChannelStore(clock=lambda: self.now)
         for alias in self.mapping.devices:
@@ -367,7 +376,7 @@ def test_the_frog_mapping_loads_as_shipped_and_drives_every_motion():
                       clamps=[x.clamp for x in lib])
     assert m.devices and not m.warnings
     assert {e.name for e in m.entries} <= set(lib.names)
-    st = m.state()
+    st = m.state(use_numba=PATH["numba"])
     now = [0]
     store = ChannelStore(clock=lambda: now[0])
     perf = {a: Performer(u.split("://")[1].split("?")[0], seed=1) for a, u in m.devices.items()

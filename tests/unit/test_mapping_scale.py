@@ -56,9 +56,9 @@ events = st.lists(st.tuples(st.integers(0, 2), st.integers(0, 4), st.floats(-1.5
 
 
 def play(text: str, n: int, evs: list, seed: int):
-    """Drive MappingState and LoopState with the same samples, losses and frames; yield both weights."""
+    """Drive both MappingState paths and LoopState with the same samples, losses and frames; yield the weights."""
     m = parse_mapping(text, [f"m{i}" for i in range(n)] + ["jawOpen"], clamps=[(-1.0, 1.5)] * n + [(0.0, 1.0)])
-    vec, loop = m.state(), LoopState(m)
+    vec, num, loop = m.state(use_numba=True), m.state(use_numba=False), LoopState(m)
     now = [0]
     store = ChannelStore(clock=lambda: now[0])
     store.set_stale_after("a", 0.05)
@@ -79,7 +79,11 @@ def play(text: str, n: int, evs: list, seed: int):
             store.update(alias, [Sample(names[ch % len(names)], v, t - int(rng.integers(0, 900_000)))])
         now[0] = t
         snap = store.snapshot()
-        yield vec.evaluate(snap), loop.evaluate(snap)
+        w_vec, w_num = vec.evaluate(snap), num.evaluate(snap)
+        assert w_vec == pytest.approx(w_num, abs=1e-12, rel=1e-12)
+        assert vec.nonfinite == num.nonfinite
+        assert np.allclose(vec.inputs, num.inputs, rtol=1e-12, atol=1e-12, equal_nan=True)  # libm vs numpy: ulps
+        yield w_vec, loop.evaluate(snap)
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -92,12 +96,13 @@ def test_array_program_matches_the_per_motion_loop(entries, evs, seed):
         assert w_vec == pytest.approx(w_loop, abs=1e-9, rel=1e-9)
 
 
-def test_five_hundred_motions_match_the_loop_and_survive_a_lost_device():
+@pytest.mark.parametrize("use_numba", [True, False], ids=["numba", "numpy"])
+def test_five_hundred_motions_match_the_loop_and_survive_a_lost_device(use_numba):
     """Catches index mix-ups that only show with many entries and shared sub-expressions."""
     text, names, clamps = synthetic_mapping(500)
     m = parse_mapping(text, names, clamps=clamps)
     assert len(m.motion_names) == 500 and m.state().driven.all()
-    vec, loop = m.state(), LoopState(m)
+    vec, loop = m.state(use_numba=use_numba), LoopState(m)
     snaps = synthetic_snapshots(40, seed=5)
     for k, snap in enumerate(snaps):
         if k >= 20:  # the face tracker loses the face: every face-only entry releases
@@ -110,7 +115,8 @@ def test_five_hundred_motions_match_the_loop_and_survive_a_lost_device():
     assert len(face_only) == 52 + 44 and np.allclose(w[face_only], 0.0)  # 0.5 s after the loss: all at rest
 
 
-def test_replay_on_a_virtual_clock_gives_identical_weights():
+@pytest.mark.parametrize("use_numba", [True, False], ids=["numba", "numpy"])
+def test_replay_on_a_virtual_clock_gives_identical_weights(use_numba):
     """Catches anything read from the wall clock, or state that depends on how the store was filled."""
     text, names, clamps = synthetic_mapping(120)
     m = parse_mapping(text, names, clamps=clamps)
@@ -122,7 +128,7 @@ def test_replay_on_a_virtual_clock_gives_identical_weights():
         chan = {"face": "jawOpen", "glove": "thumb_near", "desk": "cc.0.3"}[alias]
         log.append((t, alias, chan, float(rng.random())))
     frames = [k * 16_666_667 for k in range(1, 95)]
-    live = m.state()
+    live = m.state(use_numba=use_numba)
     now = [0]
     store = ChannelStore(clock=lambda: now[0])
     for a in m.devices:
@@ -134,7 +140,7 @@ def test_replay_on_a_virtual_clock_gives_identical_weights():
             i += 1
         now[0] = f
         got_live.append(live.evaluate(store.snapshot()))
-    for state in (m.state(), live):  # a replay: a fresh store per frame from the log, and a reset state
+    for state in (m.state(use_numba=use_numba), live):  # a replay: a fresh store per frame from the log, and a reset state
         state.reset()
         out = []
         for f in frames:
@@ -151,8 +157,9 @@ def test_replay_on_a_virtual_clock_gives_identical_weights():
 def test_bench_reports_both_evaluators(capsys):
     """Catches the bench losing its side-by-side alternative or its JSON keys (the lead reports them)."""
     res = bench(30, frames=20)
-    assert set(res) == {"motions", "entries", "channels", "vector_us", "loop_us", "ratio"}
-    assert res["motions"] == 30 and res["vector_us"] > 0 and res["loop_us"] > 0
+    assert set(res) == {"motions", "entries", "channels", "compiled", "vector_us", "vector_cpu_us", "numpy_us",
+                        "numpy_cpu_us", "loop_us", "loop_cpu_us", "loop_over_vector"}
+    assert res["motions"] == 30 and res["compiled"] and min(res["vector_us"], res["numpy_us"], res["loop_us"]) > 0
     main(["--motions", "12", "--frames", "15"])
     out = json.loads(capsys.readouterr().out)
     assert set(out) == {"motions_12"} and out["motions_12"]["entries"] == 12
