@@ -29,8 +29,10 @@ __all__ = [
     "COMPONENT_DTYPES",
     "GlbBuilder",
     "GltfDocument",
+    "SceneMesh",
     "read_base_mesh",
     "read_gltf",
+    "scene_mesh",
     "write_atomic",
 ]
 
@@ -266,79 +268,343 @@ def _load_buffer(p: Path, i: int, b: dict, bin_chunk: bytes | None, error: type[
     return data[:length]
 
 
-# ----------------------------------------------------------------------------- base mesh
+# ----------------------------------------------------------------------------- the scene's mesh
+
+# Extensions a file may *require* that change nothing we read (materials, textures,
+# lights). Anything else required changes geometry or how to read it: we decode what
+# we can and name the rest.
+HARMLESS_EXTENSIONS = ("KHR_materials_", "KHR_texture_", "EXT_texture_", "KHR_lights_punctual")
+DRACO = "KHR_draco_mesh_compression"
 
 
-def primitives(doc: GltfDocument) -> list[dict]:
-    """The first mesh's primitives, checked to be triangle lists with POSITION."""
+def _draco():
+    try:
+        import DracoPy
+    except ImportError:
+        return None
+    return DracoPy
+
+
+def check_extensions(doc: GltfDocument) -> None:
+    """Fail naming every required extension this reader cannot honour."""
+    required = doc.json.get("extensionsRequired") or []
+    if not isinstance(required, list):
+        raise doc.fail(f"extensionsRequired must be a list, got {required!r}")
+    bad = []
+    for ext in required:
+        if str(ext).startswith(HARMLESS_EXTENSIONS):
+            continue
+        if ext == DRACO:
+            if _draco() is None:
+                bad.append(f"{DRACO} (Draco-compressed meshes: pip install 'mimesys[draco]' to read them)")
+            continue
+        bad.append(str(ext))
+    if bad:
+        raise doc.fail(f"the file requires glTF extension(s) this reader does not support: {', '.join(bad)}")
+
+
+def _node_matrix(doc: GltfDocument, k: int) -> np.ndarray:
+    """(4, 4) float64 local transform of nodes[k]: its matrix, or T·R·S (glTF 2.0 §3.5.3)."""
+    node = doc.item("nodes", k)
+    if "matrix" in node:
+        m = np.asarray(node["matrix"], np.float64)
+        if m.shape != (16,) or not np.isfinite(m).all():
+            raise doc.fail(f"nodes[{k}].matrix must be 16 finite numbers")
+        return m.reshape(4, 4).T  # stored column-major
+    t = np.asarray(node.get("translation", [0, 0, 0]), np.float64)
+    x, y, z, w = np.asarray(node.get("rotation", [0, 0, 0, 1]), np.float64)
+    s = np.asarray(node.get("scale", [1, 1, 1]), np.float64)
+    if t.shape != (3,) or s.shape != (3,) or not np.isfinite([*t, x, y, z, w, *s]).all():
+        raise doc.fail(f"nodes[{k}] has a malformed translation, rotation or scale")
+    r = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+    m = np.eye(4)
+    m[:3, :3] = r * s[None, :]
+    m[:3, 3] = t
+    return m
+
+
+def _mesh_nodes(doc: GltfDocument) -> list[tuple[int, int, np.ndarray]]:
+    """(node, mesh, world matrix) for every node of the default scene that has a mesh."""
+    nodes = doc.json.get("nodes") or []
+    scenes = doc.json.get("scenes") or []
+    if scenes:
+        scene = doc.item("scenes", doc.json.get("scene", 0))
+        roots = list(scene.get("nodes") or [])
+    else:  # no scene: every node that is nobody's child is a root
+        children = {c for n in nodes if isinstance(n, dict) for c in n.get("children", []) or []}
+        roots = [k for k in range(len(nodes)) if k not in children]
+    out, seen = [], set()
+    stack = [(k, np.eye(4)) for k in reversed(roots)]
+    while stack:
+        k, parent = stack.pop()
+        if k in seen:
+            raise doc.fail(f"nodes[{k}] is reached twice: the node hierarchy is not a tree")
+        seen.add(k)
+        world = parent @ _node_matrix(doc, k)
+        node = doc.item("nodes", k)
+        if "mesh" in node:
+            out.append((k, node["mesh"], world))
+        for c in reversed(node.get("children", []) or []):
+            stack.append((c, world))
+    return out
+
+
+def _targets_of(doc: GltfDocument, mesh_index: int) -> int:
+    prims = doc.item("meshes", mesh_index).get("primitives") or []
+    return max((len(p.get("targets") or []) for p in prims if isinstance(p, dict)), default=0)
+
+
+def select_mesh(doc: GltfDocument, name: str | None = None) -> tuple[int, int | None, np.ndarray]:
+    """(mesh, node or None, world matrix (4, 4)) of the mesh a Mimesys rig uses.
+
+    `name` picks a mesh (or the node holding it) by name. Otherwise: the one mesh with
+    morph targets; else the only mesh. Several candidates, a skinned mesh or a mesh drawn
+    by several nodes are errors that say which and why.
+    """
     meshes = doc.json.get("meshes")
     if not meshes:
         raise doc.fail("the file has no meshes")
-    prims = doc.item("meshes", 0).get("primitives")
+    placed = _mesh_nodes(doc)
+    if not placed:  # meshes but no nodes that place them: the mesh as stored
+        placed = [(None, 0, np.eye(4))]
+    if name is not None:
+        hits = [p for p in placed if doc.item("meshes", p[1]).get("name") == name
+                or (p[0] is not None and doc.item("nodes", p[0]).get("name") == name)]
+        if not hits:
+            names = sorted({str(doc.item("meshes", m).get("name", f"meshes[{m}]")) for _, m, _ in placed})
+            raise doc.fail(f"no mesh or node named {name!r} (meshes: {', '.join(names)})")
+        candidates = hits
+    else:
+        with_targets = [p for p in placed if _targets_of(doc, p[1])]
+        candidates = with_targets or placed
+    distinct = sorted({m for _, m, _ in candidates})
+    if len(distinct) > 1:
+        names = [str(doc.item("meshes", m).get("name", f"meshes[{m}]")) for m in distinct]
+        what = "have morph targets" if name is None and any(_targets_of(doc, m) for m in distinct) else "are in the scene"
+        raise doc.fail(f"{len(distinct)} meshes {what} ({', '.join(names)}): pick one by name "
+                       f"(rig.toml: gltf_mesh = \"{names[0]}\")")
+    uses = [p for p in candidates if p[1] == distinct[0]]
+    if len(uses) > 1:
+        raise doc.fail(f"meshes[{distinct[0]}] is drawn by {len(uses)} nodes "
+                       f"({', '.join(f'nodes[{p[0]}]' for p in uses)}): which copy is the character is ambiguous")
+    node, mesh, world = uses[0]
+    if node is not None and "skin" in doc.item("nodes", node):
+        raise doc.fail(f"nodes[{node}] (meshes[{mesh}]) is skinned: skins (joints, bind poses) are not "
+                       "supported; export the mesh without its armature")
+    return int(mesh), node, world
+
+
+@dataclass
+class SceneMesh:
+    """The rig's mesh out of a glTF, in scene space, primitives merged.
+
+    vertices (V, 3) float32, faces (F, 3) int32 (counter-clockwise after the transform),
+    colors (V, 4) float32 linear or None, double_sided (any primitive's material says so),
+    mesh / node indices, matrix (4, 4) world transform applied, blocks: per vertex block
+    (primitives sharing their vertices), its first primitive's dict, vertex count and index.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray | None
+    double_sided: bool
+    mesh: int
+    node: int | None
+    matrix: np.ndarray
+    blocks: list[tuple[dict, int, int]]
+
+    @property
+    def linear(self) -> np.ndarray:
+        """(3, 3) linear part of the transform: how displacements (morph targets) map."""
+        return self.matrix[:3, :3]
+
+
+def _block_key(prim: dict) -> tuple:
+    """Primitives with the same vertex data share a key (exporters split one vertex buffer into
+    one primitive per material): merged, their vertices are one set, not duplicates."""
+    draco = (prim.get("extensions") or {}).get(DRACO)
+    if draco is not None:
+        return ("draco", draco.get("bufferView"))
+    return ("accessor", prim["attributes"]["POSITION"])
+
+
+def _vertex_signature(prim: dict) -> tuple:
+    attrs = prim.get("attributes", {})
+    targets = tuple(tuple(sorted(t.items())) for t in prim.get("targets") or [])
+    return attrs.get("COLOR_0"), targets
+
+
+def scene_mesh(doc: GltfDocument, name: str | None = None) -> SceneMesh:
+    """The mesh `select_mesh` picks, read and placed: see SceneMesh."""
+    check_extensions(doc)
+    mesh_index, node, world = select_mesh(doc, name)
+    label = f"meshes[{mesh_index}]"
+    prims = doc.item("meshes", mesh_index).get("primitives")
     if not isinstance(prims, list) or not prims:
-        raise doc.fail("meshes[0] has no primitives")
+        raise doc.fail(f"{label} has no primitives")
+    blocks: dict[tuple, dict] = {}
     for k, prim in enumerate(prims):
         mode = prim.get("mode", MODE_TRIANGLES)
         if mode != MODE_TRIANGLES:
-            raise doc.fail(f"meshes[0].primitives[{k}] has mode {mode}; only triangles (4) are supported")
+            raise doc.fail(f"{label}.primitives[{k}] has mode {mode}; only triangles (4) are supported")
         if "POSITION" not in prim.get("attributes", {}):
-            raise doc.fail(f"meshes[0].primitives[{k}] has no POSITION attribute")
-    return prims
-
-
-def read_base_mesh(path: str | os.PathLike, error: type[MimesysError] = RigError):
-    """The first mesh of a glTF/GLB: its primitives' accessors as stored, concatenated in order.
-
-    Returns ``(vertices (V,3) float32, faces (F,3) int32, colors (V,4) float32 | None)``.
-    Node transforms are not applied (targets are defined in the mesh's own space).
-    Colors: COLOR_0 of any primitive (VEC3 gets alpha 1; primitives without it are white).
-    """
-    doc = read_gltf(path, error)
-    return base_mesh(doc)
-
-
-def base_mesh(doc: GltfDocument):
-    """As read_base_mesh, for an already parsed document."""
-    verts, faces, colors = [], [], []
+            raise doc.fail(f"{label}.primitives[{k}] has no POSITION attribute")
+        key = _block_key(prim)
+        if key in blocks:
+            first = blocks[key]
+            if _vertex_signature(first["prim"]) != _vertex_signature(prim):
+                raise doc.fail(f"{label}.primitives[{first['k']}] and [{k}] share POSITION but not their colours "
+                               "or morph targets: their shared vertices would have two values")
+            first["indices"].append((k, prim))
+        else:
+            blocks[key] = {"k": k, "prim": prim, "indices": [(k, prim)]}
+    double_sided = False
+    for prim in prims:
+        if "material" in prim:
+            double_sided |= bool(doc.item("materials", prim["material"]).get("doubleSided", False))
+    verts, faces, colors, out_blocks = [], [], [], []
     offset = 0
     any_color = False
-    for k, prim in enumerate(primitives(doc)):
-        attrs = prim["attributes"]
-        pos = doc.accessor(attrs["POSITION"])
-        if pos.shape[1] != 3 or doc.item("accessors", attrs["POSITION"]).get("componentType") != 5126:
-            raise doc.fail(f"meshes[0].primitives[{k}] POSITION must be float VEC3")
+    for b in blocks.values():
+        k, prim = b["k"], b["prim"]
+        pos, decoded_faces = _positions(doc, label, k, prim)
         v = pos.shape[0]
-        if "indices" in prim:
-            idx = doc.accessor(prim["indices"])
-            if idx.shape[1] != 1 or idx.dtype.kind != "u":
-                raise doc.fail(f"meshes[0].primitives[{k}] indices must be unsigned SCALAR")
-            idx = idx[:, 0].astype(np.int64)
-        else:  # non-indexed triangles: consecutive vertex triples
-            idx = np.arange(v, dtype=np.int64)
-        if idx.size % 3:
-            raise doc.fail(f"meshes[0].primitives[{k}] has {idx.size} indices, not a multiple of 3")
-        if idx.size and idx.max() >= v:
-            raise doc.fail(f"meshes[0].primitives[{k}] index {int(idx.max())} out of range for {v} vertices")
-        col = None
-        if "COLOR_0" in attrs:
-            col = doc.accessor(attrs["COLOR_0"]).astype(np.float32)
-            if col.shape != (v, 3) and col.shape != (v, 4):
-                raise doc.fail(f"meshes[0].primitives[{k}] COLOR_0 has shape {col.shape}, expected ({v}, 3|4)")
-            if col.shape[1] == 3:
-                col = np.concatenate([col, np.ones((v, 1), np.float32)], axis=1)
-            any_color = True
-        verts.append(pos.astype(np.float32))
-        faces.append(idx.reshape(-1, 3) + offset)
+        for kk, pr in b["indices"]:
+            idx = decoded_faces if decoded_faces is not None else _indices(doc, label, kk, pr, v)
+            faces.append(idx.reshape(-1, 3) + offset)
+        col = _colors(doc, label, k, prim, v)
+        any_color |= col is not None
+        verts.append(pos)
         colors.append(col if col is not None else np.ones((v, 4), np.float32))
+        out_blocks.append((prim, v, k))
         offset += v
     faces_all = np.concatenate(faces)
     if faces_all.size and faces_all.max() > np.iinfo(np.int32).max:
         raise doc.fail("too many vertices for int32 faces")
-    return (
-        np.concatenate(verts),
-        faces_all.astype(np.int32),
-        np.concatenate(colors) if any_color else None,
-    )
+    vertices = np.concatenate(verts)
+    if not np.array_equal(world, np.eye(4)):  # untouched otherwise: files round-trip bit for bit
+        vertices = (vertices.astype(np.float64) @ world[:3, :3].T + world[:3, 3]).astype(np.float32)
+    faces_all = faces_all.astype(np.int32)
+    if np.linalg.det(world[:3, :3]) < 0:  # a mirroring transform turns the winding around
+        faces_all = faces_all[:, [0, 2, 1]]
+    return SceneMesh(np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces_all),
+                     np.concatenate(colors) if any_color else None, double_sided, mesh_index, node, world,
+                     out_blocks)
+
+
+def _positions(doc: GltfDocument, label: str, k: int, prim: dict) -> tuple[np.ndarray, np.ndarray | None]:
+    """POSITION (n, 3) float32 of a primitive, and its faces when Draco decoded them."""
+    draco = (prim.get("extensions") or {}).get(DRACO)
+    acc = doc.item("accessors", prim["attributes"]["POSITION"])
+    if draco is not None:
+        lib = _draco()
+        if lib is None:
+            raise doc.fail(f"{label}.primitives[{k}] is Draco-compressed: pip install 'mimesys[draco]' to read it")
+        data, _ = doc.view_bytes(draco.get("bufferView"))
+        try:
+            decoded = lib.decode(bytes(data))
+            pid = (draco.get("attributes") or {})["POSITION"]
+            att = decoded.get_attribute_by_unique_id(pid)
+            pos = np.asarray(att["data"] if isinstance(att, dict) else decoded.points, np.float32).reshape(-1, 3)
+            tri = np.asarray(decoded.faces, np.int64).reshape(-1, 3)
+        except Exception as exc:  # DracoPy raises several types for bad streams
+            raise doc.fail(f"{label}.primitives[{k}]: the Draco data does not decode ({exc})") from None
+        if pos.shape[0] != acc.get("count"):
+            raise doc.fail(f"{label}.primitives[{k}]: Draco decoded {pos.shape[0]} vertices, "
+                           f"the POSITION accessor says {acc.get('count')}")
+        return pos, tri
+    pos = doc.accessor(prim["attributes"]["POSITION"])
+    if pos.shape[1] != 3:
+        raise doc.fail(f"{label}.primitives[{k}] POSITION must be VEC3")
+    if acc.get("componentType") != 5126 and not acc.get("normalized"):
+        pos = pos.astype(np.float32)  # KHR_mesh_quantization: integers, scaled by the node
+    return pos.astype(np.float32), None
+
+
+def _indices(doc: GltfDocument, label: str, k: int, prim: dict, v: int) -> np.ndarray:
+    if "indices" in prim:
+        idx = doc.accessor(prim["indices"])
+        if idx.shape[1] != 1 or idx.dtype.kind != "u":
+            raise doc.fail(f"{label}.primitives[{k}] indices must be unsigned SCALAR")
+        idx = idx[:, 0].astype(np.int64)
+    else:  # non-indexed triangles: consecutive vertex triples
+        idx = np.arange(v, dtype=np.int64)
+    if idx.size % 3:
+        raise doc.fail(f"{label}.primitives[{k}] has {idx.size} indices, not a multiple of 3")
+    if idx.size and idx.max() >= v:
+        raise doc.fail(f"{label}.primitives[{k}] index {int(idx.max())} out of range for {v} vertices")
+    return idx
+
+
+def _colors(doc: GltfDocument, label: str, k: int, prim: dict, v: int) -> np.ndarray | None:
+    """COLOR_0 (v, 4) float32, linear as glTF defines it (VEC3 gets alpha 1)."""
+    if "COLOR_0" not in prim.get("attributes", {}):
+        return None
+    col = doc.accessor(prim["attributes"]["COLOR_0"]).astype(np.float32)
+    if col.shape != (v, 3) and col.shape != (v, 4):
+        raise doc.fail(f"{label}.primitives[{k}] COLOR_0 has shape {col.shape}, expected ({v}, 3|4)")
+    if col.shape[1] == 3:
+        col = np.concatenate([col, np.ones((v, 1), np.float32)], axis=1)
+    return col
+
+
+def target_names(doc: GltfDocument, sm: SceneMesh, n: int) -> list[str] | None:
+    """``extras.targetNames`` of the selected mesh: None when absent; an error when it is
+    not one string per target (names would land on the wrong targets)."""
+    names = (doc.item("meshes", sm.mesh).get("extras") or {}).get("targetNames")
+    if names is None:
+        return None
+    if not isinstance(names, list) or not all(isinstance(x, str) for x in names):
+        raise doc.fail(f"meshes[{sm.mesh}].extras.targetNames must be a list of strings")
+    if len(names) != n:
+        raise doc.fail(f"meshes[{sm.mesh}].extras.targetNames has {len(names)} names for {n} morph targets")
+    return names
+
+
+def dense_target(doc: GltfDocument, sm: SceneMesh, t: int, name: str) -> np.ndarray:
+    """(V, 3) float32 POSITION displacement of morph target t over all vertex blocks, in scene
+    space (the transform's linear part applied; a missing POSITION is zeros)."""
+    parts = []
+    for prim, v, k in sm.blocks:
+        targets = prim.get("targets") or []
+        if t >= len(targets):
+            raise doc.fail(f"the primitives of meshes[{sm.mesh}] have different numbers of morph targets")
+        tgt = targets[t]
+        if "POSITION" not in tgt:
+            parts.append(np.zeros((v, 3), np.float32))
+            continue
+        d = doc.accessor(tgt["POSITION"])
+        if d.shape != (v, 3):
+            raise doc.fail(f"morph target {name!r} (targets[{t}] of primitive {k}) has {d.shape[0]} "
+                           f"vertices, the base mesh primitive has {v}")
+        if not np.isfinite(d).all():
+            raise doc.fail(f"morph target {name!r} contains NaN or inf")
+        parts.append(d.astype(np.float32))
+    dense = np.concatenate(parts)
+    if np.array_equal(sm.linear, np.eye(3)):
+        return dense
+    return (dense.astype(np.float64) @ sm.linear.T).astype(np.float32)
+
+
+def primitives(doc: GltfDocument) -> list[dict]:
+    """The selected mesh's primitives (see select_mesh)."""
+    return doc.item("meshes", select_mesh(doc)[0]).get("primitives")
+
+
+def read_base_mesh(path: str | os.PathLike, error: type[MimesysError] = RigError, name: str | None = None):
+    """The rig's mesh of a glTF/GLB (see scene_mesh): ``(vertices, faces, colors)``."""
+    sm = scene_mesh(read_gltf(path, error), name)
+    return sm.vertices, sm.faces, sm.colors
+
+
+def base_mesh(doc: GltfDocument, name: str | None = None):
+    """As read_base_mesh, for an already parsed document."""
+    sm = scene_mesh(doc, name)
+    return sm.vertices, sm.faces, sm.colors
 
 
 # ----------------------------------------------------------------------------- writing

@@ -55,9 +55,11 @@ from .gltf import (
     TARGET_ELEMENT_ARRAY_BUFFER,
     GlbBuilder,
     GltfDocument,
-    base_mesh,
-    primitives,
+    SceneMesh,
+    dense_target,
     read_gltf,
+    scene_mesh,
+    target_names,
     write_atomic,
 )
 from .mesh import Mesh, displaced_normals
@@ -262,53 +264,51 @@ def _jsonable(path: Path, owner: str, value: dict) -> dict:
 # ----------------------------------------------------------------------------- reading
 
 
-def read_library(path: str | os.PathLike) -> Library:
+def read_library(path: str | os.PathLike, mesh_name: str | None = None) -> Library:
     """The Library in a .glb/.gltf (ours or any glTF with morph targets)."""
-    return read_library_file(path).library
+    return read_library_file(path, mesh_name).library
 
 
-def read_library_with_mesh(path: str | os.PathLike) -> tuple[Mesh, Library]:
+def read_library_with_mesh(path: str | os.PathLike, mesh_name: str | None = None) -> tuple[Mesh, Library]:
     """The base mesh and the Library of a .glb/.gltf."""
-    f = read_library_file(path)
+    f = read_library_file(path, mesh_name)
     return f.mesh, f.library
 
 
-def read_library_file(path: str | os.PathLike) -> LibraryFile:
-    """Parse a library file completely; LibraryError naming the file for anything wrong."""
+def read_library_file(path: str | os.PathLike, mesh_name: str | None = None) -> LibraryFile:
+    """Parse a library file completely; LibraryError naming the file for anything wrong.
+
+    mesh_name : the glTF mesh (or node) to read when the file has several candidates
+    """
     doc = read_gltf(path, LibraryError)
-    verts, faces, colors = base_mesh(doc)
+    sm = scene_mesh(doc, mesh_name)
     try:
-        mesh = Mesh(verts, faces, colors=colors, name=str(doc.path))
+        mesh = Mesh(sm.vertices, sm.faces, colors=sm.colors, name=str(doc.path), double_sided=sm.double_sided)
     except RigError as exc:
         raise LibraryError(str(exc)) from None
     block = (doc.json.get("extras") or {}).get("mimesys") if isinstance(doc.json.get("extras"), dict) else None
     generator = str(doc.json["asset"].get("generator", ""))
     if isinstance(block, dict) and "version" in block:
-        library, version, extras = _read_ours(doc, mesh, block)
+        library, version, extras = _read_ours(doc, sm, mesh, block)
     else:
-        library, version, extras = _read_foreign(doc, mesh), None, {}
+        library, version, extras = _read_foreign(doc, sm, mesh), None, {}
     library.base_mesh = mesh
     return LibraryFile(doc.path, mesh, library, extras, version, generator, doc)
 
 
-def _target_names(doc: GltfDocument, n: int) -> list[str] | None:
-    names = (doc.item("meshes", 0).get("extras") or {}).get("targetNames")
-    if isinstance(names, list) and len(names) == n and all(isinstance(x, str) for x in names):
-        return names
-    return None
-
-
-def _read_ours(doc: GltfDocument, mesh: Mesh, block: dict) -> tuple[Library, int, dict]:
+def _read_ours(doc: GltfDocument, sm: SceneMesh, mesh: Mesh, block: dict) -> tuple[Library, int, dict]:
     version = block.get("version")
     if not isinstance(version, int) or version < 1:
         raise doc.fail(f"extras.mimesys.version {version!r} is not a format version")
     if version > FORMAT_VERSION:
         raise doc.fail(f"library format version {version} is newer than this Mimesys reads ({FORMAT_VERSION})")
-    prims = primitives(doc)
+    prims = doc.item("meshes", sm.mesh).get("primitives")
     if len(prims) != 1:
         raise doc.fail(f"a Mimesys library has one primitive, this file has {len(prims)}")
+    if not np.array_equal(sm.matrix, np.eye(4)):
+        raise doc.fail("a Mimesys library's mesh node has no transform, this one has one (edited by another tool?)")
     targets = prims[0].get("targets", [])
-    names = _target_names(doc, len(targets))
+    names = target_names(doc, sm, len(targets))
     motions_desc = block.get("motions")
     if not isinstance(motions_desc, list):
         raise doc.fail("extras.mimesys.motions is missing")
@@ -422,15 +422,15 @@ def _samples(doc: GltfDocument, fixups: object, inc: np.ndarray, name: str) -> n
 _BAD_CHARS = re.compile(r"[^A-Za-z0-9_.\-]")
 
 
-def _read_foreign(doc: GltfDocument, mesh: Mesh) -> Library:
+def _read_foreign(doc: GltfDocument, sm: SceneMesh, mesh: Mesh) -> Library:
     """Linear motions from the morph targets of any glTF (see the module docstring)."""
-    prims = primitives(doc)
+    prims = doc.item("meshes", sm.mesh).get("primitives")
     counts = [len(pr.get("targets", []) or []) for pr in prims]
     if len(set(counts)) > 1:
-        raise doc.fail(f"the primitives of meshes[0] have different numbers of morph targets: {counts}")
+        raise doc.fail(f"the primitives of meshes[{sm.mesh}] have different numbers of morph targets: {counts}")
     n = counts[0]
-    raw_names = _target_names(doc, n) or _accessor_names(doc, prims[0]) or [f"target_{i}" for i in range(n)]
-    sizes = [doc.item("accessors", pr["attributes"]["POSITION"]).get("count", 0) for pr in prims]
+    raw_names = (target_names(doc, sm, n) or _accessor_names(doc, prims[0])
+                 or [f"target_{i}" for i in range(n)])
     groups: dict[str, dict[int, tuple[int, np.ndarray, np.ndarray]]] = {}
     order: list[str] = []
     declared: dict[str, int] = {}
@@ -442,7 +442,7 @@ def _read_foreign(doc: GltfDocument, mesh: Mesh) -> Library:
         if name not in declared:
             declared[name], groups[name] = s, {}
             order.append(name)
-        dense = _dense_target(doc, prims, sizes, t, raw)
+        dense = dense_target(doc, sm, t, raw)
         groups[name][j] = (t, dense, raw)
     library = Library(mesh.n_vertices, meta={"source": "gltf", "generator": doc.json["asset"].get("generator", "")})
     for name in order:
@@ -468,23 +468,3 @@ def _accessor_names(doc: GltfDocument, prim: dict) -> list[str] | None:
             return None
         names.append(name)
     return names if names and len(set(names)) == len(names) else None
-
-
-def _dense_target(doc: GltfDocument, prims: list[dict], sizes: list[int], t: int, name: str) -> np.ndarray:
-    """(V, 3) float32 POSITION displacement of target t over all primitives (missing = zeros)."""
-    parts = []
-    for k, pr in enumerate(prims):
-        tgt = pr["targets"][t]
-        if "POSITION" not in tgt:
-            parts.append(np.zeros((sizes[k], 3), np.float32))
-            continue
-        d = doc.accessor(tgt["POSITION"])
-        if d.shape != (sizes[k], 3):
-            raise doc.fail(
-                f"morph target {name!r} (targets[{t}] of primitive {k}) has {d.shape[0]} vertices, "
-                f"the base mesh primitive has {sizes[k]}"
-            )
-        if not np.isfinite(d).all():
-            raise doc.fail(f"morph target {name!r} contains NaN or inf")
-        parts.append(d.astype(np.float32))
-    return np.concatenate(parts)

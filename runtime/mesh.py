@@ -31,12 +31,14 @@ class Mesh:
     colors   : (V, 4) float32 in 0..1, optional per-vertex RGBA, **linear** RGB (glTF's
                COLOR_0 convention; 8-bit sRGB colours of PLY files are decoded on load)
     name     : where it came from (a path or a generator name), for messages
+    double_sided : the renderer draws back faces too (lit from their side)
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     colors: np.ndarray | None = None
     name: str = "<mesh>"
+    double_sided: bool = False  # show back faces (glTF material doubleSided, open meshes)
     _cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -204,8 +206,11 @@ def displaced_normals(vertices: np.ndarray, faces: np.ndarray, indices: np.ndarr
 # ----------------------------------------------------------------------------- loading
 
 
-def load_mesh(path: str | os.PathLike) -> Mesh:
-    """Load OBJ, PLY, glTF or GLB keeping the file's vertex order; RigError on any problem."""
+def load_mesh(path: str | os.PathLike, gltf_mesh: str | None = None) -> Mesh:
+    """Load OBJ, PLY, glTF or GLB keeping the file's vertex order; RigError on any problem.
+
+    gltf_mesh : which mesh (or node) of a glTF scene, by name, when it has several
+    """
     p = Path(path)
     if not p.exists():
         raise RigError(f"{p}: mesh file not found")
@@ -218,7 +223,7 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
     if ext == ".ply":
         return _load_trimesh(p, "ply")
     if ext in (".glb", ".gltf"):
-        return _load_gltf(p)
+        return _load_gltf(p, gltf_mesh)
     raise RigError(f"{p}: unknown mesh format '{ext}' (expected .obj, .ply, .gltf or .glb)")
 
 
@@ -290,10 +295,10 @@ def _load_trimesh(path: Path, kind: str) -> Mesh:
     return Mesh(verts, faces, colors=colors, name=str(path))
 
 
-def _load_gltf(path: Path) -> Mesh:
-    # Our own library files and any glTF: read the first mesh's primitives with their
-    # accessors as they are (glTF is already per-vertex), concatenated in order.
-    from .gltf import read_base_mesh
+def _load_gltf(path: Path, name: str | None = None) -> Mesh:
+    # Our own library files and any glTF: the scene's mesh (the one with morph targets, or
+    # the only one), its primitives merged and the node transforms applied (gltf.scene_mesh).
+    from .gltf import read_gltf, scene_mesh
 
-    vertices, faces, colors = read_base_mesh(path)
-    return Mesh(vertices, faces, colors=colors, name=str(path))
+    sm = scene_mesh(read_gltf(path), name)
+    return Mesh(sm.vertices, sm.faces, colors=sm.colors, name=str(path), double_sided=sm.double_sided)

@@ -58,7 +58,7 @@ class Rig:
         if self._mesh is None:
             from .mesh import load_mesh
 
-            self._mesh = load_mesh(self.mesh_path)
+            self._mesh = load_mesh(self.mesh_path, gltf_mesh=self.gltf_mesh)
         return self._mesh
 
     @property
@@ -71,12 +71,21 @@ class Rig:
             from .library import read_library
             from .mesh import mesh_mismatch
 
-            library = read_library(self.library_path)
+            library = read_library(self.library_path, mesh_name=self.gltf_mesh)
             problem = mesh_mismatch(library.base_mesh, self.mesh, f"library {self.library_path.name}")
             if problem:
                 raise RigError(f"{self.directory / 'rig.toml'}: {problem} ({self.mesh_path.name})")
             self._library = library
         return self._library
+
+    @property
+    def gltf_mesh(self) -> str | None:
+        """rig.toml's ``gltf_mesh``: which mesh of a glTF scene is the character (by mesh or node
+        name), for files with several meshes with morph targets."""
+        value = self.raw.get("gltf_mesh")
+        if value is not None and not isinstance(value, str):
+            raise RigError(f"{self.directory / 'rig.toml'}: gltf_mesh must be a mesh or node name, got {value!r}")
+        return value
 
     def file(self, key: str) -> Path | None:
         """A path named in rig.toml, resolved inside the rig directory."""
