@@ -16,10 +16,11 @@ bundle at all:
   (``i f s b h t d S c r m T F N I [ ]``) makes the message unreadable (its
   data size is unknown), so the datagram is rejected.
 
-Tags python-osc does not know but whose size is defined are rewritten in the
-message's copy to a same-size tag it does know (``I`` impulse -> ``N`` nil,
-``S`` symbol -> ``s``, ``c`` char -> ``m`` 4 opaque bytes), so it neither logs
-nor misreads them; none of the three carries a number, and none becomes one.
+Tags python-osc does not know (in every version we support) but whose size is
+defined are rewritten in the message's copy: ``I`` (impulse) and ``N`` (nil,
+unknown to python-osc 1.8.0) carry no data and are left out of the tag string;
+``S`` (symbol) becomes ``s``, ``c`` (char) ``m`` (4 opaque bytes). So it neither
+logs nor misreads them; none of them carries a number, and none becomes one.
 A datagram fails as a whole (a bundle is one batch: half of it is not applied).
 """
 
@@ -33,7 +34,8 @@ _FIXED = {ord(c): n for c, n in (("i", 4), ("f", 4), ("c", 4), ("r", 4), ("m", 4
                                   ("h", 8), ("t", 8), ("d", 8))}
 _EMPTY = frozenset(b"TFNI")
 _STRING = frozenset(b"sS")
-_REWRITE = bytes.maketrans(b"ISc", b"Nsm")
+_REWRITE = bytes.maketrans(b"Sc", b"sm")
+_OMIT = b"IN"
 
 
 class OscFormatError(ValueError):
@@ -63,7 +65,7 @@ def _message(d: bytes, start: int, end: int, out: list) -> None:
     if d[i] != 0x2C:  # ','
         raise OscFormatError(f"type tag string at byte {i} does not start with ','")
     tags_at = i
-    i = _string_end(d, tags_at, end, "type tag string")
+    i = tags_end = _string_end(d, tags_at, end, "type tag string")
     tags = d[tags_at + 1:d.find(b"\x00", tags_at)]
     depth = 0
     for t in tags:
@@ -95,11 +97,12 @@ def _message(d: bytes, start: int, end: int, out: list) -> None:
         raise OscFormatError(f"type tags {tags!r}: '[' without ']'")
     if i != end:
         raise OscFormatError(f"{end - i} bytes after the last argument of {tags!r}")
-    msg = d[start:end]
-    if any(t in b"ISc" for t in tags):
-        k = tags_at - start
-        msg = msg[:k] + msg[k:k + len(tags) + 1].translate(_REWRITE) + msg[k + len(tags) + 1:]
-    out.append(msg)
+    if any(t in b"INSc" for t in tags):
+        new = b"," + tags.translate(_REWRITE, _OMIT) + b"\x00"
+        new += b"\x00" * (-len(new) % 4)
+        out.append(d[start:tags_at] + new + d[tags_end:end])
+    else:
+        out.append(d[start:end])
 
 
 def _bundle(d: bytes, start: int, end: int, depth: int, out: list) -> None:
