@@ -210,3 +210,23 @@ def test_compute_blend_issues_the_barriers_the_gl_spec_requires(gl_ctx, case, mo
         bits |= c
     need = moderngl.VERTEX_ATTRIB_ARRAY_BARRIER_BIT | moderngl.BUFFER_UPDATE_BARRIER_BIT
     assert bits & need == need, calls
+
+
+@pytest.mark.parametrize("kind", ["feedback", "compute"])
+def test_libraries_of_more_than_4096_motions(gl_ctx, kind):
+    """Catches the GL 3.3 path fetching the weights of motions >= 4096 past the end of a
+    4096-wide texture row (they were silently ignored)."""
+    mesh = sphere(3)
+    rng = np.random.default_rng(8)
+    lib = Library(mesh.n_vertices)
+    for k in range(5000):
+        lib.add(BasicMotion(f"m{k}", [k % mesh.n_vertices], rng.normal(0, 0.01, (1, 1, 3))))
+    pack = MotionPack.from_library(lib, mesh.vertices, mesh.faces, mesh.normals)
+    blend = _make(kind, gl_ctx, pack)
+    w = np.zeros(len(lib))
+    w[4096:] = rng.uniform(0.2, 1.0, 5000 - 4096)  # only the motions past the first texture row
+    w[[0, 4095]] = 1.0
+    try:
+        _check(_run(blend, w), mesh, lib, w)
+    finally:
+        blend.release()
