@@ -383,6 +383,11 @@ def _entry(p: _Parse, k: int, m: dict, names, index, devices, clamps) -> MotionE
             tree = parse_expr(text)
         except ExprError as exc:
             p.error(pos.string_char(val("input"), exc.offset, text), exc.message)
+        if tree is not None and not channels_of(tree):
+            folded = Program(lambda alias, base: "unity")
+            value = folded._const_val.get(folded.compile(tree).slot)
+            if value is not None and not math.isfinite(value):
+                p.error(val("input"), f"input {text!r} is always {value} (a division by zero?); expected a finite value")
         if tree is not None:
             for c in channels_of(tree):
                 alias = c.name.split(".", 1)[0]

@@ -55,6 +55,7 @@ def at(text: str, needle: str, nth: int = 0) -> tuple[int, int]:
     ('name = "jaw_open"\ninput = "glove.thumb"\nfilter = 3', "3\n", "a filter is a string"),
     ('name = "jaw_open"\ninput = ["glove.thumb"]', '["glove.thumb"]', "expression string"),
     ('name = 3\ninput = "glove.thumb"', "3\n", "name must be a string"),
+    ('name = "jaw_open"\ninput = "1 / (2 - 2)"', '"1 /', "always inf"),
     ('input = "glove.thumb"', "[[motion]]", "needs name"),
     ('name = "jaw_open"', "[[motion]]", "needs input"),
 ])
