@@ -63,6 +63,12 @@ trackers' azimuth/elevation/roll for FASTRAK and Flock stations
 `MappingState.nonfinite` and never reach a weight: the entry holds its last
 value.
 
+**Evaluation.** Every expression compiles once into one array program over all
+entries (`runtime.show.program`); a frame gathers the referenced channels, runs
+the program and the pipeline above for every entry in two compiled kernels
+(`runtime.show.kernels`, numba), or in numpy calls where numba is missing.
+Both paths give the same weights.
+
 **ARKit by default.** A library motion whose name is an ARKit blend-shape name in
 any spelling the decoders accept (``jawOpen``, ``JawOpen``, ``mouthSmile_L``,
 ``mouthSmileLeft``, ``EyeBlink_L``) is driven, with no entry, by the camelCase
