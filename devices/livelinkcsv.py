@@ -150,7 +150,7 @@ def _detect_fps(stamps: list[tuple[int, float]]) -> int | None:
     if not ticks:
         return None
     rate = round(statistics.median(ticks))
-    return rate if rate > max(s[1] for s in stamps) else None
+    return rate if rate > 0 else None  # rows with FF at or above it are reported one by one
 
 
 def read_csv(path: str, fps: float | None = None) -> CsvTake:
@@ -171,7 +171,9 @@ def read_csv(path: str, fps: float | None = None) -> CsvTake:
     if "timecode" not in index or "blendshapecount" not in index:
         raise DeviceError(f"{path}:{head_line}: not a Live Link Face CSV: the header {','.join(header[:3])},... "
                           "has no Timecode and BlendShapeCount columns")
-    columns = [(i, _WIRE[name.lower()], name) for i, name in enumerate(header) if name.lower() in _WIRE]
+    order = {c: k for k, c in enumerate(CHANNELS)}  # samples in wire order, whatever the file's column order
+    columns = sorted(((i, _WIRE[name.lower()], name) for i, name in enumerate(header) if name.lower() in _WIRE),
+                     key=lambda col: order[col[1]])
     unknown = [n for n in header if n.lower() not in _WIRE and n.lower() not in ("timecode", "blendshapecount")]
     i_tc, i_count = index["timecode"], index["blendshapecount"]
     problems: list[str] = []
