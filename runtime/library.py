@@ -62,7 +62,7 @@ from .gltf import (
     target_names,
     write_atomic,
 )
-from .mesh import Mesh, displaced_normals
+from .mesh import Mesh, displaced_normals, orient
 from .motion import BasicMotion, Library, parse_target_name, target_name
 
 __all__ = [
@@ -283,7 +283,8 @@ def read_library_file(path: str | os.PathLike, mesh_name: str | None = None) -> 
     doc = read_gltf(path, LibraryError)
     sm = scene_mesh(doc, mesh_name)
     try:
-        mesh = Mesh(sm.vertices, sm.faces, colors=sm.colors, name=str(doc.path), double_sided=sm.double_sided)
+        mesh = orient(Mesh(sm.vertices, sm.faces, colors=sm.colors, name=str(doc.path),
+                           double_sided=sm.double_sided))
     except RigError as exc:
         raise LibraryError(str(exc)) from None
     block = (doc.json.get("extras") or {}).get("mimesys") if isinstance(doc.json.get("extras"), dict) else None

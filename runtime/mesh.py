@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -18,7 +19,7 @@ import numpy as np
 
 from .errors import RigError
 
-__all__ = ["Mesh", "load_mesh", "mesh_mismatch", "vertex_normals", "displaced_normals", "read_obj_positions", "srgb_to_linear",
+__all__ = ["Mesh", "MeshWarning", "load_mesh", "mesh_mismatch", "orient", "vertex_normals", "displaced_normals", "read_obj_positions", "srgb_to_linear",
            "linear_to_srgb"]
 
 
@@ -166,6 +167,46 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return out.astype(np.float32)
 
 
+class MeshWarning(UserWarning):
+    """A mesh loads, but not as it was written (faces turned around, drawn two-sided)."""
+
+
+def orient(mesh: Mesh) -> Mesh:
+    """Check the winding of a freshly loaded mesh; fix what can be fixed, warn about it.
+
+    * closed and consistently wound but inside out (negative volume): every face is
+      turned around (MeshWarning) — culling would otherwise hide the front;
+    * open, or wound inconsistently: drawn double-sided (back faces are not culled and are
+      lit from their side), with a MeshWarning for inconsistent winding;
+    * a glTF material's doubleSided is kept as the file says.
+    """
+    f = mesh.faces.astype(np.int64)
+    n = mesh.n_vertices
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    key = directed[:, 0] * n + directed[:, 1]
+    _, dup = np.unique(key, return_counts=True)
+    consistent = not (dup > 1).any()  # a directed edge used twice: two neighbours disagree
+    und = np.sort(directed, axis=1)
+    _, per_edge = np.unique(und[:, 0] * n + und[:, 1], return_counts=True)
+    closed = bool((per_edge == 2).all())
+    if not consistent:
+        warnings.warn(f"{mesh.name}: faces are wound inconsistently ({int((dup > 1).sum())} edges are used twice in "
+                      "the same direction); drawing it double-sided", MeshWarning, stacklevel=2)
+        mesh.double_sided = True
+        return mesh
+    if not closed:
+        mesh.double_sided = True  # an open surface shows its back: nothing to cull
+        return mesh
+    v = mesh.vertices.astype(np.float64)
+    volume = float(np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])).sum()) / 6.0
+    if volume < 0:
+        warnings.warn(f"{mesh.name}: every face is wound clockwise (the mesh is inside out); "
+                      "turned them around", MeshWarning, stacklevel=2)
+        return Mesh(mesh.vertices, f[:, [0, 2, 1]], colors=mesh.colors, name=mesh.name,
+                    double_sided=mesh.double_sided)
+    return mesh
+
+
 def srgb_to_linear(c) -> np.ndarray:
     """sRGB-encoded values in 0..1 → linear light (IEC 61966-2-1), float64 array."""
     c = np.asarray(c, np.float64)
@@ -219,11 +260,11 @@ def load_mesh(path: str | os.PathLike, gltf_mesh: str | None = None) -> Mesh:
     ext = p.suffix.lower()
     if ext == ".obj":
         vertices, faces = read_obj(p)
-        return Mesh(vertices, faces, name=str(p))
+        return orient(Mesh(vertices, faces, name=str(p)))
     if ext == ".ply":
-        return _load_trimesh(p, "ply")
+        return orient(_load_trimesh(p, "ply"))
     if ext in (".glb", ".gltf"):
-        return _load_gltf(p, gltf_mesh)
+        return orient(_load_gltf(p, gltf_mesh))
     raise RigError(f"{p}: unknown mesh format '{ext}' (expected .obj, .ply, .gltf or .glb)")
 
 

@@ -166,3 +166,62 @@ def test_vertex_colours_are_linear_light_and_the_output_is_srgb(gl_ctx, mesh):
     ratio = srgb_decode(out[0]) / srgb_decode(out[1])
     assert np.allclose(ratio, 0.2 / 0.6, atol=0.02), ratio
     assert not np.allclose(out[0] / out[1], 0.2 / 0.6, atol=0.05)  # encoded values are not linear
+
+
+def _draw(gl_ctx, m, **kw):
+    blender = Blender(m, Library(m.n_vertices), backend="cpu", ctx=gl_ctx)
+    r = Renderer(gl_ctx, m, blender.vertex_buffer, size=(96, 64), samples=0, **kw)
+    r.render()
+    img = r.read()
+    r.release(), blender.release()
+    return img
+
+
+def test_an_inside_out_mesh_is_turned_around_at_load(gl_ctx, mesh, tmp_path):
+    """Catches a clockwise-wound (inside-out) closed mesh drawn with its front culled: the
+    viewer would see the inside of the far half, lit from behind."""
+    from runtime.mesh import MeshWarning, load_mesh
+    from tests.helpers import write_obj
+
+    write_obj(tmp_path / "inside_out.obj", mesh.vertices, mesh.faces[:, [0, 2, 1]])
+    with pytest.warns(MeshWarning, match="wound clockwise"):
+        flipped = load_mesh(tmp_path / "inside_out.obj")
+    write_obj(tmp_path / "right.obj", mesh.vertices, mesh.faces)
+    right = load_mesh(tmp_path / "right.obj")
+    assert not flipped.double_sided and not right.double_sided  # closed: culling stays on
+    np.testing.assert_array_equal(_draw(gl_ctx, flipped), _draw(gl_ctx, right))
+
+
+def test_an_open_surface_shows_its_back_lit_from_that_side(gl_ctx, tmp_path):
+    """Catches back faces always culled (an open mesh seen from behind vanished) and the dead
+    back-face branch of the shader (the back would be lit as if facing away: dark)."""
+    from runtime.mesh import Mesh, load_mesh
+    from tests.helpers import write_obj
+
+    s = sphere(3, colors=False)
+    keep = s.vertices[s.faces].mean(axis=1)[:, 2] < 0.2  # a cap open towards +z (the camera side)
+    write_obj(tmp_path / "cap.obj", s.vertices, s.faces[keep])
+    cap = load_mesh(tmp_path / "cap.obj")
+    assert cap.double_sided
+    inside = _draw(gl_ctx, cap, transparent=True)
+    assert inside[32, 48, 3] == 255  # the inside of the cap, seen through the opening
+    shut = Mesh(cap.vertices, cap.faces)  # the same surface forced single-sided
+    culled = _draw(gl_ctx, shut, transparent=True, cull=True)
+    lit_front = _draw(gl_ctx, Mesh(s.vertices, s.faces), transparent=True)
+    assert culled[32, 48, 3] == 0  # culling removes exactly what double-sided drawing keeps
+    # lit from its own side: as bright as the outside of the ball, not the dark of a normal facing away
+    assert inside[32, 48, :3].astype(int).sum() > 0.85 * lit_front[32, 48, :3].astype(int).sum()
+
+
+def test_gltf_double_sided_materials_turn_culling_off(tmp_path):
+    """Catches the file's doubleSided material ignored (its back faces culled)."""
+    from tests.unit.test_gltf_scenes import Gltf
+
+    from runtime.mesh import load_mesh
+
+    g = Gltf()
+    prim = g.quad_prim(targets=())
+    g.doc["materials"] = [{"doubleSided": True}]
+    prim["material"] = 0
+    g.node(mesh=g.mesh([prim], "card"))
+    assert load_mesh(g.write(tmp_path / "card.glb")).double_sided
