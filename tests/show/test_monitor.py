@@ -40,11 +40,13 @@ def present(fbo):  # the show's own present step, grabbing the window before the
         np.save(out / f"output{k}.npy", show.renderer.read()[..., :3])
     if k == 24:
         show.window_monitor.visible = False  # what F1 does
+    if k == 30:
+        show.stop()  # frames, not seconds: a loaded machine drops some
     w.glfw.swap_buffers(w.window)
 
 show.start()
 show._present = present
-show.run(2.0)
+show.run(120.0)
 show.close()
 """
 
