@@ -36,7 +36,7 @@ def _free_udp_port() -> int:
 
 
 def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: str | None = None,
-            seed: int = 1, rig_name: str = "frog") -> dict:
+            seed: int = 1, rig_name: str = "frog", supersample: float | None = None) -> dict:
     from ..rig import load_rig
     from .loop import Show
     from .mapping import bench_mapping, parse_mapping
@@ -48,7 +48,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
             f'[[motion]]\nname = "{names[0]}"\ninput = "probe.probe / 1e6"\n')
     mapping = parse_mapping(text, names, source="<bench latency>", clamps=[m.clamp for m in rig.library])
     show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=["null://"], fps=fps, size=size,
-                blend=blend, live_line=False)
+                blend=blend, live_line=False, supersample=supersample)
     sent: dict[int, int] = {}
     seen: dict[int, tuple] = {}  # id -> (frame index, start, weights, output, arrival stamp)
     starts: list[int] = []

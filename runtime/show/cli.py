@@ -26,6 +26,8 @@ def register(sub) -> None:
     p.add_argument("--size", default="1280x720", type=_size, help="WIDTHxHEIGHT (default 1280x720)")
     p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None)
     p.add_argument("--msaa", type=int, default=None, metavar="N", help="MSAA samples (default: the renderer's)")
+    p.add_argument("--supersample", type=float, default=None, metavar="F",
+                   help="render F times the pixels and filter down (default: the renderer's, 2 on llvmpipe)")
     p.add_argument("--control", metavar="osc://HOST:PORT",
                    help="director control over OSC (e.g. osc://127.0.0.1:9100): expressions, motion overrides, "
                         "mute, record punch in/out, mapping reload, state")
@@ -57,6 +59,7 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--fps", type=float, default=60.0)
     p.add_argument("--size", default="1280x720")
     p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None)
+    p.add_argument("--supersample", type=float, default=None, metavar="F")
     p.set_defaults(func=cmd_bench_latency)
 
 
@@ -121,7 +124,7 @@ def cmd_perform(args) -> int:
                 title=f"Mimesys — {rig.name}", mirror=args.mirror, control=args.control,
                 mapping_path=None if args.no_reload else path,
                 mapping_loader=None if args.no_reload else mapping_loader(rig, path, inputs, args.profile),
-                profile=args.profile, monitor=args.monitor)
+                profile=args.profile, monitor=args.monitor, supersample=args.supersample)
     old = signal.signal(signal.SIGTERM, lambda *_: show.stop())
     try:
         show.start()
@@ -198,7 +201,8 @@ def cmd_bench_latency(args) -> int:
     from ..commands import _size
     from .bench import latency
 
-    result = latency(seconds=args.seconds, fps=args.fps, size=_size(args.size), blend=args.blend)
+    result = latency(seconds=args.seconds, fps=args.fps, size=_size(args.size), blend=args.blend,
+                     supersample=args.supersample)
     if args.json:
         print(json.dumps(result, indent=2))
     else:

@@ -75,7 +75,7 @@ class Show:
                  rig_name: str = "", live_line: bool | None = None, title: str = "Mimesys",
                  msaa: int | None = None, mirror: bool = False, control: str | None = None,
                  mapping_path: str | None = None, mapping_loader=None, profile: str | None = None,
-                 monitor: bool = False):
+                 monitor: bool = False, supersample: float | None = None):
         if not np.isfinite(fps) or not 0 < fps <= 1000:
             raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
         self.mesh, self.library, self.mapping = mesh, library, mapping
@@ -87,6 +87,7 @@ class Show:
         self.size = tuple(size)
         self.blend = blend
         self.msaa = msaa
+        self.supersample = supersample
         self.record_path = record
         self.rig_name = rig_name
         self.title = title
@@ -201,7 +202,7 @@ class Show:
     def _make_renderer(self, transparent: bool) -> None:
         from ..render import Renderer
 
-        kw = {} if self.msaa is None else {"samples": self.msaa}
+        kw = {k: v for k, v in (("samples", self.msaa), ("supersample", self.supersample)) if v is not None}
         size = tuple(self.window.size) if self.window else self.size
         camera = self.renderer.camera if self.renderer else None
         if self.renderer:
