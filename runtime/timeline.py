@@ -61,21 +61,44 @@ class Timeline:
         return np.array([library.index(n) for n in self.names], np.int64)
 
 
+SEPARATORS = {";": "semicolons", "\t": "tabs", "|": "vertical bars"}
+
+
 def read_timeline(path: str | os.PathLike) -> Timeline:
+    """Parse a timeline CSV. Comment (``#``) and blank lines are skipped; messages give the
+    file's own line numbers. A UTF-8 byte-order mark (Excel's "CSV UTF-8") is accepted; a
+    file separated by semicolons or tabs (Excel in many locales) is refused by name."""
     p = Path(path)
     if not p.is_file():
         raise TimelineError(f"{p}: timeline file not found")
-    with p.open(newline="", encoding="utf-8") as fh:
-        rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    rows: list[tuple[int, list[str]]] = []
+    try:
+        with p.open(newline="", encoding="utf-8-sig") as fh:
+            reader = csv.reader(fh)
+            for row in reader:
+                if row and not row[0].lstrip().startswith("#") and any(x.strip() for x in row):
+                    rows.append((reader.line_num, row))
+    except UnicodeDecodeError as exc:
+        raise TimelineError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start}); save it as CSV UTF-8") from None
+    except csv.Error as exc:
+        raise TimelineError(f"{p}: not CSV: {exc}") from None
     if not rows:
         raise TimelineError(f"{p}: empty timeline (expected a header 'time,MOTION,...' and rows)")
-    header = [h.strip() for h in rows[0]]
+    head_line, first = rows[0]
+    header = [h.strip() for h in first]
+    if len(header) == 1:
+        found = [sep for sep in SEPARATORS if sep in header[0]]
+        if found:
+            raise TimelineError(
+                f"{p}:{head_line}: the fields are separated by {SEPARATORS[found[0]]} ({found[0]!r}), not commas; "
+                f"save the timeline with comma separators and '.' decimals"
+            )
     if header[0] != "time":
-        raise TimelineError(f"{p}: the first column must be 'time' (seconds), got {header[0]!r}")
+        raise TimelineError(f"{p}:{head_line}: the first column must be 'time' (seconds), got {header[0]!r}")
     if len(set(header)) != len(header):
-        raise TimelineError(f"{p}: duplicate column names in the header {header}")
-    data = []
-    for lineno, row in enumerate(rows[1:], 2):
+        raise TimelineError(f"{p}:{head_line}: duplicate column names in the header {header}")
+    data, lines = [], []
+    for lineno, row in rows[1:]:
         if len(row) != len(header):
             raise TimelineError(f"{p}:{lineno}: {len(row)} fields, the header has {len(header)}")
         try:
@@ -85,10 +108,12 @@ def read_timeline(path: str | os.PathLike) -> Timeline:
         if not np.isfinite(values).all():
             raise TimelineError(f"{p}:{lineno}: NaN or inf in {row}")
         data.append(values)
+        lines.append(lineno)
     if not data:
         raise TimelineError(f"{p}: the timeline has a header but no rows")
     arr = np.asarray(data, np.float64)
     if (np.diff(arr[:, 0]) <= 0).any():
-        i = int(np.flatnonzero(np.diff(arr[:, 0]) <= 0)[0]) + 3
-        raise TimelineError(f"{p}:{i}: time must increase strictly from row to row")
+        i = int(np.flatnonzero(np.diff(arr[:, 0]) <= 0)[0]) + 1
+        raise TimelineError(f"{p}:{lines[i]}: time must increase strictly from row to row "
+                            f"({arr[i, 0]:g} s after {arr[i - 1, 0]:g} s on line {lines[i - 1]})")
     return Timeline(times=arr[:, 0], names=header[1:], values=arr[:, 1:], source=str(p))

@@ -95,7 +95,8 @@ def write_obj(path, verts, faces=None):
 
 def fetched_blendshapes(relative: str):
     """A file of the real blend-shape sets (tests/data/fetch_blendshapes.sh fetches them into
-    the cache on first use); skips the test with the reason when they cannot be had."""
+    the cache on first use). When they cannot be had, a developer's run skips with the
+    reason; CI (``CI`` set) fails instead: there a skip would hide the real-data tests."""
     import os
     import subprocess
     from pathlib import Path
@@ -109,7 +110,10 @@ def fetched_blendshapes(relative: str):
     if not path.exists():
         r = subprocess.run(["bash", str(fetch), str(cache)], capture_output=True, text=True, timeout=600)
         if r.returncode != 0 or not path.exists():
-            pytest.skip(f"real blend-shape set not available ({fetch.name}: {r.stderr.strip() or r.returncode})")
+            why = f"real blend-shape set not available ({fetch.name}: {r.stderr.strip() or r.returncode})"
+            if os.environ.get("CI"):
+                pytest.fail(why)
+            pytest.skip(why)
     return path
 
 

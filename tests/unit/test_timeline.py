@@ -44,3 +44,30 @@ def test_unknown_motion_column_is_named(tmp_path):
     lib = Library(1, [BasicMotion("jaw_open", [0], [[[1, 0, 0]]])])
     with pytest.raises(TimelineError, match=r"\['jaw_opn'\] name no motion.*jaw_open"):
         tl.weight_vector(0, lib)
+
+
+def test_messages_give_the_files_own_line_numbers(tmp_path):
+    """Catches line numbers that count only the kept rows (comments and blank lines skipped),
+    so the user looks at the wrong line."""
+    text = "# a take from the desk\ntime,a\n\n0,0\n# a note\n1,x\n"
+    with pytest.raises(TimelineError, match=r"t.csv:6: not a number"):
+        read_timeline(_write(tmp_path, text))
+    with pytest.raises(TimelineError, match=r"t.csv:5: time must increase strictly .*on line 3"):
+        read_timeline(_write(tmp_path, "time,a\n# x\n2,0\n\n1,1\n"))
+
+
+def test_excel_csv_utf8_with_a_byte_order_mark_reads(tmp_path):
+    """Catches Excel's "CSV UTF-8" (a BOM before 'time') failing as "first column must be 'time'"."""
+    p = tmp_path / "bom.csv"
+    p.write_bytes("time,jaw_open\r\n0,0\r\n1,0.5\r\n".encode("utf-8-sig"))
+    tl = read_timeline(p)
+    assert tl.names == ["jaw_open"] and tl.duration == 1.0
+
+
+@pytest.mark.parametrize("sep, word", [(";", "semicolons"), ("\t", "tabs")])
+def test_another_separator_is_named(tmp_path, sep, word):
+    """Catches a semicolon- or tab-separated file (Excel in many locales) failing with a confusing
+    message about the first column instead of saying what separator it found."""
+    p = _write(tmp_path, f"time{sep}jaw_open\n0{sep}0,5\n")
+    with pytest.raises(TimelineError, match=rf"t.csv:1: the fields are separated by {word}"):
+        read_timeline(p)
