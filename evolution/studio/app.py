@@ -235,10 +235,24 @@ class StudioApp:
             imgui.set_next_window_pos(pos, imgui.Cond_.always)
             imgui.set_next_window_size(size, imgui.Cond_.always)
             imgui.begin(name, None, flags)
-            fn()
+            try:
+                fn()
+            except Exception as exc:
+                if self.script is not None:  # a scripted run fails loudly
+                    imgui.end()
+                    raise
+                # a person's session is committed action by action: say what broke, keep going
+                self._panel_error(name, exc)
             imgui.end()
         self.rects = self._next_rects
         self.screen.use()  # the UI draws into the window's framebuffer after us
+
+    def _panel_error(self, panel: str, exc: Exception) -> None:
+        message = f"{panel}: {type(exc).__name__}: {exc}"
+        if message != getattr(self, "_last_error", None):  # once per distinct error, not every frame
+            print(traceback.format_exc(), file=sys.stderr)
+            self._last_error = message
+        self.status = message
 
     def _advance_time(self, dt: float) -> None:
         if self.play and self._drag is None:
@@ -727,12 +741,8 @@ class StudioApp:
             cam.orbit(-d.x * 0.4, d.y * 0.4)
 
     def _line_positions(self, motion, work, w) -> np.ndarray:
-        """(n, 3) positions of the line's vertices on the shape at weight w (they are in the support:
-        the material function is exact at its data points)."""
-        line = work.line
-        disp = work.shapes.displacement(motion, w)
-        at = np.searchsorted(work.shapes.support, line.vertices)
-        return self.studio.mesh.vertices[line.vertices].astype(np.float64) + disp[at]
+        """(n, 3) positions of the line's vertices on the shape at weight w."""
+        return work.shapes.points(motion, work.line.vertices, w)
 
     def _main_positions(self, motion, work, w) -> np.ndarray:
         """(k, 3) positions of the line's main points on the shape at weight w."""

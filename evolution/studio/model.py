@@ -163,12 +163,8 @@ class Studio:
         for i in ids:
             if i not in self._motions:
                 missing.setdefault(self.line_of(i), []).append(i)
-        with single_threaded_blas():
-            for line, group in missing.items():
-                genomes = [self.individual(i).genome for i in group]
-                made = self.work(line).material.motions(genomes, names=[f"individual_{i}" for i in group])
-                for i, m in zip(group, made):
-                    self._motions[i] = m
+        if missing:
+            self._compute(missing)
         out = []
         for i in ids:
             self._motions.move_to_end(i)
@@ -176,6 +172,14 @@ class Studio:
         while len(self._motions) > max(_MOTION_CACHE, len(ids)):
             self._motions.popitem(last=False)
         return out
+
+    def _compute(self, missing: dict[str, list[int]]) -> None:
+        with single_threaded_blas():  # entering costs ~1 ms: only when there is work
+            for line, group in missing.items():
+                genomes = [self.individual(i).genome for i in group]
+                made = self.work(line).material.motions(genomes, names=[f"individual_{i}" for i in group])
+                for i, m in zip(group, made):
+                    self._motions[i] = m
 
     def motion_of(self, genome: Genome) -> BasicMotion:
         """The motion of a genome that is not (yet) an individual: a drag's preview."""

@@ -131,6 +131,20 @@ class RegionShapes:
             raise ValueError(f"motion {motion.name!r} is not on this line's support")
         return motion.evaluate(w).astype(np.float32)
 
+    def points(self, motion: BasicMotion, vertices: np.ndarray, w: float) -> np.ndarray:
+        """(k, 3) float64 positions of some vertices (in any order; ids of the support or not) on
+        the motion's shape at weight w — what the overlay needs, without evaluating the support."""
+        vertices = np.asarray(vertices, np.int64)
+        rest = self.mesh.vertices[vertices].astype(np.float64)
+        at = np.searchsorted(motion.indices, vertices)
+        inside = (at < motion.indices.size) & (motion.indices[np.minimum(at, motion.indices.size - 1)] == vertices)
+        if not inside.any():
+            return rest
+        rows = np.unique(at[inside])  # a support is sorted, the asked vertices need not be
+        part = BasicMotion("points", motion.indices[rows], motion.offsets[:, rows], clamp=motion.clamp)
+        rest[inside] += part.evaluate(w)[np.searchsorted(rows, at[inside])]
+        return rest
+
     def vertices(self, motions: list[BasicMotion], weights) -> np.ndarray:
         """(B, V, 6) float32 positions and unit normals of each motion at its weight, in one pass."""
         weights = np.broadcast_to(np.asarray(weights, np.float64), (len(motions),))

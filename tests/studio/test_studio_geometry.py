@@ -51,6 +51,20 @@ def test_shapes_are_the_displaced_mesh_with_its_own_normals(rig_material, use_nu
     assert outside.size > 0 and np.array_equal(out[0][outside, 3:], mesh.normals[outside])
 
 
+def test_points_on_the_shape_in_line_order(rig_material):
+    """Bug caught: the overlay's line read from the support in sorted order (a zig-zag line), or failing
+    for vertices outside the support."""
+    mesh, line, mat, motions = rig_material
+    shapes = RegionShapes(mesh, mat.support)
+    full = shapes.vertices(motions[:1], [0.6])[0]
+    order = line.vertices[::-1].copy()  # not sorted
+    np.testing.assert_allclose(shapes.points(motions[0], order, 0.6), full[order, :3], atol=1e-6)
+    far = np.setdiff1d(np.arange(mesh.n_vertices), mat.support)[:3]
+    assert far.size == 3
+    mixed = np.concatenate([far, order[:2]])
+    np.testing.assert_allclose(shapes.points(motions[0], mixed, 0.6), full[mixed, :3], atol=1e-6)
+
+
 def test_project_and_ray_are_inverse(rig_material):
     """Bug caught: a y flip or an aspect mix-up between what is drawn and what is picked."""
     mesh, line, _, _ = rig_material
