@@ -16,5 +16,10 @@ def test_missing_real_data_fails_in_ci_and_skips_elsewhere(tmp_path, monkeypatch
     else:
         monkeypatch.delenv("CI", raising=False)
     monkeypatch.setattr(subprocess, "run", lambda *a, **k: subprocess.CompletedProcess(a, 3, "", "no network"))
-    with pytest.raises(outcome, match="real blend-shape set not available"):
+    try:
         fetched_blendshapes("sydney/sydney.md2")
+    except BaseException as exc:  # pytest's skip and fail are BaseExceptions: catch both to compare
+        got = exc
+    else:
+        got = None
+    assert type(got) is outcome and "real blend-shape set not available" in str(got)
