@@ -2,7 +2,7 @@
 
 The viewer check reads our GLB with pygltflib (not our reader) and applies the glTF
 morph rule ``POSITION + Σ weight_i · target_i`` with segment weights computed here
-from DESIGN.md, against a float64 evaluation of the polyline written here from the
+from docs/architecture.md ("Merging"), against a float64 evaluation of the polyline written here from the
 definition: so neither the writer nor runtime.motion checks itself.
 """
 
@@ -69,7 +69,7 @@ def assert_same_motion(a: BasicMotion, b: BasicMotion) -> None:
 
 
 def reference_evaluate(samples: np.ndarray, w: float, clamp: tuple[float, float]) -> np.ndarray:
-    """(m, 3) float64 p(w) straight from DESIGN.md: clamp, then piecewise-linear through
+    """(m, 3) float64 p(w) straight from docs/architecture.md: clamp, then piecewise-linear through
     0, p(1/S), ..., p(1), with the first/last segment extended outside [0, 1]."""
     s = samples.shape[0]
     pts = np.concatenate([np.zeros((1,) + samples.shape[1:]), samples.astype(np.float64)])
