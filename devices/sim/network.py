@@ -75,9 +75,12 @@ class UdpPerformer(_Paced):
 
         vals = self.performer.values(t)
         if self.vmc and self.performer.kind == "tracker":
-            names = {"s1.x": "px", "s1.y": "py", "s1.z": "pz", "s1.qx": "qx", "s1.qy": "qy", "s1.qz": "qz",
-                     "s1.qw": "qw"}
-            vals = {f"Head.{names[k]}": v for k, v in vals.items()}
+            from .performer import unity_quaternion
+
+            yaw, pitch = self.performer.angles(t)
+            qx, qy, qz, qw = unity_quaternion(yaw, pitch)
+            vals = {"Head.px": vals["s1.x"], "Head.py": vals["s1.y"], "Head.pz": vals["s1.z"],
+                    "Head.qx": qx, "Head.qy": qy, "Head.qz": qz, "Head.qw": qw}
         samples = [Sample(ch, v, 0) for ch, v in vals.items()]
         self.sender.send_messages(self.sender.messages(self.alias, samples))
 

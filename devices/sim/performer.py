@@ -21,6 +21,20 @@ KINDS = {
 }
 
 
+def polhemus_quaternion(yaw: float, pitch: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a head turned by yaw (radians) about Z, then pitched about Y: a FASTRAK or
+    Flock station's azimuth and elevation (R = Rz(yaw)·Ry(pitch))."""
+    cy, sy, cp, sp = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+    return cy * cp, -sy * sp, cy * sp, sy * cp
+
+
+def unity_quaternion(yaw: float, pitch: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the same head pose for a VMC bone (Unity, Y up): yaw about Y, pitch about X
+    (R = Ry(yaw)·Rx(pitch))."""
+    cy, sy, cp, sp = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+    return cy * sp, sy * cp, -sy * sp, cy * cp
+
+
 class Performer:
     def __init__(self, kind: str, seed: int = 0, noise: float = 0.0) -> None:
         if kind not in KINDS:
@@ -33,6 +47,11 @@ class Performer:
         self.noise = noise
         self.rng = random.Random(seed)
 
+    def angles(self, t: float) -> tuple[float, float]:
+        """A tracker's (yaw, pitch) in radians at `t`, noise left out (the pose its quaternion encodes)."""
+        w = [math.sin(2 * math.pi * f * t + p) for f, p in zip(self.freq[3:5], self.phase[3:5])]
+        return 0.8 * w[0], 0.3 * w[1]
+
     def values(self, t: float) -> dict[str, float]:
         w = [math.sin(2 * math.pi * f * t + p) for f, p in zip(self.freq, self.phase)]
         if self.noise:
@@ -41,10 +60,7 @@ class Performer:
             vals = [min(1.0, max(0.0, 0.5 + 0.5 * v)) for v in w[:5]] + [90 + 60 * w[5], 90 + 60 * w[6]]
         elif self.kind == "tracker":
             pos = [0.3 * w[0], 1.5 + 0.1 * w[1], 0.3 * w[2]]
-            yaw, pitch = 0.8 * w[3], 0.3 * w[4]
-            q = [math.cos(yaw / 2) * math.cos(pitch / 2), math.cos(yaw / 2) * math.sin(pitch / 2),
-                 math.sin(yaw / 2) * math.cos(pitch / 2), -math.sin(yaw / 2) * math.sin(pitch / 2)]
-            vals = pos + q
+            vals = pos + list(polhemus_quaternion(0.8 * w[3], 0.3 * w[4]))
         else:
             vals = [min(1.0, max(0.0, 0.5 + 0.5 * v)) for v in w]
         return dict(zip(self.channels, vals))
