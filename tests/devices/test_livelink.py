@@ -168,7 +168,8 @@ def test_phone_over_udp_live_lost_and_back(store, wait):
     from devices.sim.livelink import LiveLinkPhone
 
     a, b = [0.25] * 61, [0.75] * 61
-    with devices.open("livelink://:0", alias="face", store=store) as dev:
+    assert devices.make("livelink://:0").stale_after == 0.5  # the default: half a second of silence
+    with devices.open("livelink://:0?stale=30", alias="face", store=store) as dev:  # only no-face can lose it
         host, port = dev.address
         assert host == "127.0.0.1"
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -185,7 +186,6 @@ def test_phone_over_udp_live_lost_and_back(store, wait):
         assert wait(lambda: store.get("face.jawOpen").value == 0.75)
         assert not store.snapshot().stale("face.jawOpen")
         assert dev.counters.parse_errors == 1 and dev.decoder.noface == 1
-        assert dev.stale_after == 0.5
 
 
 # -- CSV takes ------------------------------------------------------------------------------------------------
