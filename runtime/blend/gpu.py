@@ -118,7 +118,8 @@ class FeedbackBlend(_GpuBase):
         self.entries = self._texture(texels.reshape(-1, 4), 4, "f4")
         # params are laid out like the entries, TEX_WIDTH per row: motion k at (k % W, k // W)
         self._params_rows = (max(pack.n_motions, 1) + TEX_WIDTH - 1) // TEX_WIDTH
-        self.params_tex = self._texture(np.zeros((max(pack.n_motions, 1), 2), np.float32), 2, "f4")
+        self._params = np.zeros((self._params_rows * TEX_WIDTH, 2), np.float32)  # reused each frame
+        self.params_tex = self._texture(self._params[: max(pack.n_motions, 1)], 2, "f4")
         self.program = ctx.program(vertex_shader=load_shader("blend_tf.vert"), varyings=["out_pos"])
         self.program["entries"] = 0
         self.program["params"] = 1
@@ -166,9 +167,8 @@ class FeedbackBlend(_GpuBase):
     def blend(self, weights: np.ndarray):
         params = _params_array(self.pack, weights)
         if params.size:
-            padded = np.zeros((self._params_rows * TEX_WIDTH, 2), np.float32)
-            padded[: params.shape[0]] = params
-            self.params_tex.write(padded.tobytes())
+            self._params[: params.shape[0]] = params
+            self.params_tex.write(self._params.tobytes())
         self.entries.use(0)
         self.params_tex.use(1)
         previous = self.ctx.fbo
