@@ -249,6 +249,8 @@ def bench_studio(rig_spec: str = "frog", line: str | None = None, *, generations
     result = _generations(rig_spec, line, generations)
     if ui_seconds > 0:
         result.update(_ui(rig_spec, result["line"], ui_seconds))
+    else:
+        result.update(ui_frame_ms=None, ui_skipped="--ui-seconds 0")
     result["load_avg_1min"] = round(os.getloadavg()[0], 2)
     result["cpus"] = os.cpu_count()
     return result

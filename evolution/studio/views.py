@@ -46,17 +46,18 @@ def reach(motion: BasicMotion, n_vertices: int) -> np.ndarray:
 
 
 class _Book:
-    def __init__(self, ctx, ident: int, motion: BasicMotion, work, ibo, vao, size, frames: int):
+    def __init__(self, ident: int, motion: BasicMotion, work, ibo, vao, textures: list):
         self.ident, self.motion, self.work = ident, motion, work
         self.ibo, self.vao = ibo, vao
-        self.textures = [ctx.texture(size, 4) for _ in range(frames)]
-        self.done = np.zeros(frames, bool)
+        self.textures = textures
+        self.done = np.zeros(len(textures), bool)
 
-    def release(self) -> None:
-        for t in self.textures:
-            t.release()
+    def release(self) -> list:
+        """Release the GL objects of this flipbook; its textures are handed back for reuse."""
         self.vao.release()
         self.ibo.release()
+        textures, self.textures = self.textures, []
+        return textures
 
 
 class Thumbnails:
@@ -74,6 +75,7 @@ class Thumbnails:
         self.renderer = Renderer(ctx, mesh, self.vbo, size=self.size)
         self._own_vao = self.renderer.vao  # each flipbook swaps in its own; restored before release
         self.books: dict[int, _Book] = {}
+        self._spare: list = []  # textures of dropped flipbooks: a generation reuses them
         self._cameras: dict[str, object] = {}
         self._cullers: dict[str, FaceCuller] = {}
         self.rendered = 0  # thumbnail frames rendered so far
@@ -100,7 +102,7 @@ class Thumbnails:
         """Show `entries` [(ident, motion, work)]; returns the idents that got a new flipbook."""
         keep = {ident for ident, _, _ in entries}
         for ident in [i for i in self.books if i not in keep]:
-            self.books.pop(ident).release()
+            self._spare.extend(self.books.pop(ident).release())
         new = []
         for ident, motion, work in entries:
             if ident in self.books:
@@ -112,7 +114,9 @@ class Thumbnails:
             vao = self.ctx.vertex_array(
                 r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
                 index_buffer=ibo, index_element_size=4)
-            self.books[ident] = _Book(self.ctx, ident, motion, work, ibo, vao, self.size, self.frames)
+            textures = [self._spare.pop() if self._spare else self.ctx.texture(self.size, 4)
+                        for _ in range(self.frames)]
+            self.books[ident] = _Book(ident, motion, work, ibo, vao, textures)
             new.append(ident)
         return new
 
@@ -170,8 +174,11 @@ class Thumbnails:
 
     def release(self) -> None:
         for b in self.books.values():
-            b.release()
+            self._spare.extend(b.release())
         self.books.clear()
+        for t in self._spare:
+            t.release()
+        self._spare = []
         self.renderer.vao = self._own_vao
         self.renderer.release()
         self.vbo.release()

@@ -1,0 +1,47 @@
+"""`mimesys evolve RIG` without --auto: clear one-line errors before any window, and the bench's JSON."""
+
+from __future__ import annotations
+
+import pytest
+
+from runtime.cli import main
+
+
+def test_without_a_display_the_studio_says_so_in_one_line(head_rig, monkeypatch, capsys):
+    """Bug caught: a traceback (or a hang) where a person without a display runs the studio."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["evolve", str(head_rig)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "needs a display" in err and "--auto" in err and len(err.splitlines()) == 1
+
+
+def test_a_bad_script_fails_before_a_window_opens(head_rig, tmp_path, monkeypatch, capsys):
+    """Bug caught: a script error found only after the studio had opened (and loaded the rig)."""
+    monkeypatch.setenv("DISPLAY", ":12345")  # no such display: reaching the window would fail differently
+    script = tmp_path / "s.jsonl"
+    script.write_text('{"click": "op.random"}\n{"click": }\n')
+    assert main(["evolve", str(head_rig), "--script", str(script)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{script}:2: not a JSON object" in err and len(err.splitlines()) == 1
+
+
+def test_auto_still_needs_its_arguments(head_rig, capsys):
+    """Bug caught: --auto routed to the studio (the batch mode must stay as it was)."""
+    assert main(["evolve", str(head_rig), "--auto", "--target", "x.obj"]) == 2
+    assert "--auto needs --line" in capsys.readouterr().err
+
+
+@pytest.mark.gl
+@pytest.mark.slow
+def test_bench_studio_reports_the_figures_the_issue_asks_for(head_rig, capsys):
+    """Bug caught: bench keys renamed or missing (the note and CI read generation_ms and ui_frame_ms)."""
+    assert main(["bench", "studio", str(head_rig), "--generations", "3", "--ui-seconds", "0", "--json"]) == 0
+    import json
+
+    out = json.loads(capsys.readouterr().out)
+    for key in ("generation_ms", "material_ms", "blender_generation_ms"):
+        assert set(out[key]) == {"p50", "p99", "n"} and out[key]["p50"] > 0
+    assert out["generations"] == 3 and out["generation_ms"]["n"] == 3 and out["target_generation_ms"] == 100
+    assert out["ui_frame_ms"] is None and out["ui_skipped"] == "--ui-seconds 0"
+    assert set(out["generation_breakdown_ms_p50"]) == {"operator_ms", "commit_ms", "material_ms", "thumbnails_ms"}
