@@ -30,7 +30,8 @@ PORT = 11111
 OPTIONS = {
     "subject": Option(str, "", "keep only this phone's frames (its subject name in the app)"),
     "stale": Option(float, 0.5, "seconds without a frame before the face reads stale"),
-    "rcvbuf": Option(int, 1 << 20, "UDP receive buffer in bytes (a frame is ~320 bytes, 60 a second)"),
+    "rcvbuf": Option(int, 1 << 17, "UDP receive buffer in bytes (128 KiB: seconds of 60 Hz frames, and under "
+                                   "the kernel's default cap, so no warning)"),
     "fps": Option(float, 0.0, "the take's frame rate (written by take import; ignored when receiving)"),
     "file": Option(str, "", "the CSV a take was imported from (written by take import; ignored when receiving)"),
 }
