@@ -176,7 +176,7 @@ def decoder_throughput(frames: int = 5000) -> dict:
     from .sim.performer import Performer
     from .sim.serial import frame
 
-    opts = {"checksum": "none", "max": 1023, "sensors": 0, "format": "pos_angles", "station": 1,
+    opts = {"checksum": "count", "max": 1023, "sensors": 0, "format": "pos_angles", "station": 1,
             "stations": 4}
     out = {}
     for proto in SERIAL:

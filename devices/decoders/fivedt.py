@@ -3,8 +3,10 @@
 Layouts (reference/devices.md):
 - classic: 9 bytes ``0x80 thumb index middle ring little pitch roll checksum``,
   sometimes a 10th trailer byte (0x55, 0x40, 0x01); fingers /255, pitch and roll
-  180*b/255 degrees. The checksum algorithm is unconfirmed: it is verified only
-  with ``checksum="sum8"`` (low byte of the sum of bytes 0..7).
+  180*b/255 degrees. Data bytes may be 0x80 too, so a sync byte alone proves
+  nothing (see `FiveDTClassic`). The checksum algorithm is unconfirmed (the low
+  byte of the sum of bytes 0..7 is assumed): mismatches are counted by default
+  and dropped only with ``checksum="sum8"``.
 - 16: ``< D`` + 16 x uint16 BE + checksum + ``>`` (36 bytes), info packets
   ``< I v1 v2 hand wired >`` (7 bytes) interleaved.
 - USB: 64-byte HID reports of 16 x int16 BE, 12-bit (/4096).
@@ -25,41 +27,117 @@ _TRAILERS = (0x55, 0x40, 0x01)
 
 
 class FiveDTClassic(Decoder):
-    """5DT Data Glove 5 classic serial reports. checksum: "none" or "sum8" (verify, drop mismatches)."""
+    """5DT Data Glove 5 classic serial reports.
+
+    A report starts with 0x80, but so may any data byte (a finger at 128, the
+    glove at 90 degrees), so a sync byte alone proves nothing. After garbage,
+    at start or mid-stream the decoder hunts: a candidate is taken only when the
+    next report's sync (0x80, or a trailer and 0x80) follows it exactly, and a
+    candidate whose checksum fails gives way to a later 0x80 within it whose
+    report checks out. Locked, a report that starts where the last one ended is
+    taken at once when its checksum agrees; a byte that is not a sync where one
+    is due sends the decoder hunting again (one report of latency, then locked).
+
+    checksum (the algorithm is unconfirmed: the low byte of the sum of bytes
+    0..7 is assumed):
+    - ``count`` (default): verify and count mismatches (`checksum_errors`); a
+      mismatching report is taken once the next sync confirms its place. After
+      `PROVEN` reports in a row check out the glove evidently sends that
+      checksum, and from then on a mismatch drops the report and resyncs;
+    - ``sum8``: a mismatch always drops the report and resyncs (counted in
+      `errors` too);
+    - ``none``: no checksum; alignment alone decides.
+    """
 
     name = "5dt"
+    MODES = ("count", "sum8", "none")
+    PROVEN = 3
 
-    def __init__(self, checksum: str = "none") -> None:
+    def __init__(self, checksum: str = "count") -> None:
         super().__init__()
-        if checksum not in ("none", "sum8"):
-            raise ValueError(f"checksum={checksum!r}: expected none or sum8")
-        self.verify = checksum == "sum8"
+        if checksum not in self.MODES:
+            raise ValueError(f"checksum={checksum!r}: expected one of {', '.join(self.MODES)}")
+        self.mode = checksum
         self.checksum_errors = 0
+        self.locked = False
+        self.strict = checksum == "sum8"
+        self._good_run = 0
 
     def channels(self) -> list[str]:
         return list(CLASSIC_CHANNELS)
 
+    def _next_sync_follows(self) -> bool | None:
+        """Whether the report at buf[0] is followed by another's sync; None: not known yet."""
+        buf = self.buf
+        if len(buf) <= 9:
+            return None
+        nxt = 10 if buf[9] in _TRAILERS else 9
+        if len(buf) <= nxt:
+            return None
+        return buf[nxt] == 0x80
+
+    def _better_ahead(self) -> bool | None:
+        """Whether a 0x80 among bytes 1..8 starts a report whose checksum agrees; None: not known yet."""
+        buf = self.buf
+        for k in range(1, 9):
+            if buf[k] == 0x80:
+                if len(buf) < k + 9:
+                    return None
+                if sum8(buf[k:k + 8]) == buf[k + 8]:
+                    return True
+        return False
+
+    def _resync(self) -> None:
+        self.errors += 1
+        self.locked = False
+        self._good_run = 0
+        self._skip(1)
+
     def _decode(self, t_ns: int) -> list[Sample]:
         buf, out = self.buf, []
         while buf:
-            i = buf.find(0x80)
-            if i < 0:
-                self._skip(len(buf) - (1 if len(buf) == 1 and buf[0] in _TRAILERS else 0))
-                break
-            if i == 1 and buf[0] in _TRAILERS:
-                del buf[:1]  # the 10th trailer byte some units append
-            else:
-                self._skip(i)
+            if buf[0] != 0x80 and self.locked and buf[0] in _TRAILERS:
+                if len(buf) < 2:
+                    break  # a trailer where one may be: is the next sync behind it?
+                if buf[1] == 0x80:
+                    del buf[:1]  # the 10th byte some units append: not garbage
+            if buf[0] != 0x80:
+                self.locked = False
+                if not self._seek(buf.find(0x80)):
+                    break
             if len(buf) < 9:
                 break
             frame = bytes(buf[:9])
-            if self.verify and sum8(frame[:8]) != frame[8]:
-                self.checksum_errors += 1
-                self.errors += 1
-                self._skip(1)
+            ok = self.mode == "none" or sum8(frame[:8]) == frame[8]
+            if not ok and self.strict:
+                if self.locked:
+                    self.checksum_errors += 1  # a report in its place; hunting, it is just not one
+                self._resync()
                 continue
+            if not (self.locked and ok):
+                if not ok:
+                    better = self._better_ahead()
+                    if better is None:
+                        break
+                    if better:
+                        self._resync()  # this 0x80 was data: a real report starts inside
+                        continue
+                follows = self._next_sync_follows()
+                if follows is None:
+                    break  # decided once the next report's first byte is here
+                if not follows:
+                    self._resync()  # not a report here (a data byte 0x80 taken for a sync)
+                    continue
             del buf[:9]
+            self.locked = True
             self.frames += 1
+            if ok:
+                self._good_run += 1
+                if self.mode == "count" and self._good_run >= self.PROVEN:
+                    self.strict = True
+            else:
+                self.checksum_errors += 1  # in place, but the (unconfirmed) checksum disagrees
+                self._good_run = 0
             out += [Sample(CLASSIC_CHANNELS[k], frame[1 + k] / 255.0, t_ns) for k in range(5)]
             out.append(Sample("pitch", 180.0 * frame[6] / 255.0, t_ns))
             out.append(Sample("roll", 180.0 * frame[7] / 255.0, t_ns))

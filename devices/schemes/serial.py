@@ -33,7 +33,7 @@ OPTIONS = {
     "baud": Option(int, 0, "baud rate (default: the protocol's)"),
     "handshake": Option(flag, True, "send the protocol's start commands"),
     "answer": Option(float, 1.0, "seconds to wait for a handshake answer"),
-    "checksum": Option(str, "none", "5dt: none or sum8"),
+    "checksum": Option(str, "count", "5dt: count (verify, count mismatches), sum8 (drop them) or none"),
     "sensors": Option(int, 0, "cyberglove: 18 or 22 (0: either)"),
     "max": Option(int, 1023, "opengloves/5dt16: the raw maximum (1023, 4095)"),
     "format": Option(str, "pos_angles", "flock: " + ", ".join(FLOCK_FORMATS)),

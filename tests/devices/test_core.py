@@ -139,11 +139,10 @@ def test_listener_errors_are_counted_not_raised(wait):
 
 
 def test_loop_decodes_a_serial_protocol(wait):
-    from devices.decoders.fivedt import encode_classic
-
     d = devices.open("loop://lp?protocol=5dt", alias="glove")
     try:
-        loop.write("lp", b"\x13" + encode_classic([0, 51, 102, 153, 255], 0, 255))
+        # a 5DT classic report (roll 0xFF; checksum 0x3B0 -> 0xB0), then the next report's sync byte
+        loop.write("lp", b"\x13" + bytes.fromhex("80 00 33 66 99 ff 00 ff b0") + b"\x80")
         assert wait(lambda: d.store.get("glove.roll") is not None)
         assert d.store.get("glove.middle").value == pytest.approx(0.4)
         assert d.store.get("glove.roll").value == pytest.approx(180.0)

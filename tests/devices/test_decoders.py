@@ -16,31 +16,86 @@ def vals(samples):
 
 
 # -- 5DT -------------------------------------------------------------------------
-CLASSIC = b"\x80\x00\x33\x66\x99\xff\x80\x00\x31"  # 0x31 = low byte of the sum of bytes 0..7
+# Classic reports: 0x80, thumb index middle ring little, pitch roll, checksum (low byte of the sum of
+# bytes 0..7: 0x80+0x00+0x33+0x66+0x99+0xFF+0x80+0x00 = 0x331 -> 0x31). Data bytes of 0x80 are legal:
+CLASSIC = b"\x80\x00\x33\x66\x99\xff\x80\x00\x31"  # pitch 0x80 (90.35 degrees)
+ALL80 = b"\x80\x80\x80\x80\x80\x80\x80\x80\x00"    # every data byte 0x80: 8 x 0x80 = 0x400 -> 0x00
+MIXED = b"\x80\x10\x20\x30\x40\x50\x80\x80\x70"    # 0x80+0x10+...+0x80+0x80 = 0x270 -> 0x70
+SYNC = b"\x80"  # the first byte of whatever report comes next
+
+
+def fingers(samples):
+    """Reports as tuples of their 7 raw bytes (from the decoded values: x*255, angle*255/180)."""
+    out = []
+    for i in range(0, len(samples), 7):
+        r = samples[i:i + 7]
+        out.append(tuple(round(s.value * 255) for s in r[:5]) + tuple(round(s.value * 255 / 180) for s in r[5:]))
+    return out
+
+
+def raw(report):
+    return tuple(report[1:8])
 
 
 def test_5dt_classic_report_scaling():
-    v = vals(FiveDTClassic().feed(CLASSIC, 7))
+    d = FiveDTClassic()
+    assert d.feed(CLASSIC, 7) == []  # at start a report waits for the next one's sync to confirm it
+    v = vals(d.feed(SYNC, 7))
     assert v == pytest.approx({"thumb": 0.0, "index": 0.2, "middle": 0.4, "ring": 0.6, "little": 1.0,
                                "pitch": 180 * 128 / 255, "roll": 0.0})
+    assert d.errors == 0 and d.checksum_errors == 0
+
+
+@pytest.mark.parametrize("start", range(9))
+def test_5dt_classic_started_mid_report_never_locks_onto_a_data_byte(start):
+    """Bug: started mid-stream, the decoder took a data byte 0x80 for a sync and decoded garbage, 0 errors."""
+    stream = (ALL80 + MIXED + CLASSIC + ALL80 + MIXED)[start:] + SYNC
+    d = FiveDTClassic()
+    out = []
+    for i in range(0, len(stream), 5):
+        out += d.feed(stream[i:i + 5])
+    reports = [ALL80, MIXED, CLASSIC, ALL80, MIXED][0 if start == 0 else 1:]
+    assert fingers(out) == [raw(r) for r in reports]
+    assert d.dropped == (9 - start) % 9 and d.checksum_errors == 0
+    assert d.errors == (0 if start == 0 else sum(b == 0x80 for b in ALL80[start:]))
 
 
 def test_5dt_classic_resyncs_and_skips_trailers_split_anywhere():
     d = FiveDTClassic()
-    stream = b"\x12\x34" + CLASSIC + b"\x55" + CLASSIC + b"\x40" + CLASSIC
+    stream = b"\x12\x34" + CLASSIC + b"\x55" + CLASSIC + b"\x40" + CLASSIC + SYNC
     out = []
     for i in range(0, len(stream), 4):
         out += d.feed(stream[i:i + 4])
     assert len(out) == 21 and d.frames == 3
-    assert d.dropped == 2  # the garbage, not the trailers
+    assert d.dropped == 2 and d.errors == 0  # the garbage, not the trailers
 
 
-def test_5dt_classic_checksum_only_when_asked():
-    bad = CLASSIC[:8] + b"\x00"
-    assert len(FiveDTClassic().feed(bad)) == 7
-    d = FiveDTClassic(checksum="sum8")
-    assert d.feed(bad + CLASSIC) == FiveDTClassic().feed(CLASSIC)
-    assert d.checksum_errors >= 1  # the bad frame, and any 0x80 inside it tried as a start
+def test_5dt_classic_lost_byte_resyncs_on_the_next_report():
+    """Bug: a byte lost on the line shifted every later report by one with no error counted."""
+    d = FiveDTClassic()
+    cut = MIXED[:4] + MIXED[5:]  # the ring byte lost: 8 bytes, the next report's sync lands inside
+    out = d.feed(CLASSIC + cut + ALL80 + CLASSIC + SYNC)
+    assert fingers(out) == [raw(CLASSIC), raw(ALL80), raw(CLASSIC)]
+    assert d.dropped == 8 and d.errors >= 1
+
+
+def test_5dt_classic_checksum_mismatches_are_counted_then_dropped_once_proven():
+    """Bug: checksum mismatches were not even counted unless checksum=sum8 was given."""
+    bad = CLASSIC[:8] + b"\x00"  # in place, wrong checksum
+    d = FiveDTClassic()
+    out = d.feed(CLASSIC + bad + MIXED + SYNC)  # not proven yet (1 good report): kept, counted
+    assert fingers(out) == [raw(CLASSIC)] * 2 + [raw(MIXED)] and d.checksum_errors == 1
+    out = d.feed(CLASSIC[1:] + ALL80 + CLASSIC + bad + MIXED + SYNC)  # 3 good in a row: sum8 is proven
+    assert d.strict and fingers(out) == [raw(CLASSIC), raw(ALL80), raw(CLASSIC), raw(MIXED)]
+    assert d.checksum_errors == 2
+    strict = FiveDTClassic(checksum="sum8")
+    assert fingers(strict.feed(CLASSIC + bad + MIXED + SYNC)) == [raw(CLASSIC), raw(MIXED)]
+    assert strict.checksum_errors == 1
+    none = FiveDTClassic(checksum="none")
+    assert fingers(none.feed(CLASSIC + bad + MIXED + SYNC)) == [raw(CLASSIC)] * 2 + [raw(MIXED)]
+    assert none.checksum_errors == 0
+    with pytest.raises(ValueError, match="count, sum8, none"):
+        FiveDTClassic(checksum="crc")
 
 
 def test_5dt16_data_and_info_packets():
