@@ -14,7 +14,9 @@ Modules:
 - ``normals``  positions and recomputed normals of a line's motions, in batches
 - ``pick``     projection, rays, picking, drag geometry, face culling
 - ``views``    thumbnails' flipbooks and the large 3D view (runtime ``Renderer``)
-- ``app``      the window: Dear ImGui through imgui-bundle, moderngl for the 3D
+- ``app``      the window: Dear ImGui through imgui-bundle, moderngl for the 3D; its parts
+  ``panels`` (controls, grid, lineage, line editor) and ``viewport`` (the 3D view)
+- ``sink``     scripted input into ImGui's event queue
 - ``script``   scripted input (``--script EVENTS.jsonl``)
 - ``rigedit``  rig.toml edits through tomlkit (new lines, rigs for a bare mesh)
 - ``bench``    ``mimesys bench studio``
@@ -22,6 +24,7 @@ Modules:
 
 from __future__ import annotations
 
+import importlib
 import sys
 from pathlib import Path
 
@@ -59,8 +62,8 @@ def studio_main(args) -> int:
         from .script import load_script
 
         script = load_script(args.script)  # a bad script fails before any window opens
-    try:
-        import imgui_bundle  # noqa: F401  (first: pyGLFW must load imgui-bundle's own glfw library)
+    try:  # first: pyGLFW must load imgui-bundle's own glfw library
+        importlib.import_module("imgui_bundle")
     except ImportError:
         raise EvolutionError("the studio needs imgui-bundle: pip install 'mimesys[studio]'") from None
     from runtime.render import display_available

@@ -9,6 +9,8 @@ each (at weight 1, the frame the grid shows first), up to ``ctx.finish()``, offs
 - ``material_ms``: the material function alone (``Material.motions`` of the descendants);
 - ``blender_generation_ms``: the obvious alternative for the thumbnails — one runtime
   ``Blender`` per descendant (its pack, rings and per-frame normals) and an uncull draw;
+- ``generation_cpu_ms``: the CPU time the process spent on it (all its threads, llvmpipe's
+  included): on a busy machine the wall time waits for the cores, this does not;
 - ``flipbook_fill_ms``: rendering the rest of the thumbnails' flipbooks (done a few per
   UI frame after the generation, so it does not delay it).
 
@@ -93,7 +95,7 @@ def _generations(rig_spec: str, line: str | None, n: int) -> dict:
         ctx.finish()
         total, parts, material, genomes_of = [], {"operator_ms": [], "commit_ms": [], "material_ms": [],
                                                    "thumbnails_ms": []}, [], []
-        fills = []
+        fills, cpu = [], []
         for g in range(n):
             op = ("random", "mutate", "mate")[g % 3]
             grid = studio.grid()
@@ -102,6 +104,7 @@ def _generations(rig_spec: str, line: str | None, n: int) -> dict:
             elif op == "mate":
                 studio.select(grid[0])
                 studio.select(grid[1 + g % (len(grid) - 1)], add=True)
+            c0 = time.process_time()
             t0 = time.perf_counter()
             ids = getattr(studio, op)()
             t1 = time.perf_counter()
@@ -110,6 +113,7 @@ def _generations(rig_spec: str, line: str | None, n: int) -> dict:
             thumbs.prime()
             ctx.finish()
             t2 = time.perf_counter()
+            cpu.append(1e3 * (time.process_time() - c0))
             total.append(1e3 * (t2 - t0))
             for k in ("operator_ms", "commit_ms", "material_ms"):
                 parts[k].append(studio.timings[k])
@@ -146,6 +150,7 @@ def _generations(rig_spec: str, line: str | None, n: int) -> dict:
             "support": work.material.n_support, "cells": studio.cells, "thumbnail_px": list(thumbs.size),
             "thumbnail_aa": thumbs.renderer.aa, "renderer": ctx.info.get("GL_RENDERER"),
             "generations": n, "generation_ms": _stats(total), "target_generation_ms": 100,
+            "generation_cpu_ms": _stats(cpu),
             "generation_breakdown_ms_p50": {k: round(float(np.median(v)), 2) for k, v in parts.items()},
             "material_ms": _stats(material), "blender_generation_ms": _stats(blender_ms),
             "flipbook_fill_ms": _stats(fills), "flipbook_frames": thumbs.frames,
