@@ -129,19 +129,11 @@ def recorded_weights(st: ShowTake, names: list[str]) -> np.ndarray:
 
 def _stale_after(st: ShowTake) -> dict:
     """Each recorded device's stale time: as the show recorded it, else what its URL asks for."""
-    recorded = st.info.get("stale_after") or {}
-    out = {}
-    for alias, url in st.take.devices.items():
-        if alias in recorded:
-            out[alias] = recorded[alias]
-            continue
-        try:
-            from devices import registry
+    from devices.schemes.replay import recorded_stale
 
-            out[alias] = registry.make(url, alias=alias).stale_after
-        except Exception:  # a URL this machine cannot build (no pyserial...): the registry's default
-            out[alias] = 1.0
-    return out
+    recorded = st.info.get("stale_after") or {}
+    return {alias: recorded[alias] if alias in recorded else recorded_stale(url)
+            for alias, url in st.take.devices.items()}
 
 
 def replay_weights(st: ShowTake, state, times_ns: list[int]) -> np.ndarray:
