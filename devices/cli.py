@@ -195,12 +195,16 @@ def cmd_take_info(args: argparse.Namespace) -> int:
         print(json.dumps(info, indent=2))
         return 0
     state = "complete" if info["complete"] else f"unfinished, recovered ({info['error']})"
-    print(f"{info['path']}: {info['duration_s']:.3f} s, {len(info['devices'])} devices, {state}")
+    started = f", started {info['started_utc']}" if info.get("started_utc") else ""
+    print(f"{info['path']}: {info['duration_s']:.3f} s, {len(info['devices'])} devices, "
+          f"{len(info['topics'])} topics{started}, {state}")
     for alias, d in info["devices"].items():
         print(f"  {alias}  {d['url']}  {d['samples']} samples  {d['rate_hz']:.1f} Hz  "
               f"{len(d['channels'])} channels")
         for ch, n in d["channels"].items():
             print(f"    {alias}.{ch}  {n}")
+    for topic, t in info["topics"].items():
+        print(f"  {topic}  ({t['schema']})  {t['messages']} messages  {t['rate_hz']:.1f} Hz")
     return 0
 
 

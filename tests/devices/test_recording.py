@@ -61,8 +61,9 @@ def test_take_holds_every_sample_with_a_json_schema(take60):
     take = read_take(path)
     assert take.complete and take.error is None
     assert take.devices == {a: f"{u}&realtime=0&duration=60.0" for a, u in SIMS.items()}
+    off = take.monotonic_offset_ns  # log time = the host's monotonic time + the take's fixed offset
     for alias, seq in produced.items():
-        assert [(s.channel, s.value, s.host_ns) for _, s in take.samples(alias)] == seq
+        assert [(s.channel, s.value, s.host_ns - off) for _, s in take.samples(alias)] == seq
     assert take.duration_s == pytest.approx(60.0, abs=0.02)
     from mcap.reader import make_reader
 
@@ -157,7 +158,9 @@ def test_recorder_killed_with_sigkill_leaves_a_readable_take(tmp_path):
     info = json.loads(r.stdout)
     assert info["complete"] is False and info["devices"]["g"]["samples"] > 0
     assert info["devices"]["b"]["channels"]["s1.qw"] > 0
-    last = max(b.log_ns for b in read_take(path).batches)
+    take = read_take(path)
+    last = max(b.log_ns for b in take.batches) - take.monotonic_offset_ns  # the recorder's monotonic time
+    assert info["started_utc"] and info["monotonic_offset_ns"] == take.monotonic_offset_ns  # written first
     # flushed every second; 1 s of slack for a loaded machine
     assert kill_ns - last < 2.0e9, f"lost {(kill_ns - last) / 1e9:.2f} s"
     text = cli("take", "info", path)
@@ -249,3 +252,89 @@ def test_record_stops_cleanly_on_sigterm_and_replay_prints(tmp_path):
     assert r.returncode == 0
     lines = r.stdout.splitlines()
     assert len(lines) == info["devices"]["g"]["samples"] and lines[0].split()[1] == "g.thumb"
+
+
+def test_log_time_is_wall_clock_with_the_offset_kept(tmp_path):
+    """Bug: log times were CLOCK_MONOTONIC (a take started at 1970-01-01 00:11:20 in Foxglove)."""
+    path = str(tmp_path / "wall.mcap")
+    wall0 = time.time_ns()
+    skew = time.time_ns() - time.monotonic_ns()  # this host's wall - monotonic, measured here
+    with Recorder(path) as rec:
+        rec.write("g", [devices.Sample("x", 1.0, time.monotonic_ns())])
+    take = read_take(path)
+    assert abs(take.monotonic_offset_ns - skew) < 1e9  # same clocks read twice: within a second
+    assert abs(take.batches[0].log_ns - wall0) < 60e9  # today, not 1970
+    meta = take.metadata["mimesys.take"]
+    import datetime
+    started = datetime.datetime.fromisoformat(meta["started_utc"])
+    assert abs(started.timestamp() - wall0 / 1e9) < 60 and meta["host"]
+
+
+def test_two_stations_with_different_monotonic_clocks_align(tmp_path, monkeypatch):
+    """Bug: two stations' takes of one event were apart by the difference of their boot times."""
+    import types
+
+    import devices.recording as recording
+
+    a = Recorder(str(tmp_path / "a.mcap"))
+    skew = 1000 * 10**9  # station B booted 1000 s earlier: its monotonic clock is 1000 s ahead
+    clock_b = types.SimpleNamespace(monotonic_ns=lambda: time.monotonic_ns() + skew, time_ns=time.time_ns,
+                                    monotonic=time.monotonic)
+    monkeypatch.setattr(recording, "time", clock_b)
+    b = Recorder(str(tmp_path / "b.mcap"))
+    for rec, now in ((a, time.monotonic_ns()), (b, clock_b.monotonic_ns())):  # one event, seen by both
+        rec.write("cue", [devices.Sample("go", 1.0, now)])
+    a.close()
+    b.close()
+    ta, tb = read_take(a.path), read_take(b.path)
+    assert tb.monotonic_offset_ns - ta.monotonic_offset_ns == pytest.approx(-skew, abs=0.5e9)
+    assert abs(ta.batches[0].log_ns - tb.batches[0].log_ns) < 0.5e9  # the clocks differ by 1000 s
+
+
+WEIGHTS_SCHEMA = {"type": "object", "properties": {"frame": {"type": "integer"},
+                                                   "weights": {"type": "object"}}}
+
+
+def test_topics_are_kept_apart_from_devices_in_one_time_base(tmp_path):
+    """Bug: a take held only device batches; the show's per-frame weights had nowhere to go."""
+    import threading
+
+    path = str(tmp_path / "show.mcap")
+    t0 = time.monotonic_ns()
+    with Recorder(path) as rec:
+        rec.add_device("glove", "sim://glove")
+        rec.add_topic("/mimesys/weights", "mimesys.Weights", WEIGHTS_SCHEMA)
+        with pytest.raises(ValueError, match="not declared"):
+            rec.write_message("/nope", t0, b"{}")
+        with pytest.raises(ValueError, match="already a device"):
+            rec.add_topic("glove", "x", {})
+
+        def frames(start):  # from two threads at once, like the show loop and a control server
+            for k in range(start, 200, 2):
+                rec.write_message("/mimesys/weights", t0 + k * 1000 + 1,
+                                  json.dumps({"frame": k, "weights": {"jaw": k / 200}}).encode())
+
+        threads = [threading.Thread(target=frames, args=(s,)) for s in (0, 1)]
+        for th in threads:
+            th.start()
+        for k in range(200):
+            rec.write("glove", [devices.Sample("index", k / 200, t0 + k * 1000)])
+        for th in threads:
+            th.join()
+        off = rec.offset_ns
+    take = read_take(path)
+    assert take.devices == {"glove": "sim://glove"} and set(take.topics) == {"/mimesys/weights"}
+    assert take.topic_schemas == {"/mimesys/weights": "mimesys.Weights"}
+    frames_ = take.topics["/mimesys/weights"]
+    assert [json.loads(d)["frame"] for _, d in frames_] == list(range(200))
+    assert [t for t, _ in frames_] == [t0 + k * 1000 + 1 + off for k in range(200)]
+    assert [b.log_ns for b in take.batches] == [t0 + k * 1000 + off for k in range(200)]
+    assert all(s.host_ns == b.log_ns for b in take.batches for s in b.samples)
+    merged = sorted([(b.log_ns, "s") for b in take.batches] + [(t, "f") for t, _ in frames_])
+    assert [k for _, k in merged[:4]] == ["s", "f", "s", "f"]  # sample k, then frame k: one clock
+    info = take_info(path)
+    assert info["topics"] == {"/mimesys/weights": {"schema": "mimesys.Weights", "messages": 200,
+                                                   "rate_hz": pytest.approx(1e6, rel=1e-6)}}
+    assert "/mimesys/weights" not in info["devices"]
+    r = cli("take", "info", path)
+    assert r.returncode == 0 and "/mimesys/weights  (mimesys.Weights)  200 messages" in r.stdout
