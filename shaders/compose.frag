@@ -9,6 +9,8 @@
 //   MODE 1: over the studio gradient, or
 //   MODE 2: over a background plate (output resolution, top row first uploaded flipped).
 // MODE and TAPS are set by the renderer before compiling, so each variant runs only its path.
+// BACKGROUND_ONLY 1: the variant that draws just the background, before the character, when
+// there is nothing to filter (see Renderer).
 // Compositing here, at output resolution, is what a keyer does with the key+fill frames,
 // so an opaque frame equals the keyed composite over the same background.
 in vec2 v_uv;
@@ -49,6 +51,14 @@ vec4 area_filter(ivec2 px) {
 }
 
 void main() {
+#if BACKGROUND_ONLY
+#if MODE == 1
+    frag = vec4(studio(v_uv), 1.0);
+#else
+    frag = vec4(texelFetch(u_plate, ivec2(gl_FragCoord.xy), 0).rgb, 1.0);
+#endif
+    return;
+#endif
     vec4 c = area_filter(ivec2(gl_FragCoord.xy));
 #if MODE == 0
     frag = c.a > 0.0 ? vec4(c.rgb / c.a, c.a) : vec4(0.0);

@@ -12,11 +12,11 @@ import numpy as np
 
 from ..errors import RenderError
 from ..gl import is_software, unbind_framebuffer
-from ..mesh import Mesh, srgb_to_linear
+from ..mesh import Mesh, linear_to_srgb
 from ..shaders import load_shader
 from .camera import Camera
 
-__all__ = ["Renderer", "FrameReader", "DEFAULT_COLOR", "resolve_aa", "srgb_to_linear"]
+__all__ = ["Renderer", "FrameReader", "DEFAULT_COLOR", "resolve_aa"]
 
 DEFAULT_COLOR = (0.62, 0.78, 0.55, 1.0)  # sRGB-encoded, for meshes without vertex colours
 BACKGROUND_TOP = (0.36, 0.52, 0.72)  # the studio gradient, sRGB-encoded (drawn as is)
@@ -88,8 +88,9 @@ class Renderer:
                   studio gradient on opaque frames; what a keyer's background would be
     cull        : cull back faces; None = unless the mesh is double-sided or open
 
-    Shading is in linear light (glTF vertex colours are linear) and the output is
-    sRGB-encoded; edges are averaged in that encoded space, as keyers mix. The character
+    glTF vertex colours are linear light: they are sRGB-encoded once for the 8-bit output,
+    and the toon bands scale them as display levels; edges are averaged in that encoded
+    space, as keyers mix. The character
     is always drawn premultiplied over a transparent clear and the background is added
     in the last pass at output resolution, so an opaque frame is exactly the key+fill
     frame composited over the same background (see compose.frag).
@@ -132,8 +133,16 @@ class Renderer:
             self._plate = self._plate_texture(background)
             self._objects.append(self._plate)
         mode = 0 if transparent else 2 if self._plate is not None else 1
+        # Without anti-aliasing there is nothing to filter or un-premultiply (alpha is 0 or 1):
+        # an opaque frame draws the background first and the character over it, and the
+        # full-screen pass is saved (10 ms a 720p frame on llvmpipe). With MSAA alone the pass
+        # stays: resolving samples that hold the background rounds differently from the key
+        # (2 LSB off the keyed composite, measured, where composing keeps it within 1).
+        self._compose_last = self.render_size != self.size or self.samples > 0
+        bg_first = not transparent and not self._compose_last
         source = load_shader("compose.frag").replace(
-            "#version 330\n", f"#version 330\n#define TAPS {taps}\n#define MODE {mode}\n", 1)
+            "#version 330\n", f"#version 330\n#define TAPS {taps}\n#define MODE {mode}\n"
+                               f"#define BACKGROUND_ONLY {int(bg_first)}\n", 1)
         self.compose = ctx.program(vertex_shader=load_shader("fullscreen.vert"), fragment_shader=source)
         uniforms = {"u_frame": 0, "u_plate": 1, "u_scale": (self.render_size[0] / w, self.render_size[1] / h),
                     "u_top": BACKGROUND_TOP, "u_bottom": BACKGROUND_BOTTOM}
@@ -142,17 +151,18 @@ class Renderer:
                 self.compose[name] = value
         self.compose_vao = ctx.vertex_array(self.compose, [])
         self._objects += [self.compose_vao, self.compose, self.program]
-        if mesh.colors is not None:
-            colors = np.ascontiguousarray(mesh.colors, np.float32)
+        if mesh.colors is not None:  # linear (glTF's COLOR_0) → sRGB-encoded, once
+            colors = np.array(mesh.colors, np.float32)
+            colors[:, :3] = linear_to_srgb(colors[:, :3])
         else:
-            colors = np.tile(np.float32([*srgb_to_linear(DEFAULT_COLOR[:3]), DEFAULT_COLOR[3]]), (mesh.n_vertices, 1))
+            colors = np.tile(np.float32(DEFAULT_COLOR), (mesh.n_vertices, 1))
         self.color_buffer = ctx.buffer(colors.tobytes())
         self.index_buffer = ctx.buffer(mesh.faces.astype(np.uint32).tobytes())
         self._objects += [self.color_buffer, self.index_buffer]
         self.vao = None
         self.set_vertex_buffer(vertex_buffer)
         self.program["u_key_dir"] = tuple(_unit([0.45, 0.65, 0.62]))
-        self.program["u_rim_color"] = tuple(srgb_to_linear((0.75, 0.9, 1.0)))
+        self.program["u_rim_color"] = (0.75, 0.9, 1.0)
         self.program["u_rim_strength"] = 0.45
         self.program["u_toon"] = 1.0 if toon else 0.0
         self.camera = Camera.framing(mesh.bounds, aspect=w / h)
@@ -195,17 +205,22 @@ class Renderer:
         self.msaa.use()
         ctx.viewport = (0, 0, *self.render_size)
         self.msaa.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        if self._plate is not None:
+            self._plate.use(1)
+        if not self._compose_last and not self.transparent:
+            self.compose_vao.render(ctx.TRIANGLES, vertices=3)  # the background, then the character
         ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE if self.cull else ctx.DEPTH_TEST)
         self.program["u_view"].write(cam.view().T.tobytes())
         self.program["u_proj"].write(cam.projection(self.size[0] / self.size[1]).T.tobytes())
         self.vao.render(ctx.TRIANGLES)
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
-        ctx.copy_framebuffer(self.resolved, self.msaa)  # the MSAA resolve (a blit) when samples > 0
+        if not self._compose_last:
+            ctx.copy_framebuffer(self.output, self.msaa)  # the MSAA resolve (a blit) when samples > 0
+            return self.output
+        ctx.copy_framebuffer(self.resolved, self.msaa)
         self.output.use()
         ctx.viewport = (0, 0, *self.size)
         self._resolved_tex.use(0)
-        if self._plate is not None:
-            self._plate.use(1)
         self.compose_vao.render(ctx.TRIANGLES, vertices=3)
         return self.output
 

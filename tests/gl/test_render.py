@@ -64,19 +64,24 @@ def test_transparent_frames_have_straight_alpha_for_keying(gl_ctx, mesh):
 
 @pytest.fixture(scope="module")
 def frog():
+    """The bundled Frog and the weights of its demo frame with the most going on (whatever
+    the Frog's motions are called this week)."""
     from runtime.rig import load_rig
+    from runtime.timeline import read_timeline
 
     rig = load_rig("frog")
-    return rig.mesh, rig.library
+    tl = read_timeline(rig.file("timeline") or rig.directory / "demo.csv")
+    frames = [tl.weight_vector(t, rig.library) for t in np.linspace(0, tl.duration, 49)]
+    return rig.mesh, rig.library, max(frames, key=lambda w: float(np.abs(w).sum()))
 
 
 AA = [{}, {"samples": 4}, {"supersample": 4}, {"supersample": 2}]
 
 
 def _frog_frames(gl_ctx, frog, size, background, **aa):
-    mesh, lib = frog
+    mesh, lib, weights = frog
     blender = Blender(mesh, lib, backend="cpu", ctx=gl_ctx)
-    blender.update(lib.weight_vector({"jaw_open": 0.6, "smile_l": 0.7}))
+    blender.update(weights)
     key = Renderer(gl_ctx, mesh, blender.vertex_buffer, size=size, transparent=True, **aa)
     opaque = Renderer(gl_ctx, mesh, blender.vertex_buffer, size=size, background=background, **aa)
     key.render()
