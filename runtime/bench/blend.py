@@ -11,7 +11,8 @@ with all motions active or 15 % active. For each case, in one run:
 * ``numpy_normals_ms``— what that dense path needs besides: vertex normals of the whole
                         blended mesh in numpy (``mesh.vertex_normals``)
 * ``gpu_ms``          — the gpu backend's blend, finished (on this GL, whatever it is)
-* ``frame_ms``        — blend with the chosen backend + upload + render 1280×720
+* ``frame_ms``        — blend with the chosen backend + upload + render 1280×720 with the
+                        renderer's default anti-aliasing (``aa`` says which)
 * ``render_only_ms``  — the same render with no blend
 
 All figures are medians; machines are noisy, so compare ratios within one run.
@@ -184,6 +185,7 @@ def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
         "backend_reason": blender.reason,
         "renderer": str(ctx.info.get("GL_RENDERER")),
         "msaa": renderer.samples,
+        "aa": getattr(renderer, "aa", "off"),
     }
     out["frame_vs_render"] = round(out["frame_ms"] / out["render_only_ms"], 3)
     renderer.release()
