@@ -140,8 +140,11 @@ def replay_weights(st: ShowTake, state, times_ns: list[int]) -> np.ndarray:
     """(frames, K) weights of `state` (a WeightPipeline or MappingState) re-mapped from the take's samples.
 
     Frame i sees every sample logged at or before ``times_ns[i]``, and the devices
-    recorded as lost at that frame are lost.
+    recorded as lost at that frame are lost. The virtual clock runs on the show's own
+    monotonic time (log time minus the take's offset), so every time difference the
+    mapping and the envelopes take is the one the live show took, to the bit.
     """
+    off = getattr(st.take, "monotonic_offset_ns", None) or 0
     now = [0]
     store = ChannelStore(clock=lambda: now[0], stamp=True)
     for alias, s in _stale_after(st).items():
@@ -156,7 +159,7 @@ def replay_weights(st: ShowTake, state, times_ns: list[int]) -> np.ndarray:
     for t in times_ns:
         while b < len(batches) and batches[b].log_ns <= t:
             batch = batches[b]
-            now[0] = batch.log_ns
+            now[0] = batch.log_ns - off
             store.update(batch.alias, batch.samples)
             b += 1
         want = lost_at.get(t, lost)
@@ -165,7 +168,7 @@ def replay_weights(st: ShowTake, state, times_ns: list[int]) -> np.ndarray:
         for alias in want - lost:
             store.set_lost(alias, True)
         lost = want
-        now[0] = t
+        now[0] = t - off
         out.append(state.evaluate(store.snapshot()))
     return np.asarray(out, np.float64).reshape(len(times_ns), -1)
 
