@@ -77,8 +77,7 @@ class UdpPerformer(_Paced):
         if self.vmc and self.performer.kind == "tracker":
             from .performer import unity_quaternion
 
-            yaw, pitch = self.performer.angles(t)
-            qx, qy, qz, qw = unity_quaternion(yaw, pitch)
+            qx, qy, qz, qw = unity_quaternion(*self.performer.angles(t))
             vals = {"Head.px": vals["s1.x"], "Head.py": vals["s1.y"], "Head.pz": vals["s1.z"],
                     "Head.qx": qx, "Head.qy": qy, "Head.qz": qz, "Head.qw": qw}
         samples = [Sample(ch, v, 0) for ch, v in vals.items()]

@@ -21,18 +21,31 @@ KINDS = {
 }
 
 
-def polhemus_quaternion(yaw: float, pitch: float) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of a head turned by yaw (radians) about Z, then pitched about Y: a FASTRAK or
-    Flock station's azimuth and elevation (R = Rz(yaw)·Ry(pitch))."""
-    cy, sy, cp, sp = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(pitch / 2), math.sin(pitch / 2)
-    return cy * cp, -sy * sp, cy * sp, sy * cp
+def _mul(a, b):
+    """Hamilton product of quaternions (w, x, y, z)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
-def unity_quaternion(yaw: float, pitch: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of the same head pose for a VMC bone (Unity, Y up): yaw about Y, pitch about X
-    (R = Ry(yaw)·Rx(pitch))."""
-    cy, sy, cp, sp = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(pitch / 2), math.sin(pitch / 2)
-    return cy * sp, sy * cp, -sy * sp, cy * cp
+def _axis(angle: float, axis: int):
+    q = [math.cos(angle / 2), 0.0, 0.0, 0.0]
+    q[1 + axis] = math.sin(angle / 2)
+    return tuple(q)
+
+
+def polhemus_quaternion(yaw: float, pitch: float, roll: float = 0.0) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a FASTRAK or Flock station turned by azimuth `yaw` about Z, elevation `pitch`
+    about Y and `roll` about X (radians; R = Rz(yaw)·Ry(pitch)·Rx(roll))."""
+    return _mul(_mul(_axis(yaw, 2), _axis(pitch, 1)), _axis(roll, 0))
+
+
+def unity_quaternion(yaw: float, pitch: float, roll: float = 0.0) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the same kind of head pose for a VMC bone (Unity, Y up): yaw about Y, pitch
+    about X, roll about Z (R = Ry(yaw)·Rx(pitch)·Rz(roll), Unity's eulerAngles order)."""
+    w, x, y, z = _mul(_mul(_axis(yaw, 1), _axis(pitch, 0)), _axis(roll, 2))
+    return x, y, z, w
 
 
 class Performer:
@@ -47,10 +60,10 @@ class Performer:
         self.noise = noise
         self.rng = random.Random(seed)
 
-    def angles(self, t: float) -> tuple[float, float]:
-        """A tracker's (yaw, pitch) in radians at `t`, noise left out (the pose its quaternion encodes)."""
-        w = [math.sin(2 * math.pi * f * t + p) for f, p in zip(self.freq[3:5], self.phase[3:5])]
-        return 0.8 * w[0], 0.3 * w[1]
+    def angles(self, t: float) -> tuple[float, float, float]:
+        """A tracker's (yaw, pitch, roll) in radians at `t`, noise left out (the pose its quaternion encodes)."""
+        w = [math.sin(2 * math.pi * f * t + p) for f, p in zip(self.freq[3:6], self.phase[3:6])]
+        return 0.8 * w[0], 0.3 * w[1], 0.3 * w[2]
 
     def values(self, t: float) -> dict[str, float]:
         w = [math.sin(2 * math.pi * f * t + p) for f, p in zip(self.freq, self.phase)]
@@ -60,7 +73,7 @@ class Performer:
             vals = [min(1.0, max(0.0, 0.5 + 0.5 * v)) for v in w[:5]] + [90 + 60 * w[5], 90 + 60 * w[6]]
         elif self.kind == "tracker":
             pos = [0.3 * w[0], 1.5 + 0.1 * w[1], 0.3 * w[2]]
-            vals = pos + list(polhemus_quaternion(0.8 * w[3], 0.3 * w[4]))
+            vals = pos + list(polhemus_quaternion(0.8 * w[3], 0.3 * w[4], 0.3 * w[5]))
         else:
             vals = [min(1.0, max(0.0, 0.5 + 0.5 * v)) for v in w]
         return dict(zip(self.channels, vals))

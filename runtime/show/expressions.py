@@ -30,7 +30,8 @@ value, else 1).
 ``max``: w = max(w, a·v); ``override``: w = (1 − a)·w + a·v, for the motions
 the expression names (a = amp·L, v its weight). Before that, the live blink,
 gaze and mouth motions are scaled by every active expression's flags (VRM 1.0's
-override flags), so a "happy" squint does not fight a live blink. Motion
+override flags), so a "happy" squint does not fight a live blink (a group's
+``default`` member is the rest of the group and never mutes live input). Motion
 classes go by name: blink (``blink``, ``eyeBlink``), gaze (``look``,
 ``eyeLook``), mouth (``jaw``, ``mouth``, ``lip``, ``tongue``, ``viseme``).
 """
@@ -321,6 +322,8 @@ class ExpressionLayer:
         for c, mask in self.classes.items():
             factor = 1.0
             for e, level in zip(self.exprs, lv):
+                if e.default:  # a group's resting member is the absence of the others: it never mutes live input
+                    continue
                 flag = e.flags.get(c)
                 if flag == "block" and level > 0:
                     factor = 0.0

@@ -149,3 +149,18 @@ def test_bad_expression_tables_name_file_line_and_column():
     assert "show.toml:6:11: expression 'x': unknown motion 'smiel_l' (did you mean smile_l" in msg
     assert "show.toml:7:8: kind = 'toggle'" in msg
     assert "show.toml:8:11: trigger 'desk note'" in msg
+
+
+def test_a_groups_resting_member_never_mutes_the_live_mouth():
+    """Catches: a default viseme ("sil", full whenever no other viseme is up) whose mouth flag scales the
+    live mouth to 0 for the whole show, while a pressed viseme still blends it."""
+    motions = '[[motion]]\nname = "jaw_open"\ninput = "face.jawOpen"\n'
+    exprs = ('[[expression]]\nname = "sil"\nweights = { jaw_open = 0.0 }\ngroup = "v"\ndefault = true\n'
+             'mouth = "blend"\nattack = 0\nrelease = 0\nmode = "max"\n'
+             '[[expression]]\nname = "oo"\nweights = { mouth_oo = 1.0 }\ntrigger = "desk.note.2.60"\ngroup = "v"\n'
+             'mouth = "blend"\nattack = 0\nrelease = 0\nmode = "max"\n')
+    pipe, store, clock = _pipeline(exprs, motions, devices='desk = "midi://desk"\nface = "vmc://127.0.0.1:1"\n')
+    events = {0.0: [("face", "jawOpen", 0.6)], 0.1: [("desk", "note.2.60", 1.0)], 0.2: [("desk", "note.2.60", 0.0)]}
+    w = _run(pipe, store, clock, events, [0.0, 0.1, 0.2])
+    np.testing.assert_allclose(w[:, 4], [0.6, 0.0, 0.6])  # live jaw, blended out while "oo" is up, live again
+    np.testing.assert_allclose(w[:, 5], [0.0, 1.0, 0.0])
