@@ -172,12 +172,11 @@ def _baseline(sender, args_fn) -> tuple[int, float]:
 
 def decoder_throughput(frames: int = 5000) -> dict:
     from .decoders import SERIAL
-    from .schemes.serial import decoder_for
+    from .schemes.serial import OPTIONS, decoder_for
     from .sim.performer import Performer
     from .sim.serial import frame
 
-    opts = {"checksum": "count", "max": 1023, "sensors": 0, "format": "pos_angles", "station": 1,
-            "stations": 4}
+    opts = {k: o.default for k, o in OPTIONS.items()} | {"sensors": 0, "max": 1023}
     out = {}
     for proto in SERIAL:
         perf = Performer("tracker" if proto in ("fastrak", "flock") else "glove", 1)

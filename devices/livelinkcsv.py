@@ -291,7 +291,7 @@ def import_csv(path: str, out: str, *, fps: float | None = None, stale: float | 
 
     def write(tmp: str) -> None:
         nonlocal samples
-        rec = Recorder(tmp, compression=compression)
+        rec = Recorder(tmp, compression=compression, offset_ns=0)  # row times are the log times
         try:
             rec.add_device(alias, url)
             for row in take.rows:

@@ -108,13 +108,16 @@ class Recorder:
     path : the take file (written in place: a crash leaves a readable prefix).
     flush_interval : seconds between flush + fsync (the most a crash can lose).
     compression : "zstd" or "none".
+    offset_ns : None (live: CLOCK_REALTIME - CLOCK_MONOTONIC, read now), or the offset to add to
+                the samples' times when they are not this host's monotonic ns (an imported
+                take whose times are already its log times: 0).
 
     `offset_ns` is the take's monotonic -> wall-clock offset; `log_time(host_ns)`
     applies it. `write` and `write_message` may be called from any thread and never block.
     """
 
     def __init__(self, path: str, flush_interval: float = 1.0, compression: str = "zstd",
-                 chunk_size: int = 1 << 20) -> None:
+                 chunk_size: int = 1 << 20, offset_ns: int | None = None) -> None:
         writer_mod = require("mcap.writer", "mcap", "record", "recording")
         if compression == "zstd":
             require("zstandard", "zstandard", "record", "zstd-compressed recording")
@@ -128,18 +131,22 @@ class Recorder:
         self.errors = 0
         self.nonfinite = 0
         self.last_error: str | None = None
-        self.offset_ns, uncertainty = clock_offset()
+        if offset_ns is None:
+            self.offset_ns, uncertainty = clock_offset()
+            how = "log_time = CLOCK_MONOTONIC ns of the recording host + monotonic_offset_ns (CLOCK_REALTIME)"
+        else:
+            self.offset_ns, uncertainty = int(offset_ns), 0
+            how = "log_time = the samples' own times + monotonic_offset_ns (given, not read from clocks)"
         try:
             self._file = open(path, "wb")
         except OSError as exc:
             raise DeviceError(f"cannot write take {path}: {exc}") from exc
         self._writer = writer_mod.Writer(self._file, chunk_size=chunk_size, compression=kinds[compression])
         self._writer.start(profile="", library="mimesys")
-        started = datetime.datetime.fromtimestamp(self.log_time(time.monotonic_ns()) / 1e9, datetime.timezone.utc)
+        started = datetime.datetime.now(datetime.timezone.utc) if offset_ns is None else None
         self._writer.add_metadata(METADATA_NAME, {
-            "clock": "log_time = CLOCK_MONOTONIC ns of the recording host + monotonic_offset_ns (CLOCK_REALTIME)",
-            "monotonic_offset_ns": str(self.offset_ns), "offset_uncertainty_ns": str(uncertainty),
-            "started_utc": started.isoformat(), "host": socket.gethostname()})
+            "clock": how, "monotonic_offset_ns": str(self.offset_ns), "offset_uncertainty_ns": str(uncertainty),
+            "started_utc": started.isoformat() if started else "", "host": socket.gethostname()})
         self._schema = self._writer.register_schema(SCHEMA_NAME, "jsonschema", json.dumps(SCHEMA).encode())
         self._channels: dict[str, int] = {}
         self._topics: set[str] = set()

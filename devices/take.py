@@ -156,5 +156,5 @@ def take_info(path: str) -> dict:
                          "rate_hz": round((len(msgs) - 1) / span, 3) if span > 0 else 0.0}
     meta = take.metadata.get(TAKE_METADATA, {})
     return {"path": path, "duration_s": round(take.duration_s, 6), "complete": take.complete,
-            "error": take.error, "started_utc": meta.get("started_utc"),
+            "error": take.error, "started_utc": meta.get("started_utc") or None,
             "monotonic_offset_ns": take.monotonic_offset_ns, "devices": devs, "topics": topics}

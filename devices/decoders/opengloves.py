@@ -4,6 +4,11 @@
 present-only flags ``H``..``O``; splay ``(AB)<n>``..``(EB)<n>``; joints
 ``(AAA)<n>``..``(EAD)<n>``; keys in any order, line ends with ``\\n``. Values are
 scaled by 1/`maximum` (1023 on Arduino, 4095 on ESP32) into 0..1.
+
+A key this decoder does not know (newer firmware adds some: ``Z``, ``(ZA)12``),
+or an axis key without its number, is skipped and counted in `skipped_keys`,
+as Monado's driver does; the rest of the line still counts. A line with a byte
+that is no part of any key (or with no known key at all) is an error.
 """
 
 from __future__ import annotations
@@ -17,8 +22,8 @@ FINGERS = {"A": "thumb", "B": "index", "C": "middle", "D": "ring", "E": "pinky"}
 AXES = {**FINGERS, "F": "joy_x", "G": "joy_y", "P": "trigger"}
 FLAGS = {"H": "joy_click", "I": "trig_btn", "J": "a", "K": "b", "L": "grab", "M": "pinch",
          "N": "menu", "O": "calibrate"}
-_TOKEN = re.compile(rb"\(([A-E])(B|A[A-D])\)(\d{1,6})|([A-GP])(\d{1,6})|([H-O])")
-_LINE = re.compile(rb"(?:\([A-E](?:B|A[A-D])\)\d{1,6}|[A-GP]\d{1,6}|[H-O])+")
+_KEY = re.compile(rb"\(([A-Za-z]{1,4})\)(\d{0,6})|([A-Za-z])(\d{0,6})")
+_JOINT = re.compile(r"([A-E])(B|A[A-D])")
 MAX_LINE = 512
 
 
@@ -30,6 +35,7 @@ class OpenGloves(Decoder):
         if maximum <= 0:
             raise ValueError(f"max={maximum}: expected a positive maximum (1023 or 4095)")
         self.maximum = float(maximum)
+        self.skipped_keys = 0
 
     def channels(self) -> list[str]:
         out = list(AXES.values()) + list(FLAGS.values())
@@ -37,23 +43,30 @@ class OpenGloves(Decoder):
         return out + [f"{f}_joint{j}" for f in FINGERS.values() for j in range(4)]
 
     def _line(self, line: bytes, t_ns: int) -> list[Sample] | None:
-        if not _LINE.fullmatch(line):
-            return None
         m = self.maximum
-        out, flags = [], set()
-        for g in _TOKEN.finditer(line):
-            finger, sub, num, key, val, flag = g.groups()
-            if flag:
-                flags.add(flag.decode())
+        out, flags, skipped, at = [], set(), 0, 0
+        while at < len(line):
+            g = _KEY.match(line, at)
+            if g is None:
+                return None  # a byte that belongs to no key: the line is garbled
+            at = g.end()
+            group, gnum, key, num = (x.decode() if x is not None else None for x in g.groups())
+            if key is not None and key in FLAGS:
+                flags.add(key)  # present means pressed (a number after it carries nothing)
                 continue
-            if key:
-                name, raw = AXES[key.decode()], int(val)
-            else:
-                base = FINGERS[finger.decode()]
-                sub = sub.decode()
+            if key is not None and key in AXES and num:
+                out.append(Sample(AXES[key], min(int(num) / m, 1.0), t_ns))
+                continue
+            j = _JOINT.fullmatch(group) if group is not None else None
+            if j is not None and gnum:
+                base, sub = FINGERS[j.group(1)], j.group(2)
                 name = f"{base}_splay" if sub == "B" else f"{base}_joint{ord(sub[1]) - 65}"
-                raw = int(num)
-            out.append(Sample(name, min(raw / m, 1.0), t_ns))
+                out.append(Sample(name, min(int(gnum) / m, 1.0), t_ns))
+                continue
+            skipped += 1  # unknown key, or a known one without its number
+        if not out and not flags:
+            return None
+        self.skipped_keys += skipped
         out += [Sample(name, 1.0 if k in flags else 0.0, t_ns) for k, name in FLAGS.items()]
         return out
 

@@ -7,7 +7,9 @@ Bundles (nested too) are decoded as one batch; the outer bundle's timetag is
 the samples' device time (s since the Unix epoch), none for "immediately".
 
 VMC (OSC over UDP): ``/VMC/Ext/Blend/Val s f`` values are held until
-``/VMC/Ext/Blend/Apply`` and then released as one batch; ``/VMC/Ext/Bone/Pos``
+``/VMC/Ext/Blend/Apply`` and then released as one batch (at most `MAX_PENDING`
+names; more are counted in `overflow`); ``/VMC/Ext/T f`` (the sender's seconds
+since its start) is the channel ``time``, not a device clock; ``/VMC/Ext/Bone/Pos``
 and ``/VMC/Ext/Root/Pos`` give ``Bone.px py pz qx qy qz qw`` (``root.*`` for the
 root); unknown addresses and extra arguments are ignored. ARKit blend shape
 names are accepted in both spellings (``eyeBlink_L``) and stored camelCase.
@@ -58,6 +60,8 @@ ARKIT_NAMES = _spellings()
 POSE = ("px", "py", "pz", "qx", "qy", "qz", "qw")
 ROOT_EXTRA = ("sx", "sy", "sz", "ox", "oy", "oz")
 _NTP_EPOCH = 2208988800
+MAX_PENDING = 4096
+"""Distinct Blend/Val names held until Apply; more are dropped and counted in `Vmc.overflow`."""
 _IMMEDIATE = b"\x00\x00\x00\x00\x00\x00\x00\x01"
 
 
@@ -147,6 +151,7 @@ class Vmc(Osc):
     def __init__(self) -> None:
         super().__init__()
         self.pending: dict[str, float] = {}
+        self.overflow = 0
 
     def _message(self, address: str, p: list, t: int, dt, out: list) -> None:
         try:
@@ -154,8 +159,11 @@ class Vmc(Osc):
                 v = float(p[1])
                 if not self._finite([v]):
                     return
-                if len(self.pending) < 4096:
-                    self.pending[arkit_name(str(p[0]))] = v
+                name = arkit_name(str(p[0]))
+                if len(self.pending) < MAX_PENDING or name in self.pending:
+                    self.pending[name] = v
+                else:
+                    self.overflow += 1  # a sender inventing names without end: counted, not held
             elif address == "/VMC/Ext/Blend/Apply":
                 out += [Sample(k, v, t, dt) for k, v in self.pending.items()]
                 self.pending.clear()
@@ -177,9 +185,9 @@ class Vmc(Osc):
                 if self._finite(vals):
                     out += [Sample(n, v, t, dt) for n, v in zip(names, vals)]
             elif address == "/VMC/Ext/T":
-                v = float(p[0])
+                v = float(p[0])  # the sender's seconds since it started: a value, not a clock
                 if self._finite([v]):
-                    out.append(Sample("time", v, t, v))
+                    out.append(Sample("time", v, t, dt))
             else:
                 self.ignored += 1
         except (IndexError, TypeError, ValueError):

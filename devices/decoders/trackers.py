@@ -1,12 +1,23 @@
-"""Tracker decoders: Polhemus FASTRAK binary records, Ascension Flock of Birds.
+"""Tracker decoders: Polhemus FASTRAK records (binary and ASCII), Ascension Flock of Birds.
 
-FASTRAK binary record (32 bytes): ``'0'``, station digit, status char (space or
-A-F), 3 x float32 LE position (inches), 4 x float32 LE quaternion w x y z, a
-trailing space. Output channels ``sN.x sN.y sN.z`` (metres), ``sN.qw .. sN.qz``.
+FASTRAK record: ``'0'``, station digit, status char (space or A-F), then the
+output list's values, then a space (list item 0) and/or CR LF (item 1):
+
+- binary (after ``f``): float32 LE, position x y z (inches, item 2), then the
+  quaternion w x y z (item 11, ``orient="quat"``) or Euler az el roll (degrees,
+  item 4, ``orient="euler"``);
+- ASCII (the power-up default, after ``F``): each value as text (``Sxxx.xx``,
+  ``Sx.xxxx``) separated by spaces, ending CR LF; 3 values are a position, 6 a
+  position and Euler angles (the power-up list 2,4,1), 7 a position and quaternion.
+
+Channels ``sN.x sN.y sN.z`` (metres), ``sN.qw .. sN.qz``, ``sN.az sN.el sN.roll``.
 
 Flock of Birds: 16-bit words, low byte first; only the first byte of a record
 has bit7 set. word = int16((msb << 9) | ((lsb & 0x7F) << 2)). Scales: position
-x 36/32768 inches, angles x 180/32768 degrees, quaternion x 1/32768.
+x `range`/32768 inches (36 standard, 144 extended-range transmitter), angles x
+180/32768 degrees, quaternion x 1/32768. In group mode (several birds on one
+line) each record is followed by the bird's address byte (1..14), which names
+its station.
 """
 
 from __future__ import annotations
@@ -18,55 +29,111 @@ from ..base import Sample
 from .base import Decoder
 
 INCH = 0.0254
-_FT = struct.Struct("<3f4f")
+_ASCII = frozenset(b" +-.0123456789")
+MAX_ASCII = 120  # header + 7 values of ~10 characters + CR LF, with room
+_QUAT = ("qw", "qx", "qy", "qz")
+_EULER = ("az", "el", "roll")
 
 
 class Fastrak(Decoder):
+    """FASTRAK records, binary or ASCII (told apart per record). orient: the binary output list's
+    orientation item, "quat" (11, what the adapter asks for) or "euler" (4)."""
+
     name = "fastrak"
 
-    def __init__(self, stations: int = 4) -> None:
+    def __init__(self, stations: int = 4, orient: str = "quat") -> None:
         super().__init__()
+        if orient not in ("quat", "euler"):
+            raise ValueError(f"orient={orient!r}: expected quat or euler")
         self.stations = stations
+        self.orient = _QUAT if orient == "quat" else _EULER
+        self._binary = struct.Struct(f"<{3 + len(self.orient)}f")
+        self.ascii_records = 0
 
     def channels(self) -> list[str]:
-        return [f"s{n}.{c}" for n in range(1, self.stations + 1)
-                for c in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+        return [f"s{n}.{c}" for n in range(1, self.stations + 1) for c in ("x", "y", "z") + _QUAT + _EULER]
+
+    def _header_ok(self, buf) -> bool | None:
+        """Whether buf starts with a plausible record header; None: too short to tell."""
+        if len(buf) >= 2 and not 0x31 <= buf[1] <= 0x30 + self.stations:
+            return False
+        if len(buf) >= 3 and buf[2] not in b" ABCDEF":
+            return False
+        return None if len(buf) < 3 else True
+
+    def _ascii_end(self, buf) -> int | None:
+        """End (after CR LF) of an ASCII record at buf[0]; -1 if it is not one; None: not known yet."""
+        j = 3
+        while j < len(buf) and j < MAX_ASCII:
+            b = buf[j]
+            if b == 0x0D:
+                if j + 1 >= len(buf):
+                    return None
+                return j + 2 if buf[j + 1] == 0x0A else -1
+            if b not in _ASCII:
+                return -1
+            j += 1
+        return None if j < MAX_ASCII else -1
+
+    def _emit(self, st: int, names: tuple, vals, t_ns: int, out: list) -> None:
+        s = f"s{st - 0x30}."
+        out += [Sample(s + c, v * INCH, t_ns) for c, v in zip("xyz", vals[:3])]
+        out += [Sample(s + c, v, t_ns) for c, v in zip(names, vals[3:])]
+        self.frames += 1
 
     def _decode(self, t_ns: int) -> list[Sample]:
         buf, out = self.buf, []
         while buf:
-            if not self._seek(buf.find(b"0")):
+            while buf[:1] in (b"\r", b"\n"):
+                del buf[:1]  # the CR LF of the record before (output list item 1): not garbage
+            if not buf or not self._seek(buf.find(b"0")):
                 break
-            if len(buf) < 32:
-                # a partial record can only start with '0' digit status
-                if len(buf) >= 2 and not 0x31 <= buf[1] <= 0x39 or len(buf) >= 3 and buf[2] not in b" ABCDEF":
-                    self.errors += 1
-                    self._skip(1)
+            head = self._header_ok(buf)
+            if head is None:
+                break
+            if not head:
+                self.errors += 1
+                self._skip(1)
+                continue
+            st = buf[1]
+            end = self._ascii_end(buf)
+            if end is None:
+                break
+            if end > 0:  # an ASCII record
+                try:
+                    vals = [float(x) for x in bytes(buf[3:end - 2]).split()]
+                except ValueError:
+                    vals = []
+                names = {3: (), 6: _EULER, 7: _QUAT}.get(len(vals))
+                if names is None or not all(map(math.isfinite, vals)):
+                    self.errors += 1  # a whole line, CR LF to CR LF, that no output list makes
+                    self._skip(end)
                     continue
+                del buf[:end]
+                self.ascii_records += 1
+                self._emit(st, names, vals, t_ns, out)
+                continue
+            size = 3 + self._binary.size
+            if len(buf) < size + 1:
                 break
-            st, status, end = buf[1], buf[2], buf[31]
-            if not (0x31 <= st <= 0x30 + self.stations) or status not in b" ABCDEF" or end != 0x20:
+            term = 1 if buf[size] == 0x20 else 2 if buf[size:size + 2] == b"\r\n" else 0
+            if term == 0 and len(buf) < size + 2:
+                break
+            if term == 1 and len(buf) >= size + 3 and buf[size + 1:size + 3] == b"\r\n":
+                term = 3  # space, then CR LF (output list ...,0,1)
+            vals = self._binary.unpack_from(buf, 3)
+            if term == 0 or not all(math.isfinite(v) for v in vals):
                 self.errors += 1
                 self._skip(1)
                 continue
-            vals = _FT.unpack_from(buf, 3)
-            if not all(math.isfinite(v) for v in vals):
-                self.errors += 1
-                self._skip(1)
-                continue
-            del buf[:32]
-            self.frames += 1
-            s = f"s{st - 0x30}."
-            out += [Sample(s + "x", vals[0] * INCH, t_ns), Sample(s + "y", vals[1] * INCH, t_ns),
-                    Sample(s + "z", vals[2] * INCH, t_ns), Sample(s + "qw", vals[3], t_ns),
-                    Sample(s + "qx", vals[4], t_ns), Sample(s + "qy", vals[5], t_ns),
-                    Sample(s + "qz", vals[6], t_ns)]
+            del buf[:size + term]
+            self._emit(st, self.orient, vals, t_ns, out)
         return out
 
 
 def encode_fastrak(station: int, pos_in: tuple, quat_wxyz: tuple, status: bytes = b" ") -> bytes:
     """One binary record: position in inches, quaternion w x y z."""
-    return b"0" + str(station).encode() + status + _FT.pack(*pos_in, *quat_wxyz) + b" "
+    return b"0" + str(station).encode() + status + struct.pack("<3f4f", *pos_in, *quat_wxyz) + b" "
 
 
 FLOCK_FORMATS = {
@@ -80,28 +147,37 @@ FLOCK_FORMATS = {
 _POS = 36.0 / 32768.0 * INCH
 _ANG = 180.0 / 32768.0
 _Q = 1.0 / 32768.0
+RANGES = (36, 72, 144)  # full-scale position (inches): standard, extended-range controller modes
 
 
-def _scale(ch: str) -> float:
-    return _POS if ch in "xyz" else _ANG if ch in ("az", "el", "roll") else _Q
+def _scale(ch: str, range_in: float = 36.0) -> float:
+    return range_in / 32768.0 * INCH if ch in "xyz" else _ANG if ch in ("az", "el", "roll") else _Q
 
 
 class Flock(Decoder):
-    """Flock of Birds records in one of FLOCK_FORMATS, for one station (channels ``sN.*``)."""
+    """Flock of Birds records in one of FLOCK_FORMATS: for one station (channels ``sN.*``), or in
+    group mode each record's trailing address byte names its station. range: full-scale inches."""
 
     name = "flock"
 
-    def __init__(self, format: str = "pos_angles", station: int = 1) -> None:  # noqa: A002
+    def __init__(self, format: str = "pos_angles", station: int = 1, group: bool = False,  # noqa: A002
+                 range: float = 36, stations: int = 14) -> None:  # noqa: A002
         super().__init__()
         if format not in FLOCK_FORMATS:
             raise ValueError(f"format={format!r}: expected one of {', '.join(FLOCK_FORMATS)}")
-        self.command, names = FLOCK_FORMATS[format]
-        self.names = [f"s{station}.{c}" for c in names]
-        self.scales = [_scale(c) for c in names]
-        self.size = 2 * len(names)
+        if range not in RANGES:
+            raise ValueError(f"range={range}: expected a full scale of {', '.join(map(str, RANGES))} inches")
+        self.command, self.fields = FLOCK_FORMATS[format]
+        self.station, self.group, self.stations = station, group, stations
+        self.names = [f"s{station}.{c}" for c in self.fields]
+        self.scales = [_scale(c, range) for c in self.fields]
+        self.words = 2 * len(self.fields)
+        self.size = self.words + (1 if group else 0)
 
     def channels(self) -> list[str]:
-        return list(self.names)
+        if not self.group:
+            return list(self.names)
+        return [f"s{n}.{c}" for n in range(1, self.stations + 1) for c in self.fields]
 
     def _decode(self, t_ns: int) -> list[Sample]:
         buf, out, size = self.buf, [], self.size
@@ -120,14 +196,22 @@ class Flock(Decoder):
                 self.errors += 1
                 self._skip(j)
                 continue
-            rec = buf[:size]
+            names = self.names
+            if self.group:
+                addr = buf[self.words]
+                if not 1 <= addr <= self.stations:
+                    self.errors += 1  # no bird has that address: not a record boundary
+                    self._skip(1)
+                    continue
+                names = [f"s{addr}.{c}" for c in self.fields]
+            rec = buf[:self.words]
             words = []
-            for k in range(0, size, 2):
+            for k in range(0, self.words, 2):
                 w = ((rec[k + 1] & 0x7F) << 9 | (rec[k] & 0x7F) << 2) & 0xFFFF
                 words.append(w - 0x10000 if w & 0x8000 else w)
             del buf[:size]
             self.frames += 1
-            out += [Sample(n, w * s, t_ns) for n, w, s in zip(self.names, words, self.scales)]
+            out += [Sample(n, w * s, t_ns) for n, w, s in zip(names, words, self.scales)]
         return out
 
 

@@ -5,9 +5,12 @@ Opens the port with pyserial (any pyserial URL works as the path too, e.g.
 
 - 5dt: ``A`` -> expects ``U`` (0x55) within `answer` seconds, then ``D`` (stream);
 - cyberglove: ``S`` (stream), 0x03 on close;
-- fastrak: ``O<n>,2,11,0\\r`` per station (xyz + quaternion), ``f`` (binary) + ``C``
-  (continuous), ``c`` on close;
-- flock: the format command (``Y`` for pos_angles...) + ``@`` (stream), ``?`` on close;
+- fastrak: ``O<n>,2,11,0\\r`` per station (xyz + quaternion; ``orient=euler``:
+  ``O<n>,2,4,0\\r``), ``f`` (binary) + ``C`` (continuous), ``c`` on close; ASCII
+  records (the power-up default, e.g. ``handshake=0``) are decoded too;
+- flock: ``B`` (point mode: a bird still streaming from an earlier session stops),
+  then in group mode ``P`` 35 1 (group mode on; unconfirmed), the format command
+  (``Y`` for pos_angles...) + ``@`` (stream), ``?`` on close;
 - 5dt16, opengloves: stream unasked.
 
 A closed or vanished port (pty closed, USB pulled) raises in the read; the
@@ -38,7 +41,10 @@ OPTIONS = {
     "max": Option(int, 1023, "opengloves/5dt16: the raw maximum (1023, 4095)"),
     "format": Option(str, "pos_angles", "flock: " + ", ".join(FLOCK_FORMATS)),
     "station": Option(int, 1, "flock: station number of the channels"),
-    "stations": Option(int, 4, "fastrak: number of stations"),
+    "stations": Option(int, 4, "fastrak: number of stations; flock group mode: birds' addresses 1..N"),
+    "orient": Option(str, "quat", "fastrak: the binary orientation item, quat (11) or euler (4)"),
+    "group": Option(flag, False, "flock: group mode (several birds, each record followed by its address)"),
+    "range": Option(float, 36.0, "flock: position full scale in inches (36; 144: extended-range transmitter)"),
 }
 BAUD = {"5dt": 19200, "5dt16": 115200, "cyberglove": 115200, "opengloves": 115200,
         "fastrak": 115200, "flock": 115200}
@@ -54,8 +60,9 @@ def decoder_for(protocol: str, opts: dict):
     if protocol == "opengloves":
         return OpenGloves(maximum=opts["max"])
     if protocol == "fastrak":
-        return Fastrak(stations=opts["stations"])
-    return Flock(format=opts["format"], station=opts["station"])
+        return Fastrak(stations=opts["stations"], orient=opts["orient"])
+    return Flock(format=opts["format"], station=opts["station"], group=opts["group"], range=opts["range"],
+                 stations=opts["stations"])
 
 
 class SerialDevice(Device):
@@ -107,11 +114,16 @@ class SerialDevice(Device):
         elif proto == "cyberglove":
             p.write(b"S")
         elif proto == "fastrak":
-            # per station: output list xyz (2), quaternion (11), space (0); then binary, continuous
-            lists = b"".join(b"O%d,2,11,0\r" % n for n in range(1, self.opts["stations"] + 1))
+            # per station: output list xyz (2), quaternion (11) or Euler (4), space (0); binary, continuous
+            item = 11 if self.opts["orient"] == "quat" else 4
+            lists = b"".join(b"O%d,2,%d,0\r" % (n, item) for n in range(1, self.opts["stations"] + 1))
             p.write(lists + b"fC")
         elif proto == "flock":
-            p.write(FLOCK_FORMATS[self.opts["format"]][0] + b"@")
+            p.write(b"B")  # point mode first: a bird left streaming takes the set-up that follows
+            time.sleep(0.02)
+            p.reset_input_buffer()  # its stream, and the one record B answers with
+            group = b"P\x23\x01" if self.opts["group"] else b""
+            p.write(group + FLOCK_FORMATS[self.opts["format"]][0] + b"@")
 
     def _read(self) -> list:
         p = self.port

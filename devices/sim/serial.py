@@ -10,8 +10,10 @@ bytes the host sent.
 
 from __future__ import annotations
 
+import math
 import os
 import select
+import struct
 import threading
 import time
 import tty
@@ -20,9 +22,48 @@ from ..decoders import cyberglove, fivedt, opengloves, trackers
 from .performer import Performer
 
 STREAM_UNASKED = ("5dt16", "opengloves")
+FLOCK_COMMANDS = {v[0]: k for k, v in trackers.FLOCK_FORMATS.items()}
 
 
-def frame(protocol: str, values: dict, k: int) -> bytes:
+def _word(v: float, full_scale: float) -> int:
+    return max(-32768, min(32767, round(v / full_scale * 32768)))  # a real bird saturates, it does not wrap
+
+
+def euler(values: dict) -> tuple[float, float, float]:
+    """(azimuth, elevation, roll) in degrees of a tracker's quaternion (azimuth about Z, then elevation
+    about Y, then roll about X)."""
+    w, x, y, z = (values[f"s1.q{c}"] for c in "wxyz")
+    az = math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    el = math.degrees(math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))))
+    roll = math.degrees(math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
+    return az, el, roll
+
+
+def _flock_words(values: dict, range_in: float, fmt: str = "pos_angles") -> list[int]:
+    """The record's words in format `fmt`: position within the transmitter's range (inches), angles
+    (degrees), quaternion w x y z."""
+    fields = trackers.FLOCK_FORMATS[fmt][1]
+    angles = dict(zip(("az", "el", "roll"), euler(values)))
+    out = []
+    for f in fields:
+        if f in "xyz":
+            out.append(_word(values[f"s1.{f}"] / trackers.INCH, range_in))
+        elif f in angles:
+            out.append(_word(angles[f], 180.0))
+        else:
+            out.append(_word(values[f"s1.{f}"], 1.0))
+    return out
+
+
+def fastrak_ascii(values: dict, quat: bool) -> bytes:
+    """A FASTRAK ASCII record for station 1: position (Sxxx.xx inches), then the quaternion
+    (Sx.xxxx) or Euler angles (Sxxx.xx degrees), each value followed by a space, then CR LF."""
+    pos = [values[f"s1.{c}"] / trackers.INCH for c in "xyz"]
+    rest = [f"{values[f's1.q{c}']:7.4f} " for c in "wxyz"] if quat else [f"{a:7.2f} " for a in euler(values)]
+    return ("01 " + "".join(f"{v:7.2f} " for v in pos) + "".join(rest) + "\r\n").encode()
+
+
+def frame(protocol: str, values: dict, k: int, flock_range: float = 36.0, flock_format: str = "pos_angles") -> bytes:
     """The bytes of frame `k` for `protocol` from performer values (glove or tracker)."""
     if protocol == "5dt":
         f = [min(255, int(values[c] * 255)) for c in fivedt.CLASSIC_CHANNELS[:5]]
@@ -41,16 +82,38 @@ def frame(protocol: str, values: dict, k: int) -> bytes:
         quat = tuple(values[f"s1.q{c}"] for c in "wxyz")
         return trackers.encode_fastrak(1, pos, quat)
     if protocol == "flock":
-        pos = [int(values[f"s1.{c}"] / trackers._POS) for c in "xyz"]
-        return trackers.encode_flock_words(pos + [0, 0, 0])
+        return trackers.encode_flock_words(_flock_words(values, flock_range, flock_format))
     raise ValueError(f"no pty simulator for protocol {protocol!r}")
 
 
 class PtyDevice:
-    """A wire-level serial device on a pty. rate: frames per second."""
+    """A wire-level serial device on a pty. rate: frames per second.
 
-    def __init__(self, protocol: str, link: str, rate: float = 100.0, seed: int = 0) -> None:
+    A FASTRAK starts in ASCII with the power-up output list (position, Euler angles,
+    CR LF); ``f``/``F`` switch to binary/ASCII, ``O1,...\\r`` sets station 1's list
+    (quaternion with item 11), ``C``/``c`` start/stop streaming.
+
+    flock_range: the bird's transmitter range in inches (36 standard, 144 extended); positions
+    beyond it saturate. A bird answers ``B`` with one record and stops streaming, takes
+    ``P`` 35 1 as group mode (its address byte, `flock_address`, after each record),
+    the format commands (``V W Y \\ ]``), ``@`` to stream and ``?`` to stop.
+    `flock_format` is its format before any command (a bird set up by an earlier session).
+    streaming: already streaming when plugged (left on by an earlier session).
+    """
+
+    def __init__(self, protocol: str, link: str, rate: float = 100.0, seed: int = 0,
+                 flock_range: float = 36.0, flock_address: int = 1, flock_format: str = "pos_angles",
+                 streaming: bool = False) -> None:
         self.protocol = protocol
+        self.flock_range = flock_range
+        self.flock_address = flock_address
+        self.flock_format = flock_format
+        self.stream_at_plug = streaming
+        self.group = False
+        self.binary = False  # FASTRAK: ASCII at power-up
+        self.quat = False    # FASTRAK: station 1's list has the quaternion (item 11), not Euler (4)
+        self._line = bytearray()  # a FASTRAK O command being received
+        self._param: bytearray | None = None  # a Flock change-value command being received
         self.link = link
         self.rate = rate
         kind = "tracker" if protocol in ("fastrak", "flock") else "glove"
@@ -82,7 +145,7 @@ class PtyDevice:
             os.symlink(os.ttyname(slave), tmp)
             os.replace(tmp, self.link)
             self.master, self.slave = master, slave
-            self.streaming = self.protocol in STREAM_UNASKED
+            self.streaming = self.protocol in STREAM_UNASKED or self.stream_at_plug
 
     def unplug(self) -> None:
         """Detach: close both ends (the host's reads fail) and remove the link."""
@@ -118,13 +181,50 @@ class PtyDevice:
                 elif c == b"D":
                     self.streaming = True
                 elif c == b"C":
-                    self._write(frame(p, self.performer.values(self.sent / self.rate), self.sent))
+                    self._write(self._frame(self.sent))
             elif p == "cyberglove":
                 self.streaming = c == b"S" or (self.streaming and b != 0x03)
             elif p == "fastrak":
-                self.streaming = c == b"C" or (self.streaming and c != b"c")
+                if self._line or c == b"O":
+                    self._line += c
+                    if c == b"\r":
+                        station, _, items = bytes(self._line[1:-1]).partition(b",")
+                        if station == b"1":
+                            self.quat = b"11" in items.split(b",")
+                        self._line = bytearray()
+                elif c in (b"f", b"F"):
+                    self.binary = c == b"f"
+                else:
+                    self.streaming = c == b"C" or (self.streaming and c != b"c")
             elif p == "flock":
-                self.streaming = c == b"@" or (self.streaming and c != b"?")
+                if self._param is not None:
+                    self._param.append(b)
+                    if len(self._param) == 2:
+                        if self._param[0] == 35:
+                            self.group = bool(self._param[1])
+                        self._param = None
+                elif c == b"P":
+                    self._param = bytearray()
+                elif c == b"B":
+                    self.streaming = False
+                    self._write(self._frame(self.sent))
+                elif c in FLOCK_COMMANDS:
+                    self.flock_format = FLOCK_COMMANDS[c]
+                else:
+                    self.streaming = c == b"@" or (self.streaming and c != b"?")
+
+    def _frame(self, k: int) -> bytes:
+        values = self.performer.values(k / self.rate)
+        if self.protocol == "fastrak":
+            if not self.binary:
+                return fastrak_ascii(values, self.quat)
+            if not self.quat:
+                pos = tuple(values[f"s1.{c}"] / trackers.INCH for c in "xyz")
+                return b"01 " + struct.pack("<6f", *pos, *euler(values)) + b" "
+        data = frame(self.protocol, values, k, self.flock_range, self.flock_format)
+        if self.protocol == "flock" and self.group:
+            data += bytes([self.flock_address])
+        return data
 
     def _write(self, data: bytes) -> bool:
         try:
@@ -155,7 +255,7 @@ class PtyDevice:
                         next_t = max(next_t + period, now - period)
                         if self.streaming:
                             k = self.sent
-                            if self._write(frame(self.protocol, self.performer.values(k * period), k)):
+                            if self._write(self._frame(k)):
                                 self.sent += 1
             except OSError:
                 self._stop.wait(0.01)  # unplugged between select and read

@@ -150,8 +150,22 @@ def test_opengloves_alpha_encoding_flags_splay_joints():
 
 def test_opengloves_configurable_maximum_and_bad_lines():
     d = OpenGloves(maximum=4095)
-    out = d.feed(b"A4095B2048\nA12Q99\nB4095\n")
+    out = d.feed(b"A4095B2048\nA12#99\nB4095\n")  # '#' belongs to no key: that line is garbled
     assert vals(out[:10])["thumb"] == 1.0 and d.errors == 1 and d.frames == 2
+
+
+def test_opengloves_unknown_keys_are_skipped_and_counted_not_the_line():
+    """Bug: one key the decoder did not know (newer firmware's) dropped the whole line."""
+    d = OpenGloves()
+    out = d.feed(b"A512Q99B1023(ZA)7C\x30\x30Z(AB)256J\n")  # Q99, (ZA)7, Z: unknown; C00 is C = 0
+    v = vals(out)
+    assert v["thumb"] == pytest.approx(512 / 1023) and v["index"] == 1.0 and v["middle"] == 0.0
+    assert v["thumb_splay"] == pytest.approx(256 / 1023) and v["a"] == 1.0 and v["grab"] == 0.0
+    assert d.skipped_keys == 3 and d.errors == 0 and d.frames == 1
+    assert d.feed(b"QZ(ZZ)1\n") == [] and d.errors == 1  # nothing known at all: not a glove line
+    assert vals(d.feed(b"D\nE7\n")) == {**{f: 0.0 for f in ("joy_click", "trig_btn", "a", "b", "grab", "pinch",
+                                                             "menu", "calibrate")}, "pinky": 7 / 1023}
+    assert d.skipped_keys == 3 and d.errors == 2  # a line of nothing known is an error, its keys uncounted
 
 
 # -- Trackers ---------------------------------------------------------------------------
@@ -162,6 +176,46 @@ def test_fastrak_binary_record():
     v = vals(d.feed(b"\xff" + rec[:10]) + d.feed(rec[10:]))
     assert v["s1.x"] == pytest.approx(0.254) and v["s1.y"] == pytest.approx(-0.508)
     assert v["s1.qw"] == 1.0 and v["s1.qz"] == 0.0
+
+
+def test_fastrak_ascii_power_up_records():
+    """Bug: ASCII records - what a FASTRAK sends at power-up (list 2,4,1: position, Euler, CR LF) -
+    were garbage to the decoder."""
+    d = Fastrak()
+    euler = b"01  012.34 -005.67  089.01 -123.45  067.89 -000.12\r\n"  # Sxxx.xx inches and degrees
+    quat = b"02    1.00    2.00   -3.00  0.7071  0.0000 -0.7071  0.0000 \r\n"  # list 2,11,0,1
+    v = vals(d.feed(euler[:20]) + d.feed(euler[20:] + quat))
+    assert v == pytest.approx({"s1.x": 12.34 * 0.0254, "s1.y": -5.67 * 0.0254, "s1.z": 89.01 * 0.0254,
+                               "s1.az": -123.45, "s1.el": 67.89, "s1.roll": -0.12,
+                               "s2.x": 0.0254, "s2.y": 0.0508, "s2.z": -0.0762,
+                               "s2.qw": 0.7071, "s2.qx": 0.0, "s2.qy": -0.7071, "s2.qz": 0.0})
+    assert d.ascii_records == 2 and d.errors == 0 and d.dropped == 0
+    assert d.feed(b"01  1.00  2.00\r\n") == [] and d.errors == 1  # two values: no output list gives that
+
+
+def test_fastrak_binary_with_cr_lf_and_euler():
+    """Bug: a binary record ended by CR LF (output list item 1) was rejected for its missing space."""
+    pose = struct.pack("<7f", 10.0, -20.0, 30.0, 1.0, 0.0, 0.0, 0.0)
+    d = Fastrak()
+    v = vals(d.feed(b"01 " + pose + b"\r\n" + b"03A" + pose + b" \r\n"))
+    assert v["s1.x"] == pytest.approx(0.254) and v["s3.qw"] == 1.0 and d.errors == 0 and d.dropped == 0
+    e = Fastrak(orient="euler")
+    v = vals(e.feed(b"01 " + struct.pack("<6f", 1.0, 2.0, 3.0, 90.0, -45.0, 10.0) + b" "))
+    assert v == pytest.approx({"s1.x": 0.0254, "s1.y": 0.0508, "s1.z": 0.0762, "s1.az": 90.0,
+                               "s1.el": -45.0, "s1.roll": 10.0})
+
+
+def test_flock_group_mode_and_extended_range():
+    """Bug: group mode's address byte after each record, and the extended-range scale, were unknown."""
+    # pos words 0x4000 (lsb 0x00, msb 0x20): 16384 of 32768 -> half the range; addresses 2 then 5
+    rec = bytes([0x80, 0x20, 0x00, 0x20, 0x00, 0x20])
+    d = Flock(format="pos", group=True, range=144)
+    v = vals(d.feed(rec + b"\x02" + rec + b"\x05"))
+    assert v == pytest.approx({"s2.x": 72 * 0.0254, "s2.y": 72 * 0.0254, "s2.z": 72 * 0.0254,
+                               "s5.x": 72 * 0.0254, "s5.y": 72 * 0.0254, "s5.z": 72 * 0.0254})
+    assert d.feed(rec + b"\x7f" + rec + b"\x01") and d.errors == 1  # address 127: no such bird
+    with pytest.raises(ValueError, match="range=50"):
+        Flock(range=50)
 
 
 def test_flock_pos_angles_words():
@@ -252,6 +306,28 @@ def test_vmc_bone_and_root_pose_ignoring_unknown_and_extra():
     v = vals(d.feed(bone) + d.feed(root) + d.feed(other))
     assert v["Head.px"] == 1.0 and v["Head.qw"] == 1.0 and v["root.pz"] == 3.0
     assert len(v) == 14 and d.ignored == 1 and d.errors == 0
+
+
+def test_vmc_blend_names_past_the_limit_are_counted():
+    """Bug: Blend/Val names past 4096 were dropped without a count."""
+    from devices.decoders.osc import MAX_PENDING
+
+    d = Vmc()
+    for k in range(MAX_PENDING + 3):
+        d.feed(_osc(b"/VMC/Ext/Blend/Val", b"sf", f"n{k:05d}\x00\x00".encode(), struct.pack(">f", 0.5)))
+    d.feed(_osc(b"/VMC/Ext/Blend/Val", b"sf", b"n00000\x00\x00", struct.pack(">f", 0.25)))  # a held name: updated
+    out = d.feed(_osc(b"/VMC/Ext/Blend/Apply", b""))
+    assert len(out) == MAX_PENDING and d.overflow == 3 and vals(out)["n00000"] == 0.25
+
+
+def test_vmc_time_is_a_value_not_a_device_clock():
+    """Bug: /VMC/Ext/T (the sender's seconds since it started) was taken as the device clock."""
+    msg = _osc(b"/VMC/Ext/T", b"f", struct.pack(">f", 12.5))
+    (s,) = Vmc().feed(msg, 3)
+    assert (s.channel, s.value, s.device_time, s.host_ns) == ("time", 12.5, None, 3)
+    tag = struct.pack(">II", 2208988800 + 100, 0)  # in a bundle the bundle's timetag is the clock
+    (s,) = Vmc().feed(b"#bundle\x00" + tag + struct.pack(">i", len(msg)) + msg, 3)
+    assert s.device_time == 100.0
 
 
 # -- MIDI ----------------------------------------------------------------------------------

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 import os
+import time
 
 import pytest
 
@@ -12,14 +14,75 @@ from devices.sim.serial import PtyDevice
 pytestmark = pytest.mark.devices
 pytest.importorskip("serial")
 
-EXPECT = {  # protocol: (bytes the host must send, a channel that must arrive)
-    "5dt": (b"AD", "glove.index"),
-    "5dt16": (b"", "glove.index_near"),
-    "cyberglove": (b"S", "glove.s17"),
-    "opengloves": (b"", "glove.pinky"),
-    "fastrak": (b"O1,2,11,0\rO2,2,11,0\rO3,2,11,0\rO4,2,11,0\rfC", "glove.s1.qz"),
-    "flock": (b"Y@", "glove.s1.roll"),
-}
+INCH = 0.0254
+FINGERS = ("thumb", "index", "middle", "ring", "little")
+
+
+def _euler(v):
+    """(az, el, roll) degrees of the performer's quaternion: azimuth about Z, elevation about Y, roll about X."""
+    w, x, y, z = v["s1.qw"], v["s1.qx"], v["s1.qy"], v["s1.qz"]
+    return (math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))),
+            math.degrees(math.asin(2 * (w * y - z * x))),
+            math.degrees(math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))))
+
+
+def want(protocol: str, v: dict, url: str) -> dict:
+    """{channel: (value, tolerance)} a frame carrying performer values `v` must decode to: the
+    value from the protocol's units, the tolerance its resolution on the wire."""
+    if protocol == "5dt":
+        return {**{c: (v[c], 1 / 255) for c in FINGERS}, "pitch": (v["pitch"], 180 / 255), "roll": (v["roll"], 180 / 255)}
+    if protocol == "5dt16":  # the simulator repeats the five fingers over the 16 sensors
+        names = ("thumb_near thumb_far thumb_index index_near index_far index_middle middle_near "
+                 "middle_far middle_ring ring_near ring_far ring_little little_near little_far").split()
+        return {n: (v[FINGERS[k % 5]], 1 / 4095) for k, n in enumerate(names)}
+    if protocol == "cyberglove":
+        return {f"s{k}": (v[FINGERS[k % 5]], 1 / 253) for k in range(18)}
+    if protocol == "opengloves":
+        return {("pinky" if c == "little" else c): (v[c], 1 / 1023) for c in FINGERS}
+    if protocol == "fastrak":
+        return {f"s1.{c}": (v[f"s1.{c}"], 1e-6) for c in ("x", "y", "z", "qw", "qx", "qy", "qz")}
+    rng = 144 if "range=144" in url else 36  # flock: 14 bits of a 16-bit word reach the host
+    az, el, _ = _euler(v)
+    return {**{f"s1.{c}": (v[f"s1.{c}"], 4 * rng / 32768 * INCH) for c in "xyz"},
+            "s1.az": (az, 4 * 180 / 32768), "s1.el": (el, 4 * 180 / 32768), "s1.roll": (0.0, 4 * 180 / 32768)}
+
+
+def _match(frame: dict, expect: dict) -> bool:
+    return all(abs(frame[c] - x) <= tol + 1e-9 for c, (x, tol) in expect.items())
+
+
+def assert_stream_matches(sim, frames: list, url: str, protocol: str, n: int = 20) -> None:
+    """`frames` (channel dicts, in order) are the performer's frames k, k+1, ... for some k: nothing
+    lost, nothing out of place, every value within the protocol's resolution."""
+    period = 1 / sim.rate
+    for k in range(sim.sent + 1):
+        if _match(frames[0], want(protocol, sim.performer.values(k * period), url)):
+            break
+    else:
+        pytest.fail(f"first decoded frame {frames[0]} matches none of the {sim.sent} simulated frames")
+    for j, f in enumerate(frames[:n]):
+        expect = want(protocol, sim.performer.values((k + j) * period), url)
+        assert set(expect) <= set(f)
+        for c, (x, tol) in expect.items():
+            assert f[c] == pytest.approx(x, abs=tol + 1e-9), (j, c)
+
+
+def collect(dev) -> list:
+    """Subscribe: the device's samples as {channel: value} frames (a batch may hold several: a
+    channel seen again starts the next frame)."""
+    frames = []
+
+    def listener(alias, samples):
+        cur = {}
+        for s in samples:
+            if s.channel in cur:
+                frames.append(cur)
+                cur = {}
+            cur[s.channel] = s.value
+        frames.append(cur)
+
+    dev.subscribe(listener)
+    return frames
 
 
 @pytest.fixture
@@ -27,39 +90,79 @@ def link(tmp_path):
     return str(tmp_path / "ttyGLOVE")
 
 
-@pytest.mark.parametrize("protocol", sorted(EXPECT))
-def test_handshake_and_stream(protocol, link, store, wait):
-    sent_cmds, channel = EXPECT[protocol]
-    with PtyDevice(protocol, link, rate=200, seed=3) as sim, \
-            devices.open(f"serial://{link}?protocol={protocol}", alias="glove", store=store) as dev:
-        assert wait(lambda: dev.decoder.frames >= 20)
-        assert store.get(channel) is not None
-        assert bytes(sim.commands).startswith(sent_cmds)
-        assert dev.counters.errors == 0 and dev.decoder.errors == 0
-        assert dev.state.value == "live"
+URLS = {
+    "5dt": "protocol=5dt", "5dt16": "protocol=5dt16", "cyberglove": "protocol=cyberglove&sensors=18",
+    "opengloves": "protocol=opengloves", "fastrak": "protocol=fastrak", "flock": "protocol=flock&range=144",
+}
 
 
-def test_values_match_the_simulated_performer(link, store, wait):
-    """The glove's bytes decode back to what the simulator encoded (within 1/255)."""
-    seen = []
-    dev = devices.make(f"serial://{link}?protocol=5dt", alias="glove", store=store)
-    dev.subscribe(lambda alias, samples: seen.extend(samples))
-    with PtyDevice("5dt", link, rate=200, seed=5) as sim, dev:
-        assert wait(lambda: len(seen) >= 70)
-    frames = [seen[i:i + 7] for i in range(0, 70, 7)]
-    per = 1 / sim.rate
-    # frame k of the stream carries the performer's values at k/rate; find the first one
+@pytest.mark.parametrize("protocol", sorted(URLS))
+def test_stream_decodes_to_the_performers_values(protocol, link, store, wait):
+    """Bug: a protocol whose handshake or decoding is off still 'works' as long as some channel appears
+    (the old test's only check). The simulators stream only once asked as the manuals say
+    (5DT A/U then D, CyberGlove S, FASTRAK C, Flock @); the values must come through exactly."""
+    url = f"serial://{link}?{URLS[protocol]}"
+    with PtyDevice(protocol, link, rate=200, seed=3, flock_range=144) as sim:
+        dev = devices.make(url, alias="g", store=store)
+        frames = collect(dev)
+        with dev:
+            assert wait(lambda: len(frames) >= 25)
+            assert dev.counters.errors == 0 and dev.decoder.errors == 0 and dev.state.value == "live"
+        assert_stream_matches(sim, frames[1:], url, protocol)  # the first may predate the sim's k=0 pacing
+
+
+def test_fastrak_ascii_power_up_stream_is_decoded(link, store, wait):
+    """Bug: FASTRAK ASCII records (the power-up default: position, Euler angles, CR LF) were all errors."""
+    with PtyDevice("fastrak", link, rate=200, seed=4, streaming=True) as sim:  # left streaming, never set up
+        dev = devices.make(f"serial://{link}?protocol=fastrak&handshake=0", alias="t", store=store)
+        frames = collect(dev)
+        with dev:
+            assert wait(lambda: len(frames) >= 25)
+        assert dev.decoder.ascii_records >= 25 and dev.decoder.errors == 0
+    period = 1 / sim.rate
+    first = frames[1]
     for k in range(sim.sent):
-        v = sim.performer.values(k * per)
-        if abs(v["index"] - frames[0][1].value) < 1 / 255 and abs(v["thumb"] - frames[0][0].value) < 1 / 255:
+        v = sim.performer.values(k * period)
+        if abs(first["s1.x"] - v["s1.x"]) <= 0.005 * INCH and abs(first["s1.y"] - v["s1.y"]) <= 0.005 * INCH:
             break
-    else:
-        pytest.fail("first decoded frame matches no simulated frame")
-    for j, f in enumerate(frames):
-        v = sim.performer.values((k + j) * per)
-        assert [s.channel for s in f] == ["thumb", "index", "middle", "ring", "little", "pitch", "roll"]
-        assert f[2].value == pytest.approx(v["middle"], abs=1 / 255)
-        assert f[5].value == pytest.approx(v["pitch"], abs=180 / 255)
+    for j, f in enumerate(frames[1:21]):
+        v = sim.performer.values((k + j) * period)
+        for c in "xyz":
+            assert f[f"s1.{c}"] == pytest.approx(v[f"s1.{c}"], abs=0.005 * INCH + 1e-12)  # Sxxx.xx inches
+        for c, a in zip(("az", "el", "roll"), _euler(v)):
+            assert f[f"s1.{c}"] == pytest.approx(a, abs=0.005 + 1e-9)  # Sxxx.xx degrees
+
+
+def test_flock_left_streaming_another_format_is_stopped_before_set_up(link, store, wait):
+    """Bug: a bird still streaming pos_quat from an earlier session fed 14-byte records into the
+    12-byte pos_angles decoder (garbage values); 'B' first stops it, and its backlog is dropped."""
+    with PtyDevice("flock", link, rate=200, seed=5, flock_range=144, flock_format="pos_quat",
+                   streaming=True) as sim:
+        time.sleep(0.2)  # a backlog of old-format records waits in the port
+        url = f"serial://{link}?protocol=flock&range=144"
+        dev = devices.make(url, alias="g", store=store)
+        frames = collect(dev)
+        with dev:
+            assert wait(lambda: len(frames) >= 25)
+        assert dev.decoder.errors == 0 and sim.flock_format == "pos_angles"
+    assert_stream_matches(sim, frames, url, "flock")
+
+
+def test_flock_standard_range_saturates_instead_of_wrapping(link, store, wait):
+    """Bug: the simulator wrapped positions beyond +-36 in into the negative (a head at 1.5 m read -1.4 m)."""
+    with PtyDevice("flock", link, rate=200, seed=5):
+        with devices.open(f"serial://{link}?protocol=flock", alias="g", store=store) as dev:
+            assert wait(lambda: dev.decoder.frames >= 10)
+    assert store.get("g.s1.y").value == pytest.approx(32767 * 36 / 32768 * INCH, abs=4 * 36 / 32768 * INCH)
+
+
+def test_flock_group_mode_names_each_bird_by_its_address(link, store, wait):
+    """Bug: group mode (several birds, an address byte after each record) was not understood."""
+    with PtyDevice("flock", link, rate=200, seed=6, flock_range=144, flock_address=3):
+        with devices.open(f"serial://{link}?protocol=flock&group=1&range=144", alias="g", store=store) as dev:
+            assert wait(lambda: dev.decoder.frames >= 10)
+            assert dev.decoder.errors == 0
+    assert store.get("g.s3.x") is not None and store.get("g.s1.x") is None
 
 
 def test_unplug_and_replug_survived_without_restart(link, store, wait):
