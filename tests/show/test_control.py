@@ -215,3 +215,46 @@ def test_mapping_hot_reload_applies_valid_edits_and_keeps_the_running_one_on_bro
         stop.set()
     warnings = " ".join(r.stats.warnings)
     assert "mapping not reloaded" in warnings and "mapping.toml:" in warnings
+
+
+def test_record_punch_in_out_and_live_calibration_by_control_messages(tmp_path):
+    """Catches: /mimesys/record not starting or finishing a take while the show runs (or stopping the
+    show), and /mimesys/calibrate capturing nothing or not writing (and reloading) the ranges."""
+    from devices.take import read_take
+
+    with Running(tmp_path, "ctl-punch", record=str(tmp_path / "show.mcap")) as r:
+        stop = threading.Event()
+
+        def glove():  # the performer opens and closes the hand between 0.2 and 0.7
+            k = 0
+            while not stop.wait(0.02):
+                k += 1
+                r.dev.push("a", 0.45 + 0.25 * np.sin(k / 3.0))
+                r.dev.push("b", 0.3)
+
+        threading.Thread(target=glove, daemon=True).start()
+        time.sleep(0.3)
+        r.client.send_message("/mimesys/record", "stop")       # the take given on the command line ends
+        time.sleep(0.3)
+        r.client.send_message("/mimesys/record", "start")      # punch in: a new take
+        r.client.send_message("/mimesys/calibrate/src", "start")
+        time.sleep(1.5)
+        r.client.send_message("/mimesys/calibrate/src", "stop")
+        time.sleep(0.6)
+        r.client.send_message("/mimesys/record", "stop")        # punch out
+        time.sleep(0.3)
+        frames_after = len(r.frames)
+        time.sleep(0.3)
+        assert len(r.frames) > frames_after                      # the show never stopped
+        stop.set()
+    first, punched = read_take(str(tmp_path / "show.mcap")), read_take(str(tmp_path / "show-002.mcap"))
+    for t in (first, punched):
+        assert t.complete and len(t.topics["/mimesys/weights"]) > 5
+    import tomllib
+
+    doc = tomllib.loads(r.path.read_text())
+    ranges = {m["name"]: m.get("range") for m in doc["motion"]}
+    lo, hi = ranges["m0"]
+    assert 0.19 < lo < 0.22 and 0.68 < hi < 0.71               # the span the glove moved through
+    assert ranges["m1"] is None                                  # "b" never moved: left alone
+    assert (tmp_path / "mapping.toml.bak").exists()
