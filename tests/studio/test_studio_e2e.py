@@ -206,3 +206,18 @@ def test_a_line_clicked_on_the_mesh_is_saved_into_rig_toml_and_evolves(tmp_path,
         assert np.hypot(sx - cx, sy - cy) < 20, (anchor, (sx, sy), (cx, cy))
     with Session(tmp_path / "session") as s:
         assert s.count() == 9 and {s.individual(i).genome.line for i in s.descendants} == {"brow"}
+
+
+def test_an_empty_script_opens_draws_shoots_and_quits(tmp_path, display, head_rig):
+    """Bug caught: a scripted run that never ends (or ends before the first picture) when there is nothing
+    to play."""
+    proc = _studio([head_rig, "--session", tmp_path / "session", "--script", _script(tmp_path / "e.jsonl", []),
+                    "--screenshot-dir", tmp_path / "shots"], display)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err[-3000:]
+    img = np.asarray(Image.open(tmp_path / "shots" / "final.png").convert("RGB")).astype(np.float64)
+    layout = json.loads((tmp_path / "shots" / "layout.json").read_text())
+    assert img.shape[:2] == (layout["window"][1], layout["window"][0])
+    assert _crop(img, layout["widgets"]["view"]).std() > 10  # the head is drawn, not a blank view
+    with Session(tmp_path / "session") as s:
+        assert s.count() == 0 and s.history() == []
