@@ -31,6 +31,8 @@ def register(subparsers) -> None:
     p.add_argument("--goal", type=float, default=0.1, metavar="E", help="stop at error_rel <= E (default 0.1)")
     p.add_argument("--save", metavar="NAME", help="save the best individual as Basic Motion NAME in the session")
     p.add_argument("--export", metavar="OUT.glb", help="write the session's saved motions to a library file")
+    p.add_argument("--replay", metavar="SESSION", help="replay recorded sessions (all, names from the rig's log, or a "
+                   "log file) into --export: the bundled Frog's library rebuilt byte for byte")
     p.add_argument("--distances", choices=("heat", "exact", "dijkstra"), help="surface distance method (default heat)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--script", metavar="EVENTS.jsonl", help="studio: play these input events, then quit")
@@ -96,6 +98,10 @@ def bench_main(argv: list[str] | None = None) -> int:
 
 
 def _evolve(args) -> int:
+    if getattr(args, "replay", None):
+        from rigs.frog.replay import replay_command  # the recorded-session replayer lives with the Frog's generator
+
+        return replay_command(args)
     if not args.auto:
         from .studio import studio_main
 

@@ -44,6 +44,8 @@ def register(sub) -> None:
     p.add_argument("rig")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_rig_check)
+    from .rigsheet import register as register_sheet  # mimesys rig sheet RIG -o SHEET.png
+    register_sheet(rsub)
     rig.set_defaults(func=lambda a: (rig.print_help(), 2)[1])
 
 

@@ -84,13 +84,15 @@ def mirror(p: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class EyeDesign:
     center: tuple = (0.245, 0.335, 0.12)    # the frog's left eye (x > 0)
-    radius: float = 0.178                    # eyeball
-    lid_radius: float = 0.197                # upper lid shell
+    radius: float = 0.162                    # eyeball (a separate sphere)
+    socket: float = 0.181                    # the socket it sits in: the head keeps this far from the centre
+    lid_radius: float = 0.221                # upper lid shell
     lid_tilt_deg: float = 30.0               # lid pole: up, tilted back by this angle
     lid_out_deg: float = 8.0                 # ... and outward
-    lid_edge_deg: float = 82.0               # lid margin: angle from the pole
-    low_radius: float = 0.187                # lower lid shell
-    low_edge_deg: float = 150.0              # lower lid margin: angle from the pole
+    lid_edge_deg: float = 82.0               # (the brow ridge is placed from these pole angles)
+    open_half_width: float = 64.0            # the opening round the gaze, degrees
+    open_half_height: float = 35.0
+    open_lift: float = 2.0                   # its centre above the gaze, degrees
     gaze: tuple = (0.12, 0.02, 1.0)          # pupil direction (left eye)
     pupil_deg: float = 25.0
     highlight_offset: tuple = (0.6, 0.8)     # highlight direction: +outward, +up
@@ -104,6 +106,13 @@ class EyeDesign:
     @property
     def gaze_dir(self) -> np.ndarray:
         return _unit(self.gaze)
+
+    @property
+    def frame(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(gaze, lateral, up) unit vectors of the left eye; lateral points toward the nose (-x)."""
+        g = self.gaze_dir
+        lat = _unit(np.cross(g, [0.0, 1.0, 0.0]))
+        return g, lat, _unit(np.cross(lat, g))
 
 
 EYE = EyeDesign()
@@ -209,16 +218,25 @@ class _Model:
         return d
 
     def eye_sdf(self, p: np.ndarray) -> np.ndarray:
+        """The lids: a spherical shell round the eye with an almond-shaped opening round the gaze
+        (an elliptical cone: half width `open_half_width`, half height `open_half_height`, centred
+        `open_lift` above the gaze); the eyeball is a separate sphere (`eyeballs`)."""
         e = EYE
         m = mirror(p) - np.asarray(e.center)
-        r = np.linalg.norm(m, axis=-1)
-        ball = r - e.radius
-        cos_edge = np.cos(np.radians(e.lid_edge_deg))
-        along = m @ e.pole
-        lid = smax(r - e.lid_radius, cos_edge * e.lid_radius - along, 0.02)
-        cos_low = np.cos(np.radians(e.low_edge_deg))
-        low = smax(r - e.low_radius, along - cos_low * e.low_radius, 0.006)
-        return smin(smin(ball, lid, 0.02), low, 0.016)
+        r = np.maximum(np.linalg.norm(m, axis=-1), 1e-9)
+        g, lat, up = e.frame
+        z, x, y = m @ g, m @ lat, m @ up
+        az = np.arctan2(x, z)
+        el = np.arctan2(y, z)  # the elevation in the plane of gaze and up (turning about lat adds to it)
+        A, E = np.radians(e.open_half_width), np.radians(e.open_half_height)
+        inside = np.sqrt((az / A) ** 2 + ((el - np.radians(e.open_lift)) / E) ** 2) - 1.0
+        inside = np.where(z > 0, inside, 2.0)  # behind the eye's centre there is no opening
+        return smax(r - e.lid_radius, -inside * r * E, 0.015)
+
+    def socket_sdf(self, p: np.ndarray) -> np.ndarray:
+        """The socket carved out of the head round each eyeball (the lids slide over the ball
+        without touching it)."""
+        return np.linalg.norm(mirror(p) - np.asarray(EYE.center), axis=-1) - EYE.socket
 
     def brow_sdf(self, p: np.ndarray) -> np.ndarray:
         m = mirror(p)
@@ -271,6 +289,7 @@ class _Model:
             dm = smax(dm, -groove, 0.014)
             d[near_mouth] = dm
         d = smax(d, -self.nostril_sdf(p), 0.018)
+        d = smax(d, -self.socket_sdf(p), 0.008)
         return d
 
     def _near_mouth(self, p: np.ndarray) -> np.ndarray:
@@ -298,7 +317,12 @@ def _grid(lo: float, hi: float, h: float) -> np.ndarray:
     return np.arange(i0, i1 + 1, dtype=np.float64) * h
 
 
+BALL_FREQUENCY = 16  # geodesic eyeball: 10·f² + 2 vertices each
+
+
 def make_body(spacing: float = SPACING) -> FrogBody:
+    """The head (one watertight surface, meshed on the left half and mirrored) and two eyeballs
+    (separate spheres in its sockets), each vertex and face with an exact mirror twin."""
     import trimesh
 
     model = _Model()
@@ -315,10 +339,25 @@ def make_body(spacing: float = SPACING) -> FrogBody:
     f = np.asarray(tm.faces, np.int64)
     partner = _mirror_partners(v)
     v = _relax(v, f, model.sdf, partner)
-    v, f = _canonical_order(v, f)
+    bv, bf = eyeballs()
+    head = np.concatenate([np.zeros(len(v), bool), np.ones(len(bv), bool)])
+    v, f, order = _canonical_order(np.concatenate([v, bv]), np.concatenate([f, bf + len(v)]))
+    ball = head[order]
     _check_mirror(v, f)
-    colors, regions = _paint(model, v, f)
+    colors, regions = _paint(model, v, f, ball)
     return FrogBody(v.astype(np.float32), f.astype(np.int32), colors.astype(np.float32), model, regions)
+
+
+def eyeballs() -> tuple[np.ndarray, np.ndarray]:
+    """Both eyeballs: a geodesic sphere of radius EYE.radius at the left eye's centre and its mirror
+    image (vertices (2n, 3) float64, faces (2f, 3) int64, outward winding)."""
+    from evolution.synthetic import geodesic_sphere
+
+    s = geodesic_sphere(BALL_FREQUENCY)
+    left = s.vertices.astype(np.float64) * EYE.radius + np.asarray(EYE.center)
+    right = left * np.array([-1.0, 1.0, 1.0])
+    faces = s.faces.astype(np.int64)
+    return np.concatenate([left, right]), np.concatenate([faces, faces[:, ::-1] + len(left)])
 
 
 def _mirrored_surface(sdf, spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -428,8 +467,9 @@ def _relax(v: np.ndarray, f: np.ndarray, sdf, partner: np.ndarray) -> np.ndarray
     return v
 
 
-def _canonical_order(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sort vertices top-to-bottom (then z, x) and faces by their vertices: a stable, readable order."""
+def _canonical_order(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sort vertices top-to-bottom (then z, x) and faces by their vertices: a stable, readable order.
+    Returns (vertices, faces, key) with vertices = v[key]."""
     key = np.lexsort((np.round(v[:, 0], 6), np.round(v[:, 2], 6), -np.round(v[:, 1], 6)))
     inv = np.empty_like(key)
     inv[key] = np.arange(len(key))
@@ -439,7 +479,7 @@ def _canonical_order(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarr
     r = np.argmin(f2, axis=1)
     f2 = np.stack([f2[np.arange(len(f2)), (r + k) % 3] for k in range(3)], axis=1)
     f2 = f2[np.lexsort((f2[:, 2], f2[:, 1], f2[:, 0]))]
-    return v2, f2
+    return v2, f2, key
 
 
 # ----------------------------------------------------------------------------- colours
@@ -455,9 +495,11 @@ PUPIL = np.array([0.03, 0.03, 0.05])
 LID_EDGE = np.array([0.16, 0.38, 0.11])
 NOSTRIL_C = np.array([0.12, 0.25, 0.08])
 BLUSH = np.array([0.93, 0.56, 0.5])
+SOCKET = np.array([0.08, 0.1, 0.06])
 
 
-def _paint(model: _Model, v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, dict]:
+def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tuple[np.ndarray, dict]:
+    """Per-vertex RGBA (V, 4) and region fields; `ball` (V,) marks the eyeball vertices."""
     from runtime.mesh import vertex_normals
 
     n = vertex_normals(v.astype(np.float32), f.astype(np.int32)).astype(np.float64)
@@ -496,26 +538,26 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, dic
     col = col * (1 - line[:, None]) + MOUTH_LINE[None] * line[:, None]
     col = col * (1 - mouth_in[:, None]) + MOUTH_IN[None] * mouth_in[:, None]
 
-    # eyes: the exposed eyeball is white with a pupil and a highlight; a darker lid margin
-    ball = (smoothstep(e.radius + 0.009, e.radius + 0.003, r)
-            * smoothstep(e.lid_edge_deg + 0.5, e.lid_edge_deg + 5.0, ang_pole)
-            * smoothstep(e.low_edge_deg + 1.0, e.low_edge_deg - 2.0, ang_pole))
-    on_ball = ball > 0.5
+    # eyes: the eyeballs are white with a pupil and a highlight; the lid margins darker, the socket
+    # (seen in the gap between lid and ball) dark
     gaze = e.gaze_dir
     ang_gaze = np.degrees(np.arccos(np.clip(u @ gaze, -1, 1)))
-    col = col * (1 - ball[:, None]) + WHITE[None] * ball[:, None]
-    pupil = ball * smoothstep(e.pupil_deg + 2.5, e.pupil_deg - 2.5, ang_gaze)
+    white = ball.astype(np.float64)
+    col = col * (1 - white[:, None]) + WHITE[None] * white[:, None]
+    pupil = white * smoothstep(e.pupil_deg + 1.5, e.pupil_deg - 1.5, ang_gaze)
     col = col * (1 - pupil[:, None]) + PUPIL[None] * pupil[:, None]
     outward = _unit(np.cross([0.0, 1.0, 0.0], gaze))  # toward +x for the left eye
     upw = _unit(np.cross(gaze, outward))
     a = np.radians(e.pupil_deg * 0.5)
     hdir = _unit(gaze * np.cos(a) + np.sin(a) * _unit(e.highlight_offset[0] * outward + e.highlight_offset[1] * upw))
     ang_h = np.degrees(np.arccos(np.clip(u @ hdir, -1, 1)))
-    hl = ball * smoothstep(e.highlight_deg + 2.5, e.highlight_deg - 2.5, ang_h)
+    hl = white * smoothstep(e.highlight_deg + 2.0, e.highlight_deg - 2.0, ang_h)
     col = col * (1 - hl[:, None]) + WHITE[None] * hl[:, None]
-    lid_edge = (smoothstep(e.lid_radius + 0.014, e.lid_radius + 0.004, r) * smoothstep(e.radius + 0.002, e.radius + 0.008, r)
-                * smoothstep(7.0, 2.0, np.abs(ang_pole - e.lid_edge_deg)))
-    col = col * (1 - 0.6 * lid_edge[:, None]) + LID_EDGE[None] * 0.6 * lid_edge[:, None]
+    head = ~ball
+    socket = head * smoothstep(e.socket + 0.012, e.socket + 0.002, r)
+    col = col * (1 - socket[:, None]) + SOCKET[None] * socket[:, None]
+    rim = head * smoothstep(e.lid_radius + 0.012, e.lid_radius - 0.004, r) * smoothstep(e.socket + 0.004, e.socket + 0.014, r)
+    col = col * (1 - 0.6 * rim[:, None]) + LID_EDGE[None] * 0.6 * rim[:, None]
     # nostrils
     dn = model.nostril_sdf(v)
     nos = smoothstep(0.012, -0.004, dn)
@@ -526,7 +568,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, dic
         "normals": n,
         "eye_r": r,
         "eye_ang_pole": ang_pole,
-        "on_ball": on_ball,
+        "on_ball": ball,
         "mouth_depth": depth,
         "mouth_vert": vert,
         "mouth_t": t,

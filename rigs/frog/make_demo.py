@@ -17,11 +17,23 @@ import numpy as np
 
 RATE = 30
 DURATION = 12.0
-COLUMNS = [
+# the story is told in the first library's words; each becomes one or two of the evolved motions
+STORY = [
     "jaw_open", "smile_l", "smile_r", "frown_l", "frown_r", "mouth_narrow",
     "brow_raise_l", "brow_raise_r", "brow_frown", "blink_l", "blink_r",
-    "look_l", "look_r", "look_up", "look_down", "cheek_puff", "throat_pulse",
+    "look_l", "look_r", "look_up", "look_down", "cheek_puff", "throat_pulse", "croak",
 ]
+MOTIONS = {
+    "jaw_open": ["jawOpen"], "smile_l": ["mouthSmileLeft"], "smile_r": ["mouthSmileRight"],
+    "frown_l": ["mouthFrownLeft"], "frown_r": ["mouthFrownRight"], "mouth_narrow": ["mouthPucker"],
+    "brow_raise_l": ["brow_raise_l"], "brow_raise_r": ["brow_raise_r"], "brow_frown": ["brow_knit"],
+    "blink_l": ["eyeBlinkLeft"], "blink_r": ["eyeBlinkRight"],
+    "look_l": ["eyeLookOutLeft", "eyeLookInRight"],  # both eyes to the frog's left (+x)
+    "look_r": ["eyeLookInLeft", "eyeLookOutRight"],
+    "look_up": ["eyeLookUpLeft", "eyeLookUpRight"], "look_down": ["eyeLookDownLeft", "eyeLookDownRight"],
+    "cheek_puff": ["cheekPuff"], "throat_pulse": ["throat_pulse"], "croak": ["croak"],
+}
+COLUMNS = [m for k in STORY for m in MOTIONS[k]]
 
 
 def ease(x: np.ndarray) -> np.ndarray:
@@ -42,7 +54,7 @@ def blink(t: np.ndarray, at: float, close: float = 0.07, hold: float = 0.04, ope
 
 def timeline() -> tuple[np.ndarray, dict[str, np.ndarray]]:
     t = np.round(np.arange(0, int(DURATION * RATE) + 1) / RATE, 6)
-    w = {name: np.zeros_like(t) for name in COLUMNS}
+    w = {name: np.zeros_like(t) for name in STORY}
 
     # asleep: lids shut, slow breathing in the throat; wakes at 1.0 s with raised brows
     sleep = 1.0 - ease((t - 0.95) / 0.25)
@@ -94,7 +106,7 @@ def timeline() -> tuple[np.ndarray, dict[str, np.ndarray]]:
     w["cheek_puff"] += env(t, 9.2, 9.5, 9.7, 9.85, 1.2)
     w["mouth_narrow"] += env(t, 9.2, 9.45, 9.7, 9.85, 0.4)
     for k, c0 in enumerate((9.85, 10.25, 10.65)):
-        w["throat_pulse"] += env(t, c0, c0 + 0.12, c0 + 0.18, c0 + 0.36, 1.3 - 0.1 * k)
+        w["croak"] += env(t, c0, c0 + 0.12, c0 + 0.18, c0 + 0.36, 1.3 - 0.1 * k)
         w["jaw_open"] += env(t, c0, c0 + 0.06, c0 + 0.14, c0 + 0.3, 0.12)
     w["brow_raise_l"] += env(t, 9.8, 10.0, 10.8, 11.0, 0.3)
     w["brow_raise_r"] += env(t, 9.8, 10.0, 10.8, 11.0, 0.3)
@@ -113,10 +125,13 @@ def _fmt(x: float) -> str:
 
 
 def write(path: Path) -> None:
+    from .targets import SPECS
+
+    clamp_hi = {s.name: s.clamp[1] for s in SPECS} | {s.mirror: s.clamp[1] for s in SPECS if s.mirror}
     t, w = timeline()
     lines = ["time," + ",".join(COLUMNS)]
     for i, ti in enumerate(t):
-        vals = [_fmt(min(w[c][i], 1.5)) for c in COLUMNS]
+        vals = [_fmt(min(w[k][i], clamp_hi[m])) for k in STORY for m in MOTIONS[k]]
         lines.append(_fmt(ti) + "," + ",".join(vals))
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 

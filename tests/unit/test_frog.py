@@ -1,4 +1,4 @@
-"""The bundled Frog: its generator builds a clean, symmetric, deterministic rig."""
+"""The bundled Frog: its generator builds a clean, symmetric, deterministic rig of evolved motions."""
 
 from __future__ import annotations
 
@@ -18,27 +18,26 @@ pytest.importorskip("skimage")
 trimesh = pytest.importorskip("trimesh")
 
 from scipy.sparse import coo_matrix  # noqa: E402
-from scipy.sparse.csgraph import dijkstra  # noqa: E402
+from scipy.sparse.csgraph import connected_components, dijkstra  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from rigs.frog import build as frog_build  # noqa: E402
-from runtime.library import read_library_with_mesh  # noqa: E402
+from runtime.library import read_library_file  # noqa: E402
 from runtime.mesh import load_mesh  # noqa: E402
 from runtime.rig import load_rig  # noqa: E402
 
 FROG_DIR = Path(frog_build.__file__).resolve().parent
+FLIP = np.array([-1.0, 1.0, 1.0], np.float32)
 
 
 @pytest.fixture(scope="module")
-def rig_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("frog")
-    frog_build.build(out)
-    return out
+def rig():
+    return load_rig("frog")  # the bundled build (cached once per generator version)
 
 
 @pytest.fixture(scope="module")
-def rig(rig_dir):
-    return load_rig(rig_dir)
+def rig_dir(rig) -> Path:
+    return rig.directory
 
 
 @pytest.fixture(scope="module")
@@ -47,105 +46,158 @@ def mesh(rig):
 
 
 @pytest.fixture(scope="module")
-def library(rig_dir):
-    return read_library_with_mesh(rig_dir / "motions.glb")
+def libfile(rig):
+    return read_library_file(rig.library_path)
+
+
+@pytest.fixture(scope="module")
+def library(libfile):
+    return libfile.library
+
+
+@pytest.fixture(scope="module")
+def twin(mesh):
+    d, j = cKDTree(mesh.vertices).query(mesh.vertices * FLIP)
+    assert d.max() == 0.0
+    return j
 
 
 def test_rig_directory_is_complete(rig_dir, rig):
-    for name in ("frog.glb", "motions.glb", "rig.toml", "mapping.toml", "demo.csv"):
+    """Catches a build that leaves out a file the rig names or a user needs (mappings, sessions)."""
+    for name in ("frog.glb", "motions.glb", "rig.toml", "mapping.toml", "mapping-arkit.toml", "mapping-desk.toml",
+                 "demo.csv", "sessions.csv"):
         assert (rig_dir / name).is_file(), name
     assert rig.name == "frog"
     assert rig.symmetry == {"axis": "x", "center": 0.0}
     assert rig.material == {"elasticity": 0.3, "mu": 2.0, "inner": 0.5, "samples": 4}
     assert rig.library_path == (rig_dir / "motions.glb").resolve()
+    assert rig.file("sessions") == (rig_dir / "sessions.csv").resolve()
 
 
 def test_vertex_count_and_colors(mesh):
-    assert 10_000 <= mesh.n_vertices <= 30_000
+    """Catches a mesh far off the intended resolution or with colours outside 0..1."""
+    assert 25_000 <= mesh.n_vertices <= 40_000
     assert mesh.colors is not None and mesh.colors.shape == (mesh.n_vertices, 4)
     assert np.all((mesh.colors >= 0) & (mesh.colors <= 1))
-    # a head width of about 1, +Y up
     lo, hi = mesh.bounds
     assert 1.0 <= hi[0] - lo[0] <= 1.6
     assert hi[1] > 0.4 and lo[1] < -0.4
 
 
-def test_mesh_is_one_clean_closed_surface(mesh):
-    tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
-    assert tm.is_watertight
-    assert tm.is_winding_consistent
-    assert tm.volume > 0  # outward normals
-    assert len(tm.split(only_watertight=False)) == 1
+def _components(mesh):
+    e = mesh.edges
+    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(mesh.n_vertices,) * 2)
+    return connected_components(g, directed=False)[1]
+
+
+def test_head_is_one_closed_surface_and_the_eyeballs_are_spheres(mesh):
+    """Catches holes, flipped or degenerate triangles in the head, or eyeballs that are not round."""
+    labels = _components(mesh)
+    sizes = np.bincount(labels)
+    assert len(sizes) == 3
+    head = int(np.argmax(sizes))
+    faces = mesh.faces[labels[mesh.faces[:, 0]] == head]
+    tm = trimesh.Trimesh(mesh.vertices, faces, process=False)
+    assert tm.is_watertight and tm.is_winding_consistent and tm.volume > 0
     assert len(np.unique(np.sort(mesh.faces, axis=1), axis=0)) == mesh.n_faces
-    # no degenerate triangles
-    assert tm.area_faces.min() > 1e-9
+    assert trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).area_faces.min() > 1e-9
+    for lab in set(range(3)) - {head}:
+        v = mesh.vertices[labels == lab].astype(np.float64)
+        r = np.linalg.norm(v - v.mean(axis=0), axis=1)
+        assert r.std() < 1e-5 and 0.1 < r.mean() < 0.25
+        ball = trimesh.Trimesh(mesh.vertices, mesh.faces[labels[mesh.faces[:, 0]] == lab], process=False)
+        assert ball.is_watertight and ball.volume > 0
 
 
 def test_front_is_plus_z_and_eyes_on_top(mesh):
-    # the face looks toward +Z: the nose/snout is the front-most part near x = 0
+    """Catches a rotated or mirrored frame (+Y up, looking toward +Z)."""
     v = mesh.vertices
     front = v[np.argmax(v[:, 2])]
     assert abs(front[0]) < 0.3
-    # the highest points are the eyes, one on each side
     top = v[v[:, 1] > v[:, 1].max() - 0.02]
     assert (top[:, 0] > 0.1).any() and (top[:, 0] < -0.1).any()
 
 
-def test_symmetric_about_x(mesh):
-    v = mesh.vertices.astype(np.float64)
-    mirrored = v * np.array([-1.0, 1.0, 1.0])
-    d, _ = cKDTree(v).query(mirrored)
-    assert d.max() < 1e-3 * mesh.d_max
-
-
-def test_mirror_symmetric_vertex_for_vertex_and_edge_for_edge(mesh):
+def test_mirror_symmetric_vertex_for_vertex_and_edge_for_edge(mesh, twin):
     """Catches a mesh whose triangulation is not its own mirror image (marching cubes on the
     whole grid left 18,958 of 74,682 edges without a twin, so left and right lines differed)."""
     v = mesh.vertices
-    twin_pos = v * np.array([-1.0, 1.0, 1.0], np.float32)
-    d, twin = cKDTree(v).query(twin_pos)
-    assert d.max() == 0.0  # every vertex has a twin at exactly the mirrored position
     assert np.array_equal(twin[twin], np.arange(mesh.n_vertices))
     on_plane = twin == np.arange(mesh.n_vertices)
     assert np.all(v[on_plane, 0] == 0.0) and not np.any(v[~on_plane, 0] == 0.0)
     edges = {tuple(e) for e in mesh.edges.tolist()}
-    mirrored_edges = {tuple(sorted(e)) for e in twin[mesh.edges].tolist()}
-    assert mirrored_edges == edges
-    # faces too, with the winding reversed by the reflection
+    assert {tuple(sorted(e)) for e in twin[mesh.edges].tolist()} == edges
     faces = {tuple(np.roll(f, -int(np.argmin(f)))) for f in mesh.faces.tolist()}
     flipped = twin[mesh.faces][:, ::-1]
     assert {tuple(np.roll(f, -int(np.argmin(f)))) for f in flipped.tolist()} == faces
 
 
-def test_deterministic(rig_dir, tmp_path):
-    frog_build.build(tmp_path)
-    for name in ("frog.glb", "motions.glb", "rig.toml", "demo.csv", "mapping.toml"):
-        assert (tmp_path / name).read_bytes() == (rig_dir / name).read_bytes(), name
+def test_body_and_rig_toml_are_deterministic(rig_dir, tmp_path):
+    """Catches a generator whose output depends on anything but its source (set order, threads)."""
+    frog_build.build(tmp_path, library=False)
+    assert (tmp_path / "frog.glb").read_bytes() == (rig_dir / "frog.glb").read_bytes()
+    ours = (tmp_path / "rig.toml").read_text().splitlines()
+    bundled = [ln for ln in (rig_dir / "rig.toml").read_text().splitlines()
+               if not ln.startswith(("library =", "mapping =", "sessions ="))]
+    assert ours == bundled
 
 
-def test_frog_glb_has_no_motions_and_matches_library_mesh(rig_dir, library):
+def test_frog_glb_has_no_motions_and_matches_library_mesh(rig_dir, libfile):
+    """Catches a library built over another mesh than the body the rig names."""
     base = load_mesh(rig_dir / "frog.glb")
-    lib_mesh, _ = library
-    np.testing.assert_array_equal(base.vertices, lib_mesh.vertices)
-    np.testing.assert_array_equal(base.faces, lib_mesh.faces)
-    assert len(read_library_with_mesh(rig_dir / "frog.glb")[1]) == 0
+    np.testing.assert_array_equal(base.vertices, libfile.mesh.vertices)
+    np.testing.assert_array_equal(base.faces, libfile.mesh.faces)
+    assert len(read_library_file(rig_dir / "frog.glb").library) == 0
 
 
-EXPECTED_MOTIONS = {
-    "jaw_open", "smile_l", "smile_r", "frown_l", "frown_r", "mouth_narrow",
-    "brow_raise_l", "brow_raise_r", "brow_frown", "blink_l", "blink_r",
-    "look_l", "look_r", "cheek_puff", "throat_pulse",
-}
+def test_at_least_75_evolved_motions_named_as_arkit_where_one_fits(library):
+    """Catches a library short of the paper's ~80 motions, provisional or linear motions left in, or
+    ARKit shapes under other names (a phone's face tracker would drive nothing)."""
+    from devices.decoders.osc import ARKIT52
 
-
-def test_motions_are_sparse_linear_and_named(library, mesh):
-    _, lib = library
-    assert EXPECTED_MOTIONS <= set(lib.names)
-    for m in lib:
-        assert m.segments == 1, m.name
-        assert 0 < m.support < 0.5 * mesh.n_vertices, m.name
-        assert np.abs(m.offsets).max() > 0.01, f"{m.name} barely moves"
+    assert len(library) >= 75
+    arkit = [n for n in library.names if n in ARKIT52]
+    assert len(arkit) == 51 and "tongueOut" not in library  # the Frog has no tongue
+    for m in library:
+        assert m.segments == 4, m.name
+        assert not m.meta.get("provisional"), m.name
+        for key in ("genome", "line", "material", "session", "individual", "operator", "parents", "seed",
+                    "ancestry"):
+            assert key in m.meta, (m.name, key)
+        assert m.meta["genome"]["samples"] == 4 and m.meta["genome"]["line"] == m.meta["line"]
+        assert 0 < m.support, m.name
+        assert np.abs(m.offsets).max() > 0.005, f"{m.name} barely moves"
         assert m.clamp[0] <= 0.0 and m.clamp[1] >= 1.0
+
+
+def _pairs(names):
+    for n in names:
+        if n.endswith("Left") and n[:-4] + "Right" in names:
+            yield n, n[:-4] + "Right"
+        elif n.endswith("_l") and n[:-2] + "_r" in names:
+            yield n, n[:-2] + "_r"
+
+
+def test_left_and_right_motions_are_exact_mirrors(library, mesh, twin):
+    """Catches mirrored motions that differ (the old mesh made them 2-3 % asymmetric) or a _l motion
+    acting on the frog's right (+x is its left)."""
+    n = mesh.n_vertices
+    v = mesh.vertices
+    pairs = list(_pairs(library.names))
+    assert len(pairs) >= 25
+    for left, right in pairs:
+        scale = np.abs(library[left].offsets).max()
+        for w in (0.25, 0.5, 1.0):
+            dl, dr = library[left].dense(n, w), library[right].dense(n, w)
+            mirrored = np.zeros_like(dl)
+            mirrored[twin] = dl * FLIP
+            assert np.abs(mirrored - dr).max() <= 3e-5 * scale, (left, right, w)  # float32 sums of ~200 terms
+        if left.startswith(("eye", "brow", "cheek", "shrug")):
+            moved = np.linalg.norm(library[left].dense(n), axis=1) > 1e-5
+            assert (v[moved, 0] > 0).all(), left  # one-sided motions stay on their side
+        if left.startswith(("nose", "nostril", "mouthSmile", "mouthFrown", "mouthDimple")):
+            size = np.linalg.norm(library[left].dense(n), axis=1)
+            assert size[v[:, 0] < 0].max() <= 0.15 * size.max(), left  # ... or barely cross the middle
 
 
 def _moved(lib, name, n, tol=1e-5):
@@ -153,52 +205,32 @@ def _moved(lib, name, n, tol=1e-5):
     return np.linalg.norm(d, axis=1) > tol, d
 
 
-def test_left_right_motions_stay_on_their_side(library, mesh):
-    _, lib = library
-    v = mesh.vertices
-    n = mesh.n_vertices
-    for base in ("blink", "smile", "frown", "brow_raise"):
-        left, _ = _moved(lib, f"{base}_l", n)
-        right, _ = _moved(lib, f"{base}_r", n)
-        assert (v[left, 0] > 0).all(), base
-        assert (v[right, 0] < 0).all(), base
-        # mirror images of each other: same support size within a few per cent
-        assert abs(left.sum() - right.sum()) <= 0.05 * left.sum()
-
-
 def test_motions_move_the_intended_regions(library, mesh):
-    _, lib = library
+    """Catches motions grown on the wrong line, with the wrong sign, or reaching the wrong parts."""
     v = mesh.vertices
     n = mesh.n_vertices
-    top = v[:, 1].max()
-    # jaw: the lower jaw goes down, nothing above the eyes moves
-    moved, d = _moved(lib, "jaw_open", n)
-    assert d[moved, 1].mean() < -0.02
-    assert v[moved, 1].max() < 0.15
-    # blink: the upper lid comes down, only around the left eye (top of the head)
-    moved, d = _moved(lib, "blink_l", n)
-    assert (v[moved, 1] > 0.1).all()
-    assert d[moved, 1].min() < -0.1
-    # brow raise goes up, on the top of the head
-    moved, d = _moved(lib, "brow_raise_l", n)
-    assert (v[moved, 1] > top - 0.35).all()
-    assert d[moved, 1].max() > 0.02 and d[moved, 1].mean() > 0
-    # smiles lift the mouth corners, frowns drop them
-    _, d = _moved(lib, "smile_l", n)
-    assert d[:, 1].max() > 0.04
-    _, d = _moved(lib, "frown_l", n)
-    assert d[:, 1].min() < -0.04
-    # the vocal sac inflates below the mouth
-    moved, d = _moved(lib, "throat_pulse", n)
-    assert (v[moved, 1] < 0.0).all()
-    # looks: pupils move sideways on both eyes, toward +x for look_l
-    moved, d = _moved(lib, "look_l", n)
-    assert d[moved, 0].mean() > 0
-    assert (v[moved, 0] > 0).any() and (v[moved, 0] < 0).any()
-    # cheek puff pushes outward
-    moved, d = _moved(lib, "cheek_puff", n)
-    normals = mesh.normals[moved]
-    assert np.einsum("ij,ij->i", d[moved], normals).mean() > 0
+    labels = _components(mesh)
+    head = labels == np.argmax(np.bincount(labels))
+    moved, d = _moved(library, "jawOpen", n)
+    assert d[moved, 1].mean() < -0.005 and d[:, 1].min() < -0.1 and head[moved].all()
+    size = np.linalg.norm(d, axis=1)
+    assert size[v[:, 1] > 0.2].max() < 0.02 * size.max()  # above the nose the face stays put
+    moved, d = _moved(library, "eyeBlinkLeft", n)
+    assert (v[moved, 1] > 0.1).all() and head[moved].all()  # the lids move, never the eyeball
+    assert d[moved, 1].min() < -0.08
+    moved, d = _moved(library, "brow_raise_l", n)
+    assert d[moved, 1].max() > 0.03 and d[moved, 1].mean() > 0
+    assert library["mouthSmileLeft"].dense(n)[:, 1].max() > 0.05
+    assert library["mouthFrownLeft"].dense(n)[:, 1].min() < -0.04
+    moved, d = _moved(library, "croak", n)
+    assert (v[moved, 1] < 0.1).all() and d[moved, 2].max() > 0.06
+    # looks turn only the eyeball: its vertices stay on its sphere (to float rounding and the
+    # interpolation of the turn)
+    moved, d = _moved(library, "eyeLookOutLeft", n)
+    assert not head[moved].any() and d[moved, 0].max() > 0.03
+    # a head turn carries the eyeballs with it
+    moved, _ = _moved(library, "head_turn_l", n)
+    assert (~head[moved]).sum() > 1000 and (v[moved, 1] < -0.3).any()
 
 
 def _edge_graph(mesh):
@@ -208,46 +240,24 @@ def _edge_graph(mesh):
     return g + g.T
 
 
-def _path(graph, a, b):
-    _, pred = dijkstra(graph, directed=False, indices=a, return_predecessors=True)
-    out = [b]
-    while out[-1] != a:
-        out.append(int(pred[out[-1]]))
-        assert out[-1] >= 0, "no path"
-    return out[::-1]
+def test_lines_anchor_on_the_mesh_and_mirror(rig, mesh, twin):
+    """Catches lines whose anchors jump across the face, or left/right lines that differ (vertex for
+    vertex, so mirrored genomes give mirrored motions) and middle lines not symmetric."""
+    from evolution.lines import line_from_rig
+    from evolution.operators import LineFrame
 
-
-def test_lines_anchor_on_the_mesh_and_follow_their_features(rig, mesh):
-    names = {"upper_lip", "lower_lip", "brow_l", "brow_r", "upper_lid_l", "upper_lid_r", "cheek_l", "cheek_r"}
-    assert names <= set(rig.lines)
-    assert any(line.closed for line in rig.lines.values())
-    graph = _edge_graph(mesh)
+    assert {"mouth", "brows", "eye_l", "eye_r", "gaze_h_l", "head", "throat"} <= set(rig.lines)
     v = mesh.vertices.astype(np.float64)
-    for line in rig.lines.values():
-        a = line.anchors
-        assert len(a) >= 3, line.name
-        assert all(0 <= i < mesh.n_vertices for i in a), line.name
-        assert len(set(a)) == len(a), line.name
-        # the shortest edge path through the anchors stays near the anchor polyline
-        seq = a + [a[0]] if line.closed else a
-        for p, q in zip(seq, seq[1:]):
-            path = _path(graph, p, q)
-            seg = v[q] - v[p]
-            t = np.clip(((v[path] - v[p]) @ seg) / max(seg @ seg, 1e-12), 0, 1)
-            off = np.linalg.norm(v[path] - (v[p] + t[:, None] * seg), axis=1)
-            assert off.max() < max(0.35 * np.linalg.norm(seg), 0.02), (line.name, p, q)
-        # and the anchors themselves are a chain of near neighbours (no jumps across the face)
-        gaps = np.linalg.norm(np.diff(v[seq], axis=0), axis=1)
-        assert gaps.max() < 0.12, line.name
-
-
-def test_lines_are_mirror_pairs(rig, mesh):
-    v = mesh.vertices
-    for base in ("brow", "upper_lid", "cheek"):
-        left = v[rig.lines[f"{base}_l"].anchors]
-        right = v[rig.lines[f"{base}_r"].anchors]
-        assert (left[:, 0] > 0).all() and (right[:, 0] < 0).all()
-        assert np.abs(left * [-1, 1, 1] - right).max() < 0.02
+    for name in rig.lines:
+        line = line_from_rig(rig, name)
+        gaps = np.linalg.norm(np.diff(v[line.vertices], axis=0), axis=1)
+        assert gaps.max() < 0.05, name  # a chain of edges
+        if name.endswith("_l"):
+            other = line_from_rig(rig, name[:-2] + "_r")
+            assert np.array_equal(twin[line.vertices], other.vertices), name
+        elif not name.endswith("_r"):
+            assert set(twin[line.vertices]) == set(line.vertices), name
+            assert LineFrame.of(mesh, line, 4, rig.symmetry).rig_plane, name  # main points pair up
 
 
 def _read_csv(path: Path):
@@ -258,43 +268,34 @@ def _read_csv(path: Path):
 
 @pytest.mark.parametrize("where", ["committed", "built"])
 def test_demo_timeline(where, rig_dir, library):
+    """Catches a demo timeline naming motions the library lacks or leaving their clamps."""
     path = FROG_DIR / "demo.csv" if where == "committed" else rig_dir / "demo.csv"
     header, data = _read_csv(path)
-    _, lib = library
-    assert header[0] == "time"
-    assert len(set(header)) == len(header)
-    assert all(name in lib for name in header[1:])
+    assert header[0] == "time" and len(set(header)) == len(header)
+    assert all(name in library for name in header[1:])
     t = data[:, 0]
-    assert t[0] == 0.0 and np.all(np.diff(t) > 0)
-    assert 10.0 <= t[-1] <= 15.0
-    assert np.all(np.diff(t) <= 0.05)  # dense enough for linear interpolation
-    assert np.isfinite(data).all()
-    # every column is used and the weights stay inside the clamps
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0) and 10.0 <= t[-1] <= 15.0
+    assert np.all(np.diff(t) <= 0.05) and np.isfinite(data).all()
     for k, name in enumerate(header[1:], 1):
         col = data[:, k]
-        lo, hi = lib[name].clamp
+        lo, hi = library[name].clamp
         assert col.max() > 0.2, name
         assert col.min() >= lo - 1e-9 and col.max() <= hi + 1e-9, name
 
 
 def test_demo_csv_is_what_make_demo_writes(tmp_path):
+    """Catches a committed demo.csv edited by hand or stale against make_demo.py."""
     from rigs.frog import make_demo
 
     make_demo.write(tmp_path / "demo.csv")
     assert (tmp_path / "demo.csv").read_bytes() == (FROG_DIR / "demo.csv").read_bytes()
 
 
-def test_mapping_template(rig_dir, library):
-    _, lib = library
-    raw = tomllib.loads((rig_dir / "mapping.toml").read_text(encoding="utf-8"))
-    assert raw["devices"] == {"glove": "sim://glove?seed=1", "face": "sim://face?seed=2"}
-    names = [m["name"] for m in raw["motion"]]
-    assert len(names) == len(set(names))
-    assert set(names) <= set(lib.names)
-    assert {"jaw_open", "smile_l", "blink_l", "brow_raise_l", "cheek_puff"} <= set(names)
-    for m in raw["motion"]:
-        assert isinstance(m["input"], str) and m["input"]
-        lo, hi = m.get("range", [0.0, 1.0])
-        assert 0.0 <= lo < hi <= 1.0
-    for e in raw.get("expression", []):
-        assert set(e["weights"]) <= set(lib.names)
+def test_sessions_were_recorded_on_this_mesh_and_these_lines(rig):
+    """Catches a changed body or line set whose sessions were not recorded again (the log's
+    genomes would land on other vertices): the log's header holds the hash they were made on."""
+    from rigs.frog.studio import _header
+
+    log = (FROG_DIR / "sessions.csv").read_text(encoding="utf-8").splitlines()
+    header = [ln[2:] for ln in log if ln.startswith("# ")]
+    assert _header(rig).splitlines()[-1] in header, "the mesh or lines changed: python -m rigs.frog.studio"

@@ -1,0 +1,233 @@
+"""Writes the expression tables of the Frog's mapping files (committed; rerun after editing expressions.py).
+
+    python -m rigs.frog.make_mappings
+
+- ``mapping.toml``: its hand-written part (devices and motions, everything above the
+  `MARKER` line) is kept; below it, the eight emotions fired from a pad desk (notes
+  36-43 on channel 1, velocity-scaled) and the 15 visemes (channel 2, from middle C);
+- ``mapping-arkit.toml``: an ARKit phone over VMC (every ARKit-named motion follows the
+  face with no entry; the Head bone turns the head), emotions on the window's keys 1-8;
+- ``mapping-desk.toml``: a MIDI pad/fader desk alone (a Korg nanoKONTROL2 layout: faders
+  ride gestures and the throat, the pads of a nanoPAD on the same port fire the emotions).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .expressions import BLINK_FLAGS, EMOTION_NOTES, HJORTSJO, VISEME_NOTES, VISEMES
+
+HERE = Path(__file__).resolve().parent
+MARKER = "# ================================================================= expressions (make_mappings.py writes below)"
+
+EMOTION = {"kind": "momentary", "attack": 0.25, "hold": 0.0, "release": 0.6, "mode": "max", "group": "emotion"}
+VISEME = {"kind": "momentary", "attack": 0.04, "hold": 0.0, "release": 0.08, "mode": "max", "group": "viseme"}
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    return f'"{v}"'
+
+
+def expression_table(name: str, weights: dict[str, float], trigger: str, settings: dict, **extra) -> str:
+    w = ", ".join(f"{k} = {_value(float(x))}" for k, x in weights.items())
+    lines = ["[[expression]]", f'name    = "{name}"', f"weights = {{ {w} }}", f'trigger = "{trigger}"']
+    for k, v in {**settings, **extra}.items():
+        lines.append(f"{k:<7} = {_value(v)}")
+    return "\n".join(lines) + "\n"
+
+
+def emotions(trigger_of) -> str:
+    out = []
+    for name, weights in HJORTSJO.items():
+        flags = {"blink": BLINK_FLAGS[name]} if name in BLINK_FLAGS else {}
+        out.append(expression_table(name, weights, trigger_of(name), EMOTION, **flags))
+    return "\n".join(out)
+
+
+def visemes(trigger_of) -> str:
+    out = []
+    for name, weights in VISEMES.items():
+        extra = {"default": True} if name == "viseme_sil" else {}
+        out.append(expression_table(name, weights, trigger_of(name), VISEME, mouth="blend", **extra))
+    return "\n".join(out)
+
+
+def studio_section() -> str:
+    return "\n".join([
+        MARKER,
+        "# The eight of the paper's Fig. 7 on a pad desk (velocity scales them), one at a time; the",
+        "# visemes on channel 2 for the spoken lines (they take over the mouth while they sound).",
+        "",
+        emotions(lambda n: f"desk.note.1.{EMOTION_NOTES[n]}"),
+        visemes(lambda n: f"desk.note.2.{VISEME_NOTES[n]}"),
+    ])
+
+
+ARKIT_HEAD = '''# The Frog driven by an ARKit phone over VMC (iFacialMocap, Waidayo, VTube Studio's VMC
+# output, or any "perfect sync" sender): the phone sends the 52 ARKit blend shapes and the
+# head bone to this machine's port 39539. Every motion named with an ARKit name follows the
+# face with no entry ([auto]); the entries below add the head and the Frog's extras.
+#   mimesys perform frog --mapping mapping-arkit.toml
+# (the rig directory holds this file: `mimesys rig check frog` prints where)
+
+[devices]
+face = "vmc://0.0.0.0:39539"
+
+[auto]
+face = "arkit"
+
+# the head bone (Unity angles, degrees) turns the Frog's head
+[[motion]]
+name   = "head_turn_l"
+input  = "face.Head.yaw"
+range  = [-4, -35]
+filter = "one_euro:min_cutoff=1.2,beta=0.02"
+
+[[motion]]
+name   = "head_turn_r"
+input  = "face.Head.yaw"
+range  = [4, 35]
+filter = "one_euro:min_cutoff=1.2,beta=0.02"
+
+[[motion]]
+name   = "head_nod"
+input  = "face.Head.pitch"
+range  = [4, 20]
+filter = "one_euro:min_cutoff=1.2,beta=0.02"
+
+[[motion]]
+name   = "head_up"
+input  = "face.Head.pitch"
+range  = [-4, -20]
+filter = "one_euro:min_cutoff=1.2,beta=0.02"
+
+[[motion]]
+name   = "head_tilt_l"
+input  = "face.Head.roll"
+range  = [-4, -20]
+filter = "one_euro:min_cutoff=1.2,beta=0.02"
+
+[[motion]]
+name   = "head_tilt_r"
+input  = "face.Head.roll"
+range  = [4, 20]
+filter = "one_euro:min_cutoff=1.2,beta=0.02"
+
+# cartoon extras from the face: a puffed cheek croaks, a wide smile grins
+[[motion]]
+name   = "croak"
+input  = "face.cheekPuff"
+range  = [0.3, 0.9]
+curve  = "gamma:1.6"
+
+[[motion]]
+name   = "mouth_grin"
+input  = "min(face.mouthSmileLeft, face.mouthSmileRight)"
+range  = [0.55, 1.0]
+curve  = "smoothstep"
+
+'''
+
+DESK_HEAD = '''# A MIDI desk on its own: a Korg nanoKONTROL2 (factory scene, CC mode, channel 1) rides
+# gestures and the throat on its faders and knobs; a pad controller on the same port (a
+# nanoPAD2 or any GM-drum pad layout) fires the eight expressions of the paper's Fig. 7
+# with notes 36-43 (velocity scales them, one at a time). Use it alone or with --input
+# for the performers (its aliases do not clash with mapping.toml's):
+#   mimesys perform frog --mapping mapping-desk.toml --input desk=midi://nanoKONTROL2
+
+[devices]
+desk = "midi://nanoKONTROL2"
+
+[auto]
+desk = "off"
+
+[[motion]]
+name   = "croak"
+input  = "desk.cc.1.0"
+curve  = "gamma:1.4"
+
+[[motion]]
+name   = "throat_pulse"
+input  = "desk.cc.1.1"
+
+[[motion]]
+name   = "bounce"
+input  = "desk.cc.1.2"
+
+[[motion]]
+name   = "squash"
+input  = "desk.cc.1.3"
+
+[[motion]]
+name   = "body_lean_forward"
+input  = "desk.cc.1.4"
+
+[[motion]]
+name   = "brow_knit"
+input  = "desk.cc.1.5"
+
+[[motion]]
+name   = "mouth_grin"
+input  = "desk.cc.1.6"
+
+[[motion]]
+name   = "cheekPuff"
+input  = "desk.cc.1.7"
+
+# knobs centred at 64: turn and tilt the head either way
+[[motion]]
+name   = "head_turn_l"
+input  = "desk.cc.1.16"
+range  = [0.52, 1.0]
+
+[[motion]]
+name   = "head_turn_r"
+input  = "desk.cc.1.16"
+range  = [0.48, 0.0]
+
+[[motion]]
+name   = "head_tilt_l"
+input  = "desk.cc.1.17"
+range  = [0.52, 1.0]
+
+[[motion]]
+name   = "head_tilt_r"
+input  = "desk.cc.1.17"
+range  = [0.48, 0.0]
+
+'''
+
+
+def mapping_text() -> str:
+    text = (HERE / "mapping.toml").read_text(encoding="utf-8")
+    head = text.split(MARKER)[0].rstrip("\n") + "\n\n"
+    return head + studio_section()
+
+
+def arkit_text() -> str:
+    return ARKIT_HEAD + MARKER + "\n# the eight expressions on the show window's keys 1-8\n\n" + \
+        emotions(lambda n: f"key:{list(HJORTSJO).index(n) + 1}")
+
+
+def desk_text() -> str:
+    return DESK_HEAD + MARKER + "\n\n" + emotions(lambda n: f"desk.note.1.{EMOTION_NOTES[n]}")
+
+
+FILES = {"mapping.toml": mapping_text, "mapping-arkit.toml": arkit_text, "mapping-desk.toml": desk_text}
+
+
+def write(directory: Path = HERE) -> None:
+    texts = {name: fn() for name, fn in FILES.items()}  # read mapping.toml before rewriting it
+    for name, text in texts.items():
+        path = Path(directory) / name
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+
+
+if __name__ == "__main__":
+    write()

@@ -1,0 +1,390 @@
+"""What the animator wants of each of the Frog's Basic Motions: the imagined motion of its line.
+
+The scripted animator (`studio`) evolves each motion towards one of these, the way the
+paper's animator worked towards an idea: it sees how far the line of each individual is,
+at every sample of the path, from where it imagines it, and chooses accordingly. A target
+is the path of every line vertex, (n, S, 3) samples p(j/S) in mesh units, written here
+as a few lines of geometry (a lift, a turn about an axis, a profile along the line). It
+is never put into the mesh: only the genomes the operators make are.
+
+`SPECS` lists the motions in build order: ARKit's names where one fits (so a phone's face
+tracker drives them with no mapping), cartoon extras in snake_case. A spec with
+``mirror`` also yields its mirror image under that name (a Left → Right pair; the right
+one is the reflected genome on the mirror line, not evolved again).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import body as B
+
+__all__ = ["Spec", "SPECS", "TargetContext", "target_samples"]
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One motion to grow.
+
+    line      : the Active Line it grows on
+    target    : (ctx) -> (n, S, 3) target samples of the line vertices
+    shape     : the random shape prior the animator asks for first (None: any)
+    link      : mutation link the animator uses for this motion (None | linked | mirrored)
+    material  : (e, mu, inner) of its session
+    clamp     : weight range
+    mirror    : name of its mirror image (None: no pair)
+    check     : "lid" | "lip" | None — the individual must pass this look check to be chosen
+    budget    : most individuals the animator makes
+    goal      : it stops at this error (relative RMS over the line's samples)
+    """
+
+    name: str
+    line: str
+    target: object
+    shape: str | None = None
+    link: str | None = None
+    material: tuple = (0.06, 2.0, 0.3)
+    clamp: tuple = (0.0, 1.0)
+    mirror: str | None = None
+    check: str | None = None
+    budget: int = 160
+    goal: float = 0.04
+    session: str = ""
+
+    @property
+    def session_name(self) -> str:
+        return self.session or self.name
+
+
+@dataclass
+class TargetContext:
+    """A line's rest geometry: P (n, 3) float64 positions, s (n,) arc fraction from its first vertex."""
+
+    P: np.ndarray
+    s: np.ndarray
+    S: int = 4
+    geometry: object = None  # evolution.genome.LineGeometry of the line
+    extra: dict = field(default_factory=dict)
+
+    def at_main(self, d) -> np.ndarray:
+        """Straight paths: the line's main points move by d (k, 3), the line between them eases
+        from one to the next as a line does (the shape-preserving interpolation of the genome)."""
+        return self.moves(self.geometry.interpolate(np.asarray(d, np.float64)))
+
+    def moves(self, d: np.ndarray) -> np.ndarray:
+        """Straight paths to the end displacements d (n, 3)."""
+        t = (np.arange(1, self.S + 1) / self.S)[None, :, None]
+        return t * np.asarray(d, np.float64)[:, None, :]
+
+    def turns(self, axis, pivot, angle: np.ndarray, shift: np.ndarray | None = None) -> np.ndarray:
+        """Each vertex turned about the line (pivot, unit axis) by its angle (radians), plus a shift."""
+        from evolution.genome import rotate
+
+        axis = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+        self.extra["turn"] = (axis, np.asarray(pivot, np.float64), np.asarray(angle, np.float64), shift)
+        rel = self.P - np.asarray(pivot, np.float64)
+        out = np.empty((len(self.P), self.S, 3))
+        for j in range(1, self.S + 1):
+            out[:, j - 1] = rotate((np.asarray(angle) * j / self.S)[:, None] * axis[None], rel) - rel
+            if shift is not None:
+                out[:, j - 1] += np.asarray(shift) * j / self.S
+        return out
+
+
+def target_context(line, mesh, S: int = 4) -> TargetContext:
+    from evolution.genome import LineGeometry
+
+    P = mesh.vertices[line.vertices].astype(np.float64)
+    return TargetContext(P, line.arc / max(line.length, 1e-12), S, LineGeometry.of(mesh, line))
+
+
+def target_samples(spec: Spec, line, mesh, S: int = 4) -> np.ndarray:
+    return np.asarray(spec.target(target_context(line, mesh, S)), np.float64)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def ss(e0: float, e1: float, x) -> np.ndarray:
+    return B.smoothstep(e0, e1, x)
+
+
+def bump(x, center: float, width: float) -> np.ndarray:
+    """A smooth bump: 1 at `center`, 0 from `width` away."""
+    return ss(width, 0.0, np.abs(np.asarray(x) - center))
+
+
+def eye():
+    e = B.EYE
+    c = np.asarray(e.center, np.float64)
+    g = e.gaze_dir
+    lat = B._unit(np.cross(g, [0.0, 1.0, 0.0]))  # toward the nose (-x) for the left eye
+    up = B._unit(np.cross(lat, g))
+    return c, g, lat, up
+
+
+UP, DOWN, FWD, BACK, OUT = (np.array(v, np.float64) for v in ([0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [1, 0, 0]))
+
+
+def _vec(*xyz) -> np.ndarray:
+    return np.array(xyz, np.float64)
+
+
+# ----------------------------------------------------------------------------- eyes
+
+
+def _rim(ctx):
+    """For the rim ring: the eye centre, its lateral axis, each vertex's elevation (degrees, in the
+    plane of gaze and up: turning about the lateral axis adds to it exactly) and a weight that is 1
+    in front of the eye and fades to 0 behind it."""
+    c, g, lat, up = eye()
+    q = ctx.P - c
+    elev = np.degrees(np.arctan2(q @ up, q @ g))
+    front = ss(-0.03, 0.06, q @ g)
+    return c, lat, elev, front
+
+
+def lids(k_up: float, k_low: float, meet: float = -6.0):
+    """Each rim vertex turns about the eye's lateral axis through its centre toward the elevation
+    `meet` (degrees): the upper rim (above it) by k_up of the way, the lower by k_low (negative
+    k: away from it). k = 1 for both closes the eye; corners, already at `meet`, stay."""
+
+    def f(ctx):
+        c, lat, elev, front = _rim(ctx)
+        k = np.where(elev > meet, k_up, k_low)
+        # turning about `lat` (toward the nose) by +a raises the elevation by a
+        ang = np.radians(k * (meet - elev)) * front
+        return ctx.turns(lat, c, ang)
+
+    return f
+
+
+def lids_main(k_up: float, k_low: float, meet: float = -6.0):
+    """As `lids`, but the animator imagines the turn at the rim's main points (top, corners, bottom)
+    and the rim between them easing as a line does: every vertex turns about the lateral axis through
+    the eye's centre, on an arc over the eyeball."""
+
+    def f(ctx):
+        c, lat, elev, front = _rim(ctx)
+        main = ctx.geometry.line.main
+        k = np.where(elev[main] > meet, k_up, k_low)
+        ang_main = np.radians(k * (meet - elev[main])) * front[main]
+        ang = ctx.geometry.interpolate(ang_main[:, None])[:, 0]
+        return ctx.turns(lat, c, ang)
+
+    return f
+
+
+def look(yaw_deg: float, pitch_deg: float):
+    """The eyeball ring turns: yaw about the vertical (+: toward +x), pitch about the lateral axis (+: up)."""
+
+    def f(ctx):
+        c, g, lat, up = eye()
+        if yaw_deg:
+            return ctx.turns(UP, c, np.full(len(ctx.P), np.radians(yaw_deg)))
+        return ctx.turns(lat, c, np.full(len(ctx.P), np.radians(pitch_deg)))
+
+    return f
+
+
+# ----------------------------------------------------------------------------- brows, cheeks, nose
+
+
+def uniform(d):
+    def f(ctx):
+        return ctx.moves(np.broadcast_to(np.asarray(d, np.float64), ctx.P.shape))
+
+    return f
+
+
+def main_moves(*d):
+    """Main points move by d[0..k-1] (3-vectors); see `TargetContext.at_main`."""
+
+    def f(ctx):
+        return ctx.at_main(np.array(d, np.float64))
+
+    return f
+
+
+def sym4(top, side_left, bottom):
+    """Mouth ring (upper middle, left corner, lower middle, right corner): the right corner mirrors the left."""
+    side_left = np.asarray(side_left, np.float64)
+    return main_moves(top, side_left, bottom, side_left * np.array([-1.0, 1.0, 1.0]))
+
+
+def sym3(left_end, middle):
+    """An open line across the middle (right end, middle, left end): the right end mirrors the left."""
+    left_end = np.asarray(left_end, np.float64)
+    return main_moves(left_end * np.array([-1.0, 1.0, 1.0]), middle, left_end)
+
+
+def jaw(angle_deg: float, corner_share: float = 0.25):
+    """The lower lip turns down about the hinge behind the mouth corners, most in the middle
+    (the corners by `corner_share` of it); the upper lip stays."""
+    hinge = _vec(0.0, 0.05, -0.05)
+
+    def f(ctx):
+        a = np.radians(angle_deg)
+        ang = ctx.geometry.interpolate(np.array([[0.0], [corner_share * a], [a], [corner_share * a]]))[:, 0]
+        return ctx.turns(OUT, hinge, ang)
+
+    return f
+
+
+Z = (0.0, 0.0, 0.0)
+
+
+# ----------------------------------------------------------------------------- head and body
+
+
+def head_turn(axis, pivot, deg: float, straight: bool = False):
+    """The head line turns about (pivot, axis); straight: each vertex goes straight to where the
+    turn takes it (a nod or a tilt of a few degrees, grown as translations of the ring's parts)."""
+
+    def f(ctx):
+        turned = ctx.turns(axis, pivot, np.full(len(ctx.P), np.radians(deg)))
+        if straight:
+            ctx.extra.pop("turn")
+            return ctx.moves(turned[:, -1])
+        return turned
+
+    return f
+
+
+def radial_main(amount: float, along=None):
+    """A closed ring's main points move away from their centre by `amount` (plus a shift); between
+    them the ring eases as a line does."""
+
+    def f(ctx):
+        m = ctx.P[ctx.geometry.line.main]
+        r = m - m.mean(axis=0)
+        r /= np.linalg.norm(r, axis=1, keepdims=True)
+        return ctx.at_main(amount * r + (0.0 if along is None else np.asarray(along)[None]))
+
+    return f
+
+
+NECK = _vec(0.0, -0.25, -0.05)
+HEAD_C = _vec(0.0, 0.05, -0.02)
+
+EYE_M = (0.04, 4.0, 0.1)       # lids: a thin band moves, so nothing behind the rim dips toward the ball
+BALL_M = (0.12, 2.0, 2.0)      # the eyeball turns as a whole (its back fades)
+BROW_M = (0.07, 2.0, 0.4)
+MOUTH_M = (0.09, 2.0, 0.4)
+JAW_M = (0.16, 2.0, 1.2)       # the chin and the sac go with the lower lip
+HEAD_M = (0.3, 2.0, 4.0)       # everything above the neck moves as one
+BODY_M = (0.45, 2.0, 3.0)      # the chest follows, the base stays
+
+L = "Left"
+R = "Right"
+
+SPECS: list[Spec] = [
+    # eyes: lids on the rim ring, S = 4 turns about the eye centre (they slide over the ball)
+    Spec("eyeBlinkLeft", "eye_l", lids(1.0, 1.0), "twist", None, EYE_M, (0.0, 1.0), "eyeBlinkRight", "lid", 700, 0.06),
+    Spec("eyeSquintLeft", "eye_l", lids(0.22, 0.5, -10.0), "twist", None, EYE_M, (0.0, 1.0), "eyeSquintRight", "lid", 500,
+         0.08),
+    Spec("eyeWideLeft", "eye_l", lids(-0.3, -0.12), "twist", None, EYE_M, (0.0, 1.0), "eyeWideRight", "lid", 500, 0.08),
+    # gaze: the eyeball ring turns; ARKit's In is toward the nose (-x for the left eye)
+    Spec("eyeLookInLeft", "gaze_h_l", look(-24.0, 0.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookInRight", None, 200),
+    Spec("eyeLookOutLeft", "gaze_h_l", look(24.0, 0.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookOutRight", None, 200),
+    Spec("eyeLookUpLeft", "gaze_v_l", look(0.0, 18.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookUpRight", None, 200),
+    Spec("eyeLookDownLeft", "gaze_v_l", look(0.0, -20.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookDownRight", None,
+         200),
+    # brows (brow_l: inner end, middle, outer end; brows: right outer end, forehead, left outer end)
+    Spec("browDownLeft", "brow_l", main_moves((-0.015, -0.045, 0.012), (-0.006, -0.035, 0.006), (0.0, -0.02, 0.0)),
+         "lift", None, BROW_M, (0.0, 1.2), "browDownRight"),
+    Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.006, 0.0), (0.004, 0.028, 0.003), (0.01, 0.055, 0.005)),
+         "pull", None, BROW_M, (0.0, 1.3), "browOuterUpRight"),
+    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.05, 0.012)), "lift", "linked", BROW_M, (-0.5, 1.5), "brow_raise_r"),
+    Spec("browInnerUp", "brows", sym3(Z, (0.0, 0.045, 0.01)), "mirror", "mirrored", BROW_M, (0.0, 1.3)),
+    Spec("brow_knit", "brows", sym3(Z, (0.0, -0.035, 0.015)), "mirror", "mirrored", BROW_M, (0.0, 1.2)),
+    # cheeks and nose (muzzle: right end, middle, left end)
+    Spec("cheekSquintLeft", "cheek_l", uniform(_vec(0.0, 0.035, -0.008)), "lift", "linked", BROW_M, (0.0, 1.2),
+         "cheekSquintRight"),
+    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.035, 0.0, 0.03)), "lift", "linked", (0.09, 2.0, 0.6), (0.0, 1.5),
+         "cheek_puff_r"),
+    Spec("cheekPuff", "muzzle", sym3((0.04, 0.0, 0.025), (0.0, 0.0, 0.02)), "mirror", "mirrored", (0.1, 2.0, 0.6),
+         (0.0, 1.5)),
+    Spec("cheek_suck", "muzzle", sym3((-0.035, 0.0, -0.01), Z), "mirror", "mirrored", (0.09, 2.0, 0.6), (0.0, 1.2)),
+    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.006, 0.03, -0.012)), "lift", "linked", (0.05, 2.0, 0.5), (0.0, 1.2),
+         "noseSneerRight"),
+    Spec("nostril_flare_l", "nose_l", radial_main(0.02), "bulge", None, (0.035, 2.0, 0.5), (0.0, 1.3), "nostril_flare_r",
+         None, 260),
+    # jaw and mouth on the mouth ring (upper middle, left corner, lower middle, right corner); the jaw's
+    # material carries the chin and the sac with the lower lip
+    Spec("jawOpen", "mouth", jaw(17.0), "pull", None, JAW_M, (-0.1, 1.25), None, "lip", 260),
+    Spec("jawForward", "mouth", sym4(Z, (0.0, 0.0, 0.012), (0.0, -0.004, 0.045)), "mirror", "mirrored", JAW_M,
+         (0.0, 1.0), None, "lip"),
+    Spec("jawLeft", "mouth", main_moves(Z, (0.018, 0.0, -0.004), (0.05, 0.0, 0.0), (0.018, 0.0, 0.004)), "pull", None,
+         JAW_M, (0.0, 1.0), "jawRight", "lip", 260),
+    Spec("mouthClose", "mouth", sym4((0.0, -0.006, 0.004), Z, (0.0, 0.008, 0.004)), "mirror", "mirrored", MOUTH_M,
+         (0.0, 1.0), None, "lip", 260),
+    Spec("mouthFunnel", "mouth", sym4((0.0, 0.025, 0.04), (-0.1, 0.0, 0.015), (0.0, -0.03, 0.04)), "mirror",
+         "mirrored", MOUTH_M, (0.0, 1.2), None, "lip", 260),
+    Spec("mouthPucker", "mouth", sym4((0.0, 0.0, 0.05), (-0.15, 0.005, 0.02), (0.0, 0.0, 0.05)), "mirror", "mirrored",
+         MOUTH_M, (-0.3, 1.2), None, "lip", 260),
+    Spec("mouthLeft", "mouth", uniform(_vec(0.045, 0.0, -0.005)), "lift", "linked", MOUTH_M, (0.0, 1.0), "mouthRight",
+         "lip"),
+    Spec("mouthSmileLeft", "mouth", main_moves((0.004, 0.008, 0.0), (0.015, 0.07, -0.03), (0.004, 0.004, 0.0), Z),
+         "pull", None, MOUTH_M, (-0.25, 1.3), "mouthSmileRight", "lip"),
+    Spec("mouthFrownLeft", "mouth", main_moves(Z, (-0.01, -0.06, 0.01), (0.0, -0.008, 0.0), Z), "pull", None, MOUTH_M,
+         (0.0, 1.2), "mouthFrownRight", "lip"),
+    Spec("mouthDimpleLeft", "mouth", main_moves(Z, (0.005, 0.01, -0.045), Z, Z), "pull", None, MOUTH_M, (0.0, 1.2),
+         "mouthDimpleRight", "lip"),
+    Spec("mouthStretchLeft", "mouth", main_moves((0.006, 0.0, 0.0), (0.045, -0.025, -0.01), (0.006, -0.006, 0.0), Z),
+         "pull", None, MOUTH_M, (0.0, 1.2), "mouthStretchRight", "lip"),
+    Spec("mouthPressLeft", "mouth", main_moves((0.0, -0.003, 0.0), (-0.012, 0.0, -0.012), (0.0, 0.004, 0.0), Z),
+         "pull", None, MOUTH_M, (0.0, 1.0), "mouthPressRight", "lip"),
+    Spec("mouthLowerDownLeft", "mouth", main_moves(Z, (0.0, -0.012, 0.0), (0.008, -0.032, 0.004), Z), "pull", None,
+         MOUTH_M, (0.0, 1.2), "mouthLowerDownRight", "lip"),
+    Spec("mouthUpperUpLeft", "mouth", main_moves((0.008, 0.028, 0.004), (0.0, 0.012, 0.0), Z, Z), "pull", None, MOUTH_M,
+         (0.0, 1.2), "mouthUpperUpRight", "lip"),
+    Spec("mouthRollLower", "mouth", sym4(Z, Z, (0.0, 0.006, -0.03)), "mirror", "mirrored", MOUTH_M, (0.0, 1.0), None,
+         "lip"),
+    Spec("mouthRollUpper", "mouth", sym4((0.0, -0.005, -0.03), Z, Z), "mirror", "mirrored", MOUTH_M, (0.0, 1.0), None,
+         "lip"),
+    Spec("mouthShrugLower", "mouth", sym4(Z, Z, (0.0, 0.012, 0.022)), "mirror", "mirrored", MOUTH_M, (0.0, 1.0), None,
+         "lip"),
+    Spec("mouthShrugUpper", "mouth", sym4((0.0, 0.022, 0.018), Z, Z), "mirror", "mirrored", MOUTH_M, (0.0, 1.0), None,
+         "lip"),
+    Spec("mouth_grin", "mouth", sym4((0.0, 0.01, 0.0), (0.04, 0.08, -0.035), (0.0, -0.015, 0.0)), "mirror", "mirrored",
+         MOUTH_M, (0.0, 1.3), None, "lip", 220),
+    # the throat sac
+    Spec("croak", "throat", uniform(_vec(0.0, -0.03, 0.085)), "lift", "linked", (0.13, 2.0, 1.2), (0.0, 1.5)),
+    Spec("throat_pulse", "throat", radial_main(0.03, along=_vec(0.0, -0.01, 0.03)), "mirror", "mirrored", (0.1, 2.0, 1.0),
+         (0.0, 1.5)),
+    Spec("gulp", "throat", uniform(_vec(0.0, 0.025, -0.04)), "lift", "linked", (0.12, 2.0, 1.0), (0.0, 1.2)),
+    # gestures: the head ring carries everything above the neck
+    Spec("head_turn_l", "head", head_turn(UP, HEAD_C, 16.0), "twist", "linked", HEAD_M, (-1.0, 1.0), "head_turn_r",
+         None, 200),
+    Spec("head_nod", "head", head_turn(OUT, NECK, 11.0, straight=True), "mirror", "mirrored", HEAD_M, (-0.5, 1.0), None,
+         None, 200),
+    Spec("head_up", "head", head_turn(OUT, NECK, -9.0, straight=True), "mirror", "mirrored", HEAD_M, (0.0, 1.0), None,
+         None, 200),
+    Spec("head_tilt_l", "head", head_turn(FWD, NECK, -10.0, straight=True), "free", None, HEAD_M, (-1.0, 1.0),
+         "head_tilt_r", None, 200),
+    Spec("body_lean_l", "head", uniform(_vec(0.08, -0.01, 0.0)), "lift", "linked", BODY_M, (-1.0, 1.0), "body_lean_r"),
+    Spec("body_lean_forward", "head", uniform(_vec(0.0, -0.025, 0.07)), "lift", "linked", BODY_M, (-0.5, 1.0)),
+    Spec("body_lean_back", "head", uniform(_vec(0.0, 0.0, -0.06)), "lift", "linked", BODY_M, (0.0, 1.0)),
+    Spec("bounce", "head", uniform(_vec(0.0, 0.06, 0.0)), "lift", "linked", BODY_M, (-0.5, 1.5)),
+    Spec("squash", "head", uniform(_vec(0.0, -0.05, 0.005)), "lift", "linked", BODY_M, (0.0, 1.2)),
+    Spec("shrug_l", "shoulder_l", uniform(_vec(0.0, 0.06, 0.0)), "lift", "linked", (0.14, 2.0, 1.5), (0.0, 1.2), "shrug_r"),
+]
+
+
+def mirror_name(name: str) -> str | None:
+    for spec in SPECS:
+        if spec.name == name:
+            return spec.mirror
+    return None
+
+
+def all_motion_names() -> list[str]:
+    out = []
+    for spec in SPECS:
+        out.append(spec.name)
+        if spec.mirror:
+            out.append(spec.mirror)
+    return out
