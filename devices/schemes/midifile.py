@@ -1,7 +1,10 @@
 """``midifile://take.mid?speed=1&loop=0&hires=``: a Standard MIDI File played with its timing.
 
 mido yields the messages with delta times in seconds (tempo applied); they are
-scheduled against the host clock divided by `speed` (0: as fast as possible)
+scheduled against the host clock divided by `speed` (0: as fast as possible):
+each against the start of its pass, never against the one before it, so
+lateness does not add up, and a loop's next pass starts one file length
+(mido's, end of track included) after the last one started,
 and decoded like a live port's bytes (``hires`` as for ``midi://``).
 """
 
@@ -33,7 +36,10 @@ class MidiFileDevice(Device):
         self.events: list | None = None  # (seconds from start, bytes)
         self.decoder = Midi(hires)
         self.index, self.t0 = 0, 0
+        self.length = 0.0  # seconds of one pass (the end of track)
         self.stale_after = None
+        self._clock = time.monotonic_ns  # the host clock and the wait on it (a virtual pair in tests)
+        self._sleep = self._stop.wait
 
     def _connect(self) -> None:
         if self.events is None:
@@ -48,21 +54,23 @@ class MidiFileDevice(Device):
                 if not msg.is_meta and msg.type != "sysex":
                     events.append((t, bytes(msg.bytes())))
             self.events = events
-        self.index, self.t0 = 0, time.monotonic_ns()
+            self.length = t
+        self.index, self.t0 = 0, self._clock()
 
     def _read(self) -> list:
         if self.index >= len(self.events):
             if not self.loop or not self.events:
                 raise EndOfStream(self.path)
-            self.index, self.t0 = 0, time.monotonic_ns()
+            self.index = 0
+            self.t0 = self.t0 + round(self.length / self.speed * 1e9) if self.speed > 0 else self._clock()
         t, data = self.events[self.index]
         if self.speed > 0:
-            wait = (self.t0 + t / self.speed * 1e9 - time.monotonic_ns()) / 1e9
-            if wait > 0 and (self._stop.wait(min(wait, 0.1)) or wait > 0.1):
+            wait = (self.t0 + t / self.speed * 1e9 - self._clock()) / 1e9
+            if wait > 0 and (self._sleep(min(wait, 0.1)) or wait > 0.1):
                 return []
         self.index += 1
         self.counters.bytes += len(data)
-        return self.decoder.feed(data, time.monotonic_ns())
+        return self.decoder.feed(data, self._clock())
 
 
 def make(url: URL, opts: dict, alias, store) -> MidiFileDevice:

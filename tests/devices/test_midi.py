@@ -100,6 +100,51 @@ def test_midifile_plays_with_its_timing(tmp_path, store, wait):
     assert [(c, round(v, 3)) for c, v, _ in got] == [("note.1.60", round(100 / 127, 3)), ("cc.1.1", round(64 / 127, 3)),
                                                       ("note.1.60", 0.0)]
     gaps = [(got[i + 1][2] - got[i][2]) / 1e9 for i in range(2)]
-    assert all(g >= 0.045 for g in gaps)  # never early; lateness is not asserted (shared CPUs)
+    assert all(g >= 0.045 for g in gaps)  # never early (lateness: the virtual-clock test below)
     fast = devices.open(f"midifile://{path}?speed=0", alias="mf2", store=store)
     assert fast.wait_ended(10) and fast.counters.samples == 3
+
+
+class VirtualClock:
+    """A clock that moves only when the device waits on it, each wait `late_ns` longer than asked
+    (a loaded machine's oversleep), so lateness can be measured exactly, not on the wall clock."""
+
+    def __init__(self, late_ns: int) -> None:
+        self.now = 10**12
+        self.late_ns = late_ns
+
+    def __call__(self) -> int:
+        return self.now
+
+    def sleep(self, seconds: float) -> bool:
+        self.now += round(seconds * 1e9) + self.late_ns
+        return False
+
+
+@pytest.mark.parametrize("speed", [1.0, 2.0])
+def test_midifile_lateness_does_not_add_up(tmp_path, speed):
+    """Bug: each pass of a looped file was scheduled from when the last one finished, so every
+    wait's oversleep added up (a long show drifts off its music); each event must be due at its
+    own time from the pass's start, and a pass one file length after the one before."""
+    mido = pytest.importorskip("mido")
+    mf = mido.MidiFile(ticks_per_beat=480)
+    track = mido.MidiTrack()
+    mf.tracks.append(track)
+    track.append(mido.MetaMessage("set_tempo", tempo=500000, time=0))  # 480 ticks = 0.5 s
+    for k, dt in enumerate([0, 48, 48, 336]):  # at 0, 0.05, 0.1 and 0.45 s (a wait over 0.1 s: in chunks)
+        track.append(mido.Message("control_change", control=1, value=k, time=dt))
+    track.append(mido.MetaMessage("end_of_track", time=240))  # the pass lasts 0.7 s
+    path = str(tmp_path / "loop.mid")
+    mf.save(path)
+    dev = devices.make(f"midifile://{path}?speed={speed}&loop=1", alias="mf")
+    clock = VirtualClock(late_ns=3_000_000)
+    dev._clock, dev._sleep = clock, clock.sleep
+    dev._connect()
+    t0 = clock.now
+    stamps = []
+    while len(stamps) < 12:  # three passes
+        stamps += [s.host_ns for s in dev._read()]
+    due = [t0 + round((p * 0.7 + t) / speed * 1e9) for p in range(3) for t in (0, 0.05, 0.1, 0.45)]
+    lateness = [s - d for s, d in zip(stamps, due)]
+    assert lateness[0] == 0 and max(lateness) <= 3_000_000  # at most one oversleep late, never more
+    assert min(lateness) >= 0  # never early

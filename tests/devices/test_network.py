@@ -35,7 +35,30 @@ def test_osc_messages_and_bundles_applied_as_a_unit(store, wait):
         s.sendto(oscwire.message("/after", 3.0), addr)
         assert wait(lambda: store.get("in.after") is not None)
         assert dev.counters.parse_errors == 1 and dev.counters.errors == 0
-        assert dev.rcvbuf_effective >= 4 << 20 or dev.rcvbuf_effective > 0
+
+
+def _rmem_max() -> int:
+    with open("/proc/sys/net/core/rmem_max") as f:
+        return int(f.read())
+
+
+@pytest.mark.parametrize("asked", [1 << 20, 3 << 20])
+def test_receive_buffer_is_what_was_asked_or_the_kernel_cap(asked, caplog):
+    """Bug: the old check (`>= 4 MiB or > 0`) passed whatever the socket got, even the 208 KiB default
+    that loses 90 % of a burst; the buffer must be the one asked for (root: SO_RCVBUFFORCE), or the
+    kernel's cap with a warning naming the sysctl."""
+    import logging
+    import os
+
+    with caplog.at_level(logging.WARNING, logger="mimesys.devices"):
+        with devices.open(f"osc://127.0.0.1:0?rcvbuf={asked}", alias="b") as dev:
+            assert dev.wait_connected(5) is DeviceState.LIVE
+            got = dev.rcvbuf_effective
+    if os.geteuid() == 0:
+        assert got == asked and not caplog.records
+    else:
+        assert got == min(asked, _rmem_max())
+        assert (got < asked) == any("net.core.rmem_max" in r.getMessage() for r in caplog.records)
 
 
 def test_vmc_apply_is_atomic_over_the_wire(store, wait):
