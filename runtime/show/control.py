@@ -39,8 +39,32 @@ from .pipeline import CONTROL
 log = logging.getLogger("mimesys.show")
 
 
-class ControlServer:
+class _Worker:
+    """A daemon thread running `_run` until `close()` (which `_stop` tells it)."""
+
+    name = "worker"
+
+    def _init_thread(self) -> None:
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2)
+
+    def _run(self) -> None:
+        raise NotImplementedError
+
+
+class ControlServer(_Worker):
     """A UDP OSC server thread feeding the store (``control.*`` channels) and the show's command queue."""
+
+    name = "control"
 
     def __init__(self, url: str, *, store, names: list[str], expressions: list[str], aliases: list[str],
                  commands: queue.SimpleQueue, state, on_samples=None):
@@ -69,17 +93,10 @@ class ControlServer:
             self.sock.close()
             raise ValueError(f"--control {url}: cannot listen on {self.addr[0]}:{self.addr[1]}: {exc}") from None
         self.sock.settimeout(0.1)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="control", daemon=True)
-
-    def start(self) -> "ControlServer":
-        self._thread.start()
-        return self
+        self._init_thread()
 
     def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(2)
+        super().close()
         self.sock.close()
 
     # -- the thread -----------------------------------------------------------
@@ -160,12 +177,14 @@ class ControlServer:
             pass
 
 
-class MappingWatcher:
+class MappingWatcher(_Worker):
     """Watches the mapping file; a change (in place, or saved by rename) is parsed off the render thread.
 
     A valid file is handed to the show as ``("mapping", Mapping)`` on its command queue; a broken one
     as ``("mapping-error", message)``, once per content, while the running mapping stays.
     """
+
+    name = "mapping-watch"
 
     def __init__(self, path: str, load, commands: queue.SimpleQueue, interval: float = 0.2):
         self.path = path
@@ -178,8 +197,7 @@ class MappingWatcher:
                 self._last_text = fh.read()
         except (OSError, UnicodeDecodeError):
             self._last_text = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="mapping-watch", daemon=True)
+        self._init_thread()
 
     def _stat(self):
         try:
@@ -187,15 +205,6 @@ class MappingWatcher:
             return (st.st_ino, st.st_mtime_ns, st.st_size)
         except OSError:
             return None
-
-    def start(self) -> "MappingWatcher":
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(2)
 
     def check(self, force: bool = False) -> None:
         sig = self._stat()

@@ -231,6 +231,16 @@ class Show:
         for d in self.devices:
             rec.add_device(d.alias, d.url)
         rec.write_message(SHOW_TOPIC, time.monotonic_ns(), json.dumps(self._show_info(__version__)).encode())
+        # a take punched in mid-show starts with the latest value of every channel, at its own stamp, so a
+        # fader that has not moved since is in the take too (a take opened at the start gets nothing here)
+        held: dict[str, list] = {}
+        from devices.base import Sample
+
+        for name, e in self.store.snapshot().values.items():
+            alias, _, channel = name.partition(".")
+            held.setdefault(alias, []).append(Sample(channel, e.value, e.host_ns))
+        for alias, samples in held.items():
+            rec.write(alias, sorted(samples, key=lambda x: x.host_ns))
         self.recorder = rec
         self.takes.append(path)
 
