@@ -21,7 +21,7 @@ def test_frog_demo_frames_are_shaded_with_the_blended_surfaces_normals():
     pooled, worst = [], 0.0
     for i in range(0, n_frames, 3):
         blender.update(tl.weight_vector(i / FPS, lib))
-        pos, nrm = blender.frame()
+        pos, nrm = blender.positions(), blender.normals()
         ref = reference_normals(pos, mesh.faces)
         changed = angles_deg(ref, mesh.normals) > 0.01  # the vertices whose shading moves this frame
         if changed.any():
