@@ -247,7 +247,8 @@ class Show:
     def _show_info(self, version: str) -> dict:
         info = {"rig": self.rig_name, "fps": self.fps, "motions": self.names, "devices": self.inputs,
                 "stale_after": {**{d.alias: d.stale_after for d in self.devices}, CONTROL: None, WINDOW: None},
-                "mirror": self.mirror, "mapping_source": str(getattr(self.mapping, "source", "")),
+                "mirror": self.mirror, "profile": self.profile,
+                "mapping_source": str(getattr(self.mapping, "source", "")),
                 "version": version}
         text = getattr(self.mapping, "text", None)
         if text is not None:

@@ -57,6 +57,8 @@ SHOW_SCHEMA = {
         "stale_after": {"type": "object", "additionalProperties": {"type": ["number", "null"]}},
         "mapping": {"type": "string", "description": "the mapping file's text"},
         "mapping_source": {"type": "string"},
+        "mirror": {"type": "boolean"},
+        "profile": {"type": ["string", "null"], "description": "the calibration profile laid over the mapping"},
         "version": {"type": "string"},
     },
     "required": ["fps", "motions"],
@@ -79,6 +81,7 @@ class ShowTake:
     info: dict = field(default_factory=dict)          # the /mimesys/show message ({} for plain takes)
     frame_ns: list[int] = field(default_factory=list)  # recorded frame times (log time, ns)
     frames: list[dict] = field(default_factory=list)   # recorded /mimesys/weights messages
+    changes: list[tuple[int, dict]] = field(default_factory=list)  # later /mimesys/show messages (hot reloads)
 
     @property
     def has_frames(self) -> bool:
@@ -90,11 +93,11 @@ def read_show_take(path: str) -> ShowTake:
 
     take = read_take(path)
     topics = getattr(take, "topics", {}) or {}
-    info: dict = {}
-    for _, data in topics.get(SHOW_TOPIC, [])[:1]:
-        info = json.loads(data)
+    shows = sorted(topics.get(SHOW_TOPIC, []), key=lambda m: m[0])
+    info = json.loads(shows[0][1]) if shows else {}
     recorded = sorted(topics.get(WEIGHTS_TOPIC, []), key=lambda m: m[0])
-    return ShowTake(take, info, [t for t, _ in recorded], [json.loads(d) for _, d in recorded])
+    return ShowTake(take, info, [t for t, _ in recorded], [json.loads(d) for _, d in recorded],
+                    [(t, json.loads(d)) for t, d in shows[1:]])
 
 
 def frame_times(st: ShowTake, fps: float | None) -> tuple[list[int], float]:
@@ -136,7 +139,7 @@ def _stale_after(st: ShowTake) -> dict:
             for alias, url in st.take.devices.items()}
 
 
-def replay_weights(st: ShowTake, state, times_ns: list[int]) -> np.ndarray:
+def replay_weights(st: ShowTake, state, times_ns: list[int], changes=()) -> np.ndarray:
     """(frames, K) weights of `state` (a WeightPipeline or MappingState) re-mapped from the take's samples.
 
     Frame i sees every sample logged at or before ``times_ns[i]``, and the devices
@@ -156,7 +159,10 @@ def replay_weights(st: ShowTake, state, times_ns: list[int]) -> np.ndarray:
     b = 0
     lost: set = set()
     out = []
+    changes = list(changes)  # [(log ns, pipeline)]: the mapping the show swapped in at that time
     for t in times_ns:
+        while changes and changes[0][0] <= t:
+            state = changes.pop(0)[1]
         while b < len(batches) and batches[b].log_ns <= t:
             batch = batches[b]
             now[0] = batch.log_ns - off
@@ -210,11 +216,19 @@ def take_timeline(rig, take_path: str, *, mapping_path: str | None = None, fps: 
             raise MimesysError("--recorded-weights renders the recorded frames: --fps cannot resample them")
         return TakeTimeline(recorded_weights(st, names), float(st.info.get("fps") or 30.0), list(st.frame_ns),
                             "recorded weights")
+    from .calibrate import apply_profile
+
     clamps = [m.clamp for m in rig.library]
+    profile = st.info.get("profile")
+
+    def recorded(text: str, where: str):
+        m = parse_mapping(text, names, source=f"{take_path} ({SHOW_TOPIC}{where})", clamps=clamps)
+        return apply_profile(m, profile) if profile else m
+
     if mapping_path:
         mapping = load_mapping(mapping_path, names, clamps=clamps)
     elif st.info.get("mapping") is not None:
-        mapping = parse_mapping(st.info["mapping"], names, source=f"{take_path} ({SHOW_TOPIC})", clamps=clamps)
+        mapping = recorded(st.info["mapping"], "")
     elif rig.file("mapping") is not None:
         mapping = load_mapping(rig.file("mapping"), names, clamps=clamps)
     else:
@@ -224,5 +238,12 @@ def take_timeline(rig, take_path: str, *, mapping_path: str | None = None, fps: 
         raise MimesysError(f"{take_path} holds no samples and no frames: nothing to render")
     from .pipeline import WeightPipeline
 
-    pipeline = WeightPipeline(mapping, names, clamps, mirror=bool(st.info.get("mirror", False)))
-    return TakeTimeline(replay_weights(st, pipeline, times), rate, times, str(mapping.source))
+    mirror = bool(st.info.get("mirror", False))
+    pipeline = WeightPipeline(mapping, names, clamps, mirror=mirror)
+    changes = []
+    if not mapping_path:  # the show reloaded its mapping: the replay swaps at the same moments
+        for t, info in st.changes:
+            if info.get("mapping") is not None:
+                changes.append((t, WeightPipeline(recorded(info["mapping"], f" at {t}"), names, clamps,
+                                                  mirror=mirror)))
+    return TakeTimeline(replay_weights(st, pipeline, times, changes), rate, times, str(mapping.source))

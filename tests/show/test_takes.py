@@ -86,3 +86,39 @@ def test_replayed_take_remaps_to_the_recorded_weights(tmp_path):
     np.testing.assert_allclose(again, live, atol=1e-6, rtol=0)
     twice = replay_weights(st, WeightPipeline(m, lib.names, clamps), st.frame_ns)
     assert hashlib.sha256(again.tobytes()).digest() == hashlib.sha256(twice.tobytes()).digest()
+
+
+def test_a_take_with_a_hot_reloaded_mapping_replays_with_each_mapping_in_its_time(tmp_path):
+    """Catches: a replay that re-maps a whole take with its first mapping when the show swapped in an
+    edited one mid-take (the re-render then differs from the show after the edit)."""
+    from runtime.rig import load_rig
+    from runtime.show.takes import take_timeline
+    from tests.show.rig_dirs import make_rig
+
+    text = MAPPING.replace('[[motion]]\nname = "m0"', '[[motion]]\nname = "m3"\ninput = "glove.ring"\n\n'
+                                                    '[[motion]]\nname = "m0"')
+    rig = load_rig(str(make_rig(tmp_path / "rig", n_motions=6, mapping=text)))
+    names = rig.library.names
+    clamps = [m.clamp for m in rig.library]
+    edited = parse_mapping(text.replace('input = "glove.ring"', 'input = "1 - glove.ring"'), names,
+                           source="edited.toml", clamps=clamps)
+    take = tmp_path / "reload.mcap"
+    show = Show(rig.mesh, rig.library, parse_mapping(text, names, clamps=clamps), inputs=parse_mapping(
+        text, names).devices, outputs=[], fps=30, record=str(take), live_line=False)
+    live = []
+
+    def on_frame(f):
+        live.append(f.weights.copy())
+        if len(live) == 20:
+            show.commands.put(("mapping", edited))
+
+    show.on_frame.append(on_frame)
+    show.start().run(1.5)
+    show.close()
+    live = np.array(live)
+    tl = take_timeline(rig, str(take))
+    np.testing.assert_allclose(tl.weights, live, atol=1e-6, rtol=0)
+    first_only = take_timeline(rig, str(take), mapping_path=str(rig.file("mapping")))
+    k3 = names.index("m3")
+    assert np.abs(first_only.weights[:20] - live[:20]).max() < 1e-6      # the same before the edit
+    assert np.abs(first_only.weights[25:, k3] - live[25:, k3]).max() > 0.05  # and the edit mattered
