@@ -1,6 +1,6 @@
 """Mapping files: device channels -> Basic Motion weights, compiled once, evaluated per frame.
 
-A mapping file (TOML, DESIGN.md "Mapping file")::
+A mapping file (TOML; docs/show.md and the README describe it)::
 
     [devices]                       # alias = URL; the CLI's --input ALIAS=URL overrides or adds
     glove = "serial:///dev/ttyUSB0?protocol=5dt"
