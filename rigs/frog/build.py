@@ -4,6 +4,7 @@
     motions.glb    the Basic Motion library: the recorded sessions replayed (``replay``)
     rig.toml       name, files, symmetry, material defaults, Active Lines
     sessions.csv   the recorded evolution sessions (copied: ``mimesys evolve frog --replay``)
+    weather.mcap   the weather report: a 60 s take of the studio's devices (``weather``)
     mapping*.toml  performance mappings (copied from this folder)
     demo.csv       the bundled performance timeline (copied from this folder)
 
@@ -42,7 +43,8 @@ def _rig_toml(lines: dict[str, tuple[list[int], bool]], n_vertices: int, n_faces
         'mesh = "frog.glb"',
     ]
     if library:
-        out += ['library = "motions.glb"', 'mapping = "mapping.toml"', 'sessions = "sessions.csv"']
+        out += ['library = "motions.glb"', 'mapping = "mapping.toml"', 'sessions = "sessions.csv"',
+                'take = "weather.mcap"        # the weather report (rigs/frog/weather.py)']
     out += [
         'symmetry = { axis = "x", center = 0.0 }',
         "",
@@ -85,6 +87,9 @@ def build(out_dir: Path, library: bool = True) -> None:
 
     rig = load_rig(out)  # the mesh as read back from frog.glb: what `mimesys evolve --replay` sees
     build_library(rig, out / "sessions.csv", out / "motions.glb")
+    from .weather import write_take
+
+    write_take(out / "weather.mcap")
 
 
 def main(argv: list[str] | None = None) -> int:
