@@ -174,6 +174,11 @@ def cmd_demo(args) -> int:
     from .timeline import read_timeline
 
     rig = load_rig(bundled_rig("frog"))
+    take = rig.file("take")
+    if take is not None and take.exists():  # the Frog performs its weather report
+        from .show.cli import demo_performance
+
+        return demo_performance(args, rig, str(take))
     tl = read_timeline(rig.file("timeline") or rig.directory / "demo.csv")
     library = rig.library
     weights_at = lambda t: tl.weight_vector(t, library)  # noqa: E731

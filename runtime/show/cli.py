@@ -178,6 +178,52 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def demo_performance(args, rig, take: str) -> int:
+    """``mimesys demo`` on a rig with a take: the show performs it (window), or renders it (video).
+
+    In a window the take's devices replay live (``replay://TAKE?device=ALIAS&loop=1``) into a real
+    show through the rig's mapping; without one the same take is re-mapped offline on its own clock
+    (every frame, deterministic) into the demo's video and contact sheet.
+    """
+    from pathlib import Path
+
+    from devices.take import read_take
+
+    from ..commands import DEMO_SHEET, DEMO_VIDEO, _progress, _report
+    from ..playback import render_timeline
+    from ..render import display_available
+    from .loop import Show
+    from .takes import take_timeline
+
+    recorded = read_take(take)
+    outputs = args.output or (["window://"] if display_available() else [f"video://{DEMO_VIDEO}"])
+    print(f"the Frog: {rig.mesh.n_vertices} vertices, {len(rig.library)} Basic Motions, performing "
+          f"{Path(take).name} ({recorded.duration_s:.0f} s: {', '.join(recorded.devices)})")
+    if "window://" in outputs:
+        inputs = {a: f"replay://{take}?device={a}&loop=1" for a in recorded.devices}
+        mapping = load_show_mapping(rig, None, inputs)
+        show = Show(rig.mesh, rig.library, mapping, inputs=inputs, outputs=outputs, fps=args.fps, size=args.size,
+                    blend=args.blend, msaa=args.msaa, supersample=args.supersample, rig_name=rig.name,
+                    title=f"Mimesys — {rig.name}: the weather report")
+        try:
+            show.start()
+            stats = show.run(args.duration)
+        finally:
+            stats = show.close()
+        js = stats.to_json()
+        print(f"window: {js['frames']} frames in {js['seconds']:.1f} s = {js['fps']:.1f} frames/s, "
+              f"{js['dropped']} dropped; blend {show.backend_description}")
+        return 0
+    timeline = take_timeline(rig, take, fps=args.fps)
+    duration = min(args.duration, timeline.duration) if args.duration is not None else timeline.duration
+    sheet = Path(DEMO_SHEET).resolve() if any(u.startswith("video://") for u in outputs) else None
+    report = render_timeline(rig.mesh, rig.library, timeline.weights_at, duration=duration, fps=timeline.fps,
+                             outputs=outputs, size=args.size, blend=args.blend, contact_sheet=sheet,
+                             on_frame=_progress, msaa=args.msaa, supersample=args.supersample)
+    _report(report, "demo")
+    return 0
+
+
 def cmd_render_take(args) -> int:
     """``mimesys render RIG TAKE.mcap``: replay a take offline, deterministically."""
     from ..commands import _progress, _report
