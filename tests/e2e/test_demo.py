@@ -21,6 +21,7 @@ def test_demo_writes_a_video_in_which_the_face_moves(tmp_path):
     sheet = tmp_path / "frog-demo-contact.png"
     assert video.is_file() and sheet.is_file()
     assert f"wrote {video}" in r.stdout
+    assert "performing weather.mcap" in r.stdout  # the weather report take, through the show's mapping
     assert "blend: cpu" in r.stdout or "blend: gpu" in r.stdout
     assert "renderer:" in r.stdout and "frames/s" in r.stdout
     with av.open(str(video)) as container:
