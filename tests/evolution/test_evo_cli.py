@@ -51,9 +51,11 @@ def test_evolve_auto_prints_the_result_and_fills_the_session(rig_dir, mouth_mate
     assert (again["individuals"], again["error_rel"]) == (out["individuals"], out["error_rel"])
 
 
-def test_evolve_errors_are_one_line_and_exit_2(rig_dir, tmp_path, capsys):
+def test_evolve_errors_are_one_line_and_exit_2(rig_dir, tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)        # with a display the studio would open
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert main(["evolve", str(rig_dir)]) == 2
-    assert "studio is not built yet" in capsys.readouterr().err
+    assert "needs a display" in capsys.readouterr().err
     assert main(["evolve", str(rig_dir), "--auto", "--line", "brow", "--target", "x.obj"]) == 2
     err = capsys.readouterr().err
     assert "no line named 'brow'" in err and len(err.strip().splitlines()) == 1
