@@ -28,6 +28,7 @@ from typing import Callable
 
 from . import oscwire
 from .base import ChannelStore, Sample
+from .soak import soak  # noqa: F401  (``mimesys bench soak``; lives in its own module)
 
 RCVBUF = 16 << 20  # the same buffer as our osc:// default, for both receivers
 

@@ -73,6 +73,15 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--messages", type=int, default=20000, help="messages per burst")
     p.set_defaults(func=_guarded("bench ingest", cmd_bench_ingest))
 
+    p = bench_sub.add_parser("soak", help="4 wire-level devices at 1 kHz into a store and a take, for minutes")
+    p.add_argument("--minutes", type=float, default=10.0)
+    p.add_argument("--rate", type=float, default=1000.0, help="frames per second of each device")
+    p.add_argument("--devices", type=int, default=4, help="how many of 5dt, fastrak, vmc, osc")
+    p.add_argument("--fps", type=float, default=60.0, help="the frame loop's rate")
+    p.add_argument("--take", metavar="TAKE.mcap", help="keep the recorded take here")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_guarded("bench soak", cmd_bench_soak))
+
 
 # -- devices ------------------------------------------------------------------
 def cmd_devices(args: argparse.Namespace) -> int:
@@ -251,6 +260,18 @@ def cmd_bench_ingest(args: argparse.Namespace) -> int:
     from .bench import run
 
     result = run(messages=args.messages)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for k, v in result.items():
+            print(f"{k}: {v}")
+    return 0
+
+
+def cmd_bench_soak(args: argparse.Namespace) -> int:
+    from .soak import soak
+
+    result = soak(args.minutes, rate=args.rate, devices=args.devices, fps=args.fps, take=args.take)
     if args.json:
         print(json.dumps(result, indent=2))
     else:

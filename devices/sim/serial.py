@@ -120,6 +120,7 @@ class PtyDevice:
         self.performer = Performer(kind, seed)
         frame(protocol, self.performer.values(0.0), 0)  # an unknown protocol fails here
         self.sent = 0
+        self.unsent = 0  # frames the line could not take (nobody read the port)
         self.commands = bytearray()
         self.master = self.slave = -1
         self.streaming = False
@@ -257,5 +258,7 @@ class PtyDevice:
                             k = self.sent
                             if self._write(self._frame(k)):
                                 self.sent += 1
+                            else:
+                                self.unsent += 1  # the host did not read: lost on the line
             except OSError:
                 self._stop.wait(0.01)  # unplugged between select and read
