@@ -232,11 +232,53 @@ def carry_parts(mesh, line, d):
     return LineDistances(surface=surface, space=d.space, method=d.method)
 
 
+def _half_distances(mesh, line, twin: np.ndarray, method: str):
+    """Distances of a line that is its own mirror image: solved from its vertices on the frog's left
+    (x >= 0) only, the others' rows reflected from their twins', so they are mirror-exact and half
+    the heat solves are saved. Cached on disk per (mesh, line, method) like `line_distances`."""
+    import os
+
+    from evolution.distances import LineDistances, space_distances, surface_distances
+    from runtime.rig import cache_dir
+
+    verts = line.vertices
+    pos = {int(v): i for i, v in enumerate(verts.tolist())}
+    partner = np.array([pos[int(t)] for t in twin[verts]])
+    left = np.flatnonzero(mesh.vertices[verts, 0] >= 0.0)
+    path = cache_dir() / "evolution" / f"half-{mesh.content_hash[:24]}-{line.key}-{method}-v1.npz"
+    surface_left = None
+    if path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if np.array_equal(z["sources"], verts[left]):
+                    surface_left = z["surface"]
+        except (OSError, ValueError, KeyError):
+            surface_left = None  # a damaged cache file is recomputed and replaced
+    if surface_left is None:
+        surface_left = surface_distances(mesh, verts[left], method).astype(np.float32)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.stem}.tmp{os.getpid()}.npz")
+        np.savez(tmp, surface=surface_left, sources=verts[left])
+        os.replace(tmp, path)
+    space_left = space_distances(mesh, verts[left])
+    row = np.full(len(verts), -1)
+    row[left] = np.arange(len(left))
+    surface = np.empty((len(verts), mesh.n_vertices), np.float32)
+    space = np.empty_like(surface)
+    for i in range(len(verts)):
+        if row[i] >= 0:
+            surface[i], space[i] = surface_left[row[i]], space_left[row[i]]
+        else:  # a vertex on the right: its twin's row, reflected
+            surface[i] = surface_left[row[partner[i]]][twin]
+            space[i] = space_left[row[partner[i]]][twin]
+    return LineDistances(surface=surface, space=space, method=method)
+
+
 def distances_for(mesh, lines: dict, symmetry: dict | None, method: str = "heat", carry: set | None = None) -> dict:
     """LineDistances per line name. A line that is the mirror image of another (vertex for vertex)
-    gets that line's distances reflected; a line that is its own mirror image gets its distances
-    averaged with their reflection. So mirrored genomes give motions that are mirror images up to
-    float32 rounding, and half the heat solves are saved."""
+    gets that line's distances reflected; a line that is its own mirror image is solved from its
+    left half and reflected (`_half_distances`). So mirrored genomes give motions that are mirror
+    images up to float32 rounding, and half the heat solves are saved."""
     from evolution.distances import LineDistances, line_distances
 
     twin = _twin(mesh, symmetry) if symmetry else None
@@ -256,13 +298,10 @@ def distances_for(mesh, lines: dict, symmetry: dict | None, method: str = "heat"
             out[name] = LineDistances(surface=np.ascontiguousarray(src.surface[:, twin]),
                                       space=np.ascontiguousarray(src.space[:, twin]), method=src.method)
             continue
-        d = line_distances(mesh, L, method)
         if twin is not None and mirror_name == name:
-            pos = {int(v): i for i, v in enumerate(L.vertices.tolist())}
-            perm = np.array([pos[int(t)] for t in twin[L.vertices]])
-            surface = 0.5 * (d.surface + d.surface[perm][:, twin])
-            space = 0.5 * (d.space + d.space[perm][:, twin])
-            d = LineDistances(surface=surface.astype(np.float32), space=space.astype(np.float32), method=d.method)
+            d = _half_distances(mesh, L, twin, method)
+        else:
+            d = line_distances(mesh, L, method)
         if carry and name in carry:
             d = carry_parts(mesh, L, d)
         out[name] = d

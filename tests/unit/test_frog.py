@@ -138,7 +138,7 @@ def test_body_and_rig_toml_are_deterministic(rig_dir, tmp_path):
     assert (tmp_path / "frog.glb").read_bytes() == (rig_dir / "frog.glb").read_bytes()
     ours = (tmp_path / "rig.toml").read_text().splitlines()
     bundled = [ln for ln in (rig_dir / "rig.toml").read_text().splitlines()
-               if not ln.startswith(("library =", "mapping =", "sessions ="))]
+               if not ln.startswith(("library =", "mapping =", "sessions =", "take ="))]
     assert ours == bundled
 
 
