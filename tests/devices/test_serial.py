@@ -42,9 +42,9 @@ def want(protocol: str, v: dict, url: str) -> dict:
     if protocol == "fastrak":
         return {f"s1.{c}": (v[f"s1.{c}"], 1e-6) for c in ("x", "y", "z", "qw", "qx", "qy", "qz")}
     rng = 144 if "range=144" in url else 36  # flock: 14 bits of a 16-bit word reach the host
-    az, el, _ = _euler(v)
+    az, el, roll = _euler(v)
     return {**{f"s1.{c}": (v[f"s1.{c}"], 4 * rng / 32768 * INCH) for c in "xyz"},
-            "s1.az": (az, 4 * 180 / 32768), "s1.el": (el, 4 * 180 / 32768), "s1.roll": (0.0, 4 * 180 / 32768)}
+            "s1.az": (az, 4 * 180 / 32768), "s1.el": (el, 4 * 180 / 32768), "s1.roll": (roll, 4 * 180 / 32768)}
 
 
 def _match(frame: dict, expect: dict) -> bool:
