@@ -379,10 +379,12 @@ def test_the_frog_mapping_loads_as_shipped_and_drives_every_motion():
     st = m.state(use_numba=PATH["numba"])
     now = [0]
     store = ChannelStore(clock=lambda: now[0])
-    perf = {a: Performer(u.split("://")[1].split("?")[0], seed=1) for a, u in m.devices.items()
-            if u.startswith("sim://")}
+    from urllib.parse import parse_qs, urlsplit
+
+    perf = {a: Performer(urlsplit(u).netloc, seed=int(parse_qs(urlsplit(u).query).get("seed", ["0"])[0]))
+            for a, u in m.devices.items() if u.startswith("sim://")}  # the performers the shipped URLs name
     frames = []
-    for k in range(90):
+    for k in range(300):  # 10 s: the slowest simulated movements (0.1 Hz) get through their range
         t = k / 30
         for alias, p in perf.items():
             store.update(alias, [Sample(c, v, round(t * S)) for c, v in p.values(t).items()])
