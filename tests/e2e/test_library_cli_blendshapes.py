@@ -104,15 +104,28 @@ def test_linear_combinations(imported):
     assert worst <= 1e-5 * d_max
 
 
+def _node_linear(node: dict) -> np.ndarray:
+    """The 3x3 linear part of a glTF node's TRS, from the spec: R(quaternion x, y, z, w) · S."""
+    x, y, z, w = node.get("rotation", [0, 0, 0, 1])
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return r @ np.diag(node.get("scale", [1, 1, 1]))
+
+
 def test_the_gltf_itself_reads_as_the_same_library(imported, morph_cube):
+    """Catches: the glTF's targets read other than the exporter wrote them, or its node transform
+    (a rotation and a scale of 100 in this Unity export) left off its targets."""
     from runtime.library import read_library
 
     d, _, _, d_max = imported
-    direct = read_library(morph_cube)  # names from the Unity exporter's accessor names
-    ours = read_library(d / "lib.glb")
+    direct = read_library(morph_cube)  # names from the Unity exporter's accessor names, placed by its node
+    ours = read_library(d / "lib.glb")  # from the raw mesh-space accessors
     assert direct.names == ours.names
+    node = json.loads(morph_cube.read_text())["nodes"][0]
+    linear = _node_linear(node)
     for a, b in zip(direct, ours):
-        np.testing.assert_allclose(a.dense(24), b.dense(24), rtol=0, atol=1e-6 * d_max)
+        np.testing.assert_allclose(a.dense(24), b.dense(24) @ linear.T, rtol=0, atol=1e-6 * d_max * 100)
 
 
 def test_through_mimesys_render_positions(imported):
