@@ -28,7 +28,7 @@ __all__ = ["build", "build_body", "line_anchors", "LINE_NAMES", "SESSIONS", "COP
 HERE = Path(__file__).resolve().parent
 SESSIONS = HERE / "sessions.csv"
 CARRY = ("head",)  # lines whose motions move the whole head, eyeballs included
-COPIED = ("mapping.toml", "mapping-arkit.toml", "mapping-desk.toml", "demo.csv", "sessions.csv")
+COPIED = ("mapping.toml", "mapping-arkit.toml", "mapping-desk.toml", "mapping-weather.toml", "demo.csv", "sessions.csv")
 
 
 def build_body() -> B.FrogBody:

@@ -8,7 +8,9 @@
 - ``mapping-arkit.toml``: an ARKit phone over VMC (every ARKit-named motion follows the
   face with no entry; the Head bone turns the head), emotions on the window's keys 1-8;
 - ``mapping-desk.toml``: a MIDI pad/fader desk alone (a Korg nanoKONTROL2 layout: faders
-  ride gestures and the throat, the pads of a nanoPAD on the same port fire the emotions).
+  ride gestures and the throat, the pads of a nanoPAD on the same port fire the emotions);
+- ``mapping-weather.toml``: mapping.toml without devices or face tracker, for performing the
+  weather report take (its devices come from the take).
 """
 
 from __future__ import annotations
@@ -217,7 +219,40 @@ def desk_text() -> str:
     return DESK_HEAD + MARKER + "\n\n" + emotions(lambda n: f"desk.note.1.{EMOTION_NOTES[n]}")
 
 
-FILES = {"mapping.toml": mapping_text, "mapping-arkit.toml": arkit_text, "mapping-desk.toml": desk_text}
+WEATHER_HEAD = """# The weather report (weather.mcap in this directory) performed through the studio's mapping:
+# mapping.toml with the take's three recorded devices instead of live ones, and no face tracker.
+# The take's path is relative to where perform runs: from elsewhere pass the full path, e.g.
+#   T=$(python -c "from rigs.frog.weather import weather_take_path; print(weather_take_path())")
+#   mimesys perform frog --mapping mapping-weather.toml --input glove=replay://$T?device=glove \\
+#       --input body=replay://$T?device=body --input desk=replay://$T?device=desk
+# Written by make_mappings.py from mapping.toml.
+
+[devices]
+glove = "replay://weather.mcap?device=glove"
+body  = "replay://weather.mcap?device=body"
+desk  = "replay://weather.mcap?device=desk"
+
+[auto]
+glove = "off"
+body  = "off"
+desk  = "off"
+"""
+
+
+def weather_text() -> str:
+    import re
+
+    text = mapping_text()
+    motions = text[text.index("# ----------------------------------------------------------------- the face puppeteer"):]
+    # no face tracker in the take: "max(glove.thumb, face.jawOpen)" reads the glove alone
+    motions = re.sub(r"(?:max|min)\((glove\.\w+), [^()]*face\.\w+\)", r"\1", motions)
+    if "face." in motions:
+        raise ValueError("mapping-weather.toml: an input still reads the face tracker")
+    return WEATHER_HEAD + "\n" + motions
+
+
+FILES = {"mapping.toml": mapping_text, "mapping-arkit.toml": arkit_text, "mapping-desk.toml": desk_text,
+         "mapping-weather.toml": weather_text}
 
 
 def write(directory: Path = HERE) -> None:

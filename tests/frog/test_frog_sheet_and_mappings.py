@@ -13,7 +13,7 @@ from runtime.rig import load_rig
 
 ROOT = Path(__file__).resolve().parents[2]
 FROG = ROOT / "rigs" / "frog"
-MAPPINGS = ("mapping.toml", "mapping-arkit.toml", "mapping-desk.toml")
+MAPPINGS = ("mapping.toml", "mapping-arkit.toml", "mapping-desk.toml", "mapping-weather.toml")
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +70,9 @@ def test_mapping_files_load_against_the_library(rig, name):
         assert m.devices["face"].startswith("vmc://")
     if name == "mapping-desk.toml":
         assert m.devices["desk"].startswith("midi://")
+    if name == "mapping-weather.toml":
+        assert set(m.devices) == {"glove", "body", "desk"} and "face." not in text
+        assert all(u.startswith("replay://weather.mcap?device=") for u in m.devices.values())
 
 
 def test_mapping_expression_tables_are_what_make_mappings_writes(tmp_path):

@@ -108,10 +108,11 @@ def test_the_weather_is_generated_deterministically(tmp_path, rig):
 def test_the_frog_performs_the_weather_through_its_mapping(rig):
     """Catches a take the shipped mapping does not turn into the story (aliases or channels that do not
     match, expressions that never rise, a head that never turns to the map): the show's own take
-    replay, frame by frame at 10 fps, through mapping.toml and its expressions."""
+    replay, frame by frame at 10 fps, through mapping-weather.toml (mapping.toml without devices of
+    its own) and its expressions."""
     from runtime.show.takes import take_timeline
 
-    tl = take_timeline(rig, str(rig.file("take")), fps=10.0)
+    tl = take_timeline(rig, str(rig.file("take")), mapping_path=str(rig.directory / "mapping-weather.toml"), fps=10.0)
     lib = rig.library
     w = tl.weights
     assert 59.0 <= tl.duration <= 61.0 and np.isfinite(w).all()
@@ -132,3 +133,23 @@ def test_the_frog_performs_the_weather_through_its_mapping(rig):
     assert np.ptp(jaw[speaking]) > 0.3 and jaw[140:150].max() < 0.3  # visemes open and close the mouth
     moved = [lib.names[k] for k in range(len(lib)) if np.ptp(w[:, k]) > 0.05]
     assert len(moved) >= 40
+
+
+@pytest.mark.slow
+def test_perform_plays_the_weather_take_live(rig, tmp_path):
+    """Catches a take the live show cannot play (replay:// aliases that do not meet the mapping's
+    channels, a stale device): `mimesys perform` with the take's three devices as its inputs, 5 s of
+    it, and the greeting's smile and first words are in the recorded weights."""
+    from runtime.cli import main
+    from runtime.show.takes import read_show_take, recorded_weights
+
+    show = tmp_path / "show.mcap"
+    take = rig.file("take")
+    inputs = [x for a in ("glove", "body", "desk") for x in ("--input", f"{a}=replay://{take}?device={a}")]
+    assert main(["perform", "frog", "--mapping", str(rig.directory / "mapping-weather.toml"), *inputs,
+                 "--duration", "5", "--quiet", "--output", "null://", "--record", str(show)]) == 0
+    w = recorded_weights(read_show_take(str(show)), rig.library.names)
+    lib = rig.library
+    assert len(w) > 20  # frames (how many depends on the machine's load, not on the take)
+    assert w[:, lib.index("mouthSmileLeft")].max() > 0.5  # happy, from the desk's pad
+    assert np.ptp(w[:, lib.index("jawOpen")]) > 0.3        # "good evening": the visemes

@@ -65,7 +65,7 @@ def twin(mesh):
 def test_rig_directory_is_complete(rig_dir, rig):
     """Catches a build that leaves out a file the rig names or a user needs (mappings, sessions)."""
     for name in ("frog.glb", "motions.glb", "rig.toml", "mapping.toml", "mapping-arkit.toml", "mapping-desk.toml",
-                 "demo.csv", "sessions.csv"):
+                 "mapping-weather.toml", "demo.csv", "sessions.csv", "weather.mcap"):
         assert (rig_dir / name).is_file(), name
     assert rig.name == "frog"
     assert rig.symmetry == {"axis": "x", "center": 0.0}
