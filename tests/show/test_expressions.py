@@ -164,3 +164,39 @@ def test_a_groups_resting_member_never_mutes_the_live_mouth():
     w = _run(pipe, store, clock, events, [0.0, 0.1, 0.2])
     np.testing.assert_allclose(w[:, 4], [0.6, 0.0, 0.6])  # live jaw, blended out while "oo" is up, live again
     np.testing.assert_allclose(w[:, 5], [0.0, 1.0, 0.0])
+
+
+def test_threshold_trigger_with_hysteresis_and_a_window_key():
+    """Catches: a threshold trigger that chatters around its threshold (no hysteresis), one that never
+    lets go, and window keys (window.key.NAME samples) not firing their expression."""
+    motions = '[[motion]]\nname = "jaw_open"\ninput = "glove.index"\n'
+    exprs = ('[[expression]]\nname = "grab"\nweights = { smile_l = 1.0 }\ntrigger = "glove.index > 0.7"\n'
+             'hysteresis = 0.1\nattack = 0\nrelease = 0\n'
+             '[[expression]]\nname = "h"\nweights = { brow_up = 0.5 }\ntrigger = "key:h"\nattack = 0\nrelease = 0\n')
+    pipe, store, clock = _pipeline(exprs, motions, devices='glove = "serial:///dev/null?protocol=5dt"\n')
+    values = [0.5, 0.72, 0.65, 0.61, 0.59, 0.75, 0.2]
+    events = {0.1 * i: [("glove", "index", v)] for i, v in enumerate(values)}
+    events[0.2] = events[0.2] + [("window", "key.h", 1.0)]
+    events[0.4] = events[0.4] + [("window", "key.h", 0.0)]
+    w = _run(pipe, store, clock, events, [0.1 * i for i in range(len(values))])
+    np.testing.assert_allclose(w[:, 0], [0, 1, 1, 1, 0, 1, 0])  # held down to 0.6, not 0.7
+    np.testing.assert_allclose(w[:, 3], [0, 0, 0.5, 0.5, 0, 0, 0])
+
+
+def test_mirror_swaps_left_and_right_motions_of_the_live_input_only():
+    """Catches: --mirror leaving a performer's left smile on the character's left, or mirroring the
+    expression presets (which are the character's own)."""
+    names = ["mouthSmileLeft", "mouthSmileRight", "brow_raise_l", "brow_raise_r", "jawOpen"]
+    text = ('[devices]\nface = "vmc://127.0.0.1:1"\ndesk = "midi://d"\n'
+            '[[motion]]\nname = "brow_raise_l"\ninput = "face.browOuterUpLeft"\n'
+            '[[expression]]\nname = "wink"\nweights = { brow_raise_l = 0.3 }\ntrigger = "desk.note.1.1"\n'
+            'attack = 0\nrelease = 0\nmode = "max"\n')
+    m = parse_mapping(text, names)
+    clock = Clock()
+    store = ChannelStore(clock=clock, stamp=True)
+    pipe = WeightPipeline(m, names, mirror=True)
+    store.update("face", [Sample("mouthSmileLeft", 0.8, 0), Sample("browOuterUpLeft", 0.6, 0)])
+    store.update("desk", [Sample("note.1.1", 1.0, 0)])
+    clock.at(0.5)
+    w = pipe.evaluate(store.snapshot())
+    np.testing.assert_allclose(w, [0.0, 0.8, 0.3, 0.6, 0.0])
