@@ -195,10 +195,14 @@ class Counters:
 
 
 def finite(value: Value) -> bool:
-    """True when a sample value (a float or a tuple of floats) holds no NaN or infinity."""
-    if isinstance(value, tuple):
-        return all(map(math.isfinite, value))
-    return math.isfinite(value)
+    """True when a sample value (a float or a tuple of floats) holds no NaN or infinity
+    (False for anything that is no number at all: it cannot be stored either)."""
+    try:
+        if isinstance(value, tuple):
+            return all(map(math.isfinite, value))
+        return math.isfinite(value)
+    except TypeError:
+        return False
 
 
 Listener = Callable[[str, list], None]

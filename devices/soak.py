@@ -14,12 +14,14 @@ while a frame loop at `fps` takes a snapshot per frame and hands it to
 - ``rss_mb_start`` (after a warm-up), ``rss_mb_end``, ``rss_mb_max`` and a trace
   every ``trace_s`` seconds: memory must stay flat;
 - ``max_frame_gap_ms`` (the longest time between two frame starts; the budget is
-  two periods), ``frame_gap_p99_ms``, ``fps`` (frames / seconds);
+  two periods), ``frame_gap_p99_ms``, ``fps`` (frames / seconds), the gaps over
+  budget (when, how long) and the garbage collector's pauses beside them;
 - ``cpu_s``: this process's CPU time over the run; ``take_mb``; errors.
 """
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import select
@@ -67,7 +69,8 @@ def _senders(kinds: list[str], links: dict, ports: dict, rate: float) -> None:
                 s.streaming = False
         else:
             s.stop()
-    print(json.dumps({kind: [s.sent, getattr(s, "unsent", 0)] for kind, s in sims.items()}), flush=True)
+    print(json.dumps({kind: [s.sent, getattr(s, "unsent", 0), getattr(s, "partial", 0)]
+                      for kind, s in sims.items()}), flush=True)
     sys.stdin.readline()  # the host has closed its ports: unplug
     for s in sims.values():
         if isinstance(s, PtyDevice):
@@ -77,11 +80,45 @@ def _senders(kinds: list[str], links: dict, ports: dict, rate: float) -> None:
 _CHILD = "import json, sys; from devices.soak import _senders; _senders(*json.loads(sys.argv[1]))"
 
 
-def _percentile(values: list[float], q: float) -> float:
-    if not values:
+class _Gaps:
+    """Frame gaps in 0.1 ms bins up to 2 s (fixed memory: a list of gaps would itself grow)."""
+
+    BIN = 1e-4
+
+    def __init__(self) -> None:
+        self.bins = [0] * 20001
+        self.n = 0
+        self.max = 0.0
+
+    def add(self, gap: float) -> None:
+        self.bins[min(int(gap / self.BIN), len(self.bins) - 1)] += 1
+        self.n += 1
+        self.max = max(self.max, gap)
+
+    def percentile(self, q: float) -> float:
+        want, seen = q * self.n, 0
+        for k, c in enumerate(self.bins):
+            seen += c
+            if seen >= want and c:
+                return (k + 1) * self.BIN
         return 0.0
-    v = sorted(values)
-    return v[min(len(v) - 1, int(q * len(v)))]
+
+
+class _GcPauses:
+    """The collector's pauses (gc.callbacks): count and longest, per generation."""
+
+    def __init__(self) -> None:
+        self.t0 = 0.0
+        self.count = [0, 0, 0]
+        self.max_ms = [0.0, 0.0, 0.0]
+
+    def __call__(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self.t0 = time.perf_counter()
+        else:
+            g = info["generation"]
+            self.count[g] += 1
+            self.max_ms[g] = max(self.max_ms[g], (time.perf_counter() - self.t0) * 1e3)
 
 
 def soak(minutes: float, rate: float = 1000, devices: int = 4, consumer: Callable | None = None,
@@ -143,8 +180,11 @@ def soak(minutes: float, rate: float = 1000, devices: int = 4, consumer: Callabl
             if d.wait_connected(10) is not DeviceState.LIVE:
                 raise RuntimeError(f"{k} did not come up: {d.state.value} ({d.last_error})")
         period = 1.0 / fps
-        gaps: list[float] = []
-        late: list[tuple[float, float]] = []  # (s since start, gap ms) of every gap over two periods
+        gaps = _Gaps()
+        late: list[tuple[float, float]] = []  # (s since start, gap ms) of the first gaps over two periods
+        late_count = 0
+        pauses = _GcPauses()
+        gc.callbacks.append(pauses)
         trace: list[tuple[float, float]] = []
         frames = consumer_errors = 0
         rss_start = None
@@ -159,9 +199,11 @@ def soak(minutes: float, rate: float = 1000, devices: int = 4, consumer: Callabl
             if now >= end:
                 break
             if prev is not None:
-                gaps.append(now - prev)
+                gaps.add(now - prev)
                 if now - prev > 2 * period:
-                    late.append((round(now - start, 3), round((now - prev) * 1e3, 1)))
+                    late_count += 1
+                    if len(late) < 100:
+                        late.append((round(now - start, 3), round((now - prev) * 1e3, 1)))
             prev = now
             snap = store.snapshot()
             if consumer is not None:
@@ -183,6 +225,7 @@ def soak(minutes: float, rate: float = 1000, devices: int = 4, consumer: Callabl
                 time.sleep(delay)
         elapsed = time.monotonic() - start
         cpu = time.process_time() - cpu0
+        gc.callbacks.remove(pauses)
         rss_end = rss_mb()
         sent = ask("stop", 30) or {}
         _settle(devs)
@@ -202,9 +245,10 @@ def soak(minutes: float, rate: float = 1000, devices: int = 4, consumer: Callabl
             proc.wait()
     per = {}
     for k, d in devs.items():
-        n, unsent = sent.get(k, (0, 0))
+        n, unsent, partial = sent.get(k, (0, 0, 0))
         expected = (n + unsent) * CHANNELS_PER_FRAME  # unsent: made by the device, never seen by the show
-        per[k] = {"url": d.url, "sent_frames": n, "unsent_frames": unsent, "samples": d.counters.samples,
+        per[k] = {"url": d.url, "sent_frames": n, "unsent_frames": unsent, "partial_frames": partial,
+                  "samples": d.counters.samples,
                   "lost_samples": expected - d.counters.samples, "parse_errors": d.counters.parse_errors,
                   "errors": d.counters.errors, "reconnects": d.counters.reconnects}
     result.update({
@@ -214,10 +258,11 @@ def soak(minutes: float, rate: float = 1000, devices: int = 4, consumer: Callabl
         "rss_mb_end": round(rss_end, 1),
         "rss_mb_max": round(max([r for _, r in trace] + [rss_end]), 1),
         "rss_mb_trace": trace,
-        "max_frame_gap_ms": round(max(gaps, default=0.0) * 1e3, 2),
-        "frame_gap_p99_ms": round(_percentile(gaps, 0.99) * 1e3, 2),
+        "max_frame_gap_ms": round(gaps.max * 1e3, 2),
+        "frame_gap_p99_ms": round(gaps.percentile(0.99) * 1e3, 2),
         "frame_budget_ms": round(2e3 / fps, 2),
-        "over_budget": late[:50], "over_budget_count": len(late),
+        "over_budget": late, "over_budget_count": late_count,
+        "gc_pauses": {"count": pauses.count, "max_ms": [round(m, 2) for m in pauses.max_ms]},
         "frames": frames, "fps": round(frames / elapsed, 2), "target_fps": fps,
         "cpu_s": round(cpu, 1), "elapsed_s": round(elapsed, 1),
         "recorded_samples": sum(rec.counts.values()), "recorder_errors": rec.errors,

@@ -121,6 +121,7 @@ class PtyDevice:
         frame(protocol, self.performer.values(0.0), 0)  # an unknown protocol fails here
         self.sent = 0
         self.unsent = 0  # frames the line could not take (nobody read the port)
+        self.partial = 0  # of those, frames cut off mid-way (the host sees a broken frame)
         self.commands = bytearray()
         self.master = self.slave = -1
         self.streaming = False
@@ -228,11 +229,20 @@ class PtyDevice:
         return data
 
     def _write(self, data: bytes) -> bool:
+        """Write a whole frame or none of it: a device does not send half a frame because the
+        host is slow. The line (the pty's buffer) full: the frame is lost, False."""
         try:
-            os.write(self.master, data)
+            if not select.select([], [self.master], [], 0)[1]:
+                return False  # nobody reads: the frame is lost on the line, as on a real port
+            n = os.write(self.master, data)
+            while n < len(data):  # a partial write: finish the frame once the line drains a little
+                if not select.select([], [self.master], [], 0.05)[1]:
+                    self.partial += 1
+                    return False
+                n += os.write(self.master, data[n:])
             return True
         except (BlockingIOError, OSError):
-            return False  # nobody reads: the bytes are lost on the line, as on a real port
+            return False
 
     def _run(self) -> None:
         period = 1.0 / self.rate
