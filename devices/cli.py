@@ -73,6 +73,8 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--messages", type=int, default=20000, help="messages per burst")
     p.set_defaults(func=_guarded("bench ingest", cmd_bench_ingest))
 
+    if "soak" in bench_sub.choices:  # the show's soak (runtime.show.cli) runs these devices into a whole show
+        return
     p = bench_sub.add_parser("soak", help="4 wire-level devices at 1 kHz into a store and a take, for minutes")
     p.add_argument("--minutes", type=float, default=10.0)
     p.add_argument("--rate", type=float, default=1000.0, help="frames per second of each device")

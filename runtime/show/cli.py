@@ -62,6 +62,19 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--supersample", type=float, default=None, metavar="F")
     p.set_defaults(func=cmd_bench_latency)
 
+    p = bench_sub.add_parser("soak", help="a show on the Frog fed by 4 wire-level devices at 1 kHz, for minutes")
+    p.add_argument("--minutes", type=float, default=10.0)
+    p.add_argument("--rate", type=float, default=1000.0, help="frames per second of each device")
+    p.add_argument("--fps", type=float, default=60.0)
+    p.add_argument("--size", default="640x360")
+    p.add_argument("--supersample", type=float, default=None, metavar="F")
+    p.add_argument("--take", metavar="TAKE.mcap", help="keep the recorded take here")
+    p.add_argument("--devices-only", action="store_true",
+                   help="no show: the devices into a store and a take, with a bare frame loop")
+    p.add_argument("--devices", type=int, default=4, help="with --devices-only: how many of 5dt, fastrak, vmc, osc")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_bench_soak)
+
 
 def parse_inputs(items: list[str]) -> dict[str, str]:
     from devices.cli import parse_inputs as parse
@@ -238,6 +251,28 @@ def cmd_render_take(args) -> int:
                              fps=timeline.fps, outputs=args.output, size=args.size, blend=args.blend,
                              positions_path=args.positions, on_frame=_progress)
     _report(report, "render")
+    return 0
+
+
+def cmd_bench_soak(args) -> int:
+    import json
+
+    from ..commands import _size
+
+    if args.devices_only:
+        from devices.soak import soak as devices_soak
+
+        result = devices_soak(args.minutes, rate=args.rate, devices=args.devices, fps=args.fps, take=args.take)
+    else:
+        from .soak import soak
+
+        result = soak(args.minutes, rate=args.rate, fps=args.fps, size=_size(args.size),
+                      supersample=args.supersample, take=args.take)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for k, v in result.items():
+            print(f"{k}: {v}")
     return 0
 
 

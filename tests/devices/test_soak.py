@@ -45,7 +45,7 @@ def test_soak_feeds_every_frame_to_the_consumer_and_loses_nothing(tmp_path):
 def test_bench_soak_cli_prints_the_report():
     """Bug: `mimesys bench soak --json` missing or printing something a script cannot read."""
     pytest.importorskip("runtime.cli")
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "bench", "soak", "--minutes", "0.03",
+    r = subprocess.run([sys.executable, "-m", "runtime.cli", "bench", "soak", "--devices-only", "--minutes", "0.03",
                         "--rate", "100", "--devices", "2", "--json"], cwd=ROOT, capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
