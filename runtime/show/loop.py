@@ -42,7 +42,6 @@ from .takes import SHOW_SCHEMA, SHOW_SCHEMA_NAME, SHOW_TOPIC, WEIGHTS_SCHEMA, WE
     encode_frame
 
 log = logging.getLogger("mimesys.show")
-_KEEP = 1_000_000  # samples kept per statistic before thinning (memory stays flat in long shows)
 
 
 @dataclass
@@ -360,9 +359,7 @@ class Show:
             self.recorder.write_message(WEIGHTS_TOPIC, start, encode_frame(k, t, self.names, w, lost))
         st = self.stats
         st.frames += 1
-        st.frame_ms.append((output_ns - start) / 1e6)
-        if len(st.frame_ms) > _KEEP:
-            del st.frame_ms[::2]
+        st.frame_ms.add((output_ns - start) / 1e6)
         frame = Frame(k, snap, w, start, weights_ns, output_ns)
         for cb in self.on_frame:
             cb(frame)
@@ -466,11 +463,9 @@ class Show:
             self._state = state
 
     def _input_ages(self, snap: Snapshot, last_seq: int) -> None:
-        ages = self.stats.input_to_frame_ms
         taken = snap.taken_ns
-        ages.extend((taken - e.host_ns) / 1e6 for e in snap.values.values() if e.seq > last_seq)
-        if len(ages) > _KEEP:
-            del ages[::2]
+        self.stats.input_to_frame_ms.extend([(taken - e.host_ns) / 1e6 for e in snap.values.values()
+                                             if e.seq > last_seq])
 
     def _poll_window(self) -> bool:
         w = self.window

@@ -21,6 +21,47 @@ def percentiles(values, qs=(50, 99)) -> dict:
     return {f"p{q}": round(float(np.percentile(a, q)), 3) for q in qs}
 
 
+class Histogram:
+    """Percentiles of a stream of durations (ms) in fixed memory: 2,400 log-spaced bins from 1 µs to
+    100 s (0.8 % wide), so an hours-long show's statistics cost what a minute's do."""
+
+    EDGES = np.geomspace(1e-3, 1e5, 2401)
+
+    def __init__(self):
+        self.counts = np.zeros(len(self.EDGES) + 1, np.int64)  # + under- and overflow
+        self.n = 0
+        self.max = 0.0
+
+    def add(self, ms: float) -> None:
+        self.counts[np.searchsorted(self.EDGES, ms)] += 1
+        self.n += 1
+        if ms > self.max:
+            self.max = ms
+
+    def extend(self, values) -> None:
+        a = np.asarray(values, np.float64)
+        if a.size:
+            np.add.at(self.counts, np.searchsorted(self.EDGES, a), 1)
+            self.n += a.size
+            self.max = max(self.max, float(a.max()))
+
+    def __len__(self) -> int:
+        return self.n
+
+    def percentile(self, q: float) -> float | None:
+        if not self.n:
+            return None
+        k = int(np.searchsorted(np.cumsum(self.counts), q / 100 * self.n, side="left"))
+        if k == 0:
+            return float(self.EDGES[0])
+        if k >= len(self.EDGES):
+            return self.max
+        return float(np.sqrt(self.EDGES[k - 1] * self.EDGES[k]))  # the bin's geometric middle
+
+    def summary(self, qs=(50, 99)) -> dict:
+        return {f"p{q}": None if self.percentile(q) is None else round(self.percentile(q), 3) for q in qs}
+
+
 @dataclass
 class ShowStats:
     """What a show counts. Times in ms; `frame_ms` is snapshot → frame handed to the outputs."""
@@ -29,8 +70,8 @@ class ShowStats:
     frames: int = 0
     dropped: int = 0
     seconds: float = 0.0
-    frame_ms: list = field(default_factory=list)
-    input_to_frame_ms: list = field(default_factory=list)
+    frame_ms: Histogram = field(default_factory=Histogram)
+    input_to_frame_ms: Histogram = field(default_factory=Histogram)
     max_gap_ms: float = 0.0
     nonfinite_inputs: int = 0
     output_dropped: int = 0
@@ -49,8 +90,8 @@ class ShowStats:
             "fps": round(self.fps, 3),
             "fps_target": self.fps_target,
             "seconds": round(self.seconds, 3),
-            "frame_ms": percentiles(self.frame_ms),
-            "input_to_frame_ms": percentiles(self.input_to_frame_ms),
+            "frame_ms": self.frame_ms.summary(),
+            "input_to_frame_ms": self.input_to_frame_ms.summary(),
             "max_frame_gap_ms": round(self.max_gap_ms, 3),
             "nonfinite_inputs": self.nonfinite_inputs,
             "output_dropped_frames": self.output_dropped,

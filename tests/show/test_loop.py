@@ -184,3 +184,22 @@ def test_an_input_that_can_never_open_is_reported_and_the_show_goes_on(tmp_path)
     assert seen[-1][1] == pytest.approx(0.7) and seen[-1][0] == 0
     assert stats.devices["glove"]["state"] == "failed"
     assert any("glove" in w and "ttyNOPE" in w and "goes on" in w for w in stats.warnings), stats.warnings
+
+
+def test_show_statistics_hold_their_percentiles_in_fixed_memory():
+    """Catches: per-frame statistics kept in growing lists (an hours-long show's memory grows with
+    them), or percentiles from the fixed bins more than a bin's width off the exact ones."""
+    from runtime.show.stats import Histogram
+
+    rng = np.random.default_rng(3)
+    values = rng.lognormal(mean=2.5, sigma=0.6, size=20000)  # frame times around 12 ms
+    h = Histogram()
+    size = h.counts.nbytes
+    h.extend(values[:10000])
+    for v in values[10000:]:
+        h.add(float(v))
+    assert h.counts.nbytes == size and len(h) == 20000
+    for q in (50, 99):
+        exact = np.percentile(values, q)
+        assert abs(h.percentile(q) / exact - 1) < 0.01, (q, h.percentile(q), exact)
+    assert h.max == values.max()
