@@ -99,20 +99,18 @@ class Fastrak(Decoder):
             end = self._ascii_end(buf)
             if end is None:
                 break
-            if end > 0:  # an ASCII record
+            if end > 0:  # text up to a CR LF: an ASCII record, unless no output list makes it
                 try:
                     vals = [float(x) for x in bytes(buf[3:end - 2]).split()]
                 except ValueError:
                     vals = []
                 names = {3: (), 6: _EULER, 7: _QUAT}.get(len(vals))
-                if names is None or not all(map(math.isfinite, vals)):
-                    self.errors += 1  # a whole line, CR LF to CR LF, that no output list makes
-                    self._skip(end)
+                if names is not None and all(map(math.isfinite, vals)):
+                    del buf[:end]
+                    self.ascii_records += 1
+                    self._emit(st, names, vals, t_ns, out)
                     continue
-                del buf[:end]
-                self.ascii_records += 1
-                self._emit(st, names, vals, t_ns, out)
-                continue
+                # else a binary record whose first float bytes read as text and CR LF (0x0D 0x0A)
             size = 3 + self._binary.size
             if len(buf) < size + 1:
                 break
@@ -124,7 +122,7 @@ class Fastrak(Decoder):
             vals = self._binary.unpack_from(buf, 3)
             if term == 0 or not all(math.isfinite(v) for v in vals):
                 self.errors += 1
-                self._skip(1)
+                self._skip(end if end > 0 else 1)  # a broken text line goes whole, CR LF to CR LF
                 continue
             del buf[:size + term]
             self._emit(st, self.orient, vals, t_ns, out)

@@ -190,7 +190,17 @@ def test_fastrak_ascii_power_up_records():
                                "s2.x": 0.0254, "s2.y": 0.0508, "s2.z": -0.0762,
                                "s2.qw": 0.7071, "s2.qx": 0.0, "s2.qy": -0.7071, "s2.qz": 0.0})
     assert d.ascii_records == 2 and d.errors == 0 and d.dropped == 0
-    assert d.feed(b"01  1.00  2.00\r\n") == [] and d.errors == 1  # two values: no output list gives that
+    bad = b"01  1.00  2.00\r\n"  # two values: no output list gives that (nor is it a binary record)
+    assert vals(d.feed(bad + euler)) == vals(Fastrak().feed(euler)) and d.errors == 1
+
+
+def test_fastrak_binary_record_whose_floats_start_with_cr_lf():
+    """Bug: found by the 10-minute soak - a binary record whose first float begins 0x0D 0x0A was
+    taken for an empty ASCII record and lost (11 records in 600,000)."""
+    rec = bytes.fromhex("3031200d0a21c138ed5f42ea3e3bc11af5683fbeb2d2bd2018d9bd715cc6be20")
+    d = Fastrak()
+    x = struct.unpack("<f", rec[3:7])[0]
+    assert vals(d.feed(rec + rec))["s1.x"] == pytest.approx(x * 0.0254) and d.errors == 0 and d.frames == 2
 
 
 def test_fastrak_binary_with_cr_lf_and_euler():
