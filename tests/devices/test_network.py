@@ -135,12 +135,13 @@ def test_address_in_use_at_start_fails_once(wait):
 
 def test_rebind_after_a_loss_is_retried_until_the_port_is_free(wait):
     """Bug: a transient failure (the port taken while the device reconnects) must not end the device."""
-    dev = devices.open("osc://127.0.0.1:0", alias="x")
+    dev = devices.make("osc://127.0.0.1:0", alias="x")
+    dev.retry_min = dev.retry_max = 0.5  # a window to take the port while the device is down
+    dev.open()
     blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         assert dev.wait_connected(5) is DeviceState.LIVE
         port = dev.address[1]
-        dev.retry_min = dev.retry_max = 0.5  # a window to take the port while the device is down
         feed = dev.decoder.feed
 
         def boom(data, t):
