@@ -148,18 +148,26 @@ def test_rebind_after_a_loss_is_retried_until_the_port_is_free(wait):
             dev.decoder.feed = feed
             raise RuntimeError("socket went away")
 
-        dev.decoder.feed = boom
-        sender().sendto(oscwire.message("/a", 1.0), ("127.0.0.1", port))
-        assert wait(lambda: dev.state is DeviceState.LOST)
-        blocker.bind(("127.0.0.1", port))
-        assert wait(lambda: dev.counters.errors >= 3)  # the loss, then rebinds that failed
+        for attempt in range(5):  # a loaded machine may let the device rebind before we take the port: again
+            dev.decoder.feed = boom
+            sender().sendto(oscwire.message("/a", 1.0), ("127.0.0.1", port))
+            assert wait(lambda: dev.state is DeviceState.LOST)
+            try:
+                blocker.bind(("127.0.0.1", port))
+                break
+            except OSError:
+                assert wait(lambda: dev.state is DeviceState.LIVE)
+        else:
+            pytest.fail("could not take the port while the device was down, in 5 tries")
+        errors = dev.counters.errors
+        assert wait(lambda: dev.counters.errors >= errors + 2)  # rebinds that failed
         assert dev.state is DeviceState.LOST and "Address already in use" in dev.last_error
         assert dev.failure is None
         blocker.close()
         assert wait(lambda: dev.state is DeviceState.LIVE)
         sender().sendto(oscwire.message("/ok", 1.0), ("127.0.0.1", port))
         assert wait(lambda: dev.store.get("x.ok") is not None)
-        assert dev.counters.reconnects == 1
+        assert dev.counters.reconnects == attempt + 1
     finally:
         blocker.close()
         dev.close()
