@@ -51,7 +51,7 @@ def synthetic_mapping(n: int) -> tuple[str, list[str], list[tuple[float, float]]
         kind = i % 10
         f, g = ARKIT52[i % 52], _GLOVE[i % len(_GLOVE)]
         bone = _BONES[i % len(_BONES)]
-        cc = f"desk.cc.0.{i % 16}"
+        cc = f"desk.cc.{1 + i % 16}.{i % 120}"
         if kind < 4:
             body = f'input = "max(glove.{g}, face.{f})"\nrange = [0.1, 0.9]\ncurve = "smoothstep"\n' \
                    f'filter = "one_euro:min_cutoff=1.0,beta=0.02"'
