@@ -258,25 +258,25 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 # -- bench --------------------------------------------------------------------
-def cmd_bench_ingest(args: argparse.Namespace) -> int:
-    from .bench import run
-
-    result = run(messages=args.messages)
-    if args.json:
+def print_report(result: dict, as_json: bool) -> int:
+    """A benchmark's result: JSON for scripts, or one ``key: value`` line each; returns 0."""
+    if as_json:
         print(json.dumps(result, indent=2))
     else:
         for k, v in result.items():
             print(f"{k}: {v}")
     return 0
+
+
+def cmd_bench_ingest(args: argparse.Namespace) -> int:
+    from .bench import run
+
+    result = run(messages=args.messages)
+    return print_report(result, args.json)
 
 
 def cmd_bench_soak(args: argparse.Namespace) -> int:
     from .soak import soak
 
     result = soak(args.minutes, rate=args.rate, devices=args.devices, fps=args.fps, take=args.take)
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        for k, v in result.items():
-            print(f"{k}: {v}")
-    return 0
+    return print_report(result, args.json)

@@ -255,7 +255,7 @@ def cmd_render_take(args) -> int:
 
 
 def cmd_bench_soak(args) -> int:
-    import json
+    from devices.cli import print_report
 
     from ..commands import _size
 
@@ -268,25 +268,15 @@ def cmd_bench_soak(args) -> int:
 
         result = soak(args.minutes, rate=args.rate, fps=args.fps, size=_size(args.size),
                       supersample=args.supersample, take=args.take)
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        for k, v in result.items():
-            print(f"{k}: {v}")
-    return 0
+    return print_report(result, args.json)
 
 
 def cmd_bench_latency(args) -> int:
-    import json
+    from devices.cli import print_report
 
     from ..commands import _size
     from .bench import latency
 
     result = latency(seconds=args.seconds, fps=args.fps, size=_size(args.size), blend=args.blend,
                      supersample=args.supersample)
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        for k, v in result.items():
-            print(f"{k}: {v}")
-    return 0
+    return print_report(result, args.json)
