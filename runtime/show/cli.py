@@ -172,13 +172,15 @@ def cmd_perform(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
+    from pathlib import Path
+
     from ..rig import cache_dir, load_rig
     from . import calibrate
 
     rig = load_rig(args.rig)
     inputs = parse_inputs(args.input)
     path = mapping_path(rig, args.mapping)
-    if cache_dir() in __import__("pathlib").Path(path).resolve().parents:
+    if cache_dir().resolve() in Path(path).resolve().parents:
         raise MimesysError(f"{rig.name} is a bundled rig: its mapping is rebuilt from the package. Copy it "
                            f"(cp {path} my-mapping.toml) and calibrate that: --mapping my-mapping.toml")
     if args.rest < 0 or args.range <= 0:

@@ -338,9 +338,10 @@ class Show:
                     if any(snap.stale(n) for n in self.mapping.entries[i].refs):
                         vals[i] = np.nan
                 cap.add(vals)
-        for layer in self.layers:
-            layer(snap, w, t)
-        np.nan_to_num(w, copy=False, nan=0.0, posinf=0.0, neginf=0.0)  # a layer's fault never reaches the mesh
+        if self.layers:  # the pipeline's weights are finite; an extra layer's fault never reaches the mesh
+            for layer in self.layers:
+                layer(snap, w, t)
+            np.nan_to_num(w, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
         weights_ns = time.monotonic_ns()
         self.blender.update(w)
         if self.renderer is not None:
@@ -355,7 +356,7 @@ class Show:
             sender.send_frame(k, t, w)
         output_ns = time.monotonic_ns()
         if self.recorder is not None:
-            lost = getattr(snap, "_lost", ())
+            lost = snap._lost
             self.recorder.write_message(WEIGHTS_TOPIC, start, encode_frame(k, t, self.names, w, lost))
         st = self.stats
         st.frames += 1
@@ -517,13 +518,10 @@ class Show:
 
     def _watch_devices(self) -> None:
         """Report each device that failed for good once; the show goes on with the others."""
-        failed = getattr(DeviceState, "FAILED", None)
         for d in self.devices:
-            if d.alias in self._reported:
-                continue
-            if failed is not None and d.state is failed:
+            if d.state is DeviceState.FAILED and d.alias not in self._reported:
                 self._reported.add(d.alias)
-                msg = f"input {d.alias} ({d.url}) cannot open: {d.last_error}; the show goes on without it"
+                msg = f"input {d.alias} ({d.url}) cannot open: {d.failure}; the show goes on without it"
                 self.stats.warnings.append(msg)
                 log.error(msg)
 
@@ -535,8 +533,7 @@ class Show:
         for d in self.devices:
             d.close()
         st.devices = {d.alias: {**device_stats(d), "state": states[d.alias]} for d in self.devices}
-        st.nonfinite_inputs = self.pipeline.nonfinite + sum(
-            int(getattr(d.counters, "nonfinite", 0)) for d in self.devices)
+        st.nonfinite_inputs = self.pipeline.nonfinite + sum(d.counters.nonfinite for d in self.devices)
         outs, self.frame_outputs = self.frame_outputs, []
         for out in outs:
             if aborted:

@@ -94,7 +94,6 @@ class WeightPipeline:
         self.perm = mirror_permutation(self.names) if mirror else None
         c = np.asarray(clamps if clamps is not None else [(0.0, 1.0)] * len(self.names), np.float64)
         self.lo, self.hi = c[:, 0], c[:, 1]
-        self.mute_channels = {}
 
     @property
     def nonfinite(self) -> int:

@@ -113,12 +113,9 @@ class ShowStats:
 def device_stats(dev) -> dict:
     c = dev.counters
     out = {"state": dev.state.value, "samples": c.samples, "parse_errors": c.parse_errors,
-           "reconnects": c.reconnects, "errors": c.errors, "url": dev.url}
+           "reconnects": c.reconnects, "errors": c.errors, "nonfinite": c.nonfinite, "url": dev.url}
     if dev.last_error:
         out["last_error"] = dev.last_error
-    for extra in ("nonfinite",):
-        if hasattr(c, extra):
-            out[extra] = getattr(c, extra)
     return out
 
 

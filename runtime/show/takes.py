@@ -92,7 +92,7 @@ def read_show_take(path: str) -> ShowTake:
     from devices.take import read_take
 
     take = read_take(path)
-    topics = getattr(take, "topics", {}) or {}
+    topics = take.topics
     shows = sorted(topics.get(SHOW_TOPIC, []), key=lambda m: m[0])
     info = json.loads(shows[0][1]) if shows else {}
     recorded = sorted(topics.get(WEIGHTS_TOPIC, []), key=lambda m: m[0])
@@ -147,7 +147,7 @@ def replay_weights(st: ShowTake, state, times_ns: list[int], changes=()) -> np.n
     monotonic time (log time minus the take's offset), so every time difference the
     mapping and the envelopes take is the one the live show took, to the bit.
     """
-    off = getattr(st.take, "monotonic_offset_ns", None) or 0
+    off = st.take.monotonic_offset_ns or 0  # None: a take from before takes had one
     now = [0]
     store = ChannelStore(clock=lambda: now[0], stamp=True)
     for alias, s in _stale_after(st).items():
