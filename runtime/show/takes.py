@@ -221,8 +221,9 @@ def take_timeline(rig, take_path: str, *, mapping_path: str | None = None, fps: 
     clamps = [m.clamp for m in rig.library]
     profile = st.info.get("profile")
 
-    def recorded(text: str, where: str):
-        m = parse_mapping(text, names, source=f"{take_path} ({SHOW_TOPIC}{where})", clamps=clamps)
+    def recorded(text: str, where: str):  # with the show's devices: some came from --input, not the file
+        m = parse_mapping(text, names, source=f"{take_path} ({SHOW_TOPIC}{where})", clamps=clamps,
+                          aliases=st.info.get("devices") or None)
         return apply_profile(m, profile) if profile else m
 
     if mapping_path:

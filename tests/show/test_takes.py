@@ -122,3 +122,26 @@ def test_a_take_with_a_hot_reloaded_mapping_replays_with_each_mapping_in_its_tim
     k3 = names.index("m3")
     assert np.abs(first_only.weights[:20] - live[:20]).max() < 1e-6      # the same before the edit
     assert np.abs(first_only.weights[25:, k3] - live[25:, k3]).max() > 0.05  # and the edit mattered
+
+
+def test_a_take_re_renders_when_its_devices_came_from_the_command_line(tmp_path):
+    """Catches: the recorded mapping re-parsed without the show's --input aliases, so a mapping whose
+    devices were all given on the command line could not render its own take ("unknown device")."""
+    from runtime.rig import load_rig
+    from runtime.show.takes import take_timeline
+    from tests.show.rig_dirs import make_rig
+
+    text = '[[motion]]\nname = "m0"\ninput = "glove.thumb"\n'  # no [devices]: the user passes --input
+    rig = load_rig(str(make_rig(tmp_path / "rig", n_motions=6, mapping=text)))
+    names, clamps = rig.library.names, [m.clamp for m in rig.library]
+    inputs = {"glove": "sim://glove?seed=3&rate=240"}
+    m = parse_mapping(text, names, aliases=inputs, clamps=clamps)
+    take = tmp_path / "cli.mcap"
+    show = Show(rig.mesh, rig.library, m, inputs=m.devices, outputs=[], fps=30, record=str(take), live_line=False)
+    live = []
+    show.on_frame.append(lambda f: live.append(f.weights.copy()))
+    show.start().run(1.0)
+    show.close()
+    tl = take_timeline(rig, str(take))
+    np.testing.assert_allclose(tl.weights, np.array(live), atol=1e-6, rtol=0)
+    assert np.ptp(tl.weights[:, 0]) > 0.01
