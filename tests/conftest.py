@@ -16,6 +16,18 @@ try:  # fuzzing explores new inputs on developers' runs; CI replays a fixed set,
 except ImportError:  # pragma: no cover
     pass
 
+if os.environ.get("CI"):  # CI installs every extra: a missing optional library there is a failure, not a skip
+    _importorskip = pytest.importorskip
+
+    def _required_in_ci(modname, *args, **kwargs):
+        try:
+            return _importorskip(modname, *args, **kwargs)
+        except pytest.skip.Exception as exc:
+            pytest.fail(f"{modname} is missing in CI (./dev test installs mimesys[all,test]): {exc}",
+                        pytrace=False)
+
+    pytest.importorskip = _required_in_ci
+
 os.environ.setdefault("MIMESYS_CACHE", os.path.join(os.path.dirname(__file__), "..", ".cache", "mimesys"))
 
 
