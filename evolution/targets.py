@@ -1,0 +1,386 @@
+"""Realistic target motions for tests and benchmarks (issue 12, point 2): motions not drawn
+from the genome space.
+
+A :class:`TargetCase` is a rig (a directory ``runtime.rig.load_rig`` reads), the lines a
+search starts from, and a target displacement (V, 3) float64 in mesh units — geometry,
+as an animator's sculpt or a real blend shape would hand it over, never a genome.
+
+Cases
+-----
+- ``head_cases(directory)``: procedural sculpts on the synthetic head
+  (``evolution.synthetic.head(24)``, 5,762 vertices; x = left/right, the character's
+  left is +x; y = up; z = front): ``smile``, ``brow_raise`` (both), ``brow_raise_l``,
+  ``lid_close`` (both), ``mouth_open``. The rig (``head_rig``) has the lines lip_upper,
+  lip_lower, mouth (closed), cheek_l/r, brow_l/r, lid_l/r.
+- ``frog_cases()``: the same kinds on the bundled Frog (34,080 vertices), placed from the
+  rest positions of its lines (mouth, cheek_l/r, brow_l/r, eye_l/r).
+- ``real_cases(cache)``: real blend shapes from other tools, fetched by
+  tests/data/fetch_blendshapes.sh — the Khronos AnimatedMorphCube's "thin" and "angle"
+  targets and two limb motions of Irrlicht's Sydney (Quake II MD2 key frames).
+
+How the procedural fields are made (the paper has no such targets; these are our choices)
+----------------------------------------------------------------------------------------
+Each is a sum of *bumps*: a direction field times a weight ``W(r)``, with ``W`` Wendland's
+C2 function ``(1 − r)⁴ (4r + 1)`` (1 at r = 0, 0 from r = 1 on: a compact support, so a
+field is exactly zero away from its region). ``r`` is an anisotropic geodesic distance:
+the shortest edge-path distance ``g`` from the bump's source vertices (scipy Dijkstra,
+bounded by the largest radius) divided by a radius that depends on the direction ``u``
+(unit, in space) from the nearest source, one radius per half-axis:
+``r = g · sqrt(Σ_i (u_i / ρ_i(sign u_i))²)`` — e.g. a smile's corner pull reaches further
+towards the cheek (+y) than towards the chin (−y). Edge paths rather than heat: a target
+needs no exact geodesics, only a distance that is continuous, 1-Lipschitz along edges,
+component-aware (the Frog's eyeballs are separate components and never move) and
+cheap; the space distance would leak across the Frog's closed mouth between the lips.
+Directions are projected into the rest surface's tangent plane where skin slides (brow
+lift, corner pull) and kept as they are where it bulges (cheek). Symmetric motions are
+built on the left (+x) and mirrored with ``evolution.synthetic.mirror_map``, so they are
+mirror-symmetric to float64 rounding.
+
+Rigs are cached: ``head_rig`` and the real cases write a directory once and reuse it while
+its rig.toml is the one they would write (a directory is built aside and renamed in, so
+a crash leaves no half-written rig).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from runtime.mesh import Mesh, vertex_normals
+
+from .errors import EvolutionError
+from .lines import edge_graph, trace_line
+from .synthetic import head, mirror_map, nearest_vertex, write_obj, write_rig
+
+__all__ = [
+    "TargetCase", "head_rig", "head_cases", "frog_cases", "real_cases", "all_cases", "write_target_obj",
+    "wendland", "bump", "Radii", "HEAD_LINES", "blendshape_cache",
+]
+
+log = logging.getLogger(__name__)
+
+MIRROR_X = np.array([-1.0, 1.0, 1.0])
+
+
+@dataclass(frozen=True, eq=False)
+class TargetCase:
+    """One target motion on one rig.
+
+    name         : "<rig>/<motion>", e.g. "head/smile"
+    kind         : "smile" | "brow_raise" | "lid_close" | "mouth_open" | "real"
+    rig          : rig directory (``runtime.rig.load_rig(rig)``)
+    lines        : the line(s) a one-line search uses, e.g. ("lip_upper",)
+    lines_multi  : the lines a several-line search uses, e.g. ("lip_upper", "lip_lower", "cheek_l", "cheek_r")
+    displacement : (V, 3) float64 target displacement of the rig's mesh, mesh units
+    source       : how it was made, where the data came from
+    """
+
+    name: str
+    kind: str
+    rig: Path
+    lines: tuple[str, ...]
+    lines_multi: tuple[str, ...]
+    displacement: np.ndarray
+    source: str
+
+    def magnitude(self, d_max: float) -> float:
+        """max_v |displacement_v| / d_max."""
+        return float(np.linalg.norm(self.displacement, axis=1).max() / d_max)
+
+    @property
+    def support(self) -> int:
+        """How many vertices move (|displacement| > 0)."""
+        return int(np.count_nonzero(np.linalg.norm(self.displacement, axis=1)))
+
+
+# --------------------------------------------------------------------------------------
+# bumps: compact, anisotropic, geodesic
+
+
+def wendland(r: np.ndarray) -> np.ndarray:
+    """Wendland's C2 function (1 − r)⁴ (4r + 1) for 0 ≤ r < 1, 0 from 1 on; (n,) → (n,) float64."""
+    r = np.asarray(r, np.float64)
+    s = np.clip(1.0 - r, 0.0, None)
+    return s**4 * (4.0 * r + 1.0)
+
+
+@dataclass(frozen=True)
+class Radii:
+    """Half-axis radii (mesh units) of an anisotropic bump: (towards −axis, towards +axis) per axis."""
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    z: tuple[float, float]
+
+    @classmethod
+    def round(cls, r: float) -> "Radii":
+        return cls((r, r), (r, r), (r, r))
+
+    @property
+    def largest(self) -> float:
+        return float(max(*self.x, *self.y, *self.z))
+
+    @property
+    def smallest(self) -> float:
+        return float(min(*self.x, *self.y, *self.z))
+
+    def array(self) -> np.ndarray:
+        """(2, 3): row 0 the radii towards −x, −y, −z, row 1 towards +x, +y, +z."""
+        return np.array([[self.x[0], self.y[0], self.z[0]], [self.x[1], self.y[1], self.z[1]]], np.float64)
+
+
+def _geodesic(mesh: Mesh, sources, limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """Edge-path distance from the nearest of `sources` and which source it is: (V,) float64
+    (inf beyond `limit` or on other components), (V,) int64 (−1 where inf)."""
+    src = np.unique(np.asarray(sources, np.int64))
+    dist, _, nearest = dijkstra(edge_graph(mesh), directed=False, indices=src, limit=float(limit),
+                                min_only=True, return_predecessors=True)
+    return dist, np.asarray(nearest, np.int64)
+
+
+def bump(mesh: Mesh, sources, radii: Radii) -> np.ndarray:
+    """(V,) float64 weight in [0, 1]: W(r) with r the anisotropic geodesic distance from the
+    nearest of `sources` (vertex ids) — 1 on the sources, 0 from r = 1 on (module docstring)."""
+    v = mesh.vertices.astype(np.float64)
+    g, nearest = _geodesic(mesh, sources, radii.largest)
+    out = np.zeros(mesh.n_vertices)
+    ok = np.isfinite(g)
+    u = v[ok] - v[nearest[ok]]
+    n = np.linalg.norm(u, axis=1, keepdims=True)
+    u = np.divide(u, n, out=np.zeros_like(u), where=n > 0)
+    rho = np.where(u > 0, radii.array()[1], radii.array()[0])  # (k, 3) the radius of each half-axis
+    r = g[ok] * np.sqrt(((u / rho) ** 2).sum(axis=1))
+    out[ok] = wendland(r)
+    return out
+
+
+def _tangent(normals: np.ndarray, direction) -> np.ndarray:
+    """(V, 3) `direction` (3,) or (V, 3) with its component along the unit `normals` removed."""
+    d = np.broadcast_to(np.asarray(direction, np.float64), normals.shape)
+    return d - (d * normals).sum(axis=1, keepdims=True) * normals
+
+
+def _symmetric(mesh: Mesh, left: np.ndarray, axis: int = 0) -> np.ndarray:
+    """(V, 3) `left` plus its mirror image: exactly mirror-symmetric (the mesh must be)."""
+    m = mirror_map(mesh, axis=axis)
+    flip = np.ones(3)
+    flip[axis] = -1.0
+    return left + left[m] * flip
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, np.float64)
+    return v / np.linalg.norm(v)
+
+
+def _chord_profile(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(V,) sin²(π t), t the position of `points` (V, 3) projected on the chord a → b, clipped
+    to [0, 1]: 1 at the middle of the chord, 0 at and beyond its ends (C1)."""
+    ab = b - a
+    t = np.clip((points - a) @ ab / (ab @ ab), 0.0, 1.0)
+    return np.sin(np.pi * t) ** 2
+
+
+# --------------------------------------------------------------------------------------
+# the synthetic head's rig
+
+HEAD_FREQUENCY = 24
+HEAD_AXES = (0.8, 1.0, 0.9)  # evolution.synthetic.head's default ellipsoid
+MOUTH_CORNER = (0.28, -0.42)  # (x, y) of the left mouth corner on the face (front, z > 0)
+UPPER_BOW, LOWER_BOW = 0.08, 0.09  # how far the lip middles lie above / below the corners
+
+
+def _front(x, y) -> np.ndarray:
+    """(n, 3) points of the head's ellipsoid front (z > 0) above (x, y) (n,) each."""
+    ax, ay, az = HEAD_AXES
+    x, y = np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64))
+    z = az * np.sqrt(np.clip(1.0 - (x / ax) ** 2 - (y / ay) ** 2, 0.0, None))
+    return np.stack([x, y, z], axis=1)
+
+
+def _lip(t: np.ndarray, bow: float) -> np.ndarray:
+    """(n, 2) a lip from the middle (t = 0) to the left corner (t = 1): an elliptic arc, so it
+    leaves the corner vertically and the two lips part at once (no shared vertices but the corners)."""
+    cx, cy = MOUTH_CORNER
+    x = cx * t
+    return np.stack([x, cy + bow * np.sqrt(np.clip(1.0 - t**2, 0.0, None))], axis=1)
+
+
+def _arc(x0: float, x1: float, y0: float, rise: float, t: np.ndarray) -> np.ndarray:
+    """(n, 2) a raised arc from (x0, y0) to (x1, y0), `rise` above at its middle."""
+    return np.stack([x0 + (x1 - x0) * t, y0 + rise * np.sin(np.pi * t)], axis=1)
+
+
+_T = np.linspace(0.0, 1.0, 25)
+HEAD_LINES = {
+    # (x, y) control curves of the left (+x) half; "mid" curves start on the plane x = 0
+    "lip_upper": ("mid", _lip(_T, UPPER_BOW)),
+    "lip_lower": ("mid", _lip(_T, -LOWER_BOW)),
+    "cheek_l": ("left", np.stack([0.36 + 0.14 * _T, -0.32 + 0.24 * _T + 0.03 * np.sin(np.pi * _T)], axis=1)),
+    "brow_l": ("left", _arc(0.12, 0.48, 0.30, 0.07, _T)),
+    "lid_l": ("left", _arc(0.15, 0.45, 0.18, 0.035, _T)),
+}
+
+
+def _chain(mesh: Mesh, name: str, points: np.ndarray, first: int | None = None) -> list[int]:
+    """Vertex ids of the edge path through the vertices nearest to `points` (n, 3)."""
+    ids = [first] if first is not None else []
+    for p in points:
+        k = nearest_vertex(mesh, p)
+        if not ids or ids[-1] != k:
+            ids.append(k)
+    return trace_line(mesh, name, ids).vertices.tolist()
+
+
+def head_lines(mesh: Mesh) -> dict[str, tuple[list[int], bool]]:
+    """{name: (vertex ids in order, closed)} of the head rig; every id is an anchor, so the
+    rig's lines are these chains exactly. Left halves are traced, right halves mirrored."""
+    mirror = mirror_map(mesh)
+    on_plane = np.flatnonzero(mirror == np.arange(mesh.n_vertices))
+    lines: dict[str, tuple[list[int], bool]] = {}
+    halves = {}
+    for name, (kind, xy) in HEAD_LINES.items():
+        pts = _front(xy[:, 0], xy[:, 1])
+        if kind == "mid":  # start on the mirror plane, so the whole line is symmetric
+            v = mesh.vertices.astype(np.float64)[on_plane]
+            first = int(on_plane[np.argmin(np.linalg.norm(v - pts[0], axis=1))])
+            half = _chain(mesh, name, pts[1:], first)
+            halves[name] = half
+            lines[name] = ([int(mirror[k]) for k in half[:0:-1]] + half, False)  # right corner → left corner
+        else:
+            half = _chain(mesh, name, pts)
+            lines[name] = (half, False)
+            lines[name[:-2] + "_r"] = ([int(mirror[k]) for k in half], False)
+    up, low = halves["lip_upper"], halves["lip_lower"]
+    if up[-1] != low[-1]:
+        raise EvolutionError(f"head rig on {mesh.name}: the lips end on different corner vertices ({up[-1]}, {low[-1]})")
+    # mouth: from the upper lip's middle to the left corner, along the lower lip to the right corner, back
+    right_upper = [int(mirror[k]) for k in up[1:]]  # middle → right corner, without the middle
+    lower_full = lines["lip_lower"][0]  # right corner → left corner
+    mouth = up + lower_full[::-1][1:-1] + right_upper[::-1]
+    lines["mouth"] = (mouth, True)
+    return lines
+
+
+def head_rig(directory: Path, frequency: int = HEAD_FREQUENCY) -> Path:
+    """The synthetic head's rig in ``directory/head-f{frequency}`` (written once, reused): head(f)
+    with lines lip_upper, lip_lower, mouth (closed), cheek_l/r, brow_l/r, lid_l/r; x-symmetric."""
+    mesh = head(frequency)
+    lines = head_lines(mesh)
+    material = {"elasticity": 0.3, "mu": 2.0, "inner": 0.5}
+
+    def build(d: Path) -> None:
+        write_rig(d, mesh, lines, material=material, symmetry={"axis": "x", "center": 0.0}, name=f"head-f{frequency}")
+
+    return _cached_rig(Path(directory) / f"head-f{frequency}", build)
+
+
+def _cached_rig(target: Path, build) -> Path:
+    """`target` if it holds what `build(dir)` writes, else built aside and renamed into place."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    try:
+        build(tmp)
+        if target.is_dir() and all(
+            (target / f.name).is_file() and (target / f.name).read_bytes() == f.read_bytes() for f in tmp.iterdir()
+        ):
+            return target
+        old = None
+        if target.exists():
+            old = target.with_name(f".{target.name}.old.{os.getpid()}")
+            os.replace(target, old)
+        os.replace(tmp, target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return target
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+# --------------------------------------------------------------------------------------
+# the head's sculpts
+
+
+def _mirror_average(mesh: Mesh, field: np.ndarray) -> np.ndarray:
+    """(V, 3) the mirror-symmetric part of a field meant to be symmetric (removes Dijkstra's
+    last-bit differences between a path and its mirror image)."""
+    return 0.5 * _symmetric(mesh, field)
+
+
+def head_fields(mesh: Mesh, lines: dict[str, tuple[list[int], bool]]) -> dict[str, tuple[str, np.ndarray, str]]:
+    """{motion: (kind, displacement (V, 3) float64, how it is made)} on the head rig's mesh."""
+    v = mesh.vertices.astype(np.float64)
+    n = vertex_normals(mesh.vertices, mesh.faces).astype(np.float64)
+    d_max = mesh.d_max
+    up = np.array([0.0, 1.0, 0.0])
+    ids = {k: np.asarray(c, np.int64) for k, (c, _) in lines.items()}
+    corner = int(ids["lip_upper"][-1])  # the left mouth corner (+x)
+    cheek = int(ids["cheek_l"][len(ids["cheek_l"]) // 2])
+    out: dict[str, tuple[str, np.ndarray, str]] = {}
+
+    # smile: each corner up, out and back along the skin; wide towards the cheek, short towards
+    # the chin and the lip middle; the cheek above it bulges forward and up a little
+    pull = bump(mesh, [corner], Radii(x=(0.22, 0.34), y=(0.16, 0.40), z=(0.35, 0.35)))
+    left = 0.030 * d_max * pull[:, None] * _tangent(n, _unit([0.45, 0.75, -0.35]))
+    bulge = bump(mesh, [cheek], Radii(x=(0.18, 0.2), y=(0.16, 0.24), z=(0.3, 0.3)))
+    left += 0.010 * d_max * bulge[:, None] * (0.7 * n + 0.3 * up)
+    out["smile"] = ("smile", _symmetric(mesh, left),
+                    "corner pull 0.030·d_max (up/out/back, tangent) + cheek bulge 0.010·d_max, Wendland C2 on edge-path distance")
+
+    # brow raise: the brow slides up the forehead; the pull fades over 0.45 above (the skin
+    # above moves less than the brow: it bunches), 0.12 below, 0.10 beyond the brow's ends
+    brow = ids["brow_l"]
+    lift = bump(mesh, brow, Radii(x=(0.10, 0.10), y=(0.12, 0.45), z=(0.3, 0.3)))
+    lift *= 0.6 + 0.4 * _chord_profile(v, v[brow[0]], v[brow[-1]])
+    left = 0.025 * d_max * lift[:, None] * _tangent(n, up)
+    out["brow_raise"] = ("brow_raise", _symmetric(mesh, left), "both brows up 0.025·d_max along the skin")
+    out["brow_raise_l"] = ("brow_raise", left, "left brow up 0.025·d_max along the skin")
+
+    # lid close: the skin round the lid line slides down over the eye; short fall-off (0.11 up
+    # to just below the brow, 0.09 down), most in the lid's middle, none at its corners
+    lid = ids["lid_l"]
+    drop = bump(mesh, lid, Radii(x=(0.07, 0.07), y=(0.09, 0.11), z=(0.2, 0.2)))
+    drop *= _chord_profile(v, v[lid[0]], v[lid[-1]])
+    left = 0.025 * d_max * drop[:, None] * _tangent(n, -up)
+    out["lid_close"] = ("lid_close", _symmetric(mesh, left), "both upper lids down 0.025·d_max along the skin")
+
+    # mouth open: the lower lip and the chin below it down and back (a jaw drop), most in the
+    # lip's middle, a third of that at the corners; the upper lip slightly up
+    low, upl = ids["lip_lower"], ids["lip_upper"]
+    jaw = bump(mesh, low, Radii(x=(0.25, 0.25), y=(0.7, 0.05), z=(0.5, 0.5)))
+    jaw *= 0.3 + 0.7 * _chord_profile(v, v[low[0]], v[low[-1]])
+    lip = bump(mesh, upl, Radii(x=(0.1, 0.1), y=(0.06, 0.3), z=(0.4, 0.4)))
+    lip *= _chord_profile(v, v[upl[0]], v[upl[-1]])
+    field = 0.035 * d_max * jaw[:, None] * _unit([0.0, -0.95, -0.3]) + 0.006 * d_max * lip[:, None] * _tangent(n, up)
+    out["mouth_open"] = ("mouth_open", _mirror_average(mesh, field),
+                         "jaw drop 0.035·d_max (down/back) below the lower lip + upper lip up 0.006·d_max")
+    return out
+
+
+HEAD_CASE_LINES = {
+    "smile": (("lip_upper",), ("lip_upper", "lip_lower", "cheek_l", "cheek_r")),
+    "brow_raise": (("brow_l",), ("brow_l", "brow_r")),
+    "brow_raise_l": (("brow_l",), ("brow_l", "lid_l")),
+    "lid_close": (("lid_l",), ("lid_l", "lid_r")),
+    "mouth_open": (("lip_lower",), ("lip_lower", "lip_upper")),
+}
+
+
+def head_cases(directory: Path, frequency: int = HEAD_FREQUENCY) -> list[TargetCase]:
+    """The head's sculpted targets; the rig is written (once) under `directory`."""
+    rig = head_rig(directory, frequency)
+    mesh = head(frequency)
+    fields = head_fields(mesh, head_lines(mesh))
+    return [
+        TargetCase(f"head/{name}", kind, rig, *HEAD_CASE_LINES[name], field, f"procedural on head({frequency}): {how}")
+        for name, (kind, field, how) in fields.items()
+    ]
