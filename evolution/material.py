@@ -120,7 +120,8 @@ class Material:
 
     def __init__(self, mesh: Mesh, line: ActiveLine, distances: LineDistances, params: MaterialParams):
         self.mesh, self.line, self.params = mesh, line, params
-        self.geometry = LineGeometry.of(mesh, line)
+        # a union of lines (evolution.space) passes its data points instead of one line: no geometry
+        self.geometry = LineGeometry.of(mesh, line) if isinstance(line, ActiveLine) else None
         self.d_max = float(mesh.d_max)
         self.R = params.elasticity * self.d_max
         mu = params.mu
