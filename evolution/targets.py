@@ -62,7 +62,7 @@ from .synthetic import head, mirror_map, nearest_vertex, write_obj, write_rig
 
 __all__ = [
     "TargetCase", "head_rig", "head_cases", "frog_cases", "real_cases", "all_cases", "write_target_obj",
-    "wendland", "bump", "Radii", "HEAD_LINES", "blendshape_cache",
+    "wendland", "bump", "band", "Radii", "HEAD_LINES", "blendshape_cache",
 ]
 
 log = logging.getLogger(__name__)
@@ -159,6 +159,27 @@ def bump(mesh: Mesh, sources, radii: Radii) -> np.ndarray:
     rho = np.where(u > 0, radii.array()[1], radii.array()[0])  # (k, 3) the radius of each half-axis
     r = g[ok] * np.sqrt(((u / rho) ** 2).sum(axis=1))
     out[ok] = wendland(r)
+    return out
+
+
+def band(mesh: Mesh, sources, below: float, above: float, up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """(V,) float64 weight in [0, 1] round a line of `sources` (vertex ids): W(g / ρ), g the
+    edge-path distance from the nearest source and ρ running smoothly from `below` to `above`
+    with the height h = (v − nearest source)·up, over −t..t, t = min(below, above).
+
+    Not `bump` with per-axis radii: there the radius follows the direction to the nearest
+    source, which swings within each source's cell along a line, and a strongly anisotropic
+    bump turns that into streaks across the line. The height only jumps by the line's own
+    rise from one source to the next."""
+    g, nearest = _geodesic(mesh, sources, max(below, above))
+    out = np.zeros(mesh.n_vertices)
+    ok = np.isfinite(g)
+    v = mesh.vertices.astype(np.float64)
+    t = min(below, above)
+    h = np.clip((v[ok] - v[nearest[ok]]) @ _unit(up) / t, -1.0, 1.0)
+    s = 0.5 + 0.5 * np.sin(0.5 * np.pi * h)  # 0 below, 1 above, C1
+    rho = below + (above - below) * s
+    out[ok] = wendland(g[ok] / rho)
     return out
 
 
@@ -339,7 +360,7 @@ def head_fields(mesh: Mesh, lines: dict[str, tuple[list[int], bool]]) -> dict[st
     # brow raise: the brow slides up the forehead; the pull fades over 0.45 above (the skin
     # above moves less than the brow: it bunches), 0.12 below, 0.10 beyond the brow's ends
     brow = ids["brow_l"]
-    lift = bump(mesh, brow, Radii(x=(0.10, 0.10), y=(0.12, 0.45), z=(0.3, 0.3)))
+    lift = band(mesh, brow, below=0.12, above=0.45)
     lift *= 0.6 + 0.4 * _chord_profile(v, v[brow[0]], v[brow[-1]])
     left = 0.025 * d_max * lift[:, None] * _tangent(n, up)
     out["brow_raise"] = ("brow_raise", _symmetric(mesh, left), "both brows up 0.025·d_max along the skin")
@@ -348,7 +369,7 @@ def head_fields(mesh: Mesh, lines: dict[str, tuple[list[int], bool]]) -> dict[st
     # lid close: the skin round the lid line slides down over the eye; short fall-off (0.11 up
     # to just below the brow, 0.09 down), most in the lid's middle, none at its corners
     lid = ids["lid_l"]
-    drop = bump(mesh, lid, Radii(x=(0.07, 0.07), y=(0.09, 0.11), z=(0.2, 0.2)))
+    drop = band(mesh, lid, below=0.09, above=0.11)
     drop *= _chord_profile(v, v[lid[0]], v[lid[-1]])
     left = 0.025 * d_max * drop[:, None] * _tangent(n, -up)
     out["lid_close"] = ("lid_close", _symmetric(mesh, left), "both upper lids down 0.025·d_max along the skin")
@@ -356,9 +377,9 @@ def head_fields(mesh: Mesh, lines: dict[str, tuple[list[int], bool]]) -> dict[st
     # mouth open: the lower lip and the chin below it down and back (a jaw drop), most in the
     # lip's middle, a third of that at the corners; the upper lip slightly up
     low, upl = ids["lip_lower"], ids["lip_upper"]
-    jaw = bump(mesh, low, Radii(x=(0.25, 0.25), y=(0.7, 0.05), z=(0.5, 0.5)))
+    jaw = band(mesh, low, below=0.7, above=0.05)
     jaw *= 0.3 + 0.7 * _chord_profile(v, v[low[0]], v[low[-1]])
-    lip = bump(mesh, upl, Radii(x=(0.1, 0.1), y=(0.06, 0.3), z=(0.4, 0.4)))
+    lip = band(mesh, upl, below=0.06, above=0.3)
     lip *= _chord_profile(v, v[upl[0]], v[upl[-1]])
     field = 0.035 * d_max * jaw[:, None] * _unit([0.0, -0.95, -0.3]) + 0.006 * d_max * lip[:, None] * _tangent(n, up)
     out["mouth_open"] = ("mouth_open", _mirror_average(mesh, field),
@@ -383,4 +404,123 @@ def head_cases(directory: Path, frequency: int = HEAD_FREQUENCY) -> list[TargetC
     return [
         TargetCase(f"head/{name}", kind, rig, *HEAD_CASE_LINES[name], field, f"procedural on head({frequency}): {how}")
         for name, (kind, field, how) in fields.items()
+    ]
+
+
+# --------------------------------------------------------------------------------------
+# the Frog's sculpts
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """(3, 3) rotation by `angle` (radians) about the unit `axis` (Rodrigues)."""
+    a = _unit(axis)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+
+
+def _component_of(mesh: Mesh, vertex: int) -> np.ndarray:
+    """(V,) bool: the vertices of `vertex`'s connected component."""
+    from scipy.sparse.csgraph import connected_components
+
+    _, label = connected_components(edge_graph(mesh), directed=False)
+    return label == label[vertex]
+
+
+def _left_eye_center(mesh: Mesh, rim: np.ndarray) -> np.ndarray:
+    """(3,) the centre of the eyeball inside the left lid rim: the mean of the component (a
+    separate sphere on the Frog) nearest to the rim's centroid, other than the rim's own."""
+    from scipy.sparse.csgraph import connected_components
+
+    v = mesh.vertices.astype(np.float64)
+    k, label = connected_components(edge_graph(mesh), directed=False)
+    skin = label[rim[0]]
+    centres = {c: v[label == c].mean(axis=0) for c in range(k) if c != skin}
+    if not centres:
+        raise EvolutionError(f"{mesh.name}: no eyeball component beside the lid rim")
+    target = v[rim].mean(axis=0)
+    return min(centres.values(), key=lambda c: float(np.linalg.norm(c - target)))
+
+
+def frog_fields(rig) -> dict[str, tuple[str, np.ndarray, str]]:
+    """{motion: (kind, displacement (V, 3) float64, how it is made)} on the Frog (symmetric in x)."""
+    from .lines import line_from_rig
+
+    mesh = rig.mesh
+    v = mesh.vertices.astype(np.float64)
+    n = vertex_normals(mesh.vertices, mesh.faces).astype(np.float64)
+    d_max = mesh.d_max
+    up = np.array([0.0, 1.0, 0.0])
+    out: dict[str, tuple[str, np.ndarray, str]] = {}
+
+    mouth = line_from_rig(rig, "mouth").vertices  # closed, from the upper lip's middle
+    lc, rc = int(np.argmax(v[mouth, 0])), int(np.argmin(v[mouth, 0]))
+    corner = int(mouth[lc])  # the left mouth corner (+x)
+    lower = mouth[lc:rc + 1]  # left corner → lower middle → right corner
+    upper = np.concatenate([mouth[rc:], mouth[:lc + 1]])  # right corner → upper middle → left corner
+    cheek = line_from_rig(rig, "cheek_l").vertices
+
+    # smile: the corner up and back along the skin, towards the cheek more than the chin; the
+    # cheek bulges out and up a little
+    pull = bump(mesh, [corner], Radii(x=(0.12, 0.12), y=(0.07, 0.22), z=(0.2, 0.2)))
+    left = 0.025 * d_max * pull[:, None] * _tangent(n, _unit([0.2, 0.75, -0.5]))
+    bulge = bump(mesh, [int(cheek[len(cheek) // 2])], Radii.round(0.1))
+    left += 0.008 * d_max * bulge[:, None] * (0.7 * n + 0.3 * up)
+    out["smile"] = ("smile", _symmetric(mesh, left), "corner pull 0.025·d_max (up/back, tangent) + cheek bulge 0.008·d_max")
+
+    # brow raise: both brow ridges up the head, fading 0.18 above, 0.05 below (the lid rim)
+    brow = line_from_rig(rig, "brow_l").vertices
+    lift = band(mesh, brow, below=0.05, above=0.18)
+    lift *= 0.6 + 0.4 * _chord_profile(v, v[brow[0]], v[brow[-1]])
+    left = 0.02 * d_max * lift[:, None] * _tangent(n, up)
+    out["brow_raise"] = ("brow_raise", _symmetric(mesh, left), "both brow ridges up 0.02·d_max along the skin")
+
+    # lid close: the upper half of the lid rim (eye_l: top, inner, bottom, outer main points)
+    # turns down about the eyeball's centre, so it slides over the ball; short fall-off on the
+    # head skin, none at the lid's corners, the eyeball itself (its own component) never moves
+    eye = line_from_rig(rig, "eye_l")
+    rim = eye.vertices
+    inner, outer = (int(p) for p in eye.main[[1, 3]])
+    upper_lid = np.concatenate([rim[outer:], rim[: inner + 1]])
+    c = _left_eye_center(mesh, rim)
+    gaze = _unit(v[rim].mean(axis=0) - c)
+    top = v[rim[0]] - c
+    r_top = float(np.linalg.norm(top))
+    angle = 2.0 * np.arcsin(min(1.0, 0.022 * d_max / (2.0 * r_top)))  # the rim's top moves 0.022·d_max
+    rot = _rotation(np.cross(_unit(top - (top @ gaze) * gaze), gaze), angle)
+    drop = band(mesh, upper_lid, below=0.04, above=0.06)
+    drop *= _chord_profile(v, v[rim[inner]], v[rim[outer]])
+    left = drop[:, None] * ((v - c) @ rot.T - (v - c))
+    out["lid_close"] = ("lid_close", _symmetric(mesh, left),
+                        f"both upper lids turned {np.degrees(angle):.1f}° down about the eyeball's centre (0.022·d_max at the top)")
+
+    # mouth open: the lower lip, chin and throat turn down about a hinge through the corners
+    hinge = 0.5 * (v[corner] + v[int(mouth[rc])]) - np.array([0.0, 0.0, 0.05])
+    lever = float(v[lower[len(lower) // 2], 2] - hinge[2])
+    angle = 0.035 * d_max / lever  # the lower lip's middle drops ≈ 0.035·d_max
+    rot = _rotation(np.array([1.0, 0.0, 0.0]), angle)
+    jaw = band(mesh, lower, below=0.5, above=0.03)
+    lip = band(mesh, upper, below=0.02, above=0.1)
+    lip *= _chord_profile(v, v[int(mouth[rc])], v[corner])
+    field = jaw[:, None] * ((v - hinge) @ rot.T - (v - hinge)) + 0.005 * d_max * lip[:, None] * _tangent(n, up)
+    out["mouth_open"] = ("mouth_open", _mirror_average(mesh, field),
+                         f"jaw turned {np.degrees(angle):.1f}° about a hinge behind the corners + upper lip up 0.005·d_max")
+    return out
+
+
+FROG_CASE_LINES = {
+    "smile": (("mouth",), ("mouth", "cheek_l", "cheek_r")),
+    "brow_raise": (("brows",), ("brow_l", "brow_r")),
+    "lid_close": (("eye_l",), ("eye_l", "eye_r")),
+    "mouth_open": (("mouth",), ("mouth", "chin")),
+}
+
+
+def frog_cases() -> list[TargetCase]:
+    """The Frog's sculpted targets (the bundled rig, built on first use)."""
+    from runtime.rig import load_rig
+
+    rig = load_rig("frog")
+    return [
+        TargetCase(f"frog/{name}", kind, rig.directory, *FROG_CASE_LINES[name], field, f"procedural on the Frog: {how}")
+        for name, (kind, field, how) in frog_fields(rig).items()
     ]
