@@ -5,8 +5,15 @@
 simulated user (``evolution.user``) on one line towards a target OBJ with the mesh's
 topology and prints ``{"individuals": n, "error_rel": e, "best": id, ...}``. Every
 individual is recorded in the session (``--session DIR``; with ``--save`` and no
-``--session``, a session under the cache directory). Without ``--auto`` the studio
-opens (``evolution.studio``; ``--script EVENTS.jsonl --screenshot-dir DIR`` plays input).
+``--session``, a session under the cache directory). Rerunning on a session that holds
+the run (same seed, line and target) resumes it instead of repeating it
+(``evolution.session``, Runs): the same budget reports the stored result, a larger one
+continues it; ``"resumed"`` says how many stored individuals the run met again.
+``--export`` without ``--save`` needs saved motions in the session, checked before the
+run. A result is never worse than the rest pose: when no individual beats error_rel 1,
+the result is the rest pose (``"rest": true``, ``"best": null``, nothing saved).
+Without ``--auto`` the studio opens (``evolution.studio``; ``--script EVENTS.jsonl
+--screenshot-dir DIR`` plays input).
 
 Heavy modules are imported inside the command functions so ``mimesys --help`` stays fast.
 """
@@ -106,6 +113,10 @@ def _evolve(args) -> int:
         from .studio import studio_main
 
         return studio_main(args)
+    import hashlib
+    import sys
+    from pathlib import Path
+
     import numpy as np
 
     from runtime.rig import cache_dir, load_rig
@@ -115,7 +126,7 @@ def _evolve(args) -> int:
     from .lines import line_from_rig
     from .material import Material, MaterialParams, single_threaded_blas
     from .operators import LineFrame
-    from .session import Session
+    from .session import RunRecorder, Session
     from .user import SimulatedUser, target_from_obj
 
     rig = load_rig(args.rig)
@@ -129,26 +140,44 @@ def _evolve(args) -> int:
     mesh = rig.mesh
     params = MaterialParams.of(rig.material)
     target = target_from_obj(mesh, args.target)
-    distances = line_distances(mesh, line, args.distances)
-    material = Material(mesh, line, distances, params)
-    frame = LineFrame.of(mesh, line, params.samples, rig.symmetry)
     session_dir = args.session
     if session_dir is None and (args.save or args.export):
         session_dir = str(cache_dir() / "sessions" / f"{rig.name}-{line.name}")
-    session = None
-    if session_dir is not None:
-        session = Session(session_dir, meta={"rig": str(rig.directory), "line": line.name, "material": params.to_json(),
-                                             "mesh": mesh.content_hash})
+    session = recorder = None
+    if session_dir is not None:  # the rig as its resolved directory: ./frog, /abs/frog and frog are one rig
+        session = Session(session_dir, meta={"rig": str(Path(rig.directory).resolve()), "line": line.name,
+                                             "material": params.to_json(), "mesh": mesh.content_hash})
     try:
+        if args.export and not args.save and not session.saved():  # fail now, not after the run
+            raise EvolutionError(f"--export {args.export}: the session {session.path} has no saved motions; "
+                                 "add --save NAME to save this run's best")
+        distances = line_distances(mesh, line, args.distances)
+        material = Material(mesh, line, distances, params)
+        frame = LineFrame.of(mesh, line, params.samples, rig.symmetry)
+        if session is not None:
+            session.bind({"distances": distances.method})
+            # one run = one user, seed, line and target; budget and goal only say where it stops (session.py)
+            key = {"user": getattr(args, "user", None) or "simulated", "seed": args.seed, "line": line.name,
+                   "target": hashlib.sha256(np.ascontiguousarray(target, "<f8").tobytes()).hexdigest()[:16]}
+            recorder = RunRecorder(session, key, {"target_path": str(Path(args.target).resolve()),
+                                                  "budget": args.budget, "goal": args.goal,
+                                                  "distances": distances.method})
         with single_threaded_blas():
-            user = SimulatedUser(material, frame, target, np.random.default_rng(args.seed), session=session, goal=args.goal)
+            user = SimulatedUser(material, frame, target, np.random.default_rng(args.seed), session=recorder, goal=args.goal)
             result = user.run(args.budget)
         out = result.to_json()
         out.update(line=line.name, seed=args.seed, budget=args.budget, goal=args.goal, support=material.n_support,
-                   distance_method=distances.method, session=session_dir, saved=None, export=None)
+                   distance_method=distances.method, session=session_dir, saved=None, export=None,
+                   resumed=recorder.replayed if recorder else 0)
+        if recorder is not None:
+            recorder.finish(out)
         if session is not None and args.save:
-            session.save(args.save, result.best)
-            out["saved"] = args.save
+            if result.best is None:
+                print(f"no individual beats the rest pose (error_rel 1): nothing saved as {args.save}", file=sys.stderr)
+            else:
+                if session.saved().get(args.save) != result.best:
+                    session.save(args.save, result.best)
+                out["saved"] = args.save
         if session is not None and args.export:
             session.export(args.export, material)
             out["export"] = args.export

@@ -9,6 +9,11 @@ Tables (all JSON columns hold plain JSON text):
 - ``actions(id, kind, params, population, descendants, created, undone)``
   one row per user action; ``population`` and ``descendants`` are the state *after* it
 - ``ratings(individual, rating, action)`` and ``saved(name, individual, action)``
+- ``runs(key, params, individuals, result, created, updated)`` one row per batch run
+  (``mimesys evolve --auto``): ``key`` is what makes two runs the same run (the user, its
+  seed, the line, a hash of the target's positions), ``params`` the rest of what it was
+  called with (target path, budget, goal, distance method), ``individuals`` the ids it
+  created in order, ``result`` its last result (``RunRecorder``)
 
 Every action is one transaction, committed before the call returns (``synchronous =
 FULL``): a process killed at any moment loses at most the action it was in, and
@@ -16,10 +21,30 @@ reopening the directory restores exactly the last committed state. Undo marks th
 live action undone; the individuals it created stay in the table (nothing is ever
 deleted), they just leave the population/descendants again, and ratings and saves
 made by undone actions stop counting.
+
+**A damaged file.** Opening checks the file first (``PRAGMA integrity_check`` on a
+read-only connection, so nothing is written to it): a file with damaged pages would
+otherwise open, lose individuals silently or fail later with a bare
+``sqlite3.DatabaseError``, and appending to it could spread the damage. A damaged file
+gives one ``EvolutionError`` naming it and is left exactly as it was (the user can copy
+it away, restore a backup, or start another ``--session``). A ``sqlite3.DatabaseError``
+raised later by any method (damage that appeared after opening, a locked file) is an
+``EvolutionError`` naming the file too.
+
+**Runs.** ``RunRecorder`` is what a batch user writes to. A run whose key the session
+already holds is replayed, not repeated: the user runs again from its seed, and as long
+as it makes the individuals the session stored for that run (same genome, operator,
+parents: checked) it gets their ids back and nothing is written; only individuals past
+the stored ones are added. So rerunning ``mimesys evolve --auto`` with the same session,
+seed, line and target reports the stored result (nothing new), a larger budget (or a
+smaller goal) continues the stored run where it stopped, and a smaller budget reports the
+run as it stood at that many individuals — never a second copy of its individuals. A
+different seed or target is another run, stored beside the first.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 import sqlite3
@@ -30,7 +55,7 @@ from pathlib import Path
 from .errors import EvolutionError
 from .genome import Genome
 
-__all__ = ["Session", "Individual", "NewIndividual", "SESSION_FILE"]
+__all__ = ["Session", "Individual", "NewIndividual", "RunRecorder", "SESSION_FILE"]
 
 SESSION_FILE = "session.sqlite"
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")  # the same rule as runtime.motion's motion names
@@ -51,7 +76,11 @@ CREATE TABLE IF NOT EXISTS ratings (
 CREATE TABLE IF NOT EXISTS saved (
     name TEXT NOT NULL, individual INTEGER NOT NULL REFERENCES individuals(id),
     action INTEGER NOT NULL REFERENCES actions(id));
+CREATE TABLE IF NOT EXISTS runs (
+    key TEXT PRIMARY KEY, params TEXT NOT NULL, individuals TEXT NOT NULL, result TEXT,
+    created REAL NOT NULL, updated REAL NOT NULL);
 """
+_RECOVER = "it is left untouched: use another --session directory, or restore the file from a backup"
 
 
 @dataclass(frozen=True)
@@ -82,6 +111,8 @@ class Session:
         self.directory.mkdir(parents=True, exist_ok=True)
         self.path = self.directory / SESSION_FILE
         self._clock = clock
+        self._db = None
+        self._check_file()
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
             self._db.execute("PRAGMA journal_mode=WAL")
@@ -89,13 +120,25 @@ class Session:
             self._db.execute("PRAGMA foreign_keys=ON")
             self._db.executescript(_SCHEMA)
         except sqlite3.DatabaseError as exc:
-            raise EvolutionError(f"{self.path}: not a usable session database: {exc}") from None
+            self.close()
+            raise EvolutionError(f"{self.path}: not a usable session database ({exc}); {_RECOVER}") from None
         stored = self.meta()
         if "version" in stored and int(stored["version"]) > SCHEMA_VERSION:
+            self.close()
             raise EvolutionError(f"{self.path}: session schema {stored['version']} is newer than this Mimesys")
         if meta:
+            try:
+                self.bind(meta)
+            except EvolutionError:
+                self.close()
+                raise
+
+    def bind(self, meta: dict) -> None:
+        """Record `meta` (key → JSON value); EvolutionError if the session was made with another value."""
+        stored = self.meta()
+        if meta:
             for key, value in meta.items():
-                if key in stored and stored[key] != value:
+                if key in stored and stored[key] != value and not _same_rig(key, stored[key], value):
                     raise EvolutionError(
                         f"{self.path}: the session was made with {key} = {stored[key]!r}, not {value!r}; "
                         "use another --session directory"
@@ -105,6 +148,24 @@ class Session:
                     self._db.execute("INSERT OR IGNORE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
 
     # ------------------------------------------------------------------ plumbing
+    def _check_file(self) -> None:
+        """EvolutionError if the file exists but is damaged; reads only (a read-only connection)."""
+        if not self.path.is_file() or self.path.stat().st_size == 0:
+            return
+        try:
+            db = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True, timeout=10.0)
+        except sqlite3.DatabaseError as exc:
+            raise EvolutionError(f"{self.path}: cannot open the session file ({exc}); {_RECOVER}") from None
+        try:
+            rows = [r[0] for r in db.execute("PRAGMA integrity_check(5)")]
+        except sqlite3.DatabaseError as exc:
+            rows = [str(exc)]
+        finally:
+            db.close()
+        if rows != ["ok"]:
+            detail = " ".join(" ".join(str(r) for r in rows[:2]).split())[:200]  # one line
+            raise EvolutionError(f"{self.path}: the session file is damaged ({detail}); {_RECOVER}")
+
     def close(self) -> None:
         if self._db is not None:
             self._db.close()
@@ -196,7 +257,8 @@ class Session:
         return [(int(i), k, bool(u)) for i, k, u in self._db.execute("SELECT id, kind, undone FROM actions ORDER BY id")]
 
     # ------------------------------------------------------------------ actions
-    def add(self, individuals: list[NewIndividual], *, kind: str | None = None, params: dict | None = None) -> list[int]:
+    def add(self, individuals: list[NewIndividual], *, kind: str | None = None, params: dict | None = None,
+            _run: str | None = None) -> list[int]:
         """One action: store `individuals`; they become the descendants of the last operation."""
         if not individuals:
             raise EvolutionError("session: an operation must create at least one individual")
@@ -216,6 +278,12 @@ class Session:
                 )
                 ids.append(int(cur.lastrowid))
             self._db.execute("UPDATE actions SET descendants = ? WHERE id = ?", (json.dumps(ids), action))
+            if _run is not None:  # a batch run's individuals, in the same transaction (RunRecorder)
+                row = self._db.execute("SELECT individuals FROM runs WHERE key = ?", (_run,)).fetchone()
+                if row is None:
+                    raise EvolutionError(f"{self.path}: no run {_run} in this session")
+                self._db.execute("UPDATE runs SET individuals = ?, updated = ? WHERE key = ?",
+                                 (json.dumps(json.loads(row[0]) + ids), now, _run))
         return ids
 
     def set_population(self, ids, *, kind: str = "population") -> int:
@@ -358,3 +426,142 @@ class Session:
         extras = {"lines": {material.line.name: material.line.to_json()}, "material": material.params.to_json()}
         write_library(Path(path), library, mesh, extras=extras)
         return Path(path)
+
+    # ------------------------------------------------------------------ batch runs
+    def run_individuals(self, key: dict) -> list[int]:
+        """The ids the run `key` stored, in creation order ([] for a run it does not hold)."""
+        row = self._db.execute("SELECT individuals FROM runs WHERE key = ?", (_key(key),)).fetchone()
+        return [] if row is None else [int(i) for i in json.loads(row[0])]
+
+    def runs(self) -> list[dict]:
+        """Every batch run: {"key", "params", "individuals", "result"} (dicts, ids in order)."""
+        rows = self._db.execute("SELECT key, params, individuals, result FROM runs ORDER BY created, key")
+        return [{"key": json.loads(k), "params": json.loads(p), "individuals": json.loads(i),
+                 "result": None if r is None else json.loads(r)} for k, p, i, r in rows]
+
+    def begin_run(self, key: dict, params: dict) -> list[int]:
+        """Record that run `key` is (re)started with `params`; returns the ids it already stored."""
+        now = self._clock()
+        with self._transaction():
+            self._db.execute("INSERT OR IGNORE INTO runs VALUES (?, ?, '[]', NULL, ?, ?)",
+                             (_key(key), json.dumps(params), now, now))
+            self._db.execute("UPDATE runs SET params = ?, updated = ? WHERE key = ?", (json.dumps(params), now, _key(key)))
+        return self.run_individuals(key)
+
+    def add_to_run(self, key: dict, individuals: list[NewIndividual], **kw) -> list[int]:
+        """add(), with the new ids appended to run `key`'s in the same transaction."""
+        return self.add(individuals, _run=_key(key), **kw)
+
+    def finish_run(self, key: dict, result: dict) -> None:
+        with self._transaction():
+            self._db.execute("UPDATE runs SET result = ?, updated = ? WHERE key = ?",
+                             (json.dumps(result), self._clock(), _key(key)))
+
+
+def _same_rig(key: str, stored, value) -> bool:
+    """A rig recorded as a path (older sessions: as given, e.g. ``./frog``) is the same rig as that path resolved."""
+    if key != "rig" or not isinstance(stored, str) or not isinstance(value, str):
+        return False
+    return str(Path(stored).resolve()) == str(Path(value).resolve())
+
+
+def _key(key: dict) -> str:
+    return json.dumps(key, sort_keys=True, separators=(",", ":"))
+
+
+def _guarded(method):
+    """The method, with a sqlite3.DatabaseError turned into an EvolutionError naming the file."""
+
+    @functools.wraps(method)
+    def call(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except sqlite3.DatabaseError as exc:
+            raise EvolutionError(f"{self.path}: the session file could not be read or written ({exc}); "
+                                 f"{_RECOVER}") from None
+
+    return call
+
+
+for _name, _value in list(vars(Session).items()):
+    if _name.startswith("__") or _name in ("close", "_check_file", "_transaction"):
+        continue
+    if isinstance(_value, property):
+        setattr(Session, _name, property(_guarded(_value.fget), doc=_value.__doc__))
+    elif callable(_value):
+        setattr(Session, _name, _guarded(_value))
+del _name, _value
+
+
+class RunRecorder:
+    """A session as a batch user (``SimulatedUser(session=...)``) sees it, for run `key`.
+
+    The first individuals it is given to store are checked against those the session
+    already holds for `key` and get their ids back without a write ("replayed"); the
+    population it sets meanwhile is only remembered. From the first individual past them
+    on, everything goes to the session: the remembered population first (if it differs),
+    then each new individual, appended to the run in the same transaction.
+    """
+
+    def __init__(self, session: Session, key: dict, params: dict):
+        self.session, self.key = session, key
+        self._stored = session.begin_run(key, params)
+        self._pos = 0
+        self._extended = False
+        self._population = session.population
+
+    @property
+    def path(self):
+        return self.session.path
+
+    @property
+    def replayed(self) -> int:
+        """How many stored individuals the run has been given back so far."""
+        return self._pos
+
+    @property
+    def added(self) -> bool:
+        """Whether the run has written anything new."""
+        return self._extended
+
+    @property
+    def population(self) -> list[int]:
+        return self.session.population if self._extended else list(self._population)
+
+    @property
+    def descendants(self) -> list[int]:
+        return self.session.descendants
+
+    def individual(self, ident: int) -> Individual:
+        return self.session.individual(ident)
+
+    def add(self, individuals: list[NewIndividual], **kw) -> list[int]:
+        if self._pos < len(self._stored):
+            ids = self._stored[self._pos : self._pos + len(individuals)]
+            for n, (ident, new) in enumerate(zip(ids, individuals)):
+                old = self.session.individual(ident)
+                if len(ids) < len(individuals) or old.genome != new.genome or old.operator != new.operator \
+                        or old.parents != tuple(int(p) for p in new.parents):
+                    raise EvolutionError(
+                        f"{self.session.path}: this run (seed {self.key.get('seed')}) makes another individual "
+                        f"#{self._pos + n + 1} than the one the session stored for it (id {ident}): the simulated "
+                        "user or the operators changed since; use another --session directory"
+                    )
+            self._pos += len(ids)
+            return list(ids)
+        if not self._extended:
+            self._extended = True
+            if self._population != self.session.population:
+                self.session.set_population(self._population)
+        return self.session.add_to_run(self.key, individuals, **kw)
+
+    def set_population(self, ids, *, kind: str = "population") -> int | None:
+        if not self._extended:
+            self._population = [int(i) for i in ids]
+            return None
+        return self.session.set_population(ids, kind=kind)
+
+    def finish(self, result: dict) -> None:
+        """Store the run's result (only when it added individuals: a replay changes nothing)."""
+        if self._extended:
+            self.session.finish_run(self.key, result)

@@ -87,7 +87,7 @@ import numpy as np
 from runtime.mesh import Mesh, read_obj_positions
 
 from .errors import EvolutionError
-from .genome import Genome, rotate
+from .genome import Genome, MainPath, rotate
 from .material import Material
 from .operators import LineFrame, mate, mutate, quality_for_radius, random_genome
 from .session import NewIndividual, Session
@@ -110,12 +110,13 @@ def target_from_obj(mesh: Mesh, path: str | Path) -> np.ndarray:
 class UserResult:
     individuals: int
     error_rel: float
-    best: int
+    best: int | None
     genome: Genome
     reached: bool
     operators: dict = field(default_factory=dict)
     errors: list = field(default_factory=list)  # best error after each individual
     goal: float = 0.1
+    rest: bool = False  # no individual beat the rest pose: `genome` is the zero genome, `best` None
 
     @property
     def reached_at(self) -> int | None:
@@ -130,6 +131,7 @@ class UserResult:
             "reached": self.reached,
             "reached_at": self.reached_at,
             "operators": self.operators,
+            "rest": self.rest,
         }
 
 
@@ -653,5 +655,11 @@ class SimulatedUser:
                     scale *= 0.7
             self._sync_population()
         err, best_id, best = self.population[0]
-        return UserResult(self.created, err, best_id, best, err <= self.goal, dict(self.counts), list(self.errors),
-                          self.goal)
+        # never worse than the rest pose (error_rel 1, which needs no individual): the result is then the
+        # zero genome, flagged ``rest``, with no individual id; the best-so-far curve counts rest too
+        rest = err > 1.0
+        if rest:
+            err, best_id = 1.0, None
+            best = Genome(best.line, tuple(MainPath() for _ in best.paths), best.samples)
+        return UserResult(self.created, err, best_id, best, err <= self.goal, dict(self.counts),
+                          [min(e, 1.0) for e in self.errors], self.goal, rest)
