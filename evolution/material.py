@@ -167,7 +167,9 @@ class Material:
         """(rows, cols) of the (vertex, data point) pairs with r_i(x) < a_i, where λ_i = 1."""
         m = self.n_support
         ends = np.searchsorted(self._r_flat, a + self._offset, side="left")
-        counts = ends - m * np.arange(len(a))
+        # a_i < 0 (a column excluded by the caller) searches below its own block: no pairs, not a
+        # negative count (which the previous column's block would give on a mesh with d_max + 2R < 1)
+        counts = np.maximum(ends - m * np.arange(len(a)), 0)
         total = int(counts.sum())
         if total == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)

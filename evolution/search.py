@@ -1,0 +1,164 @@
+"""Running a simulated user on a motion space, and measuring it: the harness of `evolve --auto`
+and of ``bench/search.py``.
+
+Two users play on any `MotionSpace` (one line or several, fixed material or genes):
+
+- ``perceptual`` (`evolution.perceptual`, the default): judges rendered views only.
+- ``oracle`` (`OracleUser` here): an upper bound no person reaches. It reads the exact
+  error_rel of each individual it makes and the exact vector from each main point's end
+  to where the target puts it. It explores ``explore`` random individuals, then refines
+  the best: a mutation whose per-slot qualities make the step ``step`` × that slot's miss
+  (``operators.quality_for_radius``), now and then (``mate_rate``) a per-point mating with
+  another of the ``keep`` best; a child replaces the lead when it is better; the step
+  shrinks by 0.7 after every 8 failures in a row and comes back on a success. It keeps
+  the rest pose when nothing beats it.
+  (For one line with the paper's fixed material, ``evolve --user oracle`` runs the richer
+  `evolution.user.SimulatedUser` instead: trilateration, twist fits — the earlier oracle.)
+
+The harness holds the target. It hands the perceptual user only pictures
+(`perceive.Perceiver.picture`), computes error_rel of each user's choice after every
+individual (`RunErrors`), and the least-squares floor of the space (`evolution.floor`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import EvolutionError
+from .operators import quality_for_radius
+from .perceptual import PerceptualResult, RunErrors, evaluate_run
+from .session import NewIndividual, Session
+
+__all__ = ["OracleUser", "run_search", "SearchRun", "USERS"]
+
+USERS = ("perceptual", "oracle")
+
+
+class OracleUser:
+    """The upper-bound user on a MotionSpace (see the module docstring). target: (V, 3) float64."""
+
+    def __init__(self, space, target: np.ndarray, rng: np.random.Generator, *, session: Session | None = None,
+                 explore: int = 6, keep: int = 4, step: float = 0.75, mate_rate: float = 0.05):
+        target = np.asarray(target, np.float64)
+        if target.shape != (space.mesh.n_vertices, 3):
+            raise EvolutionError(f"target must have shape ({space.mesh.n_vertices}, 3), got {target.shape}")
+        self.space, self.rng, self.session = space, rng, session
+        self.norm = float(np.linalg.norm(target))
+        if not self.norm > 0:
+            raise EvolutionError("the target does not move any vertex (zero displacement)")
+        self._t_sup = target[space.support]
+        self._outside = max(self.norm**2 - float(np.sum(self._t_sup**2)), 0.0)
+        self._t_main = target[space.slots]
+        self.explore, self.keep, self.step, self.mate_rate = explore, keep, step, mate_rate
+        self.created = 0
+        self.counts = {"random": 0, "mutate": 0, "mate": 0}
+
+    def error(self, genome) -> float:
+        diff = self.space.end_offsets(genome).astype(np.float64) - self._t_sup
+        return float(np.sqrt(float(np.sum(diff**2)) + self._outside) / self.norm)
+
+    def _make(self, genome, op, params, parents, made, choices, genomes, pop):
+        if self.session is not None:
+            (ident,) = self.session.add([NewIndividual(genome, op, params, parents)])
+        else:
+            ident = self.created + 1
+        self.created += 1
+        self.counts[op] += 1
+        err = self.error(genome)
+        genomes[ident] = genome
+        made.append((err, ident, genome))
+        pop.append((err, ident, genome))
+        pop.sort(key=lambda x: (x[0], x[1]))
+        del pop[self.keep:]
+        choices.append(pop[0][1] if pop[0][0] < 1.0 else None)
+        return err, ident
+
+    def run(self, budget: int) -> PerceptualResult:
+        if budget < 1:
+            raise EvolutionError(f"budget must be >= 1 individual, got {budget}")
+        sp, rng = self.space, self.rng
+        made, choices, genomes, pop = [], [], {}, []
+        while self.created < min(self.explore, budget):
+            g, p = sp.random(rng)
+            self._make(g, "random", p, (), made, choices, genomes, pop)
+        scale, failures = 1.0, 0
+        while self.created < budget:
+            lead_err, lead_id, lead = pop[0]
+            others = pop[1:]
+            if others and rng.random() < self.mate_rate:
+                other = others[int(rng.integers(len(others)))]
+                child, params = sp.mate([lead, other[2]], rng)
+                err, ident = self._make(child, "mate", params, (lead_id, other[1]), made, choices, genomes, pop)
+            else:
+                miss = np.linalg.norm(self._t_main - sp.main_ends(lead), axis=1)
+                q = np.array([quality_for_radius(self.step * scale * m, sp.d_max) for m in miss])
+                child, params = sp.mutate(lead, q, rng)
+                err, ident = self._make(child, "mutate", params, (lead_id,), made, choices, genomes, pop)
+            if err < lead_err:
+                scale, failures = 1.0, 0
+            else:
+                failures += 1
+                if failures % 8 == 0:
+                    scale *= 0.7
+            if self.session is not None:
+                ids = [i for _, i, _ in pop]
+                if ids != self.session.population:
+                    self.session.set_population(ids)
+        best = choices[-1]
+        genome = genomes[best] if best is not None else sp.rest()
+        return PerceptualResult(self.created, best, genome, choices, genomes, [], dict(self.counts), 0)
+
+
+@dataclass
+class SearchRun:
+    """One user's run on one space and target, as the harness measured it."""
+
+    user: str
+    result: PerceptualResult
+    errors: RunErrors
+    seconds: float = 0.0
+
+    def at(self, n: int) -> float:
+        return self.errors.at(n)
+
+    def to_json(self) -> dict:
+        out = self.result.to_json()
+        out.update(user=self.user, error_rel=self.errors.error_rel, rest=self.result.best is None,
+                   errors_at={str(n): self.errors.at(n) for n in (20, 36, 60)}, seconds=round(self.seconds, 2))
+        return out
+
+
+def run_search(space, target: np.ndarray, user: str = "perceptual", budget: int = 60, seed: int = 0, *,
+               session: Session | None = None, surrogate: bool = True, perceiver=None, **options) -> SearchRun:
+    """Run `user` on `space` towards `target` (V, 3) for `budget` individuals; the harness's measures.
+
+    The perceptual user gets only the target's rendered views (the harness renders them here and
+    keeps the array to itself); `perceiver` may be passed to reuse one GL context across runs.
+    """
+    import time
+
+    if user not in USERS:
+        raise EvolutionError(f"unknown user {user!r} (expected {' or '.join(USERS)})")
+    target = np.asarray(target, np.float64)
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    if user == "oracle":
+        result = OracleUser(space, target, rng, session=session, **options).run(budget)
+    else:
+        from .perceive import Perceiver
+        from .perceptual import PerceptualUser
+        from .surrogate import Surrogate
+
+        own = perceiver is None
+        screen = Perceiver(space) if own else perceiver
+        try:
+            views = screen.picture(target)
+            result = PerceptualUser(space, views, screen, rng, session=session,
+                                    surrogate=Surrogate() if surrogate else None, **options).run(budget)
+        finally:
+            if own:
+                screen.release()
+    errors = evaluate_run(space, target, result)
+    return SearchRun(user, result, errors, time.perf_counter() - t0)
