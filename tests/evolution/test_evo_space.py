@@ -230,27 +230,25 @@ def test_material_on_a_small_mesh_with_steep_columns(head_mesh, mouth):
     columns excluded with a = −1 when the mesh is small (d_max + 2R < 1, e.g. a face in metres)."""
     from runtime.mesh import Mesh
 
-    from evolution.operators import LineFrame, random_genome
-
     small = Mesh((head_mesh.vertices * 0.1).astype(np.float32), head_mesh.faces, name="small head")
     d = line_distances(small, mouth, "heat")
-    params = MaterialParams(elasticity=0.1, mu=2.0, inner=3.0)  # inner large: a_i near R, steep columns
+    params = MaterialParams(elasticity=0.1, mu=2.0, inner=1.0)
     mat = Material(small, mouth, d, params)
-    frame = LineFrame.of(small, mouth, 4, SYM)
-    g, _ = random_genome(frame, np.random.default_rng(0), "lift")
-    off = mat.end_offsets(g)
+    R = params.elasticity * small.d_max
+    assert small.d_max + 2 * R < 1.0
+    c = np.zeros((mouth.n, 1, 3))
+    c[:, 0, 1] = 0.1 * R  # small ends: a_i = 0.1·R
+    c[5, 0, 1] = 0.99 * R  # one steep column (a_i near R) that is not the first
+    off = mat.end_offsets(c)
     # independent float64: λ_i = 1 inside a_i, eq. (8) outside
-    from evolution.genome import LineGeometry
-
-    c = LineGeometry.of(small, mouth).line_samples(g)[:, -1, :]
+    c1 = c[:, -1, :]
     r = d.space[:, mat.support].T.astype(np.float64)
     s = d.surface[:, mat.support].T.astype(np.float64)
-    R = params.elasticity * small.d_max
     with np.errstate(divide="ignore"):
         sig = s**-2.0
     z = s <= 0
     sig[z.any(1)] = z[z.any(1)]
     w = sig / sig.sum(1, keepdims=True)
-    a = np.minimum(params.inner * np.linalg.norm(c, axis=1), R * (1 - 1e-6))
+    a = np.minimum(params.inner * np.linalg.norm(c1, axis=1), R * (1 - 1e-6))
     lam = np.where(r <= a, 1.0, np.clip(1 - (r - a) / (R - a), 0, 1) ** 2)
-    np.testing.assert_allclose(off, (w * lam) @ c, atol=1e-6 * small.d_max)
+    np.testing.assert_allclose(off, (w * lam) @ c1, atol=1e-6 * small.d_max)
