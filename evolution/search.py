@@ -7,7 +7,8 @@ Two users play on any `MotionSpace` (one line or several, fixed material or gene
 - ``oracle`` (`OracleUser` here): an upper bound no person reaches. It reads the exact
   error_rel of each individual it makes and the exact vector from each main point's end
   to where the target puts it. It explores ``explore`` random individuals, then refines
-  the best: a mutation whose per-slot qualities make the step ``step`` × that slot's miss
+  the best: in a space with material genes, now and then (``gene_rate``) a mutation of the
+  material alone (all slots pinned, each gene stepped with probability ½); else a mutation whose per-slot qualities make the step ``step`` × that slot's miss
   (``operators.quality_for_radius``), now and then (``mate_rate``) a per-point mating with
   another of the ``keep`` best; a child replaces the lead when it is better; the step
   shrinks by 0.7 after every 8 failures in a row and comes back on a success. It keeps
@@ -40,7 +41,8 @@ class OracleUser:
     """The upper-bound user on a MotionSpace (see the module docstring). target: (V, 3) float64."""
 
     def __init__(self, space, target: np.ndarray, rng: np.random.Generator, *, session: Session | None = None,
-                 explore: int = 6, keep: int = 4, step: float = 0.75, mate_rate: float = 0.05):
+                 explore: int = 6, keep: int = 4, step: float = 0.75, mate_rate: float = 0.05,
+                 gene_rate: float = 0.25):
         target = np.asarray(target, np.float64)
         if target.shape != (space.mesh.n_vertices, 3):
             raise EvolutionError(f"target must have shape ({space.mesh.n_vertices}, 3), got {target.shape}")
@@ -52,6 +54,7 @@ class OracleUser:
         self._outside = max(self.norm**2 - float(np.sum(self._t_sup**2)), 0.0)
         self._t_main = target[space.slots]
         self.explore, self.keep, self.step, self.mate_rate = explore, keep, step, mate_rate
+        self.gene_rate = gene_rate if space.bounds.evolvable else 0.0
         self.created = 0
         self.counts = {"random": 0, "mutate": 0, "mate": 0}
 
@@ -91,6 +94,9 @@ class OracleUser:
                 other = others[int(rng.integers(len(others)))]
                 child, params = sp.mate([lead, other[2]], rng)
                 err, ident = self._make(child, "mate", params, (lead_id, other[1]), made, choices, genomes, pop)
+            elif rng.random() < self.gene_rate:  # the material only: every slot pinned
+                child, params = sp.mutate(lead, np.ones(sp.k), rng, gene_rate=0.5)
+                err, ident = self._make(child, "mutate", params, (lead_id,), made, choices, genomes, pop)
             else:
                 miss = np.linalg.norm(self._t_main - sp.main_ends(lead), axis=1)
                 q = np.array([quality_for_radius(self.step * scale * m, sp.d_max) for m in miss])

@@ -438,10 +438,14 @@ class MotionSpace:
         inner = float(rng.uniform(*self.bounds.inner))
         return Genes(e_up, e_dn, mu, inner)
 
-    def random(self, rng: np.random.Generator, shape: str | None = None) -> tuple[MotionGenome, dict]:
-        """A new motion: one shape prior for all its lines (`operators.random_genome` per line), and
-        random material genes on the grid. A lift moves every line by the same vector; a mirror prior
-        is symmetrised over all slots when the rig's plane pairs them."""
+    def random(self, rng: np.random.Generator, shape: str | None = None, *, random_genes: bool = False
+               ) -> tuple[MotionGenome, dict]:
+        """A new motion: one shape prior for all its lines (`operators.random_genome` per line). Its
+        genes are the rig's material (on the grid) — the paper's user sets the material before
+        asking for random motions, and a random fall-off makes most random motions useless starts
+        (measured: an oracle starting from random genes stayed at rest on a brow raise) — or, with
+        ``random_genes``, uniform on the grid. A lift moves every line by the same vector; a mirror
+        prior is symmetrised over all slots when the rig's plane pairs them."""
         paths: list[MainPath | None] = [None] * self.k
         params: dict = {}
         per_line = []
@@ -455,7 +459,8 @@ class MotionSpace:
                     paths[s] = path
         if params["shape"] == "lift":  # one vector for the whole motion
             paths = [paths[0]] * self.k
-        genome = MotionGenome(tuple(ln.name for ln in self.lines), tuple(paths), self.samples, self._random_genes(rng))
+        genes = self._random_genes(rng) if random_genes else self._default_genes()
+        genome = MotionGenome(tuple(ln.name for ln in self.lines), tuple(paths), self.samples, genes)
         if params["shape"] == "mirror" and self.slot_frame.rig_plane:
             genome = genome.with_paths(mirror_symmetric(_SlotGenome(genome.paths), self.slot_frame).paths)
             params["plane"] = "rig"
@@ -465,9 +470,11 @@ class MotionSpace:
             params["genes"] = genome.genes.to_json()
         return genome, params
 
-    def mutate(self, genome, qualities, rng: np.random.Generator, link: str | None = None) -> tuple[MotionGenome, dict]:
+    def mutate(self, genome, qualities, rng: np.random.Generator, link: str | None = None, *,
+               gene_rate: float | None = None) -> tuple[MotionGenome, dict]:
         """A mutant: `operators.mutate` on the slots (qualities (k,) per slot), and each material gene
-        stepped by one grid cell with probability ½·√(1 − q̄)."""
+        stepped by one grid cell with probability ``gene_rate`` (default ½·√(1 − q̄), q̄ the mean
+        quality: all slots pinned, q = 1, pins the genes too)."""
         genome = self.check(genome)
         q = np.broadcast_to(np.asarray(qualities, np.float64), (self.k,)).copy()
         if link == "mirrored" and not self.slot_frame.rig_plane:
@@ -475,7 +482,7 @@ class MotionSpace:
         child, params = mutate(_SlotGenome(genome.paths), q, self.slot_frame, rng, link=link)
         genes = genome.genes
         if genes is not None and self.bounds.evolvable:
-            p_step = 0.5 * float(np.sqrt(max(1.0 - q.mean(), 0.0)))
+            p_step = 0.5 * float(np.sqrt(max(1.0 - q.mean(), 0.0))) if gene_rate is None else float(gene_rate)
             genes, moved = self._step_genes(genes, p_step, rng)
             if moved:
                 params["genes"] = genes.to_json()
@@ -530,7 +537,7 @@ class MotionSpace:
         if parents[0].genes is not None:
             wg = w.mean(axis=0)
             gs = [self.genes_of(g) for g in parents]
-            genes = self.bounds.snap(Genes(
+            genes = gs[0] if all(g == gs[0] for g in gs) else self.bounds.snap(Genes(
                 float(np.exp(wg @ np.log([g.elasticity for g in gs]))),
                 float(np.exp(wg @ np.log([g.elasticity_below for g in gs]))),
                 float(wg @ [g.mu for g in gs]), float(wg @ [g.inner for g in gs])))
