@@ -12,6 +12,21 @@ arc-length middle; a closed line has 4 — the vertices nearest to arc lengths 0
 L/2, 3L/4 measured from the first anchor. "Nearest" breaks a tie towards the start of
 the line, so a mirror-symmetric open line needs an odd number of vertices (or an
 unambiguous middle) for its middle main point to lie on the mirror plane.
+
+**Closed lines across the mirror plane** (``symmetry=`` from the rig; ``line_from_rig``
+passes it). Quarter arcs from the first anchor put the main points symmetrically about
+the rig's plane only when that anchor lies on the plane: a mouth traced from a corner
+gets main points at the corner, the middle of a lip, the other corner and the other lip
+— no mirror pairs, so the operators' mirror prior falls back to the line's own plane
+(top↔bottom). The paper is silent; we choose: a closed line that is its own mirror image
+(every vertex's mirror image is a vertex of the line) measures its quarter arcs from the
+point where it crosses the plane nearest to its first anchor (along the line). When the
+line crosses the plane at two vertices, those are main points 0 and 2 and main points 1
+and 3 are mirror images (the vertex nearest L/4, and its mirror); when it crosses through
+an edge (no vertex on the plane there), the quarter arcs are turned by L/8 so that the
+main points form two mirror pairs (0↔3, 1↔2). The line's vertices then start at main
+point 0 (so ``vertices[0]`` need not be the first anchor). A line that starts on the
+plane keeps exactly the main points of the plain rule.
 """
 
 from __future__ import annotations
@@ -35,7 +50,8 @@ class ActiveLine:
     """One Active Line of a mesh.
 
     name     : the line's name in rig.toml
-    vertices : (n,) int64 mesh vertex ids in line order (a closed line's first vertex is not repeated)
+    vertices : (n,) int64 mesh vertex ids in line order (a closed line's first vertex is not repeated;
+               a closed line across the mirror plane starts at its main point 0, see above)
     closed   : whether the line returns from its last vertex to its first
     arc      : (n,) float64 arc length (mesh units) from vertices[0] to each vertex along the line
     length   : total length; for a closed line including the closing edge
@@ -109,8 +125,60 @@ def _shortest_path(graph, src: int, dst: int) -> list[int] | None:
     return path[::-1]
 
 
-def trace_line(mesh: Mesh, name: str, anchors: list[int] | tuple[int, ...], closed: bool = False) -> ActiveLine:
-    """The Active Line through `anchors` in order; EvolutionError naming the line and the failing anchor."""
+def _mirror_main(mesh: Mesh, verts: np.ndarray, symmetry: dict, plain: np.ndarray) -> tuple[int, np.ndarray] | None:
+    """(shift, main) for a closed line that is its own mirror image in the rig's plane, else None
+    (also None when the plain rule's main points `plain` (4,) are already in mirror pairs: kept).
+
+    shift: the position (in `verts`) of main point 0, where the line is to start; main: (4,)
+    positions of the main points in the rolled line (increasing, main[0] = 0), in mirror pairs
+    (crossing vertices 0 and 2 self-paired, 1↔3; or, through edges, 0↔3 and 1↔2).
+    """
+    axis = "xyz".index(symmetry["axis"])
+    centre = float(symmetry.get("center", 0.0))
+    p = mesh.vertices[verts].astype(np.float64)
+    n = len(verts)
+    seg = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)  # seg[i]: from vertex i to i+1 (closing edge last)
+    m = p.copy()
+    m[:, axis] = 2.0 * centre - m[:, axis]
+    from scipy.spatial import cKDTree
+
+    dist, sigma = cKDTree(p).query(m)  # the line vertex nearest to each vertex's mirror image
+    tol = min(1e-3 * float(mesh.d_max), 0.25 * float(seg.min()))
+    if dist.max() > tol:
+        return None  # not its own mirror image
+    c = int(sigma[0])
+    if not np.array_equal(sigma, (c - np.arange(n)) % n):
+        return None  # the mirror does not reverse the loop (cannot happen for a simple loop across the plane)
+    if set(sigma[plain].tolist()) == set(plain.tolist()):
+        return None  # the quarter arcs from the first anchor already pair up (it lies on the plane, or L/8 off)
+    arc = np.concatenate([[0.0], np.cumsum(seg[:-1])])
+    length = float(seg.sum())
+    # the mirror maps arc u to 2A − u: its fixed points (the crossings) are A and A + L/2, with 2A = arc[c]
+    crossings = np.array([0.5 * arc[c], 0.5 * arc[c] + 0.5 * length]) % length
+    gap = np.minimum(crossings, length - crossings)  # along the line from the first anchor
+    a = float(crossings[int(np.argmin(gap))])
+    fixed = [i for i in range(n) if (2 * i - c) % n == 0]
+    near = lambda t: int(np.argmin(np.abs((arc - t + 0.5 * length) % length - 0.5 * length)))  # noqa: E731
+    if len(fixed) == 2:  # crosses at two vertices: they are main points 0 and 2
+        m0 = min(fixed, key=lambda i: abs((arc[i] - a + 0.5 * length) % length - 0.5 * length))
+        m2 = fixed[1] if m0 == fixed[0] else fixed[0]
+        m1 = near(a + 0.25 * length)
+        main = [m0, m1, m2, int(sigma[m1])]
+    else:  # crosses through an edge: quarter arcs turned by L/8, two mirror pairs
+        m0, m1 = near(a + 0.125 * length), near(a + 0.375 * length)
+        main = [m0, m1, int(sigma[m1]), int(sigma[m0])]
+    rolled = np.array([(j - main[0]) % n for j in main], dtype=np.int64)
+    if not np.all(np.diff(rolled) > 0):
+        return None  # too few vertices for four distinct main points in order
+    return main[0], rolled
+
+
+def trace_line(mesh: Mesh, name: str, anchors: list[int] | tuple[int, ...], closed: bool = False,
+               symmetry: dict | None = None) -> ActiveLine:
+    """The Active Line through `anchors` in order; EvolutionError naming the line and the failing anchor.
+
+    symmetry: the rig's ``{"axis": "x", "center": 0.0}``; a closed line that is its own mirror image
+    then gets its main points in mirror pairs (the module's docstring)."""
     anchors = [int(a) for a in anchors]
     where = f"line '{name}' on {mesh.name}"
     if len(anchors) >= 2 and anchors[-1] == anchors[0]:
@@ -154,18 +222,24 @@ def trace_line(mesh: Mesh, name: str, anchors: list[int] | tuple[int, ...], clos
             f"Active Line needs at least {minimum} (one more anchor or anchors further apart)"
         )
     v = mesh.vertices.astype(np.float64)
-    seg = np.linalg.norm(np.diff(v[verts], axis=0), axis=1)
     for i in range(len(verts) - 1 + int(closed)):
         a, b = int(verts[i]), int(verts[(i + 1) % len(verts)])
         if graph[a, b] == 0:  # cannot happen for traced paths; guards hand-made lines
             raise EvolutionError(f"{where}: vertices {a} and {b} are consecutive but share no edge")
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
-    length = float(arc[-1] + (np.linalg.norm(v[verts[0]] - v[verts[-1]]) if closed else 0.0))
-    if closed:
-        targets = length * np.array([0.0, 0.25, 0.5, 0.75])
-    else:
-        targets = length * np.array([0.0, 0.5, 1.0])
-    main = np.array([int(np.argmin(np.abs(arc - t))) for t in targets], dtype=np.int64)
+
+    def place(verts):
+        seg = np.linalg.norm(np.diff(v[verts], axis=0), axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        length = float(arc[-1] + (np.linalg.norm(v[verts[0]] - v[verts[-1]]) if closed else 0.0))
+        targets = length * (np.array([0.0, 0.25, 0.5, 0.75]) if closed else np.array([0.0, 0.5, 1.0]))
+        return arc, length, np.array([int(np.argmin(np.abs(arc - t))) for t in targets], dtype=np.int64)
+
+    arc, length, main = place(verts)
+    mirror = _mirror_main(mesh, verts, symmetry, main) if closed and symmetry else None
+    if mirror is not None:  # a closed line across the mirror plane: main points in mirror pairs
+        verts = np.roll(verts, -mirror[0])
+        arc, length, _ = place(verts)
+        main = mirror[1]
     if not closed:
         main[0], main[-1] = 0, len(verts) - 1
     if len(set(main.tolist())) != len(main):
@@ -181,10 +255,11 @@ def line_from_rig(rig, name: str) -> ActiveLine:
     spec = rig.lines[name]
     mesh = rig.mesh
     cache = mesh._cache.setdefault("evolution.lines", {})
-    key = (name, tuple(spec.anchors), bool(spec.closed))
+    symmetry = getattr(rig, "symmetry", None) or None
+    key = (name, tuple(spec.anchors), bool(spec.closed), tuple(sorted((symmetry or {}).items())))
     if key not in cache:
         try:
-            cache[key] = trace_line(mesh, name, spec.anchors, spec.closed)
+            cache[key] = trace_line(mesh, name, spec.anchors, spec.closed, symmetry)
         except EvolutionError as exc:
             raise EvolutionError(f"{rig.directory / 'rig.toml'} [lines.{name}]: {exc}") from None
     return cache[key]

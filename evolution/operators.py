@@ -34,7 +34,10 @@ q = 1 pins a main point exactly. ``quality_for_radius`` inverts the mean for a c
 who knows how far it wants to move. Optionally (``link=``) the mutated points share one
 direction ("linked": the whole line varies together) or step as mirror images
 ("mirrored": a symmetric motion stays symmetric); each point's step is still uniform on
-its sphere — only the correlation between points changes.
+its sphere — only the correlation between points changes. Linked points share the
+direction and the radius's normal draw z (radius_j = |m_j·(1 + z/4)|, m_j each point's own
+mean): with equal qualities they step by one radius, with unequal ones each point's step
+still follows its own quality.
 
 **mate** interpolates two or more parents with random convex weights (uniform on the
 simplex, Dirichlet(1, …, 1)) — "randomly weighted interpolation between the main paths"
@@ -213,12 +216,6 @@ def random_genome(frame: LineFrame, rng: np.random.Generator, shape: str | None 
     return genome, params
 
 
-def _radius(rng: np.random.Generator, mean: float) -> float:
-    if mean <= 0.0:
-        return 0.0
-    return float(abs(rng.normal(mean, 0.25 * mean)))
-
-
 def quality_for_radius(radius: float, d_max: float) -> float:
     """The quality q whose mean mutation radius is `radius` (mesh units); 1 for radius 0."""
     return float(np.clip(1.0 - np.sqrt(max(radius, 0.0) / (MUTATE_RADIUS * d_max)), 0.0, 1.0))
@@ -258,11 +255,14 @@ def mutate(
         raise EvolutionError(f"mutate: qualities must lie in [0, 1], got {q.tolist()}")
     dirs = _directions(k, link, frame, rng)
     spread = (1.0 - q) ** 2
-    radii = np.array([_radius(rng, MUTATE_RADIUS * sp * frame.d_max) for sp in spread])
-    if link == "linked":
-        moving = np.flatnonzero(q < 1.0)
-        if moving.size:
-            radii[moving] = radii[moving[0]]
+    means = [MUTATE_RADIUS * sp * frame.d_max for sp in spread]
+    # one standard normal z per moving point, in order: the draws rng.normal(m, m/4) = m + (m/4)·z made before
+    z = [float(rng.standard_normal()) if m > 0.0 else 0.0 for m in means]
+    if link == "linked":  # one shared draw: the points step alike, each by its own quality's mean
+        moving = [j for j, m in enumerate(means) if m > 0.0]
+        if moving:
+            z = [z[moving[0]]] * k
+    radii = np.array([abs(m + 0.25 * m * zj) if m > 0.0 else 0.0 for m, zj in zip(means, z)])
     if link == "mirrored":
         for j, partner in enumerate(frame.pairs.tolist()):
             if partner > j:

@@ -226,3 +226,134 @@ def test_a_rest_result_through_the_cli_saves_nothing(rig_dir, mouth_material, tm
     assert out["rest"] is True and out["error_rel"] == 1.0 and out["best"] is None and out["saved"] is None
     with Session(tmp_path / "s") as s:
         assert s.saved() == {} and s.count() == 10
+
+
+# ---------------------------------------------------------------------------------------------
+# 4. linked mutation: one direction, but each point's radius follows its own quality
+
+
+def test_linked_mutation_steps_each_point_by_its_own_quality(mouth_frame):
+    # before: every moving point stepped by the first moving point's radius (radii[moving[0]])
+    g = random_genome(mouth_frame, np.random.default_rng(5), "free")[0]
+    q = np.array([0.2, 0.6, 0.9])
+    mean = 0.12 * (1 - q) ** 2 * mouth_frame.d_max  # MUTATE_RADIUS·(1 − q)²·d_max, from the docstring
+    rng = np.random.default_rng(21)
+    ratios, dirs = [], []
+    for _ in range(200):
+        child, params = mutate(g, q, mouth_frame, rng, link="linked")
+        steps = np.array([np.subtract(c.T, p.T) for c, p in zip(child.paths, g.paths)])
+        r = np.linalg.norm(steps, axis=1)
+        unit = steps / r[:, None]
+        assert np.allclose(unit, unit[0], atol=1e-12)  # one shared direction
+        ratios.append(r / mean)
+        dirs.append(unit[0])
+    ratios = np.array(ratios)
+    # one shared draw: the same multiple of each point's own mean (|1 + z/4|) ...
+    assert np.allclose(ratios, ratios[:, :1], rtol=1e-12)
+    # ... whose mean is ≈ 1 (folded normal N(1, 1/4)): each point's mean step is its own quality's
+    assert np.mean(ratios[:, 0]) == pytest.approx(1.0, abs=0.05)
+    assert np.linalg.norm(np.mean(dirs, axis=0)) < 0.2  # directions still uniform
+
+
+def test_linked_mutation_with_equal_qualities_draws_as_before(mouth_frame):
+    # the Frog's recorded sessions (linked, equal qualities) replay bit for bit: the same
+    # draws in the same order — directions (k×3), one normal per moving point, rotation and
+    # pivot directions (2 × k×3), the rotation scale — and the shared radius |m + (m/4)·z₀|
+    g = random_genome(mouth_frame, np.random.default_rng(5), "twist")[0]
+    for q in ([0.5, 0.5, 0.5], [1.0, 0.3, 0.3]):
+        rng, ref = np.random.default_rng(8), np.random.default_rng(8)
+        child, params = mutate(g, q, mouth_frame, rng, link="linked")
+        ref.normal(size=(3, 3))
+        moving = [j for j in range(3) if q[j] < 1.0]
+        z = [ref.standard_normal() for _ in moving]
+        ref.normal(size=(3, 3)), ref.normal(size=(3, 3)), ref.normal(1.0, 0.25)
+        assert rng.bit_generator.state == ref.bit_generator.state
+        m = 0.12 * (1 - q[moving[0]]) ** 2 * mouth_frame.d_max
+        want = abs(m + 0.25 * m * z[0])
+        for j in range(3):
+            assert params["radii"][j] * mouth_frame.d_max == pytest.approx(want if j in moving else 0.0, rel=1e-15)
+
+
+# ---------------------------------------------------------------------------------------------
+# 3. a closed line across the mirror plane gets its main points in mirror pairs
+
+
+def _ring_rig(tmp_path, head_mesh, degrees):
+    """A closed ring round the synthetic head at y = -0.3, its first anchor `degrees` left of the front."""
+    mm = mirror_map(head_mesh)
+    t = np.radians(degrees)
+    a0 = nearest_vertex(head_mesh, (-0.8 * np.sin(t), -0.3, 0.9 * np.cos(t)))
+    left, back, front = (nearest_vertex(head_mesh, p) for p in ((-0.8, -0.3, 0.0), (0, -0.3, -0.9), (0, -0.3, 0.9)))
+    anchors = [a0, left, back, int(mm[left]), int(mm[a0]), front]
+    return write_rig(tmp_path / f"ring{degrees}", head_mesh, {"ring": (anchors, True)}, symmetry=SYMMETRY), mm
+
+
+def test_a_closed_line_across_the_plane_gets_mirror_pairs_of_main_points(tmp_path, head_mesh):
+    # before: from a first anchor 22.5° off the front the quarter arcs fell between the plane
+    # crossings, LineFrame found no mirror pairs and fell back to the line's own plane
+    from evolution.lines import line_from_rig
+    from runtime.rig import load_rig
+
+    rig_dir, mm = _ring_rig(tmp_path, head_mesh, 22.5)
+    rig = load_rig(rig_dir)
+    line = line_from_rig(rig, "ring")
+    assert set(mm[line.vertices].tolist()) == set(line.vertices.tolist())  # the ring is its own mirror image
+    v = head_mesh.vertices.astype(np.float64)
+    main = line.main_vertices
+    assert v[main[0], 0] == 0.0 and v[main[2], 0] == 0.0  # on the plane x = 0 (back, front or front, back)
+    assert mm[main[1]] == main[3]  # the other two are mirror images
+    assert line.vertices[0] == main[0] and line.arc[line.main[2]] == pytest.approx(0.5 * line.length, rel=1e-6)
+    frame = LineFrame.of(head_mesh, line, 4, rig.symmetry)
+    assert frame.rig_plane and frame.pairs.tolist() == [0, 3, 2, 1] and frame.normal.tolist() == [1.0, 0.0, 0.0]
+    # a mirror prior now moves the line as mirror images about x = 0 (the vertex map from the mesh itself)
+    mirror = random_genome(frame, np.random.default_rng(2), "mirror")[0]
+    samples = frame.geometry.line_samples(mirror)  # (n, S, 3)
+    pos = {int(u): i for i, u in enumerate(line.vertices)}
+    twin = np.array([pos[int(mm[u])] for u in line.vertices])
+    flipped = samples[twin] * np.array([-1.0, 1.0, 1.0])
+    assert np.abs(flipped - samples).max() < 1e-9 * frame.d_max and np.abs(samples).max() > 1e-3 * frame.d_max
+
+
+def test_a_closed_line_already_paired_keeps_its_main_points(head_mesh):
+    # a line whose first anchor lies on the plane (as the Frog's mouth, head and throat) is unchanged
+    from evolution.lines import trace_line
+
+    mm = mirror_map(head_mesh)
+    front, left, back = (nearest_vertex(head_mesh, p) for p in ((0, -0.3, 0.9), (-0.8, -0.3, 0.0), (0, -0.3, -0.9)))
+    anchors = [front, left, back, int(mm[left])]
+    plain, paired = trace_line(head_mesh, "r", anchors, True), trace_line(head_mesh, "r", anchors, True, SYMMETRY)
+    assert np.array_equal(plain.vertices, paired.vertices) and np.array_equal(plain.main, paired.main)
+    assert np.array_equal(plain.arc, paired.arc)
+
+
+def _tube(m: int, phase: float):
+    """An open tube of two rings of m vertices (angles phase + 2πk/m) round the y axis, radius 1, height 3."""
+    from runtime.mesh import Mesh
+
+    ang = phase + 2 * np.pi * np.arange(m) / m
+    ring = np.stack([np.cos(ang), np.zeros(m), np.sin(ang)], axis=1)
+    v = np.concatenate([ring, ring + [0.0, 3.0, 0.0]])
+    i = np.arange(m)
+    j = (i + 1) % m
+    f = np.concatenate([np.stack([i, m + i, j], 1), np.stack([j, m + i, m + j], 1)])
+    return Mesh(v, f, name=f"tube{m}")
+
+
+@pytest.mark.parametrize("m,phase", [(8, np.pi / 8), (7, np.pi / 2 + np.pi / 7)])
+def test_a_closed_line_crossing_the_plane_through_edges_gets_two_mirror_pairs(tmp_path, m, phase):
+    # 8 vertices at 22.5° + 45°k: no vertex on x = 0; 7 vertices: one on the plane, the other
+    # crossing through an edge. Either way four main points in two mirror pairs (0↔3, 1↔2)
+    # (before: the quarter arcs from vertex 1 paired nothing, and the frame fell back)
+    from evolution.lines import line_from_rig
+    from runtime.rig import load_rig
+
+    mesh = _tube(m, phase)
+    anchors = [1, 1 + m // 3, 1 + 2 * m // 3]
+    rig = load_rig(write_rig(tmp_path / "tube", mesh, {"rim": (anchors, True)}, symmetry=SYMMETRY))
+    line = line_from_rig(rig, "rim")
+    mesh = rig.mesh
+    assert sorted(line.vertices.tolist()) == list(range(m))
+    frame = LineFrame.of(mesh, line, 4, SYMMETRY)
+    assert frame.rig_plane and frame.pairs.tolist() == [3, 2, 1, 0]
+    x = mesh.vertices[line.main_vertices, 0].astype(np.float64)
+    assert np.all(np.abs(x) > 1e-6) and x[0] == pytest.approx(-x[3], abs=1e-6) and x[1] == pytest.approx(-x[2], abs=1e-6)
