@@ -163,20 +163,27 @@ def bump(mesh: Mesh, sources, radii: Radii) -> np.ndarray:
 
 
 def band(mesh: Mesh, sources, below: float, above: float, up=(0.0, 1.0, 0.0)) -> np.ndarray:
-    """(V,) float64 weight in [0, 1] round a line of `sources` (vertex ids): W(g / ρ), g the
-    edge-path distance from the nearest source and ρ running smoothly from `below` to `above`
-    with the height h = (v − nearest source)·up, over −t..t, t = min(below, above).
+    """(V,) float64 weight in [0, 1] round a line of `sources` (vertex ids, in line order):
+    W(g / ρ), g the edge-path distance from the nearest source and ρ running smoothly from
+    `below` to `above` with the height h of a vertex over the line, over −t..t, t = min(below, above).
 
-    Not `bump` with per-axis radii: there the radius follows the direction to the nearest
-    source, which swings within each source's cell along a line, and a strongly anisotropic
-    bump turns that into streaks across the line. The height only jumps by the line's own
-    rise from one source to the next."""
-    g, nearest = _geodesic(mesh, sources, max(below, above))
+    h = (v − Y(v))·up, Y(v) a Gaussian-weighted mean of the source positions (σ = twice the
+    line's median edge): smooth in v. Not `bump` with per-axis radii, and not the height over
+    the nearest source: both jump where the nearest source changes (the direction to it swings
+    within each source's cell; its height steps by the line's rise, large where a lip turns
+    into its corner), and a strongly anisotropic radius turns such jumps into streaks."""
+    src = np.asarray(sources, np.int64)
+    g, _ = _geodesic(mesh, src, max(below, above))
     out = np.zeros(mesh.n_vertices)
-    ok = np.isfinite(g)
+    ok = np.flatnonzero(np.isfinite(g))
     v = mesh.vertices.astype(np.float64)
+    p = v[src]
+    sigma = 2.0 * float(np.median(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(src) > 1 else max(below, above)
+    d2 = ((v[ok, None, :] - p[None]) ** 2).sum(axis=2)  # (k, n) squared space distances to the sources
+    w = np.exp(-(d2 - d2.min(axis=1, keepdims=True)) / sigma**2)
+    anchor = (w @ p) / w.sum(axis=1, keepdims=True)
     t = min(below, above)
-    h = np.clip((v[ok] - v[nearest[ok]]) @ _unit(up) / t, -1.0, 1.0)
+    h = np.clip((v[ok] - anchor) @ _unit(up) / t, -1.0, 1.0)
     s = 0.5 + 0.5 * np.sin(0.5 * np.pi * h)  # 0 below, 1 above, C1
     rho = below + (above - below) * s
     out[ok] = wendland(g[ok] / rho)
@@ -366,10 +373,10 @@ def head_fields(mesh: Mesh, lines: dict[str, tuple[list[int], bool]]) -> dict[st
     out["brow_raise"] = ("brow_raise", _symmetric(mesh, left), "both brows up 0.025·d_max along the skin")
     out["brow_raise_l"] = ("brow_raise", left, "left brow up 0.025·d_max along the skin")
 
-    # lid close: the skin round the lid line slides down over the eye; short fall-off (0.11 up
-    # to just below the brow, 0.09 down), most in the lid's middle, none at its corners
+    # lid close: the skin round the lid line slides down over the eye; short fall-off (0.14 up
+    # to just below the brow, 0.12 down), most in the lid's middle, none at its corners
     lid = ids["lid_l"]
-    drop = band(mesh, lid, below=0.09, above=0.11)
+    drop = band(mesh, lid, below=0.12, above=0.14)
     drop *= _chord_profile(v, v[lid[0]], v[lid[-1]])
     left = 0.025 * d_max * drop[:, None] * _tangent(n, -up)
     out["lid_close"] = ("lid_close", _symmetric(mesh, left), "both upper lids down 0.025·d_max along the skin")
@@ -377,7 +384,7 @@ def head_fields(mesh: Mesh, lines: dict[str, tuple[list[int], bool]]) -> dict[st
     # mouth open: the lower lip and the chin below it down and back (a jaw drop), most in the
     # lip's middle, a third of that at the corners; the upper lip slightly up
     low, upl = ids["lip_lower"], ids["lip_upper"]
-    jaw = band(mesh, low, below=0.7, above=0.05)
+    jaw = band(mesh, low, below=0.7, above=0.1)
     jaw *= 0.3 + 0.7 * _chord_profile(v, v[low[0]], v[low[-1]])
     lip = band(mesh, upl, below=0.06, above=0.3)
     lip *= _chord_profile(v, v[upl[0]], v[upl[-1]])
@@ -498,7 +505,7 @@ def frog_fields(rig) -> dict[str, tuple[str, np.ndarray, str]]:
     lever = float(v[lower[len(lower) // 2], 2] - hinge[2])
     angle = 0.035 * d_max / lever  # the lower lip's middle drops ≈ 0.035·d_max
     rot = _rotation(np.array([1.0, 0.0, 0.0]), angle)
-    jaw = band(mesh, lower, below=0.5, above=0.03)
+    jaw = band(mesh, lower, below=0.5, above=0.08)
     lip = band(mesh, upper, below=0.02, above=0.1)
     lip *= _chord_profile(v, v[int(mouth[rc])], v[corner])
     field = jaw[:, None] * ((v - hinge) @ rot.T - (v - hinge)) + 0.005 * d_max * lip[:, None] * _tangent(n, up)
@@ -509,7 +516,7 @@ def frog_fields(rig) -> dict[str, tuple[str, np.ndarray, str]]:
 
 FROG_CASE_LINES = {
     "smile": (("mouth",), ("mouth", "cheek_l", "cheek_r")),
-    "brow_raise": (("brows",), ("brow_l", "brow_r")),
+    "brow_raise": (("brow_l",), ("brow_l", "brow_r")),
     "lid_close": (("eye_l",), ("eye_l", "eye_r")),
     "mouth_open": (("mouth",), ("mouth", "chin")),
 }
@@ -524,3 +531,208 @@ def frog_cases() -> list[TargetCase]:
         TargetCase(f"frog/{name}", kind, rig.directory, *FROG_CASE_LINES[name], field, f"procedural on the Frog: {how}")
         for name, (kind, field, how) in frog_fields(rig).items()
     ]
+
+
+# --------------------------------------------------------------------------------------
+# real blend shapes (tests/data/fetch_blendshapes.sh)
+
+CUBE_SUBDIVISION = 10  # each triangle of the welded cube cut into 10² (602 vertices)
+SYDNEY_MOTIONS = {
+    # name: (rest frame, target frame) — limb motions where few vertices move (the arm)
+    "arm_point": ("point3", "point5"),
+    "arm_wave": ("wave5", "wave7"),
+}
+SYDNEY_LINES = {"arm": [104, 124], "arm_back": [105, 128]}  # shoulder → hand (vertex ids of sydney.md2)
+
+
+def blendshape_cache(cache: Path | None = None) -> Path:
+    """Where fetch_blendshapes.sh puts the sets: `cache`, else $MIMESYS_CACHE/blendshapes, else
+    <repo>/.cache/mimesys/blendshapes."""
+    if cache is not None:
+        return Path(cache)
+    root = os.environ.get("MIMESYS_CACHE") or Path(__file__).resolve().parents[1] / ".cache" / "mimesys"
+    return Path(root) / "blendshapes"
+
+
+_GLTF_TYPES = {5123: "<u2", 5125: "<u4", 5126: "<f4"}
+_GLTF_SIZES = {"SCALAR": 1, "VEC3": 3}
+
+
+def read_morph_cube(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """(rest (V, 3) float32, faces (F, 3) int64, {target name: displacement (V, 3) float32}) of a
+    glTF's mesh 0, primitive 0, in mesh space (no node transform)."""
+    doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    buffers = [(Path(path).parent / b["uri"]).read_bytes() for b in doc["buffers"]]
+
+    def accessor(i: int) -> np.ndarray:
+        a = doc["accessors"][i]
+        view = doc["bufferViews"][a["bufferView"]]
+        dt, k = np.dtype(_GLTF_TYPES[a["componentType"]]), _GLTF_SIZES[a["type"]]
+        if view.get("byteStride", dt.itemsize * k) != dt.itemsize * k:
+            raise EvolutionError(f"{path}: accessor {i} is interleaved (byteStride), not read here")
+        start = view.get("byteOffset", 0) + a.get("byteOffset", 0)
+        return np.frombuffer(buffers[view["buffer"]], dt, a["count"] * k, start).reshape(a["count"], k)
+
+    prim = doc["meshes"][0]["primitives"][0]
+    rest = accessor(prim["attributes"]["POSITION"]).astype(np.float32)
+    faces = accessor(prim["indices"]).reshape(-1, 3).astype(np.int64)
+    names = doc["meshes"][0].get("extras", {}).get("targetNames")
+    targets = {}
+    for i, t in enumerate(prim["targets"]):
+        name = names[i] if names else doc["accessors"][t["POSITION"]].get("name", f"target{i}")
+        targets[name] = accessor(t["POSITION"]).astype(np.float32)
+    return rest, faces, targets
+
+
+def weld(rest: np.ndarray, faces: np.ndarray, fields: dict[str, np.ndarray], where: str):
+    """Merge vertices at the same rest position (glTF splits them per face normal / UV seam):
+    (rest (W, 3), faces (F, 3), {name: (W, 3)}, index (V,) into the welded vertices).
+    EvolutionError if copies of one position move differently (the shape would tear)."""
+    uniq, first, index = np.unique(rest, axis=0, return_index=True, return_inverse=True)
+    index = index.reshape(-1)
+    welded = {}
+    for name, d in fields.items():
+        w = d[first]
+        if not np.array_equal(w[index], d):
+            raise EvolutionError(f"{where}: target {name!r} moves copies of one vertex differently; cannot weld")
+        welded[name] = w
+    return uniq, index[faces], welded, index
+
+
+def subdivide(vertices: np.ndarray, faces: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each triangle cut into n² by its barycentric grid, shared edges shared:
+    (weights (W, V) float64 sparse-as-dense barycentric rows, new faces (n²F, 3), corner ids (V,)).
+    New positions are ``weights @ vertices``; a field linear on each triangle (a rendered morph
+    target) is reproduced exactly by ``weights @ field``."""
+    V = len(vertices)
+    rows: dict[tuple, int] = {}
+    weights: list[dict[int, float]] = []
+
+    def point(a: int, b: int, c: int, i: int, j: int) -> int:
+        k = n - i - j
+        parts = {a: i / n, b: j / n, c: k / n}
+        key = tuple(sorted((v, round(w * n)) for v, w in parts.items() if w > 0))
+        if key not in rows:
+            rows[key] = len(weights)
+            weights.append({v: w for v, w in parts.items() if w > 0})
+        return rows[key]
+
+    out = []
+    for a, b, c in faces.tolist():
+        idx = {(i, j): point(a, b, c, i, j) for i in range(n + 1) for j in range(n + 1 - i)}
+        for i in range(n):
+            for j in range(n - i):
+                out.append((idx[i + 1, j], idx[i, j + 1], idx[i, j]))
+                if i + j < n - 1:
+                    out.append((idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]))
+    w = np.zeros((len(weights), V))
+    for r, parts in enumerate(weights):
+        for v, x in parts.items():
+            w[r, v] = x
+    corners = np.array([rows[((v, n),)] for v in range(V)], np.int64)
+    return w, np.asarray(out, np.int64), corners
+
+
+def read_md2(path: Path) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """(frames (N, V, 3) float32, frame names [N], triangles (T, 3) int64) of a Quake II MD2:
+    header of 17 int32, triangles of 3 vertex + 3 texture int16, frames of scale (3 float32),
+    translate (3 float32), name (16 bytes) and per vertex 3 uint8 + a normal index. MD2 keeps
+    texture coordinates in their own index, so vertices are not split at UV seams."""
+    raw = Path(path).read_bytes()
+    if raw[:4] != b"IDP2":
+        raise EvolutionError(f"{path}: not an MD2 file (magic {raw[:4]!r})")
+    h = np.frombuffer(raw, "<i4", 17)
+    frame_size, n_verts, n_tris, n_frames, ofs_tris, ofs_frames = (int(h[k]) for k in (4, 6, 8, 10, 13, 14))
+    tris = np.frombuffer(raw, "<i2", n_tris * 6, ofs_tris).reshape(n_tris, 6)[:, :3].astype(np.int64)
+    frames, names = [], []
+    for f in range(n_frames):
+        o = ofs_frames + f * frame_size
+        scale, shift = np.frombuffer(raw, "<f4", 3, o), np.frombuffer(raw, "<f4", 3, o + 12)
+        names.append(raw[o + 24:o + 40].split(b"\0")[0].decode("ascii"))
+        q = np.frombuffer(raw, np.uint8, n_verts * 4, o + 40).reshape(n_verts, 4)[:, :3]
+        frames.append((q * scale + shift).astype(np.float32))
+    return np.stack(frames), names, tris
+
+
+def _cube_cases(path: Path, directory: Path) -> list[TargetCase]:
+    rest, faces, targets = read_morph_cube(path)
+    w_rest, w_faces, w_targets, _ = weld(rest, faces, targets, str(path))
+    bary, sub_faces, corners = subdivide(w_rest.astype(np.float64), w_faces, CUBE_SUBDIVISION)
+    mesh = Mesh((bary @ w_rest.astype(np.float64)).astype(np.float32), sub_faces, name="AnimatedMorphCube (welded, subdivided)")
+    lo, hi = mesh.bounds
+    # closed loops: round the bottom (the corners the targets move) and round the middle
+    bottom = [int(corners[i]) for i in _ring(w_rest.astype(np.float64), lo[1])]
+    mid = 0.5 * (lo[1] + hi[1])
+    belt = [nearest_vertex(mesh, (p[0], mid, p[2])) for p in w_rest.astype(np.float64)[_ring(w_rest.astype(np.float64), lo[1])]]
+    lines = {"bottom": (bottom, True), "belt": (belt, True)}
+    rig = _cached_rig(Path(directory) / "morphcube", lambda d: write_rig(d, mesh, lines, name="morphcube"))
+    out = []
+    for name, delta in w_targets.items():
+        disp = bary @ delta.astype(np.float64)
+        out.append(TargetCase(f"morphcube/{name}", "real", rig, ("bottom",), ("bottom", "belt"), disp,
+                              f"Khronos AnimatedMorphCube target {name!r} ({path}), welded 24 → {len(w_rest)} vertices, "
+                              f"cut {CUBE_SUBDIVISION}² per triangle with the target interpolated linearly (as rendered)"))
+    return out
+
+
+def _ring(corners: np.ndarray, y: float) -> list[int]:
+    """Ids of the welded cube's 4 corners at height y, in order round the y axis."""
+    ids = np.flatnonzero(np.isclose(corners[:, 1], y))
+    c = corners[ids]
+    ang = np.arctan2(c[:, 2] - c[:, 2].mean(), c[:, 0] - c[:, 0].mean())
+    return ids[np.argsort(ang)].tolist()
+
+
+def _sydney_cases(path: Path, directory: Path) -> list[TargetCase]:
+    frames, names, tris = read_md2(path)
+    out = []
+    for motion, (a, b) in SYDNEY_MOTIONS.items():
+        ia, ib = names.index(a), names.index(b)
+        mesh = Mesh(frames[ia], tris, name=f"sydney.md2 frame {a}")
+        lines = {k: (trace_line(mesh, k, ids).vertices.tolist(), False) for k, ids in SYDNEY_LINES.items()}
+        rig = _cached_rig(Path(directory) / f"sydney-{a}", lambda d: write_rig(d, mesh, lines, name=f"sydney-{a}"))
+        disp = frames[ib].astype(np.float64) - frames[ia].astype(np.float64)
+        out.append(TargetCase(f"sydney/{motion}", "real", rig, ("arm",), ("arm", "arm_back"), disp,
+                              f"Irrlicht's Sydney ({path}): key frame {b} (#{ib}) minus {a} (#{ia}), the rest pose"))
+    return out
+
+
+def real_cases(cache: Path | None = None, directory: Path | None = None) -> list[TargetCase]:
+    """Targets from real blend-shape sets: [] (with the reason logged) where they are not fetched.
+    `cache` is the blend-shape cache (``blendshape_cache``); rigs go to `directory`
+    (default: beside the cache, ``<cache>/../targets``)."""
+    cache = blendshape_cache(cache)
+    directory = Path(directory) if directory is not None else cache.parent / "targets"
+    cube = cache / "AnimatedMorphCube" / "AnimatedMorphCube.gltf"
+    md2 = cache / "sydney" / "sydney.md2"
+    missing = [str(p) for p in (cube, md2) if not p.is_file()]
+    if missing:
+        log.warning("real target cases skipped: %s not found (run tests/data/fetch_blendshapes.sh %s)",
+                    ", ".join(missing), cache)
+        return []
+    return _cube_cases(cube, directory) + _sydney_cases(md2, directory)
+
+
+def all_cases(directory: Path) -> list[TargetCase]:
+    """Head, Frog and (where fetched) real cases; rigs written under `directory`."""
+    return head_cases(directory) + frog_cases() + real_cases(directory=Path(directory) / "real")
+
+
+def write_target_obj(case: TargetCase, path: str | os.PathLike) -> Path:
+    """An OBJ of the rig's rest positions + the case's displacement, in the mesh's vertex order,
+    with its faces — what ``mimesys evolve --auto --target`` reads. Written atomically; positions
+    are float32 (what the OBJ reader returns), so the round trip is exact to float32 rounding."""
+    from runtime.rig import load_rig
+
+    mesh = load_rig(case.rig).mesh
+    if case.displacement.shape != (mesh.n_vertices, 3):
+        raise EvolutionError(f"{case.name}: displacement {case.displacement.shape} does not fit {case.rig} "
+                             f"({mesh.n_vertices} vertices)")
+    p = Path(path)
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.partial")
+    try:
+        write_obj(tmp, mesh.vertices.astype(np.float64) + case.displacement, mesh.faces)
+        os.replace(tmp, p)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return p
