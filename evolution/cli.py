@@ -1,9 +1,14 @@
 """``mimesys evolve`` and ``mimesys bench material``.
 
-``mimesys evolve RIG --auto --line NAME --target TARGET.obj --budget N [--seed K]
-[--goal G] [--save NAME] [--session DIR] [--export OUT.glb] [--json]`` runs the
-simulated user (``evolution.user``) on one line towards a target OBJ with the mesh's
-topology and prints ``{"individuals": n, "error_rel": e, "best": id, ...}``. Every
+``mimesys evolve RIG --auto --line L1[,L2,...] --target TARGET.obj --budget N [--seed K]
+[--user perceptual|oracle] [--genes|--no-genes] [--goal G] [--save NAME] [--session DIR]
+[--export OUT.glb] [--json]`` runs a simulated user (``evolution.search``) on one motion
+over those lines (``evolution.space``) towards a target OBJ with the mesh's topology and
+prints ``{"individuals": n, "error_rel": e, "best": id, "floor": f, ...}``: ``floor`` is the
+least-squares floor of that space for the target (``evolution.floor``), the best any
+genome of the form reaches. The default user is the perceptual one (``evolution.perceptual``:
+it sees rendered views only); ``--user oracle`` is the upper bound (for one line with the
+fixed material, the earlier ``evolution.user.SimulatedUser``). Every
 individual is recorded in the session (``--session DIR``; with ``--save`` and no
 ``--session``, a session under the cache directory). Rerunning on a session that holds
 the run (same seed, line and target) resumes it instead of repeating it
@@ -31,7 +36,17 @@ def register(subparsers) -> None:
     p.add_argument("rig", help="rig directory, its rig.toml, or a bundled rig name")
     p.add_argument("--session", metavar="DIR", help="session directory (SQLite store; created if missing)")
     p.add_argument("--auto", action="store_true", help="batch mode: the simulated user evolves towards --target")
-    p.add_argument("--line", metavar="NAME", help="the Active Line to evolve (a [lines.NAME] of rig.toml)")
+    p.add_argument("--line", metavar="L1[,L2,...]", help="the Active Line(s) to evolve (a [lines.NAME] of rig.toml); "
+                   "several lines make one motion over their union")
+    p.add_argument("--user", choices=("perceptual", "oracle"), default="perceptual",
+                   help="--auto: the simulated user: perceptual (default) judges rendered views only; oracle reads "
+                   "exact errors (an upper bound no person reaches)")
+    genes = p.add_mutually_exclusive_group()
+    genes.add_argument("--genes", dest="genes", action="store_true", default=None,
+                       help="--auto: evolve the material too (the rig's [genes] bounds, or defaults around its material)")
+    genes.add_argument("--no-genes", dest="genes", action="store_false", help="--auto: the rig's fixed material")
+    p.add_argument("--no-surrogate", action="store_true", help="--auto --user perceptual: show every child made")
+    p.add_argument("--no-floor", action="store_true", help="--auto: skip the least-squares floor in the result")
     p.add_argument("--target", metavar="TARGET.obj", help="target positions, an OBJ with the mesh's vertex order")
     p.add_argument("--budget", type=int, default=60, metavar="N", help="most individuals to create (default 60)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="random seed (default 0)")
@@ -121,12 +136,14 @@ def _evolve(args) -> int:
 
     from runtime.rig import cache_dir, load_rig
 
-    from .distances import line_distances
     from .errors import EvolutionError
+    from .floor import floor
     from .lines import line_from_rig
     from .material import Material, MaterialParams, single_threaded_blas
     from .operators import LineFrame
+    from .search import run_search
     from .session import RunRecorder, Session
+    from .space import space_from_rig
     from .user import SimulatedUser, target_from_obj
 
     rig = load_rig(args.rig)
@@ -136,50 +153,75 @@ def _evolve(args) -> int:
         raise EvolutionError("--auto needs --target TARGET.obj (the mesh's vertices in their target positions)")
     if args.budget < 1:
         raise EvolutionError(f"--budget must be >= 1, got {args.budget}")
-    line = line_from_rig(rig, args.line)
+    names = [n.strip() for n in args.line.split(",") if n.strip()]
+    for n in names:
+        line_from_rig(rig, n)  # a clear error naming the rig's lines
     mesh = rig.mesh
     params = MaterialParams.of(rig.material)
     target = target_from_obj(mesh, args.target)
+    space = space_from_rig(rig, names, genes=args.genes, method=args.distances)
+    line_name = "+".join(names)
+    # the paper's case — one line, fixed material — and the oracle: the richer one-line oracle
+    classic = args.user == "oracle" and len(names) == 1 and not space.bounds.evolvable
     session_dir = args.session
     if session_dir is None and (args.save or args.export):
-        session_dir = str(cache_dir() / "sessions" / f"{rig.name}-{line.name}")
+        session_dir = str(cache_dir() / "sessions" / f"{rig.name}-{line_name}")
     session = recorder = None
     if session_dir is not None:  # the rig as its resolved directory: ./frog, /abs/frog and frog are one rig
-        session = Session(session_dir, meta={"rig": str(Path(rig.directory).resolve()), "line": line.name,
-                                             "material": params.to_json(), "mesh": mesh.content_hash})
+        meta = {"rig": str(Path(rig.directory).resolve()), "line": line_name, "material": params.to_json(),
+                "mesh": mesh.content_hash}
+        if space.bounds.evolvable:
+            meta["genes"] = space.bounds.to_json()
+        session = Session(session_dir, meta=meta)
     try:
         if args.export and not args.save and not session.saved():  # fail now, not after the run
             raise EvolutionError(f"--export {args.export}: the session {session.path} has no saved motions; "
                                  "add --save NAME to save this run's best")
-        distances = line_distances(mesh, line, args.distances)
-        material = Material(mesh, line, distances, params)
-        frame = LineFrame.of(mesh, line, params.samples, rig.symmetry)
         if session is not None:
-            session.bind({"distances": distances.method})
+            session.bind({"distances": space.method})
             # one run = one user, seed, line and target; budget and goal only say where it stops (session.py)
-            key = {"user": getattr(args, "user", None) or "simulated", "seed": args.seed, "line": line.name,
+            key = {"user": args.user if not classic else "simulated", "seed": args.seed, "line": line_name,
                    "target": hashlib.sha256(np.ascontiguousarray(target, "<f8").tobytes()).hexdigest()[:16]}
+            if args.user == "perceptual":
+                key["surrogate"] = not args.no_surrogate
             recorder = RunRecorder(session, key, {"target_path": str(Path(args.target).resolve()),
                                                   "budget": args.budget, "goal": args.goal,
-                                                  "distances": distances.method})
+                                                  "distances": space.method})
         with single_threaded_blas():
-            user = SimulatedUser(material, frame, target, np.random.default_rng(args.seed), session=recorder, goal=args.goal)
-            result = user.run(args.budget)
-        out = result.to_json()
-        out.update(line=line.name, seed=args.seed, budget=args.budget, goal=args.goal, support=material.n_support,
-                   distance_method=distances.method, session=session_dir, saved=None, export=None,
-                   resumed=recorder.replayed if recorder else 0)
+            if classic:
+                line = space.lines[0]
+                material = Material(mesh, line, space._distances, params)
+                frame = LineFrame.of(mesh, line, params.samples, rig.symmetry)
+                user = SimulatedUser(material, frame, target, np.random.default_rng(args.seed), session=recorder,
+                                     goal=args.goal)
+                result = user.run(args.budget)
+                out = result.to_json()
+                best = result.best
+                exporter = material
+            else:
+                run = run_search(space, target, args.user, args.budget, args.seed, session=recorder,
+                                 surrogate=not args.no_surrogate)
+                out = run.to_json()
+                best = run.result.best
+                exporter = space
+            reached = [] if best is None else [space.check(session.individual(best).genome if session is not None
+                                                           else (result.genome if classic else run.result.genome))]
+            floor_value = None if args.no_floor else floor(space, target, genomes=reached).error
+        out.update(line=line_name, lines=names, user=args.user, seed=args.seed, budget=args.budget, goal=args.goal,
+                   support=space.n_support, distance_method=space.method, session=session_dir, saved=None,
+                   export=None, resumed=recorder.replayed if recorder else 0, floor=floor_value,
+                   genes=space.bounds.to_json() if space.bounds.evolvable else None)
         if recorder is not None:
             recorder.finish(out)
         if session is not None and args.save:
-            if result.best is None:
+            if best is None:
                 print(f"no individual beats the rest pose (error_rel 1): nothing saved as {args.save}", file=sys.stderr)
             else:
-                if session.saved().get(args.save) != result.best:
-                    session.save(args.save, result.best)
+                if session.saved().get(args.save) != best:
+                    session.save(args.save, best)
                 out["saved"] = args.save
         if session is not None and args.export:
-            session.export(args.export, material)
+            session.export(args.export, exporter)
             out["export"] = args.export
     finally:
         if session is not None:
@@ -187,5 +229,7 @@ def _evolve(args) -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{out['individuals']} individuals, error_rel {out['error_rel']:.4f} (goal {args.goal}), best #{out['best']}")
+        fl = "" if out["floor"] is None else f", floor {out['floor']:.4f}"
+        print(f"{out['individuals']} individuals, error_rel {out['error_rel']:.4f} (goal {args.goal}{fl}), "
+              f"best #{out['best']} ({args.user} user)")
     return 0

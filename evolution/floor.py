@@ -101,8 +101,15 @@ def reference(space: MotionSpace, genome: MotionGenome) -> np.ndarray:
     return out
 
 
-def floor(space: MotionSpace, target: np.ndarray, *, starts: int = 3, max_nfev: int = 200) -> FloorResult:
-    """The least-squares floor of `space` for `target` (V, 3) (see the module docstring)."""
+def floor(space: MotionSpace, target: np.ndarray, *, starts: int = 3, max_nfev: int = 200,
+          genomes=()) -> FloorResult:
+    """The least-squares floor of `space` for `target` (V, 3) (see the module docstring).
+
+    genomes: more starts (e.g. what the users reached). Least squares is local, so on hard
+    targets a search can find a better genome than the optimiser's own starts; each given
+    genome is also a start (its main points' ends and genes), and the floor is never above
+    the error of any given genome — it is the best genome found, by either.
+    """
     from scipy.optimize import least_squares
 
     target = np.asarray(target, np.float64)
@@ -137,8 +144,12 @@ def floor(space: MotionSpace, target: np.ndarray, *, starts: int = 3, max_nfev: 
     if g:
         rng = np.random.default_rng(0)
         unit_starts += [rng.uniform(0.1, 0.9, g) for _ in range(max(starts - 1, 0))]
-    for u in unit_starts:
-        x0 = np.concatenate([x_T, u])
+    given = [space.check(gm) for gm in genomes]
+    x_starts = [np.concatenate([x_T, u]) for u in unit_starts]
+    for gm in given:
+        v = space.vector(gm)
+        x_starts.append(v if len(v) == 3 * k + g else np.concatenate([v[: 3 * k], unit_starts[0]]))
+    for x0 in x_starts:
         lo = np.concatenate([np.full(3 * k, -np.inf), np.zeros(g)])
         hi = np.concatenate([np.full(3 * k, np.inf), np.ones(g)])
         sol = least_squares(resid, x0, bounds=(lo, hi), method="trf", x_scale="jac", max_nfev=max_nfev)
@@ -164,4 +175,9 @@ def floor(space: MotionSpace, target: np.ndarray, *, starts: int = 3, max_nfev: 
                                 method="trf", x_scale="jac", max_nfev=max_nfev)
             x, genes = np.r_[sol.x, x[3 * k:]], snapped
     genome = genome_of(x, genes)
-    return FloorResult(error_rel(space, genome, target), genome, cont_err, count[0])
+    err = error_rel(space, genome, target)
+    for gm in given:  # never above a genome it was given
+        e = error_rel(space, gm, target)
+        if e < err:
+            genome, err = gm, e
+    return FloorResult(err, genome, min(cont_err, err), count[0])

@@ -232,7 +232,7 @@ class Session:
         ).fetchone()
         if row is None:
             raise EvolutionError(f"{self.path}: no individual {ident} in this session")
-        return Individual(row[0], Genome.loads(row[1]), tuple(json.loads(row[2])), row[3], json.loads(row[4]), row[5])
+        return Individual(row[0], _load_genome(row[1]), tuple(json.loads(row[2])), row[3], json.loads(row[4]), row[5])
 
     def count(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM individuals").fetchone()[0])
@@ -423,7 +423,10 @@ class Session:
             raise EvolutionError(f"{self.path}: no saved motions to export (save one first)")
         mesh = material.mesh
         library = Library(mesh.n_vertices, motions, meta={"session": str(self.directory)})
-        extras = {"lines": {material.line.name: material.line.to_json()}, "material": material.params.to_json()}
+        if hasattr(material, "extras"):  # a motion space (evolution.space): its lines, material and genes
+            extras = material.extras()
+        else:
+            extras = {"lines": {material.line.name: material.line.to_json()}, "material": material.params.to_json()}
         write_library(Path(path), library, mesh, extras=extras)
         return Path(path)
 
@@ -493,6 +496,13 @@ for _name, _value in list(vars(Session).items()):
 del _name, _value
 
 
+def _load_genome(text: str):
+    """A stored genome: one line's, or a motion's over several lines (evolution.space)."""
+    from .space import load_genome
+
+    return load_genome(text)
+
+
 class RunRecorder:
     """A session as a batch user (``SimulatedUser(session=...)``) sees it, for run `key`.
 
@@ -534,6 +544,12 @@ class RunRecorder:
 
     def individual(self, ident: int) -> Individual:
         return self.session.individual(ident)
+
+    def rate(self, ident: int, rating: float) -> int | None:
+        """Rate an individual; a rating of a replayed one is already stored."""
+        if not self._extended:
+            return None
+        return self.session.rate(ident, rating)
 
     def add(self, individuals: list[NewIndividual], **kw) -> list[int]:
         if self._pos < len(self._stored):

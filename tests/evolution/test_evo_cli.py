@@ -35,7 +35,7 @@ def _target(rig_dir, mouth_material, tmp_path):
 
 def test_evolve_auto_prints_the_result_and_fills_the_session(rig_dir, mouth_material, tmp_path, capsys):
     target = _target(rig_dir, mouth_material, tmp_path)
-    argv = ["evolve", str(rig_dir), "--auto", "--line", "mouth", "--target", str(target), "--budget", "60",
+    argv = ["evolve", str(rig_dir), "--auto", "--user", "oracle", "--line", "mouth", "--target", str(target), "--budget", "60",
             "--seed", "0", "--save", "smile", "--session", str(tmp_path / "s"), "--json"]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
@@ -80,3 +80,44 @@ def test_bench_script_on_the_synthetic_head():
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["vertices"] >= 20000 and out["elasticity"] == 0.3 and out["motions_per_s"] > 0
+
+
+def test_evolve_auto_perceptual_over_two_lines_with_genes_reports_the_floor(head_mesh, tmp_path, capsys):
+    """Catches: --line L1,L2 not making one motion over both lines, the perceptual user not being the
+    default, genes not evolving or not stored, and "floor" missing or above what the run reached
+    (the floor is the best any genome of the form reaches, so no run may beat it by much)."""
+    from evolution.synthetic import nearest_vertex
+    from evolution.session import Session
+    from evolution.space import MotionGenome
+
+    ids = lambda pts: [nearest_vertex(head_mesh, p) for p in pts]  # noqa: E731
+    lines = {"upper": (ids([(-0.5, -0.3, 0.6), (0.0, -0.25, 0.88), (0.5, -0.3, 0.6)]), False),
+             "lower": (ids([(-0.5, -0.3, 0.6), (0.0, -0.42, 0.82), (0.5, -0.3, 0.6)]), False)}
+    rig = write_rig(tmp_path / "rig", head_mesh, lines, symmetry=SYMMETRY)
+    # a target that is not in the space: a smooth bump lifting the lower face
+    v = head_mesh.vertices.astype(np.float64)
+    bump = np.exp(-np.sum(((v - [0.0, -0.33, 0.8]) / [0.35, 0.2, 0.3]) ** 2, axis=1))
+    target = tmp_path / "t.obj"
+    write_obj(target, v + bump[:, None] * np.array([0.0, 0.06, 0.02]))
+    argv = ["evolve", str(rig), "--auto", "--line", "upper,lower", "--genes", "--target", str(target),
+            "--budget", "30", "--seed", "1", "--session", str(tmp_path / "s"), "--save", "m", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["user"] == "perceptual" and out["lines"] == ["upper", "lower"] and out["genes"]["sides"]
+    assert 0.0 < out["floor"] < 1.0 and out["floor"] <= out["error_rel"] + 1e-3
+    with Session(tmp_path / "s") as s:
+        assert s.count() == 30 and s.meta()["line"] == "upper+lower"
+        g = s.individual(1).genome
+        assert isinstance(g, MotionGenome) and g.lines == ("upper", "lower") and g.genes is not None
+    # the oracle on the same space: it beats rest, saves, and the export holds a motion over both lines
+    argv = ["evolve", str(rig), "--auto", "--user", "oracle", "--line", "upper,lower", "--genes", "--target",
+            str(target), "--budget", "30", "--session", str(tmp_path / "o"), "--save", "m", "--export",
+            str(tmp_path / "m.glb"), "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["error_rel"] < 1.0 and out["saved"] == "m" and out["floor"] <= out["error_rel"] + 1e-9
+    from runtime.library import read_library
+
+    lib = read_library(tmp_path / "m.glb")
+    assert list(lib.names) == ["m"]
+    assert lib["m"].meta["lines"] == ["upper", "lower"]

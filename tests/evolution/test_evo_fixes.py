@@ -107,7 +107,7 @@ def _target(mouth_material, tmp_path, seed=100, shape="lift"):
 
 
 def _evolve(capsys, rig, target, session, *extra):
-    argv = ["evolve", str(rig), "--auto", "--line", "mouth", "--target", str(target), "--session", str(session),
+    argv = ["evolve", str(rig), "--auto", "--user", "oracle", "--line", "mouth", "--target", str(target), "--session", str(session),
             "--json", "--goal", "0", *extra]
     assert main(argv) == 0
     return json.loads(capsys.readouterr().out)
@@ -171,7 +171,7 @@ def test_a_stored_run_that_this_code_cannot_make_again_is_an_error(rig_dir, mout
     with Session(tmp_path / "s") as s:  # tamper with one stored genome: the replay no longer matches
         g = Genome("mouth", tuple(MainPath("translation", (0.01 * j, 0.0, 0.0)) for j in range(3)), 4)
         s._db.execute("UPDATE individuals SET genome = ? WHERE id = 3", (g.dumps(),))
-    assert main(["evolve", str(rig_dir), "--auto", "--line", "mouth", "--target", str(target), "--session",
+    assert main(["evolve", str(rig_dir), "--auto", "--user", "oracle", "--line", "mouth", "--target", str(target), "--session",
                  str(tmp_path / "s"), "--budget", "8", "--goal", "0"]) == 2
     err = capsys.readouterr().err
     assert "#3" in err and "another --session" in err and len(err.strip().splitlines()) == 1
@@ -187,7 +187,7 @@ def test_export_without_save_fails_before_the_run(rig_dir, mouth_material, tmp_p
     import evolution.user as user_module
 
     monkeypatch.setattr(user_module.SimulatedUser, "run", lambda *a, **k: pytest.fail("the run started"))
-    argv = ["evolve", str(rig_dir), "--auto", "--line", "mouth", "--target", str(target), "--budget", "20",
+    argv = ["evolve", str(rig_dir), "--auto", "--user", "oracle", "--line", "mouth", "--target", str(target), "--budget", "20",
             "--session", str(tmp_path / "s"), "--export", str(tmp_path / "out.glb")]
     assert main(argv) == 2
     err = capsys.readouterr().err
