@@ -8,12 +8,20 @@ the space distance in the mollifier. Surface distances are computed once per
 Methods (``method=``):
 
 - ``"heat"`` (default): the heat method, potpourri3d's ``MeshHeatMethodDistanceSolver``
-  (≈0.3 % off exact on a sphere; one factorisation, then one solve per line vertex).
+  (its default time step; one factorisation, then one solve per line vertex). Measured
+  against ``"exact"`` on the 2,562-vertex test head from every 4th mouth vertex
+  (``test_evo_fixes.py`` pins these): the mean error is 0.8 % of the mean distance (1.0 %
+  relative per vertex; 0.8 % on the test sphere too, where exact is 0.07 % off the
+  analytic geodesic); 1.6 % relative within R = 0.3·d_max, where the material function
+  uses them (the largest error there 1.8 % of R); and 13 % (up to 17 %) at the first ring
+  of neighbours of the source — the heat method smooths over about an edge, so the
+  Shepard weights σ = 1/d^µ of the line's own neighbours are the least accurate (≈ 26 %
+  at µ = 2); the line vertices themselves are exact whatever the distances.
 - ``"exact"``: MMP exact polyhedral geodesics through ``pygeodesic`` — the test reference
   (hundreds of ms per source: not for 20k-vertex meshes in a hurry).
-- ``"dijkstra"``: shortest edge paths, scipy ``csgraph`` (≈4 % too long on smooth meshes,
-  error does not shrink under refinement). Used, with an ``EvolutionWarning``, when
-  potpourri3d is missing or the heat method fails on the mesh.
+- ``"dijkstra"``: shortest edge paths, scipy ``csgraph`` (too long: 7 % on average on
+  the test head, 8.5 % within R; the error does not shrink under refinement). Used, with
+  an ``EvolutionWarning``, when potpourri3d is missing or the heat method fails on the mesh.
 
 Every method solves on the connected component that holds the line (one line is always
 inside one component: it is an edge path); vertices of other components are at distance
@@ -61,7 +69,7 @@ def default_method() -> str:
         import potpourri3d  # noqa: F401
     except ImportError:
         warnings.warn(
-            "potpourri3d is not installed: surface distances fall back to edge Dijkstra (≈4 % too long); "
+            "potpourri3d is not installed: surface distances fall back to edge Dijkstra (≈7 % too long); "
             "pip install 'mimesys[evolve]' for the heat method",
             EvolutionWarning,
             stacklevel=3,

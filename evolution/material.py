@@ -15,9 +15,16 @@ curve and the point v_i").
 
 Choices where the paper is silent, and why:
 
-- **a_i ≥ R.** Eq. (8) then overlaps its first and last case; we cap a_i just below R,
-  so the motion is always zero beyond R (the support promise wins over "no
-  attenuation") and λ stays continuous.
+- **a_i ≥ R.** Eq. (8) then overlaps its first and last case; we cap a_i at
+  R·(1 − 10⁻⁶) (``_scales``), so the motion is always zero beyond R (the support
+  promise wins over "no attenuation"). λ_i is then no fall-off but a step at r_i = R: 1
+  up to 10⁻⁶·R short of R, 0 beyond — continuous only over that sliver, a jump on any
+  mesh (measured on the test head: the last vertex inside R keeps λ_i = 1, its
+  neighbour across R gets 0; with a_i = R/2 λ_i is at most 0.02 within an edge of R). A
+  fall-off R − a_i narrower than an edge looks like a step as well. So a line vertex
+  displaced by more than R/inner (2R = 0.6·d_max at e = 0.3, inner = 0.5) tears the
+  surface at the support's edge; we leave it so, since the operators' motions are far
+  smaller (random sizes ≤ 0.1·d_max), rather than attenuate inside a_i.
 - **Shepard at a data point.** σ_i = 1/0 there; the limit gives w_i = 1 and all other
   weights 0, so f(v_i) = λ_i(v_i)·c_i = c_i (λ_i(v_i) = 1 since r_i = 0 ≤ a_i): exact.
   A vertex on the line's component at surface distance 0 from several data points

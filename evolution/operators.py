@@ -17,6 +17,16 @@ of a closed line, moves; the rest stay), ``twist`` 10 % (a rigid rotation of the
 line about its chord, or for closed lines about its plane normal, pivoting on its
 centre). Sizes are log-uniform in [1.5 %, 10 %] of d_max; twists turn 0.1–0.5 rad.
 
+**How many random motions are symmetric.** The paper's "20 % horizontally symmetric" is
+the ``mirror`` prior. On a line that is its own mirror image other priors are exactly
+symmetric too: an open line's ``twist`` (about its chord, which the mirror maps onto
+itself, pivoting on its centre, on the plane) and a closed line's ``bulge`` (radial from
+its centre). So 30 % of an open line's random motions are symmetric (mirror + twist) and
+35 % of a closed line's (mirror + bulge). Measured on the test head, 4,000 draws each:
+30.5 % on the mouth, 35.0 % on a closed ring round the head, and 31.1 % / 35.6 % within
+5 % of their size (a few lifts and bulges, pulls by chance nearly in the plane). We keep
+the paper's 20 % for the mirror prior itself rather than lower it to make the total 20 %.
+
 **Mirror plane.** With ``symmetry`` from the rig, a line that maps onto itself under
 that mirror (its main points land on main points) is symmetrised in the rig's plane —
 so a lip's two corners move as mirror images. A line that does not (a left brow) is
