@@ -75,7 +75,7 @@ class OracleUser:
         pop.append((err, ident, genome))
         pop.sort(key=lambda x: (x[0], x[1]))
         del pop[self.keep:]
-        choices.append(pop[0][1] if pop[0][0] < 1.0 else None)
+        choices.append(pop[0][1] if pop[0][1] != 0 else None)
         return err, ident
 
     def run(self, budget: int) -> PerceptualResult:
@@ -83,6 +83,8 @@ class OracleUser:
             raise EvolutionError(f"budget must be >= 1 individual, got {budget}")
         sp, rng = self.space, self.rng
         made, choices, genomes, pop = [], [], {}, []
+        rest = sp.rest()
+        pop.append((1.0, 0, rest))  # the rest pose (id 0, not an individual) is always there to start from
         while self.created < min(self.explore, budget):
             g, p = sp.random(rng)
             self._make(g, "random", p, (), made, choices, genomes, pop)
@@ -93,15 +95,18 @@ class OracleUser:
             if others and rng.random() < self.mate_rate:
                 other = others[int(rng.integers(len(others)))]
                 child, params = sp.mate([lead, other[2]], rng)
-                err, ident = self._make(child, "mate", params, (lead_id, other[1]), made, choices, genomes, pop)
+                parents = tuple(i for i in (lead_id, other[1]) if i)
+                err, ident = self._make(child, "mate", params, parents, made, choices, genomes, pop)
             elif rng.random() < self.gene_rate:  # the material only: every slot pinned
                 child, params = sp.mutate(lead, np.ones(sp.k), rng, gene_rate=0.5)
-                err, ident = self._make(child, "mutate", params, (lead_id,), made, choices, genomes, pop)
+                err, ident = self._make(child, "mutate", params, (lead_id,) if lead_id else (), made, choices,
+                                        genomes, pop)
             else:
                 miss = np.linalg.norm(self._t_main - sp.main_ends(lead), axis=1)
                 q = np.array([quality_for_radius(self.step * scale * m, sp.d_max) for m in miss])
                 child, params = sp.mutate(lead, q, rng)
-                err, ident = self._make(child, "mutate", params, (lead_id,), made, choices, genomes, pop)
+                err, ident = self._make(child, "mutate", params, (lead_id,) if lead_id else (), made, choices,
+                                        genomes, pop)
             if err < lead_err:
                 scale, failures = 1.0, 0
             else:
@@ -109,7 +114,7 @@ class OracleUser:
                 if failures % 8 == 0:
                     scale *= 0.7
             if self.session is not None:
-                ids = [i for _, i, _ in pop]
+                ids = [i for _, i, _ in pop if i]
                 if ids != self.session.population:
                     self.session.set_population(ids)
         best = choices[-1]

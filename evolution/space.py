@@ -590,12 +590,34 @@ class MotionSpace:
 
     def _evaluate(self, values: np.ndarray, ends: np.ndarray, genes: Genes) -> np.ndarray:
         """(m, D) float32 Σ_i w_i λ_i values_i over the support; ends (n, 3) the data points' p(1)."""
-        out = np.zeros((self.n_support, values.shape[1]), np.float32)
-        for mat, rows in self._parts(genes):
-            a = np.minimum(genes.inner * np.linalg.norm(ends, axis=1), mat.R * (1.0 - 1e-6))
-            s = (mat.R / (mat.R - a)) ** genes.mu
-            out[rows] += mat._interpolate_many([(values, a, s)])[0]
-        return out
+        return self._evaluate_many([(values, ends, genes)])[0]
+
+    def _evaluate_many(self, items) -> list[np.ndarray]:
+        """`_evaluate` for many (values, ends, genes) at once: the items of one genes cell share each
+        kernel's matrix product (the kernel, m × n float32, is read once per batch, not per motion)."""
+        outs = [np.zeros((self.n_support, v.shape[1]), np.float32) for v, _, _ in items]
+        groups: dict = {}
+        for i, (_, _, genes) in enumerate(items):
+            groups.setdefault(genes, []).append(i)
+        for genes, idx in groups.items():
+            for mat, rows in self._parts(genes):
+                batch = []
+                for i in idx:
+                    values, ends, _ = items[i]
+                    a = np.minimum(genes.inner * np.linalg.norm(ends, axis=1), mat.R * (1.0 - 1e-6))
+                    batch.append((values, a, (mat.R / (mat.R - a)) ** genes.mu))
+                for i, part in zip(idx, mat._interpolate_many(batch)):
+                    outs[i][rows] += part
+        return outs
+
+    def end_offsets_many(self, genomes) -> list[np.ndarray]:
+        """`end_offsets` of several genomes (an operation's descendants) in one pass per kernel."""
+        items = []
+        for g in genomes:
+            g = self.check(g)
+            c = self.coefficients(g)[:, -1, :]
+            items.append((c, c, self.genes_of(g)))
+        return self._evaluate_many(items)
 
     def end_offsets(self, genome) -> np.ndarray:
         """(m, 3) float32 p(1) of every support vertex: the motion at weight 1."""
