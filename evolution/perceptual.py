@@ -21,7 +21,17 @@ How it plays (the paper's §7: choose parents, an operator, per-main-point quali
    ``mutate`` (all main points, own directions), ``linked`` (all points one direction — a
    lift), ``mirrored`` (a symmetric variation), ``point`` (one main point, chosen in
    proportion to how wrong its region looks), ``mate`` (the lead with another member of
-   the population, per-point weights) and ``random`` (a new start).
+   the population, per-point weights), ``random`` (a new start) and, in a space with
+   material genes, ``material`` (the fall-off only: every main point pinned, each gene
+   stepped with probability ½ — a person who sees the shape is right but spreads too far
+   or not far enough). Measured on the head's sculpted targets over several lines (4
+   seeds, error at 60): with the material arm 0.66 / 0.65 / 0.92 / 0.56 on brow raise,
+   one-sided brow raise, lid close and mouth open, against 0.70 / 0.73 / 0.95 / 0.71
+   without; worse on the four-line smile (1.04 against 0.96).
+   With ``from_rest`` the rest pose can be the individual worked on as well (a person
+   who starts from nothing); measured, it helped over several lines (mouth open 0.51
+   against 0.71) and hurt on one line (brow raise 0.87 against 0.83), so it is off by
+   default.
    *Qualities* come from the regions: the step wanted at point j is σ·ρ_j, ρ_j = the
    region's seen wrongness over the worst region's, so a point that looks right is left
    nearly alone (pinned, q = 1, when it looks no more wrong than ``pin`` of the worst);
@@ -57,7 +67,8 @@ from .session import NewIndividual, Session
 
 __all__ = ["ARMS", "PerceptualUser", "PerceptualResult", "RunErrors", "evaluate_run"]
 
-ARMS = ("mutate", "linked", "mirrored", "point", "mate", "random")
+ARMS = ("mutate", "linked", "mirrored", "point", "mate", "random", "material")
+REST_STEP = 0.04  # × d_max: the first step from the rest pose (about a random motion's size)
 
 
 @dataclass
@@ -109,7 +120,7 @@ class PerceptualUser:
     def __init__(self, space, target_views: Views, perceiver: Perceiver, rng: np.random.Generator, *,
                  session: Session | None = None, surrogate=None, explore: int = 8, keep: int = 6,
                  grow: float = 1.3, shrink: float = 0.9, pin: float = 0.1, forget: float = 0.97,
-                 arms=ARMS, shapes=None):
+                 arms=ARMS, shapes=None, from_rest: bool = False):
         if not isinstance(target_views, Views):
             raise EvolutionError(f"perceptual user: the target must be given as rendered views (perceive.Views), "
                                  f"got {type(target_views).__name__}")
@@ -126,6 +137,9 @@ class PerceptualUser:
         self.grow, self.shrink, self.pin, self.forget = grow, shrink, pin, forget
         self.arms = tuple(arms)
         self.shapes = shapes
+        self.from_rest = bool(from_rest)
+        bounds = getattr(space, "bounds", None)
+        self._genes = bool(bounds is not None and bounds.evolvable)
         self.k = int(space.k)
         self.d_max = float(space.d_max)
         self._wins = {a: 0.0 for a in self.arms}
@@ -184,16 +198,19 @@ class PerceptualUser:
         """Keep the best `keep` individuals seen (by their last look)."""
         self.population.append(seen)
         self.population.sort(key=lambda x: (x.s, x.ident))
+        rest = [x for x in self.population if x.ident == 0]
         del self.population[self.keep:]
+        if rest and rest[0] not in self.population:  # the rest pose never leaves the screen
+            self.population.append(rest[0])
         if self.session is not None:
-            ids = [x.ident for x in self.population]
+            ids = [x.ident for x in self.population if x.ident != 0]
             if ids != self.session.population:
                 self.session.set_population(ids)
 
     def _record(self) -> None:
         """After each individual: what it would keep now (rest unless something looks better)."""
         lead = self.population[0] if self.population else None
-        if lead is not None and self.perception.better(lead.s, self.s_rest):
+        if lead is not None and lead.ident != 0 and self.perception.better(lead.s, self.s_rest):
             self.choices.append(lead.ident)
             self.seen.append(lead.s)
         else:
@@ -202,7 +219,8 @@ class PerceptualUser:
 
     # ------------------------------------------------------------------ choosing
     def _arm(self) -> str:
-        live = [a for a in self.arms if a not in self._disabled and (a != "mate" or len(self.population) >= 2)]
+        live = [a for a in self.arms if a not in self._disabled and (a != "mate" or len(self.population) >= 2)
+                and (a != "material" or self._genes)]
         draws = [self.rng.beta(1.0 + self._wins[a], 1.0 + self._losses[a]) for a in live]
         return live[int(np.argmax(draws))]
 
@@ -236,6 +254,8 @@ class PerceptualUser:
     def _sigma0(self, lead: _Seen) -> float:
         ends = np.asarray(self.space.main_ends(lead.genome), np.float64)
         size = float(np.linalg.norm(ends, axis=1).mean())
+        if size == 0.0:  # the rest pose: a first step of a typical random motion's size
+            return REST_STEP * self.d_max
         ratio = min(lead.s / self.s_rest, 1.0) if self.s_rest > 0 else 1.0
         return max(size * ratio, 0.005 * self.d_max)
 
@@ -254,6 +274,8 @@ class PerceptualUser:
                 shape = self.shapes[int(rng.integers(len(self.shapes)))]
             return space.random(rng, shape)
 
+        if self.from_rest:  # the rest pose is on screen too: it can be worked on like any individual
+            self.population.append(_Seen(0, space.rest(), rest_views, self.s_rest, self._rest_regions))
         while self.created < min(self.explore, budget):
             seen = self._show(random_make, "random", ())
             self._admit(seen)
@@ -274,12 +296,15 @@ class PerceptualUser:
                     others = [x for x in self.population[1:]]
                     other = others[int(self.rng.integers(len(others)))]
                     child = self._show(lambda rng: space.mate([lead.genome, other.genome], rng, weights="per_point"),
-                                       "mate", (lead.ident, other.ident))
+                                       "mate", tuple(i for i in (lead.ident, other.ident) if i))
+                elif arm == "material":  # the fall-off only: every main point pinned, each gene stepped (p ½)
+                    child = self._show(lambda rng: space.mutate(lead.genome, np.ones(self.k), rng, gene_rate=0.5),
+                                       "mutate", (lead.ident,) if lead.ident else ())
                 else:
                     q = self._qualities(lead, sigma[arm], arm)
                     link = arm if arm in ("linked", "mirrored") else None
                     child = self._show(lambda rng: space.mutate(lead.genome, q, rng, link=link), "mutate",
-                                       (lead.ident,))
+                                       (lead.ident,) if lead.ident else ())
             except EvolutionError:
                 if arm in ("linked", "mirrored"):  # a space without that link: stop asking for it
                     self._disabled.add(arm)
@@ -290,7 +315,7 @@ class PerceptualUser:
             self.population.sort(key=lambda x: (x.s, x.ident))
             success = self.perception.better(child.s, lead.s)
             self._outcome(arm, success)
-            if arm in sigma and arm not in ("random", "mate"):
+            if arm in sigma and arm not in ("random", "mate", "material"):
                 sigma[arm] *= self.grow if success else self.shrink
             self._admit(child)
             if success and arm in ("random", "mate"):  # a new lead from elsewhere: steps to its size
