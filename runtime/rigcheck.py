@@ -43,6 +43,16 @@ def check_rig(spec) -> tuple[list[str], dict]:
             problems.append(f"line {line.name}: anchor(s) {bad} are not vertices of the mesh (0..{mesh.n_vertices - 1})")
     info["lines"] = len(rig.lines)
     problems += _check_lines(rig, mesh)
+    if rig.raw.get("genes") is not None:  # [genes]: bounds of the material genes (evolution.space)
+        try:
+            from evolution.material import MaterialParams
+            from evolution.space import GeneBounds
+
+            GeneBounds.of_toml(rig.raw["genes"], MaterialParams.of(rig.material), str(rig.directory / "rig.toml"))
+        except ImportError:
+            pass
+        except MimesysError as exc:
+            problems.append(str(exc))
     if rig.library_path is not None and rig.library_path.is_file():
         problems += _check_library(rig, mesh, info)
     if rig.mapping_path is not None and rig.mapping_path.is_file():

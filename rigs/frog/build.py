@@ -53,6 +53,12 @@ def _rig_toml(lines: dict[str, tuple[list[int], bool]], n_vertices: int, n_faces
         "mu = 2.0",
         "inner = 0.5",
         "samples = 4",
+        "",
+        "# the material as genes (mimesys evolve --auto --genes): about the e, mu, inner its sessions use",
+        "[genes]",
+        "elasticity = [0.02, 0.15]",
+        "mu = [1.0, 6.0]",
+        "inner = [0.0, 1.0]",
     ]
     for name, (anchors, closed) in lines.items():
         out += ["", f"[lines.{name}]", f"anchors = [{', '.join(str(a) for a in anchors)}]",

@@ -252,3 +252,24 @@ def test_material_on_a_small_mesh_with_steep_columns(head_mesh, mouth):
     a = np.minimum(params.inner * np.linalg.norm(c1, axis=1), R * (1 - 1e-6))
     lam = np.where(r <= a, 1.0, np.clip(1 - (r - a) / (R - a), 0, 1) ** 2)
     np.testing.assert_allclose(off, (w * lam) @ c1, atol=1e-6 * small.d_max)
+
+
+def test_rig_genes_table_is_used_and_checked(head_mesh, mouth_anchors, tmp_path):
+    """Catches: a rig's [genes] table ignored by space_from_rig, or a bad table passing `rig check`."""
+    from evolution.space import space_from_rig
+    from evolution.synthetic import write_rig
+    from runtime.rig import load_rig
+    from runtime.rigcheck import check_rig
+
+    rig_dir = write_rig(tmp_path / "r", head_mesh, {"mouth": (mouth_anchors, False)}, symmetry=SYM)
+    toml = rig_dir / "rig.toml"
+    base = toml.read_text()
+    toml.write_text(base + "\n[genes]\nelasticity = [0.1, 0.4]\nsides = false\n")
+    rig = load_rig(rig_dir)
+    space = space_from_rig(rig, "mouth")
+    assert space.bounds.elasticity == (0.1, 0.4) and not space.bounds.sides and space.rest().genes is not None
+    assert space_from_rig(rig, "mouth", genes=False).rest().genes is None
+    assert check_rig(rig_dir)[0] == []
+    toml.write_text(base + "\n[genes]\nelasticity = [0.4, 0.1]\n")
+    problems, _ = check_rig(rig_dir)
+    assert any("elasticity" in p for p in problems)
