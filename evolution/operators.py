@@ -113,13 +113,9 @@ class LineFrame:
     def of(cls, mesh, line, samples: int, symmetry: dict | None = None) -> LineFrame:
         geo = LineGeometry.of(mesh, line)
         main = geo.main_rest
-        if symmetry:
-            axis = "xyz".index(symmetry["axis"])
-            normal = np.eye(3)[axis]
-            origin = normal * float(symmetry.get("center", 0.0))
-            pairs = _pairs(main, normal, origin, geo.d_max)
-            if pairs is not None:
-                return cls(geo, samples, normal, origin, pairs, True)
+        plane = rig_mirror(main, symmetry, geo.d_max)
+        if plane is not None:
+            return cls(geo, samples, *plane, True)
         a, b = (main[0], main[-1]) if not line.closed else (main[1], main[3])
         chord = b - a
         length = np.linalg.norm(chord)
@@ -136,6 +132,17 @@ class LineFrame:
     @property
     def k(self) -> int:
         return self.geometry.line.n_main
+
+
+def rig_mirror(main: np.ndarray, symmetry: dict | None, d_max: float):
+    """(normal, origin, pairs) of the rig's mirror plane when it maps the main points (k, 3) onto
+    each other, else None (no symmetry, or points that do not pair)."""
+    if not symmetry:
+        return None
+    normal = np.eye(3)["xyz".index(symmetry["axis"])]
+    origin = normal * float(symmetry.get("center", 0.0))
+    pairs = _pairs(main, normal, origin, d_max)
+    return None if pairs is None else (normal, origin, pairs)
 
 
 def _pairs(main: np.ndarray, normal: np.ndarray, origin: np.ndarray, d_max: float) -> np.ndarray | None:

@@ -65,7 +65,7 @@ from .errors import EvolutionError
 from .genome import Genome, LineGeometry, MainPath
 from .lines import ActiveLine, line_from_rig
 from .material import Material, MaterialParams
-from .operators import LineFrame, _pairs, mirror_symmetric, mutate, random_genome
+from .operators import LineFrame, mirror_symmetric, mutate, random_genome, rig_mirror
 
 __all__ = ["GeneBounds", "Genes", "MotionGenome", "MotionSpace", "load_genome", "space_from_rig"]
 
@@ -387,13 +387,9 @@ class MotionSpace:
     def _slot_frame(self, symmetry) -> _SlotFrame:
         main = self.mesh.vertices[self.slots].astype(np.float64)
         length = float(np.mean([ln.length for ln in self.lines]))
-        if symmetry:
-            axis = "xyz".index(symmetry["axis"])
-            normal = np.eye(3)[axis]
-            origin = normal * float(symmetry.get("center", 0.0))
-            pairs = _pairs(main, normal, origin, self.d_max)
-            if pairs is not None:
-                return _SlotFrame(normal, origin, pairs, True, self.d_max, length)
+        plane = rig_mirror(main, symmetry, self.d_max)
+        if plane is not None:
+            return _SlotFrame(*plane, True, self.d_max, length)
         f0 = self.frames[0]
         return _SlotFrame(f0.normal, f0.origin, np.arange(self.k), False, self.d_max, length)
 
