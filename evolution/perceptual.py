@@ -22,12 +22,14 @@ How it plays (the paper's §7: choose parents, an operator, per-main-point quali
    lift), ``mirrored`` (a symmetric variation), ``point`` (one main point, chosen in
    proportion to how wrong its region looks), ``mate`` (the lead with another member of
    the population, per-point weights), ``random`` (a new start) and, in a space with
-   material genes, ``material`` (the fall-off only: every main point pinned, each gene
-   stepped with probability ½ — a person who sees the shape is right but spreads too far
-   or not far enough). Measured on the head's sculpted targets over several lines (4
-   seeds, error at 60): with the material arm 0.66 / 0.65 / 0.92 / 0.56 on brow raise,
-   one-sided brow raise, lid close and mouth open, against 0.70 / 0.73 / 0.95 / 0.71
-   without; worse on the four-line smile (1.04 against 0.96).
+   material genes, ``material`` (the fall-off only, as a person at a slider: one gene one
+   step, ``space.step_gene``; a step that does not look better turns that gene's
+   direction round and moves on to the next gene). Measured on the sculpted and real
+   targets over several lines with genes (3 seeds, error at 60, `bench/search.py`'s
+   cases): with the material arm 0.63 / 0.54 / 0.90 on the one-sided brow raise, mouth
+   open and arm wave against 0.77 / 0.68 / 0.94 without it; worse on the brow raise
+   (0.79 against 0.69) and the cube (0.95 / 0.86 against 0.82 / 0.85): a gain on
+   average, not everywhere.
    With ``from_rest`` the rest pose can be the individual worked on as well (a person
    who starts from nothing); measured, it helped over several lines (mouth open 0.51
    against 0.71) and hurt on one line (brow raise 0.87 against 0.83), so it is off by
@@ -139,7 +141,9 @@ class PerceptualUser:
         self.shapes = shapes
         self.from_rest = bool(from_rest)
         bounds = getattr(space, "bounds", None)
-        self._genes = bool(bounds is not None and bounds.evolvable)
+        self._free = tuple(space.free_genes()) if bounds is not None and bounds.evolvable else ()
+        self._genes = bool(self._free)
+        self._gene, self._dir = 0, {g: 1 for g in self._free}
         self.k = int(space.k)
         self.d_max = float(space.d_max)
         self._wins = {a: 0.0 for a in self.arms}
@@ -297,8 +301,9 @@ class PerceptualUser:
                     other = others[int(self.rng.integers(len(others)))]
                     child = self._show(lambda rng: space.mate([lead.genome, other.genome], rng, weights="per_point"),
                                        "mate", tuple(i for i in (lead.ident, other.ident) if i))
-                elif arm == "material":  # the fall-off only: every main point pinned, each gene stepped (p ½)
-                    child = self._show(lambda rng: space.mutate(lead.genome, np.ones(self.k), rng, gene_rate=0.5),
+                elif arm == "material":  # the fall-off only, as at a slider: one gene one step
+                    gene = self._free[self._gene % len(self._free)]
+                    child = self._show(lambda rng: space.step_gene(lead.genome, gene, self._dir[gene]),
                                        "mutate", (lead.ident,) if lead.ident else ())
                 else:
                     q = self._qualities(lead, sigma[arm], arm)
@@ -315,6 +320,9 @@ class PerceptualUser:
             self.population.sort(key=lambda x: (x.s, x.ident))
             success = self.perception.better(child.s, lead.s)
             self._outcome(arm, success)
+            if arm == "material" and not success:  # not better: the other way next time, and the next gene
+                self._dir[gene] = -self._dir[gene]
+                self._gene += 1
             if arm in sigma and arm not in ("random", "mate", "material"):
                 sigma[arm] *= self.grow if success else self.shrink
             self._admit(child)

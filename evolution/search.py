@@ -89,6 +89,10 @@ class OracleUser:
             g, p = sp.random(rng)
             self._make(g, "random", p, (), made, choices, genomes, pop)
         scale, failures = 1.0, 0
+        genes_free = sp.free_genes() if self.gene_rate > 0 else ()
+        self._gene, self._dir = 0, {g: 1 for g in genes_free}
+        if not genes_free:
+            self.gene_rate = 0.0
         while self.created < budget:
             lead_err, lead_id, lead = pop[0]
             others = pop[1:]
@@ -97,10 +101,14 @@ class OracleUser:
                 child, params = sp.mate([lead, other[2]], rng)
                 parents = tuple(i for i in (lead_id, other[1]) if i)
                 err, ident = self._make(child, "mate", params, parents, made, choices, genomes, pop)
-            elif rng.random() < self.gene_rate:  # the material only: every slot pinned
-                child, params = sp.mutate(lead, np.ones(sp.k), rng, gene_rate=0.5)
+            elif rng.random() < self.gene_rate:  # the material only: one gene one step, as at a slider
+                gene = genes_free[self._gene % len(genes_free)]
+                child, params = sp.step_gene(lead, gene, self._dir[gene])
                 err, ident = self._make(child, "mutate", params, (lead_id,) if lead_id else (), made, choices,
                                         genomes, pop)
+                if err >= lead_err:  # not better: the other way next time, and the next gene
+                    self._dir[gene] = -self._dir[gene]
+                    self._gene += 1
             else:
                 miss = np.linalg.norm(self._t_main - sp.main_ends(lead), axis=1)
                 q = np.array([quality_for_radius(self.step * scale * m, sp.d_max) for m in miss])

@@ -507,6 +507,45 @@ class MotionSpace:
             e_dn = e_up
         return Genes(float(eg[e_up]), float(eg[e_dn]), float(mg[mu]), inner), moved
 
+    GENE_NAMES = ("elasticity", "elasticity_below", "mu", "inner")
+
+    def free_genes(self) -> tuple[str, ...]:
+        """The names of the genes that can move in this space (`GENE_NAMES` order)."""
+        b = self.bounds
+        out = []
+        if b.elasticity[0] < b.elasticity[1]:
+            out.append("elasticity")
+            if b.sides:
+                out.append("elasticity_below")
+        if b.mu[0] < b.mu[1]:
+            out.append("mu")
+        if b.inner[0] < b.inner[1]:
+            out.append("inner")
+        return tuple(out)
+
+    def step_gene(self, genome, gene: str, direction: int) -> tuple[MotionGenome, dict]:
+        """`genome` with one material gene one step up (direction +1) or down (−1): one grid cell of e
+        or µ, a tenth of its range for inner; the paths stay. A person at a slider: "wider", "softer"."""
+        genome = self.check(genome)
+        if gene not in self.free_genes():
+            raise EvolutionError(f"step_gene: {gene!r} is not a free gene of this space ({', '.join(self.free_genes())})")
+        g = self.genes_of(genome)
+        d = 1 if direction > 0 else -1
+        values = g.to_json()
+        if gene in ("elasticity", "elasticity_below"):
+            grid = list(self.bounds.e_grid())
+            values[gene] = float(grid[int(np.clip(grid.index(values[gene]) + d, 0, len(grid) - 1))])
+        elif gene == "mu":
+            grid = self.bounds.mu_grid()
+            values[gene] = float(grid[int(np.clip(int(np.argmin(np.abs(grid - g.mu))) + d, 0, len(grid) - 1))])
+        else:
+            lo, hi = self.bounds.inner
+            values[gene] = float(np.clip(g.inner + d * 0.1 * (hi - lo), lo, hi))
+        if not self.bounds.sides:
+            values["elasticity_below"] = values["elasticity"]
+        genes = Genes.from_json(values)
+        return genome.with_genes(genes), {"gene": gene, "step": d, "genes": genes.to_json()}
+
     def mate(self, parents, rng: np.random.Generator, weights: str = "per_point") -> tuple[MotionGenome, dict]:
         """A child: per-slot (or shared) Dirichlet(1) blends of the parents' paths, as
         `operators.mate`; the genes blend with the mean of the weights (e in log), then snap."""

@@ -273,3 +273,27 @@ def test_rig_genes_table_is_used_and_checked(head_mesh, mouth_anchors, tmp_path)
     toml.write_text(base + "\n[genes]\nelasticity = [0.4, 0.1]\n")
     problems, _ = check_rig(rig_dir)
     assert any("elasticity" in p for p in problems)
+
+
+def test_step_gene_moves_one_gene_one_cell(head_mesh, lips):
+    """Catches: a slider step that moves other genes or the paths, skips grid cells, leaves the
+    bounds, or accepts a gene the space holds fixed."""
+    up, lo, _ = lips
+    space = _space(head_mesh, [up, lo], GENES)
+    eg = list(GENES.e_grid())
+    g = space.rest().with_genes(Genes(eg[3], eg[5], 2.0, 0.5))
+    up1, p = space.step_gene(g, "elasticity", +1)
+    assert up1.genes == Genes(eg[4], eg[5], 2.0, 0.5) and up1.paths == g.paths and p["step"] == 1
+    dn, _ = space.step_gene(g, "elasticity_below", -1)
+    assert dn.genes == Genes(eg[3], eg[4], 2.0, 0.5)
+    mu, _ = space.step_gene(g, "mu", +1)
+    assert mu.genes.mu == 2.5
+    inner, _ = space.step_gene(g, "inner", -1)
+    assert inner.genes.inner == pytest.approx(0.4)
+    top = space.rest().with_genes(Genes(eg[-1], eg[0], 4.0, 1.0))
+    assert space.step_gene(top, "elasticity", +1)[0].genes.elasticity == eg[-1]
+    assert space.step_gene(top, "inner", +1)[0].genes.inner == 1.0
+    fixed = _space(head_mesh, [up, lo], GeneBounds((0.3, 0.3), (1.0, 4.0), (0.5, 0.5), sides=False))
+    assert fixed.free_genes() == ("mu",)
+    with pytest.raises(EvolutionError, match="not a free gene"):
+        fixed.step_gene(fixed.rest(), "elasticity", 1)
