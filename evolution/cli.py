@@ -206,7 +206,11 @@ def _evolve(args) -> int:
                 exporter = space
             reached = [] if best is None else [space.check(session.individual(best).genome if session is not None
                                                            else (result.genome if classic else run.result.genome))]
-            floor_value = None if args.no_floor else floor(space, target, genomes=reached).error
+            floor_value = None
+            if not args.no_floor:
+                print(f"least-squares floor of {line_name} ({space.n_support} vertices in reach; --no-floor skips "
+                      "it)…", file=sys.stderr, flush=True)
+                floor_value = floor(space, target, genomes=reached).error
         out.update(line=line_name, lines=names, user=args.user, seed=args.seed, budget=args.budget, goal=args.goal,
                    support=space.n_support, distance_method=space.method, session=session_dir, saved=None,
                    export=None, resumed=recorder.replayed if recorder else 0, floor=floor_value,

@@ -72,7 +72,8 @@ __all__ = ["GeneBounds", "Genes", "MotionGenome", "MotionSpace", "load_genome", 
 MOTION_VERSION = 2
 E_STEPS = 10  # grid cells of e between its bounds (log-spaced)
 MU_STEP = 0.5
-KERNEL_CACHE = 24  # precomputed kernels kept per space
+KERNEL_CACHE = 24  # precomputed kernels kept per space, at most …
+KERNEL_BYTES = 512 << 20  # … and about this much memory (the Frog's mouth and cheeks: ~60 MB a kernel)
 
 
 @dataclass(frozen=True)
@@ -238,6 +239,10 @@ class MotionGenome:
         return json.dumps(self.to_json(), sort_keys=True)
 
 
+def _kernel_bytes(mat: Material) -> int:
+    return sum(a.nbytes for a in (mat._W, mat._Q, mat._order, mat._r_flat))
+
+
 def load_genome(text: str) -> Genome | MotionGenome:
     """A stored genome: one line's (`Genome`) or a motion's (`MotionGenome`)."""
     try:
@@ -381,8 +386,8 @@ class MotionSpace:
             rows.append(b if sign else -b)
         b = np.concatenate(rows)[np.sort(np.unique(np.concatenate([ln.vertices for ln in self.lines]),
                                                    return_index=True)[1])]
-        rel = v[None, :, :] - v[self.points][:, None, :]
-        return np.einsum("nvc,nc->nv", rel, b) >= 0.0
+        # (x − v_i)·b_i = x·b_i − v_i·b_i, without an (n, V, 3) array of differences
+        return (b @ v.T) - np.sum(v[self.points] * b, axis=1)[:, None] >= 0.0
 
     def _slot_frame(self, symmetry) -> _SlotFrame:
         main = self.mesh.vertices[self.slots].astype(np.float64)
@@ -611,7 +616,8 @@ class MotionSpace:
                        MaterialParams(e, mu, 0.0, self.samples))
         rows = np.searchsorted(self.support, mat.support)
         self._kernels[key] = (mat, rows)
-        while len(self._kernels) > KERNEL_CACHE:
+        while len(self._kernels) > 2 and (len(self._kernels) > KERNEL_CACHE or sum(
+                _kernel_bytes(m) for m, _ in self._kernels.values()) > KERNEL_BYTES):
             self._kernels.popitem(last=False)
         return mat, rows
 
