@@ -19,6 +19,9 @@ Two users play on any `MotionSpace` (one line or several, fixed material or gene
 The harness holds the target. It hands the perceptual user only pictures
 (`perceive.Perceiver.picture`), computes error_rel of each user's choice after every
 individual (`RunErrors`), and the least-squares floor of the space (`evolution.floor`).
+It never returns worse than the rest pose: a choice that measures above error_rel 1 (the
+perceptual user keeps what *looks* better than rest) is replaced by the rest pose, and
+the errors it reports after each individual are capped at 1 the same way.
 """
 
 from __future__ import annotations
@@ -138,6 +141,7 @@ class SearchRun:
     result: PerceptualResult
     errors: RunErrors
     seconds: float = 0.0
+    user_choice: int | None = None  # what the user kept, where the harness returned rest instead
 
     def at(self, n: int) -> float:
         return self.errors.at(n)
@@ -145,6 +149,7 @@ class SearchRun:
     def to_json(self) -> dict:
         out = self.result.to_json()
         out.update(user=self.user, error_rel=self.errors.error_rel, rest=self.result.best is None,
+                   user_choice=self.user_choice,
                    errors_at={str(n): self.errors.at(n) for n in (20, 36, 60)}, seconds=round(self.seconds, 2))
         return out
 
@@ -180,4 +185,12 @@ def run_search(space, target: np.ndarray, user: str = "perceptual", budget: int 
             if own:
                 screen.release()
     errors = evaluate_run(space, target, result)
-    return SearchRun(user, result, errors, time.perf_counter() - t0)
+    # never worse than rest: the perceptual user keeps what *looks* better than rest, which can
+    # measure worse; the harness holds the target and returns the rest pose instead (and says so)
+    kept = result.best
+    if errors.error_rel > 1.0:
+        result.best, result.genome = None, space.rest()
+    errors = RunErrors([min(e, 1.0) for e in errors.errors], min(errors.error_rel, 1.0))
+    run = SearchRun(user, result, errors, time.perf_counter() - t0)
+    run.user_choice = kept
+    return run

@@ -297,3 +297,28 @@ def test_step_gene_moves_one_gene_one_cell(head_mesh, lips):
     assert fixed.free_genes() == ("mu",)
     with pytest.raises(EvolutionError, match="not a free gene"):
         fixed.step_gene(fixed.rest(), "elasticity", 1)
+
+
+def test_the_harness_never_returns_worse_than_rest(head_mesh, lips, monkeypatch):
+    """Catches: `evolve --auto` handing back a motion that measures worse than no motion, because
+    the user kept what looked (or was) better than rest by its own judgement."""
+    from evolution.perceptual import PerceptualResult
+    from evolution import search
+
+    up, lo, _ = lips
+    space = _space(head_mesh, [up, lo], None)
+    rng = np.random.default_rng(0)
+    bad, _ = space.random(rng, "lift")
+    target = -space.dense(bad)  # the opposite motion: `bad` measures error_rel 2
+
+    class Stubborn:  # a user that keeps `bad` whatever it sees
+        def __init__(self, *a, **k):
+            pass
+
+        def run(self, budget):
+            return PerceptualResult(1, 1, bad, [1], {1: bad}, [], {"random": 1}, 0)
+
+    monkeypatch.setattr(search, "OracleUser", Stubborn)
+    run = search.run_search(space, target, "oracle", 1, 0)
+    assert run.errors.error_rel == 1.0 and run.result.best is None and run.user_choice == 1
+    assert run.result.genome == space.rest() and run.errors.errors == [1.0]
