@@ -69,7 +69,7 @@ def test_rig_directory_is_complete(rig_dir, rig):
         assert (rig_dir / name).is_file(), name
     assert rig.name == "frog"
     assert rig.symmetry == {"axis": "x", "center": 0.0}
-    assert rig.material == {"elasticity": 0.3, "mu": 2.0, "inner": 0.5, "samples": 4}
+    assert rig.material == {"elasticity": 0.09, "mu": 2.0, "inner": 0.4, "samples": 4}
     assert rig.library_path == (rig_dir / "motions.glb").resolve()
     assert rig.file("sessions") == (rig_dir / "sessions.csv").resolve()
 
