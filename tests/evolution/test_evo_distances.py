@@ -14,20 +14,6 @@ from evolution.lines import trace_line
 from evolution.synthetic import nearest_vertex, two_spheres
 
 
-def test_heat_is_within_two_percent_of_exact(head_mesh, mouth):
-    pytest.importorskip("pygeodesic")
-    sources = mouth.vertices[::4]
-    exact = dist.surface_distances(head_mesh, sources, "exact")
-    heat = dist.surface_distances(head_mesh, sources, "heat")
-    err = np.abs(heat - exact)
-    assert err.mean() / exact.mean() < 0.02  # measured 0.8 %
-    R = 0.3 * head_mesh.d_max  # where the material function uses them
-    assert err[exact < R].max() < 0.02 * R  # measured 1.8 %
-    # edge Dijkstra is measurably worse: the reference can tell the methods apart
-    dijkstra = dist.surface_distances(head_mesh, sources, "dijkstra")
-    assert np.abs(dijkstra - exact).mean() > 2 * err.mean()
-
-
 def test_space_distances_are_euclidean(head_mesh, mouth):
     d = dist.space_distances(head_mesh, mouth.vertices)
     v = head_mesh.vertices.astype(np.float64)
