@@ -50,7 +50,8 @@ def register(subparsers) -> None:
     p.add_argument("--target", metavar="TARGET.obj", help="target positions, an OBJ with the mesh's vertex order")
     p.add_argument("--budget", type=int, default=60, metavar="N", help="most individuals to create (default 60)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="random seed (default 0)")
-    p.add_argument("--goal", type=float, default=0.1, metavar="E", help="stop at error_rel <= E (default 0.1)")
+    p.add_argument("--goal", type=float, default=0.1, metavar="E", help="stop at error_rel <= E (default 0.1; the oracle "
+                   "stops there, the perceptual user cannot know its error and runs its budget)")
     p.add_argument("--save", metavar="NAME", help="save the best individual as Basic Motion NAME in the session")
     p.add_argument("--export", metavar="OUT.glb", help="write the session's saved motions to a library file")
     p.add_argument("--replay", metavar="SESSION", help="replay recorded sessions (all, names from the rig's log, or a "
@@ -200,7 +201,7 @@ def _evolve(args) -> int:
                 exporter = material
             else:
                 run = run_search(space, target, args.user, args.budget, args.seed, session=recorder,
-                                 surrogate=not args.no_surrogate)
+                                 surrogate=not args.no_surrogate, goal=args.goal)
                 out = run.to_json()
                 best = run.result.best
                 exporter = space

@@ -45,7 +45,7 @@ class OracleUser:
 
     def __init__(self, space, target: np.ndarray, rng: np.random.Generator, *, session: Session | None = None,
                  explore: int = 6, keep: int = 4, step: float = 0.75, mate_rate: float = 0.05,
-                 gene_rate: float = 0.25):
+                 gene_rate: float = 0.25, goal: float = 0.0):
         target = np.asarray(target, np.float64)
         if target.shape != (space.mesh.n_vertices, 3):
             raise EvolutionError(f"target must have shape ({space.mesh.n_vertices}, 3), got {target.shape}")
@@ -57,6 +57,7 @@ class OracleUser:
         self._outside = max(self.norm**2 - float(np.sum(self._t_sup**2)), 0.0)
         self._t_main = target[space.slots]
         self.explore, self.keep, self.step, self.mate_rate = explore, keep, step, mate_rate
+        self.goal = float(goal)  # it stops once its best is at or below this error_rel
         self.gene_rate = gene_rate if space.bounds.evolvable else 0.0
         self.created = 0
         self.counts = {"random": 0, "mutate": 0, "mate": 0}
@@ -96,7 +97,7 @@ class OracleUser:
         self._gene, self._dir = 0, {g: 1 for g in genes_free}
         if not genes_free:
             self.gene_rate = 0.0
-        while self.created < budget:
+        while self.created < budget and pop[0][0] > self.goal:
             lead_err, lead_id, lead = pop[0]
             others = pop[1:]
             if others and rng.random() < self.mate_rate:
@@ -155,11 +156,14 @@ class SearchRun:
 
 
 def run_search(space, target: np.ndarray, user: str = "perceptual", budget: int = 60, seed: int = 0, *,
-               session: Session | None = None, surrogate: bool = True, perceiver=None, **options) -> SearchRun:
+               session: Session | None = None, surrogate: bool = True, perceiver=None, goal: float = 0.0,
+               **options) -> SearchRun:
     """Run `user` on `space` towards `target` (V, 3) for `budget` individuals; the harness's measures.
 
     The perceptual user gets only the target's rendered views (the harness renders them here and
     keeps the array to itself); `perceiver` may be passed to reuse one GL context across runs.
+    `goal`: the oracle stops once it reaches this error_rel; the perceptual user cannot know
+    its true error and runs its budget.
     """
     import time
 
@@ -169,7 +173,7 @@ def run_search(space, target: np.ndarray, user: str = "perceptual", budget: int 
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     if user == "oracle":
-        result = OracleUser(space, target, rng, session=session, **options).run(budget)
+        result = OracleUser(space, target, rng, session=session, goal=goal, **options).run(budget)
     else:
         from .perceive import Perceiver
         from .perceptual import PerceptualUser

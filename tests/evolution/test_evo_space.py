@@ -322,3 +322,16 @@ def test_the_harness_never_returns_worse_than_rest(head_mesh, lips, monkeypatch)
     run = search.run_search(space, target, "oracle", 1, 0)
     assert run.errors.error_rel == 1.0 and run.result.best is None and run.user_choice == 1
     assert run.result.genome == space.rest() and run.errors.errors == [1.0]
+
+
+def test_the_oracle_stops_at_its_goal_and_beats_rest(head_mesh, lips):
+    """Catches: --goal ignored over several lines (the run always spends its budget), or an oracle
+    that does not improve on rest for a target its own space holds."""
+    from evolution.search import run_search
+
+    up, lo, _ = lips
+    space = _space(head_mesh, [up, lo], None)
+    target = space.dense(space.random(np.random.default_rng(8), "lift")[0])
+    run = run_search(space, target, "oracle", 200, 0, goal=0.3)
+    assert run.errors.error_rel <= 0.3 and run.result.individuals < 200
+    assert run.errors.errors[-1] == run.errors.error_rel and len(run.errors.errors) == run.result.individuals
