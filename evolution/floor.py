@@ -75,8 +75,8 @@ class _Reference:
             sigma[self.at_data] = self.zero[self.at_data]
             total = sigma.sum(axis=1, keepdims=True)
             w = np.divide(sigma, total, out=np.zeros_like(sigma), where=total > 0)
-            if len(self._w_cache) > 8:
-                self._w_cache.clear()
+            if len(self._w_cache) >= 2:  # µ is continuous while fitting: keep the last one or two (m × n each)
+                self._w_cache.pop(next(iter(self._w_cache)))
             self._w_cache[mu] = w
         return w
 

@@ -73,7 +73,7 @@ MOTION_VERSION = 2
 E_STEPS = 10  # grid cells of e between its bounds (log-spaced)
 MU_STEP = 0.5
 KERNEL_CACHE = 24  # precomputed kernels kept per space, at most …
-KERNEL_BYTES = 512 << 20  # … and about this much memory (the Frog's mouth and cheeks: ~60 MB a kernel)
+KERNEL_BYTES = 256 << 20  # … and about this much memory (the Frog's mouth and cheeks: ~90 MB a kernel)
 
 
 @dataclass(frozen=True)
