@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from evolution.distances import line_distances
 from evolution.floor import _Reference
 from evolution.material import Material, single_threaded_blas
 from evolution.space import Genes, space_from_rig
@@ -50,7 +51,6 @@ def _rate(fn, items, repeats=5):
 
 def synthetic(args) -> int:
     from evolution.bench import synthetic_case
-    from evolution.distances import line_distances
     from evolution.material import MaterialParams
     from evolution.space import GeneBounds, MotionSpace, default_genes
 
@@ -86,8 +86,7 @@ def main(argv=None) -> int:
         space = space_from_rig(rig, names, genes=True)
     line = space.lines[0]
     params = space.params.__class__(space.params.elasticity, 2.0, 0.5, space.samples)
-    mat = Material(rig.mesh, line, space._distances.__class__(
-        space._distances.surface[: line.n], space._distances.space[: line.n], space.method), params)
+    mat = Material(rig.mesh, line, line_distances(rig.mesh, line, space.method), params)
     return report(args, space, mat, rig.name)
 
 

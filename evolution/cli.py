@@ -205,8 +205,7 @@ def _evolve(args) -> int:
                 out = run.to_json()
                 best = run.result.best
                 exporter = space
-            reached = [] if best is None else [space.check(session.individual(best).genome if session is not None
-                                                           else (result.genome if classic else run.result.genome))]
+            reached = [] if best is None else [space.check(result.genome if classic else run.result.genome)]
             floor_value = None
             if not args.no_floor:
                 print(f"least-squares floor of {line_name} ({space.n_support} vertices in reach; --no-floor skips "

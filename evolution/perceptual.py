@@ -363,14 +363,16 @@ def evaluate_run(space, target: np.ndarray, result: PerceptualResult) -> RunErro
     norm = float(np.linalg.norm(t))
     if not norm > 0.0:
         raise EvolutionError("evaluate_run: the target does not move any vertex")
+    from .floor import error_rel
+
     cache: dict = {None: 1.0}
     errors = []
     for ident in result.choices:
         if ident not in cache:
-            cache[ident] = float(np.linalg.norm(space.dense(result.genomes[ident]) - t) / norm)
+            cache[ident] = error_rel(space, result.genomes[ident], t)
         errors.append(cache[ident])
     final = cache.get(result.best)
     if final is None:
-        final = float(np.linalg.norm(space.dense(result.genome) - t) / norm)
+        final = error_rel(space, result.genome, t)
     return RunErrors(errors, final)
 

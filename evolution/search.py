@@ -66,7 +66,7 @@ class OracleUser:
         diff = self.space.end_offsets(genome).astype(np.float64) - self._t_sup
         return float(np.sqrt(float(np.sum(diff**2)) + self._outside) / self.norm)
 
-    def _make(self, genome, op, params, parents, made, choices, genomes, pop):
+    def _make(self, genome, op, params, parents, choices, genomes, pop):
         if self.session is not None:
             (ident,) = self.session.add([NewIndividual(genome, op, params, parents)])
         else:
@@ -75,7 +75,6 @@ class OracleUser:
         self.counts[op] += 1
         err = self.error(genome)
         genomes[ident] = genome
-        made.append((err, ident, genome))
         pop.append((err, ident, genome))
         pop.sort(key=lambda x: (x[0], x[1]))
         del pop[self.keep:]
@@ -86,12 +85,12 @@ class OracleUser:
         if budget < 1:
             raise EvolutionError(f"budget must be >= 1 individual, got {budget}")
         sp, rng = self.space, self.rng
-        made, choices, genomes, pop = [], [], {}, []
+        choices, genomes, pop = [], {}, []
         rest = sp.rest()
         pop.append((1.0, 0, rest))  # the rest pose (id 0, not an individual) is always there to start from
         while self.created < min(self.explore, budget):
             g, p = sp.random(rng)
-            self._make(g, "random", p, (), made, choices, genomes, pop)
+            self._make(g, "random", p, (), choices, genomes, pop)
         scale, failures = 1.0, 0
         genes_free = sp.free_genes() if self.gene_rate > 0 else ()
         self._gene, self._dir = 0, {g: 1 for g in genes_free}
@@ -104,11 +103,11 @@ class OracleUser:
                 other = others[int(rng.integers(len(others)))]
                 child, params = sp.mate([lead, other[2]], rng)
                 parents = tuple(i for i in (lead_id, other[1]) if i)
-                err, ident = self._make(child, "mate", params, parents, made, choices, genomes, pop)
+                err, ident = self._make(child, "mate", params, parents, choices, genomes, pop)
             elif rng.random() < self.gene_rate:  # the material only: one gene one step, as at a slider
                 gene = genes_free[self._gene % len(genes_free)]
                 child, params = sp.step_gene(lead, gene, self._dir[gene])
-                err, ident = self._make(child, "mutate", params, (lead_id,) if lead_id else (), made, choices,
+                err, ident = self._make(child, "mutate", params, (lead_id,) if lead_id else (), choices,
                                         genomes, pop)
                 if err >= lead_err:  # not better: the other way next time, and the next gene
                     self._dir[gene] = -self._dir[gene]
@@ -117,7 +116,7 @@ class OracleUser:
                 miss = np.linalg.norm(self._t_main - sp.main_ends(lead), axis=1)
                 q = np.array([quality_for_radius(self.step * scale * m, sp.d_max) for m in miss])
                 child, params = sp.mutate(lead, q, rng)
-                err, ident = self._make(child, "mutate", params, (lead_id,) if lead_id else (), made, choices,
+                err, ident = self._make(child, "mutate", params, (lead_id,) if lead_id else (), choices,
                                         genomes, pop)
             if err < lead_err:
                 scale, failures = 1.0, 0

@@ -54,6 +54,7 @@ from __future__ import annotations
 import json
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -62,8 +63,8 @@ from runtime.motion import BasicMotion
 
 from .distances import LineDistances, line_distances
 from .errors import EvolutionError
-from .genome import Genome, LineGeometry, MainPath
-from .lines import ActiveLine, line_from_rig
+from .genome import Genome, MainPath
+from .lines import line_from_rig
 from .material import Material, MaterialParams
 from .operators import LineFrame, mirror_symmetric, mutate, random_genome, rig_mirror
 
@@ -156,17 +157,21 @@ class GeneBounds:
             or self.sides
 
     def e_grid(self) -> np.ndarray:
-        lo, hi = self.elasticity
-        if lo == hi:
-            return np.array([lo])
-        return np.exp(np.linspace(np.log(lo), np.log(hi), E_STEPS + 1))
+        """(cells,) the values e may take (read-only: computed once, snapped to on every evaluation)."""
+        return self._grids[0]
 
     def mu_grid(self) -> np.ndarray:
+        """(cells,) the values µ may take (read-only)."""
+        return self._grids[1]
+
+    @cached_property
+    def _grids(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = self.elasticity
+        e = np.array([lo]) if lo == hi else np.exp(np.linspace(np.log(lo), np.log(hi), E_STEPS + 1))
         lo, hi = self.mu
-        if lo == hi:
-            return np.array([lo])
-        n = max(int(round((hi - lo) / MU_STEP)), 1)
-        return np.linspace(lo, hi, n + 1)
+        mu = np.array([lo]) if lo == hi else np.linspace(lo, hi, max(int(round((hi - lo) / MU_STEP)), 1) + 1)
+        e.flags.writeable = mu.flags.writeable = False
+        return e, mu
 
     def snap(self, genes: Genes) -> Genes:
         """The genes on the grid (nearest cell; e in log), inner clipped to its bounds."""
@@ -326,8 +331,8 @@ class MotionSpace:
         self.slot_of = tuple(np.array([slots.index(int(v)) for v in ln.main_vertices], np.int64) for ln in lines)
         # data points: line vertices in line order, shared vertices once
         concat = np.concatenate([ln.vertices for ln in lines])
-        uniq, first = np.unique(concat, return_index=True)
-        order = np.sort(first)
+        order = np.sort(np.unique(concat, return_index=True)[1])
+        self._first = order  # where each data point first occurs among the lines' vertices
         self.points = concat[order]
         pos = {int(v): i for i, v in enumerate(self.points.tolist())}
         self._point_of = np.array([pos[int(v)] for v in concat.tolist()], np.int64)
@@ -384,8 +389,7 @@ class MotionSpace:
             else:
                 sign = np.sum(b[:, self.bounds.up]) >= 0.0  # up
             rows.append(b if sign else -b)
-        b = np.concatenate(rows)[np.sort(np.unique(np.concatenate([ln.vertices for ln in self.lines]),
-                                                   return_index=True)[1])]
+        b = np.concatenate(rows)[self._first]
         # (x − v_i)·b_i = x·b_i − v_i·b_i, without an (n, V, 3) array of differences
         return (b @ v.T) - np.sum(v[self.points] * b, axis=1)[:, None] >= 0.0
 
@@ -622,11 +626,10 @@ class MotionSpace:
         return mat, rows
 
     def _parts(self, genes: Genes):
+        """The kernels of a genes cell: one per side, or — equal radii — the paper's one kernel."""
         if self.bounds.sides and genes.elasticity != genes.elasticity_below:
-            return [self._kernel("above", genes.elasticity, genes.mu), self._kernel("below", genes.elasticity_below,
-                                                                                    genes.mu)]
-        if self.bounds.sides:  # equal radii: the two halves are the paper's one kernel
-            return [self._kernel("both", genes.elasticity, genes.mu)]
+            return [self._kernel("above", genes.elasticity, genes.mu),
+                    self._kernel("below", genes.elasticity_below, genes.mu)]
         return [self._kernel("both", genes.elasticity, genes.mu)]
 
     def _evaluate(self, values: np.ndarray, ends: np.ndarray, genes: Genes) -> np.ndarray:

@@ -7,7 +7,6 @@ issue 12 lists how).
 from __future__ import annotations
 
 import json
-import os
 import re
 import sqlite3
 from pathlib import Path
@@ -17,7 +16,7 @@ import pytest
 
 from evolution.errors import EvolutionError
 from evolution.genome import Genome, MainPath
-from evolution.operators import SHAPES, LineFrame, mutate, random_genome
+from evolution.operators import LineFrame, mutate, random_genome
 from evolution.session import SESSION_FILE, NewIndividual, Session
 from evolution.synthetic import mirror_map, nearest_vertex, write_obj, write_rig
 from evolution.user import SimulatedUser
