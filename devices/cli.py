@@ -126,8 +126,23 @@ def parse_inputs(items: list[str]) -> list[tuple[str, str]]:
     return out
 
 
-def _status_line(devs) -> str:
-    return "  ".join(f"{d.alias}: {d.counters.samples} ({d.state.value})" for d in devs)
+def _status_line(devs, rec=None) -> str:
+    line = "  ".join(f"{d.alias}: {d.counters.samples} ({d.state.value})" for d in devs)
+    if rec is not None and not rec.recording and rec.failures:
+        line = f"NOT RECORDING ({rec.parts[-1].get('error')})  " + line
+    return line
+
+
+def _watch_recorder(rec, seen: tuple) -> tuple:
+    """Say at once, on stderr, when the take fails or a continuation starts; returns what was seen."""
+    now = (len(rec.failures), rec.recording)
+    cr = "\n" if sys.stderr.isatty() else ""  # off the live line
+    if now[0] > seen[0]:
+        print(f"{cr}record: {rec.failures[-1]}" + ("" if now[1] else
+              "; not recording (a new take file starts when the disk has room)"), file=sys.stderr, flush=True)
+    if now[1] and not seen[1]:
+        print(f"{cr}record: recording again, in {rec.path}", file=sys.stderr, flush=True)
+    return now
 
 
 CONNECT_WAIT = 3.0
@@ -155,9 +170,12 @@ def cmd_record(args: argparse.Namespace) -> int:
     devs = [registry.make(url, alias=alias, store=store) for alias, url in inputs]
     stop = threading.Event()
     old = signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    rec = Recorder(args.output, flush_interval=args.flush, compression=args.compression)
+    rec = Recorder(args.output, flush_interval=args.flush, compression=args.compression,
+                   continue_after_failure=True)
     tty = sys.stderr.isatty()
     failure = None
+    take_error = None
+    seen = (0, True)
     try:
         for d in devs:
             rec.attach(d)
@@ -171,10 +189,11 @@ def cmd_record(args: argparse.Namespace) -> int:
                     break
                 if all(d.state in (DeviceState.ENDED, DeviceState.FAILED) for d in devs):
                     break
+                seen = _watch_recorder(rec, seen)
                 now = time.monotonic()
                 if not args.quiet and now - last_line >= (0.5 if tty else 1.0):
                     last_line = now
-                    print(("\r" if tty else "") + _status_line(devs), end="" if tty else "\n",
+                    print(("\r" if tty else "") + _status_line(devs, rec), end="" if tty else "\n",
                           file=sys.stderr, flush=True)
                 stop.wait(0.05)
         except KeyboardInterrupt:
@@ -182,19 +201,29 @@ def cmd_record(args: argparse.Namespace) -> int:
     finally:
         for d in devs:
             d.close()
-        rec.close()
+        try:
+            rec.close()
+        except DeviceError as exc:  # a write error: what was kept is listed first, then this, exit 2
+            take_error = exc
         signal.signal(signal.SIGTERM, old)
     if failure is not None:
-        try:
-            os.unlink(args.output)  # a take of an input that never opened would only mislead
-        except OSError:
-            pass
+        for part in rec.parts:
+            try:
+                os.unlink(part["path"])  # a take of an input that never opened would only mislead
+            except OSError:
+                pass
         raise DeviceError(f"cannot record: {failure}")
     if not args.quiet:
-        print(("\r" if tty else "") + _status_line(devs), file=sys.stderr)
+        print(("\r" if tty else "") + _status_line(devs, rec), file=sys.stderr)
     total = sum(rec.counts.values())
-    print(f"{args.output}: {total} samples from {len(devs)} devices")
-    return 0
+    if take_error is None:
+        print(f"{args.output}: {total} samples from {len(devs)} devices")
+        return 0
+    for part in rec.parts:
+        if part["kept"]:
+            print(f"kept {part['path']}: {part['from_s']:.1f}–{part['to_s'] or part['from_s']:.1f} s"
+                  + ("" if part["complete"] else ", up to a write error"))
+    raise take_error
 
 
 # -- take info ----------------------------------------------------------------
