@@ -143,7 +143,9 @@ def cmd_perform(args) -> int:
         show.start()
         print(f"perform: {rig.name}, {len(rig.library)} motions, {len(show.devices)} inputs "
               f"({', '.join(f'{d.alias}={d.url}' for d in show.devices) or 'none'}) → {', '.join(outputs)}; "
-              f"blend {show.blender.describe()}", file=sys.stderr)
+              f"blend {show.blender.describe()}"
+              + (f"; control osc://{show.control.address[0]}:{show.control.address[1]}" if show.control else ""),
+              file=sys.stderr, flush=True)
         stats = show.run(args.duration)
     finally:
         stats = show.close()
@@ -164,10 +166,16 @@ def cmd_perform(args) -> int:
     for o in summary["outputs"]:
         for f in o.get("files", []):
             print(f"wrote {f}")
-    if args.record:
-        print(f"wrote {args.record}")
+    for part in show.recorded:
+        if part["complete"]:
+            print(f"wrote {part['path']}")
+        else:
+            print(f"kept {part['path']}: {part['from_s']:.1f}–{part['to_s'] or part['from_s']:.1f} s, "
+                  "up to a write error")
     if args.stats:
         print(f"wrote {args.stats}")
+    if show.record_failures:  # the show went on, but the take is not whole: say so, and fail
+        raise MimesysError("; ".join(show.record_failures))
     return 0
 
 

@@ -1,6 +1,10 @@
 """Director control over OSC (``--control osc://127.0.0.1:9100``), and mapping hot reload.
 
-Messages (UDP, OSC 1.0; bound to 127.0.0.1 unless the URL names another address):
+Messages (UDP, OSC 1.0; bound to 127.0.0.1 unless the URL names another address). Options:
+``?allow=ADDR,NET/BITS,...`` the senders taken (default: loopback only, 127.0.0.0/8 and ::1;
+others' datagrams are dropped unanswered and counted as ``refused``), ``?max_takes=N`` the most
+take files ``/mimesys/record start`` makes in one show (default 20; the take of ``--record``
+counts). Bound beyond loopback (``0.0.0.0``, a LAN address) the server warns at start.
 
 ==================================  ==============================================================
 ``/mimesys/expression/NAME f``      fire expression NAME at strength f (0 lets it go)
@@ -23,6 +27,7 @@ counted and dropped (`devices.decoders.oscframe` checks their structure first).
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import logging
 import os
@@ -37,6 +42,35 @@ from devices.registry import URL
 from .pipeline import CONTROL
 
 log = logging.getLogger("mimesys.show")
+
+LOOPBACK = ("127.0.0.0/8", "::1")
+MAX_TAKES = 20
+"""Default for ``?max_takes=``: take files one show's punch-ins may make."""
+
+
+def parse_allow(text: str, url: str) -> tuple:
+    """``?allow=127.0.0.1,10.0.0.0/8`` -> networks (a bare address is a /32 or /128)."""
+    nets = []
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        try:
+            nets.append(ipaddress.ip_network(item, strict=False))
+        except ValueError:
+            raise ValueError(f"--control {url!r}: allow={item!r} is not an address or network "
+                             f"(e.g. allow=127.0.0.1,10.0.0.0/8)") from None
+    if not nets:
+        raise ValueError(f"--control {url!r}: allow= names no address (e.g. allow=127.0.0.1,10.0.0.0/8)")
+    return tuple(nets)
+
+
+def _address(text: str):
+    """A socket address as an ip_address (an IPv4-mapped IPv6 sender as its IPv4 address)."""
+    ip = ipaddress.ip_address(text.split("%", 1)[0])
+    if ip.version == 6 and ip.ipv4_mapped is not None:
+        return ip.ipv4_mapped
+    return ip
 
 
 class _Worker:
@@ -71,8 +105,21 @@ class ControlServer(_Worker):
         parsed = URL.parse(url)
         if parsed.scheme != "osc" or parsed.port is None:
             raise ValueError(f"--control {url!r}: expected osc://HOST:PORT (e.g. osc://127.0.0.1:9100)")
-        if parsed.query:
-            raise ValueError(f"--control {url!r}: unknown option {parsed.query[0][0]!r}")
+        self.allow = tuple(ipaddress.ip_network(n) for n in LOOPBACK)
+        self.max_takes = MAX_TAKES
+        for key, value in parsed.query:
+            if key == "allow":
+                self.allow = parse_allow(value, url)
+            elif key == "max_takes":
+                try:
+                    self.max_takes = int(value)
+                except ValueError:
+                    self.max_takes = 0
+                if self.max_takes < 1:
+                    raise ValueError(f"--control {url!r}: max_takes={value!r}: expected a whole number >= 1")
+            else:
+                raise ValueError(f"--control {url!r}: unknown option {key!r} (expected allow=ADDR,NET/BITS "
+                                 "or max_takes=N)")
         self.url = url
         self.addr = (parsed.host or "127.0.0.1", parsed.port)
         self.store = store
@@ -85,6 +132,10 @@ class ControlServer(_Worker):
         self.received = 0
         self.errors = 0
         self.malformed = 0
+        self.refused = 0                       # datagrams from senders outside `allow`, dropped
+        self.refused_from: dict[str, int] = {}  # the first few such senders, with their counts
+        self._verdicts: dict[str, bool] = {}
+        self.warnings: list[str] = []
         family = socket.AF_INET6 if ":" in self.addr[0] else socket.AF_INET
         self.sock = socket.socket(family, socket.SOCK_DGRAM)
         try:
@@ -93,7 +144,46 @@ class ControlServer(_Worker):
             self.sock.close()
             raise ValueError(f"--control {url}: cannot listen on {self.addr[0]}:{self.addr[1]}: {exc}") from None
         self.sock.settimeout(0.1)
+        self.address = self.sock.getsockname()[:2]  # as bound (port 0: the one the OS gave)
+        self.warnings += self._exposure()
         self._init_thread()
+
+    def _exposure(self) -> list[str]:
+        """A warning when the port is reachable from beyond this machine."""
+        host, port = self.address
+        try:
+            ip = _address(host)
+        except ValueError:
+            return []
+        if ip.is_loopback:
+            return []
+        where = "every interface" if ip.is_unspecified else host
+        remote = [str(n) for n in self.allow if not (n.network_address.is_loopback and n.broadcast_address.is_loopback)]
+        if not remote:
+            return [f"control port {self.addr[0]}:{port} listens on {where}, beyond this machine, but takes only "
+                    f"loopback senders: add ?allow=ADDRESS or NET/BITS for the director's machine"]
+        return [f"control port {self.addr[0]}:{port} listens on {where}, beyond this machine: senders in "
+                f"{', '.join(remote)} can drive the show (expressions, overrides, recording)"]
+
+    def allowed(self, host: str) -> bool:
+        """Whether a datagram from `host` is taken (the verdicts of the last few hundred senders cached)."""
+        verdict = self._verdicts.get(host)
+        if verdict is None:
+            try:
+                ip = _address(host)
+                verdict = any(ip in net for net in self.allow if net.version == ip.version)
+            except ValueError:
+                verdict = False
+            if len(self._verdicts) >= 256:
+                self._verdicts.clear()
+            self._verdicts[host] = verdict
+        return verdict
+
+    def counters(self) -> dict:
+        """What the server counted (for the show's state and stats)."""
+        return {"url": self.url, "received": self.received, "errors": self.errors, "malformed": self.malformed,
+                "refused": self.refused, "refused_from": dict(self.refused_from),
+                "allow": [str(n) for n in self.allow], "max_takes": self.max_takes}
 
     def close(self) -> None:
         super().close()
@@ -113,11 +203,21 @@ class ControlServer(_Worker):
                 if self._stop.is_set():
                     return
                 continue
+            if not self.allowed(sender[0]):  # dropped unanswered: a stranger learns nothing
+                self.refused += 1
+                seen = self.refused_from.get(sender[0])
+                if seen is not None:
+                    self.refused_from[sender[0]] = seen + 1
+                elif len(self.refused_from) < 16:  # the first few strangers, each logged once
+                    self.refused_from[sender[0]] = 1
+                    log.warning("control: datagrams from %s refused (not in allow=%s)", sender[0],
+                                ",".join(str(n) for n in self.allow))
+                continue
             try:
                 messages = [OscMessage(m) for m in split(data)]
             except Exception:  # not OSC: counted, dropped, and the sender is told
                 self.malformed += 1
-                self._reply(sender, "/mimesys/error", "malformed OSC datagram")
+                self.reply(sender, "/mimesys/error", "malformed OSC datagram")
                 continue
             for m in messages:
                 self.received += 1
@@ -127,7 +227,7 @@ class ControlServer(_Worker):
                     problem = f"{m.address}: {type(exc).__name__}: {exc}"
                 if problem:
                     self.errors += 1
-                    self._reply(sender, "/mimesys/error", problem)
+                    self.reply(sender, "/mimesys/error", problem)
 
     def handle(self, address: str, params: list, sender) -> str | None:
         """Apply one message; returns what was wrong with it, or None."""
@@ -155,13 +255,13 @@ class ControlServer(_Worker):
                 return f"{address}: no device {rest!r}"
             if len(params) != 1 or params[0] not in ("start", "stop"):
                 return f"{address}: expected 'start' or 'stop', got {params!r}"
-            self.commands.put((verb, rest, params[0]) if verb == "calibrate" else (verb, params[0]))
+            self.commands.put((verb, rest, params[0]) if verb == "calibrate" else (verb, params[0], sender))
             return None
         if verb == "mapping" and rest == "reload" and not params:
             self.commands.put(("reload",))
             return None
         if verb == "state" and not rest:
-            self._reply(sender, "/mimesys/state", json.dumps(self.state()))
+            self.reply(sender, "/mimesys/state", json.dumps(self.state()))
             return None
         return f"unknown address {address}"
 
@@ -170,7 +270,8 @@ class ControlServer(_Worker):
         if self.on_samples is not None:
             self.on_samples(CONTROL, stored)
 
-    def _reply(self, sender, address: str, text: str) -> None:
+    def reply(self, sender, address: str, text: str) -> None:
+        """One message back to `sender` (any thread; a failed send is ignored: UDP, best effort)."""
         try:
             self.sock.sendto(oscwire.message(address, text), sender)
         except OSError:

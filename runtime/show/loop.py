@@ -97,7 +97,13 @@ class Show:
         self.mapping_loader = mapping_loader  # (text) -> Mapping, for hot reload
         self.watcher = None
         self.commands: queue.SimpleQueue = queue.SimpleQueue()
-        self.takes: list[str] = []
+        self.takes: list[str] = []     # every take the show opened (--record's, then each punch-in)
+        self.recorded: list[dict] = []  # every file written, with its span: Recorder.parts of closed takes
+        self.record_failures: list[str] = []  # one line per write failure, for the CLI's exit status
+        self.takes_refused = 0          # punch-ins refused by the control port's max_takes
+        self._closing: list = []        # punched-out takes still being finished by their threads
+        self._failed_ns: int | None = None  # when the latest closed take failed (monotonic ns)
+        self._take_seen: tuple = (None, 0, True)  # (recorder, its failures, recording) as last seen
         self._state_lock = threading.Lock()
         self._state: dict = {}
         self._keys_down: dict[int, str] = {}
@@ -186,6 +192,9 @@ class Show:
                     expressions=[e.name for e in self.pipeline.expressions.exprs],
                     aliases=[d.alias for d in self.devices], commands=self.commands, state=self.public_state,
                     on_samples=self._on_samples).start()
+                for w in self.control.warnings:
+                    self.stats.warnings.append(w)
+                    log.warning("warning: %s", w)
             if self.mapping_path and self.mapping_loader:
                 from .control import MappingWatcher
 
@@ -218,30 +227,35 @@ class Show:
             rec.write(alias, samples)
 
     def _start_take(self, path: str) -> None:
-        import json
-
         from devices.recording import Recorder
 
-        from .. import __version__
-
-        rec = Recorder(path)
+        rec = Recorder(path, continue_after_failure=True)
         rec.add_topic(WEIGHTS_TOPIC, WEIGHTS_SCHEMA_NAME, WEIGHTS_SCHEMA)
         rec.add_topic(SHOW_TOPIC, SHOW_SCHEMA_NAME, SHOW_SCHEMA)
         for d in self.devices:
             rec.add_device(d.alias, d.url)
+        self._write_prelude(rec)
+        rec.on_new_file = lambda: self._write_prelude(rec)  # a continuation after a write error: the same start
+        self.recorder = rec
+        self.takes.append(path)
+
+    def _write_prelude(self, rec) -> None:
+        """What a take starts with: the show's set-up and the latest value of every channel."""
+        import json
+
+        from devices.base import Sample
+
+        from .. import __version__
+
         rec.write_message(SHOW_TOPIC, time.monotonic_ns(), json.dumps(self._show_info(__version__)).encode())
         # a take punched in mid-show starts with the latest value of every channel, at its own stamp, so a
         # fader that has not moved since is in the take too (a take opened at the start gets nothing here)
         held: dict[str, list] = {}
-        from devices.base import Sample
-
         for name, e in self.store.snapshot().values.items():
             alias, _, channel = name.partition(".")
             held.setdefault(alias, []).append(Sample(channel, e.value, e.host_ns))
         for alias, samples in held.items():
             rec.write(alias, sorted(samples, key=lambda x: x.host_ns))
-        self.recorder = rec
-        self.takes.append(path)
 
     def _show_info(self, version: str) -> dict:
         info = {"rig": self.rig_name, "fps": self.fps, "motions": self.names, "devices": self.inputs,
@@ -254,13 +268,54 @@ class Show:
             info["mapping"] = text
         return info
 
-    def _stop_take(self) -> None:
+    def _stop_take(self, wait: bool = True) -> None:
+        """End the take. wait=False (a punch-out during the show): the recorder's thread finishes the
+        file, the render loop never waits on the disk; `close` collects it."""
         rec, self.recorder = self.recorder, None
         if rec is not None:
-            try:
-                rec.close()
-            except Exception as exc:
-                self.stats.warnings.append(f"take {rec.path}: {exc}")
+            rec.close(wait=False)
+            self._closing.append(rec)
+        if wait:
+            closing, self._closing = self._closing, []
+            for rec in closing:
+                try:
+                    rec.close()
+                except Exception as exc:
+                    self._record_failed(rec, str(exc))
+                self.recorded.extend(p for p in rec.parts if p["kept"])
+
+    def _record_failed(self, rec, text: str) -> None:
+        self.record_failures.append(text)  # the CLI ends with it (exit 2); the log said it when it happened
+        self._failed_ns = rec.failed_ns or time.monotonic_ns()
+
+    def _watch_take(self) -> None:
+        """Say at once when the take fails (and when a continuation starts): the log, and from there the
+        status line, the monitor and /mimesys/state, which read the recorder each frame."""
+        rec = self.recorder
+        if rec is not self._take_seen[0]:
+            self._take_seen = (rec, 0, True)
+        _, failures, recording = self._take_seen
+        n, now = len(rec.failures), rec.recording
+        if (n, now) == (failures, recording):
+            return
+        self._take_seen = (rec, n, now)
+        if n > failures:
+            log.error("%s%s", rec.failures[-1],
+                      "" if now else "; not recording (a new take file starts when the disk has room)")
+        if now and not recording:
+            log.warning("recording again, in %s", rec.path)
+
+    def record_status(self) -> str | None:
+        """The take in one phrase, for the status line and the monitor (None: no take in this show)."""
+        rec = self.recorder
+        if rec is not None:
+            if rec.recording:
+                return f"rec {rec.path}"
+            error = rec.parts[-1].get("error") if rec.parts else None
+            return f"NOT RECORDING ({error or 'stopped'})"
+        if self.record_failures:
+            return "NOT RECORDING (take failed)"
+        return "not recording" if self.takes else None
 
     def _punch_path(self) -> str:
         from pathlib import Path
@@ -365,7 +420,9 @@ class Show:
         for cb in self.on_frame:
             cb(frame)
         self._watch_devices()
-        self.live.update(st, self.devices, self.names, w)
+        if self.recorder is not None:
+            self._watch_take()
+        self.live.update(st, self.devices, self.names, w, record=self.record_status())
         if self.terminal_monitor is not None:
             self.terminal_monitor.update(self, self.monitor_device)
         if self.control is not None:
@@ -399,11 +456,25 @@ class Show:
                 self.watcher.check(force=True)
         elif kind == "record":
             if cmd[1] == "start" and self.recorder is None:
+                limit = self.control.max_takes if self.control is not None else None
+                if limit is not None and len(self.takes) >= limit:
+                    self._refuse_take(limit, cmd[2] if len(cmd) > 2 else None)
+                    return
                 self._start_take(self.record_path if not self.takes and self.record_path else self._punch_path())
             elif cmd[1] == "stop":
-                self._stop_take()
+                self._stop_take(wait=False)
         elif kind == "calibrate":
             self._calibrate(cmd[1], cmd[2])
+
+    def _refuse_take(self, limit: int, sender) -> None:
+        self.takes_refused += 1
+        msg = (f"record start refused: this show has made {len(self.takes)} takes, the most the control port "
+               f"allows (max_takes={limit}; e.g. --control osc://127.0.0.1:9100?max_takes=50)")
+        if self.takes_refused == 1:
+            self.stats.warnings.append(msg)
+            log.error(msg)
+        if sender is not None and self.control is not None:
+            self.control.reply(sender, "/mimesys/error", msg)
 
     def _calibrate(self, alias: str, action: str) -> None:
         """Live calibration: capture the entries of `alias` between start and stop, then write their ranges."""
@@ -454,14 +525,30 @@ class Show:
 
     def _publish_state(self, k: int, w: np.ndarray) -> None:
         st = self.stats
-        state = {"frame": k, "frames": st.frames, "dropped": st.dropped,
+        state = {"frame": k, "t": round((time.monotonic_ns() - self.t0_ns) / 1e9, 3), "frames": st.frames,
+                 "dropped": st.dropped,
                  "fps": round(st.frames / max(1e-9, (time.monotonic_ns() - self.t0_ns) / 1e9), 2),
                  "devices": {d.alias: d.state.value for d in self.devices},
                  "expressions": self.pipeline.expressions.active(),
                  "overrides": {self.names[i]: v for i, v in self.pipeline.overrides.active().items()},
-                 "recording": self.recorder.path if self.recorder is not None else None}
+                 **self._record_state(), "control": self.control.counters() if self.control is not None else {}}
         with self._state_lock:
             self._state = state
+
+    def _record_state(self) -> dict:
+        """The take in /mimesys/state: ``recording`` is the file being written, None when not recording
+        (never started, punched out, or failed); ``record_error`` the latest write failure."""
+        rec = self.recorder
+        failed = [r for r in (*self._closing, rec) if r is not None and r.failures]  # open or being finished
+        if failed:
+            latest = max(failed, key=lambda r: r.failed_ns)
+            error, failed_ns = latest.failures[-1], latest.failed_ns
+        else:
+            error, failed_ns = (self.record_failures or [None])[-1], self._failed_ns
+        return {"recording": rec.path if rec is not None and rec.recording else None,
+                "record_error": error,
+                "record_failed_at": None if failed_ns is None else round((failed_ns - self.t0_ns) / 1e9, 3),
+                "takes": len(self.takes), "takes_refused": self.takes_refused}
 
     def _input_ages(self, snap: Snapshot, last_seq: int) -> None:
         taken = snap.taken_ns
@@ -550,11 +637,15 @@ class Show:
             st.outputs.append(s.stats())
             s.close()
         self.weight_outputs = []
+        if self.control is not None:
+            st.control = self.control.counters()
         for server in (self.control, self.watcher):
             if server is not None:
                 server.close()
         self.control = self.watcher = None
         self._stop_take()
+        st.recording = {"takes": self.recorded, "failures": self.record_failures,
+                        "takes_refused": self.takes_refused}
         if self.window_monitor is not None:
             self.window_monitor.release()
             self.window_monitor = None

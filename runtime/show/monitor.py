@@ -38,6 +38,9 @@ def monitor_rows(show, device_index: int = 0, ranges: Ranges | None = None) -> l
     st = show.stats
     secs = max(1e-9, (time.monotonic_ns() - show.t0_ns) / 1e9) if show.t0_ns else 0.0
     rows = [(f"{st.frames} frames", None, f"{st.frames / secs if secs else 0:5.1f} fps, dropped {st.dropped}")]
+    record = show.record_status()
+    if record is not None:
+        rows.append(("take", None, record))
     for d in show.devices:
         c = d.counters
         rows.append((f"{d.alias}: {d.state.value}", None,

@@ -78,6 +78,8 @@ class ShowStats:
     devices: dict = field(default_factory=dict)
     outputs: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
+    recording: dict = field(default_factory=dict)  # takes written (path, from_s, to_s, complete, error), failures
+    control: dict = field(default_factory=dict)    # the control port's counters (received, refused, ...)
 
     @property
     def fps(self) -> float:
@@ -98,6 +100,8 @@ class ShowStats:
             "devices": self.devices,
             "outputs": self.outputs,
             "warnings": self.warnings,
+            "recording": self.recording,
+            "control": self.control,
         }
 
     def write(self, path) -> Path:
@@ -134,21 +138,25 @@ class LiveLine:
         self._frames = (time.monotonic(), 0)
         self._width = 0
 
-    def update(self, stats: ShowStats, devices, names: list[str], weights: np.ndarray) -> None:
+    def update(self, stats: ShowStats, devices, names: list[str], weights: np.ndarray,
+               record: str | None = None) -> None:
         if not self.enabled:
             return
         now = time.monotonic()
         if now - self._last < self.every:
             return
         self._last = now
-        self.stream.write("\r" + self.render(stats, devices, names, weights, now) + "\x1b[K")
+        self.stream.write("\r" + self.render(stats, devices, names, weights, now, record) + "\x1b[K")
         self.stream.flush()
 
-    def render(self, stats: ShowStats, devices, names, weights, now: float) -> str:
+    def render(self, stats: ShowStats, devices, names, weights, now: float, record: str | None = None) -> str:
+        """record: the take's state (`Show.record_status`); a failed take leads the line."""
         t0, f0 = self._frames
         fps = (stats.frames - f0) / (now - t0) if now > t0 else 0.0
         self._frames = (now, stats.frames)
         parts = [f"{fps:5.1f} fps", f"dropped {stats.dropped}"]
+        if record is not None:
+            parts.insert(0 if record.startswith("NOT") else len(parts), record)
         for d in devices:
             tp, n0 = self._counts.get(d.alias, (now, d.counters.samples))
             rate = (d.counters.samples - n0) / (now - tp) if now > tp else 0.0
