@@ -1,22 +1,29 @@
-"""Shared fixtures. GL tests take `gl_ctx`; it skips with the reason when no EGL context can be made."""
+"""Shared fixtures: `gl_ctx` (a headless EGL context) and `display` (an X server for window tests).
+
+Each says what is missing through `tests.helpers.missing`: a skip on a developer's run, a
+failure in CI (``CI=true``), where ./dev test has installed everything."""
 
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
 
 import pytest
+
+from tests.helpers import in_ci, missing
 
 try:  # fuzzing explores new inputs on developers' runs; CI replays a fixed set, so a
     # landing never fails on an input nobody saw (put new finds in byte-literal tests)
     from hypothesis import settings as _hsettings
 
     _hsettings.register_profile("ci", derandomize=True, print_blob=True)
-    if os.environ.get("CI"):
+    if in_ci():
         _hsettings.load_profile("ci")
 except ImportError:  # pragma: no cover
     pass
 
-if os.environ.get("CI"):  # CI installs every extra: a missing optional library there is a failure, not a skip
+if in_ci():  # CI installs every extra: a missing optional library there is a failure, not a skip
     _importorskip = pytest.importorskip
 
     def _required_in_ci(modname, *args, **kwargs):
@@ -37,6 +44,33 @@ def gl_ctx():
     try:
         ctx = moderngl.create_standalone_context(backend="egl")
     except Exception as exc:  # pragma: no cover - depends on the machine
-        pytest.skip(f"no headless GL context: {exc}")
+        missing(f"no headless GL context: {exc}")
     yield ctx
     ctx.release()
+
+
+XVFB_SCREEN = "2400x1400x24"  # larger than any test window: the studio's pointer starts outside it
+
+
+@pytest.fixture(scope="session")
+def display():
+    """An X display for window tests: $MIMESYS_TEST_DISPLAY, or one private Xvfb for the session (on a free
+    display it picks itself, up before any test uses it: `runtime.render.xvfb`)."""
+    if os.environ.get("MIMESYS_TEST_DISPLAY"):
+        yield os.environ["MIMESYS_TEST_DISPLAY"]
+        return
+    if not shutil.which("Xvfb"):
+        missing("Xvfb is not installed (./dev test installs it)")
+    from runtime.render.xvfb import start_xvfb
+
+    try:
+        proc, name = start_xvfb(XVFB_SCREEN)
+    except RuntimeError as exc:
+        missing(str(exc))
+    yield name
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()

@@ -1,8 +1,64 @@
-"""Small builders shared by tests (no fixtures with hidden state)."""
+"""Small builders shared by tests (no fixtures with hidden state), and the one way a test says
+that its environment lacks something (`missing`): a skip on a developer's run, a failure in CI."""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import socket
+
 import numpy as np
+
+
+def in_ci() -> bool:
+    """True where the environment variable CI says so (``CI=true``: `.ci/run`, GitHub, GitLab)."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def missing(why: str):
+    """The test environment lacks something the test needs (a program, a GL context, a server).
+
+    On a developer's machine the test skips with `why`; in CI (`in_ci`) it fails: CI installs
+    everything (./dev test), so a skip there would be a green run that tested nothing."""
+    import pytest
+
+    if in_ci():
+        pytest.fail(f"{why} [CI is set: a missing test environment fails here, it does not skip]", pytrace=False)
+    pytest.skip(why)
+
+
+def need(condition, why: str):
+    """`condition`, or `missing(why)` when it is falsy (``need(shutil.which("oscsend"), "...")``)."""
+    if not condition:
+        missing(why)
+    return condition
+
+
+@contextlib.contextmanager
+def udp_port():
+    """A UDP socket bound to 127.0.0.1 on a port the OS picked, held for the whole block, so no other
+    program can take the port between choosing it and using it; yields (socket, port). For a
+    receiver the test owns (the code under test sends to it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        yield s, s.getsockname()[1]
+
+
+def started_shows(monkeypatch) -> list:
+    """Every `Show` started while the test runs, in order, as it starts (so a test that runs
+    ``main(["perform", ...])`` with ``vmc://127.0.0.1:0`` inputs can read the ports they bound
+    from ``show.devices[i].address`` and send there: no port chosen before the show binds it)."""
+    from runtime.show.loop import Show
+
+    shows: list = []
+    start = Show.start
+
+    def recording_start(self):
+        shows.append(self)
+        return start(self)
+
+    monkeypatch.setattr(Show, "start", recording_start)
+    return shows
 
 
 def sphere(subdivisions: int = 3, colors: bool = True):
@@ -97,11 +153,8 @@ def fetched_blendshapes(relative: str):
     """A file of the real blend-shape sets (tests/data/fetch_blendshapes.sh fetches them into
     the cache on first use). When they cannot be had, a developer's run skips with the
     reason; CI (``CI`` set) fails instead: there a skip would hide the real-data tests."""
-    import os
     import subprocess
     from pathlib import Path
-
-    import pytest
 
     repo = Path(__file__).resolve().parents[1]
     fetch = repo / "tests" / "data" / "fetch_blendshapes.sh"
@@ -110,10 +163,7 @@ def fetched_blendshapes(relative: str):
     if not path.exists():
         r = subprocess.run(["bash", str(fetch), str(cache)], capture_output=True, text=True, timeout=600)
         if r.returncode != 0 or not path.exists():
-            why = f"real blend-shape set not available ({fetch.name}: {r.stderr.strip() or r.returncode})"
-            if os.environ.get("CI"):
-                pytest.fail(why)
-            pytest.skip(why)
+            missing(f"real blend-shape set not available ({fetch.name}: {r.stderr.strip() or r.returncode})")
     return path
 
 

@@ -177,14 +177,12 @@ class _Display:
             return self.name
         if not shutil.which("Xvfb"):
             return None
-        num = 40 + os.getpid() % 40
-        self.proc = subprocess.Popen(["Xvfb", f":{num}", "-screen", "0", "2400x1400x24", "-nolisten", "tcp"],
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        for _ in range(100):
-            if Path(f"/tmp/.X11-unix/X{num}").exists():
-                break
-            time.sleep(0.05)
-        self.name = f":{num}"
+        from runtime.render.xvfb import start_xvfb
+
+        try:  # a display number Xvfb picks (no guess from the pid that another server may hold), up
+            self.proc, self.name = start_xvfb("2400x1400x24")
+        except RuntimeError:
+            return None
         return self.name
 
     def __exit__(self, *exc):

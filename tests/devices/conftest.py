@@ -12,6 +12,8 @@ import time
 
 import pytest
 
+from tests.helpers import missing
+
 # The repository root first, so `import devices` is the package even when pytest runs
 # without `pip install -e .` (tests/devices would otherwise shadow it as a namespace).
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -52,14 +54,14 @@ def jack():
     proc = None
     if not _jack_up(env):
         if not shutil.which("jackd"):
-            pytest.skip("no JACK server and no jackd (apt-get install jackd2)")
+            missing("no JACK server and no jackd (apt-get install jackd2)")
         name = f"mimesys-test-{os.getpid()}"
         env["JACK_DEFAULT_SERVER"] = name
         proc = subprocess.Popen(["jackd", "-n", name, "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "256"],
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         if not wait_until(lambda: proc.poll() is None and _jack_up(env), timeout=20, interval=0.3):
             proc.terminate()
-            pytest.skip("jackd did not come up")
+            missing("jackd did not come up within 20 s")
     saved = {k: os.environ.get(k) for k in ("JACK_DEFAULT_SERVER", "JACK_NO_START_SERVER", "MIDO_BACKEND")}
     os.environ.update({k: env[k] for k in ("JACK_NO_START_SERVER",)})
     if "JACK_DEFAULT_SERVER" in env:

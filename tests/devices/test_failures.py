@@ -112,7 +112,6 @@ def test_wait_connected_reports_each_first_outcome(tmp_path):
 @pytest.mark.parametrize("kind", ["serial", "midifile", "udp"])
 def test_record_exits_2_with_one_line_on_an_input_that_cannot_open(kind, tmp_path, not_midi, taken_port):
     """Bug: `mimesys record` exited 0 and left an empty take when an input could never open."""
-    pytest.importorskip("runtime.cli")
     url = {"serial": "serial:///dev/ttyNOPE?protocol=5dt", "midifile": f"midifile://{not_midi}",
            "udp": f"osc://127.0.0.1:{taken_port}"}[kind]
     reason = {"serial": "cannot open serial port /dev/ttyNOPE: No such file or directory",

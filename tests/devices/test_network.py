@@ -11,6 +11,7 @@ import pytest
 
 import devices
 from devices import DeviceState, oscwire
+from tests.helpers import need
 
 pytestmark = pytest.mark.devices
 
@@ -91,9 +92,8 @@ def test_osc_burst_of_20000_arrives_without_loss(store, wait):
     dev = devices.make("osc://127.0.0.1:0", alias="b", store=store)
     dev.subscribe(lambda alias, samples: seen.extend(int(s.value) for s in samples))
     with dev:
-        if dev.address and dev.rcvbuf_effective < 4 << 20:
-            pytest.skip(f"UDP receive buffer capped at {dev.rcvbuf_effective} bytes: "
-                        "run as root or sysctl -w net.core.rmem_max=4194304")
+        need(dev.address and dev.rcvbuf_effective >= 4 << 20, f"UDP receive buffer capped at "
+             f"{dev.rcvbuf_effective} bytes: run as root or sysctl -w net.core.rmem_max=4194304")
         r = subprocess.run([sys.executable, "-c", _BURST, str(dev.address[1]), "20000"], timeout=120)
         assert r.returncode == 0
         assert wait(lambda: len(seen) >= 20000, timeout=30)
@@ -101,8 +101,8 @@ def test_osc_burst_of_20000_arrives_without_loss(store, wait):
         assert store.get("b.burst.n").value == 19999.0
 
 
-@pytest.mark.skipif(not shutil.which("oscsend"), reason="liblo-tools (oscsend) not installed")
 def test_oscsend_from_liblo_is_understood(store, wait):
+    need(shutil.which("oscsend"), "liblo-tools (oscsend) not installed (./dev test installs it)")
     with devices.open("osc://127.0.0.1:0", alias="lo", store=store) as osc, \
             devices.open("vmc://127.0.0.1:0", alias="vmc", store=store) as vmc:
         p1, p2 = str(osc.address[1]), str(vmc.address[1])

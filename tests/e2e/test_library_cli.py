@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import need
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -136,8 +138,7 @@ def test_corrupt_library(tmp_path, obj_set, cut):
 def test_check_reports_validator_errors(tmp_path, obj_set):
     from runtime.library_cli import find_validator
 
-    if find_validator() is None:
-        pytest.skip("Khronos glTF validator not available: needs node and `npm install --prefix tests/validator`")
+    need(find_validator(), "Khronos glTF validator not available: needs node and `npm install --prefix tests/validator`")
     import struct
 
     neutral, targets, _, _ = obj_set

@@ -130,9 +130,6 @@ def test_the_gltf_itself_reads_as_the_same_library(imported, morph_cube):
 
 def test_through_mimesys_render_positions(imported):
     d, neutral, targets, d_max = imported
-    help_text = mimesys("render", "--help")
-    if help_text.returncode != 0 or "--positions" not in help_text.stdout:
-        pytest.skip("`mimesys render --positions` is not available in this build")
     names = list(targets)
     rng = np.random.default_rng(1)
     rows = np.concatenate([np.eye(len(names)), rng.uniform(0, 1, (6, len(names))), np.zeros((1, len(names)))])

@@ -114,9 +114,8 @@ def test_a_killed_process_loses_nothing_committed(tmp_path):
 
 
 def test_export_saved_motions_to_a_library(tmp_path, mouth_material, mouth_frame, rng):
-    library = pytest.importorskip("runtime.library")
-    if not hasattr(library, "write_library"):
-        pytest.skip("runtime.library.write_library is not built yet")
+    from runtime import library
+
     with Session(tmp_path / "s") as s:
         ids = s.add(_new(mouth_frame, rng, 2))
         s.save("smile", ids[0])

@@ -27,8 +27,6 @@ def _make(kind, ctx, pack):
         return CpuBlend(pack, use_numba=kind == "numba")
     if kind == "numba-threads":  # vertex ranges split over threads: a seam bug shows here
         return CpuBlend(pack, use_numba=True, threads=2)
-    if ctx is None:
-        pytest.skip("needs GL")
     return (ComputeBlend if kind == "compute" else FeedbackBlend)(ctx, pack)
 
 

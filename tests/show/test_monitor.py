@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -51,17 +50,13 @@ show.close()
 """
 
 
-def test_monitor_panel_is_on_the_window_and_never_in_the_outputs(tmp_path):
+def test_monitor_panel_is_on_the_window_and_never_in_the_outputs(tmp_path, display):
     """Catches: the monitor's text burnt into the broadcast frames (png/video/key+fill), or a panel that
     F1 cannot hide."""
-    if not shutil.which("xvfb-run"):
-        if os.environ.get("CI"):
-            pytest.fail("xvfb-run is missing (./dev test installs Xvfb)")
-        pytest.skip("xvfb-run is missing")
     script = tmp_path / "mon.py"
     script.write_text(SCRIPT)
-    r = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x720x24", sys.executable, str(script), str(tmp_path)],
-                       cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True, text=True,
+    r = subprocess.run([sys.executable, str(script), str(tmp_path)], cwd=ROOT,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT), DISPLAY=display), capture_output=True, text=True,
                        timeout=240)
     assert r.returncode == 0, r.stderr
     import numpy as np

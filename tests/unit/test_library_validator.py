@@ -1,7 +1,7 @@
 """Every kind of library the project writes passes the Khronos glTF validator with 0 errors.
 
 Needs node and ``npm install --prefix tests/validator`` (the test set-up installs both);
-without them the tests skip and say so.
+without them the tests skip and say so (in CI they fail: `tests.helpers.missing`).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from runtime.library import write_library
 from runtime.library_cli import find_validator, khronos_validate
 from runtime.mesh import Mesh
 from runtime.motion import BasicMotion, Library
+from tests.helpers import need
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_library import grid_mesh, random_motion, sample_library
@@ -23,10 +24,8 @@ from test_library import grid_mesh, random_motion, sample_library
 
 @pytest.fixture(scope="module")
 def validator():
-    cmd = find_validator()
-    if cmd is None:
-        pytest.skip("Khronos glTF validator not available: needs node and `npm install --prefix tests/validator`")
-    return cmd
+    return need(find_validator(), "Khronos glTF validator not available: needs node and "
+                "`npm install --prefix tests/validator`")
 
 
 def _validate(validator, paths):

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from runtime.outputs import OutputError, open_output, parse_output_url
+from tests.helpers import need
 
 av = pytest.importorskip("av")
 Image = pytest.importorskip("PIL.Image")
@@ -326,8 +327,8 @@ def test_open_output_takes_a_parsed_spec(tmp_path):
     np.testing.assert_array_equal(got[1], frames[1])
 
 
-@pytest.mark.skipif("libx265" not in av.codecs_available, reason="FFmpeg built without libx265")
 def test_video_hevc(tmp_path):
+    need("libx265" in av.codecs_available, "FFmpeg built without libx265 (PyAV's wheels have it)")
     files, frames = write_all(f"video://{tmp_path}/h.mp4?codec=hevc&preset=ultrafast", 64, 32, 3, alpha=False)
     got, _, info = decode(files[0], "rgb24")
     assert info["codec"] == "hevc" and len(got) == 3
