@@ -64,18 +64,35 @@ def test_nanokontrol2_factory_layout_on_jack_gives_every_control_a_channel(jack,
 
 
 def test_jack_port_unplug_replug(jack, store, wait):
+    """Catches: a desk unplugged mid-show that still reads live (its faders frozen, not released), or one
+    plugged back in that is never reopened (or reopened without its messages reaching the store).
+
+    Waits on conditions only: JACK makes a new connection part of its graph a cycle or more after the
+    port opens, so a desk's first message may precede it; like a performer moving a fader, the desk
+    sends until the value arrives (each value once, to count what arrived)."""
     mido = jack
     out = mido.open_output("mimesys-replug", virtual=True)
     dev = devices.open("midi://mimesys-replug?check=0.1&retry_max=0.2", alias="desk", store=store)
+
+    def arrives(value):  # the desk sends CC 1 = value every 50 ms until the store has it
+        def sent_and_stored():
+            e = store.get("desk.cc.1.1")
+            if e is not None and e.value == value / 127:
+                return True
+            out.send(mido.Message("control_change", channel=0, control=1, value=value))
+            return False
+        return wait(sent_and_stored, timeout=20, interval=0.05)
+
     try:
-        assert wait(lambda: dev.state.value == "live"), dev.last_error
+        assert wait(lambda: dev.state.value == "live", timeout=20), dev.last_error
+        assert arrives(64)
         out.close()
-        assert wait(lambda: dev.state.value == "lost")
-        assert store.snapshot().stale("desk.anything")
+        assert wait(lambda: dev.state.value == "lost", timeout=20)
+        assert store.snapshot().stale("desk.cc.1.1") and store.get("desk.cc.1.1").value == 64 / 127
         out = mido.open_output("mimesys-replug", virtual=True)
-        assert wait(lambda: dev.state.value == "live" and dev.counters.reconnects >= 1)
-        out.send(mido.Message("control_change", channel=0, control=1, value=127))
-        assert wait(lambda: store.get("desk.cc.1.1") is not None)
+        assert wait(lambda: dev.state.value == "live" and dev.counters.reconnects >= 1, timeout=20), dev.last_error
+        assert arrives(127)
+        assert not store.snapshot().stale("desk.cc.1.1") and dev.counters.parse_errors == 0
     finally:
         dev.close()
         out.close()
@@ -96,11 +113,15 @@ def test_midifile_plays_with_its_timing(tmp_path, store, wait):
     dev = devices.make(f"midifile://{path}?speed=1", alias="mf", store=store)
     dev.subscribe(lambda alias, samples: got.extend((s.channel, s.value, s.host_ns) for s in samples))
     dev.open()
-    assert dev.wait_ended(10)
+    assert dev.wait_ended(30)
     assert [(c, round(v, 3)) for c, v, _ in got] == [("note.1.60", round(100 / 127, 3)), ("cc.1.1", round(64 / 127, 3)),
                                                       ("note.1.60", 0.0)]
-    gaps = [(got[i + 1][2] - got[i][2]) / 1e9 for i in range(2)]
-    assert all(g >= 0.045 for g in gaps)  # never early (lateness: the virtual-clock test below)
+    # never early: each message no sooner than its time in the file after the pass started (the device's
+    # own stamp of that start, `t0`, and of each message), however late a loaded machine makes any of them
+    # (gaps between messages would not do: a late first message shortens the next gap); lateness is the
+    # virtual-clock test's below
+    early_ns = [dev.t0 + round(due * 1e9) - stamp for due, (_, _, stamp) in zip((0.0, 0.05, 0.1), got)]
+    assert max(early_ns) <= 1_000_000, early_ns  # 1 ms: the clock's rounding, not a schedule
     fast = devices.open(f"midifile://{path}?speed=0", alias="mf2", store=store)
     assert fast.wait_ended(10) and fast.counters.samples == 3
 

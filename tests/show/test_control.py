@@ -108,35 +108,75 @@ def _ask(port, address, *args, timeout=3.0):
 
 def test_every_control_message_has_its_effect(tmp_path):
     """Catches: a control address that is accepted but does nothing (expression not fired, override not
-    held, hand-back jumping instead of soft takeover, mute not releasing, state not answered)."""
-    with Running(tmp_path, "ctl-all") as r:
+    held, hand-back jumping instead of soft takeover, mute not releasing, state not answered).
+
+    Every step waits on the show's frames, never a fixed time: an effect must show within 10 s, and a
+    value that must hold is read from frames whose snapshot already held the input that could move it."""
+    # src never goes stale here (stale=60): only the control messages may release its motions, however
+    # long a loaded machine takes between two steps
+    text = MAPPING.format(name="ctl-all").replace('protocol=samples"', 'protocol=samples&stale=60"')
+    with Running(tmp_path, "ctl-all", mapping_text=text) as r:
+        seen: list = []  # (snapshot seq, weights) of every frame from now on
+        r.show.on_frame.append(lambda f: seen.append((f.snapshot.seq, f.weights.copy())))
+
+        def until(what, pred, timeout=10.0):
+            """The latest frame's weights once `pred` holds for them."""
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                if seen and pred(seen[-1][1]):
+                    return seen[-1][1]
+                time.sleep(0.005)
+            pytest.fail(f"{what}: not within {timeout:g} s; last weights {seen[-1][1] if seen else None}")
+
+        def stored(name, value, after):
+            """Wait for a store update of channel `name` to `value` later than update `after`; its number."""
+            def landed(_):
+                e = r.show.store.get(name)
+                return e is not None and e.seq > after and e.value == value
+            until(f"{name} = {value} in the store", landed)
+            return r.show.store.get(name).seq
+
+        def pushed(channel, value):
+            """Push from the device; wait until it is in the store (the store update's number)."""
+            before = r.show.store.seq
+            r.dev.push(channel, value)
+            return stored(f"src.{channel}", value, before)
+
+        def frames_that_saw(seq, n=4):
+            """The weights of the first `n` frames whose snapshot includes store update `seq`."""
+            until(f"{n} frames after update {seq}", lambda _: sum(s >= seq for s, _ in seen) >= n)
+            return [w for s, w in seen if s >= seq][:n]
+
+        near = pytest.approx
         r.dev.push("a", 0.5)
         r.dev.push("b", 0.4)
-        w = r.settle()
-        assert w[0] == pytest.approx(0.5) and w[1] == pytest.approx(0.4) and w[2] == 0
+        until("the inputs mapped", lambda w: w[0] == near(0.5) and w[1] == near(0.4) and w[2] == 0)
         r.client.send_message("/mimesys/expression/smile", 1.0)
-        assert r.settle()[2] == pytest.approx(0.6)
+        until("expression fired", lambda w: w[2] == near(0.6))
         r.client.send_message("/mimesys/expression/smile", 0.0)
-        assert r.settle()[2] == 0
+        until("expression let go", lambda w: w[2] == 0)
         r.client.send_message("/mimesys/motion/m1", 0.9)
-        assert r.settle()[1] == pytest.approx(0.9)
+        until("override held", lambda w: w[1] == near(0.9))
+        before = r.show.store.seq
         r.client.send_message("/mimesys/motion/m1", -1.0)      # hand back: held until the input reaches it
-        r.dev.push("b", 0.6)
-        assert r.settle()[1] == pytest.approx(0.9)
+        handed_back = stored("control.motion.m1", -1.0, before)
+        assert all(w[1] == near(0.9) for w in frames_that_saw(handed_back))  # no jump to the input's 0.4
+        assert all(w[1] == near(0.9) for w in frames_that_saw(pushed("b", 0.6)))  # below it: still held
         r.dev.push("b", 0.95)                                    # the fader passes the held value: it takes over
-        assert r.settle()[1] == pytest.approx(0.95)
+        until("soft takeover", lambda w: w[1] == near(0.95))
         r.dev.push("b", 0.2)
-        assert r.settle()[1] == pytest.approx(0.2)
+        until("the input drives it again", lambda w: w[1] == near(0.2))
         r.client.send_message("/mimesys/mute/src", 1)
-        w = r.settle(0.4)
-        assert w[0] == 0 and w[1] == 0                           # released like an unplugged device
+        until("muted device released", lambda w: w[0] == 0 and w[1] == 0)  # like an unplugged device
+        muted = frames_that_saw(pushed("a", 0.5))               # the muted device keeps sending
+        assert all(w[0] == 0 and w[1] == 0 for w in muted)
         r.client.send_message("/mimesys/mute/src", 0)
-        assert r.settle(0.4)[0] == pytest.approx(0.5)
-        r.dev.push("a", 0.5)
-        r.settle(0.1)
+        until("unmuted device back", lambda w: w[0] == near(0.5) and w[1] == near(0.2))
+        frames = r.show.stats.frames
         address, args = _ask(r.port, "/mimesys/state")
         state = json.loads(args[0])
-        assert address == "/mimesys/state" and state["devices"] == {"src": "live"} and state["frames"] > 10
+        assert address == "/mimesys/state" and state["devices"] == {"src": "live"}
+        assert 10 < state["frames"] and frames <= state["frames"] + 1  # the show's count, as of a frame ago at most
 
 
 def test_bad_control_messages_are_answered_and_counted_never_fatal(tmp_path):

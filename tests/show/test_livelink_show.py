@@ -113,34 +113,73 @@ def test_face_lost_rows_ease_the_face_to_rest_in_a_replay(take):
     assert back and all(v == pytest.approx(f32(0.4), abs=1e-12) for v in back)
 
 
+def run_until(show, done, timeout=60.0):
+    """Run `show` on a thread until ``done()`` holds (checked between frames' arrivals) or `timeout` s
+    pass; returns the stats. The show runs as long as the condition needs, not a fixed time."""
+    th = threading.Thread(target=show.run, daemon=True)
+    th.start()
+    deadline = time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline and th.is_alive() and not done():
+            time.sleep(0.01)
+    finally:
+        show.stop()
+        th.join(30)
+    assert not th.is_alive(), "the show did not stop"
+    return show.stats
+
+
+def steady(t, fresh, settle):
+    """(N,) bool: frame k saw a fresh input, and so did every frame of the `settle` s before it (an input
+    that went stale for a moment, e.g. a device thread a loaded machine did not run, eases the motion
+    for a while: those frames say nothing about the steady value)."""
+    out = np.zeros(len(t), bool)
+    for k in range(len(t)):
+        out[k] = fresh[(t > t[k] - settle) & (t <= t[k])].all()
+    return out
+
+
 @pytest.mark.devices
 def test_show_replays_a_live_link_take_and_eases_the_lost_face(take):
     """Catches: the live show holding the face frozen through the take's face-lost rows (`--input
-    face=replay://TAKE.mcap` never stale), dropping it in one frame, or not picking it up again."""
+    face=replay://TAKE.mcap` never stale), dropping it in one frame, or not picking it up again.
+
+    Timed from the stamps the show's store gave each row as it arrived (a loaded machine delays the
+    replay's rows, and the show sees them when they come), and run until the take has ended."""
     mesh, lib = _rig()
     mapping = parse_mapping(MAPPING, lib.names, aliases={"face": f"replay://{take}"})
     show = Show(mesh, lib, mapping, inputs={"face": f"replay://{take}"}, outputs=[], fps=30, live_line=False)
-    log = []
-    show.on_frame.append(lambda f: log.append((f.start_ns, float(f.weights[0]), float(f.weights[1]))))
+    log = []  # (frame slot, start ns, w0, w1, the jaw row the frame saw: value and arrival ns)
+
+    def record(f):
+        jaw = f.snapshot.values.get("face.jawOpen")
+        log.append((f.index, f.start_ns, float(f.weights[0]), float(f.weights[1]),
+                    jaw.value if jaw else np.nan, jaw.host_ns if jaw else 0))
+
+    show.on_frame.append(record)
     show.start()
     try:
-        show.run(3.4)
+        face = show.devices[0]
+        stats = run_until(show, lambda: face.wait_ended(0) and log and log[-1][1] > face.last_sample_ns + 1e8)
     finally:
         show.close()
-    t0 = show.devices[0].first_sample_ns
-    t = np.array([(r[0] - t0) / 1e9 for r in log])
-    w0 = np.array([r[1] for r in log])
-    w1 = np.array([r[2] for r in log])
-    last_a, first_c = 29 / 30, 60 / 30
-    a = (t > RELEASE + 0.1) & (t < last_a)  # the face eases in from rest when the take starts
-    gone = (t > last_a + 0.084 + RELEASE + 0.15) & (t < first_c)
-    easing = (t > last_a) & (t < last_a + 0.084 + RELEASE + 0.1)
-    c = (t > first_c + RELEASE + 0.15) & (t < 89 / 30)  # after its last row the take's face rests too
-    assert a.sum() > 10 and np.allclose(w0[a], f32(0.8), atol=1e-9)
-    assert gone.sum() > 5 and np.abs(w0[gone]).max() < 1e-9 and np.abs(w1[gone]).max() < 1e-9
+    slot, start, w0, w1, jaw, row_ns = (np.array(c) for c in zip(*log))
+    t = start / 1e9
+    seen_a, seen_c = jaw == f32(0.8), jaw == f32(0.4)
+    first_a, last_a = row_ns[seen_a].min() / 1e9, row_ns[seen_a].max() / 1e9  # as the rows arrived
+    first_c, last_c = row_ns[seen_c].min() / 1e9, face.last_sample_ns / 1e9
+    stale = 0.084
+    fresh = (jaw == jaw) & (start - row_ns <= stale * 1e9)
+    held = steady(t, fresh, RELEASE + 0.1)
+    a = held & (t > first_a + RELEASE + 0.1) & (t <= last_a)  # the face eased in from rest, then holds
+    gone = (t > last_a + stale + RELEASE + 0.15) & (t < first_c)
+    easing = (t > last_a) & (t < last_a + stale + RELEASE + 0.1)
+    c = held & (t > first_c + RELEASE + 0.15) & (t <= last_c)
+    assert a.sum() >= 5 and np.allclose(w0[a], f32(0.8), atol=1e-9)
+    assert gone.sum() >= 5 and np.abs(w0[gone]).max() < 1e-9 and np.abs(w1[gone]).max() < 1e-9
     assert np.all(np.diff(w0[easing]) <= 1e-12) and ((w0[easing] > 0.05) & (w0[easing] < 0.75)).any()
-    assert c.sum() > 5 and np.allclose(w0[c], f32(0.4), atol=1e-9)
-    assert show.stats.frames + show.stats.dropped == round(3.4 * 30)
+    assert c.sum() >= 5 and np.allclose(w0[c], f32(0.4), atol=1e-9)
+    assert stats.frames + stats.dropped == slot[-1] + 1  # every slot it ran was a frame or counted dropped
 
 
 @pytest.mark.devices
@@ -163,12 +202,17 @@ def test_the_same_frames_live_over_udp_give_the_weights_of_the_imported_csv(tmp_
     st = read_show_take(str(path))
     per_row = replay_weights(st, WeightPipeline(mapping, lib.names, [m.clamp for m in lib]),
                              [b.log_ns for b in st.take.batches])  # the weights of every row
-    expected = {(float(a), float(b)) for a, b in per_row}
 
     show = Show(mesh, lib, mapping, inputs={"face": "livelink://127.0.0.1:0?stale=30"}, outputs=[], fps=60,
                 live_line=False)
-    log = []
-    show.on_frame.append(lambda f: log.append((float(f.weights[0]), float(f.weights[1]), f.start_ns)))
+    log = []  # (start ns, w0, w1, arrival ns of the face row the frame saw, face lost in that frame)
+
+    def record(f):
+        jaw = f.snapshot.values.get("face.jawOpen")
+        log.append((f.start_ns, float(f.weights[0]), float(f.weights[1]), jaw.host_ns if jaw else 0,
+                    "face" in f.snapshot._lost))
+
+    show.on_frame.append(record)
     show.start()
     port = show.devices[0].address[1]
     index = {n: i for i, n in enumerate(WIRE_NAMES)}
@@ -180,35 +224,31 @@ def test_the_same_frames_live_over_udp_give_the_weights_of_the_imported_csv(tmp_
         frames.append(v)
     frames += [None] * 30  # the phone loses the face: header-only frames (stale=30: only they can lose it)
     phone = LiveLinkPhone(f"127.0.0.1:{port}", rate=30, frames=frames, fps=60, step=2, start_frame=START)
-    sent = {}
 
-    def play():
-        time.sleep(0.2)
-        phone.start()
-        phone.wait_done(10)
-        sent["end"] = time.monotonic_ns()
-
-    th = threading.Thread(target=play, daemon=True)
-    th.start()
-    try:
-        show.run(2.8)
+    phone.start()
+    try:  # until every frame was sent and the face is at rest
+        run_until(show, lambda: phone.done.is_set() and log and log[-1][1:3] == (0.0, 0.0), timeout=30)
     finally:
-        th.join()
         phone.stop()
         show.close()
-    t = np.array([r[2] for r in log]) / 1e9
-    w = np.array([r[:2] for r in log])
+    assert phone.done.is_set() and phone.send_errors == 0
+    t = np.array([r[0] for r in log]) / 1e9
+    w = np.array([r[1:3] for r in log])
+    row_s = np.array([r[3] for r in log]) / 1e9
+    lost = np.array([r[4] for r in log])
     seen = np.flatnonzero(w[:, 1] > 0)  # the smile is never 0 while the face is there
-    assert len(seen) > 20
-    t_first = t[seen[0]]
-    window = (t > t_first + RELEASE + 0.1) & (t < t_first + (n - 1) / 30 - 0.1)  # eased in, rows still coming
-    assert window.sum() > 30
+    assert len(seen) >= 10
+    t_first, t_last_row = t[seen[0]], row_s.max()  # the first frame with the face; the last row's arrival
+    held = steady(t, ~lost & (row_s > 0), RELEASE + 0.1)
+    window = held & (t > t_first + RELEASE + 0.1) & (t <= t_last_row)  # eased in, rows still coming
+    row_of = {(float(a), float(b)): k for k, (a, b) in enumerate(per_row)}
     pairs = [(float(a), float(b)) for a, b in w[window]]
-    assert all(p in expected for p in pairs), [p for p in pairs if p not in expected][:3]
-    assert len(set(pairs)) >= 15  # the show saw many rows, each with exactly the weights of its CSV row
-    last = max(k for k in range(len(log)) if (log[k][0], log[k][1]) in expected)
+    assert all(p in row_of for p in pairs), [p for p in pairs if p not in row_of][:3]
+    order = [row_of[p] for p in pairs]
+    assert len(set(pairs)) >= 8 and order == sorted(order)  # many rows, in order, each with its CSV weights
+    last = max(k for k in range(len(log)) if (log[k][1], log[k][2]) in row_of)
     after = w[last + 1:, 0]
-    assert len(after) > 10 and after[-1] == 0.0 and w[last + 1:, 1].max() < w[last, 1] + 1e-12
+    assert len(after) >= 3 and after[-1] == 0.0 and w[last + 1:, 1].max() < w[last, 1] + 1e-12
     assert ((after > 0.0) & (after < w[last, 0])).any()  # the no-face frames eased the face to rest
     assert np.all(np.diff(after) <= 1e-12)
 
