@@ -143,7 +143,7 @@ def bench_case(name, mesh, library, active_fraction, hc, reps=40, with_dense=Tru
     except Exception as exc:  # e.g. exceeds this GL's storage limits
         result["gpu_ms"] = None
         result["gpu_note"] = str(exc)
-    result.update(frame_timings(mesh, library, weights, hc))
+    result.update(frame_timings(mesh, library, weights, hc, reps=min(30, reps)))  # --reps bounds every timing
     cpu_blender.release()
     return result
 

@@ -29,12 +29,6 @@ from devices import oscwire
 from .stats import percentiles
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: str | None = None,
             seed: int = 1, rig_name: str = "frog", supersample: float | None = None) -> dict:
     from ..rig import load_rig
@@ -43,8 +37,9 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
 
     rig = load_rig(rig_name)
     names = rig.library.names
-    port = _free_udp_port()
-    text = (f'[devices]\nprobe = "osc://127.0.0.1:{port}"\n\n'
+    # port 0: the show's probe device binds a port the OS picks; the sender asks it which (a port picked
+    # here and closed again could be taken by another program before the show binds it)
+    text = ('[devices]\nprobe = "osc://127.0.0.1:0"\n\n'
             f'[[motion]]\nname = "{names[0]}"\ninput = "probe.probe / 1e6"\n')
     mapping = parse_mapping(text, names, source="<bench latency>", clamps=[m.clamp for m in rig.library])
     show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=["null://"], fps=fps, size=size,
@@ -67,6 +62,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
 
     def sender() -> None:
         rng = random.Random(seed)
+        port = show.devices[0].address[1]  # bound once the show has started (it waits for the bind)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         pid = 0
         stop.wait(0.5)  # let the show settle

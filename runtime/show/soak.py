@@ -15,30 +15,24 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import socket
 import tempfile
 import threading
 import time
 
-from devices.soak import CHANNELS_PER_FRAME, rss_mb
+from devices.soak import CHANNELS_PER_FRAME, _settle, rss_mb
 
 KINDS = ("5dt", "fastrak", "vmc", "osc")
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _senders(links: dict, ports: dict, rate: float, conn) -> None:
-    """Child process: ptys first (the show opens them), UDP senders once the show listens; stop on cue."""
+def _senders(links: dict, rate: float, conn) -> None:
+    """Child process: ptys first (the show opens them), UDP senders once the show listens (to the ports
+    it bound, sent with "go"); stop on cue."""
     from devices.sim.network import UdpPerformer
     from devices.sim.serial import PtyDevice
 
     sims = {k: PtyDevice(k, links[k], rate=rate, seed=i).start() for i, k in enumerate(("5dt", "fastrak"))}
     conn.send("ready")
-    conn.recv()  # go: the show is listening
+    _, ports = conn.recv()  # go: the show is listening on these ports
     for i, k in enumerate(("vmc", "osc")):
         sims[k] = UdpPerformer("tracker" if k == "vmc" else "glove", f"{k}://127.0.0.1:{ports[k]}", rate=rate,
                                seed=2 + i).start()
@@ -98,14 +92,15 @@ def soak(minutes: float, rate: float = 1000, fps: float = 60, size=(640, 360), s
     names = rig.library.names
     tmp = tempfile.mkdtemp(prefix="mimesys-soak-")
     links = {"5dt": os.path.join(tmp, "tty-glove"), "fastrak": os.path.join(tmp, "tty-body")}
-    ports = {"vmc": _free_port(), "osc": _free_port()}
     take_path = take or os.path.join(tmp, "soak.mcap")
-    text = MAPPING.format(glove=links["5dt"], body=links["fastrak"], vmc=ports["vmc"], osc=ports["osc"],
+    # port 0: the show's UDP devices bind ports the OS picks, and the senders are told which (a port
+    # chosen here and closed again could be taken by another program before the show binds it)
+    text = MAPPING.format(glove=links["5dt"], body=links["fastrak"], vmc=0, osc=0,
                           m0=names[0], m1=names[1], m2=names[2], m3=names[3])
     mapping = parse_mapping(text, names, source="<soak>", clamps=[m.clamp for m in rig.library])
     ctx = mp.get_context("spawn")
     parent, child = ctx.Pipe()
-    proc = ctx.Process(target=_senders, args=(links, ports, rate, child), daemon=True)
+    proc = ctx.Process(target=_senders, args=(links, rate, child), daemon=True)
     proc.start()
     show = None
     trace: list[tuple[float, float]] = []
@@ -116,7 +111,10 @@ def soak(minutes: float, rate: float = 1000, fps: float = 60, size=(640, 360), s
         show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=["null://"], fps=fps, size=size,
                     supersample=supersample, record=take_path, live_line=False)
         show.start()
-        parent.send("go")
+        bound = {d.alias: d.address for d in show.devices if d.alias in ("head", "glove2")}
+        if None in bound.values():
+            raise RuntimeError(f"the show's UDP inputs did not bind: {bound}")
+        parent.send(("go", {"vmc": bound["head"][1], "osc": bound["glove2"][1]}))
         marks = {"rss_start": None}
         t_start = time.monotonic()
 
@@ -137,7 +135,7 @@ def soak(minutes: float, rate: float = 1000, fps: float = 60, size=(640, 360), s
         rss_end = rss_mb()
         parent.send("stop")
         sent = parent.recv() if parent.poll(30) else {}
-        time.sleep(0.5)  # what is still on the line reaches the show's devices
+        _settle({d.alias: d for d in show.devices})  # what is still on the line reaches the show's devices
         counters = {d.alias: d.counters for d in show.devices}
     finally:
         if show is not None:

@@ -34,10 +34,19 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 VENV = os.path.join(ROOT, ".cache", "min-venv")
 EXTRAS = ("record", "osc", "midi", "serial")
 TOOLS = ("pytest", "pytest-timeout", "hypothesis", "numpy")
-# the tests that use the extras' APIs (mcap, python-osc, mido + rtmidi on JACK, pyserial on ptys);
-# the pure decoders' fuzzing and the slow 60 s replay add time, not coverage of a floor
-TESTS = ["tests/devices/test_decoders.py", "tests/devices/test_osc_hostile.py", "tests/devices/test_network.py", "tests/devices/test_nonfinite.py", "tests/devices/test_midi.py",
-         "tests/devices/test_serial.py", "tests/devices/test_failures.py", "tests/devices/test_recording.py"]
+# the tests that call the extras' APIs, and only those: the main run (./dev test) runs every device test
+# on the newest versions, this run proves the floors. mcap + zstandard: the recorder and the reader
+# (a take's schema, a replay, Writer.flush surviving SIGKILL, topics, the three wire-level devices);
+# python-osc: the OSC decoders and its client as a peer; mido + python-rtmidi: ports on JACK; pyserial:
+# ptys; every extra's failure paths. Not here: the pure decoders (no extra) and the tests of our own
+# replay timing, CLI and time base (the same on every version of the extras).
+R = "tests/devices/test_recording.py::"
+TESTS = ["tests/devices/test_osc_hostile.py", "tests/devices/test_network.py", "tests/devices/test_nonfinite.py",
+         "tests/devices/test_midi.py", "tests/devices/test_serial.py", "tests/devices/test_failures.py",
+         R + "test_take_holds_every_sample_with_a_json_schema", R + "test_60s_take_of_three_devices_replays_sample_exact",
+         R + "test_recorder_killed_with_sigkill_leaves_a_readable_take",
+         R + "test_wire_level_take_of_three_devices_replays_sample_exact",
+         R + "test_topics_are_kept_apart_from_devices_in_one_time_base"]
 _FLOOR = re.compile(r"^\s*([A-Za-z0-9_.\-]+)\s*>=\s*([0-9][0-9A-Za-z.]*)\s*(?:,.*)?$")
 
 
@@ -120,7 +129,7 @@ def main(argv: list[str]) -> int:
             os.unlink(os.path.join(VENV, old))
     print(f"[min-versions] device tests on {' '.join(pins)}", file=sys.stderr)
     env = dict(os.environ, PYTHONPATH=ROOT, PYTHONDONTWRITEBYTECODE="1")
-    r = subprocess.run([py, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not slow", *TESTS],
+    r = subprocess.run([py, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not slow", "--durations=15", *TESTS],
                        cwd=ROOT, env=env)
     if r.returncode == 0:
         open(passed, "w").close()

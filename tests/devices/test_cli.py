@@ -9,8 +9,9 @@ import sys
 
 import pytest
 
+import runtime.cli  # noqa: F401  our own CLI: if it cannot be imported, these tests fail (never skip)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-pytest.importorskip("runtime.cli")
 
 
 def cli(*args, timeout=120, env=None):
@@ -60,12 +61,19 @@ def test_errors_are_one_line_and_status_2(args, needle):
 
 
 @pytest.mark.devices
-def test_bench_ingest_json_keys():
+def test_bench_ingest_reports_the_best_of_its_runs_beside_the_baseline():
+    """Catches a report that says other than it measured: the headline rates not the best of the runs
+    it lists (ours and python-osc's, as many of each), ratios and per-message costs not those of the
+    rates, losses out of range, a decoder missing."""
     r = cli("bench", "ingest", "--json", "--messages", "2000", timeout=300)
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)
-    for key in ("osc_msgs_per_s", "osc_loss", "baseline_msgs_per_s", "ratio", "vmc_msgs_per_s",
-                "store_us_per_sample", "decoders"):
-        assert key in res
+    assert res["messages"] == 2000 and len(res["osc_runs"]) == len(res["baseline_runs"]) == 3
+    assert res["osc_msgs_per_s"] == max(res["osc_runs"]) > 0
+    assert res["baseline_msgs_per_s"] == max(res["baseline_runs"]) > 0
+    assert res["ratio"] == pytest.approx(res["osc_msgs_per_s"] / res["baseline_msgs_per_s"], abs=2e-3)
+    assert res["osc_us_per_msg"] == pytest.approx(1e6 / res["osc_msgs_per_s"], rel=1e-3, abs=0.01)
+    assert 0 <= res["osc_loss"] <= 1 and 0 <= res["baseline_loss"] <= 1 and res["vmc_msgs_per_s"] > 0
     assert set(res["decoders"]) == {"5dt", "5dt16", "cyberglove", "opengloves", "fastrak", "flock"}
-    assert res["osc_msgs_per_s"] > 0 and res["baseline_msgs_per_s"] > 0
+    for name, d in res["decoders"].items():
+        assert d["frames_per_s"] > 0 and d["mb_per_s"] > 0 and d["us_per_sample"] > 0, (name, d)

@@ -25,7 +25,9 @@ def test_store_keeps_latest_value_timestamp_and_sequence():
 
 
 def test_store_batches_are_atomic_for_readers():
-    """A reader never sees half of a batch: both channels always carry the same value."""
+    """A reader never sees half of a batch: both channels always carry the same value. Read while the
+    writer writes: until the reader has seen 200 different batches (not only before the writer ran, or
+    after it was done), so a store that applies a batch sample by sample is caught."""
     s = ChannelStore()
     stop = threading.Event()
 
@@ -38,11 +40,15 @@ def test_store_batches_are_atomic_for_readers():
     t = threading.Thread(target=writer)
     t.start()
     try:
-        torn = 0
-        for _ in range(2000):
+        torn, batches = 0, set()
+        deadline = time.monotonic() + 30
+        while len(batches) < 200 and time.monotonic() < deadline:
             snap = s.snapshot()
-            if "d.a" in snap.values and snap.values["d.a"].value != snap.values["d.b"].value:
-                torn += 1
+            if "d.a" in snap.values:
+                a, b = snap.values["d.a"], snap.values["d.b"]
+                batches.add(a.value)
+                torn += a.value != b.value or b.seq != a.seq + 1
+        assert len(batches) >= 200, f"the reader saw {len(batches)} batches in 30 s"
         assert torn == 0
     finally:
         stop.set()

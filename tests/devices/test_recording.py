@@ -105,17 +105,16 @@ def _timing_errors(path: str) -> list[float]:
 
 
 def test_replay_timing_within_2ms(tmp_path):
-    """Median timing error of a replay at speed 1 stays under 2 ms (robust to a loaded machine)."""
+    """Median timing error of a replay at speed 1 stays under 2 ms (robust to a loaded machine), over the
+    whole take and over its last quarter: each batch is due at its own time from the start, so waits'
+    oversleep never adds up (it would, ~0.1 ms a wait over ~900 batches, scheduled from the one before).
+    A 60 s take proved nothing more than these 3 s: the same ~300 batches a second."""
     path = str(tmp_path / "take3.mcap")
     make_take(path, 3.0)
     errors = _timing_errors(path)
-    assert statistics.median(errors) < 2.0, f"median {statistics.median(errors):.3f} ms"
-
-
-@pytest.mark.slow
-def test_replay_timing_of_the_60s_take(take60):
-    errors = _timing_errors(take60[0])
-    assert statistics.median(errors) < 2.0, f"median {statistics.median(errors):.3f} ms"
+    end = errors[-len(errors) // 4:]
+    assert len(errors) > 800 and statistics.median(errors) < 2.0, f"median {statistics.median(errors):.3f} ms"
+    assert statistics.median(end) < 2.0, f"median of the last quarter {statistics.median(end):.3f} ms"
 
 
 def test_replay_options(take60, wait):
@@ -132,7 +131,6 @@ def test_replay_options(take60, wait):
 
 @pytest.mark.devices
 def test_recorder_killed_with_sigkill_leaves_a_readable_take(tmp_path):
-    pytest.importorskip("runtime.cli")
     path = str(tmp_path / "killed.mcap")
     proc = subprocess.Popen([sys.executable, "-m", "runtime.cli", "record", "--quiet",
                              "--input", "g=sim://glove?rate=200", "--input", "b=sim://tracker?rate=100",
@@ -169,7 +167,6 @@ def test_recorder_killed_with_sigkill_leaves_a_readable_take(tmp_path):
 
 @pytest.mark.devices
 def test_record_cli_take_info_and_replay_to_osc(tmp_path, wait):
-    pytest.importorskip("runtime.cli")
     path = str(tmp_path / "cli.mcap")
     r = cli("record", "--input", "g=sim://glove?rate=100&duration=1&realtime=0",
             "--input", "f=sim://face?rate=50&duration=1&realtime=0", "-o", path)
@@ -231,7 +228,6 @@ def test_wire_level_take_of_three_devices_replays_sample_exact(tmp_path, jack, w
 
 @pytest.mark.devices
 def test_record_stops_cleanly_on_sigterm_and_replay_prints(tmp_path):
-    pytest.importorskip("runtime.cli")
     path = str(tmp_path / "term.mcap")
     proc = subprocess.Popen([sys.executable, "-m", "runtime.cli", "record", "--input", "g=sim://glove?rate=50",
                              "-o", path], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import socket
 import threading
 import time
 
@@ -13,13 +12,7 @@ import pytest
 pytestmark = [pytest.mark.slow, pytest.mark.devices]
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def test_arkit_names_over_vmc_move_the_frog_without_a_mapping_entry(tmp_path, capsys):
+def test_arkit_names_over_vmc_move_the_frog_without_a_mapping_entry(tmp_path, capsys, monkeypatch):
     """Catches Frog motions named off ARKit's 52 (a phone's face tracker would drive nothing without a
     hand-written mapping): python-osc's plain client sends all 52 shapes as VMC blend values to
     `mimesys perform frog` with a mapping of no [[motion]] entries, and at least 45 motions move."""
@@ -32,14 +25,20 @@ def test_arkit_names_over_vmc_move_the_frog_without_a_mapping_entry(tmp_path, ca
     from runtime.rig import load_rig
     from runtime.show.takes import read_show_take, recorded_weights
 
-    port = _free_udp_port()
-    mapping = tmp_path / "face-only.toml"
-    mapping.write_text(f'[devices]\nface = "vmc://127.0.0.1:{port}"\n\n[auto]\nface = "arkit"\n', encoding="utf-8")
+    from tests.helpers import started_shows
+
+    mapping = tmp_path / "face-only.toml"  # port 0: the show binds one, the phone sends there once it does
+    mapping.write_text('[devices]\nface = "vmc://127.0.0.1:0"\n\n[auto]\nface = "arkit"\n', encoding="utf-8")
     take = tmp_path / "face.mcap"
     stop = threading.Event()
+    shows = started_shows(monkeypatch)
 
     def phone():
-        client = SimpleUDPClient("127.0.0.1", port)
+        while not stop.is_set() and not (shows and shows[0].devices and shows[0].devices[0].address):
+            time.sleep(0.01)
+        if stop.is_set():
+            return
+        client = SimpleUDPClient("127.0.0.1", shows[0].devices[0].address[1])
         t0 = time.monotonic()
         while not stop.is_set():
             t = time.monotonic() - t0

@@ -34,14 +34,25 @@ def test_auto_still_needs_its_arguments(head_rig, capsys):
 
 @pytest.mark.gl
 @pytest.mark.slow
-def test_bench_studio_reports_the_figures_the_issue_asks_for(head_rig, capsys):
-    """Bug caught: bench keys renamed or missing (the note and CI read generation_ms and ui_frame_ms)."""
-    assert main(["bench", "studio", str(head_rig), "--generations", "3", "--ui-seconds", "0", "--json"]) == 0
+def test_bench_studio_reports_the_figures_the_issue_asks_for(head_rig, head_mesh, capsys):
+    """Bug caught: bench keys renamed or missing (the note and CI read generation_ms and ui_frame_ms), or
+    figures that do not describe the run: counts other than the generations timed (all of them, the
+    alternative's on the first three), percentiles out of order, the rig's figures not the rig's."""
+    assert main(["bench", "studio", str(head_rig), "--generations", "4", "--ui-seconds", "0", "--json"]) == 0
     import json
 
     out = json.loads(capsys.readouterr().out)
-    for key in ("generation_ms", "material_ms", "blender_generation_ms"):
-        assert set(out[key]) == {"p50", "p99", "n"} and out[key]["p50"] > 0
-    assert out["generations"] == 3 and out["generation_ms"]["n"] == 3 and out["target_generation_ms"] == 100
+    counts = {"generation_ms": 4, "generation_cpu_ms": 4, "material_ms": 4, "blender_generation_ms": 3,
+              "flipbook_fill_ms": 3}
+    for key, n in counts.items():
+        assert set(out[key]) == {"p50", "p99", "n"} and out[key]["n"] == n, (key, out[key])
+        assert 0 < out[key]["p50"] <= out[key]["p99"], (key, out[key])
+    assert out["generations"] == 4
+    assert (out["rig"], out["vertices"], out["faces"]) == ("head", head_mesh.n_vertices, head_mesh.n_faces)
+    assert out["line"] == "mouth" and out["cells"] == 9 and 0 < out["support"] <= head_mesh.n_vertices
+    assert 0 < out["faces_drawn_mean"] <= 1  # a share of the mesh's faces
     assert out["ui_frame_ms"] is None and out["ui_skipped"] == "--ui-seconds 0"
-    assert set(out["generation_breakdown_ms_p50"]) == {"operator_ms", "commit_ms", "material_ms", "thumbnails_ms"}
+    parts = out["generation_breakdown_ms_p50"]
+    assert set(parts) == {"operator_ms", "commit_ms", "material_ms", "thumbnails_ms"}
+    # each part is timed inside its generation: no part's median above the generation's (0.01 ms rounding)
+    assert all(0 <= v <= out["generation_ms"]["p50"] + 0.05 for v in parts.values()), parts
