@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MimesysError, RigError
+from .limits import MAX_NESTING, check_nesting
 
 __all__ = [
     "COMPONENT_DTYPES",
@@ -31,6 +32,7 @@ __all__ = [
     "GltfDocument",
     "SceneMesh",
     "read_base_mesh",
+    "sparse_target",
     "read_gltf",
     "scene_mesh",
     "write_atomic",
@@ -58,17 +60,45 @@ TYPE_SIZES = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9
 # ----------------------------------------------------------------------------- reading
 
 
+DECODE_FLOOR = 64 * 2**20
+"""Bytes of decoded arrays any glTF may ask for, whatever its size."""
+DECODE_RATIO = 16
+"""...and beyond that, at most this many times the file's size: an accessor with no
+bufferView, a sparse one, and one named by a thousand morph targets all decode to far
+more than the file holds; data that is really in the file decodes to about its size."""
+
+
 @dataclass
 class GltfDocument:
-    """A parsed glTF: its JSON and its loaded buffers (bytes), with the file name for messages."""
+    """A parsed glTF: its JSON and its loaded buffers (bytes), with the file name for messages.
+
+    size : bytes of the file and its buffers; decoded : bytes of arrays decoded so far,
+    bounded by `decode_limit` (see `charge`). Decoded accessors are cached, read-only.
+    """
 
     path: Path
     json: dict
     buffers: list[bytes]
     error: type[MimesysError] = RigError
+    size: int = 0
+    decoded: int = 0
+    _accessors: dict = field(default_factory=dict, repr=False)
 
     def fail(self, problem: str) -> MimesysError:
         return self.error(f"{self.path}: {problem}")
+
+    @property
+    def decode_limit(self) -> int:
+        return max(DECODE_FLOOR, DECODE_RATIO * self.size)
+
+    def charge(self, nbytes: int, what: str) -> None:
+        """Count `nbytes` about to be decoded (or kept) for `what`; fail, before allocating,
+        when the file's total would pass `decode_limit`."""
+        if self.decoded + nbytes > self.decode_limit:
+            raise self.fail(f"{what} would bring the decoded data to {_size(self.decoded + nbytes)}, more than "
+                            f"{DECODE_RATIO} times the file's {_size(self.size)} (at most {_size(self.decode_limit)}): "
+                            "the file names more data than it holds")
+        self.decoded += nbytes
 
     def item(self, kind: str, index: object) -> dict:
         """``json[kind][index]`` checked, e.g. item("accessors", 3)."""
@@ -79,40 +109,58 @@ class GltfDocument:
             raise self.fail(f"{kind}[{index}] does not exist (the file has {len(items)} {kind})")
         return items[index]
 
+    def whole(self, obj: dict, key: str, where: str, default: int | None = None) -> int:
+        """``obj[key]`` as a whole number >= 0 (`default` when absent; required when None)."""
+        value = obj.get(key, default)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise self.fail(f"{where}.{key} is {value!r}, expected a whole number >= 0")
+        return value
+
     def view_bytes(self, index: int) -> tuple[memoryview, int]:
         """The bytes of bufferView `index` and its byteStride (0 = tightly packed)."""
         view = self.item("bufferViews", index)
+        where = f"bufferViews[{index}]"
         buf = view.get("buffer")
-        if not isinstance(buf, int) or not 0 <= buf < len(self.buffers):
-            raise self.fail(f"bufferViews[{index}] names buffer {buf!r}, the file has {len(self.buffers)}")
-        off = int(view.get("byteOffset", 0))
-        length = int(view.get("byteLength", -1))
+        if not isinstance(buf, int) or isinstance(buf, bool) or not 0 <= buf < len(self.buffers):
+            raise self.fail(f"{where} names buffer {buf!r}, the file has {len(self.buffers)}")
+        off = self.whole(view, "byteOffset", where, 0)
+        length = self.whole(view, "byteLength", where)
+        stride = self.whole(view, "byteStride", where, 0)
+        if stride and not 4 <= stride <= 252:
+            raise self.fail(f"{where}.byteStride is {stride}, expected 4 to 252 (glTF 2.0)")
         data = self.buffers[buf]
-        if off < 0 or length < 0 or off + length > len(data):
+        if off + length > len(data):
             raise self.fail(
-                f"bufferViews[{index}] spans bytes {off}..{off + length} of buffer {buf}, "
+                f"{where} spans bytes {off}..{off + length} of buffer {buf}, "
                 f"which has {len(data)} bytes (truncated file?)"
             )
-        return memoryview(data)[off : off + length], int(view.get("byteStride", 0))
+        return memoryview(data)[off : off + length], stride
 
     def accessor(self, index: int) -> np.ndarray:
         """Accessor `index` as stored: (count, n) array of its component dtype, sparse applied.
 
-        Normalized integer accessors are returned as float32 in [0, 1] / [-1, 1].
+        Normalized integer accessors are returned as float32 in [0, 1] / [-1, 1]. The array
+        is read-only and shared by every caller that asks for the same accessor.
         """
+        cached = self._accessors.get(index) if isinstance(index, int) else None
+        if cached is not None:
+            return cached
         acc = self.item("accessors", index)
         ctype = acc.get("componentType")
-        if ctype not in COMPONENT_DTYPES:
+        if not isinstance(ctype, int) or isinstance(ctype, bool) or ctype not in COMPONENT_DTYPES:
             raise self.fail(f"accessors[{index}] has unknown componentType {ctype!r}")
         dtype = COMPONENT_DTYPES[ctype]
-        if acc.get("type") not in TYPE_SIZES:
-            raise self.fail(f"accessors[{index}] has unknown type {acc.get('type')!r}")
-        n = TYPE_SIZES[acc["type"]]
-        if acc["type"].startswith("MAT") and dtype.itemsize < 4:
+        kind = acc.get("type")
+        if not isinstance(kind, str) or kind not in TYPE_SIZES:
+            raise self.fail(f"accessors[{index}] has unknown type {kind!r}")
+        n = TYPE_SIZES[kind]
+        if kind.startswith("MAT") and dtype.itemsize < 4:
             raise self.fail(f"accessors[{index}]: matrices of 1- or 2-byte components are not supported")
         count = acc.get("count")
-        if not isinstance(count, int) or count < 0:
+        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
             raise self.fail(f"accessors[{index}] has invalid count {count!r}")
+        out_size = 4 if acc.get("normalized") else dtype.itemsize
+        self.charge(count * n * out_size, f"accessors[{index}] ({count} x {kind})")
         if "bufferView" in acc:
             out = self._strided(index, acc, dtype, n, count)
         else:  # no bufferView: starts as zeros (glTF 2.0 §3.6.2.3)
@@ -121,15 +169,20 @@ class GltfDocument:
             self._apply_sparse(index, acc, out, dtype, n)
         if acc.get("normalized"):
             out = _normalize(out)
+        out.setflags(write=False)
+        self._accessors[index] = out
         return out
 
     def _strided(self, index: int, acc: dict, dtype: np.dtype, n: int, count: int) -> np.ndarray:
         data, stride = self.view_bytes(acc["bufferView"])
         elem = dtype.itemsize * n
+        if stride and stride < elem:
+            raise self.fail(f"accessors[{index}]: bufferViews[{acc['bufferView']}].byteStride {stride} is less "
+                            f"than its elements' {elem} bytes (the rows would overlap)")
         stride = stride or elem
-        off = int(acc.get("byteOffset", 0))
+        off = self.whole(acc, "byteOffset", f"accessors[{index}]", 0)
         need = off + (stride * (count - 1) + elem if count else 0)
-        if off < 0 or need > len(data):
+        if need > len(data):
             raise self.fail(
                 f"accessors[{index}] needs {need} bytes of bufferViews[{acc['bufferView']}], "
                 f"which has {len(data)} (accessor out of bounds)"
@@ -141,6 +194,7 @@ class GltfDocument:
             raw = np.frombuffer(bytes(data[off:need]) + b"\0" * (stride - elem), np.uint8)
             rows = raw.reshape(count, stride)[:, :elem].copy()
             return rows.view(dtype).reshape(count, n)
+        # stride >= elem > 0 and the last row ends inside the view: every row is in the buffer
         arr = np.lib.stride_tricks.as_strided(
             np.frombuffer(data, dtype, count=(len(data) - off) // dtype.itemsize, offset=off),
             shape=(count, n),
@@ -151,13 +205,13 @@ class GltfDocument:
     def _apply_sparse(self, index: int, acc: dict, out: np.ndarray, dtype: np.dtype, n: int) -> None:
         sp = acc["sparse"]
         try:
-            m = int(sp["count"])
+            m = sp["count"]
             ind, val = sp["indices"], sp["values"]
             ictype = ind.get("componentType")
-        except (KeyError, TypeError, AttributeError, ValueError):
+        except (KeyError, TypeError, AttributeError):
             raise self.fail(f"accessors[{index}].sparse is malformed") from None
-        if ictype not in (5121, 5123, 5125) or m < 0:
-            raise self.fail(f"accessors[{index}].sparse has bad indices componentType {ictype!r} or count {m}")
+        if ictype not in (5121, 5123, 5125) or not isinstance(m, int) or isinstance(m, bool) or m < 0:
+            raise self.fail(f"accessors[{index}].sparse has bad indices componentType {ictype!r} or count {m!r}")
         idx = self._packed(index, "indices", ind, COMPONENT_DTYPES[ictype], 1, m)[:, 0].astype(np.int64)
         values = self._packed(index, "values", val, dtype, n, m)
         if m and (idx.max() >= out.shape[0] or (np.diff(idx) <= 0).any()):
@@ -166,13 +220,21 @@ class GltfDocument:
             )
         out[idx] = values
 
-    def _packed(self, index: int, what: str, ref: dict, dtype: np.dtype, n: int, m: int) -> np.ndarray:
+    def _packed(self, index: int, what: str, ref: object, dtype: np.dtype, n: int, m: int) -> np.ndarray:
+        if not isinstance(ref, dict):
+            raise self.fail(f"accessors[{index}].sparse.{what} must be an object, got {ref!r}")
         data, _ = self.view_bytes(ref.get("bufferView"))
-        off = int(ref.get("byteOffset", 0))
+        off = self.whole(ref, "byteOffset", f"accessors[{index}].sparse.{what}", 0)
         need = off + m * n * dtype.itemsize
-        if off < 0 or need > len(data):
+        if need > len(data):
             raise self.fail(f"accessors[{index}].sparse.{what} needs {need} bytes, its bufferView has {len(data)}")
         return np.frombuffer(bytes(data[off:need]), dtype).reshape(m, n).copy()
+
+
+def _size(nbytes: int) -> str:
+    if nbytes >= 2**30:
+        return f"{nbytes / 2**30:.1f} GiB"
+    return f"{nbytes / 2**20:.1f} MB" if nbytes >= 2**20 else f"{nbytes / 1024:.0f} KB"
 
 
 def _normalize(a: np.ndarray) -> np.ndarray:
@@ -197,11 +259,14 @@ def read_gltf(path: str | os.PathLike, error: type[MimesysError] = RigError) -> 
         raise error(f"{p}: not a GLB file (magic {raw[:4]!r}, expected b'glTF')")
     else:
         doc_json, bin_chunk = _parse_json(p, raw, error), None
+    _check_structure(p, doc_json, error)
     buffers = []
-    for i, b in enumerate(doc_json.get("buffers", []) or []):
+    for i, b in enumerate(doc_json.get("buffers") or []):
         buffers.append(_load_buffer(p, i, b, bin_chunk, error))
-    doc = GltfDocument(p, doc_json, buffers, error)
-    for k in range(len(doc_json.get("bufferViews", []) or [])):
+    specs = doc_json.get("buffers") or []
+    files = sum(len(data) for data, b in zip(buffers, specs) if not str(b.get("uri", "data:")).startswith("data:"))
+    doc = GltfDocument(p, doc_json, buffers, error, size=len(raw) + files)  # the bytes that hold the data
+    for k in range(len(doc_json.get("bufferViews") or [])):
         doc.view_bytes(k)  # every view inside its buffer, used or not: a cut file fails here
     return doc
 
@@ -236,6 +301,9 @@ def _parse_json(p: Path, data: bytes, error: type[MimesysError]) -> dict:
         doc = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise error(f"{p}: not glTF: the JSON does not parse ({exc})") from None
+    except RecursionError:
+        raise error(f"{p}: the glTF JSON is nested too deeply to parse (more than {MAX_NESTING} levels)") from None
+    check_nesting(doc, f"{p}: the glTF JSON", error)
     if not isinstance(doc, dict) or not isinstance(doc.get("asset"), dict):
         raise error(f"{p}: not glTF: no 'asset' object in the JSON")
     if not str(doc["asset"].get("version", "")).startswith("2."):
@@ -243,27 +311,86 @@ def _parse_json(p: Path, data: bytes, error: type[MimesysError]) -> dict:
     return doc
 
 
+_ARRAYS_OF_OBJECTS = ("accessors", "bufferViews", "buffers", "meshes", "nodes", "scenes", "materials")
+
+
+def _check_structure(p: Path, doc: dict, error: type[MimesysError]) -> None:
+    """The shapes the readers walk: arrays of objects, primitives with attribute indices, node
+    children, objects where extras and extensions are read. Values are checked where used."""
+
+    def fail(where: str, expected: str):
+        raise error(f"{p}: {where} must be {expected}")
+
+    def index_map(value: object, where: str) -> None:
+        if not isinstance(value, dict) or not all(isinstance(v, int) and not isinstance(v, bool)
+                                                  for v in value.values()):
+            fail(where, "an object of accessor indices")
+
+    for kind in _ARRAYS_OF_OBJECTS:
+        items = doc.get(kind)
+        if items is not None and (not isinstance(items, list) or not all(isinstance(x, dict) for x in items)):
+            fail(kind, "an array of objects")
+    for key in ("extras", "extensions"):
+        if doc.get(key) is not None and not isinstance(doc[key], dict):
+            fail(key, "an object")
+    for m, mesh in enumerate(doc.get("meshes") or []):
+        prims = mesh.get("primitives")
+        if not isinstance(prims, list) or not all(isinstance(x, dict) for x in prims):
+            fail(f"meshes[{m}].primitives", "an array of objects")
+        if mesh.get("extras") is not None and not isinstance(mesh["extras"], dict):
+            fail(f"meshes[{m}].extras", "an object")
+        for k, prim in enumerate(prims):
+            where = f"meshes[{m}].primitives[{k}]"
+            index_map(prim.get("attributes"), f"{where}.attributes")
+            targets = prim.get("targets")
+            if targets is not None:
+                if not isinstance(targets, list):
+                    fail(f"{where}.targets", "an array of objects")
+                for t, tgt in enumerate(targets):
+                    index_map(tgt, f"{where}.targets[{t}]")
+            ext = prim.get("extensions")
+            if ext is not None and (not isinstance(ext, dict) or not all(isinstance(v, dict) for v in ext.values())):
+                fail(f"{where}.extensions", "an object of objects")
+    for n, node in enumerate(doc.get("nodes") or []):
+        children = node.get("children")
+        if children is not None and (not isinstance(children, list) or not all(
+                isinstance(c, int) and not isinstance(c, bool) for c in children)):
+            fail(f"nodes[{n}].children", "an array of node indices")
+    for n, scene in enumerate(doc.get("scenes") or []):
+        nodes = scene.get("nodes")
+        if nodes is not None and (not isinstance(nodes, list) or not all(
+                isinstance(c, int) and not isinstance(c, bool) for c in nodes)):
+            fail(f"scenes[{n}].nodes", "an array of node indices")
+
+
 def _load_buffer(p: Path, i: int, b: dict, bin_chunk: bytes | None, error: type[MimesysError]) -> bytes:
-    length = int(b.get("byteLength", 0)) if isinstance(b, dict) else -1
-    uri = b.get("uri") if isinstance(b, dict) else None
+    length = b.get("byteLength", 0)
+    if not isinstance(length, int) or isinstance(length, bool) or length < 0:
+        raise error(f"{p}: buffers[{i}].byteLength is {length!r}, expected a whole number >= 0")
+    uri = b.get("uri")
     if uri is None:
         if i != 0 or bin_chunk is None:
             raise error(f"{p}: buffers[{i}] has no uri and there is no GLB BIN chunk for it")
         data = bin_chunk
+    elif not isinstance(uri, str):
+        raise error(f"{p}: buffers[{i}].uri must be a string, got {uri!r}")
     elif uri.startswith("data:"):
         try:
             data = base64.b64decode(uri.split(",", 1)[1], validate=True)
         except (IndexError, ValueError):
             raise error(f"{p}: buffers[{i}] has a malformed data: URI") from None
     else:
-        target = (p.parent / uri).resolve()
+        try:
+            target = (p.parent / uri).resolve()
+        except (OSError, ValueError) as exc:  # a NUL in the name, a loop of links
+            raise error(f"{p}: buffers[{i}] uri {uri!r} cannot be resolved ({exc})") from None
         if p.parent.resolve() not in target.parents:  # a library never reaches outside its folder
             raise error(f"{p}: buffers[{i}] uri {uri!r} points outside the file's directory")
         try:
             data = target.read_bytes()
         except OSError as exc:
             raise error(f"{p}: buffers[{i}] file {uri!r} cannot be read: {exc.strerror or exc}") from None
-    if length < 0 or len(data) < length:
+    if len(data) < length:
         raise error(f"{p}: buffers[{i}] should have {length} bytes but has {len(data)} (truncated file?)")
     return data[:length]
 
@@ -307,15 +434,16 @@ def _node_matrix(doc: GltfDocument, k: int) -> np.ndarray:
     """(4, 4) float64 local transform of nodes[k]: its matrix, or T·R·S (glTF 2.0 §3.5.3)."""
     node = doc.item("nodes", k)
     if "matrix" in node:
-        m = np.asarray(node["matrix"], np.float64)
-        if m.shape != (16,) or not np.isfinite(m).all():
+        m = _numbers(node["matrix"], 16)
+        if m is None:
             raise doc.fail(f"nodes[{k}].matrix must be 16 finite numbers")
         return m.reshape(4, 4).T  # stored column-major
-    t = np.asarray(node.get("translation", [0, 0, 0]), np.float64)
-    x, y, z, w = np.asarray(node.get("rotation", [0, 0, 0, 1]), np.float64)
-    s = np.asarray(node.get("scale", [1, 1, 1]), np.float64)
-    if t.shape != (3,) or s.shape != (3,) or not np.isfinite([*t, x, y, z, w, *s]).all():
+    t = _numbers(node.get("translation", [0, 0, 0]), 3)
+    q = _numbers(node.get("rotation", [0, 0, 0, 1]), 4)
+    s = _numbers(node.get("scale", [1, 1, 1]), 3)
+    if t is None or q is None or s is None:
         raise doc.fail(f"nodes[{k}] has a malformed translation, rotation or scale")
+    x, y, z, w = q
     r = np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -325,6 +453,15 @@ def _node_matrix(doc: GltfDocument, k: int) -> np.ndarray:
     m[:3, :3] = r * s[None, :]
     m[:3, 3] = t
     return m
+
+
+def _numbers(value: object, n: int) -> np.ndarray | None:
+    """`value` as (n,) finite float64, or None when it is not a list of n finite numbers."""
+    if not isinstance(value, list) or len(value) != n or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
+        return None
+    a = np.asarray(value, np.float64)
+    return a if np.isfinite(a).all() else None
 
 
 def _mesh_nodes(doc: GltfDocument) -> list[tuple[int, int, np.ndarray]]:
@@ -347,6 +484,7 @@ def _mesh_nodes(doc: GltfDocument) -> list[tuple[int, int, np.ndarray]]:
         world = parent @ _node_matrix(doc, k)
         node = doc.item("nodes", k)
         if "mesh" in node:
+            doc.item("meshes", node["mesh"])  # an index of a mesh, or an error naming it
             out.append((k, node["mesh"], world))
         for c in reversed(node.get("children", []) or []):
             stack.append((c, world))
@@ -565,29 +703,38 @@ def target_names(doc: GltfDocument, sm: SceneMesh, n: int) -> list[str] | None:
     return names
 
 
-def dense_target(doc: GltfDocument, sm: SceneMesh, t: int, name: str) -> np.ndarray:
-    """(V, 3) float32 POSITION displacement of morph target t over all vertex blocks, in scene
-    space (the transform's linear part applied; a missing POSITION is zeros)."""
-    parts = []
+def sparse_target(doc: GltfDocument, sm: SceneMesh, t: int, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Morph target t's POSITION displacement over all vertex blocks, in scene space (the
+    transform's linear part applied), as the rows that move: indices (m,) int32 into the
+    scene mesh's vertices, increasing, and values (m, 3) float32. A missing POSITION moves
+    nothing. What is kept is charged to the document (`GltfDocument.charge`): a thousand
+    targets naming one accessor cost a thousand copies of it, and must fit the file's budget."""
+    rows, values = [], []
+    offset = 0
     for prim, v, k in sm.blocks:
         targets = prim.get("targets") or []
         if t >= len(targets):
             raise doc.fail(f"the primitives of meshes[{sm.mesh}] have different numbers of morph targets")
-        tgt = targets[t]
-        if "POSITION" not in tgt:
-            parts.append(np.zeros((v, 3), np.float32))
-            continue
-        d = doc.accessor(tgt["POSITION"])
-        if d.shape != (v, 3):
-            raise doc.fail(f"morph target {name!r} (targets[{t}] of primitive {k}) has {d.shape[0]} "
-                           f"vertices, the base mesh primitive has {v}")
-        if not np.isfinite(d).all():
-            raise doc.fail(f"morph target {name!r} contains NaN or inf")
-        parts.append(d.astype(np.float32))
-    dense = np.concatenate(parts)
-    if np.array_equal(sm.linear, np.eye(3)):
-        return dense
-    return (dense.astype(np.float64) @ sm.linear.T).astype(np.float32)
+        if "POSITION" in targets[t]:
+            d = doc.accessor(targets[t]["POSITION"])
+            if d.shape != (v, 3):
+                raise doc.fail(f"morph target {name!r} (targets[{t}] of primitive {k}) has {d.shape[0]} "
+                               f"vertices, the base mesh primitive has {v}")
+            moved = np.flatnonzero((d != 0).any(axis=1))
+            doc.charge(moved.size * 16, f"morph target {name!r} (targets[{t}])")
+            vals = d[moved].astype(np.float32)
+            if not np.isfinite(vals).all():
+                raise doc.fail(f"morph target {name!r} contains NaN or inf")
+            rows.append(moved + offset)
+            values.append(vals)
+        offset += v
+    idx = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+    vals = np.concatenate(values) if values else np.zeros((0, 3), np.float32)
+    if not np.array_equal(sm.linear, np.eye(3)):
+        vals = (vals.astype(np.float64) @ sm.linear.T).astype(np.float32)
+        keep = (vals != 0).any(axis=1)
+        idx, vals = idx[keep], vals[keep]
+    return idx.astype(np.int32), vals
 
 
 def primitives(doc: GltfDocument) -> list[dict]:

@@ -27,8 +27,9 @@ in ``fixups`` ({count, indices, values}: two bufferViews of flat indices into
 sample bit for bit while viewers see increments within two ulps of the exact ones.
 
 Any other glTF with morph targets reads as linear motions (S = 1): the first mesh's
-primitives concatenated, each target's POSITION densified (dense or sparse, missing =
-zeros), support = vertices whose displacement is not exactly zero. Names come from
+primitives concatenated, each target's POSITION (dense or sparse, missing = zeros) read
+as the vertices whose displacement is not exactly zero, which are the support. What a
+file's targets decode to is bounded by the file's size (`gltf.GltfDocument.charge`). Names come from
 ``mesh.extras.targetNames``, else the names of the targets' POSITION accessors (when
 all are named and distinct, as Unity's exporter writes), else ``target_N``;
 characters outside ``[A-Za-z0-9_.-]`` become ``_`` (the original is kept in
@@ -56,9 +57,9 @@ from .gltf import (
     GlbBuilder,
     GltfDocument,
     SceneMesh,
-    dense_target,
     read_gltf,
     scene_mesh,
+    sparse_target,
     target_names,
     write_atomic,
 )
@@ -308,7 +309,7 @@ def _read_ours(doc: GltfDocument, sm: SceneMesh, mesh: Mesh, block: dict) -> tup
         raise doc.fail(f"a Mimesys library has one primitive, this file has {len(prims)}")
     if not np.array_equal(sm.matrix, np.eye(4)):
         raise doc.fail("a Mimesys library's mesh node has no transform, this one has one (edited by another tool?)")
-    targets = prims[0].get("targets", [])
+    targets = prims[0].get("targets") or []
     names = target_names(doc, sm, len(targets))
     motions_desc = block.get("motions")
     if not isinstance(motions_desc, list):
@@ -316,7 +317,7 @@ def _read_ours(doc: GltfDocument, sm: SceneMesh, mesh: Mesh, block: dict) -> tup
     if targets and names is None:
         raise doc.fail("meshes[0].extras.targetNames is missing or not one name per target")
     v = mesh.n_vertices
-    library = Library(v, meta=block.get("meta") or {})
+    library = Library(v, meta=_object(doc, block.get("meta"), "extras.mimesys.meta"))
     t = 0
     for k, d in enumerate(motions_desc):
         try:
@@ -344,7 +345,8 @@ def _read_ours(doc: GltfDocument, sm: SceneMesh, mesh: Mesh, block: dict) -> tup
         if name in library:
             raise doc.fail(f"duplicate motion name {name!r}")
         try:
-            library.add(BasicMotion(name, idx, offsets, normal_offsets, clamp, dict(d.get("meta") or {})))
+            library.add(BasicMotion(name, idx, offsets, normal_offsets, clamp,
+                                    _object(doc, d.get("meta"), f"extras.mimesys.motions[{k}].meta")))
         except LibraryError as exc:
             raise doc.fail(str(exc)) from None
         t += s
@@ -359,8 +361,18 @@ def _read_ours(doc: GltfDocument, sm: SceneMesh, mesh: Mesh, block: dict) -> tup
     return library, version, extras if isinstance(extras, dict) else {}
 
 
+def _object(doc: GltfDocument, value: object, where: str) -> dict:
+    """A metadata object of the file (absent: {})."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise doc.fail(f"{where} must be an object, got {type(value).__name__}")
+    return dict(value)
+
+
 def _sparse_segments(doc: GltfDocument, targets: list[dict], attr: str, name: str, v: int):
-    """Shared support (m,) int32 and increments (S, m, 3) float32 of one motion's targets."""
+    """Shared support (m,) int32 and increments (S, m, 3) float32 of one motion's targets
+    (what is kept is charged to the document: targets may share their bytes)."""
     idx0 = None
     values = []
     for j, tgt in enumerate(targets):
@@ -371,13 +383,15 @@ def _sparse_segments(doc: GltfDocument, targets: list[dict], attr: str, name: st
         if acc.get("count") != v:
             raise doc.fail(f"motion {name!r}: target {attr} has {acc.get('count')} vertices, the mesh has {v}")
         if "bufferView" in acc:  # not how we write, but accept a densified target
-            dense = doc.accessor(ai).astype(np.float32)
+            dense = doc.accessor(ai)
             idx = np.flatnonzero((dense != 0).any(axis=1)).astype(np.int32)
-            vals = dense[idx]
+            doc.charge(idx.size * 16, f"motion {name!r} segment {j + 1} {attr}")
+            vals = dense[idx].astype(np.float32)
         elif "sparse" in acc:
             sp = acc["sparse"]
             idx = _sparse_indices(doc, ai, sp, v)
-            vals = doc._packed(ai, "values", sp["values"], np.dtype("<f4"), 3, idx.size)
+            doc.charge(idx.size * 16, f"motion {name!r} segment {j + 1} {attr}")
+            vals = doc._packed(ai, "values", sp.get("values"), np.dtype("<f4"), 3, idx.size)
         else:
             idx, vals = np.zeros(0, np.int32), np.zeros((0, 3), np.float32)
         if idx0 is None:
@@ -390,11 +404,13 @@ def _sparse_segments(doc: GltfDocument, targets: list[dict], attr: str, name: st
 
 def _sparse_indices(doc: GltfDocument, ai: int, sp: dict, v: int) -> np.ndarray:
     try:
-        m = int(sp["count"])
+        m = sp["count"]
         ictype = sp["indices"]["componentType"]
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError):
         raise doc.fail(f"accessors[{ai}].sparse is malformed") from None
-    if ictype not in (5121, 5123, 5125):
+    if not isinstance(m, int) or isinstance(m, bool) or m < 0:
+        raise doc.fail(f"accessors[{ai}].sparse.count is {m!r}, expected a whole number >= 0")
+    if ictype not in (5121, 5123, 5125) or isinstance(ictype, bool):
         raise doc.fail(f"accessors[{ai}].sparse indices componentType {ictype!r} is not unsigned")
     idx = doc._packed(ai, "indices", sp["indices"], COMPONENT_DTYPES[ictype], 1, m)[:, 0].astype(np.int64)
     if m and (idx.max() >= v or (np.diff(idx) <= 0).any()):
@@ -411,7 +427,7 @@ def _samples(doc: GltfDocument, fixups: object, inc: np.ndarray, name: str) -> n
         idx_bytes, _ = doc.view_bytes(fixups["indices"])
         val_bytes, _ = doc.view_bytes(fixups["values"])
     except (KeyError, TypeError, ValueError):
-        raise doc.fail(f"motion {name!r}: malformed fixups {fixups!r}") from None
+        raise doc.fail(f"motion {name!r}: malformed fixups {repr(fixups)[:80]}") from None
     if len(idx_bytes) != 4 * n or len(val_bytes) != 4 * n:
         raise doc.fail(f"motion {name!r}: fixups need {4 * n} bytes per view, got {len(idx_bytes)}/{len(val_bytes)}")
     idx = np.frombuffer(bytes(idx_bytes), "<u4")
@@ -432,7 +448,7 @@ def _read_foreign(doc: GltfDocument, sm: SceneMesh, mesh: Mesh) -> Library:
     n = counts[0]
     raw_names = (target_names(doc, sm, n) or _accessor_names(doc, prims[0])
                  or [f"target_{i}" for i in range(n)])
-    groups: dict[str, dict[int, tuple[int, np.ndarray, np.ndarray]]] = {}
+    groups: dict[str, dict[int, tuple[tuple[np.ndarray, np.ndarray], str]]] = {}
     order: list[str] = []
     declared: dict[str, int] = {}
     for t, raw in enumerate(raw_names):
@@ -443,20 +459,22 @@ def _read_foreign(doc: GltfDocument, sm: SceneMesh, mesh: Mesh) -> Library:
         if name not in declared:
             declared[name], groups[name] = s, {}
             order.append(name)
-        dense = dense_target(doc, sm, t, raw)
-        groups[name][j] = (t, dense, raw)
+        groups[name][j] = (sparse_target(doc, sm, t, raw), raw)
     library = Library(mesh.n_vertices, meta={"source": "gltf", "generator": doc.json["asset"].get("generator", "")})
     for name in order:
         s, parts = declared[name], groups[name]
         if sorted(parts) != list(range(1, s + 1)):
             raise doc.fail(f"motion {name!r}: targets {sorted(parts)} of {s} segments (expected 1..{s})")
-        inc = np.stack([parts[j][1] for j in range(1, s + 1)]).astype(np.float64)
+        idx = np.unique(np.concatenate([parts[j][0][0] for j in range(1, s + 1)]))  # the moving vertices
+        inc = np.zeros((s, idx.size, 3))
+        for j in range(1, s + 1):
+            rows, vals = parts[j][0]
+            inc[j - 1, np.searchsorted(idx, rows)] = vals
         samples = np.cumsum(inc, axis=0)
-        idx = np.flatnonzero((inc != 0).any(axis=(0, 2))).astype(np.int32)
-        raw0 = parts[1][2]
+        raw0 = parts[1][1]
         meta = {} if _BAD_CHARS.sub("_", parse_target_name(raw0)[0]) == parse_target_name(raw0)[0] else {
             "gltf_name": parse_target_name(raw0)[0]}
-        library.add(BasicMotion(name, idx, samples[:, idx].astype(np.float32), meta=meta))
+        library.add(BasicMotion(name, idx.astype(np.int32), samples.astype(np.float32), meta=meta))
     return library
 
 

@@ -272,9 +272,12 @@ def read_obj(path: Path, with_faces: bool = True) -> tuple[np.ndarray, np.ndarra
     """Positions (V,3) and fan-triangulated faces (F,3) exactly as the OBJ's ``v``/``f`` lines.
 
     with_faces : False reads positions only (blend-shape target files) and returns (V,3), (0,3)
+    A face index must name a vertex of the file: 1..V, or -1..-n for the n vertices read so far
+    (indices past the vertices read so far are checked once the file is read).
     """
     verts: list[list[float]] = []
     faces: list[tuple[int, int, int]] = []
+    ahead: list[tuple[int, str, int]] = []  # (line, token, index) of faces naming vertices not read yet
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
@@ -295,13 +298,22 @@ def read_obj(path: Path, with_faces: bool = True) -> tuple[np.ndarray, np.ndarra
                 except ValueError:
                     raise RigError(f"{path}:{lineno}: bad face index {tok!r}") from None
                 # OBJ indices are 1-based; negative ones count back from the last vertex so far.
-                idx.append(i - 1 if i > 0 else len(verts) + i)
+                k = i - 1 if i > 0 else len(verts) + i
+                if i == 0 or k < 0:
+                    raise RigError(f"{path}:{lineno}: face index {head} names no vertex (OBJ counts vertices from "
+                                   f"1, or back from -1; {len(verts)} vertices so far)")
+                if k >= len(verts):
+                    ahead.append((lineno, head, k))
+                idx.append(k)
             if len(idx) < 3:
                 raise RigError(f"{path}:{lineno}: a face needs at least 3 vertices, got {len(idx)}")
             for k in range(1, len(idx) - 1):
                 faces.append((idx[0], idx[k], idx[k + 1]))
     if not verts:
         raise RigError(f"{path}: no vertices ('v' lines) in the OBJ file")
+    for lineno, head, k in ahead:
+        if k >= len(verts):
+            raise RigError(f"{path}:{lineno}: face index {head} names no vertex (the file has {len(verts)} vertices)")
     if with_faces and not faces:
         raise RigError(f"{path}: the mesh has no faces ('f' lines)")
     return (np.asarray(verts, np.float64).astype(np.float32),
@@ -328,12 +340,33 @@ def _load_trimesh(path: Path, kind: str) -> Mesh:
         raise RigError(f"{path}: cannot parse {kind.upper()} file: {exc}") from exc
     verts = np.asarray(getattr(tm, "vertices", np.zeros((0, 3))))
     faces = np.asarray(getattr(tm, "faces", np.zeros((0, 3))))
+    if len(faces) == 0:  # a point cloud (element face 0, or none): trimesh may drop its vertices too
+        n_v, n_f = _ply_count(path, "vertex"), _ply_count(path, "face")
+        if n_f not in ("0", "no"):
+            raise RigError(f"{path}: cannot parse PLY file: its header promises {n_v} vertices and {n_f} faces, "
+                           f"{len(verts)} and 0 were read (a truncated file?)")
+        raise RigError(f"{path}: the PLY file has no faces ({n_v} vertices, {n_f} faces): "
+                       "a mesh of triangles or polygons is needed")
     colors = None
     vc = getattr(getattr(tm, "visual", None), "vertex_colors", None)
     if vc is not None and len(vc) == len(verts) and getattr(tm.visual, "kind", None) == "vertex":
         colors = np.asarray(vc, np.float32) / 255.0
         colors[:, :3] = srgb_to_linear(colors[:, :3])  # PLY's 8-bit colours are display (sRGB) values
     return Mesh(verts, faces, colors=colors, name=str(path))
+
+
+def _ply_count(path: Path, element: str) -> str:
+    """The count a PLY header gives an element ("element vertex 3"), for messages; "no" when absent."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096).split(b"end_header", 1)[0]
+    except OSError:
+        return "?"
+    for line in head.splitlines():
+        words = line.split()
+        if len(words) == 3 and words[0] == b"element" and words[1] == element.encode():
+            return words[2].decode(errors="replace")
+    return "no"
 
 
 def _load_gltf(path: Path, name: str | None = None) -> Mesh:

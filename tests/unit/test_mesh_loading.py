@@ -56,7 +56,7 @@ def test_obj_keeps_vertex_order_and_fan_triangulates(tmp_path):
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\n", r"the mesh has no faces"),
         ("# nothing\nf 1 2 3\n", r"no vertices \('v' lines\)"),
         ("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", r"vertex 1 is not finite"),
-        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", r"face 0 indexes vertex \[0, 1, 8\] but the mesh has 3 vertices"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", r":4: face index 9 names no vertex \(the file has 3 vertices\)"),
         ("v 0 0\nf 1 2 3\n", r":1: bad vertex line 'v 0 0'"),
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 x 3\n", r":4: bad face index 'x'"),
     ],
