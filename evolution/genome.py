@@ -136,10 +136,9 @@ class Genome:
 
     @classmethod
     def loads(cls, text: str) -> "Genome":
-        try:
-            return cls.from_json(json.loads(text))
-        except json.JSONDecodeError as exc:
-            raise EvolutionError(f"genome: not valid JSON: {exc}") from None
+        from runtime.limits import load_json
+
+        return cls.from_json(load_json(text, "genome", EvolutionError))
 
     def with_paths(self, paths) -> "Genome":
         return Genome(self.line, tuple(paths), self.samples)

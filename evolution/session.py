@@ -122,8 +122,16 @@ class Session:
         except sqlite3.DatabaseError as exc:
             self.close()
             raise EvolutionError(f"{self.path}: not a usable session database ({exc}); {_RECOVER}") from None
-        stored = self.meta()
-        if "version" in stored and int(stored["version"]) > SCHEMA_VERSION:
+        try:
+            stored = self.meta()
+        except EvolutionError:
+            self.close()
+            raise
+        version = stored.get("version", 0)
+        if not isinstance(version, int) or isinstance(version, bool):
+            self.close()
+            raise EvolutionError(f"{self.path}: the session schema version is {str(version)[:40]!r}, not a number")
+        if version > SCHEMA_VERSION:
             self.close()
             raise EvolutionError(f"{self.path}: session schema {stored['version']} is newer than this Mimesys")
         if meta:
@@ -190,13 +198,16 @@ class Session:
         return _Tx()
 
     def meta(self) -> dict:
-        return {k: json.loads(v) for k, v in self._db.execute("SELECT key, value FROM meta")}
+        return {k: _json(v, f"meta {str(k)[:40]!r}") for k, v in self._db.execute("SELECT key, value FROM meta")}
 
     def _live(self) -> tuple[int, list[int], list[int]] | None:
         row = self._db.execute(
             "SELECT id, population, descendants FROM actions WHERE undone = 0 ORDER BY id DESC LIMIT 1"
         ).fetchone()
-        return None if row is None else (row[0], json.loads(row[1]), json.loads(row[2]))
+        if row is None:
+            return None
+        return row[0], _json(row[1], f"action {row[0]}'s population", list), \
+            _json(row[2], f"action {row[0]}'s descendants", list)
 
     def _action(self, kind: str, params: dict, population: list[int], descendants: list[int]) -> int:
         cur = self._db.execute(
@@ -232,7 +243,9 @@ class Session:
         ).fetchone()
         if row is None:
             raise EvolutionError(f"{self.path}: no individual {ident} in this session")
-        return Individual(row[0], _load_genome(row[1]), tuple(json.loads(row[2])), row[3], json.loads(row[4]), row[5])
+        return Individual(row[0], _load_genome(row[1], f"individual {row[0]}'s genome"),
+                          tuple(_json(row[2], f"individual {row[0]}'s parents", list)), row[3],
+                          _json(row[4], f"individual {row[0]}'s params", dict), row[5])
 
     def count(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM individuals").fetchone()[0])
@@ -283,7 +296,7 @@ class Session:
                 if row is None:
                     raise EvolutionError(f"{self.path}: no run {_run} in this session")
                 self._db.execute("UPDATE runs SET individuals = ?, updated = ? WHERE key = ?",
-                                 (json.dumps(json.loads(row[0]) + ids), now, _run))
+                                 (json.dumps(_json(row[0], f"run {_run}'s individuals", list) + ids), now, _run))
         return ids
 
     def set_population(self, ids, *, kind: str = "population") -> int:
@@ -434,13 +447,14 @@ class Session:
     def run_individuals(self, key: dict) -> list[int]:
         """The ids the run `key` stored, in creation order ([] for a run it does not hold)."""
         row = self._db.execute("SELECT individuals FROM runs WHERE key = ?", (_key(key),)).fetchone()
-        return [] if row is None else [int(i) for i in json.loads(row[0])]
+        return [] if row is None else _json(row[0], f"run {_key(key)}'s individuals", list)
 
     def runs(self) -> list[dict]:
         """Every batch run: {"key", "params", "individuals", "result"} (dicts, ids in order)."""
         rows = self._db.execute("SELECT key, params, individuals, result FROM runs ORDER BY created, key")
-        return [{"key": json.loads(k), "params": json.loads(p), "individuals": json.loads(i),
-                 "result": None if r is None else json.loads(r)} for k, p, i, r in rows]
+        return [{"key": _json(k, "a run's key", dict), "params": _json(p, f"run {k}'s params", dict),
+                 "individuals": _json(i, f"run {k}'s individuals", list),
+                 "result": None if r is None else _json(r, f"run {k}'s result", dict)} for k, p, i, r in rows]
 
     def begin_run(self, key: dict, params: dict) -> list[int]:
         """Record that run `key` is (re)started with `params`; returns the ids it already stored."""
@@ -472,8 +486,26 @@ def _key(key: dict) -> str:
     return json.dumps(key, sort_keys=True, separators=(",", ":"))
 
 
+class _Stored(Exception):
+    """A stored JSON value that is not what the store writes (see _json); `_guarded` names the file."""
+
+
+def _json(text: object, what: str, kind: type | tuple = object):
+    """A JSON column's value: parsed (at most limits.MAX_NESTING deep) and of `kind`, else _Stored."""
+    from runtime.limits import load_json
+
+    if not isinstance(text, (str, bytes)):
+        raise _Stored(f"{what} is {type(text).__name__}, not JSON text")
+    value = load_json(text, what, _Stored)
+    if not isinstance(value, kind) or (kind is list and not all(isinstance(i, int) for i in value)):
+        raise _Stored(f"{what} is JSON {type(value).__name__}, expected {getattr(kind, '__name__', kind)}"
+                      + (" of ids" if kind is list else ""))
+    return value
+
+
 def _guarded(method):
-    """The method, with a sqlite3.DatabaseError turned into an EvolutionError naming the file."""
+    """The method, with a sqlite3.DatabaseError (or a stored value that is not JSON of the
+    store's shape) turned into an EvolutionError naming the file."""
 
     @functools.wraps(method)
     def call(self, *args, **kwargs):
@@ -482,6 +514,8 @@ def _guarded(method):
         except sqlite3.DatabaseError as exc:
             raise EvolutionError(f"{self.path}: the session file could not be read or written ({exc}); "
                                  f"{_RECOVER}") from None
+        except _Stored as exc:
+            raise EvolutionError(f"{self.path}: {exc}; {_RECOVER}") from None
 
     return call
 
@@ -496,11 +530,14 @@ for _name, _value in list(vars(Session).items()):
 del _name, _value
 
 
-def _load_genome(text: str):
+def _load_genome(text: str, what: str = "a stored genome"):
     """A stored genome: one line's, or a motion's over several lines (evolution.space)."""
     from .space import load_genome
 
-    return load_genome(text)
+    try:
+        return load_genome(text)
+    except EvolutionError as exc:
+        raise _Stored(f"{what}: {exc}") from None
 
 
 class RunRecorder:

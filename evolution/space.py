@@ -250,10 +250,9 @@ def _kernel_bytes(mat: Material) -> int:
 
 def load_genome(text: str) -> Genome | MotionGenome:
     """A stored genome: one line's (`Genome`) or a motion's (`MotionGenome`)."""
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise EvolutionError(f"genome: not valid JSON: {exc}") from None
+    from runtime.limits import load_json
+
+    d = load_json(text, "genome", EvolutionError)
     if isinstance(d, dict) and d.get("kind") == "motion":
         return MotionGenome.from_json(d)
     return Genome.from_json(d)

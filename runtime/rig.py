@@ -18,11 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import RigError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .limits import load_toml
 
 __all__ = ["Rig", "Line", "load_rig", "resolve_rig", "bundled_rig", "bundled_rigs", "cache_dir"]
 
@@ -168,14 +164,18 @@ def load_rig(spec: str | os.PathLike) -> Rig:
     if not toml_path.is_file():
         raise RigError(f"{directory}: no rig.toml in the rig directory")
     try:
-        raw = tomllib.loads(toml_path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise RigError(f"{toml_path}: not valid TOML: {exc}") from exc
+        text = toml_path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise RigError(f"{toml_path}: not valid TOML: {exc}") from None
+    raw = load_toml(text, str(toml_path), RigError)
     if "mesh" not in raw:
         raise RigError(f"{toml_path}: 'mesh' is required (the mesh file, relative to rig.toml)")
     mesh_path = _inside(directory, raw["mesh"], "mesh")
     library_path = _inside(directory, raw["library"], "library") if "library" in raw else None
     mapping_path = _inside(directory, raw["mapping"], "mapping") if "mapping" in raw else None
+    for table in ("material", "lines"):
+        if not isinstance(raw.get(table, {}), dict):
+            raise RigError(f"{toml_path}: [{table}] must be a table, got {raw[table]!r}")
     material = dict(MATERIAL_DEFAULTS)
     for key, value in (raw.get("material") or {}).items():
         if key not in MATERIAL_DEFAULTS:
@@ -196,7 +196,9 @@ def load_rig(spec: str | os.PathLike) -> Rig:
         lines[lname] = Line(lname, list(anchors), bool(spec_.get("closed", False)))
     symmetry = raw.get("symmetry")
     if symmetry is not None:
-        if not isinstance(symmetry, dict) or symmetry.get("axis") not in ("x", "y", "z"):
+        center = symmetry.get("center", 0.0) if isinstance(symmetry, dict) else None
+        if not isinstance(center, (int, float)) or isinstance(center, bool) \
+                or symmetry.get("axis") not in ("x", "y", "z"):
             raise RigError(f"{toml_path}: symmetry must be {{ axis = \"x\"|\"y\"|\"z\", center = 0.0 }}, got {symmetry!r}")
         symmetry = {"axis": symmetry["axis"], "center": float(symmetry.get("center", 0.0))}
     return Rig(

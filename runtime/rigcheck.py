@@ -2,14 +2,8 @@
 
 from __future__ import annotations
 
-import sys
-
 from .errors import MimesysError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .limits import load_toml
 
 
 def check_rig(spec) -> tuple[list[str], dict]:
@@ -57,9 +51,11 @@ def check_rig(spec) -> tuple[list[str], dict]:
         problems += _check_library(rig, mesh, info)
     if rig.mapping_path is not None and rig.mapping_path.is_file():
         try:
-            tomllib.loads(rig.mapping_path.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            load_toml(rig.mapping_path.read_text(encoding="utf-8"), str(rig.mapping_path))
+        except UnicodeDecodeError as exc:
             problems.append(f"{rig.mapping_path}: not valid TOML: {exc}")
+        except MimesysError as exc:
+            problems.append(str(exc))
     return problems, info
 
 

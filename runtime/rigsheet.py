@@ -11,17 +11,12 @@ atomically.
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from .errors import RigError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .limits import load_toml
 
 __all__ = ["sheet_entries", "render_sheet", "register", "cmd_rig_sheet"]
 
@@ -37,13 +32,15 @@ def sheet_entries(rig) -> list[tuple[str, dict[str, float]]]:
     path = rig.mapping_path
     if path is not None and Path(path).is_file():
         try:
-            raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raw = load_toml(Path(path).read_text(encoding="utf-8"), str(path), RigError)
+        except UnicodeDecodeError as exc:
             raise RigError(f"{path}: not valid TOML: {exc}") from exc
-        for e in raw.get("expression", []) or []:
+        expressions = raw.get("expression", []) or []
+        for e in expressions if isinstance(expressions, list) else []:
             if not isinstance(e, dict) or not isinstance(e.get("weights"), dict) or "name" not in e:
                 continue
-            weights = {k: float(v) for k, v in e["weights"].items() if k in library}
+            weights = {k: float(v) for k, v in e["weights"].items() if k in library
+                       and isinstance(v, (int, float)) and not isinstance(v, bool)}
             entries.append((f"[{e['name']}]", weights))
     return entries
 

@@ -139,6 +139,8 @@ def load_script(path: str | Path) -> list[Event]:
             obj = json.loads(stripped)
         except json.JSONDecodeError as exc:
             raise EvolutionError(f"{where}: not a JSON object: {exc.msg} (column {exc.colno})") from None
+        except RecursionError:
+            raise EvolutionError(f"{where}: the JSON is nested too deeply to parse") from None
         if not isinstance(obj, dict):
             raise EvolutionError(f"{where}: expected a JSON object such as {{\"click\": \"op.random\"}}, got {stripped[:60]!r}")
         kinds = [k for k in obj if k in KINDS]

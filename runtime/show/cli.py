@@ -91,9 +91,10 @@ def mapping_path(rig, path: str | None) -> str:
 
 def load_show_mapping(rig, path: str | None, inputs: dict[str, str], profile: str | None = None):
     """The mapping for `rig` (its own, or `path`), with `inputs` overriding its [devices]."""
+    from .mapping import read_mapping_text
+
     source = mapping_path(rig, path)
-    with open(source, encoding="utf-8") as fh:
-        return mapping_loader(rig, source, inputs, profile)(fh.read())
+    return mapping_loader(rig, source, inputs, profile)(read_mapping_text(source))
 
 
 def mapping_loader(rig, path: str, inputs: dict[str, str], profile: str | None = None):

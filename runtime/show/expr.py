@@ -30,7 +30,10 @@ __all__ = ["ExprError", "Num", "Chan", "Neg", "Bin", "Call", "Node", "FUNCTIONS"
            "channels_of", "to_text", "MAX_DEPTH", "MAX_LENGTH"]
 
 MAX_DEPTH = 64
-"""Deepest nesting of parentheses, calls and unary signs (a guard against stack exhaustion)."""
+"""Deepest nesting of parentheses, calls and unary signs while parsing, and the greatest height
+of the tree (operators, calls and signs above a number or channel): a chain ``a+b+c+…`` parses
+without recursion but is a tree one level deeper per term, which every walker after the
+parser (the compiler, `to_text`) recurses through. A guard against stack exhaustion."""
 MAX_LENGTH = 4096
 """Longest expression text accepted (characters)."""
 
@@ -335,7 +338,37 @@ def parse_expr(text: str) -> Node:
         if kind == "op" and value == ",":
             raise ExprError(pos, "',' outside a function call (one expression only)")
         raise ExprError(pos, f"expected an operator (+ - * /) or the end, found {_describe(kind, value)}")
+    _check_height(node)
     return node
+
+
+def _children(n: Node) -> tuple:
+    if isinstance(n, Neg):
+        return (n.x,)
+    if isinstance(n, Bin):
+        return (n.a, n.b)
+    if isinstance(n, Call):
+        return n.args
+    return ()
+
+
+def _check_height(root: Node) -> None:
+    """ExprError at the first node more than MAX_DEPTH levels above the leaves (without recursion)."""
+    height: dict[int, int] = {}
+    stack = [(root, False)]
+    while stack:
+        n, visited = stack.pop()
+        kids = _children(n)
+        if not visited:
+            stack.append((n, True))
+            stack.extend((k, False) for k in kids)
+            continue
+        h = 1 + max(height[id(k)] for k in kids) if kids else 0
+        if h > MAX_DEPTH:
+            raise ExprError(n.pos, f"expression nested too deeply: more than {MAX_DEPTH} levels of operators, "
+                                   "calls and signs (a chain a+b+c+... is a level per term: group it, "
+                                   "(a+b+c)+(d+e+f) is 3 levels)")
+        height[id(n)] = h
 
 
 def channels_of(node: Node) -> list[Chan]:

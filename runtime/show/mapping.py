@@ -200,8 +200,10 @@ class _Parse:
 
 
 def _toml(text: str, source: str) -> dict:
+    from ..limits import check_nesting
+
     try:
-        return tomllib.loads(text)
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         msg = str(exc)
         m = re.search(r"\(at line (\d+), column (\d+)\)$", msg)
@@ -215,6 +217,11 @@ def _toml(text: str, source: str) -> dict:
         raise MappingError(source, [(line, col, f"{msg} (expected valid TOML)")]) from None
     except RecursionError:
         raise MappingError(source, [(1, 1, "TOML nested too deeply")]) from None
+    try:
+        check_nesting(raw, "the TOML")
+    except MimesysError as exc:
+        raise MappingError(source, [(1, 1, str(exc))]) from None
+    return raw
 
 
 def parse_mapping(text: str, motion_names: Sequence[str], *, source: str = "<string>",
@@ -276,16 +283,22 @@ def load_mapping(path, motion_names: Sequence[str], *, aliases: MappingT[str, st
                  clamps: Sequence[tuple[float, float]] | None = None) -> "Mapping":
     """Read and parse a mapping file (see `parse_mapping`)."""
     source = os.fspath(path)
+    return parse_mapping(read_mapping_text(source), motion_names, source=source, aliases=aliases, clamps=clamps)
+
+
+def read_mapping_text(path) -> str:
+    """A mapping file's text; MappingError naming it when it cannot be read or is not UTF-8."""
+    source = os.fspath(path)
     try:
-        data = open(source, "rb").read()
+        with open(source, "rb") as fh:
+            data = fh.read()
     except OSError as exc:
         raise MappingError(source, [(None, None, f"cannot read the mapping: {exc.strerror or exc}")]) from None
     try:
-        text = data.decode("utf-8-sig")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = data[:exc.start].count(b"\n") + 1
         raise MappingError(source, [(line, 1, "not UTF-8 text (expected a TOML file)")]) from None
-    return parse_mapping(text, motion_names, source=source, aliases=aliases, clamps=clamps)
 
 
 def _default_clamp(clamps, i: int) -> tuple[float, float]:
