@@ -1,43 +1,30 @@
 """Commands: ``mimesys devices``, ``record``, ``take info|import|export``, ``replay``, ``bench ingest``.
 
-Each command catches the devices package's own errors (and OSError) and turns
-them into one line on stderr and exit status 2. `record` also waits briefly for
-each input's first connect: an input that can never open (see DeviceFailed)
-is that one line and status 2, and no take is left behind.
+Each command raises the devices package's own errors (DeviceError) naming the
+file or device at fault; the CLI's top-level handler (``runtime.cli.main``) makes
+each one line on stderr and exit status 2. `record` also waits briefly for each
+input's first connect: an input that can never open (see DeviceFailed) is that
+one line and status 2, and no take is left behind.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import os
 import signal
 import sys
 import threading
 import time
-from typing import Callable
 
 from .errors import DeviceError
-
-
-def _guarded(name: str, fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
-    @functools.wraps(fn)
-    def run(args: argparse.Namespace) -> int:
-        try:
-            return fn(args)
-        except (DeviceError, OSError) as exc:
-            print(f"mimesys {name}: error: {exc}", file=sys.stderr)
-            return 2
-
-    return run
 
 
 def register(sub) -> None:
     p = sub.add_parser("devices", help="discoverable HID, serial and MIDI devices")
     p.add_argument("--channels", metavar="URL", help="list the channel names a device URL produces")
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.set_defaults(func=_guarded("devices", cmd_devices))
+    p.set_defaults(func=cmd_devices)
 
     p = sub.add_parser("record", help="record device inputs into an MCAP take")
     p.add_argument("--input", action="append", required=True, metavar="ALIAS=URL", help="a device (repeatable)")
@@ -46,7 +33,7 @@ def register(sub) -> None:
     p.add_argument("--flush", type=float, default=1.0, metavar="S", help="flush+fsync interval (s)")
     p.add_argument("--compression", choices=("zstd", "none"), default="zstd")
     p.add_argument("--quiet", action="store_true", help="no live line of counts")
-    p.set_defaults(func=_guarded("record", cmd_record))
+    p.set_defaults(func=cmd_record)
 
     p = sub.add_parser("take", help="inspect recorded takes")
     take_sub = p.add_subparsers(dest="take_command", metavar="SUBCOMMAND")
@@ -54,24 +41,24 @@ def register(sub) -> None:
     info = take_sub.add_parser("info", help="devices, channels, counts, duration, rates of a take")
     info.add_argument("take", metavar="TAKE.mcap")
     info.add_argument("--json", action="store_true")
-    info.set_defaults(func=_guarded("take info", cmd_take_info))
+    info.set_defaults(func=cmd_take_info)
     from .livelinkcsv import register as register_livelink_csv
 
-    register_livelink_csv(take_sub, _guarded)  # take import FILE.csv, take export --format livelink-csv
+    register_livelink_csv(take_sub)  # take import FILE.csv, take export --format livelink-csv
 
     p = sub.add_parser("replay", help="replay a take: print it, or re-send it over OSC/VMC")
     p.add_argument("take", metavar="TAKE.mcap")
     p.add_argument("--to", metavar="URL", help="osc://HOST:PORT or vmc://HOST:PORT")
     p.add_argument("--speed", type=float, default=1.0, help="time factor (0: as fast as possible)")
     p.add_argument("--loop", action="store_true")
-    p.set_defaults(func=_guarded("replay", cmd_replay))
+    p.set_defaults(func=cmd_replay)
 
 
 def register_bench(bench_sub) -> None:
     p = bench_sub.add_parser("ingest", help="OSC/VMC ingest rate and loss, decoder throughput")
     p.add_argument("--json", action="store_true")
     p.add_argument("--messages", type=int, default=20000, help="messages per burst")
-    p.set_defaults(func=_guarded("bench ingest", cmd_bench_ingest))
+    p.set_defaults(func=cmd_bench_ingest)
 
     if "soak" in bench_sub.choices:  # the show's soak (runtime.show.cli) runs these devices into a whole show
         return
@@ -82,7 +69,7 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--fps", type=float, default=60.0, help="the frame loop's rate")
     p.add_argument("--take", metavar="TAKE.mcap", help="keep the recorded take here")
     p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_guarded("bench soak", cmd_bench_soak))
+    p.set_defaults(func=cmd_bench_soak)
 
 
 # -- devices ------------------------------------------------------------------

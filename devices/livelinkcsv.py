@@ -153,13 +153,34 @@ def _detect_fps(stamps: list[tuple[int, float]]) -> int | None:
     return rate if rate > 0 else None  # rows with FF at or above it are reported one by one
 
 
+class _CsvRows:
+    """A csv.reader whose csv.Error (a field over csv's 131072-character limit, a NUL) is a
+    DeviceError naming the file and line."""
+
+    def __init__(self, path: str, reader) -> None:
+        self.path, self.reader = path, reader
+
+    @property
+    def line_num(self) -> int:
+        return self.reader.line_num
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> list:
+        try:
+            return next(self.reader)
+        except csv.Error as exc:
+            raise DeviceError(f"{self.path}:{self.reader.line_num}: not a Live Link Face CSV: {exc}") from None
+
+
 def read_csv(path: str, fps: float | None = None) -> CsvTake:
     """Read a Live Link Face CSV (see the module docstring). Raises DeviceError if it is not one."""
     try:
         text = Path(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DeviceError(f"{path}: not a Live Link Face CSV (not UTF-8 text: {exc.reason})") from None
-    reader = csv.reader(io.StringIO(text))
+    reader = _CsvRows(path, csv.reader(io.StringIO(text)))
     header, head_line = None, 0
     for row in reader:
         if any(cell.strip() for cell in row):
@@ -365,7 +386,11 @@ def export_csv(take_path: str, out: str, *, device: str | None = None, fps: floa
         else:
             rows.append((t, dict(state)))
     times = [t for t, _ in rows]
+    if times[-1] - times[0] > 86400:  # one per row period of the gaps: bounded by the span
+        raise DeviceError(f"take {take_path}: device {alias!r} spans {times[-1] - times[0]:.4g} s, more than the "
+                          "24 h a Live Link Face timecode can hold")
     period = statistics.median(b - a for a, b in zip(times, times[1:])) if len(times) > 1 else None
+    step = max(period, float(1 / rate)) if period else None  # count-0 rows closer than a frame share a timecode
     try:
         stale = float(opts["stale"]) if "stale" in opts else stale_time(period)
     except ValueError:
@@ -375,8 +400,8 @@ def export_csv(take_path: str, out: str, *, device: str | None = None, fps: floa
     for k, (t, values) in enumerate(rows):
         if k and period and t - rows[k - 1][0] > stale:
             j = 1
-            while rows[k - 1][0] + j * period < t - period / 2:
-                lines.append(f"{timecode(rows[k - 1][0] + j * period, rate)},0")
+            while rows[k - 1][0] + j * step < t - step / 2:
+                lines.append(f"{timecode(rows[k - 1][0] + j * step, rate)},0")
                 lost += 1
                 j += 1
         cells = [format_f32(values.get(name, 0.0)) for name in CHANNELS]
@@ -394,7 +419,7 @@ def export_csv(take_path: str, out: str, *, device: str | None = None, fps: floa
 
 
 # -- commands -----------------------------------------------------------------
-def register(take_sub, guarded) -> None:
+def register(take_sub) -> None:
     """Add ``take import`` and ``take export`` to the ``take`` subcommands."""
     p = take_sub.add_parser("import", help="convert a Live Link Face CSV take into an MCAP take")
     p.add_argument("csv", metavar="FILE.csv")
@@ -403,7 +428,7 @@ def register(take_sub, guarded) -> None:
     p.add_argument("--stale", type=float, metavar="S",
                    help="seconds without a row before a replay calls the face lost (default: 2.5 row periods)")
     p.add_argument("--alias", default="face", help="the take's device alias (default: face)")
-    p.set_defaults(func=guarded("take import", cmd_import))
+    p.set_defaults(func=cmd_import)
 
     p = take_sub.add_parser("export", help="write a take's face device as a Live Link Face CSV")
     p.add_argument("take", metavar="TAKE.mcap")
@@ -411,7 +436,7 @@ def register(take_sub, guarded) -> None:
     p.add_argument("-o", "--output", required=True, metavar="FILE.csv")
     p.add_argument("--device", metavar="ALIAS", help="the face device (default: the one with ARKit channels)")
     p.add_argument("--fps", type=float, help="timecode frame rate (default: the take's, else 60)")
-    p.set_defaults(func=guarded("take export", cmd_export))
+    p.set_defaults(func=cmd_export)
 
 
 def cmd_import(args) -> int:

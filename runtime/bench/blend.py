@@ -196,6 +196,12 @@ def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
 def run(quick: bool = False, rig: str | None = "frog", reps: int = 40) -> dict:
     from ..render import HeadlessContext
 
+    loaded = None
+    if rig:  # read first: a bad rig fails before the synthetic cases run
+        from ..rig import load_rig
+
+        r = load_rig(rig)
+        loaded = (r.name, r.mesh, r.library)
     hc = HeadlessContext((1280, 720))
     cases = []
     for v, k, s in CASES_QUICK if quick else CASES_FULL:
@@ -208,12 +214,10 @@ def run(quick: bool = False, rig: str | None = "frog", reps: int = 40) -> dict:
             cases.append(r)
         del lib
         gc.collect()
-    if rig:
-        from ..rig import load_rig
-
-        r = load_rig(rig)
+    if loaded:
+        name, mesh, library = loaded
         for active in (1.0, 0.15):
-            cases.append(bench_case(f"rig {r.name}", r.mesh, r.library, active, hc, reps=reps))
+            cases.append(bench_case(f"rig {name}", mesh, library, active, hc, reps=reps))
     return {"benchmark": "blend", "renderer": str(hc.ctx.info.get("GL_RENDERER")), "cases": cases}
 
 

@@ -128,7 +128,7 @@ def test_corrupt_library(tmp_path, obj_set, cut):
     for action in ("info", "check"):
         r = mimesys("library", action, bad)
         assert r.returncode == 2, (action, r.stdout, r.stderr)
-        assert f"mimesys library: error: {bad}:" in r.stderr and "Traceback" not in r.stderr
+        assert f"mimesys library {action}: error: {bad}:" in r.stderr and "Traceback" not in r.stderr
     expected = {"truncated": "truncated GLB", "magic": "not a GLB file", "text": "not a GLB file"}[cut]
     assert expected in r.stderr
 
