@@ -12,12 +12,22 @@ Device channels (schema ``mimesys.Samples``) become `Take.devices` and
 host's monotonic ns), batches and samples alike, so a replay on one clock can
 interleave samples and frames. `Take.monotonic_offset_ns` turns a log time back
 into the recording host's monotonic time.
+
+Reading is bounded by the file (`read_take`): a chunk may declare at most `MAX_CHUNK`
+inflated bytes and inflates no further than it declares, and all chunks together at most
+`MAX_INFLATE_RATIO` times the file (at least `MIN_INFLATE`): a 33 KB file of zstd
+run-length blocks cannot make the reader inflate and parse a gigabyte. A record whose
+framing is sound (its CRC matches) but whose content is not a take's (a batch that is
+not JSON, JSON nested without end, values that are not numbers) is a `TakeError` naming
+the file, the topic and the log time; only a cut or damaged tail ends the walk early.
 """
 
 from __future__ import annotations
 
+import io
 import json
-from dataclasses import dataclass, field
+import os
+from dataclasses import dataclass, field, replace
 
 from .base import Sample
 from .errors import DeviceError, require
@@ -25,6 +35,17 @@ from .errors import DeviceError, require
 MAGIC = b"\x89MCAP0\r\n"
 SAMPLES_SCHEMA = "mimesys.Samples"
 TAKE_METADATA = "mimesys.take"
+MAX_CHUNK = 64 * 2**20
+"""Inflated bytes one chunk may declare (our recorder writes 1 MiB chunks)."""
+MIN_INFLATE = 64 * 2**20
+MAX_INFLATE_RATIO = 100
+"""All chunks of a take inflate to at most max(MIN_INFLATE, MAX_INFLATE_RATIO x the file's
+size); takes of samples compress about 10 times, the most repetitive well under 100."""
+
+
+class TakeError(DeviceError):
+    """A take whose records are intact but whose content is not a take's, or would inflate
+    beyond the bounds above."""
 
 
 @dataclass
@@ -64,21 +85,93 @@ class Take:
         return [(b.alias, s) for b in self.batches if alias in (None, b.alias) for s in b.samples]
 
 
-def _samples(data: bytes, log_ns: int) -> list:
-    msg = json.loads(data)
+def _number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _samples(data: bytes, log_ns: int, where: str) -> list:
+    """The Samples of one batch message; TakeError naming `where` for anything else."""
+    try:
+        msg = json.loads(data)
+    except RecursionError:
+        raise TakeError(f"{where} is nested too deeply to parse") from None
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+        raise TakeError(f"{where} is not valid JSON ({exc})") from None
+    items = msg.get("samples") if isinstance(msg, dict) else None
+    if not isinstance(items, list):
+        raise TakeError(f"{where} is not a batch of samples (expected {{\"samples\": [...]}})")
     out = []
-    for item in msg["samples"]:
-        v = item["value"]
-        out.append(Sample(item["channel"], tuple(v) if isinstance(v, list) else v, log_ns,
-                          item.get("device_time")))
+    for item in items:
+        if not isinstance(item, dict):
+            raise TakeError(f"{where}: a sample is {type(item).__name__}, expected an object")
+        channel, v, device_time = item.get("channel"), item.get("value"), item.get("device_time")
+        if isinstance(v, list) and all(_number(x) for x in v):
+            v = tuple(v)
+        elif not _number(v):
+            raise TakeError(f"{where}: sample {channel!r} has value {repr(v)[:40]}, expected a number or a list "
+                            "of numbers")
+        if not isinstance(channel, str) or (device_time is not None and not _number(device_time)):
+            raise TakeError(f"{where}: a sample has channel {repr(channel)[:40]} and device_time "
+                            f"{repr(device_time)[:40]}, expected a name and seconds")
+        out.append(Sample(channel, v, log_ns, device_time))
     return out
 
 
+def _records(f, path: str):
+    """The records of an open MCAP file, chunks inflated within the bounds of the module docstring."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    size = os.fstat(f.fileno()).st_size
+    budget = max(MIN_INFLATE, MAX_INFLATE_RATIO * size)
+    inflated = 0
+    for rec in StreamReader(f, emit_chunks=True, validate_crcs=True, record_size_limit=size).records:
+        if not isinstance(rec, Chunk):
+            yield rec
+            continue
+        where = f"{path}: the chunk of messages logged from {rec.message_start_time} ns"
+        if rec.uncompressed_size > MAX_CHUNK:
+            raise TakeError(f"{where} says it inflates to {rec.uncompressed_size} bytes, more than the "
+                            f"{MAX_CHUNK >> 20} MiB a take's chunk may hold ({len(rec.data)} bytes in the file)")
+        inflated += rec.uncompressed_size
+        if inflated > budget:
+            raise TakeError(f"{where}: the chunks so far inflate to {inflated} bytes, more than "
+                            f"{MAX_INFLATE_RATIO} times the file's {size} bytes")
+        data = _inflate(rec, where)
+        yield from breakup_chunk(replace(rec, compression="", data=data), validate_crc=True)
+
+
+def _inflate(chunk, where: str) -> bytes:
+    """A chunk's records, inflated to no more than the size it declares."""
+    limit = chunk.uncompressed_size
+    if chunk.compression == "":
+        data = chunk.data
+    elif chunk.compression == "zstd":
+        zstandard = require("zstandard", "zstandard", "record", "reading zstd-compressed takes")
+        try:
+            with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as r:
+                data = r.read(limit + 1)
+        except zstandard.ZstdError as exc:
+            raise TakeError(f"{where} does not inflate: {exc}") from None
+    elif chunk.compression == "lz4":
+        lz4 = require("lz4.frame", "lz4", "record", "reading lz4-compressed takes")
+        try:
+            data = lz4.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
+        except RuntimeError as exc:
+            raise TakeError(f"{where} does not inflate: {exc}") from None
+    else:
+        raise TakeError(f"{where} is compressed with {chunk.compression!r} (expected zstd, lz4 or none)")
+    if len(data) != limit:
+        raise TakeError(f"{where} inflates to {'more than ' if len(data) > limit else ''}{len(data)} bytes, "
+                        f"it says {limit}")
+    return data
+
+
 def read_take(path: str) -> Take:
-    """Read a take (finished or not). Raises DeviceError when the file is not an MCAP take."""
+    """Read a take (finished or not). Raises DeviceError when the file is not an MCAP take, and
+    TakeError when its records hold what no take holds (see the module docstring)."""
     require("mcap.reader", "mcap", "record", "reading takes")
     from mcap.records import Channel, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
 
     take = Take(path)
     try:
@@ -86,18 +179,20 @@ def read_take(path: str) -> Take:
     except OSError as exc:
         raise DeviceError(f"cannot read take {path}: {exc}") from exc
     with f:
-        if f.read(len(MAGIC)) != MAGIC:
-            raise DeviceError(f"{path} is not an MCAP take (bad magic)")
+        head = f.read(len(MAGIC))
+        if head != MAGIC:
+            raise DeviceError(f"{path} is not an MCAP take ({'an empty file' if not head else 'bad magic'})")
         f.seek(0)
         batches: list = []
         schemas: dict = {}
         channels: dict = {}  # channel id -> (topic, is a device)
         try:
-            for rec in StreamReader(f, validate_crcs=True).records:
+            for rec in _records(f, path):
                 if isinstance(rec, Message):
                     topic, device = channels[rec.channel_id]
                     if device:
-                        batches.append(Batch(rec.log_time, topic, _samples(rec.data, rec.log_time)))
+                        where = f"{path}: the {topic} batch logged at {rec.log_time} ns"
+                        batches.append(Batch(rec.log_time, topic, _samples(rec.data, rec.log_time, where)))
                     else:
                         take.topics[topic].append((rec.log_time, bytes(rec.data)))
                 elif isinstance(rec, Channel):
@@ -114,6 +209,8 @@ def read_take(path: str) -> Take:
                 elif isinstance(rec, Metadata):
                     take.metadata[rec.name] = dict(rec.metadata)
             take.complete = True
+        except TakeError:
+            raise
         except Exception as exc:  # a truncated tail: keep what was read, say what stopped us
             take.error = f"{type(exc).__name__}: {exc}"
     # stable sorts: equal times keep file order (device threads wrote them in that order)
@@ -123,6 +220,12 @@ def read_take(path: str) -> Take:
         msgs.sort(key=lambda m: m[0])
     if not take.complete and not batches and not take.devices and not take.topics:
         raise DeviceError(f"take {path} holds no readable records ({take.error})")
+    offset = take.metadata.get(TAKE_METADATA, {}).get("monotonic_offset_ns")
+    try:
+        int(offset if offset is not None else 0)
+    except ValueError:
+        raise TakeError(f"{path}: the {TAKE_METADATA} metadata's monotonic_offset_ns is {offset[:40]!r}, "
+                        "expected a whole number of ns") from None
     return take
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MimesysError
+from .limits import check_span
 from .motion import Library
 
 __all__ = ["Timeline", "read_timeline", "TimelineError"]
@@ -80,8 +81,8 @@ def read_timeline(path: str | os.PathLike) -> Timeline:
                     rows.append((reader.line_num, row))
     except UnicodeDecodeError as exc:
         raise TimelineError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start}); save it as CSV UTF-8") from None
-    except csv.Error as exc:
-        raise TimelineError(f"{p}: not CSV: {exc}") from None
+    except csv.Error as exc:  # e.g. a field longer than csv's limit of 131072 characters
+        raise TimelineError(f"{p}:{reader.line_num}: not CSV: {exc}") from None
     if not rows:
         raise TimelineError(f"{p}: empty timeline (expected a header 'time,MOTION,...' and rows)")
     head_line, first = rows[0]
@@ -116,4 +117,5 @@ def read_timeline(path: str | os.PathLike) -> Timeline:
         i = int(np.flatnonzero(np.diff(arr[:, 0]) <= 0)[0]) + 1
         raise TimelineError(f"{p}:{lines[i]}: time must increase strictly from row to row "
                             f"({arr[i, 0]:g} s after {arr[i - 1, 0]:g} s on line {lines[i - 1]})")
+    check_span(float(arr[-1, 0]), f"{p}: the timeline", TimelineError)  # frames 0 .. last time · fps
     return Timeline(times=arr[:, 0], names=header[1:], values=arr[:, 1:], source=str(p))

@@ -10,7 +10,9 @@ archive plus every member but the first, and that is checked before the first
 frame: a request the disk cannot hold fails at once with one line.
 
 The archive is written as ``NAME.partial`` and renamed on ``close()`` (a file with
-its final name is complete); ``abort()`` removes what was written.
+its final name is complete); ``abort()`` removes what was written. A write that fails
+anyway (the disk filled meanwhile, a file-size limit) removes what was written and is an
+OutputError naming the archive.
 """
 
 from __future__ import annotations
@@ -46,17 +48,19 @@ class FrameArrays:
         self.frame_bytes = {k: int(np.prod(s)) * self.dtype.itemsize for k, s in self.shapes.items()}
         self.written = 0
         self._check_space()
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._partial = self.path.with_name(self.path.name + ".partial")
         self._temps = {k: self.path.with_name(f"{self.path.name}.{k}.partial") for k in self.names[1:]}
-        self._zip = zipfile.ZipFile(self._partial, "w", compression=zipfile.ZIP_STORED, allowZip64=True)
         try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._zip = zipfile.ZipFile(self._partial, "w", compression=zipfile.ZIP_STORED, allowZip64=True)
             self._first = self._zip.open(f"{self.names[0]}.npy", "w", force_zip64=True)
             self._header(self._first, self.names[0])
             self._files = {}
             for k, p in self._temps.items():
                 self._files[k] = open(p, "wb")
                 self._header(self._files[k], k)
+        except OSError as exc:
+            raise self._failed(exc) from None
         except BaseException:
             self.abort()
             raise
@@ -88,8 +92,17 @@ class FrameArrays:
             a = np.ascontiguousarray(a, self.dtype)
             if a.shape != self.shapes[k]:
                 raise ValueError(f"{k}: expected shape {self.shapes[k]}, got {a.shape}")
-            (self._first if k == self.names[0] else self._files[k]).write(memoryview(a).cast("B"))
+            try:
+                (self._first if k == self.names[0] else self._files[k]).write(memoryview(a).cast("B"))
+            except OSError as exc:
+                raise self._failed(exc) from None
         self.written += 1
+
+    def _failed(self, exc: OSError) -> OutputError:
+        """Drop what was written; the error naming the archive and what the system said."""
+        self.abort()
+        return OutputError(f"{self.path}: cannot write: {exc.strerror or exc} (after {self.written} of "
+                           f"{self.n_frames} frames; nothing is left behind)")
 
     def close(self) -> Path:
         """Finish the archive (the frame count must match) and give it its final name."""
@@ -105,6 +118,8 @@ class FrameArrays:
                 os.unlink(self._temps[k])  # before the next copy: the disk holds one spare member at most
             self._zip.close()
             os.replace(self._partial, self.path)
+        except OSError as exc:
+            raise self._failed(exc) from None
         except BaseException:
             self.abort()
             raise

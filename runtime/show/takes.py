@@ -17,6 +17,11 @@ time, so it sees exactly the samples the live frame saw (the live store stamps
 samples under its lock, see `devices.base.ChannelStore`). A take without
 frames (from ``mimesys record``) is sampled at t = i / fps from its first
 sample. Nothing depends on the wall clock: two replays give identical bytes.
+
+Reading checks what the show wrote (`read_show_take`): both topics' messages must be
+JSON of the schemas below (at most `limits.MAX_NESTING` deep), the fps one a render can
+use, and a span to sample at most `limits.MAX_SPAN_S`; anything else is a
+`ShowTakeError` naming the take, the topic and the log time.
 """
 
 from __future__ import annotations
@@ -27,6 +32,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from devices.base import ChannelStore
+
+from ..errors import MimesysError
+from ..limits import check_span, load_json
 
 WEIGHTS_TOPIC = "/mimesys/weights"
 SHOW_TOPIC = "/mimesys/show"
@@ -65,6 +73,13 @@ SHOW_SCHEMA = {
 }
 
 
+MIN_FPS, MAX_FPS = 0.01, 1000.0  # as `render --fps`
+
+
+class ShowTakeError(MimesysError):
+    """A take whose show topics (/mimesys/show, /mimesys/weights) do not hold what a show writes."""
+
+
 def encode_frame(index: int, t: float, names: list[str], weights: np.ndarray, lost=()) -> bytes:
     """One ``/mimesys/weights`` message. Floats are written with repr precision (exact float64)."""
     msg = {"frame": int(index), "t": float(t), "weights": dict(zip(names, map(float, weights)))}
@@ -89,15 +104,58 @@ class ShowTake:
 
 
 def read_show_take(path: str) -> ShowTake:
+    """A take and its show topics, checked (ShowTakeError naming the message at fault)."""
     from devices.take import read_take
 
     take = read_take(path)
     topics = take.topics
-    shows = sorted(topics.get(SHOW_TOPIC, []), key=lambda m: m[0])
-    info = json.loads(shows[0][1]) if shows else {}
+    shows = [(t, _show_info(d, f"{path}: the {SHOW_TOPIC} message logged at {t} ns"))
+             for t, d in sorted(topics.get(SHOW_TOPIC, []), key=lambda m: m[0])]
     recorded = sorted(topics.get(WEIGHTS_TOPIC, []), key=lambda m: m[0])
-    return ShowTake(take, info, [t for t, _ in recorded], [json.loads(d) for _, d in recorded],
-                    [(t, json.loads(d)) for t, d in shows[1:]])
+    frames = [_frame(d, f"{path}: the {WEIGHTS_TOPIC} frame logged at {t} ns") for t, d in recorded]
+    return ShowTake(take, shows[0][1] if shows else {}, [t for t, _ in recorded], frames, shows[1:])
+
+
+def _number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _names(value: object, of: str) -> bool:
+    """`value` is a JSON object of names to values that pass `of` ("str", "number", "number|null")."""
+    ok = {"str": lambda x: isinstance(x, str), "number": _number,
+          "number|null": lambda x: x is None or _number(x)}[of]
+    return isinstance(value, dict) and all(ok(x) for x in value.values())
+
+
+def _show_info(data: bytes, where: str) -> dict:
+    """One /mimesys/show message, checked against SHOW_SCHEMA's fields (those a replay reads)."""
+    info = load_json(data, where, ShowTakeError)
+    if not isinstance(info, dict):
+        raise ShowTakeError(f"{where} is not a JSON object")
+    fps = info.get("fps")
+    if fps is not None and not (_number(fps) and MIN_FPS <= fps <= MAX_FPS):
+        raise ShowTakeError(f"{where} has fps {repr(fps)[:40]}, expected {MIN_FPS:g} to {MAX_FPS:g} frames per second")
+    checks = {"motions": lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v),
+              "devices": lambda v: _names(v, "str"), "stale_after": lambda v: _names(v, "number|null"),
+              "mapping": lambda v: isinstance(v, str), "mapping_source": lambda v: isinstance(v, str),
+              "mirror": lambda v: isinstance(v, bool), "profile": lambda v: isinstance(v, str)}
+    for key, ok in checks.items():
+        if info.get(key) is not None and not ok(info[key]):
+            raise ShowTakeError(f"{where}: {key} is {repr(info[key])[:60]}, not what {SHOW_SCHEMA_NAME} says")
+    return info
+
+
+def _frame(data: bytes, where: str) -> dict:
+    """One /mimesys/weights message: {"weights": {name: number}, "lost": [alias, ...]?, ...}."""
+    frame = load_json(data, where, ShowTakeError)
+    if not isinstance(frame, dict) or not _names(frame.get("weights"), "number"):
+        weights = frame.get("weights") if isinstance(frame, dict) else frame
+        raise ShowTakeError(f"{where}: weights are {repr(weights)[:60]}, expected an object of motion names "
+                            "to numbers")
+    lost = frame.get("lost", [])
+    if not isinstance(lost, list) or not all(isinstance(a, str) for a in lost):
+        raise ShowTakeError(f"{where}: lost is {repr(lost)[:60]}, expected a list of device aliases")
+    return frame
 
 
 def frame_times(st: ShowTake, fps: float | None) -> tuple[list[int], float]:
@@ -106,13 +164,16 @@ def frame_times(st: ShowTake, fps: float | None) -> tuple[list[int], float]:
     if st.has_frames and fps is None:
         return list(st.frame_ns), rate
     batches = st.take.batches
-    if not batches:
-        return [], rate
-    t0, t1 = batches[0].log_ns, batches[-1].log_ns
     if st.has_frames:  # a new frame rate over a show's take: resample its span
         t0, t1 = st.frame_ns[0], st.frame_ns[-1]
+    elif batches:
+        t0, t1 = batches[0].log_ns, batches[-1].log_ns
+    else:
+        return [], rate
     from fractions import Fraction
 
+    check_span((t1 - t0) / 1e9, f"{st.take.path}: the take" + (" (its recorded frames)" if st.has_frames else ""),
+               ShowTakeError)
     step = Fraction(10**9) / Fraction(rate).limit_denominator(1001)  # ns per frame, exact
     n = int((t1 - t0) / step) + 1
     return [t0 + int(i * step) for i in range(n)], rate
@@ -203,7 +264,6 @@ def take_timeline(rig, take_path: str, *, mapping_path: str | None = None, fps: 
 
     The mapping is `mapping_path`, else the one recorded in the take, else the rig's.
     """
-    from ..errors import MimesysError
     from .mapping import load_mapping, parse_mapping
 
     st = read_show_take(take_path)
