@@ -86,7 +86,9 @@ class Take:
 
 
 def _number(v: object) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    """A JSON number (json.loads makes exactly int or float; bool is neither here)."""
+    t = type(v)
+    return t is float or t is int
 
 
 def _samples(data: bytes, log_ns: int, where: str) -> list:
@@ -97,20 +99,20 @@ def _samples(data: bytes, log_ns: int, where: str) -> list:
         raise TakeError(f"{where} is nested too deeply to parse") from None
     except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
         raise TakeError(f"{where} is not valid JSON ({exc})") from None
-    items = msg.get("samples") if isinstance(msg, dict) else None
-    if not isinstance(items, list):
+    items = msg.get("samples") if type(msg) is dict else None
+    if type(items) is not list:
         raise TakeError(f"{where} is not a batch of samples (expected {{\"samples\": [...]}})")
     out = []
     for item in items:
-        if not isinstance(item, dict):
+        if type(item) is not dict:
             raise TakeError(f"{where}: a sample is {type(item).__name__}, expected an object")
         channel, v, device_time = item.get("channel"), item.get("value"), item.get("device_time")
-        if isinstance(v, list) and all(_number(x) for x in v):
+        if not _number(v):
+            if type(v) is not list or not all(_number(x) for x in v):
+                raise TakeError(f"{where}: sample {repr(channel)[:40]} has value {repr(v)[:40]}, expected a number "
+                                "or a list of numbers")
             v = tuple(v)
-        elif not _number(v):
-            raise TakeError(f"{where}: sample {channel!r} has value {repr(v)[:40]}, expected a number or a list "
-                            "of numbers")
-        if not isinstance(channel, str) or (device_time is not None and not _number(device_time)):
+        if type(channel) is not str or (device_time is not None and not _number(device_time)):
             raise TakeError(f"{where}: a sample has channel {repr(channel)[:40]} and device_time "
                             f"{repr(device_time)[:40]}, expected a name and seconds")
         out.append(Sample(channel, v, log_ns, device_time))

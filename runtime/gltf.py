@@ -234,7 +234,9 @@ class GltfDocument:
 def _size(nbytes: int) -> str:
     if nbytes >= 2**30:
         return f"{nbytes / 2**30:.1f} GiB"
-    return f"{nbytes / 2**20:.1f} MB" if nbytes >= 2**20 else f"{nbytes / 1024:.0f} KB"
+    if nbytes >= 2**20:
+        return f"{nbytes / 2**20:.1f} MB"
+    return f"{nbytes / 1024:.0f} KB" if nbytes >= 1024 else f"{nbytes} bytes"
 
 
 def _normalize(a: np.ndarray) -> np.ndarray:
