@@ -32,9 +32,13 @@ of ``livelink://`` (`devices.decoders.livelink`), one message per row:
   face, is an error. The take is written to a temporary file and renamed.
 
 Export writes one such CSV from a take's face device (the one with ARKit
-channels, or ``--device``): one row per recorded batch (the values held so far,
-0 where a channel never came), timecodes from the device times where every
-sample has one (else from the log time, starting at 00:00:00:00), at ``--fps``,
+channels, or ``--device``): one row per phone frame, the packet's frame time
+(a recorded batch holds every datagram the device read at once, so a batch is
+split where its samples' device time changes; the values held so far, 0 where
+a channel never came), timecodes from the device times where samples have them
+(samples without one, such as the values a punched-in take starts with, only
+set what the next row holds; a take without device times gets one row per
+batch, from the log time, starting at 00:00:00:00), at ``--fps``,
 else the URL's ``fps``, else 60. Where the device sent nothing for longer than
 its stale time (the URL's ``stale``, else 2.5 row periods), count-0 rows fill
 the gap at the row period. Values are written as the shortest text that reads
@@ -335,6 +339,21 @@ def _url_options(url: str) -> dict:
         return {}
 
 
+def _frames(batch, use_device: bool, t0: int):
+    """(time s, samples) per frame of a batch: runs of samples with one device time, or the batch whole.
+    Time None: samples without a device time in a take that has them (the values a punched-in take
+    starts with), which only set what the next row holds."""
+    if not use_device:
+        yield (batch.log_ns - t0) / 1e9, batch.samples
+        return
+    start = 0
+    samples = batch.samples
+    for k in range(1, len(samples) + 1):
+        if k == len(samples) or samples[k].device_time != samples[start].device_time:
+            yield samples[start].device_time, samples[start:k]
+            start = k
+
+
 def export_csv(take_path: str, out: str, *, device: str | None = None, fps: float | None = None) -> dict:
     """Write a take's face device as a Live Link Face CSV at `out`; returns a summary."""
     from .take import read_take
@@ -351,19 +370,23 @@ def export_csv(take_path: str, out: str, *, device: str | None = None, fps: floa
     batches = [b for b in take.batches if b.alias == alias and b.samples]
     if not batches:
         raise DeviceError(f"take {take_path}: device {alias!r} recorded no samples")
-    use_device = all(s.device_time is not None for b in batches for s in b.samples)
+    use_device = any(s.device_time is not None for b in batches for s in b.samples)
     t0 = batches[0].log_ns
     rows: list[tuple[float, dict]] = []
     state: dict = {}
     for b in batches:
-        for s in b.samples:
-            if not isinstance(s.value, tuple):
-                state[s.channel] = s.value
-        t = b.samples[0].device_time if use_device else (b.log_ns - t0) / 1e9
-        if rows and t <= rows[-1][0]:  # the same instant (or a clock step back): one row
-            rows[-1] = (rows[-1][0], dict(state))
-        else:
-            rows.append((t, dict(state)))
+        # one row per phone frame: a batch holds every datagram the device read at once, and each
+        # frame's samples carry that frame's time (without device times: one row per batch)
+        for t, frame in _frames(b, use_device, t0):
+            for s in frame:
+                if not isinstance(s.value, tuple):
+                    state[s.channel] = s.value
+            if t is None:
+                continue
+            if rows and t <= rows[-1][0]:  # the same instant (or a clock step back): one row
+                rows[-1] = (rows[-1][0], dict(state))
+            else:
+                rows.append((t, dict(state)))
     times = [t for t, _ in rows]
     period = statistics.median(b - a for a, b in zip(times, times[1:])) if len(times) > 1 else None
     try:

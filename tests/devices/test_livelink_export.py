@@ -1,0 +1,161 @@
+"""A phone's take recorded live exports one CSV row per phone frame, and round-trips through import."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from devices.decoders.livelink import CHANNELS, WIRE_NAMES
+
+pytestmark = [pytest.mark.devices, pytest.mark.slow]
+
+N = 719                 # the frames of the issue's take
+BURST = 90              # datagrams sent back to back: the device drains them into one recorded batch
+START = ((19 * 60 + 47) * 60 + 1) * 60
+
+
+def frame_values(k: int) -> list[float]:
+    return [round(0.5 + 0.45 * math.sin(0.05 * k + i), 6) for i in range(61)]
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def lines_of(stream) -> queue.Queue:
+    q: queue.Queue = queue.Queue()
+
+    def pump():
+        for line in iter(stream.readline, ""):
+            q.put(line)
+        q.put(None)
+
+    threading.Thread(target=pump, daemon=True).start()
+    return q
+
+
+def wait_line(q: queue.Queue, test, timeout: float) -> str:
+    deadline = time.monotonic() + timeout
+    seen = []
+    while time.monotonic() < deadline:
+        try:
+            line = q.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            break
+        if line is None:
+            break
+        seen.append(line)
+        if test(line):
+            return line
+    raise AssertionError(f"no such line within {timeout} s; got: {''.join(seen[-5:])}")
+
+
+def poll(test, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if test():
+            return True
+        time.sleep(0.01)
+    return test()
+
+
+def can_bind(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+            return True
+        except OSError:
+            return False
+
+
+def rx_queue(port: int) -> int:
+    """Bytes waiting in the receive queue of the UDP socket bound to 127.0.0.1:port (Linux /proc/net/udp)."""
+    with open("/proc/net/udp") as f:
+        for line in f.readlines()[1:]:
+            cols = line.split()
+            if cols[1] == f"0100007F:{port:04X}":
+                return int(cols[4].split(":")[1], 16)
+    return -1
+
+
+def read_rows(path) -> list[list[str]]:
+    with open(path, newline="") as f:
+        return list(csv.reader(f))
+
+
+def test_a_live_phone_take_exports_one_row_per_frame_and_round_trips(tmp_path):
+    """Catches: an export that writes one row per recorded batch (a batch holds every datagram the device
+    read at once: 719 phone frames became 383 rows), rows at the batch's time instead of the packet's frame
+    time, and an import -> export -> import that changes the frame count or the values."""
+    from devices.livelinkcsv import export_csv, import_csv, parse_timecode
+    from devices.sim.livelink import encode_packet
+    from devices.take import read_take
+
+    from tests.show.rig_dirs import make_rig
+
+    rig = make_rig(tmp_path / "ball", mapping='[[motion]]\nname = "m0"\ninput = "face.jawOpen"\n')
+    port = free_port()
+    take = tmp_path / "live.mcap"
+    stats = tmp_path / "stats.json"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "runtime.cli", "perform", str(rig), "--input",
+                             f"face=livelink://127.0.0.1:{port}?stale=30", "--output",
+                             f"osc://127.0.0.1:{free_port()}", "--record", str(take), "--stats", str(stats),
+                             "--fps", "60", "--quiet"], stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            env=env)
+    try:
+        err = lines_of(proc.stderr)
+        wait_line(err, lambda ln: ln.startswith("perform: ball"), 120)     # the show runs
+        assert poll(lambda: not can_bind(port), 10)                        # and its phone port listens
+        values = [frame_values(k) for k in range(N)]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for k0 in range(0, N, BURST):
+                for k in range(k0, min(N, k0 + BURST)):
+                    s.sendto(encode_packet(values[k], START + k), ("127.0.0.1", port))
+                assert poll(lambda: rx_queue(port) == 0, 10)             # read: the next burst is a new batch
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(60) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    import json
+
+    assert json.loads(stats.read_text())["devices"]["face"]["samples"] == N * 61
+    recorded = read_take(str(take))
+    batches = [b for b in recorded.batches if b.alias == "face"]
+    assert len(batches) < N / 2                               # the test's premise: frames share batches
+
+    r = export_csv(str(take), str(tmp_path / "a.csv"))
+    rows = read_rows(tmp_path / "a.csv")
+    assert rows[0][:2] == ["Timecode", "BlendShapeCount"] and rows[0][2:] == list(WIRE_NAMES)
+    assert r["face_rows"] == N and r["lost_rows"] == 0 and len(rows) == N + 1
+    for k, row in enumerate(rows[1:]):
+        label, ff, sub = parse_timecode(row[0])
+        assert label * 60 + ff == START + k and sub == 0.0           # the packet's frame time
+        assert row[1] == "61"
+        assert [float(x) for x in row[2:]] == pytest.approx(values[k], abs=1e-6)
+
+    import_csv(str(tmp_path / "a.csv"), str(tmp_path / "b.mcap"))
+    export_csv(str(tmp_path / "b.mcap"), str(tmp_path / "b.csv"))
+    import_csv(str(tmp_path / "b.csv"), str(tmp_path / "c.mcap"))
+    b, c = read_take(str(tmp_path / "b.mcap")), read_take(str(tmp_path / "c.mcap"))
+    assert len(b.batches) == len(c.batches) == N
+    for x, y in zip(b.batches, c.batches):
+        assert x.log_ns == y.log_ns
+        got = {s.channel: s.value for s in y.samples}
+        want = {s.channel: s.value for s in x.samples}
+        assert set(got) == set(want) == set(CHANNELS)
+        assert max(abs(got[n] - want[n]) for n in got) <= 1e-6
