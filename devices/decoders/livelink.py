@@ -23,6 +23,9 @@ radians: in captured streams a full ``eyeLookOut`` reads about 0.58 (33
 degrees, the iris' travel) and the head spans about +-0.5. Unreal's own
 in-engine ARKit source instead writes degrees / 180; a sender that does that
 gives values 3.14 times smaller. A mapping's ``range`` calibrates either.
+Mappings read them as named components, the way trackers' angles are read:
+``face.head.yaw`` is ``headYaw``, ``face.leftEye.pitch`` is ``leftEyePitch``
+(`runtime.show.program`; the Frog's ``mapping-arkit.toml``).
 
 Device time (s): ``(frame + sub_frame) * denominator / numerator`` (see
 `frame_seconds`). With the app's default timecode (the phone's clock) that is

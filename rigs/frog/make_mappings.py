@@ -5,8 +5,9 @@
 - ``mapping.toml``: its hand-written part (devices and motions, everything above the
   `MARKER` line) is kept; below it, the eight emotions fired from a pad desk (notes
   36-43 on channel 1, velocity-scaled) and the 15 visemes (channel 2, from middle C);
-- ``mapping-arkit.toml``: an ARKit phone over VMC (every ARKit-named motion follows the
-  face with no entry; the Head bone turns the head), emotions on the window's keys 1-8;
+- ``mapping-arkit.toml``: an ARKit phone over VMC or Live Link Face (every ARKit-named motion
+  follows the face with no entry; the VMC Head bone or Live Link's head angles turn the head,
+  its eye angles join the gaze shapes), emotions on the window's keys 1-8;
 - ``mapping-desk.toml``: a MIDI pad/fader desk alone (a Korg nanoKONTROL2 layout: faders
   ride gestures and the throat, the pads of a nanoPAD on the same port fire the emotions);
 - ``mapping-weather.toml``: mapping.toml without devices or face tracker, for performing the
@@ -69,11 +70,13 @@ def studio_section() -> str:
     ])
 
 
-ARKIT_HEAD = '''# The Frog driven by an ARKit phone over VMC (iFacialMocap, Waidayo, VTube Studio's VMC
-# output, or any "perfect sync" sender): the phone sends the 52 ARKit blend shapes and the
-# head bone to this machine's port 39539. Every motion named with an ARKit name follows the
-# face with no entry ([auto]); the entries below add the head and the Frog's extras.
-#   mimesys perform frog --mapping mapping-arkit.toml
+ARKIT_HEAD = '''# The Frog driven by an ARKit phone: over VMC (iFacialMocap, Waidayo, VTube Studio's VMC
+# output, or any "perfect sync" sender, to this machine's port 39539), or straight from the
+# Live Link Face app (its target: this machine, port 11111). Either sends the 52 ARKit blend
+# shapes and the head; every motion named with an ARKit name follows the face with no entry
+# ([auto]); the entries below add the head, the eyes' angles and the Frog's extras.
+#   mimesys perform frog --mapping mapping-arkit.toml                       (VMC)
+#   mimesys perform frog --mapping mapping-arkit.toml --input face=livelink://0.0.0.0:11111
 # (the rig directory holds this file: `mimesys rig check frog` prints where)
 
 [devices]
@@ -82,42 +85,86 @@ face = "vmc://0.0.0.0:39539"
 [auto]
 face = "arkit"
 
-# the head bone (Unity angles, degrees) turns the Frog's head
+# The head, from whichever phone is on (a source that sent nothing reads 0, so max() takes
+# the one that is there):
+# - VMC: the Head bone, face.Head.yaw / pitch / roll (Unity angles, degrees): + yaw turns the
+#   head to its right, + pitch nods, + roll tilts it right;
+# - Live Link Face: HeadYaw, HeadPitch, HeadRoll, read as face.head.yaw / pitch / roll (the
+#   channels headYaw, headPitch, headRoll): radians, as the app sends them (57.29578 * makes
+#   them degrees). Their sign follows the app's mirroring (Unreal flips yaw and roll for an
+#   unmirrored face); here + yaw turns the head to its left, + pitch nods, + roll tilts it
+#   left. If the Frog turns the wrong way, swap the two signs of an entry (or --mirror).
 [[motion]]
 name   = "head_turn_l"
-input  = "face.Head.yaw"
-range  = [-4, -35]
+input  = "max(-face.Head.yaw, 57.29578 * face.head.yaw)"
+range  = [4, 35]
 filter = "one_euro:min_cutoff=1.2,beta=0.02"
 
 [[motion]]
 name   = "head_turn_r"
-input  = "face.Head.yaw"
+input  = "max(face.Head.yaw, -57.29578 * face.head.yaw)"
 range  = [4, 35]
 filter = "one_euro:min_cutoff=1.2,beta=0.02"
 
 [[motion]]
 name   = "head_nod"
-input  = "face.Head.pitch"
+input  = "max(face.Head.pitch, 57.29578 * face.head.pitch)"
 range  = [4, 20]
 filter = "one_euro:min_cutoff=1.2,beta=0.02"
 
 [[motion]]
 name   = "head_up"
-input  = "face.Head.pitch"
-range  = [-4, -20]
+input  = "max(-face.Head.pitch, -57.29578 * face.head.pitch)"
+range  = [4, 20]
 filter = "one_euro:min_cutoff=1.2,beta=0.02"
 
 [[motion]]
 name   = "head_tilt_l"
-input  = "face.Head.roll"
-range  = [-4, -20]
+input  = "max(-face.Head.roll, 57.29578 * face.head.roll)"
+range  = [4, 20]
 filter = "one_euro:min_cutoff=1.2,beta=0.02"
 
 [[motion]]
 name   = "head_tilt_r"
-input  = "face.Head.roll"
+input  = "max(face.Head.roll, -57.29578 * face.head.roll)"
 range  = [4, 20]
 filter = "one_euro:min_cutoff=1.2,beta=0.02"
+
+# The eyes: the gaze blend shapes (0..1), or Live Link Face's eye angles, face.leftEye.yaw /
+# pitch and face.rightEye.yaw / pitch (the channels leftEyeYaw ... rightEyePitch; radians as
+# the app sends them, the same signs as the head's: + yaw looks to the Frog's left, + pitch
+# down), as a fraction of the iris' travel (about 0.58 rad, 33 degrees, at a full look).
+[[motion]]
+name   = "eyeLookOutLeft"
+input  = "max(face.eyeLookOutLeft, face.leftEye.yaw / 0.58)"
+
+[[motion]]
+name   = "eyeLookInLeft"
+input  = "max(face.eyeLookInLeft, -face.leftEye.yaw / 0.58)"
+
+[[motion]]
+name   = "eyeLookInRight"
+input  = "max(face.eyeLookInRight, face.rightEye.yaw / 0.58)"
+
+[[motion]]
+name   = "eyeLookOutRight"
+input  = "max(face.eyeLookOutRight, -face.rightEye.yaw / 0.58)"
+
+[[motion]]
+name   = "eyeLookDownLeft"
+input  = "max(face.eyeLookDownLeft, face.leftEye.pitch / 0.58)"
+
+[[motion]]
+name   = "eyeLookUpLeft"
+input  = "max(face.eyeLookUpLeft, -face.leftEye.pitch / 0.58)"
+
+[[motion]]
+name   = "eyeLookDownRight"
+input  = "max(face.eyeLookDownRight, face.rightEye.pitch / 0.58)"
+
+[[motion]]
+name   = "eyeLookUpRight"
+input  = "max(face.eyeLookUpRight, -face.rightEye.pitch / 0.58)"
 
 # cartoon extras from the face: a puffed cheek croaks, a wide smile grins
 [[motion]]

@@ -57,7 +57,12 @@ are the last ones received: wrap them in ``fresh(x, 0)`` to drop them.
 **Angles.** ``BASE.yaw``, ``BASE.pitch``, ``BASE.roll`` (degrees) derive from the
 quaternion channels ``BASE.qx qy qz qw``: Unity's order for VMC bones, the
 trackers' azimuth/elevation/roll for FASTRAK and Flock stations
-(`runtime.show.euler`). Tuple-valued channels expose ``.x .y .z .w`` and ``.0 .1 ...``.
+(`runtime.show.euler`). A device that sends the angle itself is read as sent:
+``BASE.yaw`` reads a channel of that name or one spelt ``BASEYaw``, so
+``face.head.yaw`` reads the Live Link Face app's ``headYaw`` and
+``face.leftEye.pitch`` its ``leftEyePitch`` (radians, as the app sends them).
+An angle of a base that has sent nothing reads 0, like any missing channel.
+Tuple-valued channels expose ``.x .y .z .w`` and ``.0 .1 ...``.
 
 **Non-finite values** (NaN/inf samples, 1/0) are counted in
 `MappingState.nonfinite` and never reach a weight: the entry holds its last
@@ -522,7 +527,7 @@ class _Compiled:
         self.leaf_defaults = [_LOOK_AGAIN if lf.alt or lf.parent else _MISSING for lf in prog.leaves]
         self.pres_slots = np.array([s for s, _ in prog.presence], dtype=np.intp)
         self.pres_leaf = np.array([i for _, i in prog.presence], dtype=np.intp)
-        assert not any(prog.leaves[i].alt or prog.leaves[i].parent for i in self.pres_leaf)
+        assert not any(prog.leaves[i].parent for i in self.pres_leaf)
         self.const_slots = np.array([s for s, _ in prog.consts], dtype=np.intp)
         self.const_vals = np.array([v for _, v in prog.consts], dtype=np.float64)
         # per entry: its leaves and devices
@@ -648,7 +653,7 @@ class MappingState:
         except (TypeError, ValueError):  # a tuple-valued channel read whole, or a stray non-number
             vals = np.array([_scalar(e[0]) for e in ents], dtype=np.float64)
         t = np.fromiter(map(_second, ents), np.int64, len(ents))
-        # presence leaves are raw angle names and quaternion parts, which have no other spelling
+        # presence leaves are raw angle names (their other spelling already looked up) and quaternion parts
         return vals, t, (t[c.pres_leaf] != MISSING_NS).astype(np.float64)
 
     def _fallback(self, i: int, values: dict):
@@ -801,6 +806,8 @@ def _satisfied(name: str, known: set, devices: dict) -> bool:
         return True  # a component of a tuple-valued channel
     if parts[-1] in ANGLES and len(parts) >= 2:
         base = ".".join(parts[:-1])
+        if len(parts) >= 3 and ".".join(parts[:-2] + [parts[-2] + parts[-1].capitalize()]) in known:
+            return True  # Live Link's spelling: head.yaw is headYaw
         if all(f"{base}.{q}" in known for q in ("qx", "qy", "qz", "qw")):
             return True
         flock = {"yaw": "az", "pitch": "el"}.get(parts[-1])

@@ -14,9 +14,14 @@ Channel references resolve to leaves here:
   and ``ALIAS.VEC.x|y|z|w|0|1...`` falls back to a component of a tuple-valued
   channel ``ALIAS.VEC``. A tuple read whole gives its first component.
 * ``BASE.yaw|pitch|roll`` reads the channel of that name where a device sends
-  one, else derives the angle (degrees) from ``BASE.qx qy qz qw`` in the
-  device's convention (`runtime.show.euler`); Polhemus-style stations without a
-  quaternion fall back to ``BASE.az`` / ``BASE.el`` (Flock angle records).
+  one, or the channel spelt ``BASEYaw`` (``face.head.yaw`` reads Live Link's
+  ``face.headYaw``, ``face.leftEye.pitch`` its ``face.leftEyePitch``: values as
+  the device sends them, radians for the Live Link Face app), else derives the
+  angle (degrees) from ``BASE.qx qy qz qw`` in the device's convention
+  (`runtime.show.euler`); Polhemus-style stations without a quaternion fall back
+  to ``BASE.az`` / ``BASE.el`` (Flock angle records). An angle of a base that has
+  sent none of these reads 0, like any channel that never came (a quaternion of
+  four zeros that was sent is still NaN, and counted).
 * ``fresh(a, b)`` becomes ``select(all devices of a live, a, b)`` over one
   live-flag slot per device alias.
 """
@@ -135,6 +140,8 @@ class Program:
             last = parts[-1]
             alt = ARKIT_NAMES.get(last)
             alt = ".".join(parts[:-1] + [alt]) if alt and alt != last else None
+            if alt is None and len(parts) >= 3 and last in ANGLES:  # head.yaw -> headYaw (Live Link's spelling)
+                alt = ".".join(parts[:-2] + [parts[-2] + last.capitalize()])
             parent, comp = None, 0
             if len(parts) >= 3 and (last in _COMPONENTS or last.isdigit()):
                 parent, comp = ".".join(parts[:-1]), _COMPONENTS.get(last, int(last) if last.isdigit() else 0)
@@ -217,13 +224,16 @@ class Program:
         if self.convention(parts[0], base) == "unity":
             q = [self.leaf(f"{base}.{c}") for c in ("qx", "qy", "qz", "qw")]
             derived = self.node(("euler_unity", angle), [s for s, _ in q])
+            fallback = self.const(0.0)
         else:
             q = [self.leaf(f"{base}.{c}") for c in ("qw", "qx", "qy", "qz")]
             derived = self.node(("euler_polhemus", angle), [s for s, _ in q])
+            fallback = self.const(0.0)
             if angle != "roll":  # Flock angle records: az / el are the station's own yaw / pitch
-                alt_slot, alt_i = self.leaf(f"{base}.{'az' if angle == 'yaw' else 'el'}")
+                fallback, alt_i = self.leaf(f"{base}.{'az' if angle == 'yaw' else 'el'}")
                 code.leaves.add(alt_i)
-                derived = self.node(("select",), [self._present(q[0][1]), derived, alt_slot])
+        # no quaternion at all: the Flock angle, else 0 (a missing channel reads 0)
+        derived = self.node(("select",), [self._present(q[0][1]), derived, fallback])
         code.leaves.update(j for _, j in q)
         return self.node(("select",), [self._present(i), slot, derived])
 

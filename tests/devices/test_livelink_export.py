@@ -3,19 +3,14 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
-import os
-import queue
-import signal
 import socket
-import subprocess
-import sys
-import threading
-import time
 
 import pytest
 
 from devices.decoders.livelink import CHANNELS, WIRE_NAMES
+from tests.procs import Lines, free_udp_port, mimesys, poll, stop, udp_bound, udp_rx_queue
 
 pytestmark = [pytest.mark.devices, pytest.mark.slow]
 
@@ -26,68 +21,6 @@ START = ((19 * 60 + 47) * 60 + 1) * 60
 
 def frame_values(k: int) -> list[float]:
     return [round(0.5 + 0.45 * math.sin(0.05 * k + i), 6) for i in range(61)]
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def lines_of(stream) -> queue.Queue:
-    q: queue.Queue = queue.Queue()
-
-    def pump():
-        for line in iter(stream.readline, ""):
-            q.put(line)
-        q.put(None)
-
-    threading.Thread(target=pump, daemon=True).start()
-    return q
-
-
-def wait_line(q: queue.Queue, test, timeout: float) -> str:
-    deadline = time.monotonic() + timeout
-    seen = []
-    while time.monotonic() < deadline:
-        try:
-            line = q.get(timeout=max(0.01, deadline - time.monotonic()))
-        except queue.Empty:
-            break
-        if line is None:
-            break
-        seen.append(line)
-        if test(line):
-            return line
-    raise AssertionError(f"no such line within {timeout} s; got: {''.join(seen[-5:])}")
-
-
-def poll(test, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if test():
-            return True
-        time.sleep(0.01)
-    return test()
-
-
-def can_bind(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-            return True
-        except OSError:
-            return False
-
-
-def rx_queue(port: int) -> int:
-    """Bytes waiting in the receive queue of the UDP socket bound to 127.0.0.1:port (Linux /proc/net/udp)."""
-    with open("/proc/net/udp") as f:
-        for line in f.readlines()[1:]:
-            cols = line.split()
-            if cols[1] == f"0100007F:{port:04X}":
-                return int(cols[4].split(":")[1], 16)
-    return -1
 
 
 def read_rows(path) -> list[list[str]]:
@@ -106,33 +39,24 @@ def test_a_live_phone_take_exports_one_row_per_frame_and_round_trips(tmp_path):
     from tests.show.rig_dirs import make_rig
 
     rig = make_rig(tmp_path / "ball", mapping='[[motion]]\nname = "m0"\ninput = "face.jawOpen"\n')
-    port = free_port()
+    port = free_udp_port()
     take = tmp_path / "live.mcap"
     stats = tmp_path / "stats.json"
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "runtime.cli", "perform", str(rig), "--input",
-                             f"face=livelink://127.0.0.1:{port}?stale=30", "--output",
-                             f"osc://127.0.0.1:{free_port()}", "--record", str(take), "--stats", str(stats),
-                             "--fps", "60", "--quiet"], stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                            env=env)
+    proc = mimesys("perform", str(rig), "--input", f"face=livelink://127.0.0.1:{port}?stale=30", "--output",
+                   f"osc://127.0.0.1:{free_udp_port()}", "--record", str(take), "--stats", str(stats),
+                   "--fps", "60", "--quiet")
     try:
-        err = lines_of(proc.stderr)
-        wait_line(err, lambda ln: ln.startswith("perform: ball"), 120)     # the show runs
-        assert poll(lambda: not can_bind(port), 10)                        # and its phone port listens
+        err = Lines(proc.stderr)
+        err.wait(lambda ln: ln.startswith("perform: ball"), 120)              # the show runs
+        assert poll(lambda: udp_bound(port), 10)                              # and its phone port listens
         values = [frame_values(k) for k in range(N)]
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             for k0 in range(0, N, BURST):
                 for k in range(k0, min(N, k0 + BURST)):
                     s.sendto(encode_packet(values[k], START + k), ("127.0.0.1", port))
-                assert poll(lambda: rx_queue(port) == 0, 10)             # read: the next burst is a new batch
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(60) == 0
+                assert poll(lambda: udp_rx_queue(port) == 0, 10)             # read: the next burst is a new batch
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    import json
-
+        assert stop(proc) == 0
     assert json.loads(stats.read_text())["devices"]["face"]["samples"] == N * 61
     recorded = read_take(str(take))
     batches = [b for b in recorded.batches if b.alias == "face"]

@@ -1,0 +1,113 @@
+"""Helpers for tests that run `mimesys` as a real process and talk to it over real sockets.
+
+Everything waits on a condition with a deadline; nothing sleeps a fixed time to "let things settle".
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def poll(test, timeout: float, every: float = 0.01) -> bool:
+    """True as soon as test() is, False if it is not within `timeout` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if test():
+            return True
+        time.sleep(every)
+    return bool(test())
+
+
+def udp_bound(port: int, host: str = "127.0.0.1") -> bool:
+    """True when someone has bound udp HOST:PORT (we cannot)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind((host, port))
+            return False
+        except OSError:
+            return True
+
+
+def udp_rx_queue(port: int) -> int:
+    """Bytes waiting in the receive queue of the socket bound to udp 127.0.0.1:PORT (Linux /proc/net/udp);
+    -1 when there is none."""
+    with open("/proc/net/udp") as f:
+        for line in f.readlines()[1:]:
+            cols = line.split()
+            if cols[1] == f"0100007F:{port:04X}":
+                return int(cols[4].split(":")[1], 16)
+    return -1
+
+
+class Lines:
+    """The lines a stream (a process's stderr) writes, read on a thread; `wait` for one that matches."""
+
+    def __init__(self, stream) -> None:
+        self.q: queue.Queue = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._pump, args=(stream,), daemon=True).start()
+
+    def _pump(self, stream) -> None:
+        for line in iter(stream.readline, ""):
+            self.q.put(line)
+        self.q.put(None)
+
+    def wait(self, test, timeout: float) -> str:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                line = self.q.get(timeout=max(0.01, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            if line is None:
+                break
+            self.seen.append(line)
+            if test(line):
+                return line
+        raise AssertionError(f"no such line within {timeout} s; the last ones:\n{''.join(self.seen[-8:])}")
+
+    def rest(self, timeout: float = 5.0) -> str:
+        """Everything still to come, until the stream ends."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                line = self.q.get(timeout=max(0.01, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            if line is None:
+                break
+            self.seen.append(line)
+        return "".join(self.seen)
+
+
+def mimesys(*args: str, **kw) -> subprocess.Popen:
+    """`python -m runtime.cli ARGS` as a process, stdout and stderr as text pipes."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", **kw.pop("env", {})}
+    return subprocess.Popen([sys.executable, "-m", "runtime.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, **kw)
+
+
+def stop(proc: subprocess.Popen, sig=None, timeout: float = 60.0) -> int:
+    """End a process (SIGTERM unless told), killing it if it does not end within `timeout`."""
+    import signal
+
+    if proc.poll() is None:
+        proc.send_signal(sig or signal.SIGTERM)
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        raise
