@@ -65,6 +65,9 @@ class Snapshot:
     values : ``{"alias.channel": Entry}``.
     seq : the store's sequence number when the copy was taken.
     taken_ns : monotonic time of the copy (ns).
+    arrivals : (a stamping store) the receive stamps (monotonic ns) of the datagrams and reads whose
+               samples entered since the previous snapshot and are still the latest of some channel
+               here: each read this frame uses, once (latency: ``taken_ns - arrival``).
     """
 
     values: dict
@@ -73,6 +76,7 @@ class Snapshot:
     _device_last: dict = field(repr=False, default_factory=dict)
     _stale_after: dict = field(repr=False, default_factory=dict)
     _lost: frozenset = field(repr=False, default=frozenset())
+    arrivals: tuple = field(repr=False, default=())
 
     def value(self, name: str, default: Value = 0.0) -> Value:
         entry = self.values.get(name)
@@ -104,7 +108,10 @@ class ChannelStore:
         stamp : restamp every sample's ``host_ns`` with `clock` under the store's lock as it
                 enters (the show's store). Then a sample is in a snapshot exactly when its
                 stamp is <= the snapshot's ``taken_ns``, so a take replayed on a virtual
-                clock sees, frame for frame, the samples the live show saw.
+                clock sees, frame for frame, the samples the live show saw. The stamp the
+                sample came with (its adapter's receive stamp: when the datagram reached
+                the socket, when the serial read returned) is kept apart, per channel, for
+                the next snapshot's `Snapshot.arrivals`; it never enters a take.
         """
         self.clock = clock
         self.stamp = stamp
@@ -115,6 +122,7 @@ class ChannelStore:
         self._device_last: dict[str, int] = {}
         self._stale_after: dict[str, int] = {}
         self._lost: set[str] = set()
+        self._arrivals: dict[str, int] = {}  # channel -> receive stamp of its newest sample, since the last snapshot
 
     def set_lost(self, alias: str, lost: bool) -> None:
         """Mark every channel of `alias` stale while its device is lost (values are kept)."""
@@ -133,17 +141,29 @@ class ChannelStore:
         """Apply a batch of samples of device `alias` atomically; returns the batch as stored
         (restamped when the store stamps)."""
         with self._lock:
-            if self.stamp:
-                # strictly after the last snapshot: inclusion <=> stamp <= taken_ns
-                now = max(self.clock(), self._last_taken + 1)
-                samples = [s._replace(host_ns=now) for s in samples]
             seq = self._seq
             values = self._values
             last = None
-            for s in samples:
-                seq += 1
-                values[f"{alias}.{s.channel}"] = Entry(s.value, s.host_ns, seq)
-                last = s.host_ns
+            if self.stamp:
+                # strictly after the last snapshot: inclusion <=> stamp <= taken_ns
+                now = max(self.clock(), self._last_taken + 1)
+                arrivals = self._arrivals
+                stored = []
+                for s in samples:
+                    seq += 1
+                    name = f"{alias}.{s.channel}"
+                    if s.host_ns > 0:  # a receive stamp (0: none, e.g. a window key)
+                        arrivals[name] = s.host_ns
+                    values[name] = Entry(s.value, now, seq)
+                    stored.append(s._replace(host_ns=now))
+                samples = stored
+                if stored:
+                    last = now
+            else:
+                for s in samples:
+                    seq += 1
+                    values[f"{alias}.{s.channel}"] = Entry(s.value, s.host_ns, seq)
+                    last = s.host_ns
             self._seq = seq
             if last is not None:
                 self._device_last[alias] = last
@@ -152,8 +172,12 @@ class ChannelStore:
     def snapshot(self) -> Snapshot:
         with self._lock:
             taken = self._last_taken = self.clock()
+            arrivals = ()
+            if self._arrivals:
+                arrivals = tuple(set(self._arrivals.values()))
+                self._arrivals = {}
             return Snapshot(dict(self._values), self._seq, taken,
-                            dict(self._device_last), dict(self._stale_after), frozenset(self._lost))
+                            dict(self._device_last), dict(self._stale_after), frozenset(self._lost), arrivals)
 
     def get(self, name: str) -> Entry | None:
         with self._lock:

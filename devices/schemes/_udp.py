@@ -9,6 +9,12 @@ net.core.rmem_max), and reads datagrams on the device thread. Each datagram is
 decoded as a unit (a bundle is applied atomically); datagrams that are already
 waiting are drained and applied in one store update.
 
+Each datagram's samples carry its receive stamp: the kernel's time of arrival
+at the socket (SO_TIMESTAMPNS, on Linux) moved onto this host's monotonic
+clock, else the time `recv` returned. The kernel's stamp does not wait for
+this thread to be scheduled or to get the interpreter's lock, so the show's
+latency figures start when the datagram arrived, however busy the process is.
+
 The default buffer is 16 MiB: on Linux loopback one small datagram costs about
 400 bytes of buffer, so 4 MiB (the least that keeps a burst loss-free while the
 receiver keeps up) holds ~10,000 messages and 16 MiB ~40,000, which keeps a
@@ -18,6 +24,8 @@ receiver keeps up) holds ~10,000 messages and 16 MiB ~40,000, which keeps a
 from __future__ import annotations
 
 import socket
+import struct
+import sys
 import time
 
 from ..base import ChannelStore, Device, log
@@ -25,6 +33,10 @@ from ..decoders.base import Decoder
 from ..errors import DeviceError, DeviceFailed
 
 DRAIN = 256  # datagrams read per store update at most
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else None)
+"""Linux's receive-timestamp option (also the ancillary message's type); Python does not name it."""
+_ANCILLARY = 64
+_STAMP_WINDOW_NS = 10_000_000_000  # a kernel stamp further back than this (or ahead) is not believed
 
 
 class UdpDevice(Device):
@@ -38,6 +50,8 @@ class UdpDevice(Device):
         self.sock: socket.socket | None = None
         self._bound = None
         self._warned = False
+        self.kernel_stamps = False
+        """True while datagrams are stamped by the kernel as they arrive (see the module docstring)."""
 
     @property
     def address(self) -> tuple[str, int] | None:
@@ -66,6 +80,13 @@ class UdpDevice(Device):
             else:
                 sock.bind((self.host, self.port))
             sock.settimeout(0.1)
+            self.kernel_stamps = False
+            if SO_TIMESTAMPNS is not None:
+                try:
+                    sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+                    self.kernel_stamps = True
+                except OSError:
+                    pass
         except OSError as exc:
             sock.close()
             why = f"cannot listen on udp {self.host}:{self.port}: {exc.strerror or exc}"
@@ -75,23 +96,38 @@ class UdpDevice(Device):
         self._bound = sock.getsockname()[:2]
         self.sock = sock
 
+    def _recv(self, sock) -> tuple[bytes, int]:
+        """One datagram and its receive stamp (monotonic ns)."""
+        if not self.kernel_stamps:
+            data = sock.recv(65536)
+            return data, time.monotonic_ns()
+        data, ancillary, _, _ = sock.recvmsg(65536, _ANCILLARY)
+        now = time.monotonic_ns()
+        for level, kind, raw in ancillary:
+            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= 8:
+                sec, nsec = struct.unpack_from("qq" if len(raw) >= 16 else "ii", raw)
+                t = sec * 1_000_000_000 + nsec - (time.time_ns() - now)  # CLOCK_REALTIME -> this monotonic clock
+                if now - _STAMP_WINDOW_NS < t <= now:
+                    return data, t
+        return data, now
+
     def _read(self) -> list:
         sock, dec, c = self.sock, self.decoder, self.counters
         try:
-            data = sock.recv(65536)
+            data, t = self._recv(sock)
         except (socket.timeout, BlockingIOError):
             return []
-        out = dec.feed(data, time.monotonic_ns())
+        out = dec.feed(data, t)
         nbytes = len(data)
         sock.setblocking(False)
         try:
             for _ in range(DRAIN):
                 try:
-                    data = sock.recv(65536)
+                    data, t = self._recv(sock)
                 except BlockingIOError:
                     break
                 nbytes += len(data)
-                out += dec.feed(data, time.monotonic_ns())
+                out += dec.feed(data, t)
         finally:
             sock.settimeout(0.1)
         c.bytes += nbytes

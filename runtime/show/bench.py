@@ -13,6 +13,11 @@ a motion; each frame callback sees which probe its snapshot holds. Reported:
   but first appear in a later frame (0 unless the loop samples its inputs
   somewhere other than the frame start, or queues frames);
 * ``unseen_samples``: probes no frame ever held (lost on the wire);
+* ``show_input_to_frame_ms``, ``show_input_to_output_ms``: what the show itself
+  reports (`--stats`, the monitor), from each datagram's receive stamp to the
+  frame's start and to its hand-off to the outputs: close to the first two
+  (less the moments from ``sendto`` to the socket and from the frame's start
+  to its weights);
 * ``mapping_us``: the mapping's cost per frame for 80 and 500 motions.
 """
 
@@ -108,6 +113,8 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         "samples": len(sent),
         "input_to_weights_ms": percentiles(to_weights),
         "input_to_output_ms": percentiles(to_output),
+        "show_input_to_frame_ms": js["input_to_frame_ms"],
+        "show_input_to_output_ms": js["input_to_output_ms"],
         "late_samples": late,
         "unseen_samples": len(sent) - len(seen),
         "period_ms": round(1000 / fps, 3),

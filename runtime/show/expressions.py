@@ -344,4 +344,5 @@ class ExpressionLayer:
                 w[m] = (1.0 - a) * w[m] + a * e.values
 
     def active(self) -> dict[str, float]:
-        return {e.name: round(float(lv), 4) for e, lv in zip(self.exprs, self.levels) if lv > 0}
+        """The expressions that are up, by level; a group's default member is its rest, never listed."""
+        return {e.name: round(float(lv), 4) for e, lv in zip(self.exprs, self.levels) if lv > 0 and not e.default}

@@ -112,6 +112,7 @@ class Show:
         self.window_monitor = None
         self.terminal_monitor = None
         self.monitor_device = 0
+        self.muted: frozenset = frozenset()  # devices the director muted, as of the last frame
         self.profile = profile
         self.on_frame: list[Callable[[Frame], None]] = []
         self.stats = ShowStats(fps_target=self.fps)
@@ -344,7 +345,6 @@ class Show:
         end_slot = None if duration is None else max(1, int(round(duration * self.fps)))
         k = 0
         last_start = None
-        last_seq = -1
         try:
             while not self._stop.is_set():
                 if end_slot is not None and k >= end_slot:
@@ -368,9 +368,6 @@ class Show:
                 if last_start is not None:
                     stats.max_gap_ms = max(stats.max_gap_ms, (frame.start_ns - last_start) / 1e6)
                 last_start = frame.start_ns
-                if frame.snapshot.seq != last_seq:
-                    self._input_ages(frame.snapshot, last_seq)
-                    last_seq = frame.snapshot.seq
                 k += 1
         except KeyboardInterrupt:  # the performer ends the show: a clean stop, take closed, stats written
             stats.warnings.append("stopped by Ctrl-C")
@@ -410,19 +407,22 @@ class Show:
         for sender in self.weight_outputs:
             sender.send_frame(k, t, w)
         output_ns = time.monotonic_ns()
+        self.muted = self.pipeline.muted(snap)  # director mutes: lost to the mapping, to the take and to the state
         if self.recorder is not None:
-            lost = snap._lost
+            lost = snap._lost | self.muted
             self.recorder.write_message(WEIGHTS_TOPIC, start, encode_frame(k, t, self.names, w, lost))
         st = self.stats
         st.frames += 1
         st.frame_ms.add((output_ns - start) / 1e6)
+        if snap.arrivals:
+            st.add_arrivals(snap.arrivals, start, output_ns)
         frame = Frame(k, snap, w, start, weights_ns, output_ns)
         for cb in self.on_frame:
             cb(frame)
         self._watch_devices()
         if self.recorder is not None:
             self._watch_take()
-        self.live.update(st, self.devices, self.names, w, record=self.record_status())
+        self.live.update(st, self.devices, self.names, w, record=self.record_status(), muted=self.muted)
         if self.terminal_monitor is not None:
             self.terminal_monitor.update(self, self.monitor_device)
         if self.control is not None:
@@ -528,7 +528,10 @@ class Show:
         state = {"frame": k, "t": round((time.monotonic_ns() - self.t0_ns) / 1e9, 3), "frames": st.frames,
                  "dropped": st.dropped,
                  "fps": round(st.frames / max(1e-9, (time.monotonic_ns() - self.t0_ns) / 1e9), 2),
-                 "devices": {d.alias: d.state.value for d in self.devices},
+                 "devices": {d.alias: "muted" if d.alias in self.muted else d.state.value for d in self.devices},
+                 "muted": sorted(self.muted),
+                 "latency_ms": {"input_to_frame": st.recent_to_frame_ms.summary(),
+                                "input_to_output": st.recent_to_output_ms.summary()},
                  "expressions": self.pipeline.expressions.active(),
                  "overrides": {self.names[i]: v for i, v in self.pipeline.overrides.active().items()},
                  **self._record_state(), "control": self.control.counters() if self.control is not None else {}}
@@ -549,11 +552,6 @@ class Show:
                 "record_error": error,
                 "record_failed_at": None if failed_ns is None else round((failed_ns - self.t0_ns) / 1e9, 3),
                 "takes": len(self.takes), "takes_refused": self.takes_refused}
-
-    def _input_ages(self, snap: Snapshot, last_seq: int) -> None:
-        taken = snap.taken_ns
-        self.stats.input_to_frame_ms.extend([(taken - e.host_ns) / 1e6 for e in snap.values.values()
-                                             if e.seq > last_seq])
 
     def _poll_window(self) -> bool:
         w = self.window
@@ -649,6 +647,8 @@ class Show:
         if self.window_monitor is not None:
             self.window_monitor.release()
             self.window_monitor = None
+        if self.terminal_monitor is not None:
+            self.terminal_monitor.close()  # the terminal's mode back as it was
         if self.renderer is not None:
             self.renderer.release()
             self.renderer = None

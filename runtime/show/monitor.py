@@ -3,12 +3,21 @@
 In the show window it is a panel over the character, toggled with F1 (Tab
 picks the device whose channels are shown); it is drawn on the window only,
 never into the frame outputs. In a terminal the same text replaces the
-one-line status, refreshed in place. The panel is re-drawn a few times a
-second, not every frame: text rendering must not cost the show frames.
+one-line status, refreshed in place, and the same keys work there: the
+terminal is put in cbreak mode while the show runs (Ctrl-C still ends it) and
+its keys are read without waiting, once per refresh. The panel is re-drawn a
+few times a second, not every frame: text rendering must not cost the show
+frames.
+
+The latency row is the last ~1000 reads the frames used: from each
+datagram's arrival at the socket (or the serial read) to the frame that used
+it, and to that frame handed to the outputs, p50 and p99.
 """
 
 from __future__ import annotations
 
+import os
+import select
 import sys
 import time
 
@@ -38,12 +47,18 @@ def monitor_rows(show, device_index: int = 0, ranges: Ranges | None = None) -> l
     st = show.stats
     secs = max(1e-9, (time.monotonic_ns() - show.t0_ns) / 1e9) if show.t0_ns else 0.0
     rows = [(f"{st.frames} frames", None, f"{st.frames / secs if secs else 0:5.1f} fps, dropped {st.dropped}")]
+    to_frame, to_output = st.recent_to_frame_ms.summary(), st.recent_to_output_ms.summary()
+    rows.append(("latency", None, "no input yet" if to_frame["p50"] is None else
+                 f"in→frame p50 {to_frame['p50']:.1f} ms p99 {to_frame['p99']:.1f} ms, "
+                 f"in→output p50 {to_output['p50']:.1f} ms p99 {to_output['p99']:.1f} ms"))
     record = show.record_status()
     if record is not None:
         rows.append(("take", None, record))
+    muted = getattr(show, "muted", frozenset())
     for d in show.devices:
         c = d.counters
-        rows.append((f"{d.alias}: {d.state.value}", None,
+        state = f"muted ({d.state.value})" if d.alias in muted else d.state.value
+        rows.append((f"{d.alias}: {state}", None,
                      f"{c.samples} samples, {c.parse_errors} errors, {c.reconnects} reconnects"))
     if show.devices:
         dev = show.devices[device_index % len(show.devices)]
@@ -163,26 +178,111 @@ class WindowMonitor:
                 obj.release()
 
 
-class TerminalMonitor:
-    """The monitor's text in a terminal, redrawn in place (a pipe gets nothing)."""
+F1_SEQUENCES = (b"\x1bOP", b"\x1b[11~", b"\x1b[[A")  # xterm and most emulators, vt220/rxvt, the Linux console
 
-    def __init__(self, stream=None, every: float = 0.25):
+
+def parse_keys(data: bytes) -> list[str]:
+    """The monitor's keys in bytes a terminal sent: "tab" and "f1", in order (anything else is ignored)."""
+    keys, i = [], 0
+    while i < len(data):
+        if data[i:i + 1] == b"\t":
+            keys.append("tab")
+            i += 1
+            continue
+        for seq in F1_SEQUENCES:
+            if data.startswith(seq, i):
+                keys.append("f1")
+                i += len(seq)
+                break
+        else:
+            i += 1
+    return keys
+
+
+class TerminalKeys:
+    """Keys from a terminal without waiting: cbreak mode (no line buffering, no echo; Ctrl-C still
+    interrupts) until `close`, which puts the terminal back as it was."""
+
+    def __init__(self, fd: int):
+        import termios
+        import tty
+
+        self.fd = fd
+        self._saved = termios.tcgetattr(fd)
+        tty.setcbreak(fd)
+
+    def read(self) -> list[str]:
+        if self.fd is None or not select.select([self.fd], [], [], 0)[0]:
+            return []
+        try:
+            data = os.read(self.fd, 256)
+        except OSError:
+            return []
+        return parse_keys(data)
+
+    def close(self) -> None:
+        import termios
+
+        if self.fd is not None:
+            try:
+                termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
+            except termios.error:
+                pass
+            self.fd = None
+
+
+class TerminalMonitor:
+    """The monitor's text in a terminal, redrawn in place (a pipe gets nothing). Tab shows the next
+    device's channels, F1 hides and shows the panel (keys from `stdin` when it is a terminal)."""
+
+    def __init__(self, stream=None, every: float = 0.25, stdin=None):
         self.stream = stream or sys.stderr
         self.enabled = self.stream.isatty()
         self.every = every
         self._last = 0.0
         self._lines = 0
         self.ranges = Ranges()
+        self.visible = True
+        self.keys = None
+        stdin = sys.stdin if stdin is None else stdin
+        if self.enabled:
+            try:
+                if stdin.isatty():
+                    self.keys = TerminalKeys(stdin.fileno())
+            except (AttributeError, OSError, ValueError):
+                self.keys = None  # no terminal to read keys from: the panel says so
 
-    def update(self, show, device_index: int = 0) -> None:
+    def _keys(self, show) -> None:
+        for key in self.keys.read() if self.keys is not None else ():
+            if key == "tab":
+                show.monitor_device += 1
+                if show.window_monitor is not None:
+                    show.window_monitor.device = show.monitor_device
+            elif key == "f1":
+                self.visible = not self.visible
+                self._last = 0.0
+
+    def update(self, show, device_index: int | None = None) -> None:
         if not self.enabled:
             return
         now = time.monotonic()
         if now - self._last < self.every:
             return
         self._last = now
-        lines = monitor_lines(show, device_index, width=110, ranges=self.ranges)
+        self._keys(show)
+        if self.visible:
+            lines = monitor_lines(show, show.monitor_device, width=110, ranges=self.ranges)
+            if self.keys is None:  # no keys from this terminal: only the show window's Tab, if there is one
+                hint = "(Tab in the show window: next device)" if show.window is not None else ""
+                lines = [ln.replace(" (Tab: next device)", f" {hint}".rstrip()) for ln in lines]
+        else:
+            lines = ["monitor hidden (F1 shows it)"]
         up = f"\x1b[{self._lines}F" if self._lines else ""
         self.stream.write(up + "".join(f"{ln}\x1b[K\n" for ln in lines) + "\x1b[J")
         self.stream.flush()
         self._lines = len(lines)
+
+    def close(self) -> None:
+        if self.keys is not None:
+            self.keys.close()
+            self.keys = None

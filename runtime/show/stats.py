@@ -1,4 +1,4 @@
-"""Show statistics: frame times, input ages, device counters, and the live terminal line."""
+"""Show statistics: frame times, input latency, device counters, and the live terminal line."""
 
 from __future__ import annotations
 
@@ -62,9 +62,33 @@ class Histogram:
         return {f"p{q}": None if self.percentile(q) is None else round(self.percentile(q), 3) for q in qs}
 
 
+class Recent:
+    """The last `n` durations (ms) in a ring: percentiles of what just happened (the monitor's live figures)."""
+
+    def __init__(self, n: int = 1024):
+        self.values = np.full(n, np.nan)
+        self.k = 0
+
+    def extend(self, values: np.ndarray) -> None:
+        a = np.asarray(values, np.float64)[-len(self.values):]
+        idx = (self.k + np.arange(len(a))) % len(self.values)
+        self.values[idx] = a
+        self.k = (self.k + len(a)) % len(self.values)
+
+    def summary(self, qs=(50, 99)) -> dict:
+        v = self.values[np.isfinite(self.values)]
+        return percentiles(v, qs)
+
+
 @dataclass
 class ShowStats:
-    """What a show counts. Times in ms; `frame_ms` is snapshot → frame handed to the outputs."""
+    """What a show counts. Times in ms; `frame_ms` is snapshot → frame handed to the outputs.
+
+    Latency (`add_arrivals`): for every datagram or read whose samples a frame used, from its receive
+    stamp (the socket's arrival time, the serial read; `devices.base.Snapshot.arrivals`) to that frame's
+    start (`input_to_frame_ms`: it is in the frame) and to the frame handed to the outputs
+    (`input_to_output_ms`); `recent_*` hold the last ~1000 of each for the monitor.
+    """
 
     fps_target: float = 0.0
     frames: int = 0
@@ -72,6 +96,9 @@ class ShowStats:
     seconds: float = 0.0
     frame_ms: Histogram = field(default_factory=Histogram)
     input_to_frame_ms: Histogram = field(default_factory=Histogram)
+    input_to_output_ms: Histogram = field(default_factory=Histogram)
+    recent_to_frame_ms: Recent = field(default_factory=Recent)
+    recent_to_output_ms: Recent = field(default_factory=Recent)
     max_gap_ms: float = 0.0
     nonfinite_inputs: int = 0
     output_dropped: int = 0
@@ -80,6 +107,17 @@ class ShowStats:
     warnings: list = field(default_factory=list)
     recording: dict = field(default_factory=dict)  # takes written (path, from_s, to_s, complete, error), failures
     control: dict = field(default_factory=dict)    # the control port's counters (received, refused, ...)
+
+    def add_arrivals(self, arrivals, start_ns: int, output_ns: int) -> None:
+        """A frame that started at `start_ns` and reached the outputs at `output_ns` used the reads
+        stamped `arrivals` (monotonic ns)."""
+        a = np.asarray(arrivals, np.int64)
+        to_frame = np.maximum(start_ns - a, 0) / 1e6  # a kernel stamp moved between clocks may lead by ns
+        to_output = np.maximum(output_ns - a, 0) / 1e6
+        self.input_to_frame_ms.extend(to_frame)
+        self.input_to_output_ms.extend(to_output)
+        self.recent_to_frame_ms.extend(to_frame)
+        self.recent_to_output_ms.extend(to_output)
 
     @property
     def fps(self) -> float:
@@ -94,6 +132,8 @@ class ShowStats:
             "seconds": round(self.seconds, 3),
             "frame_ms": self.frame_ms.summary(),
             "input_to_frame_ms": self.input_to_frame_ms.summary(),
+            "input_to_output_ms": self.input_to_output_ms.summary(),
+            "latency_samples": len(self.input_to_frame_ms),
             "max_frame_gap_ms": round(self.max_gap_ms, 3),
             "nonfinite_inputs": self.nonfinite_inputs,
             "output_dropped_frames": self.output_dropped,
@@ -139,18 +179,20 @@ class LiveLine:
         self._width = 0
 
     def update(self, stats: ShowStats, devices, names: list[str], weights: np.ndarray,
-               record: str | None = None) -> None:
+               record: str | None = None, muted=frozenset()) -> None:
         if not self.enabled:
             return
         now = time.monotonic()
         if now - self._last < self.every:
             return
         self._last = now
-        self.stream.write("\r" + self.render(stats, devices, names, weights, now, record) + "\x1b[K")
+        self.stream.write("\r" + self.render(stats, devices, names, weights, now, record, muted) + "\x1b[K")
         self.stream.flush()
 
-    def render(self, stats: ShowStats, devices, names, weights, now: float, record: str | None = None) -> str:
-        """record: the take's state (`Show.record_status`); a failed take leads the line."""
+    def render(self, stats: ShowStats, devices, names, weights, now: float, record: str | None = None,
+               muted=frozenset()) -> str:
+        """record: the take's state (`Show.record_status`); a failed take leads the line. muted: the
+        devices the director muted (they read "muted", whatever their own state)."""
         t0, f0 = self._frames
         fps = (stats.frames - f0) / (now - t0) if now > t0 else 0.0
         self._frames = (now, stats.frames)
@@ -161,7 +203,7 @@ class LiveLine:
             tp, n0 = self._counts.get(d.alias, (now, d.counters.samples))
             rate = (d.counters.samples - n0) / (now - tp) if now > tp else 0.0
             self._counts[d.alias] = (now, d.counters.samples)
-            parts.append(f"{d.alias} {d.state.value} {rate:.0f}/s")
+            parts.append(f"{d.alias} {'muted' if d.alias in muted else d.state.value} {rate:.0f}/s")
         if len(weights):
             top = np.argsort(-np.abs(weights), kind="stable")[:4]
             parts.append(" ".join(f"{names[k]} {weights[k]:.2f}" for k in top if abs(weights[k]) > 0.005) or "at rest")

@@ -118,7 +118,8 @@ def test_exclusive_group_with_default_member_and_modes():
     oo, jaw = w[:, 5], w[:, 4]
     np.testing.assert_allclose(oo, [0.2, 1.0, 0.0, 0.2])   # default, oo (max), ah lets oo go, default again
     np.testing.assert_allclose(jaw, [0.3, 0.3, 0.9, 0.3])  # ah overrides the live jaw while up
-    assert pipe.expressions.active() == {"rest": 1.0}
+    assert pipe.expressions.levels[0] == 1.0                  # the default member is up, at rest...
+    assert pipe.expressions.active() == {}                    # ...and is not listed as an active expression
 
 
 def test_override_flags_block_and_blend_the_live_blink():
