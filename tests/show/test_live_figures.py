@@ -123,15 +123,28 @@ def test_a_mute_reads_muted_in_the_state_and_lost_in_the_take(tmp_path):
         SimpleUDPClient("127.0.0.1", ctl).send_message("/mimesys/mute/src", 1)
         assert poll(lambda: state.get().get("devices", {}).get("src") == "muted", 10)
         assert state.get()["muted"] == ["src"]
+        n = state.get()["frames"]
+        assert poll(lambda: state.get().get("frames", 0) > n + 15, 10)   # muted long enough to ease to rest
         SimpleUDPClient("127.0.0.1", ctl).send_message("/mimesys/mute/src", 0)
         assert poll(lambda: state.get().get("devices", {}).get("src") == "live", 10)
+        n = state.get()["frames"]
+        assert poll(lambda: state.get().get("frames", 0) > n + 15, 10)
         state.close()
     finally:
         assert stop(proc) == 0
-    lost = [tuple(f.get("lost", ())) for f in read_show_take(str(take)).frames]
+    st = read_show_take(str(take))
+    lost = [tuple(f.get("lost", ())) for f in st.frames]
     assert ("src",) in lost
     k = lost.index(("src",))
     assert () in lost[k:]                                      # and back once the mute came off
+    # the take still replays exactly: re-mapped from its samples, the weights are the recorded ones
+    from runtime.rig import load_rig
+    from runtime.show.takes import recorded_weights, take_timeline
+
+    ball = load_rig(rig)
+    w = recorded_weights(st, ball.library.names)
+    assert np.ptp(w[:, 0]) > 0.1                               # the mute moved the motion
+    np.testing.assert_array_equal(take_timeline(ball, str(take)).weights, w)
 
 
 class StateClient:
