@@ -5,6 +5,7 @@ Everything waits on a condition with a deadline; nothing sleeps a fixed time to 
 
 from __future__ import annotations
 
+import json
 import os
 import queue
 import socket
@@ -111,3 +112,46 @@ def stop(proc: subprocess.Popen, sig=None, timeout: float = 60.0) -> int:
         proc.kill()
         proc.wait()
         raise
+
+
+def recorded_frames(path) -> list[dict]:
+    """The /mimesys/weights frames a take being recorded holds so far ([] before its first chunk)."""
+    from devices.errors import DeviceError
+    from runtime.show.takes import read_show_take
+
+    try:
+        return read_show_take(str(path)).frames
+    except (DeviceError, FileNotFoundError):
+        return []
+
+
+class StateClient:
+    """Asks a show's control port for /mimesys/state and reads the answer (JSON)."""
+
+    def __init__(self, port: int) -> None:
+        from pythonosc.osc_message_builder import OscMessageBuilder
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.5)
+        self.port = port
+        self.ask = OscMessageBuilder("/mimesys/state").build().dgram
+
+    def get(self) -> dict:
+        from pythonosc.osc_message import OscMessage
+
+        self.sock.sendto(self.ask, ("127.0.0.1", self.port))
+        try:
+            data = self.sock.recv(65536)
+        except OSError:
+            return {}
+        msg = OscMessage(data)
+        return json.loads(msg.params[0]) if msg.address == "/mimesys/state" else {}
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def frames_after(self, n: int, timeout: float = 10.0) -> bool:
+        """Wait until the show has run `n` more frames."""
+        start = self.get().get("frames", 0)
+        return poll(lambda: self.get().get("frames", 0) >= start + n, timeout, every=0.02)

@@ -44,7 +44,8 @@ def register(sub) -> None:
     p = sub.add_parser("calibrate", help="measure a performer's ranges and write them into the mapping")
     p.add_argument("rig", help="rig directory or bundled rig name")
     p.add_argument("--input", action="append", required=True, metavar="ALIAS=URL",
-                   help="the device to calibrate (repeatable); its mapping entries get new ranges")
+                   help="the device to calibrate (repeatable): the ranges of the entries that read only it, "
+                        "the spans of its channels in entries that combine devices")
     p.add_argument("--mapping", metavar="MAPPING.toml", help="the mapping file to write (default: the rig's)")
     p.add_argument("--rest", type=float, default=3.0, metavar="S", help="seconds of the rest phase (default 3)")
     p.add_argument("--range", type=float, default=8.0, metavar="S", help="seconds of the range phase (default 8)")
@@ -196,8 +197,8 @@ def cmd_calibrate(args) -> int:
     found = calibrate.run(rig, inputs, path, rest_s=args.rest, range_s=args.range, profile=args.profile)
     where = f"[profiles.{args.profile}] of " if args.profile else ""
     print(f"calibrate: wrote {len(found)} ranges into {where}{path} (previous file: {path}.bak)")
-    for name, (lo, hi) in found.items():
-        print(f"  {name}: [{lo}, {hi}]")
+    for line in found.lines():
+        print(f"  {line}")
     return 0
 
 

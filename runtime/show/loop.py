@@ -385,11 +385,7 @@ class Show:
         w = self.pipeline.evaluate(snap)
         if self._captures:
             for cap in self._captures.values():
-                vals = self.state.inputs.copy()
-                for i in cap.entries:
-                    if any(snap.stale(n) for n in self.mapping.entries[i].refs):
-                        vals[i] = np.nan
-                cap.add(vals)
+                cap.add(snap)
         if self.layers:  # the pipeline's weights are finite; an extra layer's fault never reaches the mesh
             for layer in self.layers:
                 layer(snap, w, t)
@@ -477,14 +473,15 @@ class Show:
             self.control.reply(sender, "/mimesys/error", msg)
 
     def _calibrate(self, alias: str, action: str) -> None:
-        """Live calibration: capture the entries of `alias` between start and stop, then write their ranges."""
-        from .calibrate import Capture, calibratable, ranges, write_ranges
+        """Live calibration: capture `alias` between start and stop, then write its ranges and channel spans
+        (`runtime.show.calibrate`); the watcher reloads the file."""
+        from .calibrate import Capture, analyse, plan, write_calibration
 
         if action == "start":
-            entries = calibratable(self.mapping, {alias})
-            if not entries:
-                raise ValueError(f"no mapping entry reads only {alias}: nothing to calibrate")
-            self._captures[alias] = Capture(entries)
+            pl = plan(self.mapping, {alias})
+            if not pl:
+                raise ValueError(f"no mapping entry reads {alias}: nothing to calibrate")
+            self._captures[alias] = Capture({alias})
             log.info("calibrating %s: move through the whole range, then send stop", alias)
             return
         cap = self._captures.pop(alias, None)
@@ -492,11 +489,14 @@ class Show:
             raise ValueError(f"calibrate/{alias} stop without start")
         if not self.mapping_path:
             raise ValueError("calibration needs the mapping file (perform without --no-reload)")
-        found = ranges(self.mapping, cap.entries, None, cap.array())
+        found = analyse(self.mapping, {alias}, [], cap.snapshots)
+        for line in found.warnings:
+            self.stats.warnings.append(f"calibrating {alias}: {line}")
+            log.warning("calibrating %s: %s", alias, line)
         if not found:
             raise ValueError(f"{alias} did not move between start and stop: nothing written")
-        write_ranges(self.mapping_path, found, self.profile)
-        self.stats.warnings.append(f"calibrated {alias}: {found} written to {self.mapping_path}")
+        write_calibration(self.mapping_path, found.ranges, found.channels, self.profile)
+        self.stats.warnings.append(f"calibrated {alias}: {'; '.join(found.lines())} written to {self.mapping_path}")
 
     def swap_mapping(self, mapping) -> None:
         """Use `mapping` from the next frame on (devices stay as they are; a take records the change)."""

@@ -22,7 +22,9 @@ A mapping file (TOML; docs/show.md and the README describe it)::
     on_loss  = "release"                           # "release" | "hold"
 
 ``[[expression]]`` and ``[profiles.*]`` are kept raw (`Mapping.expressions`,
-`Mapping.profiles`) for show control.
+`Mapping.profiles`) for show control. ``[calibration.ALIAS]`` ``channel = [lo, hi]``
+(`Mapping.calibration`; `mimesys calibrate` writes it) lays a performer's span
+of a channel onto 0..1 before any expression reads it (`runtime.show.channelcal`).
 
 **Pipeline** of one entry, in this order:
 
@@ -114,7 +116,7 @@ __all__ = ["MappingError", "MotionEntry", "Mapping", "MappingState", "load_mappi
            "bench_mapping", "arkit_motion_name"]
 
 MOTION_KEYS = ("name", "input", "range", "curve", "deadzone", "gain", "filter", "clamp", "release", "on_loss")
-TOP_KEYS = ("devices", "auto", "motion", "expression", "profiles")
+TOP_KEYS = ("devices", "auto", "motion", "expression", "profiles", "calibration")
 AUTO_MODES = ("arkit", "off")
 FACE_SCHEMES = ("vmc", "livelink", "osc", "replay")
 _ALIAS = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -257,6 +259,7 @@ def parse_mapping(text: str, motion_names: Sequence[str], *, source: str = "<str
     if not isinstance(profiles, dict):
         p.error(p.pos.key("", None, "profiles"), "profiles must be a table [profiles.NAME]")
         profiles = {}
+    calibration = _calibration(p, raw.get("calibration", {}), devices)
     if p.problems:
         raise MappingError(source, p.problems)
 
@@ -274,7 +277,8 @@ def parse_mapping(text: str, motion_names: Sequence[str], *, source: str = "<str
                                    refs={c.name: where for c in chans}))
     entries.sort(key=lambda e: e.motion)
     return Mapping(source=source, text=text, devices=devices, auto=auto, motion_names=names, entries=entries,
-                   expressions=list(expressions), profiles=dict(profiles), warnings=p.warnings)
+                   expressions=list(expressions), profiles=dict(profiles), warnings=p.warnings,
+                   calibration=calibration)
 
 
 def load_mapping(path, motion_names: Sequence[str], *, aliases: MappingT[str, str] | None = None,
@@ -335,6 +339,26 @@ def _auto(p: _Parse, raw: dict, devices: dict[str, str]) -> dict[str, str]:
             p.error(p.pos.value("auto", None, alias), f"[auto] {alias} = {mode!r} (expected \"arkit\" or \"off\")")
         else:
             out[alias] = mode
+    return out
+
+
+def _calibration(p: _Parse, table, devices: dict[str, str]) -> dict:
+    from .channelcal import parse_table
+
+    def problem(alias, channel, message):
+        if alias is None:
+            p.error(p.pos.key("", None, "calibration"), message)
+        elif channel is None:
+            p.error(p.pos.table(f"calibration.{alias}") or p.pos.key("calibration", None, alias), message)
+        else:
+            p.error(p.pos.value(f"calibration.{alias}", None, channel), message)
+
+    out = parse_table(table, problem)
+    for alias in out:
+        if alias not in devices:
+            line, col = p.at(p.pos.table(f"calibration.{alias}"))
+            p.warnings.append(f"{p.source}:{line}:{col}: [calibration.{alias}] names no device of the mapping "
+                              f"(devices: {', '.join(devices) or 'none'}): not used")
     return out
 
 
@@ -476,6 +500,7 @@ class Mapping:
     expressions: list[dict] = field(default_factory=list)
     profiles: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    calibration: dict = field(default_factory=dict)  # alias -> {channel: (lo, hi)}, runtime.show.channelcal
 
     def __post_init__(self) -> None:
         self._compiled = _Compiled(self)
@@ -506,8 +531,10 @@ class _Compiled:
         def convention(alias: str, base: str) -> str:
             return convention_for(m.devices.get(alias), base)
 
+        from .channelcal import apply as calibrated
+
         prog = Program(convention)
-        codes = [prog.compile(e.tree) for e in m.entries]
+        codes = [prog.compile(calibrated(e.tree, m.calibration)) for e in m.entries]
         prog.finish()
         self.program = prog
         self.entries = m.entries

@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from tests.procs import Lines, free_udp_port, mimesys, poll, stop, udp_bound, udp_rx_queue
+from tests.procs import Lines, StateClient, free_udp_port, mimesys, poll, recorded_frames, stop, udp_bound, udp_rx_queue
 from tests.show.rig_dirs import make_rig
 
 pytestmark = [pytest.mark.slow, pytest.mark.devices]
@@ -74,7 +74,7 @@ def test_reported_latency_agrees_with_send_time_to_weight_in_the_take(tmp_path, 
             poll(lambda: False, rng.uniform(1.3, 2.6) / FPS, every=0.002)  # the sender's own pace
         assert poll(lambda: udp_rx_queue(port) == 0, 10)
         last = f32(160 / 1000)
-        assert poll(lambda: take.exists() and last in weights_seen(read_show_take(str(take))), 20)
+        assert poll(lambda: last in {f["weights"]["m0"] for f in recorded_frames(take)}, 20)
     finally:
         assert stop(proc) == 0
     st = read_show_take(str(take))
@@ -96,10 +96,6 @@ def test_reported_latency_agrees_with_send_time_to_weight_in_the_take(tmp_path, 
     assert report["latency_samples"] == len(external)          # one per datagram a frame used
     assert abs(shown["p50"] - p50) <= 2.0
     assert report["input_to_output_ms"]["p50"] >= shown["p50"]
-
-
-def weights_seen(st) -> set:
-    return {f["weights"]["m0"] for f in st.frames}
 
 
 def test_a_mute_reads_muted_in_the_state_and_lost_in_the_take(tmp_path):
@@ -145,35 +141,6 @@ def test_a_mute_reads_muted_in_the_state_and_lost_in_the_take(tmp_path):
     w = recorded_weights(st, ball.library.names)
     assert np.ptp(w[:, 0]) > 0.1                               # the mute moved the motion
     np.testing.assert_array_equal(take_timeline(ball, str(take)).weights, w)
-
-
-class StateClient:
-    """Asks a show's control port for /mimesys/state and reads the answer (JSON)."""
-
-    def __init__(self, port: int) -> None:
-        import socket
-
-        from pythonosc.osc_message_builder import OscMessageBuilder
-
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.5)
-        self.port = port
-        self.ask = OscMessageBuilder("/mimesys/state").build().dgram
-
-    def get(self) -> dict:
-        from pythonosc.osc_message import OscMessage
-
-        self.sock.sendto(self.ask, ("127.0.0.1", self.port))
-        try:
-            data = self.sock.recv(65536)
-        except OSError:
-            return {}
-        msg = OscMessage(data)
-        return json.loads(msg.params[0]) if msg.address == "/mimesys/state" else {}
-
-    def close(self) -> None:
-        self.sock.close()
 
 
 def test_the_terminal_monitor_reads_tab_and_f1_and_shows_latency(tmp_path):

@@ -139,7 +139,7 @@ def test_unknown_tables_warn_and_numbers_are_inputs():
     """Catches a forward-compatible table refused, and a constant input rejected."""
     m = parse_mapping(HEAD + '[layers]\nx = 1\n[[motion]]\nname = "jaw_open"\ninput = 0.25\n', NAMES, source="m.toml")
     assert m.warnings == ["m.toml:4:1: unknown table [layers] ignored (known: devices, auto, motion, expression, "
-                          "profiles)"]
+                          "profiles, calibration)"]
     assert [e.input for e in m.entries] == ["0.25", "face.jawOpen"] and m.motion_names == NAMES
 
 
