@@ -36,7 +36,17 @@ DRAIN = 256  # datagrams read per store update at most
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else None)
 """Linux's receive-timestamp option (also the ancillary message's type); Python does not name it."""
 _ANCILLARY = 64
+_TIMESPEC = struct.Struct("qq")  # struct timespec of a 64-bit Linux (the ancillary data of SO_TIMESTAMPNS)
 _STAMP_WINDOW_NS = 10_000_000_000  # a kernel stamp further back than this (or ahead) is not believed
+
+
+def _stamp(real: int | None, now: int, offset: int) -> int:
+    """A datagram's receive stamp on the monotonic clock: the kernel's (`real`, CLOCK_REALTIME ns) moved by
+    `offset`, or `now` (read just after it was received) where there is none or it is not believable."""
+    if real is None:
+        return now
+    t = real - offset
+    return t if now - _STAMP_WINDOW_NS < t <= now else now
 
 
 class UdpDevice(Device):
@@ -96,38 +106,36 @@ class UdpDevice(Device):
         self._bound = sock.getsockname()[:2]
         self.sock = sock
 
-    def _recv(self, sock) -> tuple[bytes, int]:
-        """One datagram and its receive stamp (monotonic ns)."""
+    def _recv(self, sock) -> tuple[bytes, int | None]:
+        """One datagram and the kernel's receive stamp (CLOCK_REALTIME ns), None where there is none."""
         if not self.kernel_stamps:
-            data = sock.recv(65536)
-            return data, time.monotonic_ns()
+            return sock.recv(65536), None
         data, ancillary, _, _ = sock.recvmsg(65536, _ANCILLARY)
-        now = time.monotonic_ns()
         for level, kind, raw in ancillary:
-            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= 8:
-                sec, nsec = struct.unpack_from("qq" if len(raw) >= 16 else "ii", raw)
-                t = sec * 1_000_000_000 + nsec - (time.time_ns() - now)  # CLOCK_REALTIME -> this monotonic clock
-                if now - _STAMP_WINDOW_NS < t <= now:
-                    return data, t
-        return data, now
+            if kind == SO_TIMESTAMPNS and level == socket.SOL_SOCKET and len(raw) >= _TIMESPEC.size:
+                sec, nsec = _TIMESPEC.unpack_from(raw)
+                return data, sec * 1_000_000_000 + nsec
+        return data, None
 
     def _read(self) -> list:
         sock, dec, c = self.sock, self.decoder, self.counters
         try:
-            data, t = self._recv(sock)
+            data, real = self._recv(sock)
         except (socket.timeout, BlockingIOError):
             return []
-        out = dec.feed(data, t)
+        now = time.monotonic_ns()
+        offset = time.time_ns() - now  # CLOCK_REALTIME - CLOCK_MONOTONIC, once per read
+        out = dec.feed(data, _stamp(real, now, offset))
         nbytes = len(data)
         sock.setblocking(False)
         try:
             for _ in range(DRAIN):
                 try:
-                    data, t = self._recv(sock)
+                    data, real = self._recv(sock)
                 except BlockingIOError:
                     break
                 nbytes += len(data)
-                out += dec.feed(data, t)
+                out += dec.feed(data, _stamp(real, time.monotonic_ns(), offset))
         finally:
             sock.settimeout(0.1)
         c.bytes += nbytes
