@@ -22,7 +22,9 @@ A mapping file (TOML; docs/show.md and the README describe it)::
     on_loss  = "release"                           # "release" | "hold"
 
 ``[[expression]]`` and ``[profiles.*]`` are kept raw (`Mapping.expressions`,
-`Mapping.profiles`) for show control.
+`Mapping.profiles`) for show control. ``[calibration.ALIAS]`` ``channel = [lo, hi]``
+(`Mapping.calibration`; `mimesys calibrate` writes it) lays a performer's span
+of a channel onto 0..1 before any expression reads it (`runtime.show.channelcal`).
 
 **Pipeline** of one entry, in this order:
 
@@ -57,7 +59,12 @@ are the last ones received: wrap them in ``fresh(x, 0)`` to drop them.
 **Angles.** ``BASE.yaw``, ``BASE.pitch``, ``BASE.roll`` (degrees) derive from the
 quaternion channels ``BASE.qx qy qz qw``: Unity's order for VMC bones, the
 trackers' azimuth/elevation/roll for FASTRAK and Flock stations
-(`runtime.show.euler`). Tuple-valued channels expose ``.x .y .z .w`` and ``.0 .1 ...``.
+(`runtime.show.euler`). A device that sends the angle itself is read as sent:
+``BASE.yaw`` reads a channel of that name or one spelt ``BASEYaw``, so
+``face.head.yaw`` reads the Live Link Face app's ``headYaw`` and
+``face.leftEye.pitch`` its ``leftEyePitch`` (radians, as the app sends them).
+An angle of a base that has sent nothing reads 0, like any missing channel.
+Tuple-valued channels expose ``.x .y .z .w`` and ``.0 .1 ...``.
 
 **Non-finite values** (NaN/inf samples, 1/0) are counted in
 `MappingState.nonfinite` and never reach a weight: the entry holds its last
@@ -109,7 +116,7 @@ __all__ = ["MappingError", "MotionEntry", "Mapping", "MappingState", "load_mappi
            "bench_mapping", "arkit_motion_name"]
 
 MOTION_KEYS = ("name", "input", "range", "curve", "deadzone", "gain", "filter", "clamp", "release", "on_loss")
-TOP_KEYS = ("devices", "auto", "motion", "expression", "profiles")
+TOP_KEYS = ("devices", "auto", "motion", "expression", "profiles", "calibration")
 AUTO_MODES = ("arkit", "off")
 FACE_SCHEMES = ("vmc", "livelink", "osc", "replay")
 _ALIAS = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -259,6 +266,7 @@ def parse_mapping(text: str, motion_names: Sequence[str], *, source: str = "<str
     if not isinstance(profiles, dict):
         p.error(p.pos.key("", None, "profiles"), "profiles must be a table [profiles.NAME]")
         profiles = {}
+    calibration = _calibration(p, raw.get("calibration", {}), devices)
     if p.problems:
         raise MappingError(source, p.problems)
 
@@ -276,7 +284,8 @@ def parse_mapping(text: str, motion_names: Sequence[str], *, source: str = "<str
                                    refs={c.name: where for c in chans}))
     entries.sort(key=lambda e: e.motion)
     return Mapping(source=source, text=text, devices=devices, auto=auto, motion_names=names, entries=entries,
-                   expressions=list(expressions), profiles=dict(profiles), warnings=p.warnings)
+                   expressions=list(expressions), profiles=dict(profiles), warnings=p.warnings,
+                   calibration=calibration)
 
 
 def load_mapping(path, motion_names: Sequence[str], *, aliases: MappingT[str, str] | None = None,
@@ -343,6 +352,26 @@ def _auto(p: _Parse, raw: dict, devices: dict[str, str]) -> dict[str, str]:
             p.error(p.pos.value("auto", None, alias), f"[auto] {alias} = {mode!r} (expected \"arkit\" or \"off\")")
         else:
             out[alias] = mode
+    return out
+
+
+def _calibration(p: _Parse, table, devices: dict[str, str]) -> dict:
+    from .channelcal import parse_table
+
+    def problem(alias, channel, message):
+        if alias is None:
+            p.error(p.pos.key("", None, "calibration"), message)
+        elif channel is None:
+            p.error(p.pos.table(f"calibration.{alias}") or p.pos.key("calibration", None, alias), message)
+        else:
+            p.error(p.pos.value(f"calibration.{alias}", None, channel), message)
+
+    out = parse_table(table, problem)
+    for alias in out:
+        if alias not in devices:
+            line, col = p.at(p.pos.table(f"calibration.{alias}"))
+            p.warnings.append(f"{p.source}:{line}:{col}: [calibration.{alias}] names no device of the mapping "
+                              f"(devices: {', '.join(devices) or 'none'}): not used")
     return out
 
 
@@ -484,6 +513,7 @@ class Mapping:
     expressions: list[dict] = field(default_factory=list)
     profiles: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    calibration: dict = field(default_factory=dict)  # alias -> {channel: (lo, hi)}, runtime.show.channelcal
 
     def __post_init__(self) -> None:
         self._compiled = _Compiled(self)
@@ -514,8 +544,10 @@ class _Compiled:
         def convention(alias: str, base: str) -> str:
             return convention_for(m.devices.get(alias), base)
 
+        from .channelcal import apply as calibrated
+
         prog = Program(convention)
-        codes = [prog.compile(e.tree) for e in m.entries]
+        codes = [prog.compile(calibrated(e.tree, m.calibration)) for e in m.entries]
         prog.finish()
         self.program = prog
         self.entries = m.entries
@@ -535,7 +567,7 @@ class _Compiled:
         self.leaf_defaults = [_LOOK_AGAIN if lf.alt or lf.parent else _MISSING for lf in prog.leaves]
         self.pres_slots = np.array([s for s, _ in prog.presence], dtype=np.intp)
         self.pres_leaf = np.array([i for _, i in prog.presence], dtype=np.intp)
-        assert not any(prog.leaves[i].alt or prog.leaves[i].parent for i in self.pres_leaf)
+        assert not any(prog.leaves[i].parent for i in self.pres_leaf)
         self.const_slots = np.array([s for s, _ in prog.consts], dtype=np.intp)
         self.const_vals = np.array([v for _, v in prog.consts], dtype=np.float64)
         # per entry: its leaves and devices
@@ -661,7 +693,7 @@ class MappingState:
         except (TypeError, ValueError):  # a tuple-valued channel read whole, or a stray non-number
             vals = np.array([_scalar(e[0]) for e in ents], dtype=np.float64)
         t = np.fromiter(map(_second, ents), np.int64, len(ents))
-        # presence leaves are raw angle names and quaternion parts, which have no other spelling
+        # presence leaves are raw angle names (their other spelling already looked up) and quaternion parts
         return vals, t, (t[c.pres_leaf] != MISSING_NS).astype(np.float64)
 
     def _fallback(self, i: int, values: dict):
@@ -814,6 +846,8 @@ def _satisfied(name: str, known: set, devices: dict) -> bool:
         return True  # a component of a tuple-valued channel
     if parts[-1] in ANGLES and len(parts) >= 2:
         base = ".".join(parts[:-1])
+        if len(parts) >= 3 and ".".join(parts[:-2] + [parts[-2] + parts[-1].capitalize()]) in known:
+            return True  # Live Link's spelling: head.yaw is headYaw
         if all(f"{base}.{q}" in known for q in ("qx", "qy", "qz", "qw")):
             return True
         flock = {"yaw": "az", "pitch": "el"}.get(parts[-1])
