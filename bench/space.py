@@ -91,6 +91,9 @@ def main(argv=None) -> int:
 
 
 def report(args, space, mat, name) -> int:
+    from evolution.products import matmul
+
+    matmul(np.ones((1, 1)), np.ones((1, 1)))  # load the compiled product kernel: once per process, not per cell
     rng = np.random.default_rng(0)
     eg = space.bounds.e_grid()
     two = Genes(float(eg[len(eg) // 2]), float(eg[len(eg) // 4]), 2.0, 0.5)

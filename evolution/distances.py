@@ -82,8 +82,13 @@ def space_distances(mesh: Mesh, sources: np.ndarray) -> np.ndarray:
     """(n, V) float32 Euclidean distances from the source vertices to every vertex."""
     v = mesh.vertices.astype(np.float64)
     s = v[np.asarray(sources, np.int64)]
-    d2 = (s * s).sum(1)[:, None] + (v * v).sum(1)[None, :] - 2.0 * s @ v.T
-    d = np.sqrt(np.maximum(d2, 0.0))
+    # coordinate differences, squared and added in a fixed order: exact-rounded arithmetic, so the
+    # same bits on every CPU (|s|² + |v|² − 2·s·v through BLAS rounds by its kernel, and cancels)
+    d2 = np.zeros((len(s), len(v)))
+    for c in range(3):
+        diff = s[:, c : c + 1] - v[:, c]
+        d2 += diff * diff
+    d = np.sqrt(d2)
     d[np.arange(len(s)), np.asarray(sources)] = 0.0
     return d.astype(np.float32)
 
@@ -158,10 +163,25 @@ def _exact(v: np.ndarray, faces: np.ndarray, sources: np.ndarray) -> np.ndarray:
     return np.stack(rows)
 
 
+_SOLVERS = {"heat": "potpourri3d", "exact": "pygeodesic", "dijkstra": "scipy"}
+
+
+def solver_tag(method: str) -> str:
+    """`method` and the version of the library that computes it (a new version may give other
+    distances: a cache file of another version is not reused)."""
+    from importlib import metadata
+
+    try:
+        version = metadata.version(_SOLVERS[method])
+    except (KeyError, metadata.PackageNotFoundError):
+        version = "0"
+    return f"{method}{version}"
+
+
 def _cache_path(mesh: Mesh, line: ActiveLine, method: str) -> Path:
     from runtime.rig import cache_dir
 
-    return cache_dir() / "evolution" / f"{mesh.content_hash[:24]}-{line.key}-{method}-v{_CACHE_VERSION}.npz"
+    return cache_dir() / "evolution" / f"{mesh.content_hash[:24]}-{line.key}-{solver_tag(method)}-v{_CACHE_VERSION}.npz"
 
 
 def line_distances(mesh: Mesh, line: ActiveLine, method: str | None = None, *, disk_cache: bool = True) -> LineDistances:

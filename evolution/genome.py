@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import libm
 from .errors import EvolutionError
 from .lines import ActiveLine
 
@@ -149,22 +150,23 @@ class Genome:
 
 
 def rotate(omega: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """R(ω)·u by Rodrigues' formula; omega, u: (..., 3) broadcastable, radians → (..., 3) float64."""
+    """R(ω)·u by Rodrigues' formula; omega, u: (..., 3) broadcastable, radians → (..., 3) float64.
+    (The same bits on every CPU: `evolution.libm`.)"""
     omega = np.asarray(omega, np.float64)
     u = np.asarray(u, np.float64)
-    theta = np.linalg.norm(omega, axis=-1, keepdims=True)
+    theta = np.asarray(libm.norm3(omega))[..., None]
     k = omega / np.where(theta > 1e-300, theta, 1.0)
-    cos, sin = np.cos(theta), np.sin(theta)
-    kdu = (k * u).sum(-1, keepdims=True)
+    cos, sin = libm.cos(theta), libm.sin(theta)
+    kdu = np.asarray(libm.dot3(k, u))[..., None]
     return u * cos + np.cross(k, u) * sin + k * kdu * (1.0 - cos)
 
 
 def mirror_vector(t: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    return t - 2.0 * np.dot(t, normal) * normal
+    return t - 2.0 * libm.dot3(t, normal) * normal
 
 
 def mirror_point(x: np.ndarray, normal: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    return x - 2.0 * np.dot(x - origin, normal) * normal
+    return x - 2.0 * libm.dot3(x - origin, normal) * normal
 
 
 def mirror_axial(omega: np.ndarray, normal: np.ndarray) -> np.ndarray:

@@ -230,7 +230,7 @@ def trace_line(mesh: Mesh, name: str, anchors: list[int] | tuple[int, ...], clos
     def place(verts):
         seg = np.linalg.norm(np.diff(v[verts], axis=0), axis=1)
         arc = np.concatenate([[0.0], np.cumsum(seg)])
-        length = float(arc[-1] + (np.linalg.norm(v[verts[0]] - v[verts[-1]]) if closed else 0.0))
+        length = float(arc[-1] + (np.sqrt(np.sum((v[verts[0]] - v[verts[-1]]) ** 2)) if closed else 0.0))  # not BLAS
         targets = length * (np.array([0.0, 0.25, 0.5, 0.75]) if closed else np.array([0.0, 0.5, 1.0]))
         return arc, length, np.array([int(np.argmin(np.abs(arc - t))) for t in targets], dtype=np.int64)
 

@@ -51,6 +51,12 @@ vertices. A genome of translations has samples c_i(j/S) = (j/S)·c_i(1), so it n
 columns instead of 3·S. ``motions``/``offsets_many`` evaluate a batch (an operation's
 descendants) with one product, reading Q once. float32 keeps the arrays small; the
 float64 reference in the tests agrees within 1e-6·d_max.
+
+**The same bits everywhere.** The products do not go through BLAS, whose kernels add in an
+order that depends on the CPU, the thread count and the batch width: `evolution.products`
+adds the exact float64 products of the float32 factors in index order and rounds once, so a
+motion has the same bits in any batch and on any machine (and the powers come from
+`evolution.libm`, not numpy's CPU-dependent SIMD loops). docs/evolution.md has the details.
 """
 
 from __future__ import annotations
@@ -63,10 +69,12 @@ import numpy as np
 from runtime.mesh import Mesh
 from runtime.motion import BasicMotion
 
+from . import libm
 from .distances import LineDistances
 from .errors import EvolutionError
 from .genome import Genome, LineGeometry
 from .lines import ActiveLine
+from .products import add_pairs, block_spans, matmul_into, row_spans
 
 __all__ = ["MaterialParams", "Material", "single_threaded_blas"]
 
@@ -79,9 +87,10 @@ DENSE_FRACTION = 0.15  # above this share of saturated (vertex, data point) pair
 def single_threaded_blas():
     """Limit BLAS to one thread for a batch of motions (needs threadpoolctl; else a no-op).
 
-    A motion's products are small ((m × n)·(n × 3S), a few MFLOP): BLAS threads cost more
-    in hand-over than they save, and on a busy 2-core machine they spin against other
-    processes (measured 4× slower). Entering costs ~0.1 ms, so wrap a batch, not one call.
+    The material's own products no longer use BLAS (`evolution.products`); what a session does
+    around them (scores, norms of whole-mesh vectors) still may, and its products are small:
+    BLAS threads cost more in hand-over than they save, and on a busy 2-core machine they spin
+    against other processes (measured 4× slower). Entering costs ~0.1 ms, so wrap a batch.
     """
     try:
         from threadpoolctl import threadpool_limits
@@ -139,16 +148,25 @@ class Material:
         self.support = np.flatnonzero(reach.any(axis=0)).astype(np.int32)
         r = space[:, self.support].T.astype(np.float64)  # (m, n)
         d = surface[:, self.support].T.astype(np.float64)
-        with np.errstate(divide="ignore"):
-            sigma = np.where(np.isfinite(d), d ** -mu, 0.0)
+        sigma = np.zeros_like(d)
+        far = np.isfinite(d) & (d > 0.0)
+        sigma[far] = libm.power(d[far], -mu)  # evolution.libm: not numpy's CPU-dependent SIMD pow
         zero = d <= 0.0  # data points (and vertices coinciding with one on the surface)
         at_data = zero.any(axis=1)
         sigma[at_data] = zero[at_data]
         w = sigma / sigma.sum(axis=1, keepdims=True)
-        p = (np.maximum(self.R - r, 0.0) / self.R) ** mu
-        self._W = np.ascontiguousarray(w, dtype=np.float32)
-        self._Q = np.ascontiguousarray(w * p, dtype=np.float32)
-        # per data point i: support rows sorted by space distance, for the r < a_i prefixes
+        p = libm.power(np.maximum(self.R - r, 0.0) / self.R, mu)
+        q = (w * p).astype(np.float32)
+        # Internally the rows go in the order of their nonzero spans (support row self._rows[i] is
+        # internal row i), so a block of rows shares one span of data points; W and Q are kept
+        # transposed, (n, m), the layout of the product kernel (evolution.products).
+        lo, hi = row_spans(q)
+        self._rows = np.lexsort((hi, lo)).astype(np.int64)
+        self._blocks = block_spans(lo[self._rows], hi[self._rows])
+        r = r[self._rows]
+        self._WT = np.ascontiguousarray(w[self._rows].T, dtype=np.float32)
+        self._QT = np.ascontiguousarray(q[self._rows].T)
+        # per data point i: internal rows sorted by space distance, for the r < a_i prefixes
         order = np.argsort(r, axis=0, kind="stable")  # (m, n)
         self._order = np.ascontiguousarray(order.T)  # (n, m) row ids, nearest first
         r_sorted = np.take_along_axis(r, order, axis=0).T  # (n, m)
@@ -168,7 +186,7 @@ class Material:
         """a_i (n,) float64 and s_i = (R/(R−a_i))^µ (n,) for line samples `coeffs` (n, S, 3)."""
         a = self.params.inner * np.linalg.norm(coeffs[:, -1, :], axis=1)
         a = np.minimum(a, self.R * (1.0 - 1e-6))
-        return a, (self.R / (self.R - a)) ** self.params.mu
+        return a, libm.power(self.R / (self.R - a), self.params.mu)
 
     def _saturated(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rows, cols) of the (vertex, data point) pairs with r_i(x) < a_i, where λ_i = 1."""
@@ -186,33 +204,33 @@ class Material:
         return self._order[cols, pos], cols
 
     def _correct(self, out: np.ndarray, values: np.ndarray, a: np.ndarray, s: np.ndarray, pairs) -> np.ndarray:
-        """Turn out = Q·diag(s)·values (m, D) into Σ_i w_i λ_i values_i: fix the pairs with r_i < a_i."""
+        """Turn out = Q·diag(s)·values (m, D) into Σ_i w_i λ_i values_i: fix the pairs with r_i < a_i
+        (in place, pair by pair in the order `_saturated` lists them: the same bits in any batch)."""
         rows, cols = pairs
         if rows.size:
-            flat = rows * len(a) + cols
-            coef = self._W.ravel()[flat] - self._Q.ravel()[flat] * s[cols].astype(np.float32)
-            # (row, col) pairs are unique: scatter into a small dense block, no np.add.at;
-            # the block's rows are found by marking, which is O(m) instead of a sort
-            mark = np.zeros(self.n_support, np.int32)
-            mark[rows] = 1
-            uniq = np.flatnonzero(mark)
-            inv = (np.cumsum(mark) - 1)[rows]
-            block = np.zeros((len(uniq), len(a)), np.float32)
-            block[inv, cols] = coef
-            out[uniq] += block @ values.astype(np.float32)
+            coef = self._WT[cols, rows] - self._QT[cols, rows] * s[cols].astype(np.float32)
+            add_pairs(out, self._rows[rows], cols, coef, values)
+        return out
+
+    def _product(self, at: np.ndarray, values: np.ndarray, blocks=None) -> np.ndarray:
+        """(m, D) float32 at.T @ values in support order, for at (n', m) in internal row order."""
+        m, width = self.n_support, values.shape[1]
+        out = np.empty((m, width), np.float32)
+        matmul_into(out.reshape(-1), np.arange(width), np.full(width, width), self._rows, at, values, blocks)
         return out
 
     def _dense(self, values: np.ndarray, s: np.ndarray) -> np.ndarray:
         """(m, D) float32 by the full min(W, Q·s) — cheaper when most a_i are large."""
-        buf = np.multiply(self._Q, s.astype(np.float32))
-        np.minimum(buf, self._W, out=buf)
-        return buf @ values.astype(np.float32)
+        buf = np.multiply(self._QT, s.astype(np.float32)[:, None])
+        np.minimum(buf, self._WT, out=buf)
+        return self._product(buf, values, self._blocks)
 
     def _interpolate_many(self, items: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[np.ndarray]:
         """Σ_i w_i λ_i values_i (m, D_g) float32 for each (values (n, D_g), a (n,), s (n,)).
 
         One matrix product Q @ [s_1∘values_1 | s_2∘values_2 | …] serves the whole batch:
-        Q (m × n float32, a few MB) is read once instead of once per motion.
+        Q (m × n float32, a few MB) is read once instead of once per motion. Every product
+        sums in a fixed order (evolution.products): the same bits in any batch, on any machine.
         """
         outs: list[np.ndarray | None] = [None] * len(items)
         batch, steep, pairs = [], {}, {}
@@ -223,7 +241,7 @@ class Material:
                 continue
             a_fast = np.where(big, -1.0, a)  # no saturated pairs to correct in the exact columns
             rows, cols = self._saturated(a_fast)
-            if rows.size > DENSE_FRACTION * self._Q.size:
+            if rows.size > DENSE_FRACTION * self._QT.size:
                 outs[g] = self._dense(values, s)
                 continue
             batch.append(g)
@@ -236,19 +254,23 @@ class Material:
                 v = values * s[:, None]
                 v[steep[g]] = 0.0  # those columns are added exactly below
                 scaled.append(v)
-            product = self._Q @ np.concatenate(scaled, axis=1).astype(np.float32)
-            col = 0
-            for g in batch:
+            # each genome's columns land in its own (m, D_g) block of one buffer: no copies out
+            m = self.n_support
+            widths = [items[g][0].shape[1] for g in batch]
+            starts = np.cumsum([0] + widths[:-1])
+            base = np.concatenate([m * c + np.arange(w) for c, w in zip(starts, widths)])
+            stride = np.repeat(widths, widths)
+            buf = np.empty(m * int(sum(widths)), np.float32)
+            matmul_into(buf, base, stride, self._rows, self._QT, np.concatenate(scaled, axis=1), self._blocks)
+            for g, c, width in zip(batch, starts, widths):
                 values, a, s = items[g]
-                width = values.shape[1]
-                out = np.ascontiguousarray(product[:, col : col + width])
+                out = buf[m * c : m * (c + width)].reshape(m, width)
                 cols = steep[g]
                 out = self._correct(out, values, a, s, pairs[g])
                 if cols.size:  # W∘min(1, P·s) computed directly for the few steep columns
-                    lam = np.minimum(self._Q[:, cols] * s[cols].astype(np.float32), self._W[:, cols])
-                    out += lam @ values[cols].astype(np.float32)
+                    lam = np.minimum(self._QT[cols] * s[cols].astype(np.float32)[:, None], self._WT[cols])
+                    out += self._product(lam, values[cols])
                 outs[g] = out
-                col += width
         return outs
 
     def _prepare(self, genome: Genome | np.ndarray):

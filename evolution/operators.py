@@ -71,6 +71,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import libm
 from .errors import EvolutionError
 from .genome import Genome, LineGeometry, MainPath
 
@@ -85,6 +86,7 @@ __all__ = [
     "mutate",
     "quality_for_radius",
     "random_genome",
+    "weighted_sum",
 ]
 
 SHAPES: dict[str, float] = {"mirror": 0.20, "free": 0.25, "lift": 0.15, "bulge": 0.15, "pull": 0.15, "twist": 0.10}
@@ -118,7 +120,7 @@ class LineFrame:
             return cls(geo, samples, *plane, True)
         a, b = (main[0], main[-1]) if not line.closed else (main[1], main[3])
         chord = b - a
-        length = np.linalg.norm(chord)
+        length = libm.norm3(chord)
         normal = chord / length if length > 0 else np.array([1.0, 0.0, 0.0])
         origin = 0.5 * (a + b)
         k = len(main)
@@ -146,8 +148,8 @@ def rig_mirror(main: np.ndarray, symmetry: dict | None, d_max: float):
 
 
 def _pairs(main: np.ndarray, normal: np.ndarray, origin: np.ndarray, d_max: float) -> np.ndarray | None:
-    mirrored = main - 2.0 * ((main - origin) @ normal)[:, None] * normal
-    d = np.linalg.norm(mirrored[:, None] - main[None], axis=2)
+    mirrored = main - 2.0 * libm.dot3(main - origin, normal)[:, None] * normal
+    d = libm.norm3(mirrored[:, None] - main[None])
     pairs = d.argmin(axis=1)
     if d[np.arange(len(main)), pairs].max() > 1e-3 * d_max or not np.array_equal(pairs[pairs], np.arange(len(main))):
         return None
@@ -156,12 +158,12 @@ def _pairs(main: np.ndarray, normal: np.ndarray, origin: np.ndarray, d_max: floa
 
 def _unit(rng: np.random.Generator, n: int = 1) -> np.ndarray:
     u = rng.normal(size=(n, 3))
-    return u / np.linalg.norm(u, axis=1, keepdims=True)
+    return u / libm.norm3(u)[:, None]
 
 
 def _size(rng: np.random.Generator, frame: LineFrame) -> float:
-    lo, hi = np.log(SIZE_RANGE[0]), np.log(SIZE_RANGE[1])
-    return float(np.exp(rng.uniform(lo, hi)) * frame.d_max)
+    lo, hi = libm.log(SIZE_RANGE[0]), libm.log(SIZE_RANGE[1])
+    return float(libm.exp(rng.uniform(lo, hi)) * frame.d_max)
 
 
 def mirror_symmetric(genome: Genome, frame: LineFrame) -> Genome:
@@ -206,7 +208,7 @@ def random_genome(frame: LineFrame, rng: np.random.Generator, shape: str | None 
             centre = main.mean(axis=0)
             sign = 1.0 if rng.random() < 0.5 else -1.0
             radial = main - centre
-            radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-30)
+            radial /= np.maximum(libm.norm3(radial), 1e-30)[:, None]
             paths = [MainPath("translation", sign * size * r) for r in radial]
         else:
             paths = [zero, MainPath("translation", size * _unit(rng)[0]), zero]
@@ -218,10 +220,14 @@ def random_genome(frame: LineFrame, rng: np.random.Generator, shape: str | None 
     else:  # twist
         if line.closed:
             centred = main - main.mean(axis=0)
-            axis = np.linalg.svd(centred)[2][-1]
+            # the best-fit plane's normal, computed without LAPACK; LAPACK's SVD only picks its sign
+            # (the sign the recorded sessions were made with; a sign does not depend on rounding)
+            axis = libm.smallest_axis(main)
+            if libm.dot3(axis, np.linalg.svd(centred)[2][-1]) < 0.0:
+                axis = -axis
         else:
             axis = main[-1] - main[0]
-        axis = axis / max(np.linalg.norm(axis), 1e-30)
+        axis = axis / max(libm.norm3(axis), 1e-30)
         angle = rng.uniform(*TWIST_RANGE) * (1.0 if rng.random() < 0.5 else -1.0)
         pivot = main.mean(axis=0)
         paths = [MainPath("rigid", (0.0, 0.0, 0.0), angle * axis, pivot)] * k
@@ -247,10 +253,10 @@ def _directions(k: int, link: str | None, frame: LineFrame, rng: np.random.Gener
         n = frame.normal
         for j, partner in enumerate(frame.pairs.tolist()):
             if partner > j:
-                u[partner] = u[j] - 2.0 * np.dot(u[j], n) * n
+                u[partner] = u[j] - 2.0 * libm.dot3(u[j], n) * n
             elif partner == j:  # a point on the mirror plane stays on it
-                v = u[j] - np.dot(u[j], n) * n
-                u[j] = v / max(np.linalg.norm(v), 1e-30)
+                v = u[j] - libm.dot3(u[j], n) * n
+                u[j] = v / max(libm.norm3(v), 1e-30)
     elif link is not None:
         raise EvolutionError(f"mutate: link must be None, 'linked' or 'mirrored', got {link!r}")
     return u
@@ -312,6 +318,14 @@ def mutate(
 MATE_WEIGHTS = ("per_point", "shared")
 
 
+def weighted_sum(weights: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Σ_p weights[p]·rows[p] (rows (P, D)), added in parent order (not BLAS: the same bits on every CPU)."""
+    out = weights[0] * rows[0]
+    for p in range(1, len(weights)):
+        out = out + weights[p] * rows[p]
+    return out
+
+
 def mate(
     parents: list[Genome], frame: LineFrame, rng: np.random.Generator, weights: str = "per_point"
 ) -> tuple[Genome, dict]:
@@ -337,7 +351,7 @@ def mate(
     for j in range(k):
         ps = [g.paths[j] for g in parents]
         y = np.stack([p.params(main[j]) for p in ps])  # (P, 9)
-        mix = w[j] @ y
+        mix = weighted_sum(w[j], y)
         if any(p.kind == "rigid" for p in ps):
             paths.append(MainPath("rigid", mix[0:3], mix[3:6], mix[6:9]))
         else:

@@ -61,12 +61,13 @@ import numpy as np
 from runtime.mesh import Mesh
 from runtime.motion import BasicMotion
 
+from . import libm
 from .distances import LineDistances, line_distances
 from .errors import EvolutionError
 from .genome import Genome, MainPath
 from .lines import line_from_rig
 from .material import Material, MaterialParams
-from .operators import LineFrame, mirror_symmetric, mutate, random_genome, rig_mirror
+from .operators import LineFrame, mirror_symmetric, mutate, random_genome, rig_mirror, weighted_sum
 
 __all__ = ["GeneBounds", "Genes", "MotionGenome", "MotionSpace", "load_genome", "space_from_rig"]
 
@@ -167,7 +168,7 @@ class GeneBounds:
     @cached_property
     def _grids(self) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = self.elasticity
-        e = np.array([lo]) if lo == hi else np.exp(np.linspace(np.log(lo), np.log(hi), E_STEPS + 1))
+        e = np.array([lo]) if lo == hi else libm.exp(np.linspace(libm.log(lo), libm.log(hi), E_STEPS + 1))
         lo, hi = self.mu
         mu = np.array([lo]) if lo == hi else np.linspace(lo, hi, max(int(round((hi - lo) / MU_STEP)), 1) + 1)
         e.flags.writeable = mu.flags.writeable = False
@@ -178,7 +179,7 @@ class GeneBounds:
         eg, mg = self.e_grid(), self.mu_grid()
 
         def near_e(e):
-            return float(eg[int(np.argmin(np.abs(np.log(eg) - np.log(max(e, 1e-12)))))])
+            return float(eg[int(np.argmin(np.abs(libm.log(eg) - libm.log(max(e, 1e-12)))))])
 
         e_up = near_e(genes.elasticity)
         e_dn = near_e(genes.elasticity_below) if self.sides else e_up
@@ -245,7 +246,7 @@ class MotionGenome:
 
 
 def _kernel_bytes(mat: Material) -> int:
-    return sum(a.nbytes for a in (mat._W, mat._Q, mat._order, mat._r_flat))
+    return sum(a.nbytes for a in (mat._WT, mat._QT, mat._order, mat._r_flat, mat._rows))
 
 
 def load_genome(text: str) -> Genome | MotionGenome:
@@ -391,7 +392,9 @@ class MotionSpace:
             rows.append(b if sign else -b)
         b = np.concatenate(rows)[self._first]
         # (x − v_i)·b_i = x·b_i − v_i·b_i, without an (n, V, 3) array of differences
-        return (b @ v.T) - np.sum(v[self.points] * b, axis=1)[:, None] >= 0.0
+        # (not BLAS: a vertex on the plane must fall on the same side on every CPU)
+        xb = b[:, 0:1] * v[:, 0] + b[:, 1:2] * v[:, 1] + b[:, 2:3] * v[:, 2]  # (n, V), in the order of dot3
+        return xb - libm.dot3(v[self.points], b)[:, None] >= 0.0
 
     def _slot_frame(self, symmetry) -> _SlotFrame:
         main = self.mesh.vertices[self.slots].astype(np.float64)
@@ -572,7 +575,7 @@ class MotionSpace:
         paths = []
         for j in range(k):
             ps = [g.paths[j] for g in parents]
-            mix = w[j] @ np.stack([p.params(main[j]) for p in ps])
+            mix = weighted_sum(w[j], np.stack([p.params(main[j]) for p in ps]))
             if any(p.kind == "rigid" for p in ps):
                 paths.append(MainPath("rigid", mix[0:3], mix[3:6], mix[6:9]))
             else:
@@ -582,9 +585,10 @@ class MotionSpace:
             wg = w.mean(axis=0)
             gs = [self.genes_of(g) for g in parents]
             genes = gs[0] if all(g == gs[0] for g in gs) else self.bounds.snap(Genes(
-                float(np.exp(wg @ np.log([g.elasticity for g in gs]))),
-                float(np.exp(wg @ np.log([g.elasticity_below for g in gs]))),
-                float(wg @ [g.mu for g in gs]), float(wg @ [g.inner for g in gs])))
+                float(libm.exp(weighted_sum(wg, libm.log([g.elasticity for g in gs])))),
+                float(libm.exp(weighted_sum(wg, libm.log([g.elasticity_below for g in gs])))),
+                float(weighted_sum(wg, np.array([g.mu for g in gs]))),
+                float(weighted_sum(wg, np.array([g.inner for g in gs])))))
         record = w[0] if weights == "shared" else w
         params = {"weights": np.asarray(record).round(12).tolist(), "mode": weights}
         if genes is not None:
@@ -649,7 +653,7 @@ class MotionSpace:
                 for i in idx:
                     values, ends, _ = items[i]
                     a = np.minimum(genes.inner * np.linalg.norm(ends, axis=1), mat.R * (1.0 - 1e-6))
-                    batch.append((values, a, (mat.R / (mat.R - a)) ** genes.mu))
+                    batch.append((values, a, libm.power(mat.R / (mat.R - a), genes.mu)))
                 for i, part in zip(idx, mat._interpolate_many(batch)):
                     outs[i][rows] += part
         return outs
@@ -725,10 +729,10 @@ class MotionSpace:
     def _gene_unit(self, g: Genes) -> np.ndarray:
         b, out = self.bounds, []
         if b.elasticity[0] < b.elasticity[1]:
-            lo, hi = np.log(b.elasticity)
-            out.append((np.log(g.elasticity) - lo) / (hi - lo))
+            lo, hi = libm.log(b.elasticity)
+            out.append((libm.log(g.elasticity) - lo) / (hi - lo))
             if b.sides:
-                out.append((np.log(g.elasticity_below) - lo) / (hi - lo))
+                out.append((libm.log(g.elasticity_below) - lo) / (hi - lo))
         if b.mu[0] < b.mu[1]:
             out.append((g.mu - b.mu[0]) / (b.mu[1] - b.mu[0]))
         if b.inner[0] < b.inner[1]:
@@ -753,11 +757,11 @@ class MotionSpace:
         e_up = e_dn = p.elasticity
         mu, inner = p.mu, p.inner
         if b.elasticity[0] < b.elasticity[1]:
-            lo, hi = np.log(b.elasticity)
-            e_up = e_dn = float(np.exp(lo + u[i] * (hi - lo)))
+            lo, hi = libm.log(b.elasticity)
+            e_up = e_dn = float(libm.exp(lo + u[i] * (hi - lo)))
             i += 1
             if b.sides:
-                e_dn = float(np.exp(lo + u[i] * (hi - lo)))
+                e_dn = float(libm.exp(lo + u[i] * (hi - lo)))
                 i += 1
         if b.mu[0] < b.mu[1]:
             mu = float(b.mu[0] + u[i] * (b.mu[1] - b.mu[0]))

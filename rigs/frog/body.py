@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from evolution.libm import dot3, norm3
+
 __all__ = ["FrogBody", "make_body", "EYE", "SPACING"]
 
 SPACING = 0.0165  # marching-cubes grid step (head widths)
@@ -63,7 +65,7 @@ def sphere(p: np.ndarray, c, r: float) -> np.ndarray:
 
 def _unit(v) -> np.ndarray:
     v = np.asarray(v, np.float64)
-    return v / np.linalg.norm(v)
+    return v / norm3(v)
 
 
 def smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
@@ -201,7 +203,7 @@ class _Model:
         self.brow_pts = brow_curve()
         self._brow_tree = cKDTree(self.brow_pts)
         npts = np.array([[NOSTRIL[0][0], NOSTRIL[0][1], 0.0]])
-        self.nostril = _surface_along(self.face_sdf, npts, np.array([[0.15, 0.25, 1.0]]) / np.linalg.norm([0.15, 0.25, 1.0]))[0]
+        self.nostril = _surface_along(self.face_sdf, npts, np.array([[0.15, 0.25, 1.0]]) / norm3([0.15, 0.25, 1.0]))[0]
 
     # parts ------------------------------------------------------------------
     def face_sdf(self, p: np.ndarray) -> np.ndarray:
@@ -225,7 +227,7 @@ class _Model:
         m = mirror(p) - np.asarray(e.center)
         r = np.maximum(np.linalg.norm(m, axis=-1), 1e-9)
         g, lat, up = e.frame
-        z, x, y = m @ g, m @ lat, m @ up
+        z, x, y = dot3(m, g), dot3(m, lat), dot3(m, up)  # not BLAS: the same bits on every CPU
         az = np.arctan2(x, z)
         el = np.arctan2(y, z)  # the elevation in the plane of gaze and up (turning about lat adds to it)
         A, E = np.radians(e.open_half_width), np.radians(e.open_half_height)
@@ -336,7 +338,9 @@ def make_body(spacing: float = SPACING) -> FrogBody:
     if tm.volume < 0:
         tm.invert()
     v = np.asarray(tm.vertices, np.float64)
-    f = np.asarray(tm.faces, np.int64)
+    # trimesh's split lists faces in an order that follows numpy's unstable, CPU-dependent sort:
+    # put them in a canonical order before the smoothing sums face normals in face order
+    f = _sorted_faces(np.asarray(tm.faces, np.int64))
     partner = _mirror_partners(v)
     v = _relax(v, f, model.sdf, partner)
     bv, bf = eyeballs()
@@ -475,11 +479,14 @@ def _canonical_order(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarr
     inv[key] = np.arange(len(key))
     v2 = v[key]
     f2 = inv[f]
-    # rotate each face so its smallest index comes first (keeps winding), then sort faces
-    r = np.argmin(f2, axis=1)
-    f2 = np.stack([f2[np.arange(len(f2)), (r + k) % 3] for k in range(3)], axis=1)
-    f2 = f2[np.lexsort((f2[:, 2], f2[:, 1], f2[:, 0]))]
-    return v2, f2, key
+    return v2, _sorted_faces(f2), key
+
+
+def _sorted_faces(f: np.ndarray) -> np.ndarray:
+    """Each face rotated so its smallest index comes first (keeps winding), then the faces sorted."""
+    r = np.argmin(f, axis=1)
+    f = np.stack([f[np.arange(len(f)), (r + k) % 3] for k in range(3)], axis=1)
+    return f[np.lexsort((f[:, 2], f[:, 1], f[:, 0]))]
 
 
 # ----------------------------------------------------------------------------- colours
@@ -510,7 +517,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     rel = m - np.asarray(e.center)
     r = np.linalg.norm(rel, axis=1)
     u = rel / np.maximum(r, 1e-12)[:, None]
-    ang_pole = np.degrees(np.arccos(np.clip(u @ e.pole, -1, 1)))
+    ang_pole = np.degrees(np.arccos(np.clip(dot3(u, e.pole), -1, 1)))
 
     # skin: darker on top and back, lighter belly/throat in front below the mouth
     top = smoothstep(-0.1, 0.45, v[:, 1]) * smoothstep(-0.2, 0.7, n[:, 1])
@@ -541,7 +548,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     # eyes: the eyeballs are white with a pupil and a highlight; the lid margins darker, the socket
     # (seen in the gap between lid and ball) dark
     gaze = e.gaze_dir
-    ang_gaze = np.degrees(np.arccos(np.clip(u @ gaze, -1, 1)))
+    ang_gaze = np.degrees(np.arccos(np.clip(dot3(u, gaze), -1, 1)))
     white = ball.astype(np.float64)
     col = col * (1 - white[:, None]) + WHITE[None] * white[:, None]
     pupil = white * smoothstep(e.pupil_deg + 1.5, e.pupil_deg - 1.5, ang_gaze)
@@ -550,7 +557,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     upw = _unit(np.cross(gaze, outward))
     a = np.radians(e.pupil_deg * 0.5)
     hdir = _unit(gaze * np.cos(a) + np.sin(a) * _unit(e.highlight_offset[0] * outward + e.highlight_offset[1] * upw))
-    ang_h = np.degrees(np.arccos(np.clip(u @ hdir, -1, 1)))
+    ang_h = np.degrees(np.arccos(np.clip(dot3(u, hdir), -1, 1)))
     hl = white * smoothstep(e.highlight_deg + 2.0, e.highlight_deg - 2.0, ang_h)
     col = col * (1 - hl[:, None]) + WHITE[None] * hl[:, None]
     head = ~ball

@@ -238,14 +238,14 @@ def _half_distances(mesh, line, twin: np.ndarray, method: str):
     the heat solves are saved. Cached on disk per (mesh, line, method) like `line_distances`."""
     import os
 
-    from evolution.distances import LineDistances, space_distances, surface_distances
+    from evolution.distances import LineDistances, solver_tag, space_distances, surface_distances
     from runtime.rig import cache_dir
 
     verts = line.vertices
     pos = {int(v): i for i, v in enumerate(verts.tolist())}
     partner = np.array([pos[int(t)] for t in twin[verts]])
     left = np.flatnonzero(mesh.vertices[verts, 0] >= 0.0)
-    path = cache_dir() / "evolution" / f"half-{mesh.content_hash[:24]}-{line.key}-{method}-v1.npz"
+    path = cache_dir() / "evolution" / f"half-{mesh.content_hash[:24]}-{line.key}-{solver_tag(method)}-v1.npz"
     surface_left = None
     if path.is_file():
         try:
