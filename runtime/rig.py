@@ -24,7 +24,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Rig", "Line", "load_rig", "resolve_rig", "bundled_rig", "bundled_rigs", "cache_dir"]
+__all__ = ["Rig", "Line", "load_rig", "resolve_rig", "bundled_rig", "bundled_rigs", "cache_dir", "build_key"]
 
 MATERIAL_DEFAULTS = {"elasticity": 0.3, "mu": 2.0, "inner": 0.5, "samples": 4}
 
@@ -129,14 +129,56 @@ def bundled_rig(name: str) -> Path:
     return _build_bundled(name)
 
 
-def _build_bundled(name: str) -> Path:
-    root = importlib.resources.files("rigs") / name
-    digest = hashlib.sha256()
+# What shapes a bundled rig's files besides its own folder: our packages' sources (the builder
+# imports the mesh, library, evolution and device code) and the libraries that compute or write
+# its numbers. A change to any of them builds the rig again instead of reusing a stale cache.
+BUILD_PACKAGES = ("runtime", "evolution", "devices", "rigs")
+BUILD_LIBRARIES = ("numpy", "scipy", "numba", "llvmlite", "scikit-image", "trimesh", "potpourri3d",
+                   "mcap", "zstandard")
+
+
+def _package_files(root, prefix: str = ""):
+    """(relative name, Traversable) of every .py under `root`, and of the rig data files, sorted."""
     for item in sorted(root.iterdir(), key=lambda x: x.name):
-        if item.is_file() and item.name.endswith((".py", ".toml", ".csv")):
-            digest.update(item.name.encode())
+        name = f"{prefix}{item.name}"
+        if item.is_dir():
+            if item.name != "__pycache__" and not item.name.startswith("."):
+                yield from _package_files(item, name + "/")
+        elif item.name.endswith((".py", ".toml", ".csv")):
+            yield name, item
+
+
+def build_key(name: str) -> str:
+    """The cache key of bundled rig `name`: a SHA-256 of the sources under `BUILD_PACKAGES`, the rig
+    folder's data files, the versions of `BUILD_LIBRARIES`, Python's and the C library's."""
+    import platform
+    from importlib import metadata
+
+    digest = hashlib.sha256(f"rig {name}\n".encode())
+    for pkg in BUILD_PACKAGES:
+        for rel, item in _package_files(importlib.resources.files(pkg)):
+            if pkg == "rigs" and not rel.endswith(".py") and not rel.startswith(f"{name}/"):
+                continue  # another rig's data
+            digest.update(f"{pkg}/{rel}\n".encode())
             digest.update(item.read_bytes())
-    out = cache_dir() / "rigs" / f"{name}-{digest.hexdigest()[:12]}"
+    for lib in BUILD_LIBRARIES:
+        try:
+            version = metadata.version(lib)
+        except metadata.PackageNotFoundError:
+            version = "absent"
+        digest.update(f"{lib} {version}\n".encode())
+    digest.update(f"python {platform.python_implementation()} {platform.python_version()} "
+                  f"{platform.machine()} {' '.join(platform.libc_ver())}\n".encode())
+    return digest.hexdigest()
+
+
+_BUILD_KEYS: dict[str, str] = {}  # per process: the sources and libraries do not change under it
+
+
+def _build_bundled(name: str) -> Path:
+    if name not in _BUILD_KEYS:
+        _BUILD_KEYS[name] = build_key(name)
+    out = cache_dir() / "rigs" / f"{name}-{_BUILD_KEYS[name][:12]}"
     if (out / "rig.toml").is_file():
         return out
     builder = importlib.import_module(f"rigs.{name}.build")
