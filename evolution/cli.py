@@ -170,7 +170,7 @@ def _evolve(args) -> int:
     session = recorder = None
     if session_dir is not None:  # the rig as its resolved directory: ./frog, /abs/frog and frog are one rig
         meta = {"rig": str(Path(rig.directory).resolve()), "line": line_name, "material": params.to_json(),
-                "mesh": mesh.content_hash}
+                "mesh": mesh.signature}
         if space.bounds.evolvable:
             meta["genes"] = space.bounds.to_json()
         session = Session(session_dir, meta=meta)

@@ -462,8 +462,16 @@ class Session:
 
 
 def _same_rig(key: str, stored, value) -> bool:
-    """A rig recorded as a path (older sessions: as given, e.g. ``./frog``) is the same rig as that path resolved."""
-    if key != "rig" or not isinstance(stored, str) or not isinstance(value, str):
+    """A rig recorded as a path (older sessions: as given, e.g. ``./frog``) is the same rig as that path
+    resolved; a mesh is the same mesh up to float rounding (`runtime.mesh.signature_mismatch`: a character
+    built on another CPU), and an older session's content hash of the exact positions is accepted."""
+    if not isinstance(stored, str) or not isinstance(value, str):
+        return False
+    if key == "mesh":
+        from runtime.mesh import signature_mismatch
+
+        return signature_mismatch(stored, value) is None
+    if key != "rig":
         return False
     return str(Path(stored).resolve()) == str(Path(value).resolve())
 

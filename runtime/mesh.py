@@ -9,6 +9,7 @@ trimesh with ``process=False`` and are checked against the file's vertex count.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import warnings
 from dataclasses import dataclass, field
@@ -19,7 +20,8 @@ import numpy as np
 
 from .errors import RigError
 
-__all__ = ["Mesh", "MeshWarning", "load_mesh", "mesh_mismatch", "orient", "vertex_normals", "displaced_normals", "read_obj_positions", "srgb_to_linear",
+__all__ = ["Mesh", "MeshWarning", "load_mesh", "mesh_mismatch", "signature_mismatch", "orient", "vertex_normals",
+           "displaced_normals", "read_obj_positions", "srgb_to_linear",
            "linear_to_srgb"]
 
 
@@ -92,6 +94,29 @@ class Mesh:
         h.update(self.faces.tobytes())
         return h.hexdigest()
 
+    @cached_property
+    def topology_hash(self) -> str:
+        """SHA-256 of the vertex count and the faces: integers, the same on every machine."""
+        h = hashlib.sha256()
+        h.update(np.int64(self.n_vertices).tobytes())
+        h.update(self.faces.astype("<i4").tobytes())
+        return h.hexdigest()
+
+    @cached_property
+    def signature(self) -> str:
+        """What a recorded session is bound to, tolerant of float rounding (see `signature_mismatch`):
+        ``mesh-v1 V F TOPOLOGY G1 … G48 sha CONTENT``: the counts, `topology_hash`, the mean position
+        of each of 16 runs of consecutive vertices (relative to the bounding box, in units of d_max,
+        7 decimals), and `content_hash` (to accept sessions that recorded only that)."""
+        v = self.vertices.astype(np.float64)
+        lo, scale = v.min(axis=0), max(self.d_max, 1e-30)
+        geometry = []
+        for run in np.array_split(np.arange(self.n_vertices), SIGNATURE_RUNS):
+            for c in range(3):  # math.fsum: exactly rounded, so no summation order to depend on
+                geometry.append((math.fsum(v[run, c].tolist()) / max(len(run), 1) - lo[c]) / scale)
+        return " ".join(["mesh-v1", str(self.n_vertices), str(self.n_faces), self.topology_hash[:16],
+                         *(f"{g:.7f}" for g in geometry), "sha", self.content_hash[:16]])
+
     @property
     def fingerprint(self) -> dict:
         """What a library records of its base mesh: counts and ``content_hash``."""
@@ -104,6 +129,38 @@ class Mesh:
 
 
 MESH_TOLERANCE = 1e-6  # of d_max: float32 round trips through text formats stay far below
+SIGNATURE_RUNS = 16
+SIGNATURE_TOLERANCE = 1e-6  # of d_max, per run mean: float rounding moves one by ~1e-8, 7 decimals by 5e-8
+
+
+def signature_mismatch(recorded: str, mesh: "Mesh | str", what: str = "the session") -> str | None:
+    """Why `mesh` (a Mesh, or its `Mesh.signature`) is not the mesh whose signature — or, in older
+    records, `content_hash` — is `recorded`; None when it is. Counts and faces must be equal; the
+    positions may differ by float rounding (another CPU or numpy build), not by a reshaped mesh:
+    every run mean within SIGNATURE_TOLERANCE · d_max."""
+    recorded = str(recorded).strip()
+    mine = (mesh.signature if isinstance(mesh, Mesh) else str(mesh)).split()
+    parts = recorded.split()
+    if len(parts) == 1:  # the older form: the content hash of the exact float32 positions
+        if len(recorded) >= 16 and recorded[:16] == mine[-1][:16]:
+            return None
+        return f"{what} was recorded on a mesh with content hash {recorded[:16]}…, this one has {mine[-1][:16]}…"
+    if len(parts) != 6 + 3 * SIGNATURE_RUNS or parts[0] != "mesh-v1" or parts[-2] != "sha":
+        return f"{what}: unreadable mesh signature {recorded[:40]!r}…"
+    if parts[1:3] != mine[1:3]:
+        return (f"{what} was recorded on a mesh of {parts[1]} vertices and {parts[2]} faces, "
+                f"this one has {mine[1]} and {mine[2]}")
+    if parts[3] != mine[3]:
+        return f"{what} was recorded on a mesh with other faces (topology {parts[3]}, this one {mine[3]})"
+    try:
+        theirs = np.array([float(x) for x in parts[4:-2]])
+        dev = float(np.max(np.abs(theirs - np.array([float(x) for x in mine[4:-2]]))))
+    except ValueError:
+        return f"{what}: unreadable mesh signature {recorded[:40]!r}…"
+    if not dev <= SIGNATURE_TOLERANCE:
+        return (f"{what} was recorded on a mesh with the same faces but vertices moved (by {dev:.2g} of d_max "
+                f"in the mean of a run of vertices, more than {SIGNATURE_TOLERANCE:g})")
+    return None
 
 
 def mesh_mismatch(base: "Mesh", mesh: "Mesh", what: str = "the library") -> str | None:

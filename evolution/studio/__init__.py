@@ -49,8 +49,9 @@ def open_rig(spec: str):
 def default_session_dir(rig) -> Path:
     from runtime.rig import cache_dir
 
-    # keyed by the mesh: a rebuilt character starts a fresh session instead of refusing the old one
-    return cache_dir() / "sessions" / f"{rig.name}-studio-{rig.mesh.content_hash[:10]}"
+    # keyed by the mesh's vertex count and faces (integers: the same on every machine, where float
+    # rounding may move a vertex by an ulp): a remeshed character starts a fresh session
+    return cache_dir() / "sessions" / f"{rig.name}-studio-{rig.mesh.topology_hash[:10]}"
 
 
 def studio_main(args) -> int:

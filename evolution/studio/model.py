@@ -60,7 +60,7 @@ class LineWork:
 
 def session_meta(rig, params: MaterialParams) -> dict:
     """What a studio session is bound to: the mesh (vertex positions, faces) and the material."""
-    return {"mesh": rig.mesh.content_hash, "material": params.to_json()}
+    return {"mesh": rig.mesh.signature, "material": params.to_json()}
 
 
 class Studio:

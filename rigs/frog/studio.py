@@ -14,7 +14,8 @@ operator call gets a fresh recorded seed. What it did is written to the session 
 (`replay` reads it); the build replays the log, it never runs this.
 
 Run it again after changing a target, the mesh or the lines (the log is only valid for the
-mesh and lines it was recorded on: `check_log` compares the hashes stored in its header).
+mesh and lines it was recorded on: `check_log` compares its header with the rig: the lines'
+hash and the mesh's signature, which float rounding on another machine does not change).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import numpy as np
 from .replay import Action, carrying_lines, distances_for, mirror_genome, read_log, write_log
 from .targets import SPECS, Spec, target_samples
 
-__all__ = ["record", "Animator"]
+__all__ = ["record", "Animator", "check_log"]
 
 HERE = Path(__file__).resolve().parent
 LOG = HERE / "sessions.csv"
@@ -288,15 +289,53 @@ def record(rig, specs: list[Spec], looks=None, verbose: bool = True) -> tuple[li
     return actions, summary
 
 
-def _header(rig) -> str:
+def _lines_hash(rig) -> str:
+    from evolution.lines import line_from_rig
+
+    h = hashlib.sha256()
+    for name in sorted(rig.lines):
+        h.update(line_from_rig(rig, name).key.encode())
+    return h.hexdigest()[:16]
+
+
+def _old_mesh_lines(rig) -> str:
+    """The header hash of logs before the mesh signature (exact float32 positions and the lines)."""
     from evolution.lines import line_from_rig
 
     h = hashlib.sha256(rig.mesh.content_hash.encode())
     for name in sorted(rig.lines):
         h.update(line_from_rig(rig, name).key.encode())
+    return h.hexdigest()[:16]
+
+
+def _header(rig) -> str:
     return ("The Frog's evolution sessions: written by rigs/frog/studio.py (the scripted animator),\n"
             "replayed by rigs/frog/replay.py into motions.glb. Do not edit: run the studio again.\n"
-            f"mesh+lines {h.hexdigest()[:16]}")
+            f"lines {_lines_hash(rig)}\n"
+            f"{rig.mesh.signature}")
+
+
+def check_log(rig, log: Path) -> str | None:
+    """Why the session log `log` was not recorded on this rig's mesh and lines (None when it was):
+    its header holds the lines' hash and the mesh's signature, which tolerates float rounding
+    (`runtime.mesh.signature_mismatch`: a Frog built on another CPU still matches, another body
+    does not). An older log's ``mesh+lines`` hash of the exact positions is accepted where it matches."""
+    from runtime.mesh import signature_mismatch
+
+    header = [ln[2:].strip() for ln in Path(log).read_text(encoding="utf-8").splitlines() if ln.startswith("# ")]
+    lines = [h.split()[1] for h in header if h.startswith("lines ") and len(h.split()) == 2]
+    mesh = [h for h in header if h.startswith("mesh-v1 ")]
+    old = [h.split()[1] for h in header if h.startswith("mesh+lines ") and len(h.split()) == 2]
+    if not lines or not mesh:
+        if old and old[0] == _old_mesh_lines(rig):
+            return None
+        if old:
+            return (f"{log}: recorded on another mesh or other lines (mesh+lines {old[0]}, "
+                    f"this rig's {_old_mesh_lines(rig)})")
+        return f"{log}: no 'lines' and 'mesh-v1' header (python -m rigs.frog.studio writes them)"
+    if lines[0] != _lines_hash(rig):
+        return f"{log}: recorded on other Active Lines (hash {lines[0]}, the rig's {_lines_hash(rig)})"
+    return signature_mismatch(mesh[0], rig.mesh, f"{log}")
 
 
 def main(argv: list[str] | None = None) -> int:

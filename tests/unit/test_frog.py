@@ -293,9 +293,8 @@ def test_demo_csv_is_what_make_demo_writes(tmp_path):
 
 def test_sessions_were_recorded_on_this_mesh_and_these_lines(rig):
     """Catches a changed body or line set whose sessions were not recorded again (the log's
-    genomes would land on other vertices): the log's header holds the hash they were made on."""
-    from rigs.frog.studio import _header
+    genomes would land on other vertices): the log's header holds the lines' hash and the mesh's
+    signature (counts, faces, run means of the positions, which float rounding does not move)."""
+    from rigs.frog.studio import check_log
 
-    log = (FROG_DIR / "sessions.csv").read_text(encoding="utf-8").splitlines()
-    header = [ln[2:] for ln in log if ln.startswith("# ")]
-    assert _header(rig).splitlines()[-1] in header, "the mesh or lines changed: python -m rigs.frog.studio"
+    assert check_log(rig, FROG_DIR / "sessions.csv") is None, "the mesh or lines changed: python -m rigs.frog.studio"
