@@ -8,8 +8,10 @@
     mapping*.toml  performance mappings (copied from this folder)
     demo.csv       the bundled performance timeline (copied from this folder)
 
-Deterministic: the same source writes the same bytes. Run by ``runtime.rig`` once
-into the user's cache (keyed by a hash of this folder's sources); by hand:
+Deterministic: the same source writes the same bytes, on any CPU (whatever BLAS kernel and
+thread count, numpy's SIMD dispatch on or off; docs/evolution.md says what can still differ).
+Run by ``runtime.rig`` once into the user's cache (keyed by ``runtime.rig.build_key``: the
+sources and library versions that shape it); by hand:
 
     python -m rigs.frog.build OUT_DIR
 """
