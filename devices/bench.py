@@ -111,23 +111,29 @@ class _GatedStore(ChannelStore):
     def __init__(self, gate: threading.Event) -> None:
         super().__init__()
         self.gate = gate
+        self.last_ns: int | None = None  # when the latest batch was stored (the samples carry their arrival)
 
-    def update(self, alias, samples) -> None:
+    def update(self, alias, samples):
         self.gate.wait()
-        super().update(alias, samples)
+        stored = super().update(alias, samples)
+        self.last_ns = time.monotonic_ns()
+        return stored
 
 
 def _capacity_ours(url: str, datagrams: list[bytes], repeat: int, per_datagram: int) -> float:
     from . import registry
 
     gate = threading.Event()
-    dev = registry.open(url, alias="b", store=_GatedStore(gate))
+    store = _GatedStore(gate)
+    dev = registry.open(url, alias="b", store=store)
     try:
         _run_sender(_send_flat, dev.address[1], datagrams, repeat)
         t0 = time.monotonic_ns()
         gate.set()
         _settle(lambda: dev.counters.samples)
-        return _rate(dev.decoder.frames + 1, t0, dev.last_sample_ns or t0) * per_datagram
+        # the end is when the last batch was stored: a sample's own stamp is its datagram's arrival
+        # at the socket, before the gate opened
+        return _rate(dev.decoder.frames + 1, t0, store.last_ns or t0) * per_datagram
     finally:
         gate.set()
         dev.close()

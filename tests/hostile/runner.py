@@ -4,7 +4,7 @@
 child, so a reader that allocates without bound fails the same way on every machine
 (its MemoryError is not the message the test expects) instead of swapping. It waits on
 the child's exit, with `TIME_LIMIT` as a generous failure bound, never a measured time;
-the child's peak RSS (wait4) comes back with its result for the bound and the report.
+the child's peak RSS (wait4, in a small launcher) comes back with its result for the bound and the report.
 With ``MIMESYS_HOSTILE_LOG=FILE`` every run appends one JSON line (test, arguments, exit
 status, seconds, peak RSS, stderr's last line) to FILE: the measurements, never asserted.
 """
@@ -13,11 +13,10 @@ from __future__ import annotations
 
 import json
 import os
-import resource
+import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,42 +71,51 @@ class Result:
         return line
 
 
-def _limits(memory: int | None, fsize: int | None):
-    def apply() -> None:
-        if memory:
-            resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
-        if fsize is not None:
-            import signal
-
-            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG
-            resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
-
-    return apply
+_LAUNCH = r"""
+import os, resource, signal, sys
+memory, fsize, report = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+if memory:
+    resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
+if fsize >= 0:
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG
+    resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
+pid = os.fork()
+if pid == 0:
+    os.execv(sys.executable, [sys.executable, *sys.argv[4:]])
+_, status, usage = os.wait4(pid, 0)
+with open(report, "w") as f:
+    f.write(str(usage.ru_maxrss * 1024))
+sys.exit(os.waitstatus_to_exitcode(status) & 0xFF)
+"""
+"""The child's launcher: a fresh small interpreter that sets the limits, forks the CLI and
+reports its peak RSS. The CLI is not forked from pytest itself because a forked child's
+ru_maxrss starts at its parent's resident size (hundreds of MB late in a suite run)."""
 
 
 def run_cli(*args, cwd=None, memory: int | None = MEMORY_LIMIT, fsize: int | None = None,
             timeout: float = TIME_LIMIT, env: dict | None = None) -> Result:
     """``python -m runtime.cli ARGS`` in a child; see the module docstring."""
-    cmd = [sys.executable, "-m", "runtime.cli", *map(str, args)]
     child_env = {**os.environ, "PYTHONPATH": str(REPO), "OPENBLAS_NUM_THREADS": "1", **(env or {})}
     started = time.monotonic()
-    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err, \
+            tempfile.TemporaryDirectory() as tmp:
+        report = os.path.join(tmp, "rss")
+        cmd = [sys.executable, "-c", _LAUNCH, str(memory or 0), str(-1 if fsize is None else fsize), report,
+               "-m", "runtime.cli", *map(str, args)]
         proc = subprocess.Popen(cmd, stdout=out, stderr=err, stdin=subprocess.DEVNULL, cwd=cwd or REPO,
-                                env=child_env, preexec_fn=_limits(memory, fsize))
-        done: dict = {}
-        waiter = threading.Thread(target=lambda: done.update(zip(("pid", "status", "rusage"),
-                                                                 os.wait4(proc.pid, 0))))
-        waiter.start()
-        waiter.join(timeout)
-        timed_out = waiter.is_alive()
-        if timed_out:
-            proc.kill()
-            waiter.join()
-        proc.returncode = os.waitstatus_to_exitcode(done["status"])  # reaped here, not by Popen
+                                env=child_env, start_new_session=True)
+        try:
+            proc.wait(timeout)
+            timed_out = False
+        except subprocess.TimeoutExpired:
+            timed_out = True
+            os.killpg(proc.pid, signal.SIGKILL)  # the launcher and the CLI under it
+            proc.wait()
         out.seek(0)
         err.seek(0)
+        max_rss = int(Path(report).read_text()) if os.path.exists(report) else 0
         result = Result(tuple(args), proc.returncode, out.read().decode(errors="replace"),
-                        err.read().decode(errors="replace"), done["rusage"].ru_maxrss * 1024)
+                        err.read().decode(errors="replace"), max_rss)
     _log(result, time.monotonic() - started)
     if timed_out:
         pytest.fail(f"mimesys {' '.join(map(str, args))} did not finish within {timeout:.0f} s "
