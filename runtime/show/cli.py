@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
@@ -14,14 +15,22 @@ def register(sub) -> None:
     p = sub.add_parser("perform", help="perform a character live: mapped device inputs drive its motions")
     p.add_argument("rig", help="rig directory or bundled rig name (frog)")
     p.add_argument("--input", action="append", default=[], metavar="ALIAS=URL",
-                   help="a device (repeatable); overrides or adds to the mapping's [devices]")
+                   help="a device (repeatable); replaces the mapping's device of that alias, or adds one. "
+                        "With any --input the mapping's simulated (sim://) devices do not run")
+    p.add_argument("--drop", action="append", default=[], metavar="ALIAS",
+                   help="do not run the mapping's device ALIAS (repeatable); its motions rest")
+    p.add_argument("--sim", action="store_true",
+                   help="run the mapping's simulated devices even though an --input is given")
     p.add_argument("--mapping", metavar="MAPPING.toml", help="performance mapping (default: the rig's)")
     p.add_argument("--output", action="append", default=[], metavar="URL",
                    help="window://, video://OUT.mp4, keyfill://OUT.mov, png://DIR/, null://, "
                         "vmc://HOST:PORT, osc://HOST:PORT (repeatable; default window:// on a display)")
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
-    p.add_argument("--record", metavar="TAKE.mcap", help="record every input sample and each frame's weights")
+    p.add_argument("--record", metavar="TAKE.mcap",
+                   help="record every input sample and each frame's weights, the whole show")
+    p.add_argument("--take-dir", metavar="DIR",
+                   help="where /mimesys/record start puts its takes, STEM-NNN.mcap (default: beside --record)")
     p.add_argument("--stats", metavar="STATS.json", help="write frame, latency and device statistics")
     p.add_argument("--size", default="1280x720", type=_size, help="WIDTHxHEIGHT (default 1280x720)")
     p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None)
@@ -119,9 +128,12 @@ def cmd_perform(args) -> int:
     from ..rig import load_rig
     from .loop import Show
 
+    from .lineup import lineup, resting_entries
+
     rig = load_rig(args.rig)
     inputs = parse_inputs(args.input)
     mapping = load_show_mapping(rig, args.mapping, inputs, args.profile)
+    devices = lineup(mapping.devices, inputs, sim=args.sim, drop=args.drop)
     outputs = args.output or (["window://"] if display_available() else [])
     if not outputs:
         raise MimesysError("no display here: name an output, e.g. --output video://show.mp4, "
@@ -131,7 +143,10 @@ def cmd_perform(args) -> int:
     for w in mapping.warnings:
         print(f"perform: warning: {w}", file=sys.stderr)
     path = mapping_path(rig, args.mapping)
-    show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=outputs, fps=args.fps,
+    if args.take_dir and not os.path.isdir(args.take_dir):
+        raise MimesysError(f"--take-dir {args.take_dir}: no such directory")
+    show = Show(rig.mesh, rig.library, mapping, inputs=devices.devices, absent=devices.absent,
+                take_dir=args.take_dir, outputs=outputs, fps=args.fps,
                 size=args.size, blend=args.blend, record=args.record, rig_name=rig.name,
                 live_line=None if not args.quiet else False, msaa=args.msaa,
                 title=f"Mimesys — {rig.name}", mirror=args.mirror, control=args.control,
@@ -142,15 +157,19 @@ def cmd_perform(args) -> int:
     try:
         show.start()
         print(f"perform: {rig.name}, {len(rig.library)} motions, {len(show.devices)} inputs "
-              f"({', '.join(f'{d.alias}={d.url}' for d in show.devices) or 'none'}) → {', '.join(outputs)}; "
+              f"({devices.describe()}) → {', '.join(outputs)}; "
               f"blend {show.blender.describe()}"
               + (f"; control osc://{show.control.address[0]}:{show.control.address[1]}" if show.control else ""),
               file=sys.stderr, flush=True)
+        resting = resting_entries(mapping, devices.absent)
+        if resting:
+            print(f"perform: {len(resting)} motions rest at 0, their devices not running "
+                  f"({', '.join(devices.absent)}): {', '.join(resting)}", file=sys.stderr, flush=True)
         stats = show.run(args.duration)
     finally:
         stats = show.close()
         signal.signal(signal.SIGTERM, old)
-    for name in show.state.missing_channels(show.store.channels()):
+    for name in show.state.missing_channels(show.store.channels(), skip=devices.absent):
         stats.warnings.append(name)
     for w in stats.warnings:
         print(f"perform: {w}", file=sys.stderr)

@@ -7,17 +7,26 @@ take files ``/mimesys/record start`` makes in one show (default 20; the take of 
 counts). Bound beyond loopback (``0.0.0.0``, a LAN address) the server warns at start.
 
 ==================================  ==============================================================
-``/mimesys/expression/NAME f``      fire expression NAME at strength f (0 lets it go)
+``/mimesys/expression/NAME f``      fire expression NAME at strength f (0 lets it go), whatever
+                                    its own trigger
 ``/mimesys/motion/NAME f``          hold motion NAME at f; f < 0 hands it back to the mapping
 ``/mimesys/mute/ALIAS i``           1: device ALIAS counts as lost (its motions release); 0: back
+``/mimesys/neutral i``              1: every motion eases to rest and stays; 0: back to live
 ``/mimesys/calibrate/ALIAS s``      ``start`` / ``stop`` a calibration capture of ALIAS
-``/mimesys/record s``               ``start`` / ``stop``: punch a new take in or out, show running
+``/mimesys/record s``               ``start``: punch a new take in beside any open one; ``stop``:
+                                    end the take ``start`` opened (never ``--record``'s)
 ``/mimesys/mapping/reload``         reload the mapping file now
 ``/mimesys/state``                  answered to the sender: ``/mimesys/state s`` (JSON: fps,
                                     devices, active expressions, overrides)
 ==================================  ==============================================================
 
-Expression, motion and mute messages become samples of the ``control`` alias in
+**Address patterns** (OSC 1.0): ``?`` one character, ``*`` any run of characters,
+``[abc]`` ``[a-z]`` ``[!abc]`` one of a set, ``{happy,sad}`` one of the words; none
+crosses a ``/``. A pattern acts on every address it matches
+(``/mimesys/expression/viseme_* 0`` lets every viseme go, in one batch); one that
+matches none is answered with ``/mimesys/error``.
+
+Expression, motion, mute and neutral messages become samples of the ``control`` alias in
 the show's store (so the take records them and a replay repeats them exactly);
 the others become commands the show runs between frames. An unknown address, a
 wrong argument type or count, or an unknown name is counted and answered with
@@ -32,6 +41,7 @@ import json
 import logging
 import os
 import queue
+import re
 import socket
 import threading
 
@@ -63,6 +73,53 @@ def parse_allow(text: str, url: str) -> tuple:
     if not nets:
         raise ValueError(f"--control {url!r}: allow= names no address (e.g. allow=127.0.0.1,10.0.0.0/8)")
     return tuple(nets)
+
+
+PATTERN_CHARS = frozenset("*?[]{}")
+
+
+def osc_pattern(pattern: str) -> re.Pattern:
+    """An OSC 1.0 address pattern as a regular expression matching whole addresses.
+
+    ``?`` one character but ``/``; ``*`` any run of them; ``[abc]``, ``[a-z]``, ``[!a-z]`` one
+    character of (not of) the set; ``{foo,bar}`` one of the words. Raises ValueError naming an
+    unclosed ``[`` or ``{``."""
+    out, i, n = [], 0, len(pattern)
+    while i < n:
+        c = pattern[i]
+        if c == "?":
+            out.append("[^/]")
+        elif c == "*":
+            out.append("[^/]*")
+        elif c == "[":
+            end = pattern.find("]", i + 1)
+            if end < 0:
+                raise ValueError(f"unclosed [ in address pattern {pattern!r}")
+            body = pattern[i + 1:end]
+            neg = body.startswith("!")
+            body = body[1:] if neg else body
+            parts, j = [], 0
+            while j < len(body):
+                if j + 2 < len(body) and body[j + 1] == "-":
+                    parts.append(f"{re.escape(body[j])}-{re.escape(body[j + 2])}")
+                    j += 3
+                else:
+                    parts.append(re.escape(body[j]))
+                    j += 1
+            if not parts:
+                raise ValueError(f"empty [] in address pattern {pattern!r}")
+            out.append(f"[{'^' if neg else ''}{''.join(parts)}{'/' if neg else ''}]")
+            i = end
+        elif c == "{":
+            end = pattern.find("}", i + 1)
+            if end < 0:
+                raise ValueError(f"unclosed {{ in address pattern {pattern!r}")
+            out.append("(?:" + "|".join(re.escape(w) for w in pattern[i + 1:end].split(",")) + ")")
+            i = end
+        else:
+            out.append(re.escape(c))
+        i += 1
+    return re.compile("".join(out))
 
 
 def _address(text: str):
@@ -229,15 +286,43 @@ class ControlServer(_Worker):
                     self.errors += 1
                     self.reply(sender, "/mimesys/error", problem)
 
+    def addresses(self) -> list[str]:
+        """Every address the server answers (what a pattern is matched against)."""
+        out = [f"/mimesys/{verb}/{name}" for verb, names in (
+            ("expression", self.expressions), ("motion", self.names), ("mute", self.aliases),
+            ("calibrate", self.aliases)) for name in sorted(names)]
+        return out + ["/mimesys/neutral", "/mimesys/record", "/mimesys/mapping/reload", "/mimesys/state"]
+
     def handle(self, address: str, params: list, sender) -> str | None:
-        """Apply one message; returns what was wrong with it, or None."""
+        """Apply one message (an address or an OSC pattern); returns what was wrong with it, or None."""
+        samples: list[Sample] = []
+        if PATTERN_CHARS.isdisjoint(address):
+            problem = self._apply(address, params, sender, samples)
+        else:
+            try:
+                rx = osc_pattern(address)
+            except ValueError as exc:
+                return str(exc)
+            targets = [a for a in self.addresses() if rx.fullmatch(a)]
+            if not targets:
+                return f"{address}: the pattern matches no address"
+            problems = [p for p in (self._apply(a, params, sender, samples) for a in targets) if p]
+            problem = "; ".join(problems[:3]) + (f" (and {len(problems) - 3} more)" if len(problems) > 3 else "") \
+                if problems else None
+        if samples:  # one batch: a pattern's matches change in the same frame
+            stored = self.store.update(CONTROL, samples)
+            if self.on_samples is not None:
+                self.on_samples(CONTROL, stored)
+        return problem
+
+    def _apply(self, address: str, params: list, sender, samples: list) -> str | None:
         parts = address.strip("/").split("/")
         if parts[0] != "mimesys" or len(parts) < 2:
             return f"unknown address {address}: expected /mimesys/..."
         verb, rest = parts[1], "/".join(parts[2:])
-        if verb in ("expression", "motion", "mute"):
-            known = {"expression": self.expressions, "motion": self.names, "mute": self.aliases}[verb]
-            if not rest or rest not in known:
+        if verb in ("expression", "motion", "mute") or (verb == "neutral" and not rest):
+            known = {"expression": self.expressions, "motion": self.names, "mute": self.aliases}.get(verb)
+            if known is not None and (not rest or rest not in known):
                 return f"{address}: no {verb} {rest!r}"
             if len(params) != 1 or not isinstance(params[0], (int, float)) or isinstance(params[0], str):
                 return f"{address}: expected one number, got {params!r}"
@@ -246,9 +331,9 @@ class ControlServer(_Worker):
                 return f"{address}: expected a finite number, got {v}"
             if verb == "expression":
                 v = max(v, 0.0)
-            elif verb == "mute":
+            elif verb in ("mute", "neutral"):
                 v = 1.0 if v else 0.0
-            self._push(f"{verb}.{rest}", v)
+            samples.append(Sample(f"{verb}.{rest}" if rest else verb, v, 0))
             return None
         if verb in ("calibrate", "record"):
             if verb == "calibrate" and rest not in self.aliases:
@@ -265,17 +350,24 @@ class ControlServer(_Worker):
             return None
         return f"unknown address {address}"
 
-    def _push(self, channel: str, value: float) -> None:
-        stored = self.store.update(CONTROL, [Sample(channel, value, 0)])
-        if self.on_samples is not None:
-            self.on_samples(CONTROL, stored)
-
     def reply(self, sender, address: str, text: str) -> None:
         """One message back to `sender` (any thread; a failed send is ignored: UDP, best effort)."""
         try:
             self.sock.sendto(oscwire.message(address, text), sender)
         except OSError:
             pass
+
+
+def reload_refused(running, new) -> str | None:
+    """Why a hot reload of `new` over `running` must not happen, or None: a file that would remove every
+    entry and every expression (an empty or truncated save) is refused like a parse error."""
+    def explicit(m) -> int:
+        return sum(not e.auto for e in m.entries) + len(m.expressions)
+
+    if explicit(new) == 0 and explicit(running) > 0:
+        return (f"{getattr(new, 'source', '?')}: the file has no [[motion]] entries and no [[expression]]s "
+                f"(an empty or truncated save?); the running mapping's {explicit(running)} stay")
+    return None
 
 
 class MappingWatcher(_Worker):

@@ -242,16 +242,23 @@ class ExpressionLayer:
 
     Every trigger is a channel in the snapshot: device channels, ``control.expression.NAME``
     (director messages) and ``window.key.NAME`` (the show window's keys), so a recorded take
-    replays its expressions exactly.
+    replays its expressions exactly. Each expression has two sources: its own trigger, and the
+    director's cue ``control.expression.NAME`` (whatever the trigger is; for ``trigger =
+    "control"`` the two are one). Either one's press fires it (a cue at strength f, f > 0); a
+    momentary expression is let go when neither holds it; a new strength while a cue holds it
+    sets the amplitude.
     """
 
     def __init__(self, expressions: list[Expression], names: list[str]):
         self.exprs = expressions
         self.env = [Envelope(e.attack, e.release) for e in expressions]
         self.amp = np.ones(len(expressions))
-        self.held = [False] * len(expressions)
+        self.held = [False] * len(expressions)     # by the expression's own trigger
+        self.cued = [False] * len(expressions)     # by the director's cue
+        self.cue_seq = [-1] * len(expressions)
         self.classes = motion_classes(names)
         self.channel = [self._channel(e) for e in expressions]
+        self.cue = [None if e.trigger.kind == "control" else f"control.expression.{e.name}" for e in expressions]
         self.levels = np.zeros(len(expressions))
         groups: dict[str, list[int]] = {}
         for i, e in enumerate(expressions):
@@ -289,25 +296,68 @@ class ExpressionLayer:
         if self.exprs[i].kind == "momentary":
             self.env[i].let_go(t)
 
+    def carry(self, old: "ExpressionLayer") -> None:
+        """Go on from `old` (before a mapping reload), by expression name: envelopes (latched, timed,
+        releasing), amplitudes, what holds each one. A changed trigger starts unheld."""
+        index = {e.name: i for i, e in enumerate(old.exprs)}
+        for i, e in enumerate(self.exprs):
+            j = index.get(e.name)
+            if j is None:
+                continue
+            env, was = self.env[i], old.env[j]
+            env.t_on, env.t_off, env.l_on, env.l_off = was.t_on, was.t_off, was.l_on, was.l_off
+            self.amp[i], self.levels[i] = old.amp[j], old.levels[j]
+            self.cued[i], self.cue_seq[i] = old.cued[j], old.cue_seq[j]
+            if old.channel[j] == self.channel[i] and old.exprs[j].trigger == e.trigger:
+                self.held[i] = old.held[j]
+
+    @staticmethod
+    def _value(snap, ch: str, stale_counts: bool) -> tuple[float, object]:
+        entry = snap.values.get(ch)
+        v = 0.0
+        if entry is not None and not (stale_counts and snap.stale(ch)):
+            v = float(entry.value) if isinstance(entry.value, (int, float)) else 0.0
+        return (v if np.isfinite(v) else 0.0), entry
+
     def _triggers(self, snap, t: float) -> None:
         for i, e in enumerate(self.exprs):
             ch = self.channel[i]
-            entry = snap.values.get(ch)
-            v = 0.0
-            if entry is not None and not (e.trigger.kind in ("channel", "threshold") and snap.stale(ch)):
-                v = float(entry.value) if isinstance(entry.value, (int, float)) else 0.0
-            if not np.isfinite(v):
-                v = 0.0
             trig = e.trigger
+            v, entry = self._value(snap, ch, trig.kind in ("channel", "threshold"))
             held = trig.held(v, self.held[i]) if trig.kind == "threshold" else v > 0.0
             # the envelope starts when the sample arrived, not at the frame: exact at any frame rate
             at = min(t, entry.host_ns / 1e9) if entry is not None else t
             if held and not self.held[i]:
                 amp = v if (trig.velocity or trig.kind == "control") else 1.0
-                self.press(i, min(max(amp, 0.0), 4.0), at)
-            elif not held and self.held[i]:
+                if not self.cued[i]:
+                    self.press(i, min(max(amp, 0.0), 4.0), at)
+            elif not held and self.held[i] and not self.cued[i]:
                 self.let_go(i, t if entry is None or snap.stale(ch) else at)
+            elif held and trig.kind == "control" and entry.seq != self.cue_seq[i]:
+                self.amp[i] = min(max(v, 0.0), 4.0)  # the director's new strength
+            if trig.kind == "control" and entry is not None:
+                self.cue_seq[i] = entry.seq
             self.held[i] = held
+            if self.cue[i] is not None:
+                self._cue(i, snap, t)
+
+    def _cue(self, i: int, snap, t: float) -> None:
+        """The director's cue of an expression with a trigger of its own."""
+        v, entry = self._value(snap, self.cue[i], False)
+        cued = v > 0.0
+        at = min(t, entry.host_ns / 1e9) if entry is not None else t
+        if cued and not self.cued[i]:
+            if not self.held[i]:
+                self.press(i, min(max(v, 0.0), 4.0), at)
+            else:
+                self.amp[i] = min(max(v, 0.0), 4.0)
+        elif cued and entry.seq != self.cue_seq[i]:
+            self.amp[i] = min(max(v, 0.0), 4.0)
+        elif not cued and self.cued[i] and not self.held[i]:
+            self.let_go(i, at)
+        self.cued[i] = cued
+        if entry is not None:
+            self.cue_seq[i] = entry.seq
 
     def __call__(self, snap, w: np.ndarray, t: float) -> None:
         if not self.exprs:

@@ -35,6 +35,7 @@ from devices.base import ChannelStore, Device, DeviceState, Snapshot
 from ..blend import Blender
 from ..mesh import Mesh
 from ..motion import Library
+from .control import reload_refused
 from .netout import is_weight_output, open_weight_output
 from .pipeline import CONTROL, WINDOW, WeightPipeline
 from .stats import LiveLine, ShowStats, device_stats
@@ -64,9 +65,11 @@ class Show:
     """A live show of one character.
 
     mesh, library : the character; mapping : a `runtime.show.mapping.Mapping`
-    inputs  : alias -> device URL (the mapping's [devices] merged with --input)
+    inputs  : alias -> device URL, the devices to run (`runtime.show.lineup`)
+    absent  : alias -> why: the mapping's devices this show does not run (their motions rest)
     outputs : output URLs (frames and/or weights)
-    record  : a take path: every device sample plus a weights message per frame
+    record  : a take path: every device sample plus a weights message per frame, the whole show
+    take_dir : where punched-in takes go (default: beside `record`, else the working directory)
     """
 
     def __init__(self, mesh: Mesh, library: Library, mapping, *, inputs: dict[str, str], outputs: list[str],
@@ -74,12 +77,15 @@ class Show:
                  rig_name: str = "", live_line: bool | None = None, title: str = "Mimesys",
                  msaa: int | None = None, mirror: bool = False, control: str | None = None,
                  mapping_path: str | None = None, mapping_loader=None, profile: str | None = None,
-                 monitor: bool = False, supersample: float | None = None):
+                 monitor: bool = False, supersample: float | None = None, absent: dict | None = None,
+                 take_dir: str | None = None):
         if not np.isfinite(fps) or not 0 < fps <= 1000:
             raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
         self.mesh, self.library, self.mapping = mesh, library, mapping
         self.names = library.names
         self.inputs = dict(inputs)
+        self.absent = dict(absent or {})
+        self.take_dir = take_dir
         self.output_urls = list(outputs)
         self.fps = float(fps)
         self.period_ns = int(round(1e9 / self.fps))
@@ -103,7 +109,7 @@ class Show:
         self.takes_refused = 0          # punch-ins refused by the control port's max_takes
         self._closing: list = []        # punched-out takes still being finished by their threads
         self._failed_ns: int | None = None  # when the latest closed take failed (monotonic ns)
-        self._take_seen: tuple = (None, 0, True)  # (recorder, its failures, recording) as last seen
+        self._take_seen: dict = {}      # id(recorder) -> (its failures, recording) as last seen
         self._state_lock = threading.Lock()
         self._state: dict = {}
         self._keys_down: dict[int, str] = {}
@@ -121,7 +127,8 @@ class Show:
         self.pipeline = WeightPipeline(mapping, self.names, [m.clamp for m in library], mirror=mirror)
         self.state = self.pipeline.state
         self.devices: list[Device] = []
-        self.recorder = None
+        self.recorder = None            # --record's take: open for the whole show
+        self.punch = None               # the take /mimesys/record start opened (beside --record's)
         self.frame_outputs: list = []
         self.weight_outputs: list = []
         self.window = None
@@ -222,11 +229,17 @@ class Show:
 
     def _on_samples(self, alias: str, samples: list) -> None:
         """Every stored batch (device threads, the control server, window keys): into the take, if one is open."""
-        rec = self.recorder
+        rec, punch = self.recorder, self.punch
         if rec is not None:
             rec.write(alias, samples)
+        if punch is not None:
+            punch.write(alias, samples)
 
-    def _start_take(self, path: str) -> None:
+    def _open_takes(self) -> list:
+        """The recorders writing now: --record's, then the punched-in one."""
+        return [r for r in (self.recorder, self.punch) if r is not None]
+
+    def _start_take(self, path: str, punch: bool = False) -> None:
         from devices.recording import Recorder
 
         rec = Recorder(path, continue_after_failure=True)
@@ -236,7 +249,11 @@ class Show:
             rec.add_device(d.alias, d.url)
         self._write_prelude(rec)
         rec.on_new_file = lambda: self._write_prelude(rec)  # a continuation after a write error: the same start
-        self.recorder = rec
+        if punch:
+            self.punch = rec
+            log.info("punched in: recording %s", path)
+        else:
+            self.recorder = rec
         self.takes.append(path)
 
     def _write_prelude(self, rec) -> None:
@@ -268,13 +285,19 @@ class Show:
             info["mapping"] = text
         return info
 
-    def _stop_take(self, wait: bool = True) -> None:
-        """End the take. wait=False (a punch-out during the show): the recorder's thread finishes the
-        file, the render loop never waits on the disk; `close` collects it."""
-        rec, self.recorder = self.recorder, None
-        if rec is not None:
-            rec.close(wait=False)
-            self._closing.append(rec)
+    def _stop_take(self, wait: bool = True, punch_only: bool = False) -> None:
+        """End the punched-in take (punch_only), else every take. wait=False (a punch-out during the
+        show): the recorder's thread finishes the file, the render loop never waits on the disk;
+        `close` collects it."""
+        closing = [self.punch] if punch_only else [self.recorder, self.punch]
+        self.punch = None
+        if not punch_only:
+            self.recorder = None
+        for rec in closing:
+            if rec is not None:
+                rec.close(wait=False)
+                self._closing.append(rec)
+                self._take_seen.pop(id(rec), None)
         if wait:
             closing, self._closing = self._closing, []
             for rec in closing:
@@ -288,17 +311,14 @@ class Show:
         self.record_failures.append(text)  # the CLI ends with it (exit 2); the log said it when it happened
         self._failed_ns = rec.failed_ns or time.monotonic_ns()
 
-    def _watch_take(self) -> None:
-        """Say at once when the take fails (and when a continuation starts): the log, and from there the
+    def _watch_take(self, rec) -> None:
+        """Say at once when a take fails (and when a continuation starts): the log, and from there the
         status line, the monitor and /mimesys/state, which read the recorder each frame."""
-        rec = self.recorder
-        if rec is not self._take_seen[0]:
-            self._take_seen = (rec, 0, True)
-        _, failures, recording = self._take_seen
+        failures, recording = self._take_seen.get(id(rec), (0, True))
         n, now = len(rec.failures), rec.recording
         if (n, now) == (failures, recording):
             return
-        self._take_seen = (rec, n, now)
+        self._take_seen[id(rec)] = (n, now)
         if n > failures:
             log.error("%s%s", rec.failures[-1],
                       "" if now else "; not recording (a new take file starts when the disk has room)")
@@ -307,12 +327,14 @@ class Show:
 
     def record_status(self) -> str | None:
         """The take in one phrase, for the status line and the monitor (None: no take in this show)."""
-        rec = self.recorder
-        if rec is not None:
-            if rec.recording:
-                return f"rec {rec.path}"
-            error = rec.parts[-1].get("error") if rec.parts else None
-            return f"NOT RECORDING ({error or 'stopped'})"
+        open_takes = self._open_takes()
+        if open_takes:
+            failed = [r for r in open_takes if not r.recording]
+            if not failed:
+                return "rec " + " + ".join(r.path for r in open_takes)
+            error = failed[0].parts[-1].get("error") if failed[0].parts else None
+            return f"NOT RECORDING ({error or 'stopped'})" + "".join(f" + rec {r.path}" for r in open_takes
+                                                                    if r.recording)
         if self.record_failures:
             return "NOT RECORDING (take failed)"
         return "not recording" if self.takes else None
@@ -321,10 +343,11 @@ class Show:
         from pathlib import Path
 
         base = Path(self.record_path or "take.mcap")
+        where = Path(self.take_dir) if self.take_dir else base.parent
         k = len(self.takes)
         while True:
             k += 1
-            p = base.with_name(f"{base.stem}-{k:03d}{base.suffix or '.mcap'}")
+            p = where / f"{base.stem}-{k:03d}{base.suffix or '.mcap'}"
             if not p.exists():
                 return str(p)
 
@@ -410,9 +433,11 @@ class Show:
         for sender in self.weight_outputs:
             sender.send_frame(k, t, w)
         output_ns = time.monotonic_ns()
-        if self.recorder is not None:
-            lost = snap._lost
-            self.recorder.write_message(WEIGHTS_TOPIC, start, encode_frame(k, t, self.names, w, lost))
+        takes = self._open_takes()
+        if takes:
+            message = encode_frame(k, t, self.names, w, snap._lost)
+            for rec in takes:
+                rec.write_message(WEIGHTS_TOPIC, start, message)
         st = self.stats
         st.frames += 1
         st.frame_ms.add((output_ns - start) / 1e6)
@@ -420,8 +445,8 @@ class Show:
         for cb in self.on_frame:
             cb(frame)
         self._watch_devices()
-        if self.recorder is not None:
-            self._watch_take()
+        for rec in takes:
+            self._watch_take(rec)
         self.live.update(st, self.devices, self.names, w, record=self.record_status())
         if self.terminal_monitor is not None:
             self.terminal_monitor.update(self, self.monitor_device)
@@ -447,7 +472,11 @@ class Show:
     def _command(self, cmd: tuple) -> None:
         kind = cmd[0]
         if kind == "mapping":
-            self.swap_mapping(cmd[1])
+            problem = reload_refused(self.mapping, cmd[1])
+            if problem:
+                self._command(("mapping-error", problem))
+            else:
+                self.swap_mapping(cmd[1])
         elif kind == "mapping-error":
             self.stats.warnings.append(f"mapping not reloaded: {cmd[1]}")
             log.error("mapping not reloaded (the running one stays): %s", cmd[1])
@@ -455,16 +484,31 @@ class Show:
             if self.watcher is not None:
                 self.watcher.check(force=True)
         elif kind == "record":
-            if cmd[1] == "start" and self.recorder is None:
-                limit = self.control.max_takes if self.control is not None else None
-                if limit is not None and len(self.takes) >= limit:
-                    self._refuse_take(limit, cmd[2] if len(cmd) > 2 else None)
-                    return
-                self._start_take(self.record_path if not self.takes and self.record_path else self._punch_path())
-            elif cmd[1] == "stop":
-                self._stop_take(wait=False)
+            self._punch(cmd[1], cmd[2] if len(cmd) > 2 else None)
         elif kind == "calibrate":
             self._calibrate(cmd[1], cmd[2])
+
+    def _punch(self, action: str, sender) -> None:
+        """``/mimesys/record start``: a new take beside any open one (--record's goes on); ``stop``: end
+        the take `start` opened. Anything else is answered with /mimesys/error."""
+        problem = None
+        if action == "start":
+            limit = self.control.max_takes if self.control is not None else None
+            if self.punch is not None:
+                problem = f"record start: already recording {self.punch.path} (send stop first)"
+            elif limit is not None and len(self.takes) >= limit:
+                self._refuse_take(limit, sender)
+                return
+            else:
+                self._start_take(self._punch_path(), punch=True)
+        elif self.punch is not None:
+            log.info("punched out: %s", self.punch.path)
+            self._stop_take(wait=False, punch_only=True)
+        else:
+            problem = ("record stop: no punched-in take is open" +
+                       (f" ({self.recorder.path}, from --record, runs until the show ends)" if self.recorder else ""))
+        if problem and sender is not None and self.control is not None:
+            self.control.reply(sender, "/mimesys/error", problem)
 
     def _refuse_take(self, limit: int, sender) -> None:
         self.takes_refused += 1
@@ -499,20 +543,29 @@ class Show:
         self.stats.warnings.append(f"calibrated {alias}: {found} written to {self.mapping_path}")
 
     def swap_mapping(self, mapping) -> None:
-        """Use `mapping` from the next frame on (devices stay as they are; a take records the change)."""
+        """Use `mapping` from the next frame on, going on from the running pipeline's state (filters,
+        expressions, overrides: `WeightPipeline.carry`); devices stay as they are; a take records the change."""
         self.mapping = mapping
-        self.pipeline = WeightPipeline(mapping, self.names, [m.clamp for m in self.library], mirror=self.mirror)
+        pipeline = WeightPipeline(mapping, self.names, [m.clamp for m in self.library], mirror=self.mirror)
+        restarted = pipeline.carry(self.pipeline)
+        self.pipeline = pipeline
         self.state = self.pipeline.state
+        if restarted:
+            log.info("mapping reload: the filters of %s restart (their input, range or filter changed)",
+                     ", ".join(restarted[:8]) + (" ..." if len(restarted) > 8 else ""))
         if self.control is not None:
             self.control.expressions = {e.name for e in self.pipeline.expressions.exprs}
-        if self.recorder is not None:
+        takes = self._open_takes()
+        if takes:
             import json
 
             from .. import __version__
 
-            self.recorder.write_message(SHOW_TOPIC, time.monotonic_ns(),
-                                        json.dumps(self._show_info(__version__)).encode())
-        changed = set(mapping.devices) - set(self.inputs)
+            info = json.dumps(self._show_info(__version__)).encode()
+            now = time.monotonic_ns()
+            for rec in takes:
+                rec.write_message(SHOW_TOPIC, now, info)
+        changed = set(mapping.devices) - set(self.inputs) - set(self.absent)
         if changed:
             self.stats.warnings.append(f"mapping reload names new devices {sorted(changed)}: restart the show "
                                        "to open them")
@@ -528,7 +581,7 @@ class Show:
         state = {"frame": k, "t": round((time.monotonic_ns() - self.t0_ns) / 1e9, 3), "frames": st.frames,
                  "dropped": st.dropped,
                  "fps": round(st.frames / max(1e-9, (time.monotonic_ns() - self.t0_ns) / 1e9), 2),
-                 "devices": {d.alias: d.state.value for d in self.devices},
+                 "devices": {d.alias: d.state.value for d in self.devices}, "absent": sorted(self.absent),
                  "expressions": self.pipeline.expressions.active(),
                  "overrides": {self.names[i]: v for i, v in self.pipeline.overrides.active().items()},
                  **self._record_state(), "control": self.control.counters() if self.control is not None else {}}
@@ -538,14 +591,16 @@ class Show:
     def _record_state(self) -> dict:
         """The take in /mimesys/state: ``recording`` is the file being written, None when not recording
         (never started, punched out, or failed); ``record_error`` the latest write failure."""
-        rec = self.recorder
-        failed = [r for r in (*self._closing, rec) if r is not None and r.failures]  # open or being finished
+        rec = self.recorder or self.punch
+        failed = [r for r in (*self._closing, *self._open_takes()) if r.failures]  # open or being finished
         if failed:
             latest = max(failed, key=lambda r: r.failed_ns)
             error, failed_ns = latest.failures[-1], latest.failed_ns
         else:
             error, failed_ns = (self.record_failures or [None])[-1], self._failed_ns
+        punch = self.punch
         return {"recording": rec.path if rec is not None and rec.recording else None,
+                "punched_in": punch.path if punch is not None and punch.recording else None,
                 "record_error": error,
                 "record_failed_at": None if failed_ns is None else round((failed_ns - self.t0_ns) / 1e9, 3),
                 "takes": len(self.takes), "takes_refused": self.takes_refused}

@@ -20,6 +20,7 @@ A mapping file (TOML; docs/show.md and the README describe it)::
     clamp    = [0.0, 1.2]                          # default: the motion's own clamp, else [0, 1]
     release  = 0.3                                 # seconds to ease to rest (or back) on loss; default 0.3
     on_loss  = "release"                           # "release" | "hold"
+    takeover = "soft"                              # a director's hand-back: "soft" | "ease"; default by input
 
 ``[[expression]]`` and ``[profiles.*]`` are kept raw (`Mapping.expressions`,
 `Mapping.profiles`) for show control.
@@ -108,7 +109,9 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 __all__ = ["MappingError", "MotionEntry", "Mapping", "MappingState", "load_mapping", "parse_mapping",
            "bench_mapping", "arkit_motion_name"]
 
-MOTION_KEYS = ("name", "input", "range", "curve", "deadzone", "gain", "filter", "clamp", "release", "on_loss")
+MOTION_KEYS = ("name", "input", "range", "curve", "deadzone", "gain", "filter", "clamp", "release", "on_loss",
+               "takeover")
+TAKEOVERS = ("soft", "ease")
 TOP_KEYS = ("devices", "auto", "motion", "expression", "profiles")
 AUTO_MODES = ("arkit", "off")
 FACE_SCHEMES = ("vmc", "livelink", "osc", "replay")
@@ -149,6 +152,7 @@ class MotionEntry:
     clamp: tuple[float, float] = (0.0, 1.0)
     release: float = 0.3
     on_loss: str = "release"
+    takeover: str | None = None        # "soft" | "ease"; None: by the input's kind (runtime.show.pipeline)
     auto: bool = False
     where: str = ""                    # "FILE:LINE:COL" of the entry, or "FILE: [auto] ..."
     refs: dict = field(default_factory=dict)  # channel name -> "FILE:LINE:COL" of its first use
@@ -430,6 +434,11 @@ def _entry(p: _Parse, k: int, m: dict, names, index, devices, clamps) -> MotionE
             p.error(val("on_loss"), f"on_loss = {m['on_loss']!r} (expected \"release\" or \"hold\")")
         else:
             kw["on_loss"] = m["on_loss"]
+    if "takeover" in m:
+        if m["takeover"] not in TAKEOVERS:
+            p.error(val("takeover"), f"takeover = {m['takeover']!r} (expected \"soft\" or \"ease\")")
+        else:
+            kw["takeover"] = m["takeover"]
     if len(p.problems) > n_problems:
         return None
     i = index[name]
@@ -633,6 +642,40 @@ class MappingState:
         self._fade_end = -np.inf  # no easing in progress at or after this time (ns)
         self._out = c.rest.copy()
 
+    def carry(self, old: "MappingState") -> list[str]:
+        """Take over `old`'s state (the mapping before a hot reload), entry by entry by motion name,
+        so a reload never resets the show: an entry whose input, range, filter kind and devices are
+        unchanged keeps its filter (x̂, ê, last sample time); every entry of the same name keeps
+        its loss easing (lost, fading, last output). Returns the names whose filter restarts."""
+        o, c = old._c, self._c
+        index = {e.name: i for i, e in enumerate(o.entries)}
+        mine = np.array([index.get(e.name, -1) for e in c.entries], dtype=np.intp)
+        same = mine >= 0
+        src, dst = mine[same], np.flatnonzero(same)
+        self.nonfinite = old.nonfinite
+        self._first = old._first
+        for name in ("_lost", "_fade_from", "_fade_t0", "_out"):
+            getattr(self, name)[dst] = getattr(old, name)[src]
+        self._fade_end = float(np.max(self._fade_t0 + c.release_ns)) if len(c.entries) else -np.inf
+        was = {a: bool(v) for a, v in zip(o.aliases, old._live)}
+        self._live = np.array([was.get(a, False) for a in c.aliases], dtype=bool)
+        leaf_t = dict(zip(o.leaf_names, old._leaf_t))
+        self._leaf_t = np.array([leaf_t.get(n, MISSING_NS) for n in c.leaf_names], dtype=np.int64)
+        self._t_ext[:-1] = self._leaf_t
+
+        def key(m, e):
+            urls = sorted((a, m.mapping.devices.get(a)) for a in {r.split(".", 1)[0] for r in e.refs})
+            return e.input, e.range, e.filter.kind, urls
+
+        keep = [(i, j) for i, j in zip(src, dst) if key(old, o.entries[i]) == key(self, c.entries[j])]
+        if keep:
+            i, j = map(np.array, zip(*keep))
+            new, was_bank = self._bank, old._bank
+            for name in ("value", "dx", "t_last", "started"):
+                getattr(new, name)[j] = getattr(was_bank, name)[i]
+        kept = {c.entries[j].name for _, j in keep}
+        return [e.name for e in c.entries if e.name not in kept]
+
     # -- per frame -------------------------------------------------------------
     def _gather(self, values: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(C,) values, (C,) int64 sample times, (P,) presence flags of the leaves in `values`."""
@@ -773,18 +816,28 @@ class MappingState:
         self._lost = lost
         return res
 
-    def missing_channels(self, known: Iterable[str]) -> list[str]:
-        """A warning per referenced channel that `known` (channels seen) lacks, with the nearest known names."""
+    def missing_channels(self, known: Iterable[str], skip: Iterable[str] = ()) -> list[str]:
+        """A warning per referenced channel that `known` (channels seen) lacks, with the nearest known names
+        (none for the aliases in `skip`: devices the show did not run, listed at its start)."""
         known = set(known)
+        skip = set(skip)
         out = []
+        silent: dict[str, list[str]] = {}  # aliases that sent nothing at all: one line each
+        heard = {k.split(".", 1)[0] for k in known}
         for name, where in sorted(self._c.refs.items()):
-            if _satisfied(name, known, self.mapping.devices):
-                continue
             alias = name.split(".", 1)[0]
+            if alias in skip or _satisfied(name, known, self.mapping.devices):
+                continue
+            if alias not in heard:
+                silent.setdefault(alias, []).append(name)
+                continue
             same = [k for k in known if k.split(".", 1)[0] == alias]
             near = _near(name, same or known)
             out.append(f"{where}: channel {name!r} never seen" + (f" (nearest: {near})" if near else
-                       f" (device {alias!r} sent {len(same)} channels)" if same else f" (nothing from {alias!r})"))
+                       f" (device {alias!r} sent {len(same)} channels)"))
+        for alias, names in silent.items():
+            out.append(f"{self._c.refs[names[0]]}: nothing from {alias!r}: the {len(names)} channels the mapping "
+                       f"reads from it never seen ({', '.join(names[:3])}{', ...' if len(names) > 3 else ''})")
         return out
 
 

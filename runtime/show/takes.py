@@ -159,10 +159,12 @@ def replay_weights(st: ShowTake, state, times_ns: list[int], changes=()) -> np.n
     b = 0
     lost: set = set()
     out = []
-    changes = list(changes)  # [(log ns, pipeline)]: the mapping the show swapped in at that time
+    changes = list(changes)  # [(log ns, pipeline)]: the mapping the show swapped in at that time (same type as state)
     for t in times_ns:
-        while changes and changes[0][0] <= t:
-            state = changes.pop(0)[1]
+        while changes and changes[0][0] <= t:  # the live show went on from the running state: so does this
+            new = changes.pop(0)[1]
+            new.carry(state)
+            state = new
         while b < len(batches) and batches[b].log_ns <= t:
             batch = batches[b]
             now[0] = batch.log_ns - off

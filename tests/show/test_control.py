@@ -33,6 +33,7 @@ release = 0.1
 name = "m1"
 input = "src.b"
 release = 0.1
+takeover = "soft"
 
 [[expression]]
 name = "smile"
@@ -234,7 +235,7 @@ def test_record_punch_in_out_and_live_calibration_by_control_messages(tmp_path):
 
         threading.Thread(target=glove, daemon=True).start()
         time.sleep(0.3)
-        r.client.send_message("/mimesys/record", "stop")       # the take given on the command line ends
+        r.client.send_message("/mimesys/record", "stop")       # refused: the --record take runs the whole show
         time.sleep(0.3)
         r.client.send_message("/mimesys/record", "start")      # punch in: a new take
         r.client.send_message("/mimesys/calibrate/src", "start")

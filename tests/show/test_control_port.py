@@ -149,13 +149,14 @@ def test_punch_ins_stop_at_max_takes_with_a_clear_refusal(tmp_path, option, limi
     with Running(_show(tmp_path, f"port-takes-{limit}", f"osc://127.0.0.1:0{option}", record=str(take))) as r:
         director = _sender("127.0.0.1")
         try:
-            director.sendto(_message("/mimesys/record", "stop"), ("127.0.0.1", r.port))
-            for _ in range(sends):
+            for _ in range(sends):  # each punch-in beside the --record take, which goes on
                 director.sendto(_message("/mimesys/record", "start"), ("127.0.0.1", r.port))
                 director.sendto(_message("/mimesys/record", "stop"), ("127.0.0.1", r.port))
-            errors = [_reply(director) for _ in range(sends + 1 - limit)]
-            assert all(a == "/mimesys/error" and "record start refused" in p[0] and f"max_takes={limit}" in p[0]
-                       for a, p in errors), errors
+            # a refused start, then its stop with no punched-in take to end: both answered
+            replies = [_reply(director) for _ in range(2 * (sends + 1 - limit))]
+            refused = [p[0] for a, p in replies if a == "/mimesys/error" and "record start refused" in p[0]]
+            assert len(refused) == sends + 1 - limit and all(f"max_takes={limit}" in p for p in refused), replies
+            assert all("record start refused" in p[0] or "no punched-in take" in p[0] for _, p in replies), replies
 
             def state():
                 director.sendto(_message("/mimesys/state"), ("127.0.0.1", r.port))

@@ -94,13 +94,15 @@ def test_a_punch_out_never_waits_on_the_disk(tmp_path, monkeypatch):
     take = tmp_path / "show.mcap"
     with Running(_show(record=str(take))) as r:
         try:
+            r.show.commands.put(("record", "start"))  # punch in beside the --record take
+            assert wait_for(lambda: r.show.punch is not None, 10)
             monkeypatch.setattr(os, "fsync", hung_fsync)
-            assert blocked.wait(10)  # the recorder's thread is stuck in the disk
+            assert blocked.wait(10)  # a recorder's thread is stuck in the disk
             r.show.commands.put(("record", "stop"))
             frames = r.frames
             assert wait_for(lambda: r.frames > frames + 30, 10), "the show froze on the punch-out"
-            assert r.show.recorder is None
+            assert r.show.punch is None and r.show.recorder is not None  # --record's take goes on
         finally:
             release.set()
     monkeypatch.setattr(os, "fsync", real_fsync)
-    assert not r.show.record_failures and r.show.recorded[0]["complete"]
+    assert not r.show.record_failures and [p["complete"] for p in r.show.recorded] == [True, True]
