@@ -32,9 +32,13 @@ of ``livelink://`` (`devices.decoders.livelink`), one message per row:
   face, is an error. The take is written to a temporary file and renamed.
 
 Export writes one such CSV from a take's face device (the one with ARKit
-channels, or ``--device``): one row per recorded batch (the values held so far,
-0 where a channel never came), timecodes from the device times where every
-sample has one (else from the log time, starting at 00:00:00:00), at ``--fps``,
+channels, or ``--device``): one row per phone frame, the packet's frame time
+(a recorded batch holds every datagram the device read at once, so a batch is
+split where its samples' device time changes; the values held so far, 0 where
+a channel never came), timecodes from the device times where samples have them
+(samples without one, such as the values a punched-in take starts with, only
+set what the next row holds; a take without device times gets one row per
+batch, from the log time, starting at 00:00:00:00), at ``--fps``,
 else the URL's ``fps``, else 60. Where the device sent nothing for longer than
 its stale time (the URL's ``stale``, else 2.5 row periods), count-0 rows fill
 the gap at the row period. Values are written as the shortest text that reads
@@ -153,13 +157,34 @@ def _detect_fps(stamps: list[tuple[int, float]]) -> int | None:
     return rate if rate > 0 else None  # rows with FF at or above it are reported one by one
 
 
+class _CsvRows:
+    """A csv.reader whose csv.Error (a field over csv's 131072-character limit, a NUL) is a
+    DeviceError naming the file and line."""
+
+    def __init__(self, path: str, reader) -> None:
+        self.path, self.reader = path, reader
+
+    @property
+    def line_num(self) -> int:
+        return self.reader.line_num
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> list:
+        try:
+            return next(self.reader)
+        except csv.Error as exc:
+            raise DeviceError(f"{self.path}:{self.reader.line_num}: not a Live Link Face CSV: {exc}") from None
+
+
 def read_csv(path: str, fps: float | None = None) -> CsvTake:
     """Read a Live Link Face CSV (see the module docstring). Raises DeviceError if it is not one."""
     try:
         text = Path(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DeviceError(f"{path}: not a Live Link Face CSV (not UTF-8 text: {exc.reason})") from None
-    reader = csv.reader(io.StringIO(text))
+    reader = _CsvRows(path, csv.reader(io.StringIO(text)))
     header, head_line = None, 0
     for row in reader:
         if any(cell.strip() for cell in row):
@@ -335,6 +360,21 @@ def _url_options(url: str) -> dict:
         return {}
 
 
+def _frames(batch, use_device: bool, t0: int):
+    """(time s, samples) per frame of a batch: runs of samples with one device time, or the batch whole.
+    Time None: samples without a device time in a take that has them (the values a punched-in take
+    starts with), which only set what the next row holds."""
+    if not use_device:
+        yield (batch.log_ns - t0) / 1e9, batch.samples
+        return
+    start = 0
+    samples = batch.samples
+    for k in range(1, len(samples) + 1):
+        if k == len(samples) or samples[k].device_time != samples[start].device_time:
+            yield samples[start].device_time, samples[start:k]
+            start = k
+
+
 def export_csv(take_path: str, out: str, *, device: str | None = None, fps: float | None = None) -> dict:
     """Write a take's face device as a Live Link Face CSV at `out`; returns a summary."""
     from .take import read_take
@@ -351,21 +391,29 @@ def export_csv(take_path: str, out: str, *, device: str | None = None, fps: floa
     batches = [b for b in take.batches if b.alias == alias and b.samples]
     if not batches:
         raise DeviceError(f"take {take_path}: device {alias!r} recorded no samples")
-    use_device = all(s.device_time is not None for b in batches for s in b.samples)
+    use_device = any(s.device_time is not None for b in batches for s in b.samples)
     t0 = batches[0].log_ns
     rows: list[tuple[float, dict]] = []
     state: dict = {}
     for b in batches:
-        for s in b.samples:
-            if not isinstance(s.value, tuple):
-                state[s.channel] = s.value
-        t = b.samples[0].device_time if use_device else (b.log_ns - t0) / 1e9
-        if rows and t <= rows[-1][0]:  # the same instant (or a clock step back): one row
-            rows[-1] = (rows[-1][0], dict(state))
-        else:
-            rows.append((t, dict(state)))
+        # one row per phone frame: a batch holds every datagram the device read at once, and each
+        # frame's samples carry that frame's time (without device times: one row per batch)
+        for t, frame in _frames(b, use_device, t0):
+            for s in frame:
+                if not isinstance(s.value, tuple):
+                    state[s.channel] = s.value
+            if t is None:
+                continue
+            if rows and t <= rows[-1][0]:  # the same instant (or a clock step back): one row
+                rows[-1] = (rows[-1][0], dict(state))
+            else:
+                rows.append((t, dict(state)))
     times = [t for t, _ in rows]
+    if times[-1] - times[0] > 86400:  # one per row period of the gaps: bounded by the span
+        raise DeviceError(f"take {take_path}: device {alias!r} spans {times[-1] - times[0]:.4g} s, more than the "
+                          "24 h a Live Link Face timecode can hold")
     period = statistics.median(b - a for a, b in zip(times, times[1:])) if len(times) > 1 else None
+    step = max(period, float(1 / rate)) if period else None  # count-0 rows closer than a frame share a timecode
     try:
         stale = float(opts["stale"]) if "stale" in opts else stale_time(period)
     except ValueError:
@@ -375,8 +423,8 @@ def export_csv(take_path: str, out: str, *, device: str | None = None, fps: floa
     for k, (t, values) in enumerate(rows):
         if k and period and t - rows[k - 1][0] > stale:
             j = 1
-            while rows[k - 1][0] + j * period < t - period / 2:
-                lines.append(f"{timecode(rows[k - 1][0] + j * period, rate)},0")
+            while rows[k - 1][0] + j * step < t - step / 2:
+                lines.append(f"{timecode(rows[k - 1][0] + j * step, rate)},0")
                 lost += 1
                 j += 1
         cells = [format_f32(values.get(name, 0.0)) for name in CHANNELS]
@@ -394,7 +442,7 @@ def export_csv(take_path: str, out: str, *, device: str | None = None, fps: floa
 
 
 # -- commands -----------------------------------------------------------------
-def register(take_sub, guarded) -> None:
+def register(take_sub) -> None:
     """Add ``take import`` and ``take export`` to the ``take`` subcommands."""
     p = take_sub.add_parser("import", help="convert a Live Link Face CSV take into an MCAP take")
     p.add_argument("csv", metavar="FILE.csv")
@@ -403,7 +451,7 @@ def register(take_sub, guarded) -> None:
     p.add_argument("--stale", type=float, metavar="S",
                    help="seconds without a row before a replay calls the face lost (default: 2.5 row periods)")
     p.add_argument("--alias", default="face", help="the take's device alias (default: face)")
-    p.set_defaults(func=guarded("take import", cmd_import))
+    p.set_defaults(func=cmd_import)
 
     p = take_sub.add_parser("export", help="write a take's face device as a Live Link Face CSV")
     p.add_argument("take", metavar="TAKE.mcap")
@@ -411,7 +459,7 @@ def register(take_sub, guarded) -> None:
     p.add_argument("-o", "--output", required=True, metavar="FILE.csv")
     p.add_argument("--device", metavar="ALIAS", help="the face device (default: the one with ARKit channels)")
     p.add_argument("--fps", type=float, help="timecode frame rate (default: the take's, else 60)")
-    p.set_defaults(func=guarded("take export", cmd_export))
+    p.set_defaults(func=cmd_export)
 
 
 def cmd_import(args) -> int:

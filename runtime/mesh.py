@@ -9,6 +9,7 @@ trimesh with ``process=False`` and are checked against the file's vertex count.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import warnings
 from dataclasses import dataclass, field
@@ -19,7 +20,8 @@ import numpy as np
 
 from .errors import RigError
 
-__all__ = ["Mesh", "MeshWarning", "load_mesh", "mesh_mismatch", "orient", "vertex_normals", "displaced_normals", "read_obj_positions", "srgb_to_linear",
+__all__ = ["Mesh", "MeshWarning", "load_mesh", "mesh_mismatch", "signature_mismatch", "orient", "vertex_normals",
+           "displaced_normals", "read_obj_positions", "srgb_to_linear",
            "linear_to_srgb"]
 
 
@@ -92,6 +94,29 @@ class Mesh:
         h.update(self.faces.tobytes())
         return h.hexdigest()
 
+    @cached_property
+    def topology_hash(self) -> str:
+        """SHA-256 of the vertex count and the faces: integers, the same on every machine."""
+        h = hashlib.sha256()
+        h.update(np.int64(self.n_vertices).tobytes())
+        h.update(self.faces.astype("<i4").tobytes())
+        return h.hexdigest()
+
+    @cached_property
+    def signature(self) -> str:
+        """What a recorded session is bound to, tolerant of float rounding (see `signature_mismatch`):
+        ``mesh-v1 V F TOPOLOGY G1 … G48 sha CONTENT``: the counts, `topology_hash`, the mean position
+        of each of 16 runs of consecutive vertices (relative to the bounding box, in units of d_max,
+        7 decimals), and `content_hash` (to accept sessions that recorded only that)."""
+        v = self.vertices.astype(np.float64)
+        lo, scale = v.min(axis=0), max(self.d_max, 1e-30)
+        geometry = []
+        for run in np.array_split(np.arange(self.n_vertices), SIGNATURE_RUNS):
+            for c in range(3):  # math.fsum: exactly rounded, so no summation order to depend on
+                geometry.append((math.fsum(v[run, c].tolist()) / max(len(run), 1) - lo[c]) / scale)
+        return " ".join(["mesh-v1", str(self.n_vertices), str(self.n_faces), self.topology_hash[:16],
+                         *(f"{g:.7f}" for g in geometry), "sha", self.content_hash[:16]])
+
     @property
     def fingerprint(self) -> dict:
         """What a library records of its base mesh: counts and ``content_hash``."""
@@ -104,6 +129,38 @@ class Mesh:
 
 
 MESH_TOLERANCE = 1e-6  # of d_max: float32 round trips through text formats stay far below
+SIGNATURE_RUNS = 16
+SIGNATURE_TOLERANCE = 1e-6  # of d_max, per run mean: float rounding moves one by ~1e-8, 7 decimals by 5e-8
+
+
+def signature_mismatch(recorded: str, mesh: "Mesh | str", what: str = "the session") -> str | None:
+    """Why `mesh` (a Mesh, or its `Mesh.signature`) is not the mesh whose signature — or, in older
+    records, `content_hash` — is `recorded`; None when it is. Counts and faces must be equal; the
+    positions may differ by float rounding (another CPU or numpy build), not by a reshaped mesh:
+    every run mean within SIGNATURE_TOLERANCE · d_max."""
+    recorded = str(recorded).strip()
+    mine = (mesh.signature if isinstance(mesh, Mesh) else str(mesh)).split()
+    parts = recorded.split()
+    if len(parts) == 1:  # the older form: the content hash of the exact float32 positions
+        if len(recorded) >= 16 and recorded[:16] == mine[-1][:16]:
+            return None
+        return f"{what} was recorded on a mesh with content hash {recorded[:16]}…, this one has {mine[-1][:16]}…"
+    if len(parts) != 6 + 3 * SIGNATURE_RUNS or parts[0] != "mesh-v1" or parts[-2] != "sha":
+        return f"{what}: unreadable mesh signature {recorded[:40]!r}…"
+    if parts[1:3] != mine[1:3]:
+        return (f"{what} was recorded on a mesh of {parts[1]} vertices and {parts[2]} faces, "
+                f"this one has {mine[1]} and {mine[2]}")
+    if parts[3] != mine[3]:
+        return f"{what} was recorded on a mesh with other faces (topology {parts[3]}, this one {mine[3]})"
+    try:
+        theirs = np.array([float(x) for x in parts[4:-2]])
+        dev = float(np.max(np.abs(theirs - np.array([float(x) for x in mine[4:-2]]))))
+    except ValueError:
+        return f"{what}: unreadable mesh signature {recorded[:40]!r}…"
+    if not dev <= SIGNATURE_TOLERANCE:
+        return (f"{what} was recorded on a mesh with the same faces but vertices moved (by {dev:.2g} of d_max "
+                f"in the mean of a run of vertices, more than {SIGNATURE_TOLERANCE:g})")
+    return None
 
 
 def mesh_mismatch(base: "Mesh", mesh: "Mesh", what: str = "the library") -> str | None:
@@ -272,9 +329,12 @@ def read_obj(path: Path, with_faces: bool = True) -> tuple[np.ndarray, np.ndarra
     """Positions (V,3) and fan-triangulated faces (F,3) exactly as the OBJ's ``v``/``f`` lines.
 
     with_faces : False reads positions only (blend-shape target files) and returns (V,3), (0,3)
+    A face index must name a vertex of the file: 1..V, or -1..-n for the n vertices read so far
+    (indices past the vertices read so far are checked once the file is read).
     """
     verts: list[list[float]] = []
     faces: list[tuple[int, int, int]] = []
+    ahead: list[tuple[int, str, int]] = []  # (line, token, index) of faces naming vertices not read yet
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
@@ -295,13 +355,22 @@ def read_obj(path: Path, with_faces: bool = True) -> tuple[np.ndarray, np.ndarra
                 except ValueError:
                     raise RigError(f"{path}:{lineno}: bad face index {tok!r}") from None
                 # OBJ indices are 1-based; negative ones count back from the last vertex so far.
-                idx.append(i - 1 if i > 0 else len(verts) + i)
+                k = i - 1 if i > 0 else len(verts) + i
+                if i == 0 or k < 0:
+                    raise RigError(f"{path}:{lineno}: face index {head} names no vertex (OBJ counts vertices from "
+                                   f"1, or back from -1; {len(verts)} vertices so far)")
+                if k >= len(verts):
+                    ahead.append((lineno, head, k))
+                idx.append(k)
             if len(idx) < 3:
                 raise RigError(f"{path}:{lineno}: a face needs at least 3 vertices, got {len(idx)}")
             for k in range(1, len(idx) - 1):
                 faces.append((idx[0], idx[k], idx[k + 1]))
     if not verts:
         raise RigError(f"{path}: no vertices ('v' lines) in the OBJ file")
+    for lineno, head, k in ahead:
+        if k >= len(verts):
+            raise RigError(f"{path}:{lineno}: face index {head} names no vertex (the file has {len(verts)} vertices)")
     if with_faces and not faces:
         raise RigError(f"{path}: the mesh has no faces ('f' lines)")
     return (np.asarray(verts, np.float64).astype(np.float32),
@@ -328,12 +397,33 @@ def _load_trimesh(path: Path, kind: str) -> Mesh:
         raise RigError(f"{path}: cannot parse {kind.upper()} file: {exc}") from exc
     verts = np.asarray(getattr(tm, "vertices", np.zeros((0, 3))))
     faces = np.asarray(getattr(tm, "faces", np.zeros((0, 3))))
+    if len(faces) == 0:  # a point cloud (element face 0, or none): trimesh may drop its vertices too
+        n_v, n_f = _ply_count(path, "vertex"), _ply_count(path, "face")
+        if n_f not in ("0", "no"):
+            raise RigError(f"{path}: cannot parse PLY file: its header promises {n_v} vertices and {n_f} faces, "
+                           f"{len(verts)} and 0 were read (a truncated file?)")
+        raise RigError(f"{path}: the PLY file has no faces ({n_v} vertices, {n_f} faces): "
+                       "a mesh of triangles or polygons is needed")
     colors = None
     vc = getattr(getattr(tm, "visual", None), "vertex_colors", None)
     if vc is not None and len(vc) == len(verts) and getattr(tm.visual, "kind", None) == "vertex":
         colors = np.asarray(vc, np.float32) / 255.0
         colors[:, :3] = srgb_to_linear(colors[:, :3])  # PLY's 8-bit colours are display (sRGB) values
     return Mesh(verts, faces, colors=colors, name=str(path))
+
+
+def _ply_count(path: Path, element: str) -> str:
+    """The count a PLY header gives an element ("element vertex 3"), for messages; "no" when absent."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096).split(b"end_header", 1)[0]
+    except OSError:
+        return "?"
+    for line in head.splitlines():
+        words = line.split()
+        if len(words) == 3 and words[0] == b"element" and words[1] == element.encode():
+            return words[2].decode(errors="replace")
+    return "no"
 
 
 def _load_gltf(path: Path, name: str | None = None) -> Mesh:

@@ -18,13 +18,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import RigError
+from .limits import load_toml
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
-__all__ = ["Rig", "Line", "load_rig", "resolve_rig", "bundled_rig", "bundled_rigs", "cache_dir"]
+__all__ = ["Rig", "Line", "load_rig", "resolve_rig", "bundled_rig", "bundled_rigs", "cache_dir", "build_key"]
 
 MATERIAL_DEFAULTS = {"elasticity": 0.3, "mu": 2.0, "inner": 0.5, "samples": 4}
 
@@ -129,14 +125,56 @@ def bundled_rig(name: str) -> Path:
     return _build_bundled(name)
 
 
-def _build_bundled(name: str) -> Path:
-    root = importlib.resources.files("rigs") / name
-    digest = hashlib.sha256()
+# What shapes a bundled rig's files besides its own folder: our packages' sources (the builder
+# imports the mesh, library, evolution and device code) and the libraries that compute or write
+# its numbers. A change to any of them builds the rig again instead of reusing a stale cache.
+BUILD_PACKAGES = ("runtime", "evolution", "devices", "rigs")
+BUILD_LIBRARIES = ("numpy", "scipy", "numba", "llvmlite", "scikit-image", "trimesh", "potpourri3d",
+                   "mcap", "zstandard")
+
+
+def _package_files(root, prefix: str = ""):
+    """(relative name, Traversable) of every .py under `root`, and of the rig data files, sorted."""
     for item in sorted(root.iterdir(), key=lambda x: x.name):
-        if item.is_file() and item.name.endswith((".py", ".toml", ".csv")):
-            digest.update(item.name.encode())
+        name = f"{prefix}{item.name}"
+        if item.is_dir():
+            if item.name != "__pycache__" and not item.name.startswith("."):
+                yield from _package_files(item, name + "/")
+        elif item.name.endswith((".py", ".toml", ".csv")):
+            yield name, item
+
+
+def build_key(name: str) -> str:
+    """The cache key of bundled rig `name`: a SHA-256 of the sources under `BUILD_PACKAGES`, the rig
+    folder's data files, the versions of `BUILD_LIBRARIES`, Python's and the C library's."""
+    import platform
+    from importlib import metadata
+
+    digest = hashlib.sha256(f"rig {name}\n".encode())
+    for pkg in BUILD_PACKAGES:
+        for rel, item in _package_files(importlib.resources.files(pkg)):
+            if pkg == "rigs" and not rel.endswith(".py") and not rel.startswith(f"{name}/"):
+                continue  # another rig's data
+            digest.update(f"{pkg}/{rel}\n".encode())
             digest.update(item.read_bytes())
-    out = cache_dir() / "rigs" / f"{name}-{digest.hexdigest()[:12]}"
+    for lib in BUILD_LIBRARIES:
+        try:
+            version = metadata.version(lib)
+        except metadata.PackageNotFoundError:
+            version = "absent"
+        digest.update(f"{lib} {version}\n".encode())
+    digest.update(f"python {platform.python_implementation()} {platform.python_version()} "
+                  f"{platform.machine()} {' '.join(platform.libc_ver())}\n".encode())
+    return digest.hexdigest()
+
+
+_BUILD_KEYS: dict[str, str] = {}  # per process: the sources and libraries do not change under it
+
+
+def _build_bundled(name: str) -> Path:
+    if name not in _BUILD_KEYS:
+        _BUILD_KEYS[name] = build_key(name)
+    out = cache_dir() / "rigs" / f"{name}-{_BUILD_KEYS[name][:12]}"
     if (out / "rig.toml").is_file():
         return out
     builder = importlib.import_module(f"rigs.{name}.build")
@@ -168,14 +206,18 @@ def load_rig(spec: str | os.PathLike) -> Rig:
     if not toml_path.is_file():
         raise RigError(f"{directory}: no rig.toml in the rig directory")
     try:
-        raw = tomllib.loads(toml_path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise RigError(f"{toml_path}: not valid TOML: {exc}") from exc
+        text = toml_path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise RigError(f"{toml_path}: not valid TOML: {exc}") from None
+    raw = load_toml(text, str(toml_path), RigError)
     if "mesh" not in raw:
         raise RigError(f"{toml_path}: 'mesh' is required (the mesh file, relative to rig.toml)")
     mesh_path = _inside(directory, raw["mesh"], "mesh")
     library_path = _inside(directory, raw["library"], "library") if "library" in raw else None
     mapping_path = _inside(directory, raw["mapping"], "mapping") if "mapping" in raw else None
+    for table in ("material", "lines"):
+        if not isinstance(raw.get(table, {}), dict):
+            raise RigError(f"{toml_path}: [{table}] must be a table, got {raw[table]!r}")
     material = dict(MATERIAL_DEFAULTS)
     for key, value in (raw.get("material") or {}).items():
         if key not in MATERIAL_DEFAULTS:
@@ -196,7 +238,9 @@ def load_rig(spec: str | os.PathLike) -> Rig:
         lines[lname] = Line(lname, list(anchors), bool(spec_.get("closed", False)))
     symmetry = raw.get("symmetry")
     if symmetry is not None:
-        if not isinstance(symmetry, dict) or symmetry.get("axis") not in ("x", "y", "z"):
+        center = symmetry.get("center", 0.0) if isinstance(symmetry, dict) else None
+        if not isinstance(center, (int, float)) or isinstance(center, bool) \
+                or symmetry.get("axis") not in ("x", "y", "z"):
             raise RigError(f"{toml_path}: symmetry must be {{ axis = \"x\"|\"y\"|\"z\", center = 0.0 }}, got {symmetry!r}")
         symmetry = {"axis": symmetry["axis"], "center": float(symmetry.get("center", 0.0))}
     return Rig(

@@ -13,6 +13,11 @@ a motion; each frame callback sees which probe its snapshot holds. Reported:
   but first appear in a later frame (0 unless the loop samples its inputs
   somewhere other than the frame start, or queues frames);
 * ``unseen_samples``: probes no frame ever held (lost on the wire);
+* ``show_input_to_frame_ms``, ``show_input_to_output_ms``: what the show itself
+  reports (`--stats`, the monitor), from each datagram's receive stamp to the
+  frame's start and to its hand-off to the outputs: close to the first two
+  (less the moments from ``sendto`` to the socket and from the frame's start
+  to its weights);
 * ``mapping_us``: the mapping's cost per frame for 80 and 500 motions.
 """
 
@@ -29,12 +34,6 @@ from devices import oscwire
 from .stats import percentiles
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: str | None = None,
             seed: int = 1, rig_name: str = "frog", supersample: float | None = None) -> dict:
     from ..rig import load_rig
@@ -43,8 +42,9 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
 
     rig = load_rig(rig_name)
     names = rig.library.names
-    port = _free_udp_port()
-    text = (f'[devices]\nprobe = "osc://127.0.0.1:{port}"\n\n'
+    # port 0: the show's probe device binds a port the OS picks; the sender asks it which (a port picked
+    # here and closed again could be taken by another program before the show binds it)
+    text = ('[devices]\nprobe = "osc://127.0.0.1:0"\n\n'
             f'[[motion]]\nname = "{names[0]}"\ninput = "probe.probe / 1e6"\n')
     mapping = parse_mapping(text, names, source="<bench latency>", clamps=[m.clamp for m in rig.library])
     show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=["null://"], fps=fps, size=size,
@@ -67,6 +67,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
 
     def sender() -> None:
         rng = random.Random(seed)
+        port = show.devices[0].address[1]  # bound once the show has started (it waits for the bind)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         pid = 0
         stop.wait(0.5)  # let the show settle
@@ -108,6 +109,8 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         "samples": len(sent),
         "input_to_weights_ms": percentiles(to_weights),
         "input_to_output_ms": percentiles(to_output),
+        "show_input_to_frame_ms": js["input_to_frame_ms"],
+        "show_input_to_output_ms": js["input_to_output_ms"],
         "late_samples": late,
         "unseen_samples": len(sent) - len(seen),
         "period_ms": round(1000 / fps, 3),

@@ -53,7 +53,8 @@ def register(sub) -> None:
     p = sub.add_parser("calibrate", help="measure a performer's ranges and write them into the mapping")
     p.add_argument("rig", help="rig directory or bundled rig name")
     p.add_argument("--input", action="append", required=True, metavar="ALIAS=URL",
-                   help="the device to calibrate (repeatable); its mapping entries get new ranges")
+                   help="the device to calibrate (repeatable): the ranges of the entries that read only it, "
+                        "the spans of its channels in entries that combine devices")
     p.add_argument("--mapping", metavar="MAPPING.toml", help="the mapping file to write (default: the rig's)")
     p.add_argument("--rest", type=float, default=3.0, metavar="S", help="seconds of the rest phase (default 3)")
     p.add_argument("--range", type=float, default=8.0, metavar="S", help="seconds of the range phase (default 8)")
@@ -100,9 +101,10 @@ def mapping_path(rig, path: str | None) -> str:
 
 def load_show_mapping(rig, path: str | None, inputs: dict[str, str], profile: str | None = None):
     """The mapping for `rig` (its own, or `path`), with `inputs` overriding its [devices]."""
+    from .mapping import read_mapping_text
+
     source = mapping_path(rig, path)
-    with open(source, encoding="utf-8") as fh:
-        return mapping_loader(rig, source, inputs, profile)(fh.read())
+    return mapping_loader(rig, source, inputs, profile)(read_mapping_text(source))
 
 
 def mapping_loader(rig, path: str, inputs: dict[str, str], profile: str | None = None):
@@ -215,8 +217,8 @@ def cmd_calibrate(args) -> int:
     found = calibrate.run(rig, inputs, path, rest_s=args.rest, range_s=args.range, profile=args.profile)
     where = f"[profiles.{args.profile}] of " if args.profile else ""
     print(f"calibrate: wrote {len(found)} ranges into {where}{path} (previous file: {path}.bak)")
-    for name, (lo, hi) in found.items():
-        print(f"  {name}: [{lo}, {hi}]")
+    for line in found.lines():
+        print(f"  {line}")
     return 0
 
 

@@ -118,6 +118,7 @@ class Show:
         self.window_monitor = None
         self.terminal_monitor = None
         self.monitor_device = 0
+        self.muted: frozenset = frozenset()  # devices the director muted, as of the last frame
         self.profile = profile
         self.on_frame: list[Callable[[Frame], None]] = []
         self.stats = ShowStats(fps_target=self.fps)
@@ -367,7 +368,6 @@ class Show:
         end_slot = None if duration is None else max(1, int(round(duration * self.fps)))
         k = 0
         last_start = None
-        last_seq = -1
         try:
             while not self._stop.is_set():
                 if end_slot is not None and k >= end_slot:
@@ -391,9 +391,6 @@ class Show:
                 if last_start is not None:
                     stats.max_gap_ms = max(stats.max_gap_ms, (frame.start_ns - last_start) / 1e6)
                 last_start = frame.start_ns
-                if frame.snapshot.seq != last_seq:
-                    self._input_ages(frame.snapshot, last_seq)
-                    last_seq = frame.snapshot.seq
                 k += 1
         except KeyboardInterrupt:  # the performer ends the show: a clean stop, take closed, stats written
             stats.warnings.append("stopped by Ctrl-C")
@@ -411,11 +408,7 @@ class Show:
         w = self.pipeline.evaluate(snap)
         if self._captures:
             for cap in self._captures.values():
-                vals = self.state.inputs.copy()
-                for i in cap.entries:
-                    if any(snap.stale(n) for n in self.mapping.entries[i].refs):
-                        vals[i] = np.nan
-                cap.add(vals)
+                cap.add(snap)
         if self.layers:  # the pipeline's weights are finite; an extra layer's fault never reaches the mesh
             for layer in self.layers:
                 layer(snap, w, t)
@@ -433,21 +426,24 @@ class Show:
         for sender in self.weight_outputs:
             sender.send_frame(k, t, w)
         output_ns = time.monotonic_ns()
+        self.muted = self.pipeline.muted(snap)  # director mutes: lost to the mapping, to the take and to the state
         takes = self._open_takes()
         if takes:
-            message = encode_frame(k, t, self.names, w, snap._lost)
+            message = encode_frame(k, t, self.names, w, snap._lost | self.muted)
             for rec in takes:
                 rec.write_message(WEIGHTS_TOPIC, start, message)
         st = self.stats
         st.frames += 1
         st.frame_ms.add((output_ns - start) / 1e6)
+        if snap.arrivals:
+            st.add_arrivals(snap.arrivals, start, output_ns)
         frame = Frame(k, snap, w, start, weights_ns, output_ns)
         for cb in self.on_frame:
             cb(frame)
         self._watch_devices()
         for rec in takes:
             self._watch_take(rec)
-        self.live.update(st, self.devices, self.names, w, record=self.record_status())
+        self.live.update(st, self.devices, self.names, w, record=self.record_status(), muted=self.muted)
         if self.terminal_monitor is not None:
             self.terminal_monitor.update(self, self.monitor_device)
         if self.control is not None:
@@ -521,14 +517,15 @@ class Show:
             self.control.reply(sender, "/mimesys/error", msg)
 
     def _calibrate(self, alias: str, action: str) -> None:
-        """Live calibration: capture the entries of `alias` between start and stop, then write their ranges."""
-        from .calibrate import Capture, calibratable, ranges, write_ranges
+        """Live calibration: capture `alias` between start and stop, then write its ranges and channel spans
+        (`runtime.show.calibrate`); the watcher reloads the file."""
+        from .calibrate import Capture, analyse, plan, write_calibration
 
         if action == "start":
-            entries = calibratable(self.mapping, {alias})
-            if not entries:
-                raise ValueError(f"no mapping entry reads only {alias}: nothing to calibrate")
-            self._captures[alias] = Capture(entries)
+            pl = plan(self.mapping, {alias})
+            if not pl:
+                raise ValueError(f"no mapping entry reads {alias}: nothing to calibrate")
+            self._captures[alias] = Capture({alias})
             log.info("calibrating %s: move through the whole range, then send stop", alias)
             return
         cap = self._captures.pop(alias, None)
@@ -536,11 +533,14 @@ class Show:
             raise ValueError(f"calibrate/{alias} stop without start")
         if not self.mapping_path:
             raise ValueError("calibration needs the mapping file (perform without --no-reload)")
-        found = ranges(self.mapping, cap.entries, None, cap.array())
+        found = analyse(self.mapping, {alias}, [], cap.snapshots)
+        for line in found.warnings:
+            self.stats.warnings.append(f"calibrating {alias}: {line}")
+            log.warning("calibrating %s: %s", alias, line)
         if not found:
             raise ValueError(f"{alias} did not move between start and stop: nothing written")
-        write_ranges(self.mapping_path, found, self.profile)
-        self.stats.warnings.append(f"calibrated {alias}: {found} written to {self.mapping_path}")
+        write_calibration(self.mapping_path, found.ranges, found.channels, self.profile)
+        self.stats.warnings.append(f"calibrated {alias}: {'; '.join(found.lines())} written to {self.mapping_path}")
 
     def swap_mapping(self, mapping) -> None:
         """Use `mapping` from the next frame on, going on from the running pipeline's state (filters,
@@ -581,7 +581,10 @@ class Show:
         state = {"frame": k, "t": round((time.monotonic_ns() - self.t0_ns) / 1e9, 3), "frames": st.frames,
                  "dropped": st.dropped,
                  "fps": round(st.frames / max(1e-9, (time.monotonic_ns() - self.t0_ns) / 1e9), 2),
-                 "devices": {d.alias: d.state.value for d in self.devices}, "absent": sorted(self.absent),
+                 "devices": {d.alias: "muted" if d.alias in self.muted else d.state.value for d in self.devices},
+                 "absent": sorted(self.absent), "muted": sorted(self.muted),
+                 "latency_ms": {"input_to_frame": st.recent_to_frame_ms.summary(),
+                                "input_to_output": st.recent_to_output_ms.summary()},
                  "expressions": self.pipeline.expressions.active(),
                  "overrides": {self.names[i]: v for i, v in self.pipeline.overrides.active().items()},
                  **self._record_state(), "control": self.control.counters() if self.control is not None else {}}
@@ -604,11 +607,6 @@ class Show:
                 "record_error": error,
                 "record_failed_at": None if failed_ns is None else round((failed_ns - self.t0_ns) / 1e9, 3),
                 "takes": len(self.takes), "takes_refused": self.takes_refused}
-
-    def _input_ages(self, snap: Snapshot, last_seq: int) -> None:
-        taken = snap.taken_ns
-        self.stats.input_to_frame_ms.extend([(taken - e.host_ns) / 1e6 for e in snap.values.values()
-                                             if e.seq > last_seq])
 
     def _poll_window(self) -> bool:
         w = self.window
@@ -704,6 +702,8 @@ class Show:
         if self.window_monitor is not None:
             self.window_monitor.release()
             self.window_monitor = None
+        if self.terminal_monitor is not None:
+            self.terminal_monitor.close()  # the terminal's mode back as it was
         if self.renderer is not None:
             self.renderer.release()
             self.renderer = None

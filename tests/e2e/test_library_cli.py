@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import need
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -128,7 +130,7 @@ def test_corrupt_library(tmp_path, obj_set, cut):
     for action in ("info", "check"):
         r = mimesys("library", action, bad)
         assert r.returncode == 2, (action, r.stdout, r.stderr)
-        assert f"mimesys library: error: {bad}:" in r.stderr and "Traceback" not in r.stderr
+        assert f"mimesys library {action}: error: {bad}:" in r.stderr and "Traceback" not in r.stderr
     expected = {"truncated": "truncated GLB", "magic": "not a GLB file", "text": "not a GLB file"}[cut]
     assert expected in r.stderr
 
@@ -136,8 +138,7 @@ def test_corrupt_library(tmp_path, obj_set, cut):
 def test_check_reports_validator_errors(tmp_path, obj_set):
     from runtime.library_cli import find_validator
 
-    if find_validator() is None:
-        pytest.skip("Khronos glTF validator not available: needs node and `npm install --prefix tests/validator`")
+    need(find_validator(), "Khronos glTF validator not available: needs node and `npm install --prefix tests/validator`")
     import struct
 
     neutral, targets, _, _ = obj_set
