@@ -43,12 +43,6 @@ release = 0
 """
 
 
-def _port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Running:
     """A show on a thread with a control port; frames' weights collected; stops on exit."""
 
@@ -62,17 +56,17 @@ class Running:
         self.path.write_text(mapping_text or MAPPING.format(name=name))
         text = self.path.read_text()
         self.mapping = parse_mapping(text, names, source=str(self.path), clamps=[(0.0, 1.0)] * 4)
-        self.port = _port()
 
         def loader(t):
             return parse_mapping(t, names, source=str(self.path), clamps=[(0.0, 1.0)] * 4)
 
         self.show = Show(mesh, self.lib, self.mapping, inputs=self.mapping.devices, outputs=[], fps=30,
-                         live_line=False, control=f"osc://127.0.0.1:{self.port}", mapping_path=str(self.path),
+                         live_line=False, control="osc://127.0.0.1:0", mapping_path=str(self.path),
                          mapping_loader=loader, **kw)
         self.frames: list[np.ndarray] = []
         self.show.on_frame.append(lambda f: self.frames.append(f.weights.copy()))
         self.show.start()
+        self.port = self.show.control.address[1]  # the OS's port, bound since start(): no race with others
         self.dev = _loops[name]
         self.client = SimpleUDPClient("127.0.0.1", self.port)
         self.thread = threading.Thread(target=self.show.run, daemon=True)
