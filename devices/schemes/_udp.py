@@ -65,10 +65,10 @@ class UdpDevice(Device):
 
     @property
     def address(self) -> tuple[str, int] | None:
-        """The bound (host, port) once live; waits up to 2 s for the first bind."""
-        deadline = time.monotonic() + 2.0
-        while self._bound is None and time.monotonic() < deadline and self._thread is not None:
-            time.sleep(0.005)
+        """The bound (host, port) once live; once opened, waits (up to 5 s) for the first connect's outcome:
+        None when it could not bind (see `failure`) or before `open`."""
+        if self._bound is None and self._thread is not None:
+            self._outcome.wait(5.0)  # set just after the bind, or at the failure
         return self._bound
 
     def _connect(self) -> None:

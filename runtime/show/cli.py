@@ -130,7 +130,7 @@ def cmd_perform(args) -> int:
     from ..rig import load_rig
     from .loop import Show
 
-    from .lineup import lineup, resting_entries
+    from .lineup import hostport, lineup, resting_entries
 
     rig = load_rig(args.rig)
     inputs = parse_inputs(args.input)
@@ -158,10 +158,13 @@ def cmd_perform(args) -> int:
     old = signal.signal(signal.SIGTERM, lambda *_: show.stop())
     try:
         show.start()
+        # a network input's address as bound (its `address` waits for the bind, or the failure, of its
+        # first connect): port 0 or 0.0.0.0 shows what the OS gave, what a sender aims at
+        bound = {d.alias: where for d in show.devices if (where := getattr(d, "address", None))}
         print(f"perform: {rig.name}, {len(rig.library)} motions, {len(show.devices)} inputs "
-              f"({devices.describe()}) → {', '.join(outputs)}; "
+              f"({devices.describe(bound)}) → {', '.join(outputs)}; "
               f"blend {show.blender.describe()}"
-              + (f"; control osc://{show.control.address[0]}:{show.control.address[1]}" if show.control else ""),
+              + (f"; control osc://{hostport(show.control.address)}" if show.control else ""),
               file=sys.stderr, flush=True)
         resting = resting_entries(mapping, devices.absent)
         if resting:

@@ -14,7 +14,9 @@ An alias that does not run is *absent*: the entries that read only absent
 aliases rest at 0, and the show lists them once at the start (never per
 frame). The start-up line names every device with its kind: ``real`` (a wire:
 serial, network, MIDI, HID, audio), ``sim`` (a simulated performer),
-``replay`` (a take or a file played back) or ``loop`` (in-process, for tests).
+``replay`` (a take or a file played back) or ``loop`` (in-process, for tests);
+a network input also says where it listens, as bound (``vmc://0.0.0.0:0 (real,
+listening on 0.0.0.0:40123)``: port 0 is the one the OS gave).
 """
 
 from __future__ import annotations
@@ -37,6 +39,12 @@ def device_kind(url: str) -> str:
     return "real"
 
 
+def hostport(address) -> str:
+    """(host, port) as ``host:port`` (``[::1]:port`` for IPv6)."""
+    host, port = address[0], address[1]
+    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+
+
 @dataclass
 class Lineup:
     """The devices of one show. devices: alias -> URL (opened); absent: alias -> why it does not run."""
@@ -44,9 +52,16 @@ class Lineup:
     devices: dict[str, str]
     absent: dict[str, str] = field(default_factory=dict)
 
-    def describe(self) -> str:
-        """``glove=serial://... (real), face=vmc://... (real); not running: body (sim://tracker, ...)``."""
-        running = ", ".join(f"{a}={u} ({device_kind(u)})" for a, u in self.devices.items()) or "none"
+    def describe(self, bound: dict | None = None) -> str:
+        """``glove=serial://... (real), face=vmc://... (real, listening on 127.0.0.1:40123); not running:
+        body (sim://tracker, ...)``. bound: alias -> (host, port) a device's socket is bound to, as bound."""
+        bound = bound or {}
+
+        def kind(alias: str, url: str) -> str:
+            where = bound.get(alias)
+            return device_kind(url) + (f", listening on {hostport(where)}" if where else "")
+
+        running = ", ".join(f"{a}={u} ({kind(a, u)})" for a, u in self.devices.items()) or "none"
         if not self.absent:
             return running
         return running + "; not running: " + ", ".join(f"{a} ({why})" for a, why in self.absent.items())

@@ -33,6 +33,12 @@ def test_the_start_line_names_every_device_with_its_kind():
     text = lineup({**DECLARED, **inputs}, inputs, sim=True, drop=["take"]).describe()
     assert text.startswith("glove=serial:///dev/ttyUSB0?protocol=5dt (real), body=sim://tracker?seed=3 (sim), "
                            "face=sim://face?seed=2 (sim); not running: take (")
+    # a network input says where it listens, as bound: port 0 is the one the OS gave, what a sender aims at
+    face = lineup({"face": "vmc://0.0.0.0:0", "glove": "sim://glove"}, {}).describe(
+        {"face": ("0.0.0.0", 40123)})
+    assert face == "face=vmc://0.0.0.0:0 (real, listening on 0.0.0.0:40123), glove=sim://glove (sim)"
+    assert lineup({"face": "osc://[::1]:0"}, {}).describe({"face": ("::1", 9)}) == \
+        "face=osc://[::1]:0 (real, listening on [::1]:9)"
     assert [device_kind(u) for u in ("vmc://0.0.0.0:39539", "sim://face", "replay://t.mcap", "midifile://a.mid",
                                      "loop://x", "midi://nano")] == ["real", "sim", "replay", "replay", "loop", "real"]
 
