@@ -8,17 +8,12 @@ from __future__ import annotations
 import json
 import os
 import queue
+import re
 import socket
 import subprocess
 import sys
 import threading
 import time
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def poll(test, timeout: float, every: float = 0.01) -> bool:
@@ -79,6 +74,11 @@ class Lines:
                 return line
         raise AssertionError(f"no such line within {timeout} s; the last ones:\n{''.join(self.seen[-8:])}")
 
+    def line(self, match, timeout: float) -> str:
+        """The next line that `match` accepts (a predicate, or a prefix it starts with), without its newline."""
+        test = match if callable(match) else (lambda ln: ln.startswith(match))
+        return self.wait(test, timeout).rstrip("\n")
+
     def rest(self, timeout: float = 5.0) -> str:
         """Everything still to come, until the stream ends."""
         deadline = time.monotonic() + timeout
@@ -91,6 +91,48 @@ class Lines:
                 break
             self.seen.append(line)
         return "".join(self.seen)
+
+
+_START = re.compile(r"^perform: .+?, \d+ motions, \d+ inputs \(")
+_LISTENING = re.compile(r"(?<![^\s(])([^\s=,;()]+)=\S+ \(\w+, listening on (\S+?)\)")
+_CONTROL = re.compile(r"; control osc://(\S+?);?(?:\s|$)")
+
+
+def is_start_line(line: str) -> bool:
+    """A show's start line (``perform: RIG, N motions, K inputs (...)``), not one of its warnings."""
+    return bool(_START.match(line))
+
+
+def _hostport(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    return host.strip("[]"), int(port)
+
+
+def listening(line: str) -> dict[str, tuple[str, int]]:
+    """Where a show's start line says it listens: alias -> (host, port) of every network input as bound
+    (``face=vmc://127.0.0.1:0 (real, listening on 127.0.0.1:40123)``), and ``control`` -> the control port's
+    (``; control osc://127.0.0.1:40124``; no input may take that alias)."""
+    out = {alias: _hostport(where) for alias, where in _LISTENING.findall(line)}
+    m = _CONTROL.search(line)
+    if m:
+        out["control"] = _hostport(m.group(1))
+    return out
+
+
+def show_ports(lines, *aliases: str, timeout: float = 180.0) -> dict[str, int]:
+    """Wait (at most `timeout` s) for a show's start line and return the port each network input and the
+    control port bound, by alias (``control`` for the control port); fails, with the line, unless every one
+    of `aliases` is there. Start the show with port 0 (``--input face=vmc://127.0.0.1:0``,
+    ``--control osc://127.0.0.1:0``) and send where this says: the show binds the port the OS gives it and
+    keeps it, so no other process can take it between a test's choosing it and the show's binding it.
+
+    lines: a `Lines` of a `mimesys()` process's stderr, or a journey's `Perform` (anything whose
+    ``line(match, timeout)`` waits for the first line `match`, a predicate, accepts)."""
+    line = lines.line(is_start_line, timeout)
+    got = listening(line)
+    missing = [a for a in aliases if a not in got]
+    assert not missing, f"the start line names no bound address for {', '.join(missing)}: {line}"
+    return {alias: port for alias, (_, port) in got.items()}
 
 
 def mimesys(*args: str, **kw) -> subprocess.Popen:

@@ -10,7 +10,8 @@ import socket
 import pytest
 
 from devices.decoders.livelink import CHANNELS, WIRE_NAMES
-from tests.procs import Lines, free_udp_port, mimesys, poll, stop, udp_bound, udp_rx_queue
+from tests.helpers import udp_port
+from tests.procs import Lines, mimesys, poll, show_ports, stop, udp_rx_queue
 
 pytestmark = [pytest.mark.devices, pytest.mark.slow]
 
@@ -39,24 +40,22 @@ def test_a_live_phone_take_exports_one_row_per_frame_and_round_trips(tmp_path):
     from tests.show.rig_dirs import make_rig
 
     rig = make_rig(tmp_path / "ball", mapping='[[motion]]\nname = "m0"\ninput = "face.jawOpen"\n')
-    port = free_udp_port()
     take = tmp_path / "live.mcap"
     stats = tmp_path / "stats.json"
-    proc = mimesys("perform", str(rig), "--input", f"face=livelink://127.0.0.1:{port}?stale=30", "--output",
-                   f"osc://127.0.0.1:{free_udp_port()}", "--record", str(take), "--stats", str(stats),
-                   "--fps", "60", "--quiet")
-    try:
-        err = Lines(proc.stderr)
-        err.wait(lambda ln: ln.startswith("perform: ball"), 120)              # the show runs
-        assert poll(lambda: udp_bound(port), 10)                              # and its phone port listens
-        values = [frame_values(k) for k in range(N)]
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            for k0 in range(0, N, BURST):
-                for k in range(k0, min(N, k0 + BURST)):
-                    s.sendto(encode_packet(values[k], START + k), ("127.0.0.1", port))
-                assert poll(lambda: udp_rx_queue(port) == 0, 10)             # read: the next burst is a new batch
-    finally:
-        assert stop(proc) == 0
+    with udp_port() as (_, out):                                               # the weights: held, read by nobody
+        proc = mimesys("perform", str(rig), "--input", "face=livelink://127.0.0.1:0?stale=30", "--output",
+                       f"osc://127.0.0.1:{out}", "--record", str(take), "--stats", str(stats), "--fps", "60",
+                       "--quiet")
+        try:
+            port = show_ports(Lines(proc.stderr), "face", timeout=120)["face"]  # the show runs, its phone port bound
+            values = [frame_values(k) for k in range(N)]
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                for k0 in range(0, N, BURST):
+                    for k in range(k0, min(N, k0 + BURST)):
+                        s.sendto(encode_packet(values[k], START + k), ("127.0.0.1", port))
+                    assert poll(lambda: udp_rx_queue(port) == 0, 10)         # read: the next burst is a new batch
+        finally:
+            assert stop(proc) == 0
     assert json.loads(stats.read_text())["devices"]["face"]["samples"] == N * 61
     recorded = read_take(str(take))
     batches = [b for b in recorded.batches if b.alias == "face"]

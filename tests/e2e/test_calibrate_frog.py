@@ -10,7 +10,8 @@ import time
 import pytest
 
 from devices.sim.network import _Paced
-from tests.procs import Lines, free_udp_port, mimesys, poll, recorded_frames, stop
+from tests.helpers import udp_port
+from tests.procs import Lines, mimesys, poll, recorded_frames, show_ports, stop
 
 pytestmark = [pytest.mark.devices, pytest.mark.slow]
 
@@ -47,7 +48,14 @@ class Puppeteer:
         return out
 
 
-def test_readme_calibrate_frog_with_a_glove_then_perform_with_the_profile(tmp_path):
+@pytest.fixture
+def held_port():
+    """A UDP port held bound here for the whole test: a weight output the test does not read goes there."""
+    with udp_port() as (_, port):
+        yield port
+
+
+def test_readme_calibrate_frog_with_a_glove_then_perform_with_the_profile(tmp_path, held_port):
     """Catches: `mimesys calibrate frog --input glove=...` failing with "no [[motion]] entry reads only glove"
     (the Frog's entries read max(glove.x, face.y)), spans written somewhere perform --profile does not read
     them, the shared entries' ranges changed (they would re-map the face too), the wrist's angles
@@ -97,11 +105,11 @@ def test_readme_calibrate_frog_with_a_glove_then_perform_with_the_profile(tmp_pa
         take = tmp_path / "anna.mcap"
         hand.hold(1.0)
         show = mimesys("perform", "frog", "--mapping", "my-frog.toml", "--profile", "anna", "--input",
-                       f"glove=serial://{link}?protocol=5dt", "--input", f"face=vmc://127.0.0.1:{free_udp_port()}",
-                       "--output", f"osc://127.0.0.1:{free_udp_port()}", "--record", str(take), "--quiet",
+                       f"glove=serial://{link}?protocol=5dt", "--input", "face=vmc://127.0.0.1:0",
+                       "--output", f"osc://127.0.0.1:{held_port}", "--record", str(take), "--quiet",
                        "--no-reload", cwd=tmp_path)
         try:
-            Lines(show.stderr).wait(lambda ln: ln.startswith("perform: frog"), 180)
+            show_ports(Lines(show.stderr), "face")   # the show runs, its (silent) face bound
 
             def jaw() -> float:
                 return max((f["weights"]["jawOpen"] for f in recorded_frames(take)[-30:]), default=0.0)
@@ -139,7 +147,7 @@ class VmcFace(_Paced):
         self.client.send_message("/VMC/Ext/Blend/Apply", [])
 
 
-def test_in_show_calibration_of_a_vmc_face_calibrates_its_arkit_channels(tmp_path):
+def test_in_show_calibration_of_a_vmc_face_calibrates_its_arkit_channels(tmp_path, held_port):
     """Catches /mimesys/calibrate/face leaving the [auto] ARKit entries out ('face did not move' while jawOpen
     moved 0.2 -> 0.77): the face's span must be written under [calibration.face], reloaded, and then open the
     jaw fully at 0.77 and halfway at the middle of the span."""
@@ -149,22 +157,21 @@ def test_in_show_calibration_of_a_vmc_face_calibrates_its_arkit_channels(tmp_pat
 
     from pythonosc.udp_client import SimpleUDPClient
 
-    from tests.procs import StateClient, udp_bound
+    from tests.procs import StateClient
 
-    port, ctl = free_udp_port(), free_udp_port()
     mapping = tmp_path / "face.toml"
-    mapping.write_text(f'[devices]\nface = "vmc://127.0.0.1:{port}"\n\n[auto]\nface = "arkit"\n')
+    mapping.write_text('[devices]\nface = "vmc://127.0.0.1:0"\n\n[auto]\nface = "arkit"\n')
     take = tmp_path / "face.mcap"
-    show = mimesys("perform", "frog", "--mapping", str(mapping), "--control", f"osc://127.0.0.1:{ctl}",
-                   "--output", f"osc://127.0.0.1:{free_udp_port()}", "--record", str(take), "--fps", "30", "--quiet")
+    show = mimesys("perform", "frog", "--mapping", str(mapping), "--control", "osc://127.0.0.1:0",
+                   "--output", f"osc://127.0.0.1:{held_port}", "--record", str(take), "--fps", "30", "--quiet")
     err = Lines(show.stderr)
 
     def jaw() -> float:
         return next((f["weights"]["jawOpen"] for f in reversed(recorded_frames(take))), -1.0)
 
     try:
-        err.wait(lambda ln: ln.startswith("perform: frog"), 180)
-        assert poll(lambda: udp_bound(port), 10)
+        ports = show_ports(err, "face", "control")   # as the show bound them
+        port, ctl = ports["face"], ports["control"]
         director, state = SimpleUDPClient("127.0.0.1", ctl), StateClient(ctl)
         with VmcFace(port) as face:
             assert poll(lambda: abs(jaw() - 0.2) < 1e-3, 20, every=0.1)        # uncalibrated: 0.2 reads 0.2

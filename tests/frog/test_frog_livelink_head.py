@@ -10,14 +10,16 @@ import numpy as np
 import pytest
 
 from devices.sim.network import _Paced
-from tests.procs import Lines, free_udp_port, mimesys, poll, stop, udp_bound, udp_rx_queue
+from tests.helpers import udp_port
+from tests.procs import Lines, mimesys, poll, show_ports, stop, udp_rx_queue
 
 pytestmark = [pytest.mark.slow, pytest.mark.devices]
 
 
-def perform_arkit(tmp_path, face_url: str, port: int, sender) -> dict:
-    """Run `perform frog --mapping mapping-arkit.toml --input face=URL` as a process, start `sender` (a paced
-    simulator with `wait_done`) once its face port listens, and return the recorded weights by motion name."""
+def perform_arkit(tmp_path, face_url: str, make_sender) -> dict:
+    """Run `perform frog --mapping mapping-arkit.toml --input face=URL` (URL on port 0) as a process, start
+    `make_sender(port)` (a paced simulator with `wait_done`) on the face port its start line says it bound,
+    and return the recorded weights by motion name."""
     from runtime.rig import load_rig
     from runtime.show.takes import read_show_take, recorded_weights
 
@@ -25,17 +27,17 @@ def perform_arkit(tmp_path, face_url: str, port: int, sender) -> dict:
     mapping = tmp_path / "mapping-arkit.toml"
     shutil.copyfile(rig.directory / "mapping-arkit.toml", mapping)
     take = tmp_path / "take.mcap"
-    proc = mimesys("perform", "frog", "--mapping", str(mapping), "--input", f"face={face_url}", "--output",
-                   f"osc://127.0.0.1:{free_udp_port()}", "--record", str(take), "--fps", "60", "--quiet",
-                   "--no-reload")
-    try:
-        Lines(proc.stderr).wait(lambda ln: ln.startswith("perform: frog"), 180)
-        assert poll(lambda: udp_bound(port), 10)
-        with sender.start():
-            assert sender.wait_done(30)
-        assert poll(lambda: udp_rx_queue(port) == 0, 10)
-    finally:
-        assert stop(proc) == 0
+    with udp_port() as (_, out):  # the weights go to a port held here, read by nobody
+        proc = mimesys("perform", "frog", "--mapping", str(mapping), "--input", f"face={face_url}", "--output",
+                       f"osc://127.0.0.1:{out}", "--record", str(take), "--fps", "60", "--quiet", "--no-reload")
+        try:
+            port = show_ports(Lines(proc.stderr), "face")["face"]   # bound, and listening
+            sender = make_sender(port)
+            with sender.start():
+                assert sender.wait_done(30)
+            assert poll(lambda: udp_rx_queue(port) == 0, 10)
+        finally:
+            assert stop(proc) == 0
     w = recorded_weights(read_show_take(str(take)), rig.library.names)
     return {name: w[:, k] for k, name in enumerate(rig.library.names)}
 
@@ -46,11 +48,10 @@ def test_live_link_head_yaw_turns_the_frog_and_eye_angles_move_the_gaze(tmp_path
     move nothing: 0.3 is inside the 4-degree dead band), and one turn moving both sides."""
     from devices.sim.livelink import LiveLinkPhone
 
-    port = free_udp_port()
     frames = ([{"headYaw": 0.3, "leftEyeYaw": 0.3}] * 40 + [{"headYaw": 0.0}] * 40
               + [{"headYaw": -0.3, "headPitch": 0.3}] * 40 + [{"headYaw": 0.0}] * 20)
-    phone = LiveLinkPhone(f"127.0.0.1:{port}", rate=60, frames=frames)
-    w = perform_arkit(tmp_path, f"livelink://127.0.0.1:{port}?stale=30", port, phone)
+    w = perform_arkit(tmp_path, "livelink://127.0.0.1:0?stale=30",
+                      lambda port: LiveLinkPhone(f"127.0.0.1:{port}", rate=60, frames=frames))
     left, right = w["head_turn_l"], w["head_turn_r"]
     assert left.max() > 0.3 and right.max() > 0.3                # 0.3 rad = 17 degrees: about 0.43 of [4, 35]
     assert right[int(np.argmax(left))] < 0.01 and left[int(np.argmax(right))] < 0.01   # (a filter's tail)
@@ -87,7 +88,6 @@ def test_vmc_head_bone_still_turns_the_frog(tmp_path):
     """Catches the Live Link terms breaking the VMC head (an angle of a quaternion that never came read as
     NaN would hold every head entry at rest)."""
     pytest.importorskip("pythonosc")
-    port = free_udp_port()
-    w = perform_arkit(tmp_path, f"vmc://127.0.0.1:{port}", port, VmcHead(port))
+    w = perform_arkit(tmp_path, "vmc://127.0.0.1:0", VmcHead)
     assert w["head_turn_l"].max() > 0.3 and w["head_turn_r"].max() > 0.3
     assert w["head_turn_l"].argmax() < w["head_turn_r"].argmax()

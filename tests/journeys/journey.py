@@ -15,6 +15,8 @@ import threading
 import time
 from pathlib import Path
 
+from tests.procs import show_ports
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -27,12 +29,6 @@ def wait_for(pred, timeout: float = 30.0, interval: float = 0.05):
             return got
         time.sleep(interval)
     return pred()
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def mimesys() -> list[str]:
@@ -81,12 +77,19 @@ class Perform:
         for line in self.proc.stderr:
             self.err.append(line.rstrip("\n"))
 
-    def line(self, prefix: str, timeout: float = 90.0) -> str:
-        """The first stderr line starting with `prefix` (waits for it; fails if the process ends first)."""
-        got = wait_for(lambda: next((ln for ln in self.err if ln.startswith(prefix)), None) or
+    def line(self, prefix, timeout: float = 90.0) -> str:
+        """The first stderr line starting with `prefix` (or that `prefix`, a predicate, accepts); waits for
+        it, fails if the process ends first."""
+        test = prefix if callable(prefix) else (lambda ln: ln.startswith(prefix))
+        got = wait_for(lambda: next((ln for ln in list(self.err) if test(ln)), None) or
                        (self.proc.poll() is not None and "ENDED"), timeout)
         assert got and got != "ENDED", f"no {prefix!r} line; stderr:\n" + "\n".join(self.err[-30:])
         return got
+
+    def ports(self, *aliases: str, timeout: float = 90.0) -> dict[str, int]:
+        """The ports the show's network inputs and control port bound, by alias (``control``), read from its
+        start line (`tests.procs.show_ports`): start it with port 0 and send there."""
+        return show_ports(self, *aliases, timeout=timeout)
 
     def until(self, pred, timeout: float = 120.0, what: str = "") -> None:
         """Wait for `pred()` while the show runs; fails with its stderr if it ends or time runs out."""

@@ -15,7 +15,7 @@ import re
 import numpy as np
 import pytest
 
-from tests.journeys.journey import ROOT, Perform, Weights, control_times, free_udp_port, mimesys, read_take
+from tests.journeys.journey import ROOT, Perform, Weights, control_times, mimesys, read_take
 
 pytestmark = [pytest.mark.slow, pytest.mark.devices]
 pytest.importorskip("mcap")
@@ -83,11 +83,9 @@ def directed(tmp_path_factory, module_weights):
     """One show, directed through every cue; yields (take, punched take, the process, the cues sent)."""
     tmp_path = tmp_path_factory.mktemp("director")
     weights = module_weights
-    port = free_udp_port()
     argv = mimesys() + ["perform", "frog", "--mapping", my_frog(tmp_path, EXPRESSIONS), "--input", "glove=sim://glove?seed=4",
-                        "--control", f"osc://127.0.0.1:{port}", "--record", "main.mcap", "--output", weights.url,
+                        "--control", "osc://127.0.0.1:0", "--record", "main.mcap", "--output", weights.url,
                         "--fps", str(FPS)]
-    director = SimpleUDPClient("127.0.0.1", port)
     cues = []
 
     def cue(address, value, motion, expect, tol=1e-6):
@@ -96,7 +94,7 @@ def directed(tmp_path_factory, module_weights):
         show.until(lambda: weights.near(motion, expect, tol), 30, f"{address} {value}: {motion} at {expect}")
 
     with Perform(argv, tmp_path) as show:
-        show.line("perform: frog")
+        director = SimpleUDPClient("127.0.0.1", show.ports("control")["control"])   # as the show bound it
         show.until(lambda: weights.frame > 10, what="frames")
         for name, motion, value in (("happy", "mouth_grin", 0.3), ("wink", "noseSneerLeft", 0.7),
                                     ("grin", "brow_knit", 0.5), ("shout", "eyeWideLeft", 0.8)):
@@ -219,20 +217,18 @@ def test_a_face_handed_back_eases_to_the_live_value_and_a_fader_handed_back_wait
     performer's jaw happens to cross it: forever, for a face held still), an ease slower than the
     entry's release, or a fader that jumps back instead of being picked up where it is."""
     mido, env = jack
-    face_port, port = free_udp_port(), free_udp_port()
     argv = mimesys() + ["perform", "frog", "--mapping", my_frog(tmp_path, FADER),
-                        "--input", f"face=vmc://127.0.0.1:{face_port}", "--input", "desk=midi://nanoKONTROL2",
-                        "--control", f"osc://127.0.0.1:{port}", "--record", "handback.mcap", "--output", weights.url,
+                        "--input", "face=vmc://127.0.0.1:0", "--input", "desk=midi://nanoKONTROL2",
+                        "--control", "osc://127.0.0.1:0", "--record", "handback.mcap", "--output", weights.url,
                         "--fps", str(FPS)]
-    director = SimpleUDPClient("127.0.0.1", port)
     desk = mido.open_output("nanoKONTROL2", virtual=True)
 
     def fader(value: int) -> None:
         desk.send(mido.Message("control_change", channel=0, control=0, value=value))
 
     try:
-        with StillFace(face_port, 0.45), Perform(argv, tmp_path, env) as show:
-            show.line("perform: frog")
+        with Perform(argv, tmp_path, env) as show, StillFace(show.ports("face")["face"], 0.45):
+            director = SimpleUDPClient("127.0.0.1", show.ports("control")["control"])   # as the show bound it
             show.until(lambda: weights.frame > 10 and weights.now.get("jawOpen", 0) > 0.1, what="the face")
             fader(25)
             show.until(lambda: weights.near("mouthRollUpper", 25 / 127), what="the fader")

@@ -16,7 +16,7 @@ import os
 import numpy as np
 import pytest
 
-from tests.journeys.journey import Perform, free_udp_port, read_take, readme_commands, take_info, wired
+from tests.journeys.journey import Perform, read_take, readme_commands, take_info, wired
 
 pytestmark = [pytest.mark.slow, pytest.mark.devices]
 pytest.importorskip("serial")
@@ -86,26 +86,27 @@ def test_the_puppeteers_show_runs_the_named_devices_only_and_the_head_rests(tmp_
     from devices.sim.network import UdpPerformer
 
     mido, env = jack
-    port = free_udp_port()
     link, pty = glove(tmp_path)
     argv = wired(command(PUPPETEER), {"serial:///dev/ttyUSB0": f"serial://{link}",
-                                      "vmc://0.0.0.0:39539": f"vmc://0.0.0.0:{port}",
+                                      "vmc://0.0.0.0:39539": "vmc://0.0.0.0:0",   # the port the OS gives
                                       "--output window://": "--output video://show.mp4"})
     desk = mido.open_output("nanoKONTROL2", virtual=True)
     try:
-        with pty.start(), UdpPerformer("face", f"vmc://127.0.0.1:{port}", rate=60, seed=3).start(), \
-                Perform(argv, tmp_path, env) as show:
+        with pty.start(), Perform(argv, tmp_path, env) as show:
             start = show.line("perform: frog")
-            show.until(lambda: recorded(tmp_path, "glove") > 100 and recorded(tmp_path, "face") > 100,
-                       what="glove and face samples in the take")
-            desk.send(mido.Message("note_on", channel=0, note=37, velocity=100))  # the "happy" pad
-            show.until(lambda: recorded(tmp_path, "desk") > 0, what="the pad in the take")
-            desk.send(mido.Message("note_off", channel=0, note=37, velocity=0))
-            show.until(lambda: recorded(tmp_path, "desk") > 1, what="the pad's release in the take")
-            assert show.ctrl_c() == 0, "\n".join(show.err[-20:])
+            port = show.ports("face")["face"]                       # as the show bound it: the tracker aims there
+            with UdpPerformer("face", f"vmc://127.0.0.1:{port}", rate=60, seed=3).start():
+                show.until(lambda: recorded(tmp_path, "glove") > 100 and recorded(tmp_path, "face") > 100,
+                           what="glove and face samples in the take")
+                desk.send(mido.Message("note_on", channel=0, note=37, velocity=100))  # the "happy" pad
+                show.until(lambda: recorded(tmp_path, "desk") > 0, what="the pad in the take")
+                desk.send(mido.Message("note_off", channel=0, note=37, velocity=0))
+                show.until(lambda: recorded(tmp_path, "desk") > 1, what="the pad's release in the take")
+                assert show.ctrl_c() == 0, "\n".join(show.err[-20:])
     finally:
         desk.close()
-    assert f"glove=serial://{link}?protocol=5dt (real)" in start and f"face=vmc://0.0.0.0:{port} (real)" in start
+    assert f"glove=serial://{link}?protocol=5dt (real)" in start
+    assert f"face=vmc://0.0.0.0:0 (real, listening on 0.0.0.0:{port})" in start
     assert "desk=midi://nanoKONTROL2 (real)" in start and "not running: body (sim://tracker" in start
     resting = next(ln for ln in show.err if "rest at 0" in ln)
     assert all(h in resting for h in HEAD) and sum("rest at 0" in ln for ln in show.err) == 1
@@ -128,10 +129,10 @@ def test_with_a_pty_glove_only_the_head_does_not_move(tmp_path, jack):
     mido, env = jack
     link, pty = glove(tmp_path)
     argv = wired(command(PUPPETEER), {"serial:///dev/ttyUSB0": f"serial://{link}",
-                                      "vmc://0.0.0.0:39539": f"vmc://0.0.0.0:{free_udp_port()}",
+                                      "vmc://0.0.0.0:39539": "vmc://0.0.0.0:0",   # the port the OS gives
                                       "--output window://": "--output video://show.mp4"})
     with pty.start(), Perform(argv, tmp_path, env) as show:  # no face sender, no desk port
-        show.line("perform: frog")
+        show.ports("face")                                    # the face bound, listening, silent
         show.until(lambda: recorded(tmp_path, "glove") > 300, what="3 s of glove in the take")
         assert show.ctrl_c() == 0, "\n".join(show.err[-20:])
     assert any("input desk (midi://nanoKONTROL2) cannot open" in ln for ln in show.err)
@@ -164,16 +165,17 @@ def test_a_phone_alone_with_no_sender_moves_nothing(tmp_path):
     blink of a show whose only device is a phone that sends nothing."""
     from PIL import Image
 
-    port = free_udp_port()
-    argv = wired(command(PHONE), {"livelink://0.0.0.0:11111": f"livelink://0.0.0.0:{port}",
+    argv = wired(command(PHONE), {"livelink://0.0.0.0:11111": "livelink://0.0.0.0:0",   # the port the OS gives
                                   "--output window://": "--output png://frames/"})
     frames = tmp_path / "frames"
     with Perform(argv, tmp_path) as show:
         start = show.line("perform: frog")
+        port = show.ports("face")["face"]
         # 150 frames written: at least 5 s of show at 30 frames/s
         show.until(lambda: last_frame(frames) >= 149, 240, what="150 frames")
         assert show.ctrl_c() == 0, "\n".join(show.err[-20:])
-    assert f"face=livelink://0.0.0.0:{port} (real); not running: glove (sim://glove" in start
+    assert f"face=livelink://0.0.0.0:0 (real, listening on 0.0.0.0:{port}); not running: glove (sim://glove" \
+        in start
     files = sorted(p for p in os.listdir(frames) if p.endswith(".png"))
     assert len(files) >= 30 and files[-1] >= "frame_000149.png"  # a busy encoder skips some, never the span
     first = np.asarray(Image.open(frames / files[0]))

@@ -15,12 +15,20 @@ import time
 import numpy as np
 import pytest
 
-from tests.procs import Lines, StateClient, free_udp_port, mimesys, poll, recorded_frames, stop, udp_bound, udp_rx_queue
+from tests.helpers import udp_port
+from tests.procs import Lines, StateClient, mimesys, poll, recorded_frames, show_ports, stop, udp_rx_queue
 from tests.show.rig_dirs import make_rig
 
 pytestmark = [pytest.mark.slow, pytest.mark.devices]
 
 FPS = 60
+
+
+@pytest.fixture
+def held_port():
+    """A UDP port held bound here for the whole test: a weight output the test does not read goes there."""
+    with udp_port() as (_, port):
+        yield port
 
 
 def f32(x: float) -> float:
@@ -38,7 +46,7 @@ def _gl_available() -> bool:
 
 
 @pytest.mark.parametrize("load", ["network output", "render load"])
-def test_reported_latency_agrees_with_send_time_to_weight_in_the_take(tmp_path, load):
+def test_reported_latency_agrees_with_send_time_to_weight_in_the_take(tmp_path, load, held_port):
     """Catches: latency taken from the store's stamp of the newest sample per channel (under render load the
     device thread waits for the interpreter, so samples are stored late and that wait went unreported:
     'input_to_frame 3.6 ms' while real send -> frame was tens of ms), counted per channel instead of per
@@ -55,16 +63,14 @@ def test_reported_latency_agrees_with_send_time_to_weight_in_the_take(tmp_path, 
 
     # release 0: the weight is the input from the first sample on (no easing in as the device goes live)
     rig = make_rig(tmp_path / "ball", mapping='[[motion]]\nname = "m0"\ninput = "src.a"\nrelease = 0\n')
-    port = free_udp_port()
     take, stats = tmp_path / "take.mcap", tmp_path / "stats.json"
     output = (["--output", "null://", "--size", "1920x1080", "--supersample", "2"] if load == "render load"
-              else ["--output", f"osc://127.0.0.1:{free_udp_port()}"])
-    proc = mimesys("perform", str(rig), "--input", f"src=osc://127.0.0.1:{port}", *output, "--record", str(take),
+              else ["--output", f"osc://127.0.0.1:{held_port}"])
+    proc = mimesys("perform", str(rig), "--input", "src=osc://127.0.0.1:0", *output, "--record", str(take),
                    "--stats", str(stats), "--fps", str(FPS), "--quiet", "--no-reload")
     sent: dict[float, int] = {}
     try:
-        Lines(proc.stderr).wait(lambda ln: ln.startswith("perform: ball"), 120)
-        assert poll(lambda: udp_bound(port), 10)
+        port = show_ports(Lines(proc.stderr), "src", timeout=120)["src"]   # as the show bound it
         client = SimpleUDPClient("127.0.0.1", port)
         rng = random.Random(7)
         for k in range(1, 161):  # a phone-like sender, at random phases against the frames
@@ -98,7 +104,7 @@ def test_reported_latency_agrees_with_send_time_to_weight_in_the_take(tmp_path, 
     assert report["input_to_output_ms"]["p50"] >= shown["p50"]
 
 
-def test_a_mute_reads_muted_in_the_state_and_lost_in_the_take(tmp_path):
+def test_a_mute_reads_muted_in_the_state_and_lost_in_the_take(tmp_path, held_port):
     """Catches: /mimesys/mute/ALIAS 1 still reading 'live' in /mimesys/state and missing from the take's
     `lost`, and a mute that does not come off in both."""
     pytest.importorskip("pythonosc")
@@ -107,13 +113,12 @@ def test_a_mute_reads_muted_in_the_state_and_lost_in_the_take(tmp_path):
     from runtime.show.takes import read_show_take
 
     rig = make_rig(tmp_path / "ball", mapping='[[motion]]\nname = "m0"\ninput = "src.thumb"\n')
-    ctl = free_udp_port()
     take = tmp_path / "take.mcap"
     proc = mimesys("perform", str(rig), "--input", "src=sim://glove?seed=1", "--output",
-                   f"osc://127.0.0.1:{free_udp_port()}", "--record", str(take), "--control",
-                   f"osc://127.0.0.1:{ctl}", "--fps", "30", "--quiet", "--no-reload")
+                   f"osc://127.0.0.1:{held_port}", "--record", str(take), "--control",
+                   "osc://127.0.0.1:0", "--fps", "30", "--quiet", "--no-reload")
     try:
-        Lines(proc.stderr).wait(lambda ln: ln.startswith("perform: ball"), 120)
+        ctl = show_ports(Lines(proc.stderr), "control", timeout=120)["control"]   # as the show bound it
         state = StateClient(ctl)
         assert poll(lambda: state.get().get("devices", {}).get("src") == "live", 10)
         SimpleUDPClient("127.0.0.1", ctl).send_message("/mimesys/mute/src", 1)
@@ -143,7 +148,7 @@ def test_a_mute_reads_muted_in_the_state_and_lost_in_the_take(tmp_path):
     np.testing.assert_array_equal(take_timeline(ball, str(take)).weights, w)
 
 
-def test_the_terminal_monitor_reads_tab_and_f1_and_shows_latency(tmp_path):
+def test_the_terminal_monitor_reads_tab_and_f1_and_shows_latency(tmp_path, held_port):
     """Catches a terminal monitor that says 'Tab: next device' and reads no keys (Tab must show the next
     device's channels, F1 hide and show the panel), a latency row missing, and the terminal left in cbreak
     mode after the show. perform runs on a real pty; the keys are the bytes a terminal sends."""
@@ -156,7 +161,7 @@ def test_the_terminal_monitor_reads_tab_and_f1_and_shows_latency(tmp_path):
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "120", "LINES": "60"}
     proc = subprocess.Popen([sys.executable, "-m", "runtime.cli", "perform", str(rig), "--input",
                              "a=sim://glove?seed=1", "--input", "b=sim://face?seed=2", "--output",
-                             f"osc://127.0.0.1:{free_udp_port()}", "--monitor", "--fps", "30", "--no-reload"],
+                             f"osc://127.0.0.1:{held_port}", "--monitor", "--fps", "30", "--no-reload"],
                             stdin=slave, stdout=slave, stderr=slave, env=env, close_fds=True)
     os.close(slave)
     screen = Screen(master)
