@@ -53,7 +53,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
     msaa, supersample : anti-aliasing (see Renderer; both None = the renderer's auto choice)
     Only null:// outputs and no contact sheet: blends on the cpu without any GL context.
     """
-    from .outputs import open_output, parse_output_url
+    from .outputs import open_output, parse_output_url, wants_alpha
 
     specs = [parse_output_url(u) for u in outputs]
     if any(s.kind == "window" for s in specs):
@@ -71,7 +71,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
 
         hc = HeadlessContext(size)
     if transparent is None:
-        transparent = any(s.kind == "keyfill" for s in specs)
+        transparent = any(wants_alpha(s) for s in specs)
     blender = Blender(mesh, library, backend=blend, ctx=hc.ctx if hc else None)
     report.backend = blender.describe()
     if hc:

@@ -1,4 +1,4 @@
-"""Outputs by URL: ``png://DIR/``, ``video://OUT.mp4``, ``keyfill://OUT.mov``, ``null://``,
+"""Outputs by URL: ``png://DIR/``, ``video://OUT.mp4``, ``keyfill://OUT.mov``, ``ndi://NAME``, ``null://``,
 and the parsing of ``window://`` (the renderer opens windows).
 
     spec = parse_output_url("video://take.mp4?crf=20")
@@ -16,9 +16,10 @@ from fractions import Fraction
 from typing import Any
 
 from .base import Output, OutputError, frame_rate
-from .url import SCHEMES, OutputSpec, parse_output_url
+from .url import SCHEMES, OutputSpec, parse_output_url, wants_alpha
 
-__all__ = ["Output", "OutputError", "OutputSpec", "SCHEMES", "frame_rate", "open_output", "parse_output_url"]
+__all__ = ["Output", "OutputError", "OutputSpec", "SCHEMES", "frame_rate", "open_output", "parse_output_url",
+           "wants_alpha"]
 
 
 def open_output(url: str | OutputSpec, *, width: int, height: int, fps: float | Fraction, alpha: bool = False,
@@ -45,6 +46,9 @@ def open_output(url: str | OutputSpec, *, width: int, height: int, fps: float | 
     if spec.kind == "keyfill":
         from .keyfill import KeyFillOutput
         return KeyFillOutput(spec, **kw)
+    if spec.kind == "ndi":
+        from .ndi import NdiOutput
+        return NdiOutput(spec, **kw)
     from .null import NullOutput
     return NullOutput(spec, **kw)
 

@@ -9,6 +9,7 @@ directory at parse time; nothing is created until the output is opened.
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -32,7 +33,7 @@ class Scheme:
 
     name: str
     form: str
-    path: str  # "file", "dir" or "none"
+    path: str  # "file", "dir", "name" (ndi://NAME: a source name, not a path) or "none"
     extensions: tuple[str, ...]
     options: tuple[Option, ...]
 
@@ -44,10 +45,11 @@ class Scheme:
 class OutputSpec:
     """A parsed output URL.
 
-    kind : the scheme ("png", "video", "keyfill", "window", "null")
+    kind : the scheme ("png", "video", "keyfill", "ndi", "window", "null")
     path : absolute path (a directory for png, a file for video/keyfill), None otherwise
     options : every option of the scheme, given or default, parsed to Python values
     given : names of the options the URL spelled out (callers' defaults yield to them)
+    name : the source name of a named output (``ndi://NAME``), None otherwise
     """
 
     kind: str
@@ -55,6 +57,7 @@ class OutputSpec:
     path: Path | None
     options: Mapping[str, Any] = field(default_factory=dict)
     given: frozenset[str] = frozenset()
+    name: str | None = None
 
 
 def _integer(lo: int, hi: int | None = None) -> tuple[Callable[[str], int], str]:
@@ -98,6 +101,31 @@ def _text() -> tuple[Callable[[str], str], str]:
     return (lambda text: text), "any text"
 
 
+def _ndi_groups() -> tuple[Callable[[str], str], str]:
+    def parse(text: str) -> str:
+        groups = [g.strip() for g in text.split(",")]
+        if not all(groups) or any(c in g for g in groups for c in "<>&\"'"):
+            raise ValueError(text)
+        return ",".join(groups)
+
+    return parse, "comma-separated NDI group names, e.g. studio-a,graphics"
+
+
+_HOST = re.compile(r"[A-Za-z0-9]([A-Za-z0-9.-]{0,251}[A-Za-z0-9])?(:[0-9]{1,5})?")
+
+
+def _ndi_addresses() -> tuple[Callable[[str], str], str]:
+    def parse(text: str) -> str:
+        hosts = [h.strip() for h in text.split(",")]
+        if not all(_HOST.fullmatch(h) for h in hosts):
+            raise ValueError(text)
+        if any(":" in h and not 0 < int(h.rsplit(":", 1)[1]) < 65536 for h in hosts):
+            raise ValueError(text)
+        return ",".join(hosts)
+
+    return parse, "an NDI discovery server's address, HOST or HOST:PORT (several: comma-separated)"
+
+
 def _opt(name: str, kind: tuple[Callable[[str], Any], str], default: Any) -> Option:
     return Option(name, kind[0], default, kind[1])
 
@@ -134,6 +162,15 @@ SCHEMES: dict[str, Scheme] = {
             _opt("odd", _choice("pad", "error"), "pad"),
             *_QUEUED,
         )),
+        # a live NDI source: fill and key in one stream (runtime/outputs/ndi.py); live, so it drops
+        # rather than waits (block=0) and keeps its queue short (2 frames: latency over smoothness)
+        Scheme("ndi", "ndi://NAME", "name", (), (
+            _opt("alpha", _boolean(), True),
+            _opt("groups", _ndi_groups(), ""),
+            _opt("ip", _ndi_addresses(), ""),
+            _opt("block", _boolean(), False),
+            _opt("queue", _integer(1, 256), 2),
+        )),
         Scheme("window", "window://", "none", (), (
             _opt("title", _text(), "Mimesys"),
             _opt("vsync", _boolean(), True),
@@ -159,9 +196,28 @@ def parse_output_url(url: str) -> OutputSpec:
     if scheme is None:
         raise ValueError(f"unknown output scheme {name!r} in {url!r}: expected one of {expected_forms()}")
     raw_path, _, query = rest.partition("?")
-    path = _path(scheme, unquote(raw_path), url)
+    name = _name(scheme, unquote(raw_path), url) if scheme.path == "name" else None
+    path = None if scheme.path == "name" else _path(scheme, unquote(raw_path), url)
     options, given = _options(scheme, query, url)
-    return OutputSpec(scheme.name, url, path, MappingProxyType(options), frozenset(given))
+    return OutputSpec(scheme.name, url, path, MappingProxyType(options), frozenset(given), name)
+
+
+def wants_alpha(spec: OutputSpec) -> bool:
+    """True when the output carries a key: the renderer then clears to alpha 0 instead of drawing the
+    studio background (``keyfill://``, and ``ndi://`` unless ``?alpha=0``)."""
+    return spec.kind == "keyfill" or (spec.kind == "ndi" and bool(spec.options.get("alpha")))
+
+
+_NOT_IN_NAMES = '/\\<>&"'  # a path separator, or what would break the XML NDI sends names in
+
+
+def _name(scheme: Scheme, text: str, url: str) -> str:
+    """The source name of ``ndi://NAME``: what receivers list as ``HOST (NAME)``."""
+    text = text.rstrip("/")
+    if not text or len(text) > 200 or any(c in text for c in _NOT_IN_NAMES) or not text.isprintable():
+        raise ValueError(f"{scheme.name}:// needs a source name of up to 200 printable characters without "
+                         f"{' '.join(_NOT_IN_NAMES)} in {url!r}: expected {scheme.form}, e.g. {scheme.name}://frog")
+    return text
 
 
 def _path(scheme: Scheme, text: str, url: str) -> Path | None:

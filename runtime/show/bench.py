@@ -8,7 +8,11 @@ a motion; each frame callback sees which probe its snapshot holds. Reported:
 
 * ``input_to_weights_ms``: send → weights of the frame that first held it;
 * ``input_to_output_ms``: send → that frame handed to the outputs (rendered,
-  read back and queued to ``null://``);
+  read back and queued to ``null://``); its ``ndi``: send → that frame received
+  from the show's ``ndi://`` output (compressed by the NDI SDK, sent over
+  loopback, decoded to RGBA) by the bench's own NDI receiver
+  (:mod:`runtime.show.ndi_probe`); ``ndi`` (top level) says how many frames and
+  probes that measured, or why not (``--no-ndi``, no NDI library);
 * ``late_samples``: probes that entered the store before some frame's start
   but first appear in a later frame (0 unless the loop samples its inputs
   somewhere other than the frame start, or queues frames);
@@ -34,8 +38,23 @@ from devices import oscwire
 from .stats import percentiles
 
 
+NDI_URL = "ndi://mimesys-bench-latency"
+
+
+def _ndi_binding() -> tuple[str | None, object | None]:
+    """(None, the NDI binding), or (why not, None)."""
+    from ..outputs.ndi import NdiUnavailable, load_binding
+    from .ndi_probe import use_loopback_config
+
+    use_loopback_config()
+    try:
+        return None, load_binding()
+    except NdiUnavailable as exc:
+        return f"not measured: {exc}", None
+
+
 def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: str | None = None,
-            seed: int = 1, rig_name: str = "frog", supersample: float | None = None) -> dict:
+            seed: int = 1, rig_name: str = "frog", supersample: float | None = None, ndi: bool = True) -> dict:
     from ..rig import load_rig
     from .loop import Show
     from .mapping import bench_mapping, parse_mapping
@@ -47,8 +66,11 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
     text = ('[devices]\nprobe = "osc://127.0.0.1:0"\n\n'
             f'[[motion]]\nname = "{names[0]}"\ninput = "probe.probe / 1e6"\n')
     mapping = parse_mapping(text, names, source="<bench latency>", clamps=[m.clamp for m in rig.library])
-    show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=["null://"], fps=fps, size=size,
+    ndi_note, ndi_sdk = _ndi_binding() if ndi else ("off (--no-ndi)", None)
+    outputs = ["null://"] + ([NDI_URL] if ndi_sdk else [])
+    show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=outputs, fps=fps, size=size,
                 blend=blend, live_line=False, supersample=supersample)
+    ndi_rx = None
     sent: dict[int, int] = {}
     seen: dict[int, tuple] = {}  # id -> (frame index, start, weights, output, arrival stamp)
     starts: list[int] = []
@@ -71,6 +93,10 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         pid = 0
         stop.wait(0.5)  # let the show settle
+        deadline = time.monotonic() + 15
+        while ndi_rx is not None and not stop.is_set() and time.monotonic() < deadline:
+            if ndi_rx.connected.wait(0.05):  # and the NDI receiver connect (discovery: up to a few seconds)
+                break
         while not stop.is_set():
             pid += 1
             data = oscwire.message("/probe", pid)
@@ -82,18 +108,31 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
     thread = threading.Thread(target=sender, name="latency-sender", daemon=True)
     show.start()
     try:
+        if ndi_sdk:
+            from .ndi_probe import NdiArrivals
+
+            sender_out = next(o for o in show.frame_outputs if o.url == NDI_URL)
+            ndi_rx = NdiArrivals(ndi_sdk, sender_out.source_name)
         thread.start()
         show.run(seconds)
     finally:
         stop.set()
         thread.join(2)
         stats = show.close()
-    to_weights, to_output, late = [], [], 0
+        if ndi_rx is not None:
+            ndi_rx.close()
+    to_weights, to_output, to_ndi, late = [], [], [], 0
+    arrivals = ndi_rx.arrivals if ndi_rx is not None else {}
     for pid, (j, start, w_ns, out_ns, arrival) in seen.items():
         to_weights.append((w_ns - sent[pid]) / 1e6)
         to_output.append((out_ns - sent[pid]) / 1e6)
+        if j in arrivals:  # frame j is the j-th frame handed to the outputs: the NDI output's index j
+            to_ndi.append((arrivals[j] - sent[pid]) / 1e6)
         if j > 0 and starts[j - 1] >= arrival:
             late += 1
+    if ndi_rx is not None:
+        ndi_note = {"url": NDI_URL, "frames_received": len(arrivals), "frames": len(starts),
+                    "samples": len(to_ndi)}
     js = stats.to_json()
     return {
         "rig": rig_name,
@@ -108,7 +147,8 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         "frame_ms": js["frame_ms"],
         "samples": len(sent),
         "input_to_weights_ms": percentiles(to_weights),
-        "input_to_output_ms": percentiles(to_output),
+        "input_to_output_ms": {**percentiles(to_output), "ndi": percentiles(to_ndi)},
+        "ndi": ndi_note,
         "show_input_to_frame_ms": js["input_to_frame_ms"],
         "show_input_to_output_ms": js["input_to_output_ms"],
         "late_samples": late,

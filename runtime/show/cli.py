@@ -70,6 +70,8 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--size", default="1280x720")
     p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None)
     p.add_argument("--supersample", type=float, default=None, metavar="F")
+    p.add_argument("--no-ndi", dest="ndi", action="store_false",
+                   help="without the ndi:// output and its receiver (input_to_output_ms.ndi)")
     p.set_defaults(func=cmd_bench_latency)
 
     p = bench_sub.add_parser("soak", help="a show on the Frog fed by 4 wire-level devices at 1 kHz, for minutes")
@@ -309,5 +311,5 @@ def cmd_bench_latency(args) -> int:
     from .bench import latency
 
     result = latency(seconds=args.seconds, fps=args.fps, size=_size(args.size), blend=args.blend,
-                     supersample=args.supersample)
+                     supersample=args.supersample, ndi=args.ndi)
     return print_report(result, args.json)

@@ -147,7 +147,7 @@ class Show:
         """Open devices, the take, the outputs and GL. Errors here are the user's to fix (exit 2)."""
         from devices import registry
 
-        from ..outputs import open_output, parse_output_url
+        from ..outputs import open_output, parse_output_url, wants_alpha
 
         specs, weight_urls = [], []
         for url in self.output_urls:
@@ -161,7 +161,7 @@ class Show:
             if len(windows) > 1:
                 raise ValueError("one window:// output per show")
             files = [s for s in specs if s.kind != "window"]
-            transparent = any(s.kind == "keyfill" for s in files)
+            transparent = any(wants_alpha(s) for s in files)
             if windows:
                 from ..render import WindowContext
 

@@ -12,7 +12,7 @@ import pytest
 from runtime.outputs import Output, OutputError, open_output, parse_output_url
 from runtime.outputs.base import frame_rate
 
-FORMS = "expected one of png://DIR/, video://OUT.mp4, keyfill://OUT.mov, window://, null://"
+FORMS = "expected one of png://DIR/, video://OUT.mp4, keyfill://OUT.mov, ndi://NAME, window://, null://"
 
 
 def test_defaults_and_given():
