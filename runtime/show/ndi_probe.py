@@ -10,9 +10,11 @@ machine only, no discovery server, no multicast), so it measures on machines wit
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import re
+import shutil
 import tempfile
 import threading
 import time
@@ -27,6 +29,7 @@ def use_loopback_config() -> None:
     if os.environ.get("NDI_CONFIG_DIR"):
         return
     folder = Path(tempfile.mkdtemp(prefix="mimesys-bench-ndi-"))
+    atexit.register(shutil.rmtree, folder, True)
     (folder / "ndi-config.v1.json").write_text(json.dumps(LOOPBACK), encoding="utf-8")
     os.environ["NDI_CONFIG_DIR"] = str(folder)
 
