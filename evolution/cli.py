@@ -191,7 +191,7 @@ def _evolve(args) -> int:
         with single_threaded_blas():
             if classic:
                 line = space.lines[0]
-                material = Material(mesh, line, space._distances, params)
+                material = Material(mesh, line, space._distances, params, pieces=space.pieces)
                 frame = LineFrame.of(mesh, line, params.samples, rig.symmetry)
                 user = SimulatedUser(material, frame, target, np.random.default_rng(args.seed), session=recorder,
                                      goal=args.goal)

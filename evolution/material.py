@@ -134,8 +134,10 @@ class Material:
     support : (m,) int32 sorted vertex ids that any genome of this line can move
     """
 
-    def __init__(self, mesh: Mesh, line: ActiveLine, distances: LineDistances, params: MaterialParams):
+    def __init__(self, mesh: Mesh, line: ActiveLine, distances: LineDistances, params: MaterialParams, *,
+                 pieces=None):
         self.mesh, self.line, self.params = mesh, line, params
+        self.pieces = pieces  # evolution.attach.Pieces: bound pieces added to every motion (None: none)
         # a union of lines (evolution.space) passes its data points instead of one line: no geometry
         self.geometry = LineGeometry.of(mesh, line) if isinstance(line, ActiveLine) else None
         self.d_max = float(mesh.d_max)
@@ -173,6 +175,8 @@ class Material:
         # rows offset by 2·d_max·i so that one searchsorted answers all n prefix queries
         self._offset = 2.0 * (self.d_max + self.R) * np.arange(line.n)
         self._r_flat = np.ascontiguousarray((r_sorted + self._offset[:, None]).reshape(-1))
+        # the support of every motion: the material's, and the bound pieces it reaches (evolution.attach)
+        self.motion_support = self.support if pieces is None else pieces.reach(self.support, line.vertices)
 
     @property
     def n_support(self) -> int:
@@ -321,10 +325,16 @@ class Material:
         """Basic Motions of several genomes at once (one matrix product for the batch)."""
         names = names or ["individual"] * len(genomes)
         metas = metas or [None] * len(genomes)
-        return [
-            BasicMotion(name=nm, indices=self.support, offsets=off, meta=self._meta(g, md))
-            for g, off, nm, md in zip(genomes, self.offsets_many(genomes), names, metas)
-        ]
+        return [self._motion(nm, off, self._meta(g, md))
+                for g, off, nm, md in zip(genomes, self.offsets_many(genomes), names, metas)]
+
+    def _motion(self, name: str, offsets: np.ndarray, meta: dict) -> BasicMotion:
+        """A motion of the material's `offsets` (S, m, 3), with its bound pieces where the rig has them."""
+        if self.pieces is None:
+            return BasicMotion(name=name, indices=self.support, offsets=offsets, meta=meta)
+        indices, offsets, moved = self.pieces.apply(self.support, offsets, self.line.vertices)
+        return BasicMotion(name=name, indices=indices, offsets=offsets,
+                           meta=dict(meta, pieces={"moved": moved, "attach": self.pieces.key}))
 
     def _meta(self, genome: Genome, meta: dict | None) -> dict:
         info = {"genome": genome.to_json(), "line": self.line.name, "material": self.params.to_json()}
@@ -333,7 +343,7 @@ class Material:
 
     def motion(self, genome: Genome, name: str = "individual", meta: dict | None = None) -> BasicMotion:
         """The Basic Motion of `genome` (sparse on `support`, S samples)."""
-        return BasicMotion(name=name, indices=self.support, offsets=self.offsets(genome), meta=self._meta(genome, meta))
+        return self._motion(name, self.offsets(genome), self._meta(genome, meta))
 
     def dense(self, genome: Genome, w: float = 1.0) -> np.ndarray:
         """(V, 3) float64 displacement of every vertex at weight w."""

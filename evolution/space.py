@@ -308,7 +308,7 @@ class MotionSpace:
     """
 
     def __init__(self, mesh: Mesh, lines, distances, params: MaterialParams, bounds: GeneBounds | None = None,
-                 symmetry: dict | None = None):
+                 symmetry: dict | None = None, pieces=None):
         lines = tuple(lines)
         if not lines:
             raise EvolutionError("a motion space needs at least one line")
@@ -353,6 +353,9 @@ class MotionSpace:
         self.support = np.flatnonzero(reach.any(axis=0)).astype(np.int32)
         self._kernels: OrderedDict = OrderedDict()
         self.slot_frame = self._slot_frame(symmetry)
+        # bound pieces (evolution.attach): added to every stored motion, on this fixed support
+        self.pieces = pieces
+        self.motion_support = self.support if pieces is None else pieces.reach(self.support, self.points)
 
     # ------------------------------------------------------------------ structure
     @property
@@ -702,12 +705,19 @@ class MotionSpace:
         info = {"genome": genome.to_json(), "lines": [ln.name for ln in self.lines],
                 "material": dict(self.params.to_json(), **(self.genes_of(genome).to_json()))}
         info.update(meta or {})
-        return BasicMotion(name=name, indices=self.support, offsets=self.offsets(genome), meta=info)
+        if self.pieces is None:
+            return BasicMotion(name=name, indices=self.support, offsets=self.offsets(genome), meta=info)
+        indices, offsets, moved = self.pieces.apply(self.support, self.offsets(genome), self.points)
+        info["pieces"] = {"moved": moved, "attach": self.pieces.key}
+        return BasicMotion(name=name, indices=indices, offsets=offsets, meta=info)
 
     def extras(self) -> dict:
-        """The library's ``extras.mimesys`` entries for this space's lines and material."""
-        return {"lines": {ln.name: ln.to_json() for ln in self.lines}, "material": self.params.to_json(),
-                "genes": self.bounds.to_json()}
+        """The library's ``extras.mimesys`` entries for this space's lines and material (and bound pieces)."""
+        out = {"lines": {ln.name: ln.to_json() for ln in self.lines}, "material": self.params.to_json(),
+               "genes": self.bounds.to_json()}
+        if self.pieces is not None:
+            out["attach"] = self.pieces.to_json()
+        return out
 
     # ------------------------------------------------------------------ vectors (floors, surrogates)
     @property
@@ -793,7 +803,9 @@ def space_from_rig(rig, lines, *, genes: bool | dict | None = None, method: str 
         bounds = GeneBounds.of_toml(table, params, where)
     active = [line_from_rig(rig, name) for name in lines]
     dists = [line_distances(rig.mesh, ln, method) for ln in active]
-    return MotionSpace(rig.mesh, active, dists, params, bounds, rig.symmetry)
+    from .attach import pieces_from_rig
+
+    return MotionSpace(rig.mesh, active, dists, params, bounds, rig.symmetry, pieces_from_rig(rig))
 
 
 def default_genes(params: MaterialParams) -> dict:

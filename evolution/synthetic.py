@@ -8,6 +8,8 @@
 - ``head(f)``: that sphere scaled to an ellipsoid "head" (still x-symmetric).
 - ``two_spheres(f)``: two disjoint spheres in one mesh (surface distance between them is ∞).
 - ``write_rig(directory, mesh, lines, ...)``: a rig directory (rig.toml + OBJ) for tests.
+- ``make_multipiece_head(out_dir)``: a rig of a head in pieces (skin with lids and a mouth, eyeballs,
+  teeth, lash strips, ``[[attach]]`` entries): `evolution.multipiece`.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ import numpy as np
 
 from runtime.mesh import Mesh
 
-__all__ = ["geodesic_sphere", "head", "two_spheres", "mirror_map", "nearest_vertex", "write_rig", "write_obj"]
+__all__ = ["geodesic_sphere", "head", "two_spheres", "mirror_map", "nearest_vertex", "write_rig", "write_obj",
+           "make_multipiece_head"]
 
 _PHI = (1.0 + 5.0**0.5) / 2.0
 
@@ -169,3 +172,10 @@ def write_rig(
         toml += ["", f"[lines.{lname}]", f"anchors = {list(map(int, anchors))}", f"closed = {'true' if closed else 'false'}"]
     (directory / "rig.toml").write_text("\n".join(toml) + "\n", encoding="utf-8")
     return directory
+
+
+def make_multipiece_head(out_dir, **kw) -> Path:
+    """The multi-piece head's rig directory (`evolution.multipiece.make_multipiece_head`)."""
+    from .multipiece import make_multipiece_head as make
+
+    return make(out_dir, **kw)

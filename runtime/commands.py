@@ -43,6 +43,8 @@ def register(sub) -> None:
     p = rsub.add_parser("check", help="validate a rig directory")
     p.add_argument("rig")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--suggest", action="store_true",
+                   help="print TOML: [[attach]] entries for the loose pieces (the report as comments)")
     p.set_defaults(func=cmd_rig_check)
     from .rigsheet import register as register_sheet  # mimesys rig sheet RIG -o SHEET.png
     register_sheet(rsub)
@@ -213,11 +215,31 @@ def cmd_rig_check(args) -> int:
     from .rigcheck import check_rig
 
     problems, info = check_rig(args.rig)
-    if args.json:
-        print(json.dumps({"ok": not problems, "problems": problems, **info}, indent=2))
+    warnings = info.pop("warnings", [])
+    pieces = info.pop("pieces", [])
+    if args.suggest:  # TOML only: the report as comments, then the proposed entries
+        for line in [f"{k}: {v}" for k, v in info.items()] + [f"problem: {p}" for p in problems] + \
+                [f"warning: {w}" for w in warnings]:
+            print("# " + line.replace("\n", " "))
+        if not problems:
+            from evolution.attach_report import suggest_attach
+            from .rig import load_rig
+
+            print(suggest_attach(load_rig(args.rig)), end="")
+    elif args.json:
+        print(json.dumps({"ok": not problems, "problems": problems, **info, "pieces": pieces,
+                          "warnings": warnings}, indent=2))
     else:
         for k, v in info.items():
             print(f"{k}: {v}")
+        for d in pieces:
+            print(f"piece {d['parts']}: {d['mode']}, {d['vertices']} vertices, bound to {d['bound_to']}"
+                  + (f", collide (sphere r {d['sphere']['radius']:g}, clearance {d['clearance']:g})"
+                     if d.get("collide") else "")
+                  + (f", max gap {d['max_gap']:g}" if "max_gap" in d else "")
+                  + (f"; lines on it: {', '.join(d['lines_on_it'])}" if d.get("lines_on_it") else ""))
+        for w in warnings:
+            print(f"warning: {w}")
         for p in problems:
             print(f"problem: {p}")
         print("ok" if not problems else f"{len(problems)} problem(s)")

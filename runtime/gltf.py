@@ -545,7 +545,9 @@ class SceneMesh:
     vertices (V, 3) float32, faces (F, 3) int32 (counter-clockwise after the transform),
     colors (V, 4) float32 linear or None, double_sided (any primitive's material says so),
     mesh / node indices, matrix (4, 4) world transform applied, blocks: per vertex block
-    (primitives sharing their vertices), its first primitive's dict, vertex count and index.
+    (primitives sharing their vertices), its first primitive's dict, vertex count and index;
+    primitive_faces: (primitive index, first face, end face) of every primitive's rows of `faces`
+    (what ``[[attach]] parts`` names by material: runtime.parts).
     """
 
     vertices: np.ndarray
@@ -556,6 +558,7 @@ class SceneMesh:
     node: int | None
     matrix: np.ndarray
     blocks: list[tuple[dict, int, int]]
+    primitive_faces: list[tuple[int, int, int]] = field(default_factory=list)
 
     @property
     def linear(self) -> np.ndarray:
@@ -606,8 +609,8 @@ def scene_mesh(doc: GltfDocument, name: str | None = None) -> SceneMesh:
     for prim in prims:
         if "material" in prim:
             double_sided |= bool(doc.item("materials", prim["material"]).get("doubleSided", False))
-    verts, faces, colors, out_blocks = [], [], [], []
-    offset = 0
+    verts, faces, colors, out_blocks, prim_faces = [], [], [], [], []
+    offset = n_faces = 0
     any_color = False
     for b in blocks.values():
         k, prim = b["k"], b["prim"]
@@ -616,6 +619,8 @@ def scene_mesh(doc: GltfDocument, name: str | None = None) -> SceneMesh:
         for kk, pr in b["indices"]:
             idx = decoded_faces if decoded_faces is not None else _indices(doc, label, kk, pr, v)
             faces.append(idx.reshape(-1, 3) + offset)
+            prim_faces.append((kk, n_faces, n_faces + len(faces[-1])))
+            n_faces += len(faces[-1])
         col = _colors(doc, label, k, prim, v)
         any_color |= col is not None
         verts.append(pos)
@@ -633,7 +638,7 @@ def scene_mesh(doc: GltfDocument, name: str | None = None) -> SceneMesh:
         faces_all = faces_all[:, [0, 2, 1]]
     return SceneMesh(np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces_all),
                      np.concatenate(colors) if any_color else None, double_sided, mesh_index, node, world,
-                     out_blocks)
+                     out_blocks, prim_faces)
 
 
 def _positions(doc: GltfDocument, label: str, k: int, prim: dict) -> tuple[np.ndarray, np.ndarray | None]:

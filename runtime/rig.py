@@ -45,8 +45,11 @@ class Rig:
     material: dict
     lines: dict[str, Line]
     raw: dict = field(default_factory=dict, repr=False)
+    attach: list = field(default_factory=list)  # [[attach]] entries (runtime.parts.AttachSpec)
     _mesh: object = field(default=None, repr=False)
     _library: object = field(default=None, repr=False)
+    _parts: object = field(default=None, repr=False)
+    _skin: object = field(default=None, repr=False)
 
     @property
     def mesh(self):
@@ -82,6 +85,36 @@ class Rig:
         if value is not None and not isinstance(value, str):
             raise RigError(f"{self.directory / 'rig.toml'}: gltf_mesh must be a mesh or node name, got {value!r}")
         return value
+
+    @property
+    def parts(self) -> dict:
+        """{name: sorted vertex ids} of the mesh file's named parts (OBJ o/g/usemtl, glTF materials; loaded once)."""
+        if self._parts is None:
+            from .parts import mesh_parts
+
+            self._parts = mesh_parts(self.mesh_path, self.gltf_mesh)
+        return self._parts
+
+    def piece_vertices(self, spec) -> "np.ndarray":
+        """(k,) int64 sorted vertex ids of one ``[[attach]]`` entry's parts; RigError naming an unknown part."""
+        from .parts import resolve_names
+
+        where = f"{self.directory / 'rig.toml'} [[attach]] #{spec.index + 1}"
+        return resolve_names(spec.parts, self.parts, self.mesh.n_vertices, where)
+
+    @property
+    def skin_mask(self) -> "np.ndarray":
+        """(V,) bool: True for the skin, the vertices no ``[[attach]]`` entry names (all of them without
+        entries). Picks prefer these: a click on the lid lands on the lid, not on a lash in front of it."""
+        if self._skin is None:
+            import numpy as np
+
+            mask = np.ones(self.mesh.n_vertices, bool)
+            for spec in self.attach:
+                mask[self.piece_vertices(spec)] = False
+            mask.flags.writeable = False  # shared: a caller that wants to edit it copies it
+            self._skin = mask
+        return self._skin
 
     def file(self, key: str) -> Path | None:
         """A path named in rig.toml, resolved inside the rig directory."""
@@ -236,6 +269,9 @@ def load_rig(spec: str | os.PathLike) -> Rig:
         if len(anchors) < 2:
             raise RigError(f"{toml_path}: [lines.{lname}] needs at least 2 anchors, got {len(anchors)}")
         lines[lname] = Line(lname, list(anchors), bool(spec_.get("closed", False)))
+    from .parts import attach_specs
+
+    attach = attach_specs(raw, str(toml_path))
     symmetry = raw.get("symmetry")
     if symmetry is not None:
         center = symmetry.get("center", 0.0) if isinstance(symmetry, dict) else None
@@ -253,4 +289,5 @@ def load_rig(spec: str | os.PathLike) -> Rig:
         material=material,
         lines=lines,
         raw=raw,
+        attach=attach,
     )

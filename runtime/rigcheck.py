@@ -37,6 +37,7 @@ def check_rig(spec) -> tuple[list[str], dict]:
             problems.append(f"line {line.name}: anchor(s) {bad} are not vertices of the mesh (0..{mesh.n_vertices - 1})")
     info["lines"] = len(rig.lines)
     problems += _check_lines(rig, mesh)
+    problems += _check_pieces(rig, info)
     if rig.raw.get("genes") is not None:  # [genes]: bounds of the material genes (evolution.space)
         try:
             from evolution.material import MaterialParams
@@ -71,6 +72,18 @@ def _check_library(rig, mesh, info) -> list[str]:
 
     problem = mesh_mismatch(base, mesh, f"library {rig.library_path.name}")
     return [problem] if problem else []
+
+
+def _check_pieces(rig, info) -> list[str]:
+    """[[attach]]: every entry and what it is bound to (info["pieces"]), loose pieces (info["warnings"])."""
+    try:
+        from evolution.attach_report import piece_report
+    except ImportError:
+        return []
+    problems, warnings, pieces = piece_report(rig)
+    info["pieces"] = pieces
+    info["warnings"] = warnings
+    return problems
 
 
 def _check_lines(rig, mesh) -> list[str]:
