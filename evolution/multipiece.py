@@ -407,7 +407,7 @@ def make_multipiece_head(out_dir, *, fmt: str = "obj", attach: bool = True, deta
     fmt    : "obj" (``head.obj`` with o/g/usemtl groups) or "glb" (``head.glb``, a primitive per part)
     attach : write the ``[[attach]]`` entries (lashes surface; eyeballs, upper teeth rigid to ``skull``;
              lower teeth rigid to ``jaw``); False leaves every piece loose
-    detail : skin refinement (1.0: about 4,900 skin vertices, 6,300 in all; 2.0: about 4×)
+    detail : skin refinement (1.0: 5,522 skin vertices, 6,966 in all; 2.0: 19,818 skin, 21,502 in all)
     """
     if fmt not in ("obj", "glb"):
         raise ValueError(f"fmt must be 'obj' or 'glb', got {fmt!r}")
