@@ -46,6 +46,9 @@ def register(sub) -> None:
     p.add_argument("--suggest", action="store_true",
                    help="print TOML: [[attach]] entries for the loose pieces (the report as comments)")
     p.set_defaults(func=cmd_rig_check)
+    p = rsub.add_parser("path", help="print a rig's directory (a bundled rig's build in the cache, made if needed)")
+    p.add_argument("rig")
+    p.set_defaults(func=cmd_rig_path)
     from .rigsheet import register as register_sheet  # mimesys rig sheet RIG -o SHEET.png
     register_sheet(rsub)
     rig.set_defaults(func=lambda a: (rig.print_help(), 2)[1])
@@ -208,6 +211,14 @@ def cmd_demo(args) -> int:
         msaa=args.msaa, supersample=args.supersample,
     )
     _report(report, "demo")
+    return 0
+
+
+def cmd_rig_path(args) -> int:
+    """``cp "$(mimesys rig path frog)/mapping.toml" my-frog.toml``: the bundled files, wherever they are."""
+    from .rig import load_rig
+
+    print(load_rig(args.rig).directory)
     return 0
 
 

@@ -209,6 +209,7 @@ def _build_bundled(name: str) -> Path:
         _BUILD_KEYS[name] = build_key(name)
     out = cache_dir() / "rigs" / f"{name}-{_BUILD_KEYS[name][:12]}"
     if (out / "rig.toml").is_file():
+        _touch(out)
         return out
     builder = importlib.import_module(f"rigs.{name}.build")
     print(f"building the bundled rig '{name}' into {out} (first use only)", file=sys.stderr)
@@ -220,7 +221,53 @@ def _build_bundled(name: str) -> Path:
     except OSError:
         if not (out / "rig.toml").is_file():
             raise
+    prune_builds(name, keep=out)
     return out
+
+
+STALE_BUILD_S = 24 * 3600.0
+"""Another build of a bundled rig (an older version of the code or a library) unused this long is
+removed when a new one is made: each is about 64 MB, and every upgrade makes one."""
+
+
+def _touch(path: Path) -> None:
+    try:
+        os.utime(path)  # "last used": what prune_builds reads
+    except OSError:
+        pass
+
+
+def prune_builds(name: str, keep: Path, now: float | None = None) -> list[Path]:
+    """Remove the other builds of bundled rig `name` not used for `STALE_BUILD_S`, and half-made ones
+    (``NAME-KEY.tmpPID``) whose process is gone; returns what was removed. Never raises."""
+    import re
+    import shutil
+    import time
+
+    pattern = re.compile(rf"^{re.escape(name)}-[0-9a-f]{{12}}(?:\.tmp(\d+))?$")
+    now = time.time() if now is None else now
+    removed = []
+    for item in keep.parent.iterdir():
+        m = pattern.match(item.name)
+        if not m or item == keep or not item.is_dir():
+            continue
+        try:
+            if m.group(1) is not None:  # a build in progress, or one whose process died
+                pid = int(m.group(1))
+                try:
+                    os.kill(pid, 0)
+                    continue  # still building
+                except ProcessLookupError:
+                    pass
+                except PermissionError:
+                    continue
+            elif now - item.stat().st_mtime < STALE_BUILD_S:
+                continue
+            shutil.rmtree(item)
+            removed.append(item)
+        except OSError:
+            continue
+    return removed
 
 
 def _inside(directory: Path, value: object, key: str) -> Path:

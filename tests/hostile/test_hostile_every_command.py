@@ -19,6 +19,7 @@ READERS: dict[str, tuple[str, str]] = {
     "render": ("render {rig} {bomb} --output null://", "{bomb}"),
     "rig check": ("rig check {deep_rig}", "{deep_rig}/rig.toml"),
     "rig sheet": ("rig sheet {deep_rig} -o {out}/sheet.png", "{deep_rig}/rig.toml"),
+    "rig path": ("rig path {deep_rig}", "{deep_rig}/rig.toml"),
     "library import": ("library import {obj} {obj} -o {out}/lib.glb", "{obj}"),
     "library info": ("library info {glb}", "{glb}"),
     "library check": ("library check {glb} --no-validator", "{glb}"),

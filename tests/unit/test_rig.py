@@ -42,3 +42,43 @@ def test_defaults_and_lines(tmp_path):
     assert rig.lines["lip"].anchors == [3, 9, 4] and rig.lines["lip"].closed
     assert rig.symmetry == {"axis": "x", "center": 0.0}
     assert rig.name == tmp_path.name
+
+
+def test_old_builds_of_a_bundled_rig_are_pruned_and_others_kept(tmp_path):
+    """Each upgrade builds the Frog again (~64 MB): builds unused for a day and half-made ones whose
+    process is gone are removed when a new one is made; the new one, recent ones, builds in progress
+    and anything else in the folder stay."""
+    import os
+    import subprocess
+    import sys
+
+    from runtime.rig import STALE_BUILD_S, prune_builds
+
+    now = 1_000_000_000.0
+    keep = tmp_path / "frog-aaaaaaaaaaaa"
+    old = tmp_path / "frog-bbbbbbbbbbbb"
+    recent = tmp_path / "frog-cccccccccccc"
+    other_rig = tmp_path / "toad-dddddddddddd"
+    stray = tmp_path / "frog-notes"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True).stdout.strip()  # a pid that has exited
+    half_dead = tmp_path / f"frog-eeeeeeeeeeee.tmp{dead}"
+    half_live = tmp_path / f"frog-ffffffffffff.tmp{os.getpid()}"
+    for d in (keep, old, recent, other_rig, stray, half_dead, half_live):
+        d.mkdir()
+        (d / "rig.toml").write_text("")
+    for d in (old, other_rig, stray, half_live):
+        os.utime(d, (now - STALE_BUILD_S - 10, now - STALE_BUILD_S - 10))
+    os.utime(recent, (now - STALE_BUILD_S + 10, now - STALE_BUILD_S + 10))
+    removed = prune_builds("frog", keep, now=now)
+    assert sorted(removed) == sorted([old, half_dead])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        p.name for p in (keep, recent, other_rig, stray, half_live))
+
+
+def test_rig_path_prints_the_directory(tmp_path, capsys):
+    from runtime.cli import main
+
+    (tmp_path / "rig.toml").write_text('mesh = "m.obj"\n')
+    assert main(["rig", "path", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.strip() == str(tmp_path)
