@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 
 import pytest
@@ -34,6 +35,13 @@ if in_ci():  # CI installs every extra: a missing optional library there is a fa
                         pytrace=False)
 
     pytest.importorskip = _required_in_ci
+
+# A suite started in the background by a non-interactive shell (`./dev test &`, nohup, some CI
+# runners) inherits SIGINT ignored, and so does every child it starts: a `mimesys perform` then never
+# sees the Ctrl-C a test sends it and runs until the test times out. A caught signal is reset to its
+# default over exec, an ignored one is not, so catching it here gives every child a real Ctrl-C.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 os.environ.setdefault("MIMESYS_CACHE", os.path.join(os.path.dirname(__file__), "..", ".cache", "mimesys"))
 
