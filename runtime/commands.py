@@ -35,6 +35,8 @@ def register(sub) -> None:
                    help="png://DIR/, video://OUT.mp4, keyfill://OUT.mov or null:// (repeatable)")
     p.add_argument("--positions", metavar="OUT.npz", help="write positions and normals (frames, V, 3) float32")
     p.add_argument("--duration", type=float, help="seconds (default: the timeline's length)")
+    p.add_argument("--timecode", metavar="HH:MM:SS:FF",
+                   help="frame 0's SMPTE timecode (default: a take's own, else 00:00:00:00)")
     _common(p)
     p.set_defaults(func=cmd_render, fps=None)  # None: 30, or a take's recorded frames
 
@@ -153,15 +155,19 @@ def cmd_render(args) -> int:
     from .rig import load_rig
     from .timeline import read_timeline
 
+    from .outputs import frame_rate
+    from .timecode import Timecode
+
     rig = load_rig(args.rig)
     tl = read_timeline(args.weights)
     library = rig.library
     tl.weight_vector(0.0, library)  # unknown columns fail before any file is opened
+    start = Timecode.parse(args.timecode, frame_rate(args.fps)) if args.timecode else None
     report = render_timeline(
         rig.mesh, library, lambda t: tl.weight_vector(t, library),
         duration=args.duration if args.duration is not None else tl.duration, fps=args.fps,
         outputs=args.output, size=args.size, blend=args.blend, positions_path=args.positions,
-        on_frame=_progress, msaa=args.msaa, supersample=args.supersample,
+        on_frame=_progress, msaa=args.msaa, supersample=args.supersample, timecode=start,
     )
     _report(report, "render")
     return 0

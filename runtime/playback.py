@@ -1,9 +1,11 @@
 """Playing weights over time through blend → render → outputs.
 
-``render_timeline`` is the offline, deterministic path (every frame at t = i / fps,
-nothing dropped): golden data for testers and the demo's video. ``play_window``
-shows a timeline in a window in real time (frames sample the clock; the user
-orbits with the mouse and closes with Esc).
+Both go through the frame pump (`runtime.pump`), like the live show.
+``render_timeline`` is the offline, deterministic path (`OfflineClock`: every
+slot at t = i / fps, nothing dropped, read-back pipelined one frame behind):
+golden data for testers and the demo's video. ``play_window`` shows a timeline
+in a window in real time (`WallClock`: frames at the display's pace sample the
+time; the user orbits with the mouse and closes with Esc).
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
                     outputs: list[str], size=(1280, 720), blend: str | None = None,
                     positions_path: str | os.PathLike | None = None, contact_sheet: str | os.PathLike | None = None,
                     transparent: bool | None = None, on_frame=None, msaa: int | None = None,
-                    supersample: float | None = None) -> PlaybackReport:
+                    supersample: float | None = None, timecode=None) -> PlaybackReport:
     """Render frames i = 0 .. round(duration·fps) at t = i / fps to every output URL.
 
     positions_path : write ``positions`` and ``normals`` (frames, V, 3) float32 in the mesh's
@@ -51,12 +53,13 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
                      the normals are those the renderer shades with
     transparent    : clear to alpha 0 (default: when an output is keyfill://)
     msaa, supersample : anti-aliasing (see Renderer; both None = the renderer's auto choice)
+    timecode       : frame 0's `runtime.timecode.Timecode` (None: 00:00:00:00), in the movies' tmcd track
     Only null:// outputs and no contact sheet: blends on the cpu without any GL context.
     """
-    from .outputs import open_output, parse_output_url
+    from .outputs import DISPLAYS, OutputError, open_output, parse_output_url
 
     specs = [parse_output_url(u) for u in outputs]
-    if any(s.kind == "window" for s in specs):
+    if any(s.kind in DISPLAYS for s in specs):
         raise ValueError("window:// plays in real time: use play_window (mimesys demo / perform)")
     if not (np.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a positive number, got {fps!r}")
@@ -95,34 +98,34 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
             raise
     sheet_frames = set(np.linspace(0, n_frames - 1, 12).round().astype(int).tolist()) if contact_sheet else set()
     thumbs: list[np.ndarray] = []
+    from .pump import FramePump, OfflineClock
 
-    def deliver(got) -> None:
-        index, image = got
-        for o in outs:
-            o.write(image)
-        if index in sheet_frames:
+    def keep(info, image) -> None:
+        if info.slot in sheet_frames:
             thumbs.append(image)
 
+    failures: list[str] = []
+    pump = FramePump(OfflineClock(fps, end=n_frames), outs, reader=reader, timecode=timecode,
+                     on_failure=lambda out, line: failures.append(line), on_picture=keep if sheet_frames else None)
     t0 = time.perf_counter()
     try:
-        for i in range(n_frames):
-            t = i / fps
-            blender.update(weights_at(t))
+        for slot in pump.slots():
+            i = slot.index
+            blender.update(weights_at(i / fps))
             if positions is not None:
                 p, n = blender.frame()
                 positions.write(positions=p, normals=n)
             if renderer is not None:
-                got = reader.submit(renderer.render(), i)
-                if got is not None:
-                    deliver(got)
+                pump.deliver(slot, renderer.render())
             else:
-                for o in outs:
-                    o.write(_blank(size))
+                pump.deliver_picture(slot, _blank(size))
+            if failures:  # offline there is no show to keep going: the first failure ends the render
+                raise OutputError(failures[0])
             if on_frame:
                 on_frame(i, n_frames)
-        if reader is not None:
-            for got in reader.flush():
-                deliver(got)
+        pump.finish()
+        if failures:
+            raise OutputError(failures[0])
         for o in outs:
             report.files += o.close()
             report.dropped += o.dropped
@@ -194,12 +197,15 @@ def play_window(mesh: Mesh, library: Library, weights_at: WeightsAt, *, duration
     report.renderer = str(wc.ctx.info.get("GL_RENDERER"))
     report.msaa = renderer.samples
     report.aa = renderer.aa
+    from .pump import FramePump, WallClock
+
+    pump = FramePump(WallClock(60, duration=duration))  # the window is a display, not an output: no read-back
     start = time.perf_counter()
     try:
-        while wc.poll():
-            now = time.perf_counter() - start
-            if duration is not None and now >= duration:
+        for slot in pump.slots():
+            if not wc.poll():
                 break
+            now = (slot.start_ns - pump.clock.t0_ns) / 1e9
             if tuple(wc.size) != renderer.size and min(wc.size) > 0:  # the window was resized
                 camera = renderer.camera
                 renderer.release()
@@ -213,6 +219,7 @@ def play_window(mesh: Mesh, library: Library, weights_at: WeightsAt, *, duration
             if on_frame:
                 on_frame(report.frames, wc)
             wc.swap()
+            pump.deliver(slot, None)
             report.frames += 1
     finally:
         report.seconds = time.perf_counter() - start

@@ -23,6 +23,11 @@ linear keyer in its normal (non-premultiplied) mode and for CasparCG, which
 expects straight alpha in files. ``fill=premultiplied`` multiplies colour by
 alpha, for keyers set to "pre-multiplied key" (ATEM's option, vMix's
 "Premultiplied"); the key is the same in both.
+
+Time as in ``video://``: one frame per slot (a repeated slot is the previous
+picture's packet again: ProRes and PNG frames stand alone, so a repeat costs
+no encoding), ``?vfr=1`` for presentation times, ``?frag=`` (fragmented,
+default on in live shows), and the first frame's timecode as a ``tmcd`` track.
 """
 
 from __future__ import annotations
@@ -87,6 +92,8 @@ class KeyFillOutput(Output):
             raise ValueError(f"{spec.url}: ProRes 422 needs an even width, got {self.width}: "
                              f"render an even size, use ?odd=pad or ?codec=qtrle")
         table = ALPHA_CODECS if self.mode == "alpha" else PAIR_CODECS
+        self.fragmented = opts["frag"] if opts["frag"] is not None else self.live
+        self._pts0 = 0
         self._writers: list[StreamWriter] = []
         try:
             spec.path.parent.mkdir(parents=True, exist_ok=True)
@@ -103,9 +110,22 @@ class KeyFillOutput(Output):
         if encoder == "prores_aw" and (self.size[0] % 2 or encoder not in _av().codecs_available):
             encoder = "prores_ks"  # same bitstream and options, ~4x slower, but takes odd widths
         return StreamWriter(path, container="mov", codec=encoder, pix_fmt=pix_fmt, width=self.size[0],
-                            height=self.size[1], rate=self.fps, options=options)
+                            height=self.size[1], rate=self.fps, options=options, fragmented=self.fragmented)
+
+    def _start(self, info) -> None:
+        self._pts0 = info.slot
+        for w in self._writers:
+            w.begin(info.timecode)
+
+    def _repeat(self, frame, info, source) -> None:
+        for w in self._writers:
+            w.repeat(info.slot - self._pts0)
+
+    def _salvage(self):
+        return [p for p in (w.salvage() for w in self._writers) if p is not None]
 
     def _encode(self, frame: np.ndarray, index: int) -> None:
+        index -= self._pts0
         size = self.size
         if self.mode == "alpha":
             pixels = premultiplied_rgba(frame) if self.premultiply else frame

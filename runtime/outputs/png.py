@@ -9,12 +9,18 @@ parallel (each frame is its own file). Each file is written as
 ``frame_NNNNNN.png.partial`` and renamed, so every ``.png`` present is whole.
 Opening removes ``frame_NNNNNN.png`` files left by an earlier render into the
 same directory, so the directory never mixes two takes.
+
+The number is the frame's slot: every slot of the show has its file, a slot
+the show dropped a hard link to the previous picture's file (a copy where
+the file system has no links), so an image sequence plays at the show's rate;
+with ``vfr=1`` only the pictures made are written, and the numbers skip.
 """
 
 from __future__ import annotations
 
 import os
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -59,5 +65,27 @@ class PngOutput(Output):
         os.replace(tmp, path)
         self._written.append(path)
 
+    def _repeat(self, frame, info, source) -> None:
+        if info.slot % self.every:
+            return
+        src, path = frame_path(self.directory, source.slot), frame_path(self.directory, info.slot)
+        if source.slot % self.every or not src.exists():  # not written (every=N), or still being written
+            self._encode(frame, info.slot)
+            return
+        tmp = partial_path(path)
+        tmp.unlink(missing_ok=True)
+        try:
+            os.link(src, tmp)
+        except OSError:
+            shutil.copyfile(src, tmp)
+        os.replace(tmp, path)
+        self._written.append(path)
+
     def _finish(self):
+        return sorted(self._written)
+
+    def _salvage(self):
+        for entry in os.scandir(self.directory):  # a frame the failure cut off stays no half file
+            if entry.name.endswith(".png.partial") and FRAME_NAME.fullmatch(entry.name):
+                os.unlink(entry.path)
         return sorted(self._written)

@@ -44,7 +44,7 @@ class Scheme:
 class OutputSpec:
     """A parsed output URL.
 
-    kind : the scheme ("png", "video", "keyfill", "window", "null")
+    kind : the scheme ("png", "video", "keyfill", "window", "preview", "null")
     path : absolute path (a directory for png, a file for video/keyfill), None otherwise
     options : every option of the scheme, given or default, parsed to Python values
     given : names of the options the URL spelled out (callers' defaults yield to them)
@@ -111,6 +111,12 @@ _QUEUED = (
     _opt("block", _boolean(), True),
     _opt("queue", _integer(1, 256), 8),
 )
+# vfr=0 (default): one frame per slot of the show, a dropped slot repeats the previous picture;
+# vfr=1: only the pictures made, each at its slot's presentation time.
+_VFR = _opt("vfr", _boolean(), False)
+# frag (mp4/mov): fragmented, readable up to the last whole fragment after a crash or a full disk.
+# None: on for live shows, off for offline renders (a plain file with its index at the front).
+_FRAG = Option("frag", _boolean()[0], None, _boolean()[1])
 
 SCHEMES: dict[str, Scheme] = {
     s.name: s
@@ -118,6 +124,7 @@ SCHEMES: dict[str, Scheme] = {
         Scheme("png", "png://DIR/", "dir", (), (
             _opt("every", _integer(1), 1),
             _opt("compress", _integer(0, 9), 1),
+            _VFR,
             *_QUEUED,
         )),
         Scheme("video", "video://OUT.mp4", "file", (".mp4", ".mov", ".mkv"), (
@@ -125,6 +132,7 @@ SCHEMES: dict[str, Scheme] = {
             _opt("preset", _choice(*X264_PRESETS), "veryfast"),
             _opt("codec", _choice("h264", "hevc"), "h264"),
             _opt("odd", _choice("pad", "error"), "pad"),
+            _VFR, _FRAG,
             *_QUEUED,
         )),
         Scheme("keyfill", "keyfill://OUT.mov", "file", (".mov",), (
@@ -132,12 +140,17 @@ SCHEMES: dict[str, Scheme] = {
             _opt("codec", _choice("prores", "qtrle", "png"), "prores"),
             _opt("fill", _choice("straight", "premultiplied"), "straight"),
             _opt("odd", _choice("pad", "error"), "pad"),
+            _VFR, _FRAG,
             *_QUEUED,
         )),
         Scheme("window", "window://", "none", (), (
             _opt("title", _text(), "Mimesys"),
             _opt("vsync", _boolean(), True),
             _opt("fullscreen", _boolean(), False),
+        )),
+        Scheme("preview", "preview://", "none", (), (
+            _opt("title", _text(), "Mimesys preview"),
+            _opt("monitor", _boolean(), True),
         )),
         Scheme("null", "null://", "none", (), ()),
     )

@@ -23,9 +23,11 @@ def register(sub) -> None:
                    help="run the mapping's simulated devices even though an --input is given")
     p.add_argument("--mapping", metavar="MAPPING.toml", help="performance mapping (default: the rig's)")
     p.add_argument("--output", action="append", default=[], metavar="URL",
-                   help="window://, video://OUT.mp4, keyfill://OUT.mov, png://DIR/, null://, "
+                   help="window://, preview://, video://OUT.mp4, keyfill://OUT.mov, png://DIR/, null://, "
                         "vmc://HOST:PORT, osc://HOST:PORT (repeatable; default window:// on a display)")
-    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second (29.97 and 59.94: drop-frame timecode)")
+    p.add_argument("--timecode", metavar="HH:MM:SS:FF",
+                   help="the first frame's SMPTE timecode (default: the time of day as the show starts)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
     p.add_argument("--record", metavar="TAKE.mcap",
                    help="record every input sample and each frame's weights, the whole show")
@@ -154,7 +156,7 @@ def cmd_perform(args) -> int:
                 title=f"Mimesys — {rig.name}", mirror=args.mirror, control=args.control,
                 mapping_path=None if args.no_reload else path,
                 mapping_loader=None if args.no_reload else mapping_loader(rig, path, inputs, args.profile),
-                profile=args.profile, monitor=args.monitor, supersample=args.supersample)
+                profile=args.profile, monitor=args.monitor, supersample=args.supersample, timecode=args.timecode)
     old = signal.signal(signal.SIGTERM, lambda *_: show.stop())
     try:
         show.start()
@@ -184,9 +186,17 @@ def cmd_perform(args) -> int:
     for alias, d in summary["devices"].items():
         print(f"  {alias}: {d['state']}, {d['samples']} samples, {d['parse_errors']} parse errors, "
               f"{d['reconnects']} reconnects")
+    kept = {k["path"]: k for k in show.outputs_kept}
     for o in summary["outputs"]:
         for f in o.get("files", []):
-            print(f"wrote {f}")
+            if f in kept:
+                span = kept[f]["to_s"]
+                print(f"kept {f}: " + (f"0.0–{span:.1f} s" if span is not None else "the frames before") +
+                      ", up to a write error")
+            else:
+                print(f"wrote {f}")
+        if o.get("repeated"):  # the slots the show (or the encoder) could not make hold the picture before
+            print(f"  {o['url']}: {o['frames'] + o['repeated']} frames, {o['repeated']} of them repeated")
     for part in show.recorded:
         if part["complete"]:
             print(f"wrote {part['path']}")
@@ -195,8 +205,9 @@ def cmd_perform(args) -> int:
                   "up to a write error")
     if args.stats:
         print(f"wrote {args.stats}")
-    if show.record_failures:  # the show went on, but the take is not whole: say so, and fail
-        raise MimesysError("; ".join(show.record_failures))
+    failures = show.record_failures + show.output_failures
+    if failures:  # the show went on, but a take or a file is not whole: say so, and fail
+        raise MimesysError("; ".join(failures))
     return 0
 
 
@@ -271,6 +282,7 @@ def demo_performance(args, rig, take: str) -> int:
 def cmd_render_take(args) -> int:
     """``mimesys render RIG TAKE.mcap``: replay a take offline, deterministically."""
     from ..commands import _progress, _report
+    from ..outputs import frame_rate
     from ..playback import render_timeline
     from ..rig import load_rig
     from .takes import take_timeline
@@ -278,9 +290,13 @@ def cmd_render_take(args) -> int:
     rig = load_rig(args.rig)
     timeline = take_timeline(rig, args.take, mapping_path=args.mapping, fps=args.fps,
                              recorded=args.recorded_weights)
+    from ..timecode import Timecode
+
+    start = Timecode.parse(args.timecode, frame_rate(timeline.fps)) if args.timecode else timeline.timecode
     report = render_timeline(rig.mesh, rig.library, timeline.weights_at, duration=timeline.duration,
                              fps=timeline.fps, outputs=args.output, size=args.size, blend=args.blend,
-                             positions_path=args.positions, on_frame=_progress)
+                             positions_path=args.positions, on_frame=_progress, timecode=start,
+                             msaa=args.msaa, supersample=args.supersample)
     _report(report, "render")
     return 0
 

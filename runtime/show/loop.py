@@ -4,17 +4,20 @@ Each frame slot k has a deadline ``t0 + k / fps`` on the monotonic clock. At
 the start of a frame the loop takes one snapshot of the `ChannelStore` (devices
 write to it from their own threads; the loop never waits on a device), maps it
 to weights, lets the layers (expressions, overrides, ...) adjust them, blends,
-renders, and hands the frame to every output without blocking (a full encoder
-queue drops that frame for that output and counts it). A frame that starts
-more than a period late skips the slots it missed: they are counted as
-dropped, never queued, so a slow moment costs frames, not latency.
+renders, and hands the frame to the frame pump (`runtime.pump`), which reads it
+back and gives every output every slot with its timecode, never blocking. A frame
+that starts more than a period late skips the slots it missed: they are counted
+as dropped, never queued, so a slow moment costs frames, not latency; the frame
+outputs hold the previous picture over them, so files keep the show's time.
 
 The store stamps every sample as it enters (under its lock), so "a sample
 that arrives before a frame starts is in that frame" holds by construction,
 and a recorded take replays frame for frame (see `runtime.show.takes`).
 
 Outputs: ``window://`` (a glfw window: drag orbits, wheel zooms, Esc closes
-the show), ``png://``, ``video://``, ``keyfill://``, ``null://`` (frames), and
+the show), ``preview://`` (the program picture with the monitor over it, for the
+operator: it never changes the program and closing it ends only the preview),
+``png://``, ``video://``, ``keyfill://``, ``null://`` (frames), and
 ``vmc://`` / ``osc://`` (weights over UDP, `runtime.show.netout`). With only
 network outputs no GL context is made at all.
 """
@@ -39,8 +42,8 @@ from .control import reload_refused
 from .netout import is_weight_output, open_weight_output
 from .pipeline import CONTROL, WINDOW, WeightPipeline
 from .stats import LiveLine, ShowStats, device_stats
-from .takes import SHOW_SCHEMA, SHOW_SCHEMA_NAME, SHOW_TOPIC, WEIGHTS_SCHEMA, WEIGHTS_SCHEMA_NAME, WEIGHTS_TOPIC, \
-    encode_frame
+from .takes import END_SCHEMA, END_SCHEMA_NAME, END_TOPIC, SHOW_SCHEMA, SHOW_SCHEMA_NAME, SHOW_TOPIC, \
+    WEIGHTS_SCHEMA, WEIGHTS_SCHEMA_NAME, WEIGHTS_TOPIC, encode_frame
 
 log = logging.getLogger("mimesys.show")
 
@@ -54,7 +57,8 @@ class Frame:
     weights: np.ndarray     # (K,) float64 weights blended this frame (after the layers)
     start_ns: int           # snapshot time (monotonic ns)
     weights_ns: int         # when mapping and layers were done
-    output_ns: int          # when the frame was handed to the outputs
+    output_ns: int          # when the frame was handed on (read-back started, weights sent)
+    timecode: str = ""      # the slot's SMPTE timecode
 
 
 Layer = Callable[[Snapshot, np.ndarray, float], None]
@@ -78,7 +82,7 @@ class Show:
                  msaa: int | None = None, mirror: bool = False, control: str | None = None,
                  mapping_path: str | None = None, mapping_loader=None, profile: str | None = None,
                  monitor: bool = False, supersample: float | None = None, absent: dict | None = None,
-                 take_dir: str | None = None):
+                 take_dir: str | None = None, timecode: str | None = None):
         if not np.isfinite(fps) or not 0 < fps <= 1000:
             raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
         self.mesh, self.library, self.mapping = mesh, library, mapping
@@ -87,8 +91,14 @@ class Show:
         self.absent = dict(absent or {})
         self.take_dir = take_dir
         self.output_urls = list(outputs)
+        from ..outputs import frame_rate
+        from ..timecode import Timecode
+
         self.fps = float(fps)
-        self.period_ns = int(round(1e9 / self.fps))
+        self.rate = frame_rate(fps)  # exact: 29.97 is 30000/1001
+        self.timecode = None if timecode is None else Timecode.parse(timecode, self.rate)  # slot 0's; None: the wall clock's
+        self.pump = None
+        self._next_slot = 0             # the slot after the latest frame
         self.size = tuple(size)
         self.blend = blend
         self.msaa = msaa
@@ -131,8 +141,13 @@ class Show:
         self.recorder = None            # --record's take: open for the whole show
         self.punch = None               # the take /mimesys/record start opened (beside --record's)
         self.frame_outputs: list = []
+        self.output_failures: list[str] = []  # one line per frame output that failed, for the CLI's exit status
+        self.outputs_kept: list[dict] = []    # {"url", "files", "error"} of failed outputs, what they kept
         self.weight_outputs: list = []
         self.window = None
+        self.preview = None            # the preview:// spec (the program in a window, monitor over it)
+        self._preview_tex = None
+        self._preview_hidden = False
         self.gl = None
         self.renderer = None
         self.blender: Blender | None = None
@@ -157,15 +172,18 @@ class Show:
         self.devices = [registry.make(url, alias=alias, store=self.store) for alias, url in self.inputs.items()]
         try:
             self.weight_outputs = [open_weight_output(u, self.names) for u in weight_urls]
-            windows = [s for s in specs if s.kind == "window"]
+            windows = [s for s in specs if s.kind in ("window", "preview")]
             if len(windows) > 1:
-                raise ValueError("one window:// output per show")
-            files = [s for s in specs if s.kind != "window"]
+                raise ValueError("one window:// or preview:// output per show")
+            files = [s for s in specs if s.kind not in ("window", "preview")]
             transparent = any(s.kind == "keyfill" for s in files)
             if windows:
                 from ..render import WindowContext
 
-                self.window = WindowContext(self.size, title=self.title, vsync=False)
+                if windows[0].kind == "preview":
+                    self.preview = windows[0]
+                title = windows[0].options["title"] if self.preview else self.title
+                self.window = WindowContext(self.size, title=title, vsync=False)
                 self.gl = self.window
             elif files:
                 from ..render import HeadlessContext
@@ -176,16 +194,18 @@ class Show:
             self.backend_description = self.blender.describe()
             if ctx is not None:
                 self._make_renderer(transparent)
-            if self.monitor:
-                from .monitor import TerminalMonitor, WindowMonitor
+            if self.monitor:  # --monitor: in the terminal, and over the window
+                from .monitor import TerminalMonitor
 
                 self.terminal_monitor = TerminalMonitor()
                 self.live.enabled = False
-                if self.window is not None:
-                    self.window_monitor = WindowMonitor(ctx)
+            if self.window is not None and (self.monitor or (self.preview and self.preview.options["monitor"])):
+                from .monitor import WindowMonitor
+
+                self.window_monitor = WindowMonitor(ctx)
             size = self.renderer.size if self.renderer else self.size
-            self.frame_outputs = [open_output(s, width=size[0], height=size[1], fps=self.fps, alpha=transparent,
-                                              block=False) for s in files]
+            self.frame_outputs = [open_output(s, width=size[0], height=size[1], fps=self.rate, alpha=transparent,
+                                              live=True) for s in files]
             for d in self.devices:
                 if d.alias in (CONTROL, WINDOW):
                     raise ValueError(f"input alias {d.alias!r} is reserved (director messages, window keys)")
@@ -219,7 +239,7 @@ class Show:
         from ..render import Renderer
 
         kw = {k: v for k, v in (("samples", self.msaa), ("supersample", self.supersample)) if v is not None}
-        size = tuple(self.window.size) if self.window else self.size
+        size = tuple(self.window.size) if self.window and self.preview is None else self.size
         camera = self.renderer.camera if self.renderer else None
         if self.renderer:
             self.renderer.release()
@@ -246,6 +266,7 @@ class Show:
         rec = Recorder(path, continue_after_failure=True)
         rec.add_topic(WEIGHTS_TOPIC, WEIGHTS_SCHEMA_NAME, WEIGHTS_SCHEMA)
         rec.add_topic(SHOW_TOPIC, SHOW_SCHEMA_NAME, SHOW_SCHEMA)
+        rec.add_topic(END_TOPIC, END_SCHEMA_NAME, END_SCHEMA)
         for d in self.devices:
             rec.add_device(d.alias, d.url)
         self._write_prelude(rec)
@@ -291,6 +312,7 @@ class Show:
         show): the recorder's thread finishes the file, the render loop never waits on the disk;
         `close` collects it."""
         closing = [self.punch] if punch_only else [self.recorder, self.punch]
+        self._write_end([r for r in closing if r is not None], show_ended=not punch_only)
         self.punch = None
         if not punch_only:
             self.recorder = None
@@ -307,6 +329,18 @@ class Show:
                 except Exception as exc:
                     self._record_failed(rec, str(exc))
                 self.recorded.extend(p for p in rec.parts if p["kept"])
+
+    def _write_end(self, takes: list, show_ended: bool) -> None:
+        """Each ending take's last message: how many slots the show ran (its last slots may have been
+        dropped: no frame message says so), so a render of the take lasts as long as the show."""
+        import json
+
+        if not takes or self.pump is None:
+            return
+        end = max(self.pump.end, self._next_slot) if show_ended else self._next_slot
+        msg = {"slots": end, "timecode": self.pump.timecode(max(0, end - 1))}
+        for rec in takes:
+            rec.write_message(END_TOPIC, time.monotonic_ns(), json.dumps(msg).encode())
 
     def _record_failed(self, rec, text: str) -> None:
         self.record_failures.append(text)  # the CLI ends with it (exit 2); the log said it when it happened
@@ -359,52 +393,62 @@ class Show:
 
     def run(self, duration: float | None = None) -> ShowStats:
         """Run frames until `duration` seconds pass, the window closes, stop() or Ctrl-C."""
+        from ..pump import FramePump, LiveClock
+
         if not self._started:
             self.start()
         stats = self.stats
-        period = self.period_ns
-        clock = time.monotonic_ns
-        self.t0_ns = t0 = clock()
-        end_slot = None if duration is None else max(1, int(round(duration * self.fps)))
-        k = 0
+        end_slot = None if duration is None else max(1, int(round(duration * self.rate)))
+        reader = self.renderer.reader() if self.renderer is not None and self.frame_outputs else None
+        self.pump = pump = FramePump(LiveClock(self.rate, end=end_slot), self.frame_outputs, reader=reader,
+                                     timecode=self.timecode, on_failure=self._output_failed)
         last_start = None
         try:
-            while not self._stop.is_set():
-                if end_slot is not None and k >= end_slot:
-                    break
-                due = t0 + k * period
-                now = clock()
-                if now < due:
-                    time.sleep((due - now) / 1e9)
-                    now = clock()
-                missed = (now - due) // period
-                if missed > 0:  # this slot (and those after it) passed while we were busy: drop, never queue
-                    if end_slot is not None:
-                        missed = min(missed, end_slot - k)
-                    stats.dropped += int(missed)
-                    k += int(missed)
-                    if end_slot is not None and k >= end_slot:
+            try:
+                for slot in pump.slots():
+                    if last_start is None:
+                        self.t0_ns = pump.clock.t0_ns
+                    stats.dropped = pump.dropped
+                    if self._stop.is_set():
                         break
-                if self.window is not None and not self._poll_window():
-                    break
-                frame = self._frame(k, t0)
-                if last_start is not None:
-                    stats.max_gap_ms = max(stats.max_gap_ms, (frame.start_ns - last_start) / 1e6)
-                last_start = frame.start_ns
-                k += 1
-        except KeyboardInterrupt:  # the performer ends the show: a clean stop, take closed, stats written
-            stats.warnings.append("stopped by Ctrl-C")
+                    if self.window is not None and not self._poll_window():
+                        break
+                    frame = self._frame(slot)
+                    if last_start is not None:
+                        stats.max_gap_ms = max(stats.max_gap_ms, (frame.start_ns - last_start) / 1e6)
+                    last_start = frame.start_ns
+            except KeyboardInterrupt:  # the performer ends the show: a clean stop, take closed, stats written
+                stats.warnings.append("stopped by Ctrl-C")
+            try:
+                pump.finish()  # the last picture, and repeats over the slots dropped at the end
+            except KeyboardInterrupt:
+                pass
         finally:
-            stats.seconds = (clock() - t0) / 1e9
+            self.t0_ns = pump.clock.t0_ns
+            stats.seconds = (time.monotonic_ns() - pump.clock.t0_ns) / 1e9
+            stats.dropped = pump.dropped
+            stats.slots = pump.end
+            if reader is not None:
+                reader.release()
             self.live.close()
         return stats
 
-    def _frame(self, k: int, t0: int) -> Frame:
+    def _output_failed(self, out, line: str) -> None:
+        """A frame output stopped (the pump took it out): say so at once; the show goes on."""
+        at = (time.monotonic_ns() - self.t0_ns) / 1e9
+        msg = f"output {out.url} failed at {at:.1f} s: {line.split(' failed: ', 1)[-1]}"
+        self.output_failures.append(msg)
+        self.stats.warnings.append(msg + "; the show goes on without it")
+
+    def _frame(self, slot) -> Frame:
+        k, t0 = slot.index, self.t0_ns
         if not self.commands.empty():
             self._run_commands()
         snap = self.store.snapshot()
         start = snap.taken_ns
         t = (start - t0) / 1e9
+        timecode = self.pump.timecode(k)
+        self._next_slot = k + 1
         w = self.pipeline.evaluate(snap)
         if self._captures:
             for cap in self._captures.values():
@@ -419,17 +463,15 @@ class Show:
             fbo = self.renderer.render()
             if self.window is not None:
                 self._present(fbo)
-            if self.frame_outputs:
-                image = self.renderer.read()
-                for out in self.frame_outputs:
-                    out.write(image)
+            self.pump.deliver(slot, fbo)  # read-back starts; the outputs get it before the next wait
+        self.pump.check()
         for sender in self.weight_outputs:
             sender.send_frame(k, t, w)
         output_ns = time.monotonic_ns()
         self.muted = self.pipeline.muted(snap)  # director mutes: lost to the mapping, to the take and to the state
         takes = self._open_takes()
         if takes:
-            message = encode_frame(k, t, self.names, w, snap._lost | self.muted)
+            message = encode_frame(k, t, self.names, w, snap._lost | self.muted, timecode)
             for rec in takes:
                 rec.write_message(WEIGHTS_TOPIC, start, message)
         st = self.stats
@@ -437,17 +479,18 @@ class Show:
         st.frame_ms.add((output_ns - start) / 1e6)
         if snap.arrivals:
             st.add_arrivals(snap.arrivals, start, output_ns)
-        frame = Frame(k, snap, w, start, weights_ns, output_ns)
+        frame = Frame(k, snap, w, start, weights_ns, output_ns, timecode)
         for cb in self.on_frame:
             cb(frame)
         self._watch_devices()
         for rec in takes:
             self._watch_take(rec)
-        self.live.update(st, self.devices, self.names, w, record=self.record_status(), muted=self.muted)
+        self.live.update(st, self.devices, self.names, w, record=self.record_status(), muted=self.muted,
+                         alert=self.output_status())
         if self.terminal_monitor is not None:
             self.terminal_monitor.update(self, self.monitor_device)
         if self.control is not None:
-            self._publish_state(k, w)
+            self._publish_state(k, w, timecode)
         return frame
 
     # -- show control ---------------------------------------------------------
@@ -576,9 +619,10 @@ class Show:
         with self._state_lock:
             return dict(self._state)
 
-    def _publish_state(self, k: int, w: np.ndarray) -> None:
+    def _publish_state(self, k: int, w: np.ndarray, timecode: str = "") -> None:
         st = self.stats
-        state = {"frame": k, "t": round((time.monotonic_ns() - self.t0_ns) / 1e9, 3), "frames": st.frames,
+        state = {"frame": k, "timecode": timecode, "t": round((time.monotonic_ns() - self.t0_ns) / 1e9, 3),
+                 "frames": st.frames,
                  "dropped": st.dropped,
                  "fps": round(st.frames / max(1e-9, (time.monotonic_ns() - self.t0_ns) / 1e9), 2),
                  "devices": {d.alias: "muted" if d.alias in self.muted else d.state.value for d in self.devices},
@@ -587,9 +631,24 @@ class Show:
                                 "input_to_output": st.recent_to_output_ms.summary()},
                  "expressions": self.pipeline.expressions.active(),
                  "overrides": {self.names[i]: v for i, v in self.pipeline.overrides.active().items()},
-                 **self._record_state(), "control": self.control.counters() if self.control is not None else {}}
+                 **self._record_state(), **self._output_state(),
+                 "control": self.control.counters() if self.control is not None else {}}
         with self._state_lock:
             self._state = state
+
+    def _output_state(self) -> dict:
+        """The frame outputs in /mimesys/state: each one's slots, repeats and error (None: writing)."""
+        outs = [{"url": o.url, "frames": o.frames, "repeated": o.repeated, "dropped": o.dropped,
+                 "error": o.failure} for o in self.frame_outputs]
+        return {"outputs": outs, "output_error": (self.output_failures or [None])[-1]}
+
+    def output_status(self) -> str | None:
+        """Failed frame outputs in one phrase, for the status line and the monitor (None: all well)."""
+        if not self.output_failures:
+            return None
+        failed = self.pump.failed if self.pump is not None else []
+        return "OUTPUT FAILED " + ", ".join(f"{o.url} ({(o.failure or '').split(' failed: ', 1)[-1]})"
+                                              for o in failed)
 
     def _record_state(self) -> dict:
         """The take in /mimesys/state: ``recording`` is the file being written, None when not recording
@@ -610,6 +669,8 @@ class Show:
 
     def _poll_window(self) -> bool:
         w = self.window
+        if self.preview is not None:
+            return self._poll_preview(w)
         if not w.poll():
             return False
         if tuple(w.size) != self.renderer.size and min(w.size) > 0:  # resized: frame outputs keep their size
@@ -621,14 +682,56 @@ class Show:
         self.renderer.camera.zoom(zoom)
         return True
 
+    def _poll_preview(self, w) -> bool:
+        """The preview never ends the show and never moves the program's camera: closing it (Esc, the
+        window's button) hides it, the show and its outputs go on (Ctrl-C or --duration end them)."""
+        if self._preview_hidden:
+            return True
+        if not w.poll():
+            w.glfw.set_window_should_close(w.window, False)
+            w.glfw.hide_window(w.window)
+            self._preview_hidden = True
+            log.warning("preview closed; the show goes on (Ctrl-C ends it)")
+            return True
+        self._window_keys(w)
+        w.take_input()  # drag and wheel are the preview's, not the program's
+        return True
+
     def _present(self, fbo) -> None:
         """Show the frame in the window, with the monitor panel over it (the window only, never an output)."""
         w = self.window
+        if self.preview is not None:
+            self._present_preview(fbo)
+            return
         if self.window_monitor is None:
             w.present(fbo)
             return
         w.ctx.copy_framebuffer(w.ctx.screen, fbo)
         self.window_monitor.draw(self, tuple(w.size))
+        w.glfw.swap_buffers(w.window)
+
+    def _present_preview(self, fbo) -> None:
+        """The program picture scaled into the preview window (letterboxed), the monitor over it; the
+        program's framebuffer is only read, so the outputs stay clean."""
+        if self._preview_hidden:
+            return
+        from .monitor import draw_texture
+
+        w = self.window
+        ctx = w.ctx
+        size = tuple(self.renderer.size)
+        if self._preview_tex is None or self._preview_tex.size != size:
+            if self._preview_tex is not None:
+                self._preview_tex.release()
+            self._preview_tex = ctx.texture(size, 4)
+        ctx.copy_framebuffer(self._preview_tex, fbo)
+        ctx.screen.use()
+        sw, sh = w.size
+        ctx.viewport = (0, 0, sw, sh)
+        ctx.screen.clear(0.0, 0.0, 0.0, 1.0)
+        draw_texture(ctx, self._preview_tex, (sw, sh))
+        if self.window_monitor is not None:
+            self.window_monitor.draw(self, (sw, sh))
         w.glfw.swap_buffers(w.window)
 
     def _window_keys(self, w) -> None:
@@ -679,13 +782,19 @@ class Show:
             if aborted:
                 out.abort()
                 continue
+            entry = {"url": out.url, "frames": out.frames, "repeated": out.repeated, "dropped": out.dropped}
             try:
-                files = out.close()
-                st.outputs.append({"url": out.url, "frames": out.frames, "dropped": out.dropped,
-                                   "files": [str(f) for f in files]})
-                st.output_dropped += out.dropped
+                entry["files"] = [str(f) for f in out.close()]
             except Exception as exc:  # one output failing must not lose the take or the others
-                st.warnings.append(f"output {out.url} failed: {exc}")
+                entry.update(files=[str(f) for f in out.files], error=str(exc))
+                if not any(out.url in line for line in self.output_failures):  # it failed as it finished
+                    self.output_failures.append(f"output {out.url} failed: {exc}")
+                    st.warnings.append(f"output {out.url} failed: {exc}")
+                for f in out.files:
+                    span = movie_span(f)
+                    self.outputs_kept.append({"url": out.url, "path": str(f), "to_s": span})
+            st.outputs.append(entry)
+            st.output_dropped += out.dropped
         for s in self.weight_outputs:
             st.outputs.append(s.stats())
             s.close()
@@ -702,6 +811,12 @@ class Show:
         if self.window_monitor is not None:
             self.window_monitor.release()
             self.window_monitor = None
+        if self._preview_tex is not None:
+            from .monitor import release_blit
+
+            self._preview_tex.release()
+            self._preview_tex = None
+            release_blit(self.gl.ctx)
         if self.terminal_monitor is not None:
             self.terminal_monitor.close()  # the terminal's mode back as it was
         if self.renderer is not None:
@@ -721,6 +836,19 @@ class Show:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close(aborted=exc_type is not None and not issubclass(exc_type, KeyboardInterrupt))
+
+
+def movie_span(path) -> float | None:
+    """Seconds of video in a movie file (None: not a movie, or unreadable)."""
+    if str(path).lower().endswith(".png"):
+        return None
+    try:
+        import av
+
+        with av.open(str(path)) as c:
+            return round(c.duration / 1e6, 2) if c.duration else 0.0
+    except Exception:
+        return None
 
 
 def key_name(glfw, key: int) -> str:

@@ -93,6 +93,7 @@ class ShowStats:
     fps_target: float = 0.0
     frames: int = 0
     dropped: int = 0
+    slots: int = 0          # slots of the show: every one a frame or a drop (the files' frame count)
     seconds: float = 0.0
     frame_ms: Histogram = field(default_factory=Histogram)
     input_to_frame_ms: Histogram = field(default_factory=Histogram)
@@ -127,6 +128,7 @@ class ShowStats:
         return {
             "frames": self.frames,
             "dropped": self.dropped,
+            "slots": self.slots,
             "fps": round(self.fps, 3),
             "fps_target": self.fps_target,
             "seconds": round(self.seconds, 3),
@@ -179,26 +181,29 @@ class LiveLine:
         self._width = 0
 
     def update(self, stats: ShowStats, devices, names: list[str], weights: np.ndarray,
-               record: str | None = None, muted=frozenset()) -> None:
+               record: str | None = None, muted=frozenset(), alert: str | None = None) -> None:
         if not self.enabled:
             return
         now = time.monotonic()
         if now - self._last < self.every:
             return
         self._last = now
-        self.stream.write("\r" + self.render(stats, devices, names, weights, now, record, muted) + "\x1b[K")
+        self.stream.write("\r" + self.render(stats, devices, names, weights, now, record, muted, alert) + "\x1b[K")
         self.stream.flush()
 
     def render(self, stats: ShowStats, devices, names, weights, now: float, record: str | None = None,
-               muted=frozenset()) -> str:
+               muted=frozenset(), alert: str | None = None) -> str:
         """record: the take's state (`Show.record_status`); a failed take leads the line. muted: the
-        devices the director muted (they read "muted", whatever their own state)."""
+        devices the director muted (they read "muted", whatever their own state). alert: failed
+        outputs (`Show.output_status`), first of all."""
         t0, f0 = self._frames
         fps = (stats.frames - f0) / (now - t0) if now > t0 else 0.0
         self._frames = (now, stats.frames)
         parts = [f"{fps:5.1f} fps", f"dropped {stats.dropped}"]
         if record is not None:
             parts.insert(0 if record.startswith("NOT") else len(parts), record)
+        if alert:
+            parts.insert(0, alert)
         for d in devices:
             tp, n0 = self._counts.get(d.alias, (now, d.counters.samples))
             rate = (d.counters.samples - n0) / (now - tp) if now > tp else 0.0

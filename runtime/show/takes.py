@@ -6,17 +6,24 @@ A show's take holds every device sample (as ``mimesys record`` writes them) and:
   library order, the devices, each device's ``stale`` time and the mapping's
   text, so a take re-renders with the mapping it was performed with;
 * ``/mimesys/weights``: one message per frame, logged at the frame's start
-  (the instant its snapshot was taken): ``{"frame": i, "t": seconds since the
-  show started, "weights": {name: w}}`` plus ``"lost": [alias, ...]`` while a
-  device is lost (device state is an input of the mapping, so it is recorded).
+  (the instant its snapshot was taken): ``{"frame": k (its slot), "t": seconds
+  since the show started, "tc": its SMPTE timecode, "weights": {name: w}}`` plus
+  ``"lost": [alias, ...]`` while a device is lost (device state is an input of
+  the mapping, so it is recorded); takes from before timecodes have no ``tc``;
+* ``/mimesys/end``: one message as the take ends: ``{"slots": one past the
+  show's last slot, "timecode": the last slot's}`` (the slots the show dropped
+  at its very end have no frame message), absent where the take was cut short.
 
 Replaying (``mimesys render RIG TAKE.mcap``) runs the take's samples through
 the same mapping code on a virtual clock: the samples go into a stamping
-`ChannelStore` in log-time order, and frame i snapshots it at its recorded
+`ChannelStore` in log-time order, and every slot of the show from the take's
+first frame to its end snapshots it — a slot the show made at its recorded
 time, so it sees exactly the samples the live frame saw (the live store stamps
-samples under its lock, see `devices.base.ChannelStore`). A take without
-frames (from ``mimesys record``) is sampled at t = i / fps from its first
-sample. Nothing depends on the wall clock: two replays give identical bytes.
+samples under its lock, see `devices.base.ChannelStore`), a slot the show
+dropped at its deadline — so a render has one frame per slot, like the show's
+files, with the take's timecodes. A take without frames (from ``mimesys
+record``) is sampled at t = i / fps from its first sample. Nothing depends on
+the wall clock: two replays give identical bytes.
 
 Reading checks what the show wrote (`read_show_take`): both topics' messages must be
 JSON of the schemas below (at most `limits.MAX_NESTING` deep), the fps one a render can
@@ -38,6 +45,7 @@ from ..limits import check_span, load_json
 
 WEIGHTS_TOPIC = "/mimesys/weights"
 SHOW_TOPIC = "/mimesys/show"
+END_TOPIC = "/mimesys/end"
 
 WEIGHTS_SCHEMA_NAME = "mimesys.Weights"
 WEIGHTS_SCHEMA = {
@@ -47,6 +55,7 @@ WEIGHTS_SCHEMA = {
     "properties": {
         "frame": {"type": "integer", "minimum": 0, "description": "frame slot (t0 + frame / fps)"},
         "t": {"type": "number", "description": "seconds since the show started"},
+        "tc": {"type": "string", "description": "the slot's SMPTE timecode, HH:MM:SS:FF (;FF drop-frame)"},
         "weights": {"type": "object", "additionalProperties": {"type": "number"}},
         "lost": {"type": "array", "items": {"type": "string"}, "description": "devices lost at this frame"},
     },
@@ -73,6 +82,18 @@ SHOW_SCHEMA = {
 }
 
 
+END_SCHEMA_NAME = "mimesys.End"
+END_SCHEMA = {
+    "title": END_SCHEMA_NAME,
+    "description": "How far the show ran when the take ended",
+    "type": "object",
+    "properties": {
+        "slots": {"type": "integer", "minimum": 0, "description": "one past the show's last slot"},
+        "timecode": {"type": "string", "description": "the last slot's SMPTE timecode"},
+    },
+    "required": ["slots"],
+}
+
 MIN_FPS, MAX_FPS = 0.01, 1000.0  # as `render --fps`
 
 
@@ -80,9 +101,13 @@ class ShowTakeError(MimesysError):
     """A take whose show topics (/mimesys/show, /mimesys/weights) do not hold what a show writes."""
 
 
-def encode_frame(index: int, t: float, names: list[str], weights: np.ndarray, lost=()) -> bytes:
+def encode_frame(index: int, t: float, names: list[str], weights: np.ndarray, lost=(),
+                 timecode: str | None = None) -> bytes:
     """One ``/mimesys/weights`` message. Floats are written with repr precision (exact float64)."""
-    msg = {"frame": int(index), "t": float(t), "weights": dict(zip(names, map(float, weights)))}
+    msg = {"frame": int(index), "t": float(t)}
+    if timecode:
+        msg["tc"] = timecode
+    msg["weights"] = dict(zip(names, map(float, weights)))
     if lost:
         msg["lost"] = sorted(lost)
     return json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
@@ -97,6 +122,7 @@ class ShowTake:
     frame_ns: list[int] = field(default_factory=list)  # recorded frame times (log time, ns)
     frames: list[dict] = field(default_factory=list)   # recorded /mimesys/weights messages
     changes: list[tuple[int, dict]] = field(default_factory=list)  # later /mimesys/show messages (hot reloads)
+    end: dict = field(default_factory=dict)            # the /mimesys/end message ({}: none)
 
     @property
     def has_frames(self) -> bool:
@@ -113,7 +139,17 @@ def read_show_take(path: str) -> ShowTake:
              for t, d in sorted(topics.get(SHOW_TOPIC, []), key=lambda m: m[0])]
     recorded = sorted(topics.get(WEIGHTS_TOPIC, []), key=lambda m: m[0])
     frames = [_frame(d, f"{path}: the {WEIGHTS_TOPIC} frame logged at {t} ns") for t, d in recorded]
-    return ShowTake(take, shows[0][1] if shows else {}, [t for t, _ in recorded], frames, shows[1:])
+    ends = [_end(d, f"{path}: the {END_TOPIC} message logged at {t} ns") for t, d in topics.get(END_TOPIC, [])]
+    return ShowTake(take, shows[0][1] if shows else {}, [t for t, _ in recorded], frames, shows[1:],
+                    ends[-1] if ends else {})
+
+
+def _end(data: bytes, where: str) -> dict:
+    end = load_json(data, where, ShowTakeError)
+    if not isinstance(end, dict) or not isinstance(end.get("slots"), int) or isinstance(end.get("slots"), bool) \
+            or end["slots"] < 0:
+        raise ShowTakeError(f"{where}: {repr(end)[:60]} is not what {END_SCHEMA_NAME} says (slots: an integer >= 0)")
+    return end
 
 
 def _number(v: object) -> bool:
@@ -155,14 +191,53 @@ def _frame(data: bytes, where: str) -> dict:
     lost = frame.get("lost", [])
     if not isinstance(lost, list) or not all(isinstance(a, str) for a in lost):
         raise ShowTakeError(f"{where}: lost is {repr(lost)[:60]}, expected a list of device aliases")
+    for key, ok, form in (("frame", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+                           "a slot number >= 0"), ("t", _number, "seconds"), ("tc", lambda v: isinstance(v, str),
+                                                                              "a timecode HH:MM:SS:FF")):
+        if key in frame and not ok(frame[key]):
+            raise ShowTakeError(f"{where}: {key} is {repr(frame[key])[:40]}, expected {form}")
     return frame
 
 
+def show_slots(st: ShowTake) -> tuple[list[int], list[int], list[int | None]]:
+    """Every slot of a show's take, from its first frame to its end: (slots, their log times in ns,
+    for each the index of the latest recorded frame at or before it).
+
+    A slot the show made is at its frame's recorded time; a slot it dropped at its deadline,
+    slot 0's log time + k / fps (exact), which lies between the frames around it.
+    """
+    from ..outputs import frame_rate
+
+    rate = frame_rate(st.info.get("fps") or 30.0)
+    first = st.frames[0]
+    if "frame" not in first:  # a take from before slots were recorded: its frames, one after the other
+        n = len(st.frames)
+        return list(range(n)), list(st.frame_ns), list(range(n))
+    s0 = int(first["frame"])
+    t0_log = st.frame_ns[0] - round(float(first.get("t", 0.0)) * 1e9) - s0 * 10**9 * rate.denominator // rate.numerator
+    recorded = {int(f.get("frame", -1)): i for i, f in enumerate(st.frames)}
+    last = max(recorded)
+    end = max(last + 1, int(st.end.get("slots", 0)))
+    check_span(float((end - s0) / rate), f"{st.take.path}: the take's slots", ShowTakeError)
+    slots, times, source = list(range(s0, end)), [], []
+    held = None
+    for k in slots:
+        i = recorded.get(k)
+        if i is not None:
+            held = i
+            times.append(st.frame_ns[i])
+        else:
+            t = t0_log + k * 10**9 * rate.denominator // rate.numerator
+            times.append(max(t, times[-1] if times else t))  # a frame stamped late never runs time backwards
+        source.append(held)
+    return slots, times, source
+
+
 def frame_times(st: ShowTake, fps: float | None) -> tuple[list[int], float]:
-    """(frame times in log ns, fps): the recorded frames, or t = i / fps over a plain take."""
+    """(frame times in log ns, fps): every slot of the show, or t = i / fps over a plain take."""
     rate = float(fps or st.info.get("fps") or 30.0)
     if st.has_frames and fps is None:
-        return list(st.frame_ns), rate
+        return show_slots(st)[1], rate
     batches = st.take.batches
     if st.has_frames:  # a new frame rate over a show's take: resample its span
         t0, t1 = st.frame_ns[0], st.frame_ns[-1]
@@ -177,6 +252,25 @@ def frame_times(st: ShowTake, fps: float | None) -> tuple[list[int], float]:
     step = Fraction(10**9) / Fraction(rate).limit_denominator(1001)  # ns per frame, exact
     n = int((t1 - t0) / step) + 1
     return [t0 + int(i * step) for i in range(n)], rate
+
+
+def take_timecode(st: ShowTake, fps: float | None = None):
+    """The timecode of a render's frame 0: the take's first frame's, at the render's rate (None: the take
+    has none)."""
+    from ..outputs import frame_rate
+    from ..timecode import Timecode, TimecodeError
+
+    if not st.has_frames or not isinstance(st.frames[0].get("tc"), str):
+        return None
+    show_rate = frame_rate(st.info.get("fps") or 30.0)
+    try:
+        tc = Timecode.parse(st.frames[0]["tc"], show_rate)
+    except TimecodeError:
+        return None
+    if fps is None:
+        return tc
+    rate = frame_rate(fps)
+    return Timecode.of_time_of_day(tc.frames / show_rate, rate)
 
 
 def recorded_weights(st: ShowTake, names: list[str]) -> np.ndarray:
@@ -244,12 +338,14 @@ def replay_weights(st: ShowTake, state, times_ns: list[int], changes=()) -> np.n
 
 @dataclass
 class TakeTimeline:
-    """A take's frames as weights: frame i at ``i / fps`` (render_timeline's clock)."""
+    """A take's frames as weights: frame i at ``i / fps`` (render_timeline's clock), frame 0 at
+    `timecode` (a `runtime.timecode.Timecode`, None: 00:00:00:00)."""
 
     weights: np.ndarray  # (frames, K) float64
     fps: float
     times_ns: list[int]
     mapping_source: str
+    timecode: object = None
 
     @property
     def duration(self) -> float:
@@ -276,8 +372,9 @@ def take_timeline(rig, take_path: str, *, mapping_path: str | None = None, fps: 
                                "`mimesys perform --record`; render it without --recorded-weights")
         if fps is not None:
             raise MimesysError("--recorded-weights renders the recorded frames: --fps cannot resample them")
-        return TakeTimeline(recorded_weights(st, names), float(st.info.get("fps") or 30.0), list(st.frame_ns),
-                            "recorded weights")
+        _, times, source = show_slots(st)  # each recorded frame at its slot, held over the slots dropped
+        return TakeTimeline(recorded_weights(st, names)[source], float(st.info.get("fps") or 30.0), times,
+                            "recorded weights", take_timecode(st))
     from .calibrate import apply_profile
 
     clamps = [m.clamp for m in rig.library]
@@ -309,4 +406,5 @@ def take_timeline(rig, take_path: str, *, mapping_path: str | None = None, fps: 
             if info.get("mapping") is not None:
                 changes.append((t, WeightPipeline(recorded(info["mapping"], f" at {t}"), names, clamps,
                                                   mirror=mirror)))
-    return TakeTimeline(replay_weights(st, pipeline, times, changes), rate, times, str(mapping.source))
+    return TakeTimeline(replay_weights(st, pipeline, times, changes), rate, times, str(mapping.source),
+                        take_timecode(st, fps))

@@ -12,14 +12,14 @@ import pytest
 from runtime.outputs import Output, OutputError, open_output, parse_output_url
 from runtime.outputs.base import frame_rate
 
-FORMS = "expected one of png://DIR/, video://OUT.mp4, keyfill://OUT.mov, window://, null://"
+FORMS = "expected one of png://DIR/, video://OUT.mp4, keyfill://OUT.mov, window://, preview://, null://"
 
 
 def test_defaults_and_given():
     spec = parse_output_url("video:///tmp/x/take.mp4?crf=23")
     assert spec.kind == "video" and spec.path == Path("/tmp/x/take.mp4")
     assert dict(spec.options) == {"crf": 23, "preset": "veryfast", "codec": "h264", "odd": "pad",
-                                  "block": True, "queue": 8}
+                                  "vfr": False, "frag": None, "block": True, "queue": 8}
     assert spec.given == {"crf"}
     k = parse_output_url("keyfill://a.mov")
     assert (k.options["mode"], k.options["codec"], k.options["fill"]) == ("alpha", "prores", "straight")
@@ -58,10 +58,10 @@ def test_scheme_is_case_insensitive_and_bools_take_words():
     ("null://x", "null:// takes no path, got 'x' in 'null://x': expected null://"),
     ("window://main", "window:// takes no path, got 'main'"),
     ("video://x.mp4?crff=20", "unknown option 'crff' in 'video://x.mp4\\?crff=20': "
-                              "video:// takes crf, preset, codec, odd, block, queue"),
+                              "video:// takes crf, preset, codec, odd, vfr, frag, block, queue"),
     ("null://?fps=3", "unknown option 'fps' in 'null://\\?fps=3': null:// takes no options"),
-    ("png://d/?crf=2", "unknown option 'crf'.*png:// takes every, compress, block, queue"),
-    ("keyfill://k.mov?alpha=1", "unknown option 'alpha'.*keyfill:// takes mode, codec, fill, odd, block, queue"),
+    ("png://d/?crf=2", "unknown option 'crf'.*png:// takes every, compress, vfr, block, queue"),
+    ("keyfill://k.mov?alpha=1", "unknown option 'alpha'.*keyfill:// takes mode, codec, fill, odd, vfr, frag, block, queue"),
     ("window://?size=3", "unknown option 'size'.*window:// takes title, vsync, fullscreen"),
     ("video://x.mp4?crf=abc", "bad value 'abc' for option 'crf' in 'video://x.mp4\\?crf=abc': expected an integer 0..51"),
     ("video://x.mp4?crf=52", "bad value '52' for option 'crf'.*expected an integer 0..51"),
@@ -112,6 +112,7 @@ class GatedOutput(Output):
         super().__init__(parse_output_url(url), width=4, height=2, fps=30, **kw)
         self.started, self.gate = threading.Event(), threading.Event()
         self.encoded: list[int] = []
+        self.values: list[int] = []
 
     def _encode(self, frame, index):
         self.started.set()
@@ -119,23 +120,39 @@ class GatedOutput(Output):
         if frame[0, 0, 0] == 99:
             raise OSError("disk full")
         self.encoded.append(index)
+        self.values.append(int(frame[0, 0, 0]))
 
 
 def frame(value: int = 0) -> np.ndarray:
     return np.full((2, 4, 4), value, np.uint8)
 
 
-def test_live_mode_drops_and_counts_when_the_queue_is_full():
+def test_live_mode_repeats_the_last_picture_when_the_queue_is_full():
+    """Catches: a full live queue that loses slots (the file runs short of the show) or that waits."""
     out = GatedOutput("png://unused/?queue=1&block=0")
-    assert out.write(frame())           # taken by the worker, which now waits at the gate
+    assert out.write(frame(1))          # taken by the worker, which now waits at the gate
     assert out.started.wait(10)
-    assert out.write(frame())           # fills the queue (size 1)
-    assert not out.write(frame())       # dropped
-    assert not out.write(frame())
+    assert out.write(frame(2))          # fills the queue (size 1)
+    assert not out.write(frame(3))      # not taken: its slot repeats picture 2
+    assert not out.write(frame(4))
     out.gate.set()
     out.close()
-    assert (out.frames, out.dropped) == (2, 2)
-    assert out.encoded == [0, 1]        # indices are time stamps: a later frame would be 4
+    assert (out.frames, out.dropped, out.repeated) == (2, 2, 2)
+    assert out.encoded == [0, 1, 2, 3]  # one frame per slot, a later frame would be 4
+    assert out.values == [1, 2, 2, 2]
+
+
+def test_vfr_live_mode_drops_and_counts_when_the_queue_is_full():
+    out = GatedOutput("png://unused/?queue=1&block=0&vfr=1")
+    assert out.write(frame(1))
+    assert out.started.wait(10)
+    assert out.write(frame(2))
+    assert not out.write(frame(3))      # dropped
+    out.gate.set()
+    out.close()
+    assert (out.frames, out.dropped, out.repeated) == (2, 1, 1)
+    assert out.encoded == [0, 1, 2]     # slots are time stamps; the last picture is written again at the
+    assert out.values == [1, 2, 2]      # last slot handed in, so the file lasts to the show's end
 
 
 def test_url_block_option_wins_over_the_callers_default():
