@@ -129,10 +129,10 @@ def take_info(path, cwd) -> dict:
 
 def read_take(path) -> dict:
     """A finished take through mcap's reader: ``{"frames": [(log_ns, msg)], "samples": {alias: [(log_ns,
-    [sample dict])]}, "show": [(log_ns, msg)]}`` in log-time order."""
+    [sample dict])]}, "show": [(log_ns, msg)], "end": [(log_ns, msg)]}`` in log-time order."""
     from mcap.reader import make_reader
 
-    out = {"frames": [], "samples": {}, "show": []}
+    out = {"frames": [], "samples": {}, "show": [], "end": []}
     with open(path, "rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages(log_time_order=True):
             data = json.loads(message.data)
@@ -140,6 +140,8 @@ def read_take(path) -> dict:
                 out["frames"].append((message.log_time, data))
             elif channel.topic == "/mimesys/show":
                 out["show"].append((message.log_time, data))
+            elif channel.topic == "/mimesys/end":
+                out["end"].append((message.log_time, data))
             else:
                 out["samples"].setdefault(channel.topic, []).append((message.log_time, data["samples"]))
     return out
