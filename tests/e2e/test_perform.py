@@ -117,10 +117,14 @@ def test_perform_record_then_render_take_is_deterministic_and_matches_recorded_w
         outs.append(npz)
     a, b, rec = (np.load(p)["positions"] for p in outs)
     assert hashlib.sha256(a.tobytes()).digest() == hashlib.sha256(b.tobytes()).digest()
-    assert len(a) == len(rec) == shown["frames"] >= 10  # one per frame the show made (a loaded machine drops some)
+    assert len(a) == len(rec) == shown["slots"] == 60  # one per slot of the show, made or dropped
+    from runtime.show.takes import read_show_take
+
+    made = [f["frame"] for f in read_show_take(str(take)).frames]  # the slots the show drew
+    assert len(made) == shown["frames"] >= 10
     scale = float(np.ptp(a.reshape(-1, 3), axis=0).max())
     assert np.abs(a - a[0]).max() > 1e-3 * scale  # the Frog moved
-    np.testing.assert_allclose(a, rec, atol=1e-5 * scale, rtol=0)
+    np.testing.assert_allclose(a[made], rec[made], atol=1e-5 * scale, rtol=0)
 
 
 def test_perform_stops_cleanly_on_ctrl_c(tmp_path):
