@@ -185,7 +185,7 @@ class Output:
                 self.first_slot = info.slot
             self._tail_repeat = None
             if not self.threaded:
-                self._timed(frame, info, None)
+                self._inline(frame, info, None)
                 self._last = (frame, info)
                 self.frames += 1
                 return True
@@ -224,8 +224,9 @@ class Output:
             if self._error is not None:
                 try:
                     self._files = self._salvage()
-                except Exception:
+                except Exception as exc:  # nothing kept; the failure that matters is the worker's
                     self._files = []
+                    self._salvage_error = exc
                 self._raise_worker_error()
             try:
                 self._files = self._finish()
@@ -304,7 +305,7 @@ class Output:
         if not self.threaded:
             frame, source = self._last
             for i in range(count):
-                self._timed(frame, info.step(i) if i else info, source)
+                self._inline(frame, info.step(i) if i else info, source)
             return
         self._enqueue_repeat(info, count)
 
@@ -353,6 +354,14 @@ class Output:
             except BaseException as exc:  # reported by `failure`, on the next write() or close()
                 self.failed_slot = getattr(exc, "slot", info.slot)
                 self._error = exc
+
+    def _inline(self, frame: np.ndarray, info: FrameInfo, source: FrameInfo | None) -> None:
+        """Write one slot on the caller's thread (``threaded = False``): a failure is the worker's kind."""
+        try:
+            self._timed(frame, info, source)
+        except Exception as exc:
+            self.failed_slot, self._error = info.slot, exc
+            self._raise_worker_error()
 
     def _timed(self, frame: np.ndarray, info: FrameInfo, source: FrameInfo | None) -> None:
         start = time.perf_counter()
