@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,8 @@ class PngOutput(Output):
         self.every = spec.options["every"]
         self.compress = spec.options["compress"]
         self._written: list[Path] = []
+        self._done = threading.Condition()  # a picture's file is whole (its repeats link to it)
+        self._whole: set[int] = set()       # slots whose picture was written (not links)
         if self.directory.exists() and not self.directory.is_dir():
             raise OutputError(f"{spec.url}: {self.directory} exists and is not a directory")
         try:
@@ -63,13 +66,21 @@ class PngOutput(Output):
         tmp = partial_path(path)
         image.save(tmp, format="PNG", compress_level=self.compress)
         os.replace(tmp, path)
-        self._written.append(path)
+        with self._done:
+            self._written.append(path)
+            self._whole.add(index)
+            self._done.notify_all()
 
     def _repeat(self, frame, info, source) -> None:
         if info.slot % self.every:
             return
         src, path = frame_path(self.directory, source.slot), frame_path(self.directory, info.slot)
-        if source.slot % self.every or not src.exists():  # not written (every=N), or still being written
+        if source.slot % self.every:  # not written (every=N): this slot is a picture of its own
+            self._encode(frame, info.slot)
+            return
+        with self._done:  # the other encoder may still be writing the picture (it took it off the queue first)
+            self._done.wait_for(lambda: source.slot in self._whole or self._error is not None, timeout=10)
+        if not src.exists():
             self._encode(frame, info.slot)
             return
         tmp = partial_path(path)
@@ -79,7 +90,8 @@ class PngOutput(Output):
         except OSError:
             shutil.copyfile(src, tmp)
         os.replace(tmp, path)
-        self._written.append(path)
+        with self._done:
+            self._written.append(path)
 
     def _finish(self):
         return sorted(self._written)

@@ -188,11 +188,15 @@ def cmd_perform(args) -> int:
               f"{d['reconnects']} reconnects")
     kept = {k["path"]: k for k in show.outputs_kept}
     for o in summary["outputs"]:
+        pngs = [f for f in o.get("files", []) if f in kept and f.endswith(".png")]
+        if pngs:  # a failed image sequence: its whole frames, in one line
+            print(f"kept {len(pngs)} PNG frames in {os.path.dirname(pngs[0])}/, up to a write error")
         for f in o.get("files", []):
             if f in kept:
-                span = kept[f]["to_s"]
-                print(f"kept {f}: " + (f"0.0–{span:.1f} s" if span is not None else "the frames before") +
-                      ", up to a write error")
+                if not f.endswith(".png"):
+                    span = kept[f]["to_s"]
+                    print(f"kept {f}: " + (f"0.0–{span:.1f} s" if span is not None else "what it holds") +
+                          ", up to a write error")
             else:
                 print(f"wrote {f}")
         if o.get("repeated"):  # the slots the show (or the encoder) could not make hold the picture before

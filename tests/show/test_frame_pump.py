@@ -3,8 +3,7 @@ synchronous read, each in its own slot, and the take's frames stamped with their
 
 from __future__ import annotations
 
-import time
-from pathlib import Path
+import json
 
 import numpy as np
 import pytest
@@ -88,3 +87,72 @@ def test_take_frames_carry_their_slots_timecode_and_the_take_its_end(tmp_path):
     st = read_show_take(str(take))
     assert st.frames and all(f["tc"] == f"01:00:00:{f['frame']:02d}" for f in st.frames)
     assert st.end == {"slots": 10, "timecode": "01:00:00:09"}
+
+
+def test_a_takes_timeline_has_every_slot_of_the_show_it_dropped_slots_of(tmp_path):
+    """Catches: `render TAKE` giving only the frames the show drew (files shorter than the show), slots
+    it dropped re-mapped at another time than their deadline (the re-mapped timeline out of order with
+    the samples), --recorded-weights not holding the last frame over a dropped slot, or old takes (no
+    timecodes, no end) no longer rendering."""
+    import time as _time
+
+    from runtime.rig import load_rig
+    from runtime.show.takes import read_show_take, recorded_weights, show_slots, take_timeline
+    from tests.show.rig_dirs import make_rig
+
+    mapping = '[devices]\nglove = "sim://glove?seed=3&rate=240"\n[[motion]]\nname = "m0"\ninput = "glove.thumb"\n'
+    rig = load_rig(str(make_rig(tmp_path / "ball", mapping=mapping)))
+    from runtime.show.cli import load_show_mapping
+
+    m = load_show_mapping(rig, None, {})
+    take = tmp_path / "t.mcap"
+    show = Show(rig.mesh, rig.library, m, inputs=m.devices, outputs=[], fps=20, record=str(take), live_line=False,
+                timecode="00:00:10:00")
+    n = [0]
+
+    def stall(snap, w, t):  # slots 3 and 11 take three periods: two slots after each are dropped
+        if n[0] in (3, 9):
+            _time.sleep(3.0 / 20)
+        n[0] += 1
+
+    show.layers.append(stall)
+    show.start()
+    stats = show.run(1.5)
+    show.close()
+    assert stats.dropped >= 4 and stats.slots == 30
+    st = read_show_take(str(take))
+    made = [f["frame"] for f in st.frames]
+    slots, times, source = show_slots(st)
+    assert slots == list(range(30)) and times == sorted(times)
+    assert [made[i] for i in source] == [max(k for k in made if k <= s) for s in slots]
+    t0 = st.frame_ns[0] - round(st.frames[0]["t"] * 1e9)
+    for s, t in zip(slots, times):
+        if s not in made:  # a dropped slot is mapped at its deadline
+            assert t == t0 + s * 10**9 // 20
+
+    rec = take_timeline(rig, str(take), recorded=True)
+    w = recorded_weights(st, rig.library.names)
+    assert len(rec.weights) == 30 and rec.timecode.text == "00:00:10:00"
+    np.testing.assert_array_equal(rec.weights, w[source])
+    remapped = take_timeline(rig, str(take))
+    assert len(remapped.weights) == 30
+    at_made = [slots.index(k) for k in made]
+    np.testing.assert_allclose(remapped.weights[at_made], w, atol=1e-9)
+
+    # a take from before slots had timecodes and an end: its frames, at their slots
+    from devices.recording import Recorder
+    from runtime.show.takes import (SHOW_SCHEMA, SHOW_SCHEMA_NAME, SHOW_TOPIC, WEIGHTS_SCHEMA, WEIGHTS_SCHEMA_NAME,
+                                    WEIGHTS_TOPIC)
+
+    old = tmp_path / "old.mcap"
+    r = Recorder(str(old))
+    r.add_topic(WEIGHTS_TOPIC, WEIGHTS_SCHEMA_NAME, WEIGHTS_SCHEMA)
+    r.add_topic(SHOW_TOPIC, SHOW_SCHEMA_NAME, SHOW_SCHEMA)
+    base = _time.monotonic_ns()
+    r.write_message(SHOW_TOPIC, base, json.dumps({"fps": 20, "motions": rig.library.names}).encode())
+    for k in (0, 1, 4):
+        msg = {"frame": k, "t": k / 20 + 0.001, "weights": {"m0": 0.1 * k}}
+        r.write_message(WEIGHTS_TOPIC, base + k * 50_000_000 + 1_000_000, json.dumps(msg).encode())
+    r.close()
+    tl = take_timeline(rig, str(old), recorded=True)
+    assert tl.timecode is None and list(tl.weights[:, 0].round(6)) == [0.0, 0.1, 0.1, 0.1, 0.4]

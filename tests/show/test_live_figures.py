@@ -140,7 +140,8 @@ def test_a_mute_reads_muted_in_the_state_and_lost_in_the_take(tmp_path):
     ball = load_rig(rig)
     w = recorded_weights(st, ball.library.names)
     assert np.ptp(w[:, 0]) > 0.1                               # the mute moved the motion
-    np.testing.assert_array_equal(take_timeline(ball, str(take)).weights, w)
+    drawn = [f["frame"] - st.frames[0]["frame"] for f in st.frames]  # a render has every slot: the drawn ones
+    np.testing.assert_array_equal(take_timeline(ball, str(take)).weights[drawn], w)
 
 
 def test_the_terminal_monitor_reads_tab_and_f1_and_shows_latency(tmp_path):

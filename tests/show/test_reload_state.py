@@ -136,8 +136,11 @@ def test_a_comment_only_save_keeps_latched_expressions_overrides_takeovers_and_f
     np.testing.assert_allclose(live, expected, atol=1e-9, rtol=0)
 
     again = take_timeline(rig, str(take)).weights                   # the take replays the same, reload and all
-    assert len(again) == len(live)
-    np.testing.assert_allclose(again, live, atol=1e-9, rtol=0)
+    from runtime.show.takes import read_show_take
+
+    slots = [f["frame"] for f in read_show_take(str(take)).frames]  # a render has every slot: the drawn ones
+    assert len(again) == slots[-1] - slots[0] + 1 and len(slots) == len(live)
+    np.testing.assert_allclose(again[[k - slots[0] for k in slots]], live, atol=1e-9, rtol=0)
 
 
 def test_an_edited_entry_restarts_only_its_own_filter_by_name():

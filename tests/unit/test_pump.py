@@ -126,3 +126,12 @@ def test_the_wall_clock_gives_slot_zero_its_timecode():
     pump = FramePump(LiveClock(Fraction(25), end=1, clock=clock, sleep=clock.sleep, wall=lambda: wall))
     list(pump.slots())
     assert pump.tc0.text == "14:30:15:12"  # half a second at 25 frames/s is frame 12
+
+
+def test_a_failed_output_leads_the_status_line():
+    """Catches: an output failure that the performer's one-line status does not show first."""
+    from runtime.show.stats import LiveLine, ShowStats
+
+    line = LiveLine(enabled=True).render(ShowStats(), [], [], np.zeros(0), 1.0, record="rec show.mcap",
+                                         alert="OUTPUT FAILED keyfill://k.mov (No space left on device)")
+    assert line.startswith("OUTPUT FAILED keyfill://k.mov (No space left on device) | ")
