@@ -179,7 +179,7 @@ class FramePump:
         self.on_failure, self.on_picture = on_failure, on_picture
         self.dropped = 0     # slots the clock dropped
         self.drawn = 0       # slots delivered
-        self.end = 0         # one past the last slot of the show (after slots() ended)
+        self.end = 0         # one past the last slot of the show (so far)
         self.last: FrameInfo | None = None  # the latest slot handed to the outputs
         self._next = 0       # the next slot to hand to the outputs
         self._picture: np.ndarray | None = None
@@ -196,24 +196,24 @@ class FramePump:
         """The slots to draw, in order; starts the clock. A caller may stop early (break)."""
         self.start()
         k = 0
-        try:
-            while True:
-                if self.clock.live:
-                    self.collect()  # the picture drawn last goes out before the wait
-                slot = self.clock.next(k)
-                if slot is None:
-                    break
-                if slot.missed:
-                    self.dropped += slot.missed
-                    if not self._pending:
-                        self._repeat_until(slot.index)
-                if self.clock.end is not None and slot.index >= self.clock.end:
-                    k = slot.index
-                    break
-                k = slot.index + 1
-                yield slot
-        finally:
-            self.end = max(k, self._next)
+        while True:
+            if self.clock.live:
+                self.collect()  # the picture drawn last goes out before the wait
+            slot = self.clock.next(k)
+            if slot is None:
+                break
+            if slot.missed:
+                self.dropped += slot.missed
+                if not self._pending:
+                    self._repeat_until(slot.index)
+            if self.clock.end is not None and slot.index >= self.clock.end:
+                k = slot.index
+                break
+            # the show has run to this slot; it counts once drawn (a caller that stops here has not)
+            self.end = max(self.end, slot.index)
+            yield slot
+            k = self.end = slot.index + 1
+        self.end = max(self.end, k, self._next)
 
     def info(self, k: int, repeated: bool = False) -> FrameInfo:
         """Slot k's `FrameInfo` (its timecode: slot 0's plus k frames)."""

@@ -135,3 +135,19 @@ def test_a_failed_output_leads_the_status_line():
     line = LiveLine(enabled=True).render(ShowStats(), [], [], np.zeros(0), 1.0, record="rec show.mcap",
                                          alert="OUTPUT FAILED keyfill://k.mov (No space left on device)")
     assert line.startswith("OUTPUT FAILED keyfill://k.mov (No space left on device) | ")
+
+
+def test_a_show_stopped_at_a_slot_ends_before_it_with_the_slots_it_dropped():
+    """Catches: a stopped show (Ctrl-C, stop(), the window closed) counting the slot it never drew, so
+    its files and the take's end run a frame past the show."""
+    out = Recorder()
+    clock = Clock()
+    pump = FramePump(LiveClock(RATE, clock=clock, sleep=clock.sleep, wall=lambda: 0), [out])
+    for slot in pump.slots():
+        if slot.index == 5:  # stopped as slot 5 came: 4 was dropped while slot 3 ran long
+            break
+        clock.work(2.5 if slot.index == 3 else 0.2)
+        pump.deliver_picture(slot, picture(slot.index))
+    pump.finish()
+    assert pump.end == 5 and [(g[0], g[1]) for g in out.got] == [(0, False), (1, False), (2, False), (3, False),
+                                                                  (4, True)]
