@@ -209,6 +209,7 @@ class StreamWriter:
         self._last_packet: tuple | None = None  # (bytes, pts) of the last picture's packet (intra codecs)
         self._dups: dict[int, list[int]] = {}   # picture pts -> repeat pts waiting for its packet
         self.written = 0                  # frames muxed (pictures and repeats)
+        self.encoded = 0                  # frames sent to the encoder (a repeated packet is not)
 
     # -- writing ----------------------------------------------------------------
     def begin(self, timecode: str | None = None) -> None:
@@ -239,6 +240,7 @@ class StreamWriter:
         self.begin()
         frame.pts = pts
         self._last_frame, self._last_pts = frame, pts
+        self.encoded += 1
         self._mux(self._stream.encode(frame))
 
     def repeat(self, pts: int) -> None:
@@ -247,6 +249,7 @@ class StreamWriter:
             raise RuntimeError("repeat before the first picture")
         if not self._intra:
             self._last_frame.pts = pts
+            self.encoded += 1
             self._mux(self._stream.encode(self._last_frame))
             return
         if self._last_packet is not None and self._last_packet[1] == self._last_pts:

@@ -70,6 +70,7 @@ def test_prores_repeats_are_the_pictures_own_packets(tmp_path):
         packets = [bytes(p) for p in c.demux(c.streams.video[0]) if p.size]
     assert len(packets) == 6
     assert packets[1] == packets[2] == packets[0] and packets[4] == packets[5] == packets[3] != packets[0]
+    assert (out._writers[0].encoded, out._writers[0].written) == (2, 6)  # two pictures encoded, six frames
 
 
 def test_vfr_stamps_each_picture_with_its_slots_time(tmp_path):
