@@ -145,9 +145,7 @@ class Show:
         self.outputs_kept: list[dict] = []    # {"url", "files", "error"} of failed outputs, what they kept
         self.weight_outputs: list = []
         self.window = None
-        self.preview = None            # the preview:// spec (the program in a window, monitor over it)
-        self._preview_tex = None
-        self._preview_hidden = False
+        self.preview = None            # the preview:// window (`runtime.show.preview`): program + monitor
         self.gl = None
         self.renderer = None
         self.blender: Blender | None = None
@@ -180,11 +178,14 @@ class Show:
             if windows:
                 from ..render import WindowContext
 
-                if windows[0].kind == "preview":
-                    self.preview = windows[0]
-                title = windows[0].options["title"] if self.preview else self.title
+                preview = windows[0].kind == "preview"
+                title = windows[0].options["title"] if preview else self.title
                 self.window = WindowContext(self.size, title=title, vsync=False)
                 self.gl = self.window
+                if preview:
+                    from .preview import Preview
+
+                    self.preview = Preview(windows[0], self.window)
             elif files:
                 from ..render import HeadlessContext
 
@@ -199,7 +200,7 @@ class Show:
 
                 self.terminal_monitor = TerminalMonitor()
                 self.live.enabled = False
-            if self.window is not None and (self.monitor or (self.preview and self.preview.options["monitor"])):
+            if self.window is not None and (self.monitor or (self.preview and self.preview.monitor)):
                 from .monitor import WindowMonitor
 
                 self.window_monitor = WindowMonitor(ctx)
@@ -670,7 +671,7 @@ class Show:
     def _poll_window(self) -> bool:
         w = self.window
         if self.preview is not None:
-            return self._poll_preview(w)
+            return self.preview.poll(self._window_keys)
         if not w.poll():
             return False
         if tuple(w.size) != self.renderer.size and min(w.size) > 0:  # resized: frame outputs keep their size
@@ -682,56 +683,17 @@ class Show:
         self.renderer.camera.zoom(zoom)
         return True
 
-    def _poll_preview(self, w) -> bool:
-        """The preview never ends the show and never moves the program's camera: closing it (Esc, the
-        window's button) hides it, the show and its outputs go on (Ctrl-C or --duration end them)."""
-        if self._preview_hidden:
-            return True
-        if not w.poll():
-            w.glfw.set_window_should_close(w.window, False)
-            w.glfw.hide_window(w.window)
-            self._preview_hidden = True
-            log.warning("preview closed; the show goes on (Ctrl-C ends it)")
-            return True
-        self._window_keys(w)
-        w.take_input()  # drag and wheel are the preview's, not the program's
-        return True
-
     def _present(self, fbo) -> None:
         """Show the frame in the window, with the monitor panel over it (the window only, never an output)."""
         w = self.window
         if self.preview is not None:
-            self._present_preview(fbo)
+            self.preview.present(fbo, self.renderer.size, self.window_monitor, self)
             return
         if self.window_monitor is None:
             w.present(fbo)
             return
         w.ctx.copy_framebuffer(w.ctx.screen, fbo)
         self.window_monitor.draw(self, tuple(w.size))
-        w.glfw.swap_buffers(w.window)
-
-    def _present_preview(self, fbo) -> None:
-        """The program picture scaled into the preview window (letterboxed), the monitor over it; the
-        program's framebuffer is only read, so the outputs stay clean."""
-        if self._preview_hidden:
-            return
-        from .monitor import draw_texture
-
-        w = self.window
-        ctx = w.ctx
-        size = tuple(self.renderer.size)
-        if self._preview_tex is None or self._preview_tex.size != size:
-            if self._preview_tex is not None:
-                self._preview_tex.release()
-            self._preview_tex = ctx.texture(size, 4)
-        ctx.copy_framebuffer(self._preview_tex, fbo)
-        ctx.screen.use()
-        sw, sh = w.size
-        ctx.viewport = (0, 0, sw, sh)
-        ctx.screen.clear(0.0, 0.0, 0.0, 1.0)
-        draw_texture(ctx, self._preview_tex, (sw, sh))
-        if self.window_monitor is not None:
-            self.window_monitor.draw(self, (sw, sh))
         w.glfw.swap_buffers(w.window)
 
     def _window_keys(self, w) -> None:
@@ -811,12 +773,8 @@ class Show:
         if self.window_monitor is not None:
             self.window_monitor.release()
             self.window_monitor = None
-        if self._preview_tex is not None:
-            from .monitor import release_blit
-
-            self._preview_tex.release()
-            self._preview_tex = None
-            release_blit(self.gl.ctx)
+        if self.preview is not None:
+            self.preview.release()
         if self.terminal_monitor is not None:
             self.terminal_monitor.close()  # the terminal's mode back as it was
         if self.renderer is not None:

@@ -184,33 +184,6 @@ class WindowMonitor:
                 obj.release()
 
 
-_BLIT: dict = {}  # id(ctx) -> (program, vao): the preview's textured quad, one per context
-
-
-def draw_texture(ctx, texture, screen_size) -> None:
-    """`texture` (a framebuffer's copy: first row at the bottom) scaled into the screen, letterboxed."""
-    from ..shaders import load_shader
-
-    if id(ctx) not in _BLIT:
-        program = ctx.program(vertex_shader=load_shader("overlay.vert"), fragment_shader=load_shader("overlay.frag"))
-        _BLIT[id(ctx)] = (program, ctx.vertex_array(program, []))
-    program, vao = _BLIT[id(ctx)]
-    sw, sh = screen_size
-    tw, th = texture.size
-    scale = min(sw / tw, sh / th)
-    hw, hh = tw * scale / sw, th * scale / sh  # half extents in clip space
-    texture.filter = (ctx.LINEAR, ctx.LINEAR)
-    texture.use(0)
-    program["u_panel"] = 0
-    program["u_rect"] = (-hw, hh, hw, -hh)  # y flipped: the shader reads an image whose first row is its top
-    vao.render(ctx.TRIANGLES, vertices=6)
-
-
-def release_blit(ctx) -> None:
-    for obj in _BLIT.pop(id(ctx), ()):
-        obj.release()
-
-
 F1_SEQUENCES = (b"\x1bOP", b"\x1b[11~", b"\x1b[[A")  # xterm and most emulators, vt220/rxvt, the Linux console
 
 

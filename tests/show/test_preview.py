@@ -48,7 +48,7 @@ glfw.swap_buffers = grab
 stats = show.run(3.0)
 show.close()
 print(json.dumps({"slots": stats.slots, "frames": stats.frames, "swaps": seen["swaps"],
-                  "hidden": show._preview_hidden, "warnings": stats.warnings}))
+                  "hidden": show.preview.hidden, "warnings": stats.warnings}))
 """
 
 
