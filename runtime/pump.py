@@ -35,7 +35,6 @@ once (`on_failure`); the others and the window go on.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 from dataclasses import dataclass
 from fractions import Fraction
@@ -184,7 +183,6 @@ class FramePump:
         self._next = 0       # the next slot to hand to the outputs
         self._picture: np.ndarray | None = None
         self._pending = 0    # frames submitted to the reader, not yet handed
-        self._lock = threading.Lock()
 
     # -- the loop ---------------------------------------------------------------
     def start(self) -> None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 from fractions import Fraction
 
 import numpy as np
-import pytest
 
 from runtime.outputs import Output, parse_output_url
 from runtime.pump import FramePump, LiveClock, OfflineClock
