@@ -34,7 +34,7 @@ to their own list of extra IPs (a receiver setting; nothing a sender can do).
 The binding is ``ndi-python`` (``pip install 'mimesys[ndi]'``, Python >= 3.11),
 which bundles the NDI runtime ``libndi.so`` (NDI SDK licence: see the README).
 A library that cannot load is one line at start; the output then sends nothing
-(``failure`` says why) and the show goes on with its other outputs.
+(``unavailable`` says why) and the show goes on with its other outputs.
 """
 
 from __future__ import annotations
@@ -66,11 +66,8 @@ class NdiUnavailable(Exception):
 
 
 def ndi_timecode(index: int, fps: Fraction) -> int:
-    """Frame `index`'s NDI timecode in 100 ns units: index / fps from frame 0 at 00:00:00:00, rounded.
-
-    Interim: the frame pump will hand every output the frame's SMPTE timecode (wall clock at its
-    slot, or ``--timecode``); :meth:`NdiOutput.frame_timecode` is the one place that then changes.
-    """
+    """Frame `index`'s NDI timecode in 100 ns units: index / fps after 00:00:00:00, rounded (the output
+    passes the slot's SMPTE timecode as a frame count, `FrameInfo.tc_frames`)."""
     num = 2 * index * NDI_TICKS * fps.denominator + fps.numerator
     return num // (2 * fps.numerator)
 
@@ -164,7 +161,7 @@ class NdiOutput(Output):
         self.name = spec.name
         self.send_alpha = bool(opts["alpha"])
         self.groups = opts["groups"]
-        self.failure: str | None = None  # why nothing is sent (the library did not load)
+        self.unavailable: str | None = None  # why nothing is sent (the library did not load); not a failure: exit 0
         self._ndi: ModuleType | None = None
         self._sender = None
         self.sent = 0  # frames handed to the SDK (worker thread)
@@ -173,7 +170,7 @@ class NdiOutput(Output):
         try:
             self._ndi = load_binding(opts["ip"])
         except NdiUnavailable as exc:
-            self.failure = str(exc)
+            self.unavailable = str(exc)
             log.error("output %s cannot start: %s; the show goes on without it", spec.url, exc)
             return
         self._open_sender()
@@ -205,15 +202,18 @@ class NdiOutput(Output):
             return None
         return self._ndi.send_get_source_name(self._sender).ndi_name
 
-    def write(self, frame: np.ndarray) -> bool:
-        if self.failure is not None:
-            self._check(frame)
+    def write(self, frame: np.ndarray | None, info=None) -> bool:
+        if self.unavailable is not None:
+            if info is None or not info.repeated:
+                self._check(frame)
             return False  # nothing to send to: not a drop of a live sender
-        return super().write(frame)
+        return super().write(frame, info)
 
-    def frame_timecode(self, index: int) -> int:
-        """The NDI timecode of frame `index` (100 ns units). Switch here to the pump's per-frame SMPTE timecode."""
-        return ndi_timecode(index, self.fps)
+    @staticmethod
+    def frame_timecode(info) -> int:
+        """The NDI timecode of a slot (100 ns units): its SMPTE timecode (the pump's `FrameInfo`: the
+        wall clock at the show's first slot or ``--timecode``), as a time of day."""
+        return ndi_timecode(info.tc_frames, info.rate)
 
     def pixels(self, frame: np.ndarray) -> np.ndarray:
         """What goes to the SDK for `frame`: its straight RGBA as is, or without a key its colour over black."""
@@ -221,16 +221,20 @@ class NdiOutput(Output):
             return premultiplied_rgba(frame)  # colour over black; the X byte is ignored
         return frame
 
-    def _encode(self, frame: np.ndarray, index: int) -> None:
+    def _write(self, frame: np.ndarray, info, source) -> None:
+        """Each new picture of the show, sent at once; a repeated slot (the show dropped it) is not sent:
+        a live receiver shows the last frame until the next, and resending would only add delay."""
+        if info.repeated:
+            return
         # The asynchronous send returns at once and the SDK reads the pixels (and the frame's
         # metadata string) until the next send returns; so two structs are used in turn, each
         # holding its pixels, and a struct is refilled only after the send that followed it.
-        turn = self.sent & 1  # by sends, not by index: dropped frames must not make a struct come twice
+        turn = self.sent & 1  # by sends, not by slot: dropped slots must not make a struct come twice
         vf = self._structs[turn]
         pixels = np.ascontiguousarray(self.pixels(frame))
         vf.data = pixels
-        vf.timecode = self.frame_timecode(index)
-        vf.metadata = f'<mimesys frame="{index}"/>'
+        vf.timecode = self.frame_timecode(info)
+        vf.metadata = f'<mimesys frame="{info.slot}"/>'
         self._held[turn] = pixels
         self._ndi.send_send_video_async_v2(self._sender, vf)
         self.sent += 1

@@ -54,6 +54,12 @@ def monitor_rows(show, device_index: int = 0, ranges: Ranges | None = None) -> l
     record = show.record_status()
     if record is not None:
         rows.append(("take", None, record))
+    alert = show.output_status() if hasattr(show, "output_status") else None
+    if alert:
+        rows.append(("outputs", None, alert))
+    pump = getattr(show, "pump", None)
+    if pump is not None and pump.last is not None:
+        rows.append(("timecode", None, f"{pump.last.timecode} (slot {pump.last.slot})"))
     muted = getattr(show, "muted", frozenset())
     for d in show.devices:
         c = d.counters

@@ -168,6 +168,29 @@ def test_frames_reach_the_sdk_byte_for_byte_with_timecode_rate_and_index(fake):
     assert out.sent == 5 and (out.frames, out.dropped) == (5, 0)
 
 
+def test_each_slot_goes_out_with_its_timecode_and_a_repeated_slot_is_not_sent(fake):
+    """Catches: NDI timecodes counted from 00:00:00:00 instead of the show's (the pump's `FrameInfo`:
+    the wall clock at slot 0 or --timecode), and slots the show dropped resent as frames (a live
+    receiver holds the last frame; resending only adds delay)."""
+    from runtime.outputs import FrameInfo
+    from runtime.timecode import Timecode
+
+    rate = Fraction(25)
+    start = Timecode.parse("10:00:00:00", rate)
+    out = open_output("ndi://frog?queue=8", width=8, height=6, fps=25, alpha=True)
+    pics = frames(3)
+    assert out.write(pics[0], FrameInfo.at(0, rate, start))
+    assert out.write(pics[1], FrameInfo.at(1, rate, start))
+    assert out.write(None, FrameInfo.at(2, rate, start, repeated=True))
+    assert out.write(pics[2], FrameInfo.at(5, rate, start))  # slots 3 and 4 dropped: repeats, not sent
+    out.close()
+    assert [g["metadata"] for g in fake.sent] == ['<mimesys frame="0"/>', '<mimesys frame="1"/>',
+                                                  '<mimesys frame="5"/>']
+    ten_hours = 10 * 3600 * 10_000_000
+    assert [g["timecode"] for g in fake.sent] == [ten_hours, ten_hours + 400_000, ten_hours + 5 * 400_000]
+    assert np.array_equal(fake.sent[2]["data"], pics[2])
+
+
 def test_fill_only_composites_a_transparent_frame_over_black_and_sends_no_key(fake):
     keyed = frames(2, seed=3)
     out = open_output("ndi://fill?alpha=0", width=8, height=6, fps=25, alpha=True)  # a keyfill:// beside it
@@ -209,7 +232,7 @@ def test_frames_after_a_drop_do_not_overwrite_one_the_sdk_still_reads(fake):
     out.write(pics[1])                 # queued
     assert not out.write(pics[2])      # dropped: index 2 never sent
     fake.gate.set()
-    assert wait_until(lambda: out._queue.empty() and out.sent == 2)
+    assert wait_until(lambda: out.sent == 2)
     assert out.write(pics[3])          # index 3 follows index 1: same parity
     assert wait_until(lambda: out.sent == 3)
     assert out.write(pics[4])
@@ -245,7 +268,7 @@ def test_a_library_that_cannot_load_is_one_line_and_an_output_that_sends_nothing
     assert [r.getMessage() for r in caplog.records] == [
         "output ndi://frog cannot start: the NDI library did not load: libndi.so.6: cannot open shared object "
         "file; the show goes on without it"]
-    assert out.failure.startswith("the NDI library did not load") and (out.frames, out.dropped, out.sent) == (0, 0, 0)
+    assert out.unavailable.startswith("the NDI library did not load") and (out.frames, out.dropped, out.sent) == (0, 0, 0) and out.failure is None
     with pytest.raises(ValueError, match="frame has shape"):
         out.write(np.zeros((2, 2, 4), np.uint8))  # still checks what it is given
 
@@ -342,12 +365,8 @@ def test_every_on_air_command_of_the_readme_and_the_docs_parses():
     commands = on_air_commands()
     assert len(commands) >= 15 and any("ndi://frog" in c for c in commands)
     parser = build_parser()
-    has_timecode = "--timecode" in parser._subparsers._group_actions[0].choices["perform"].format_help()
     for command in commands:
         argv = shlex.split(command)[1:]
-        if not has_timecode and "--timecode" in argv:  # until the frame pump's --timecode lands
-            k = argv.index("--timecode")
-            argv = argv[:k] + argv[k + 2:]
         try:
             args = parser.parse_args(argv)
         except SystemExit:
