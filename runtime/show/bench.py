@@ -72,7 +72,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
                 blend=blend, live_line=False, supersample=supersample)
     ndi_rx = None
     sent: dict[int, int] = {}
-    seen: dict[int, tuple] = {}  # id -> (frame index, start, weights, output, arrival stamp)
+    seen: dict[int, tuple] = {}  # id -> (frame number, slot, start, weights, output, arrival stamp)
     starts: list[int] = []
 
     def on_frame(f) -> None:
@@ -81,7 +81,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         if e is not None:
             pid = int(e.value)
             if pid not in seen:
-                seen[pid] = (len(starts) - 1, f.start_ns, f.weights_ns, f.output_ns, e.host_ns)
+                seen[pid] = (len(starts) - 1, f.index, f.start_ns, f.weights_ns, f.output_ns, e.host_ns)
 
     show.on_frame.append(on_frame)
     stop = threading.Event()
@@ -123,11 +123,11 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
             ndi_rx.close()
     to_weights, to_output, to_ndi, late = [], [], [], 0
     arrivals = ndi_rx.arrivals if ndi_rx is not None else {}
-    for pid, (j, start, w_ns, out_ns, arrival) in seen.items():
+    for pid, (j, slot, start, w_ns, out_ns, arrival) in seen.items():
         to_weights.append((w_ns - sent[pid]) / 1e6)
         to_output.append((out_ns - sent[pid]) / 1e6)
-        if j in arrivals:  # frame j is the j-th frame handed to the outputs: the NDI output's index j
-            to_ndi.append((arrivals[j] - sent[pid]) / 1e6)
+        if slot in arrivals:  # the NDI output tags each frame with its slot (<mimesys frame="K"/>)
+            to_ndi.append((arrivals[slot] - sent[pid]) / 1e6)
         if j > 0 and starts[j - 1] >= arrival:
             late += 1
     if ndi_rx is not None:
