@@ -16,7 +16,8 @@ the run (same seed, line and target) resumes it instead of repeating it
 continues it; ``"resumed"`` says how many stored individuals the run met again.
 ``--export`` without ``--save`` needs saved motions in the session, checked before the
 run. A result is never worse than the rest pose: when no individual beats error_rel 1,
-the result is the rest pose (``"rest": true``, ``"best": null``, nothing saved).
+the result is the rest pose (``"rest": true``, ``"best": null``, nothing saved, and with
+``--export`` no library unless the session holds saved motions already; the JSON prints).
 Without ``--auto`` the studio opens (``evolution.studio``; ``--script EVENTS.jsonl
 --screenshot-dir DIR`` plays input).
 
@@ -180,6 +181,10 @@ def _evolve(args) -> int:
                                  "add --save NAME to save this run's best")
         if session is not None:
             session.bind({"distances": space.method})
+            # every individual records the line and material versions it is made on (session.py, Versions)
+            session.use_versions([session.line_version(ln.to_json()) for ln in space.lines], session.material_version(
+                {"material": params.to_json(), "genes": space.bounds.to_json() if space.bounds.evolvable else None,
+                 "distances": space.method}))
             # one run = one user, seed, line and target; budget and goal only say where it stops (session.py)
             key = {"user": args.user if not classic else "simulated", "seed": args.seed, "line": line_name,
                    "target": hashlib.sha256(np.ascontiguousarray(target, "<f8").tobytes()).hexdigest()[:16]}
@@ -225,8 +230,11 @@ def _evolve(args) -> int:
                     session.save(args.save, best)
                 out["saved"] = args.save
         if session is not None and args.export:
-            session.export(args.export, exporter)
-            out["export"] = args.export
+            if session.saved():
+                session.export(args.export, exporter)
+                out["export"] = args.export
+            else:  # nothing beat the rest pose and nothing was saved before: the result still prints
+                print(f"--export {args.export}: nothing saved in the session, no library written", file=sys.stderr)
     finally:
         if session is not None:
             session.close()

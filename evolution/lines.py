@@ -42,7 +42,7 @@ from runtime.mesh import Mesh
 
 from .errors import EvolutionError
 
-__all__ = ["ActiveLine", "trace_line", "line_from_rig", "edge_graph"]
+__all__ = ["ActiveLine", "trace_line", "line_from_rig", "edge_graph", "stored_line"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,6 +173,50 @@ def _mirror_main(mesh: Mesh, verts: np.ndarray, symmetry: dict, plain: np.ndarra
     return main[0], rolled
 
 
+def _check_edges(mesh: Mesh, verts: np.ndarray, closed: bool, where: str) -> None:
+    graph = edge_graph(mesh)
+    for i in range(len(verts) - 1 + int(closed)):
+        a, b = int(verts[i]), int(verts[(i + 1) % len(verts)])
+        if graph[a, b] == 0:  # cannot happen for traced paths; guards hand-made and stored lines
+            raise EvolutionError(f"{where}: vertices {a} and {b} are consecutive but share no edge")
+
+
+def _place(mesh: Mesh, verts: np.ndarray, closed: bool) -> tuple[np.ndarray, float, np.ndarray]:
+    """(arc (n,), length, main (k,)) of a vertex chain: arc lengths along it and the plain rule's main points."""
+    v = mesh.vertices.astype(np.float64)
+    seg = np.linalg.norm(np.diff(v[verts], axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    length = float(arc[-1] + (np.sqrt(np.sum((v[verts[0]] - v[verts[-1]]) ** 2)) if closed else 0.0))  # not BLAS
+    targets = length * (np.array([0.0, 0.25, 0.5, 0.75]) if closed else np.array([0.0, 0.5, 1.0]))
+    return arc, length, np.array([int(np.argmin(np.abs(arc - t))) for t in targets], dtype=np.int64)
+
+
+def stored_line(mesh: Mesh, definition: dict) -> ActiveLine:
+    """The Active Line of a stored definition (``ActiveLine.to_json()``: a session's line version),
+    without tracing again: the same vertices, closure and main points, so the same motions, whatever
+    the rig's rig.toml says now. EvolutionError when it does not fit `mesh`."""
+    try:
+        name = str(definition["name"])
+        verts = np.asarray(definition["vertices"], np.int64).reshape(-1)
+        closed = bool(definition["closed"])
+        main_ids = [int(x) for x in definition["main"]]
+        anchors = tuple(int(a) for a in definition.get("anchors", ()))
+    except (KeyError, TypeError, ValueError):
+        raise EvolutionError(f"a stored line definition is malformed: {str(definition)[:80]!r}") from None
+    where = f"stored line '{name}' on {mesh.name}"
+    if verts.size < (4 if closed else 3) or verts.min() < 0 or verts.max() >= mesh.n_vertices:
+        raise EvolutionError(f"{where}: its {verts.size} vertices do not fit this mesh ({mesh.n_vertices} vertices)")
+    if len(set(verts.tolist())) != verts.size:
+        raise EvolutionError(f"{where}: a vertex repeats")
+    _check_edges(mesh, verts, closed, where)
+    position = {int(v): i for i, v in enumerate(verts.tolist())}
+    if len(main_ids) != (4 if closed else 3) or any(m not in position for m in main_ids):
+        raise EvolutionError(f"{where}: its main points {main_ids} are not {4 if closed else 3} of its vertices")
+    arc, length, _ = _place(mesh, verts, closed)
+    main = np.array([position[m] for m in main_ids], np.int64)
+    return ActiveLine(name, verts, closed, arc, length, main, anchors)
+
+
 def trace_line(mesh: Mesh, name: str, anchors: list[int] | tuple[int, ...], closed: bool = False,
                symmetry: dict | None = None) -> ActiveLine:
     """The Active Line through `anchors` in order; EvolutionError naming the line and the failing anchor.
@@ -221,24 +265,12 @@ def trace_line(mesh: Mesh, name: str, anchors: list[int] | tuple[int, ...], clos
             f"{where}: traces only {len(verts)} vertices from anchors {anchors}; a{' closed' if closed else 'n open'} "
             f"Active Line needs at least {minimum} (one more anchor or anchors further apart)"
         )
-    v = mesh.vertices.astype(np.float64)
-    for i in range(len(verts) - 1 + int(closed)):
-        a, b = int(verts[i]), int(verts[(i + 1) % len(verts)])
-        if graph[a, b] == 0:  # cannot happen for traced paths; guards hand-made lines
-            raise EvolutionError(f"{where}: vertices {a} and {b} are consecutive but share no edge")
-
-    def place(verts):
-        seg = np.linalg.norm(np.diff(v[verts], axis=0), axis=1)
-        arc = np.concatenate([[0.0], np.cumsum(seg)])
-        length = float(arc[-1] + (np.sqrt(np.sum((v[verts[0]] - v[verts[-1]]) ** 2)) if closed else 0.0))  # not BLAS
-        targets = length * (np.array([0.0, 0.25, 0.5, 0.75]) if closed else np.array([0.0, 0.5, 1.0]))
-        return arc, length, np.array([int(np.argmin(np.abs(arc - t))) for t in targets], dtype=np.int64)
-
-    arc, length, main = place(verts)
+    _check_edges(mesh, verts, closed, where)
+    arc, length, main = _place(mesh, verts, closed)
     mirror = _mirror_main(mesh, verts, symmetry, main) if closed and symmetry else None
     if mirror is not None:  # a closed line across the mirror plane: main points in mirror pairs
         verts = np.roll(verts, -mirror[0])
-        arc, length, _ = place(verts)
+        arc, length, _ = _place(mesh, verts, closed)
         main = mirror[1]
     if not closed:
         main[0], main[-1] = 0, len(verts) - 1

@@ -8,7 +8,16 @@ Tables (all JSON columns hold plain JSON text):
   (the shape prior, qualities, radii, mating weights: provenance, not genome)
 - ``actions(id, kind, params, population, descendants, created, undone)``
   one row per user action; ``population`` and ``descendants`` are the state *after* it
-- ``ratings(individual, rating, action)`` and ``saved(name, individual, action)``
+- ``ratings(individual, rating, action)`` and ``saved(name, individual, action, removed)``: a save,
+  or (``removed`` = 1) the end of a name (a deleted motion; a rename is one of each in one action)
+- ``lines(id, name, definition, key, created)`` every version of an Active Line the session has
+  used: ``definition`` is ``ActiveLine.to_json()`` (name, anchors, traced vertices, closed, main
+  points), ``key`` a hash of what shapes a motion (name, vertices, closed, main points)
+- ``materials(id, definition, key, created)`` every material the session has used:
+  ``{"material": MaterialParams, "genes": GeneBounds or null, "distances": method}``
+- each individual names the versions it was made on: ``individuals.lines`` (JSON ids, one per
+  line of its genome, in the genome's order) and ``individuals.material`` (NULL in sessions
+  recorded before schema 2, until a rig assigns them: `unversioned`, `set_versions`)
 - ``runs(key, params, individuals, result, created, updated)`` one row per batch run
   (``mimesys evolve --auto``): ``key`` is what makes two runs the same run (the user, its
   seed, the line, a hash of the target's positions), ``params`` the rest of what it was
@@ -17,7 +26,15 @@ Tables (all JSON columns hold plain JSON text):
 
 Every action is one transaction, committed before the call returns (``synchronous =
 FULL``): a process killed at any moment loses at most the action it was in, and
-reopening the directory restores exactly the last committed state. Undo marks the last
+reopening the directory restores exactly the last committed state.
+
+**Versions (schema 2).** A motion is its genome *on* its lines and material: redefining a line
+in the rig (other anchors, another trace, other main points) or changing the rig's material must
+not change what an individual already made shows or exports. So every individual records the
+versions it was made on, and a redefinition is a new version beside the old one. A session of
+schema 1 is migrated when opened: the new columns and tables are added (nothing is rewritten)
+and its individuals stay unversioned until a caller that knows the rig assigns them versions
+(the studio does so with the rig's definitions and the session's recorded ``material``). Undo marks the last
 live action undone; the individuals it created stay in the table (nothing is ever
 deleted), they just leave the population/descendants again, and ratings and saves
 made by undone actions stop counting.
@@ -45,6 +62,7 @@ different seed or target is another run, stored beside the first.
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import re
 import sqlite3
@@ -59,7 +77,7 @@ __all__ = ["Session", "Individual", "NewIndividual", "RunRecorder", "SESSION_FIL
 
 SESSION_FILE = "session.sqlite"
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")  # the same rule as runtime.motion's motion names
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -79,7 +97,15 @@ CREATE TABLE IF NOT EXISTS saved (
 CREATE TABLE IF NOT EXISTS runs (
     key TEXT PRIMARY KEY, params TEXT NOT NULL, individuals TEXT NOT NULL, result TEXT,
     created REAL NOT NULL, updated REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS lines (
+    id INTEGER PRIMARY KEY, name TEXT NOT NULL, definition TEXT NOT NULL, key TEXT NOT NULL UNIQUE,
+    created REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS materials (
+    id INTEGER PRIMARY KEY, definition TEXT NOT NULL, key TEXT NOT NULL UNIQUE, created REAL NOT NULL);
 """
+# schema 2's columns of the schema-1 tables, added by ALTER TABLE to a session made before
+_COLUMNS_2 = (("individuals", "lines", "TEXT"), ("individuals", "material", "INTEGER"),
+              ("saved", "removed", "INTEGER NOT NULL DEFAULT 0"))
 _RECOVER = "it is left untouched: use another --session directory, or restore the file from a backup"
 
 
@@ -91,6 +117,8 @@ class NewIndividual:
     operator: str
     params: dict
     parents: tuple[int, ...] = ()
+    lines: tuple[int, ...] = ()  # line versions (`Session.line_version`), one per line of the genome
+    material: int | None = None  # material version (`Session.material_version`)
 
 
 @dataclass(frozen=True)
@@ -101,6 +129,8 @@ class Individual:
     operator: str
     params: dict
     created: float
+    lines: tuple[int, ...] | None = None  # None: recorded before versions (schema 1), not assigned yet
+    material: int | None = None
 
 
 class Session:
@@ -112,6 +142,7 @@ class Session:
         self.path = self.directory / SESSION_FILE
         self._clock = clock
         self._db = None
+        self._versions: tuple[tuple[int, ...], int | None] = ((), None)  # use_versions()
         self._check_file()
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
@@ -134,6 +165,12 @@ class Session:
         if version > SCHEMA_VERSION:
             self.close()
             raise EvolutionError(f"{self.path}: session schema {stored['version']} is newer than this Mimesys")
+        try:
+            self._migrate(version)
+        except sqlite3.DatabaseError as exc:
+            self.close()
+            raise EvolutionError(f"{self.path}: the session could not be brought to schema {SCHEMA_VERSION} "
+                                 f"({exc}); {_RECOVER}") from None
         if meta:
             try:
                 self.bind(meta)
@@ -154,6 +191,19 @@ class Session:
             with self._transaction():
                 for key, value in {"version": SCHEMA_VERSION, **meta}.items():
                     self._db.execute("INSERT OR IGNORE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
+
+    def _migrate(self, version: int) -> None:
+        """Bring a session of schema 1 (or a new file) to this schema: add the columns it lacks, in one
+        transaction (the tables are made by _SCHEMA; rows are never rewritten)."""
+        have = {t: {r[1] for r in self._db.execute(f"PRAGMA table_info({t})")} for t in ("individuals", "saved")}
+        todo = [(t, c, d) for t, c, d in _COLUMNS_2 if c not in have[t]]
+        if not todo and version == SCHEMA_VERSION:
+            return
+        with self._transaction():
+            for table, column, decl in todo:
+                self._db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {decl}")
+            if version:  # a session made before: say which schema it has now (a new one gets it in bind)
+                self._db.execute("INSERT OR REPLACE INTO meta VALUES ('version', ?)", (json.dumps(SCHEMA_VERSION),))
 
     # ------------------------------------------------------------------ plumbing
     def _check_file(self) -> None:
@@ -216,6 +266,26 @@ class Session:
         )
         return int(cur.lastrowid)
 
+    def _insert(self, ind: NewIndividual, now: float, action: int) -> int:
+        lines, material = (tuple(ind.lines), ind.material) if ind.lines else self._versions
+        if ind.lines and ind.material is None:
+            material = self._versions[1]
+        self._check_versions(lines, material)
+        cur = self._db.execute(
+            "INSERT INTO individuals (genome, parents, operator, params, created, action, lines, material) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            (ind.genome.dumps(), json.dumps(list(ind.parents)), ind.operator, json.dumps(ind.params), now, action,
+             json.dumps([int(x) for x in lines]) if lines else None, material))
+        return int(cur.lastrowid)
+
+    def _check_versions(self, lines, material) -> None:
+        for ident in lines:
+            if self._db.execute("SELECT 1 FROM lines WHERE id = ?", (int(ident),)).fetchone() is None:
+                raise EvolutionError(f"{self.path}: no line version {ident} in this session")
+        if material is not None and \
+                self._db.execute("SELECT 1 FROM materials WHERE id = ?", (int(material),)).fetchone() is None:
+            raise EvolutionError(f"{self.path}: no material version {material} in this session")
+
     def _check_ids(self, ids) -> list[int]:
         ids = [int(i) for i in ids]
         if ids:
@@ -239,13 +309,15 @@ class Session:
 
     def individual(self, ident: int) -> Individual:
         row = self._db.execute(
-            "SELECT id, genome, parents, operator, params, created FROM individuals WHERE id = ?", (int(ident),)
-        ).fetchone()
+            "SELECT id, genome, parents, operator, params, created, lines, material FROM individuals WHERE id = ?",
+            (int(ident),)).fetchone()
         if row is None:
             raise EvolutionError(f"{self.path}: no individual {ident} in this session")
+        lines = None if row[6] is None else tuple(_json(row[6], f"individual {row[0]}'s lines", list))
         return Individual(row[0], _load_genome(row[1], f"individual {row[0]}'s genome"),
                           tuple(_json(row[2], f"individual {row[0]}'s parents", list)), row[3],
-                          _json(row[4], f"individual {row[0]}'s params", dict), row[5])
+                          _json(row[4], f"individual {row[0]}'s params", dict), row[5], lines,
+                          None if row[7] is None else int(row[7]))
 
     def count(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM individuals").fetchone()[0])
@@ -259,12 +331,19 @@ class Session:
         return {int(i): float(v) for i, v in rows}
 
     def saved(self) -> dict[str, int]:
-        """name → individual for live saves (a later save of a name replaces the earlier)."""
+        """name → individual for live saves (a later save of a name replaces the earlier; a removal —
+        `unsave`, the old name of a `rename` — ends it)."""
         rows = self._db.execute(
-            "SELECT s.name, s.individual FROM saved s JOIN actions a ON a.id = s.action "
-            "WHERE a.undone = 0 ORDER BY s.action"
+            "SELECT s.name, s.individual, s.removed FROM saved s JOIN actions a ON a.id = s.action "
+            "WHERE a.undone = 0 ORDER BY s.action, s.rowid"
         )
-        return {name: int(i) for name, i in rows}
+        out: dict[str, int] = {}
+        for name, i, removed in rows:
+            if removed:
+                out.pop(name, None)
+            else:
+                out[name] = int(i)
+        return out
 
     def history(self) -> list[tuple[int, str, bool]]:
         return [(int(i), k, bool(u)) for i, k, u in self._db.execute("SELECT id, kind, undone FROM actions ORDER BY id")]
@@ -285,11 +364,7 @@ class Session:
             ids = []
             now = self._clock()
             for ind in individuals:
-                cur = self._db.execute(
-                    "INSERT INTO individuals (genome, parents, operator, params, created, action) VALUES (?, ?, ?, ?, ?, ?)",
-                    (ind.genome.dumps(), json.dumps(list(ind.parents)), ind.operator, json.dumps(ind.params), now, action),
-                )
-                ids.append(int(cur.lastrowid))
+                ids.append(self._insert(ind, now, action))
             self._db.execute("UPDATE actions SET descendants = ? WHERE id = ?", (json.dumps(ids), action))
             if _run is not None:  # a batch run's individuals, in the same transaction (RunRecorder)
                 row = self._db.execute("SELECT individuals FROM runs WHERE key = ?", (_run,)).fetchone()
@@ -333,7 +408,38 @@ class Session:
             live = self._live()
             pop, desc = ([], []) if live is None else (live[1], live[2])
             action = self._action("save", {"name": name, "individual": int(ident)}, pop, desc)
-            self._db.execute("INSERT INTO saved VALUES (?, ?, ?)", (name, int(ident), action))
+            self._db.execute("INSERT INTO saved (name, individual, action) VALUES (?, ?, ?)", (name, int(ident), action))
+        return action
+
+    def unsave(self, name: str) -> int:
+        """One action: the kept motion `name` is no longer kept (undo brings it back)."""
+        with self._transaction():
+            ident = self.saved().get(name)
+            if ident is None:
+                raise EvolutionError(f"session: no kept motion named {name!r}")
+            live = self._live()
+            pop, desc = ([], []) if live is None else (live[1], live[2])
+            action = self._action("unsave", {"name": name, "individual": ident}, pop, desc)
+            self._db.execute("INSERT INTO saved (name, individual, action, removed) VALUES (?, ?, ?, 1)",
+                             (name, ident, action))
+        return action
+
+    def rename(self, old: str, new: str) -> int:
+        """One action: the kept motion `old` is kept as `new` (a name that is not kept yet)."""
+        if not new or not _NAME_RE.match(new):
+            raise EvolutionError(f"session: motion name {new!r}: use letters, digits, '_', '-' or '.'")
+        with self._transaction():
+            saved = self.saved()
+            if old not in saved:
+                raise EvolutionError(f"session: no kept motion named {old!r}")
+            if new in saved:
+                raise EvolutionError(f"session: a motion is already kept as {new!r}: delete or rename it first")
+            live = self._live()
+            pop, desc = ([], []) if live is None else (live[1], live[2])
+            action = self._action("rename", {"name": old, "to": new, "individual": saved[old]}, pop, desc)
+            self._db.execute("INSERT INTO saved (name, individual, action, removed) VALUES (?, ?, ?, 1)",
+                             (old, saved[old], action))
+            self._db.execute("INSERT INTO saved (name, individual, action) VALUES (?, ?, ?)", (new, saved[old], action))
         return action
 
     def undo(self) -> bool:
@@ -397,12 +503,7 @@ class Session:
             live = self._live()
             population, descendants = ([], []) if live is None else (live[1], live[2])
             action = self._action(kind, params or {}, population, descendants)
-            cur = self._db.execute(
-                "INSERT INTO individuals (genome, parents, operator, params, created, action) VALUES (?, ?, ?, ?, ?, ?)",
-                (new.genome.dumps(), json.dumps(list(new.parents)), new.operator, json.dumps(new.params),
-                 self._clock(), action),
-            )
-            ident = int(cur.lastrowid)
+            ident = self._insert(new, self._clock(), action)
             pop = [ident if i == old else i for i in population]
             desc = [ident if i == old else i for i in descendants]
             if int(old) not in population and int(old) not in descendants:
@@ -413,6 +514,68 @@ class Session:
                  action),
             )
         return ident
+
+    # ------------------------------------------------------------------ versions (schema 2)
+    def line_version(self, definition: dict) -> int:
+        """The id of line `definition` (``ActiveLine.to_json()``), stored on its first use. Two definitions
+        that trace the same line (name, vertices, closed, main points) are one version."""
+        key = _digest({k: definition.get(k) for k in ("name", "vertices", "closed", "main")})
+        return self._version("lines", key, definition, str(definition.get("name", "")))
+
+    def material_version(self, definition: dict) -> int:
+        """The id of material `definition` (``{"material", "genes", "distances"}``), stored on first use."""
+        return self._version("materials", _digest(definition), definition)
+
+    def _version(self, table: str, key: str, definition: dict, name: str | None = None) -> int:
+        with self._transaction():
+            row = self._db.execute(f"SELECT id FROM {table} WHERE key = ?", (key,)).fetchone()
+            if row is not None:
+                return int(row[0])
+            text = json.dumps(definition, sort_keys=True)
+            if name is None:
+                cur = self._db.execute(f"INSERT INTO {table} (definition, key, created) VALUES (?, ?, ?)",
+                                       (text, key, self._clock()))
+            else:
+                cur = self._db.execute(f"INSERT INTO {table} (name, definition, key, created) VALUES (?, ?, ?, ?)",
+                                       (name, text, key, self._clock()))
+            return int(cur.lastrowid)
+
+    def line_definition(self, ident: int) -> dict:
+        row = self._db.execute("SELECT definition FROM lines WHERE id = ?", (int(ident),)).fetchone()
+        if row is None:
+            raise EvolutionError(f"{self.path}: no line version {ident} in this session")
+        return _json(row[0], f"line version {ident}", dict)
+
+    def material_definition(self, ident: int) -> dict:
+        row = self._db.execute("SELECT definition FROM materials WHERE id = ?", (int(ident),)).fetchone()
+        if row is None:
+            raise EvolutionError(f"{self.path}: no material version {ident} in this session")
+        return _json(row[0], f"material version {ident}", dict)
+
+    def line_versions(self, name: str | None = None) -> list[int]:
+        """The ids of the stored versions (of line `name`), oldest first."""
+        if name is None:
+            return [int(r[0]) for r in self._db.execute("SELECT id FROM lines ORDER BY id")]
+        return [int(r[0]) for r in self._db.execute("SELECT id FROM lines WHERE name = ? ORDER BY id", (name,))]
+
+    def use_versions(self, lines, material: int | None) -> None:
+        """The versions recorded for individuals added without their own (a batch run over one space)."""
+        lines = tuple(int(x) for x in lines)
+        self._check_versions(lines, material)
+        self._versions = (lines, None if material is None else int(material))
+
+    def unversioned(self) -> list[int]:
+        """Individuals recorded before versions (schema 1) that no version was assigned to yet."""
+        return [int(r[0]) for r in self._db.execute("SELECT id FROM individuals WHERE lines IS NULL ORDER BY id")]
+
+    def set_versions(self, ids, lines, material: int) -> None:
+        """Assign versions to unversioned individuals `ids` (a migration, not an action: undo keeps it)."""
+        ids = [int(i) for i in ids]
+        lines = [int(x) for x in lines]
+        with self._transaction():
+            self._check_versions(lines, material)
+            self._db.executemany("UPDATE individuals SET lines = ?, material = ? WHERE id = ? AND lines IS NULL",
+                                 [(json.dumps(lines), int(material), i) for i in ids])
 
     # ------------------------------------------------------------------ export
     def saved_motions(self, material) -> list:
@@ -492,6 +655,10 @@ def _same_rig(key: str, stored, value) -> bool:
 
 def _key(key: dict) -> str:
     return json.dumps(key, sort_keys=True, separators=(",", ":"))
+
+
+def _digest(value) -> str:
+    return hashlib.sha256(_key(value).encode()).hexdigest()[:32]
 
 
 class _Stored(Exception):

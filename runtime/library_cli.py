@@ -1,4 +1,4 @@
-"""``mimesys library import|info|check``: build, describe and verify library files.
+"""``mimesys library import|info|check|merge``: build, describe, verify and merge library files.
 
 ``import NEUTRAL.obj TARGET.obj... -o LIB.glb`` makes one linear motion per target
 file, named by the file's stem. A vertex is in a motion's support when some
@@ -11,6 +11,9 @@ the dropped error is at most √3·1e-7·d_max). ``--tolerance T`` sets it in me
 validated by the reader), cross-checks the structure, and runs the Khronos glTF
 validator when node and the npm package are available (``$MIMESYS_GLTF_VALIDATOR``
 naming a ``validate.mjs``, else the repository's ``tests/validator``).
+
+``merge A.glb B.glb... -o C.glb [--rename | --replace]`` puts several libraries of one base
+mesh into one (``runtime.library_merge``).
 """
 
 from __future__ import annotations
@@ -47,6 +50,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.add_argument("library", type=Path)
     check.add_argument("--no-validator", action="store_true", help="skip the Khronos glTF validator")
     check.set_defaults(func=cmd_check)
+
+    merge = sub.add_parser("merge", help="several libraries of one base mesh as one library")
+    merge.add_argument("libraries", type=Path, nargs="+", help="library files (.glb/.gltf), two or more")
+    merge.add_argument("-o", "--output", type=Path, required=True, help="the library file to write (.glb)")
+    clash = merge.add_mutually_exclusive_group()
+    clash.add_argument("--rename", action="store_true", help="a name already taken: keep both (the later as NAME_2)")
+    clash.add_argument("--replace", action="store_true", help="a name already taken: the later file's motion wins")
+    merge.set_defaults(func=cmd_merge)
 
 
 # ----------------------------------------------------------------------------- import
@@ -92,6 +103,24 @@ def import_obj_set(neutral: Path, targets: list[Path], tolerance: float | None):
         except LibraryError as exc:
             raise LibraryError(f"{path}: {exc}") from None
     return lib, mesh, tol
+
+
+# ----------------------------------------------------------------------------- merge
+
+
+def cmd_merge(args: argparse.Namespace) -> int:
+    from .library import write_library
+    from .library_merge import merge_libraries
+
+    library, mesh, extras, renamed = merge_libraries(args.libraries, rename=args.rename, replace=args.replace)
+    if not args.output.parent.exists():
+        raise FileNotFoundError(f"{args.output.parent}: output directory does not exist")
+    write_library(args.output, library, mesh, extras=extras)
+    counts = ", ".join(f"{p.name}" for p in args.libraries)
+    print(f"wrote {args.output}: {len(library)} motions from {counts}")
+    for (source, old), new in renamed.items():
+        print(f"  {source}: {old} -> {new}")
+    return 0
 
 
 # ----------------------------------------------------------------------------- info

@@ -156,3 +156,61 @@ def test_check_reports_validator_errors(tmp_path, obj_set):
     assert r.returncode == 2
     assert "ACCESSOR_MIN_MISMATCH" in r.stdout and "the Khronos glTF validator reports" in r.stderr
     assert mimesys("library", "check", out, "--no-validator").returncode == 0
+
+
+def _two_libraries(tmp_path, obj_set):
+    """a.glb (jaw_open, smile_L) and b.glb (blink, jaw_open: the same name, another motion), one neutral."""
+    neutral, targets, verts, _ = obj_set
+    a, b = tmp_path / "a.glb", tmp_path / "b.glb"
+    assert mimesys("library", "import", neutral, targets[0], targets[1], "-o", a).returncode == 0
+    other = tmp_path / "other"
+    other.mkdir()
+    v = verts.copy()
+    v[20] += (0.0, 0.0, 0.7)
+    jaw_b = write_obj(other / "jaw_open.obj", v)
+    assert mimesys("library", "import", neutral, targets[2], jaw_b, "-o", b).returncode == 0
+    return a, b
+
+
+def test_merge_keeps_every_motion_exactly_and_refuses_a_name_clash(tmp_path, obj_set):
+    """Bug caught: a merge that silently drops (or overwrites) one of two motions of the same name, or
+    changes a motion's samples on the way through."""
+    from runtime.library import read_library
+
+    a, b = _two_libraries(tmp_path, obj_set)
+    out = tmp_path / "c.glb"
+    r = mimesys("library", "merge", a, b, "-o", out)
+    assert r.returncode == 2 and "'jaw_open' (a.glb and b.glb)" in r.stderr and "--rename" in r.stderr, r.stderr
+    assert not out.exists()
+
+    assert mimesys("library", "merge", a, b, "-o", out, "--rename").returncode == 0
+    merged, la, lb = read_library(out), read_library(a), read_library(b)
+    assert merged.names == ["jaw_open", "smile_L", "blink", "jaw_open_2"]
+    for name, src, old in (("jaw_open", la, "jaw_open"), ("smile_L", la, "smile_L"), ("blink", lb, "blink"),
+                           ("jaw_open_2", lb, "jaw_open")):
+        np.testing.assert_array_equal(merged[name].indices, src[old].indices)
+        np.testing.assert_array_equal(merged[name].offsets, src[old].offsets)
+    assert merged["jaw_open_2"].meta["source"] == "b.glb"
+
+    assert mimesys("library", "merge", a, b, "-o", out, "--replace").returncode == 0
+    merged = read_library(out)
+    assert merged.names == ["jaw_open", "smile_L", "blink"]
+    np.testing.assert_array_equal(merged["jaw_open"].offsets, lb["jaw_open"].offsets)  # the later one won
+    r = mimesys("library", "check", out, "--no-validator")
+    assert r.returncode == 0 and "ok" in r.stdout
+
+
+def test_merge_refuses_libraries_of_another_mesh(tmp_path, obj_set):
+    """Bug caught: motions of one mesh merged onto another (they would move the wrong vertices)."""
+    neutral, targets, verts, _ = obj_set
+    a, _ = _two_libraries(tmp_path, obj_set)
+    (tmp_path / "moved").mkdir()
+    v = verts.copy()
+    v[:, 0] *= 1.5  # the same topology, another shape
+    other = write_obj(tmp_path / "moved" / "neutral.obj", v, None)
+    other.write_text(other.read_text() + neutral.read_text().split("\n", 36)[-1])  # the neutral's faces
+    c = tmp_path / "moved.glb"
+    assert mimesys("library", "import", other, targets[2], "-o", c).returncode == 0
+    r = mimesys("library", "merge", a, c, "-o", tmp_path / "x.glb")
+    assert r.returncode == 2 and "not on the base mesh of a.glb" in r.stderr and "fingerprints" in r.stderr, r.stderr
+    assert not (tmp_path / "x.glb").exists()

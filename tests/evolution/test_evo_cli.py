@@ -121,3 +121,26 @@ def test_evolve_auto_perceptual_over_two_lines_with_genes_reports_the_floor(head
     lib = read_library(tmp_path / "m.glb")
     assert list(lib.names) == ["m"]
     assert lib["m"].meta["lines"] == ["upper", "lower"]
+
+
+def test_auto_json_prints_when_nothing_beats_rest_and_records_the_versions(rig_dir, head_mesh, tmp_path, capsys):
+    """Bug caught: --auto --json --save --export printing no JSON (an export error instead) when no
+    individual beat the rest pose; a batch run's individuals recorded without their line and material."""
+    from evolution.session import Session
+
+    v = head_mesh.vertices.astype(np.float64).copy()
+    v[v[:, 2] < -0.5, 1] += 0.3  # the back of the head: no mouth motion reaches it
+    write_obj(tmp_path / "back.obj", v, head_mesh.faces)
+    argv = ["evolve", str(rig_dir), "--auto", "--user", "oracle", "--line", "mouth", "--target",
+            str(tmp_path / "back.obj"), "--budget", "3", "--no-floor", "--save", "x", "--export",
+            str(tmp_path / "x.glb"), "--session", str(tmp_path / "s"), "--json"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert out["rest"] is True and out["best"] is None and out["saved"] is None and out["export"] is None
+    assert "no library written" in captured.err and not (tmp_path / "x.glb").exists()
+    with Session(tmp_path / "s") as s:
+        assert s.count() == 3 and s.unversioned() == []
+        (line,) = s.individual(1).lines
+        assert s.line_definition(line)["anchors"] == load_rig(rig_dir).lines["mouth"].anchors
+        assert s.material_definition(s.individual(1).material)["genes"] is None

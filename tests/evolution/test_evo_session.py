@@ -128,3 +128,111 @@ def test_export_saved_motions_to_a_library(tmp_path, mouth_material, mouth_frame
     assert np.array_equal(got.indices, want.indices)
     assert np.allclose(got.offsets, want.offsets, atol=1e-6)
     del s_genome
+
+
+# ----------------------------------------------------------------------------- schema 2: versions, renames
+
+# The schema a session file had before versions (schema 1), as Mimesys wrote it: frozen history.
+SCHEMA_1 = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE actions (id INTEGER PRIMARY KEY, kind TEXT NOT NULL, params TEXT NOT NULL,
+    population TEXT NOT NULL, descendants TEXT NOT NULL, created REAL NOT NULL, undone INTEGER NOT NULL DEFAULT 0);
+CREATE TABLE individuals (id INTEGER PRIMARY KEY, genome TEXT NOT NULL, parents TEXT NOT NULL, operator TEXT NOT NULL,
+    params TEXT NOT NULL, created REAL NOT NULL, action INTEGER NOT NULL REFERENCES actions(id));
+CREATE TABLE ratings (individual INTEGER NOT NULL REFERENCES individuals(id), rating REAL NOT NULL,
+    action INTEGER NOT NULL REFERENCES actions(id));
+CREATE TABLE saved (name TEXT NOT NULL, individual INTEGER NOT NULL REFERENCES individuals(id),
+    action INTEGER NOT NULL REFERENCES actions(id));
+CREATE TABLE runs (key TEXT PRIMARY KEY, params TEXT NOT NULL, individuals TEXT NOT NULL, result TEXT,
+    created REAL NOT NULL, updated REAL NOT NULL);
+"""
+
+
+def write_schema_1(directory: Path, genomes, meta: dict, saved: dict[str, int] | None = None) -> Path:
+    """A session directory as schema 1 left it: one random action holding `genomes`, then saves."""
+    import json
+
+    directory.mkdir(parents=True, exist_ok=True)
+    db = sqlite3.connect(directory / SESSION_FILE)
+    db.executescript(SCHEMA_1)
+    for k, v in {"version": 1, **meta}.items():
+        db.execute("INSERT INTO meta VALUES (?, ?)", (k, json.dumps(v)))
+    ids = list(range(1, len(genomes) + 1))
+    db.execute("INSERT INTO actions (kind, params, population, descendants, created) VALUES ('random', '{}', '[]', ?, 1.0)",
+               (json.dumps(ids),))
+    for g in genomes:
+        db.execute("INSERT INTO individuals (genome, parents, operator, params, created, action) "
+                   "VALUES (?, '[]', 'random', '{}', 1.0, 1)", (g.dumps(),))
+    for n, (name, ident) in enumerate((saved or {}).items(), 2):
+        db.execute("INSERT INTO actions (kind, params, population, descendants, created) VALUES ('save', '{}', '[]', ?, 2.0)",
+                   (json.dumps(ids),))
+        db.execute("INSERT INTO saved VALUES (?, ?, ?)", (name, ident, n))
+    db.commit()
+    db.close()
+    return directory
+
+
+def test_a_schema_1_session_is_migrated_in_place_and_loses_nothing(tmp_path, mouth_frame, rng):
+    """Bug caught: a session recorded before versions that no longer opens (a missing column), or whose
+    individuals, saves or history change when it is brought to schema 2."""
+    genomes = [random_genome(mouth_frame, rng)[0] for _ in range(3)]
+    d = write_schema_1(tmp_path / "old", genomes, {"material": {"elasticity": 0.3, "mu": 2.0, "inner": 0.5,
+                                                                 "samples": 4}}, {"smile": 2})
+    with Session(d) as s:
+        assert s.meta()["version"] == 2
+        assert [s.individual(i).genome for i in (1, 2, 3)] == genomes
+        assert s.descendants == [1, 2, 3] and s.saved() == {"smile": 2}
+        assert s.unversioned() == [1, 2, 3] and s.individual(1).lines is None
+        line = s.line_version({"name": "mouth", "vertices": [1, 2, 3], "closed": False, "main": [1, 2, 3],
+                               "anchors": [1, 3]})
+        mat = s.material_version({"material": {"elasticity": 0.3}, "genes": None, "distances": "heat"})
+        s.set_versions([1, 2], [line], mat)
+        assert s.unversioned() == [3] and s.individual(2).lines == (line,) and s.individual(2).material == mat
+        history = s.history()
+    with Session(d) as s:  # a second open changes nothing more
+        assert s.unversioned() == [3] and s.history() == history
+    cols = {r[1] for r in sqlite3.connect(d / SESSION_FILE).execute("PRAGMA table_info(individuals)")}
+    assert {"lines", "material"} <= cols
+
+
+def test_versions_are_stored_once_and_every_individual_names_its_own(tmp_path, mouth_frame, rng):
+    """Bug caught: a redefined line overwriting the definition old individuals were made on, or one
+    definition stored twice (two versions that are the same line)."""
+    a = {"name": "mouth", "vertices": [4, 5, 6], "closed": False, "main": [4, 5, 6], "anchors": [4, 6]}
+    b = dict(a, vertices=[4, 7, 6], main=[4, 7, 6])
+    with Session(tmp_path / "s") as s:
+        va = s.line_version(a)
+        assert s.line_version(dict(a, anchors=[4, 5, 6])) == va  # the same trace: the same version
+        vb = s.line_version(b)
+        m = s.material_version({"material": {"elasticity": 0.3}, "genes": None, "distances": "heat"})
+        assert vb != va and s.line_versions("mouth") == [va, vb]
+        (i,) = s.add([NewIndividual(random_genome(mouth_frame, rng)[0], "random", {}, (), (va,), m)])
+        s.use_versions((vb,), m)
+        (j,) = s.add(_new(mouth_frame, rng))
+        assert s.individual(i).lines == (va,) and s.individual(j).lines == (vb,)
+        assert s.line_definition(va) == a and s.line_definition(vb) == b
+        with pytest.raises(EvolutionError, match="no line version 99"):
+            s.add([NewIndividual(random_genome(mouth_frame, rng)[0], "random", {}, (), (99,), m)])
+        assert s.count() == 2
+
+
+def test_rename_and_delete_kept_motions_are_actions_that_undo(tmp_path, mouth_frame, rng):
+    """Bug caught: a deleted motion that still exports, a rename that keeps the old name too, or either
+    one that undo cannot take back."""
+    with Session(tmp_path / "s") as s:
+        ids = s.add(_new(mouth_frame, rng, 2))
+        s.save("blink", ids[0])
+        s.save("smile", ids[1])
+        s.rename("blink", "blink_l")
+        assert s.saved() == {"blink_l": ids[0], "smile": ids[1]}
+        with pytest.raises(EvolutionError, match="already kept as 'smile'"):
+            s.rename("blink_l", "smile")
+        with pytest.raises(EvolutionError, match="no kept motion named 'nope'"):
+            s.unsave("nope")
+        s.unsave("smile")
+        assert s.saved() == {"blink_l": ids[0]}
+        s.save("smile", ids[0])  # a deleted name can be kept again
+        assert s.saved() == {"blink_l": ids[0], "smile": ids[0]}
+        assert s.undo_step() and s.undo_step() and s.saved() == {"blink_l": ids[0], "smile": ids[1]}
+        assert s.undo_step() and s.saved() == {"blink": ids[0], "smile": ids[1]}
+        assert [k for _, k, _ in s.history()][-3:] == ["rename", "unsave", "save"]
