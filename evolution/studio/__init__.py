@@ -11,14 +11,19 @@ saved into rig.toml, and a scripted mode for tests and demos.
 Modules:
 
 - ``model``    the studio's state and operations over a ``Session`` (no GL, no window)
+- ``spaces``   each individual's motion space: the line and material versions it was made on
+- ``mirror``   a motion's twin through the rig's symmetry
+- ``export``   the kept motions as a library file
 - ``normals``  positions and recomputed normals of a line's motions, in batches
-- ``pick``     projection, rays, picking, drag geometry, face culling
+- ``pick``     projection, rays, picking, drag and pan geometry, face culling, pieces
 - ``views``    thumbnails' flipbooks and the large 3D view (runtime ``Renderer``)
-- ``app``      the window: Dear ImGui through imgui-bundle, moderngl for the 3D; its parts
-  ``panels`` (controls, grid, lineage, line editor) and ``viewport`` (the 3D view)
+- ``app``      the window: Dear ImGui through imgui-bundle, moderngl for the 3D; its one state
+  object ``state``, and the windows as functions of it: ``panels`` (controls, grid),
+  ``lineedit`` (the line editor), ``keptpanel`` (kept motions, lineage), ``viewport`` (the 3D view)
 - ``sink``     scripted input into ImGui's event queue
 - ``script``   scripted input (``--script EVENTS.jsonl``)
-- ``rigedit``  rig.toml edits through tomlkit (new lines, rigs for a bare mesh)
+- ``rigedit``  rig.toml edits through tomlkit (new, edited and deleted lines, rigs for a bare mesh);
+  ``mapedit`` the mapping's ``[[expression]]``s
 - ``bench``    ``mimesys bench studio``
 """
 
@@ -54,10 +59,34 @@ def default_session_dir(rig) -> Path:
     return cache_dir() / "sessions" / f"{rig.name}-studio-{rig.mesh.topology_hash[:10]}"
 
 
+def export_main(args) -> int:
+    """``mimesys evolve RIG --session DIR --export OUT.glb``: a session's kept motions, no window.
+
+    Each through the line and material versions it was made on, so it writes the same bytes as
+    the studio's Export, whatever rig.toml says now."""
+    from ..errors import EvolutionError
+    from ..session import SESSION_FILE, Session
+    from .model import Studio, session_meta
+
+    rig = open_rig(args.rig)
+    if not (Path(args.session) / SESSION_FILE).is_file():
+        raise EvolutionError(f"{args.session}: no session there (no {SESSION_FILE})")
+    with Session(args.session, meta=session_meta(rig)) as session:
+        studio = Studio(rig, session, distance_method=args.distances)
+        for problem in studio.problems:
+            print(f"mimesys evolve: {problem}", file=sys.stderr)
+        path = studio.export(args.export)
+        print(f"exported {len(session.saved())} motion(s) to {path}")
+    return 0
+
+
 def studio_main(args) -> int:
-    """``mimesys evolve RIG [--session DIR] [--line L] [--script EVENTS.jsonl --screenshot-dir DIR]``."""
+    """``mimesys evolve RIG [--session DIR] [--line L[,L2...]] [--script EVENTS.jsonl --screenshot-dir DIR]``;
+    with ``--session DIR --export OUT.glb`` and no script, the export alone (`export_main`)."""
     from ..errors import EvolutionError
 
+    if args.session and args.export and not args.script:
+        return export_main(args)
     script = None
     if args.script:
         from .script import load_script
@@ -72,18 +101,17 @@ def studio_main(args) -> int:
     if not display_available():
         raise EvolutionError("the studio needs a display (DISPLAY is not set): run it on a desktop, or under "
                              "xvfb-run for scripts; the batch mode needs none: mimesys evolve RIG --auto ...")
-    from ..material import MaterialParams
     from ..session import Session
     from .app import StudioApp
     from .model import Studio, session_meta
 
     rig = open_rig(args.rig)
     session_dir = Path(args.session) if args.session else default_session_dir(rig)
-    session = Session(session_dir, meta=session_meta(rig, MaterialParams.of(rig.material)))
+    session = Session(session_dir, meta=session_meta(rig))
     try:
         studio = Studio(rig, session, seed=args.seed, distance_method=args.distances)
         if args.line:
-            studio.set_line(args.line)
+            studio.set_lines([n.strip() for n in args.line.split(",") if n.strip()])
         shots = args.screenshot_dir or (str(Path(args.script).parent) if args.script else None)
         app = StudioApp(studio, script=script, screenshot_dir=shots, export_path=args.export)
         code = app.run()

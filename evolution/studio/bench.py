@@ -20,6 +20,10 @@ rendered, then ``--ui-seconds`` of thumbnails and the 3D view playing) and repor
 frame intervals of that last part; ``ui_frame_ms_filling`` are the frames while the
 flipbooks were still being rendered; ``bare_imgui_frame_ms`` is an empty imgui-bundle
 window of the same size on the same display — what the UI toolkit alone costs here.
+
+Any rig: a rig (or a bare mesh) whose rig.toml has no line that traces is measured on a
+line across the front of its largest piece, traced in a temporary copy of the rig (the
+rig's own files are not touched); the result has the same keys on every rig (`KEYS`).
 """
 
 from __future__ import annotations
@@ -35,7 +39,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["register_bench", "bench_studio"]
+__all__ = ["register_bench", "bench_studio", "KEYS"]
+
+KEYS = ("rig", "vertices", "faces", "line", "support", "cells", "thumbnail_px", "thumbnail_aa", "renderer",
+        "generations", "generation_ms", "target_generation_ms", "generation_cpu_ms", "generation_breakdown_ms_p50",
+        "material_ms", "blender_generation_ms", "flipbook_fill_ms", "flipbook_frames", "faces_drawn_mean",
+        "pieces", "bench_line", "ui_frame_ms", "ui_fps_p50", "ui_frame_ms_filling", "bare_imgui_frame_ms",
+        "window_px", "target_ui_fps", "ui_skipped", "load_avg_1min", "cpus")
 
 
 def register_bench(bench_subparsers) -> None:
@@ -65,32 +75,83 @@ def _main(args) -> int:
     return 0
 
 
-def _generations(rig_spec: str, line: str | None, n: int) -> dict:
+def _front_line(rig) -> list[int]:
+    """Three anchors across the front (+z) of the rig's largest piece, left to right."""
+    from .pick import pieces
+
+    mesh = rig.mesh
+    v = mesh.vertices.astype(np.float64)
+    ids = np.flatnonzero(pieces(mesh) == 0)
+    lo, hi = v[ids].min(0), v[ids].max(0)
+    c, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    out = []
+    for fx in (-0.3, 0.0, 0.3):
+        p = np.array([c[0] + fx * half[0], c[1], hi[2]])
+        out.append(int(ids[np.argmin(np.linalg.norm(v[ids] - p, axis=1))]))
+    return out
+
+
+def bench_rig(rig_spec: str, line: str | None, tmp: Path) -> tuple[str, str, bool]:
+    """(rig to measure, line, whether the line was made for the bench): the rig itself with its line
+    (or its first line that traces); a rig without one: a copy in `tmp` with a line across its front."""
+    from ..errors import EvolutionError
+    from ..lines import line_from_rig
+    from . import open_rig
+    from .rigedit import save_line
+
+    rig = open_rig(rig_spec)
+    names = [line] if line else list(rig.lines)
+    for name in names:
+        try:
+            line_from_rig(rig, name)
+            return rig_spec, name, False
+        except EvolutionError:
+            if line:
+                raise
+    copy = tmp / "rig"
+    copy.mkdir()
+    (copy / "rig.toml").write_text(f'name = "{rig.name}"\nmesh = "{rig.mesh_path.name}"\n', encoding="utf-8")
+    shutil.copy2(rig.mesh_path, copy / rig.mesh_path.name)
+    from runtime.rig import load_rig
+
+    made = load_rig(copy)
+    save_line(made, "bench_line", _front_line(made), False)
+    return str(copy), "bench_line", True
+
+
+def _generations(rig_spec: str, line: str, n: int) -> dict:
     from runtime.blend import Blender
     from runtime.motion import Library
     from runtime.render import HeadlessContext, Renderer
 
-    from ..material import MaterialParams, single_threaded_blas
+    from ..material import single_threaded_blas
     from ..session import Session
     from . import open_rig
     from .model import Studio, session_meta
+    from .pick import pieces
     from .views import Thumbnails
 
     rig = open_rig(rig_spec)
     tmp = tempfile.mkdtemp(prefix="mimesys-bench-studio-")
-    session = Session(tmp, meta=session_meta(rig, MaterialParams.of(rig.material)))
+    session = Session(tmp, meta=session_meta(rig))
     try:
         studio = Studio(rig, session)
-        if line:
-            studio.set_line(line)
+        studio.set_line(line)
         work = studio.work()
+
+        def entries():
+            grid = studio.grid()
+            return [(i, m, studio.shapes_of(m), work.lines) for i, m in zip(grid, studio.motions(grid))]
+
+        def material_alone(genomes):
+            return studio.spaces.motions(work, genomes, ["m"] * len(genomes), [None] * len(genomes))
+
         hc = HeadlessContext((64, 64))
         ctx = hc.ctx
         thumbs = Thumbnails(ctx, rig.mesh)
-        # warm-up: compiled kernels, the line's camera and culler, the GL pipeline
+        # warm-up: compiled kernels, the grid's camera and culler, the GL pipeline
         studio.random()
-        grid = studio.grid()
-        thumbs.set_grid([(i, m, work) for i, m in zip(grid, studio.motions(grid))])
+        thumbs.set_grid(entries())
         thumbs.prime()
         ctx.finish()
         total, parts, material, genomes_of = [], {"operator_ms": [], "commit_ms": [], "material_ms": [],
@@ -108,8 +169,7 @@ def _generations(rig_spec: str, line: str | None, n: int) -> dict:
             t0 = time.perf_counter()
             ids = getattr(studio, op)()
             t1 = time.perf_counter()
-            grid = studio.grid()
-            thumbs.set_grid([(i, m, work) for i, m in zip(grid, studio.motions(grid))])
+            thumbs.set_grid(entries())
             thumbs.prime()
             ctx.finish()
             t2 = time.perf_counter()
@@ -122,7 +182,7 @@ def _generations(rig_spec: str, line: str | None, n: int) -> dict:
             genomes_of.append(genomes)
             with single_threaded_blas():
                 t3 = time.perf_counter()
-                work.material.motions(genomes)
+                material_alone(genomes)
                 material.append(1e3 * (time.perf_counter() - t3))
             if g < 3:  # the rest of the flipbooks, as the UI renders them after the generation
                 t4 = time.perf_counter()
@@ -133,11 +193,11 @@ def _generations(rig_spec: str, line: str | None, n: int) -> dict:
         # the alternative: the runtime's Blender per descendant, whole mesh drawn
         blender_ms = []
         vbo_r = Renderer(ctx, rig.mesh, thumbs.vbo, size=thumbs.size)
-        cam = thumbs.camera(work)
+        cam = thumbs.cam
         for genomes in genomes_of[:3]:
             t0 = time.perf_counter()
             with single_threaded_blas():
-                motions = work.material.motions(genomes)
+                motions = material_alone(genomes)
             for m in motions:
                 b = Blender(rig.mesh, Library(rig.mesh.n_vertices, [m]), backend="cpu")
                 b.update(np.ones(1))
@@ -147,7 +207,7 @@ def _generations(rig_spec: str, line: str | None, n: int) -> dict:
             blender_ms.append(1e3 * (time.perf_counter() - t0))
         info = {
             "rig": rig.name, "vertices": rig.mesh.n_vertices, "faces": rig.mesh.n_faces, "line": studio.line,
-            "support": work.material.n_support, "cells": studio.cells, "thumbnail_px": list(thumbs.size),
+            "support": work.space.n_support, "cells": studio.cells, "thumbnail_px": list(thumbs.size),
             "thumbnail_aa": thumbs.renderer.aa, "renderer": ctx.info.get("GL_RENDERER"),
             "generations": n, "generation_ms": _stats(total), "target_generation_ms": 100,
             "generation_cpu_ms": _stats(cpu),
@@ -155,6 +215,7 @@ def _generations(rig_spec: str, line: str | None, n: int) -> dict:
             "material_ms": _stats(material), "blender_generation_ms": _stats(blender_ms),
             "flipbook_fill_ms": _stats(fills), "flipbook_frames": thumbs.frames,
             "faces_drawn_mean": round(float(np.mean(thumbs.faces_drawn)), 3),
+            "pieces": int(pieces(rig.mesh).max()) + 1,
         }
         vbo_r.release()
         thumbs.release()
@@ -211,7 +272,7 @@ print(" ".join(f"{1e3 * d:.3f}" for d in np.diff(t[10:])))
 """
 
 
-def _ui(rig_spec: str, line: str | None, seconds: float) -> dict:
+def _ui(rig_spec: str, line: str, seconds: float) -> dict:
     with _Display() as display:
         if display is None:
             return {"ui_frame_ms": None, "ui_skipped": "no display and no Xvfb"}
@@ -224,8 +285,7 @@ def _ui(rig_spec: str, line: str | None, seconds: float) -> dict:
             cmd = [sys.executable, "-c", "import sys; from runtime.cli import main; sys.exit(main(sys.argv[1:]))",
                    "evolve", rig_spec, "--session", str(tmp / "session"), "--script", str(script),
                    "--screenshot-dir", str(tmp / "shots")]
-            if line:
-                cmd += ["--line", line]
+            cmd += ["--line", line]
             r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
             if r.returncode != 0:
                 return {"ui_frame_ms": None, "ui_skipped": f"studio exited {r.returncode}: {r.stderr.strip()[-300:]}"}
@@ -248,12 +308,19 @@ def _ui(rig_spec: str, line: str | None, seconds: float) -> dict:
 
 def bench_studio(rig_spec: str = "frog", line: str | None = None, *, generations: int = 24,
                  ui_seconds: float = 4.0) -> dict:
-    """Run the benchmark; returns the JSON-able result (see the module docstring)."""
-    result = _generations(rig_spec, line, generations)
-    if ui_seconds > 0:
-        result.update(_ui(rig_spec, result["line"], ui_seconds))
-    else:
-        result.update(ui_frame_ms=None, ui_skipped="--ui-seconds 0")
+    """Run the benchmark; returns the JSON-able result (see the module docstring): every key of `KEYS`,
+    None where a part was not measured."""
+    tmp = Path(tempfile.mkdtemp(prefix="mimesys-bench-rig-"))
+    try:
+        spec, line, made = bench_rig(rig_spec, line, tmp)
+        result = _generations(spec, line, generations)
+        result["bench_line"] = made
+        if ui_seconds > 0:
+            result.update(_ui(spec, line, ui_seconds))
+        else:
+            result.update(ui_frame_ms=None, ui_skipped="--ui-seconds 0")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     result["load_avg_1min"] = round(os.getloadavg()[0], 2)
     result["cpus"] = os.cpu_count()
-    return result
+    return {k: result.get(k) for k in KEYS}

@@ -33,8 +33,8 @@ try:  # a core dependency; the numpy expression below is the fallback and the re
 except ImportError:  # pragma: no cover - depends on the environment
     HAVE_NUMBA = False
 
-__all__ = ["project", "ray", "pick_vertex", "screen_delta_to_world", "line_camera", "frustum_planes",
-           "FaceCuller", "visible_faces"]
+__all__ = ["project", "ray", "pick_vertex", "screen_delta_to_world", "pan_target", "line_camera", "region_camera",
+           "frustum_planes", "FaceCuller", "visible_faces", "pieces"]
 
 
 def _clip_matrix(camera, aspect: float) -> np.ndarray:
@@ -102,18 +102,39 @@ def screen_delta_to_world(camera, rect, at: np.ndarray, dx: float, dy: float) ->
     return (dx * right - dy * up) * per_pixel
 
 
-def line_camera(mesh, line, fov: float = 30.0, aspect: float = 1.0, margin: float = 1.6):
-    """A camera that frames a line's neighbourhood from between the front (+Z) and the line's
-    mean surface normal, so the character stays recognisable and the line faces the camera.
+def pan_target(camera, rect, dx: float, dy: float) -> np.ndarray:
+    """(3,) the camera target after a pan by (dx, dy) window pixels: the point under the pointer stays
+    under it (the scene moves with the pointer, at the target's depth)."""
+    return np.asarray(camera.target, np.float64) - screen_delta_to_world(camera, rect, camera.target, dx, dy)
 
-    The line's extent across the view (right and up of the camera), times `margin`, fits
-    the picture, and at least 16 % of d_max does: a short line's motion shows in its context.
-    """
+
+def pieces(mesh) -> np.ndarray:
+    """(V,) int the piece (connected component) of each vertex, numbered by size: 0 is the largest.
+    Cached on the mesh. What the line editor hides while picking (lashes over a lid)."""
+    got = mesh._cache.get("evolution.studio.pieces")
+    if got is None:
+        from scipy.sparse.csgraph import connected_components
+
+        from ..lines import edge_graph
+
+        _, labels = connected_components(edge_graph(mesh), directed=False)
+        sizes = np.bincount(labels)
+        rank = np.empty_like(sizes)
+        rank[np.argsort(-sizes, kind="stable")] = np.arange(sizes.size)
+        got = mesh._cache["evolution.studio.pieces"] = rank[labels]
+    return got
+
+
+def region_camera(mesh, points: np.ndarray, normals: np.ndarray, fov: float = 30.0, aspect: float = 1.0,
+                  margin: float = 1.25, least: float = 0.02):
+    """A camera framing `points` (N, 3) from between the front (+Z) and their mean normal (`normals`
+    (N, 3)): their extent across the view, times `margin`, fits the picture, and at least `least`·d_max
+    does. A motion's region (a lid) fills the picture instead of a fixed share of the character."""
     from runtime.render import Camera
 
-    pts = mesh.vertices[line.vertices].astype(np.float64)
+    pts = np.asarray(points, np.float64)
     center = 0.5 * (pts.min(0) + pts.max(0))
-    n = mesh.normals[line.vertices].astype(np.float64).sum(0)
+    n = np.asarray(normals, np.float64).sum(0)
     n = n / max(np.linalg.norm(n), 1e-30) + np.array([0.0, 0.0, 1.0])
     n = n / max(np.linalg.norm(n), 1e-30) if np.linalg.norm(n) > 1e-6 else np.array([0.0, 0.0, 1.0])
     yaw = math.degrees(math.atan2(n[0], n[2]))
@@ -122,12 +143,18 @@ def line_camera(mesh, line, fov: float = 30.0, aspect: float = 1.0, margin: floa
     cam = Camera(target=center, distance=1.0, yaw=yaw, pitch=pitch, fov=fov, radius=0.5 * mesh.d_max)
     view = cam.view().astype(np.float64)
     rel = pts - center
-    half_w = max(float(np.abs(rel @ view[0, :3]).max()) * margin, 0.16 * mesh.d_max)
-    half_h = max(float(np.abs(rel @ view[1, :3]).max()) * margin, 0.16 * mesh.d_max)
+    half_w = max(float(np.abs(rel @ view[0, :3]).max()) * margin, least * mesh.d_max)
+    half_h = max(float(np.abs(rel @ view[1, :3]).max()) * margin, least * mesh.d_max)
     tan_y = math.tan(math.radians(fov) / 2.0)
     depth = float(np.abs(rel @ view[2, :3]).max())
     cam.distance = depth + max(half_h / tan_y, half_w / (tan_y * aspect))
     return cam
+
+
+def line_camera(mesh, line, fov: float = 30.0, aspect: float = 1.0, margin: float = 1.6):
+    """A camera that frames a line's neighbourhood (`region_camera` of its vertices, at least 16 % of
+    d_max: a short line's motion shows in its context) — the main view's "Frame line"."""
+    return region_camera(mesh, mesh.vertices[line.vertices], mesh.normals[line.vertices], fov, aspect, margin, 0.16)
 
 
 def frustum_planes(camera, aspect: float) -> np.ndarray:

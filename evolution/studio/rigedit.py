@@ -1,9 +1,9 @@
 """Writing a rig's ``rig.toml`` from the studio: new Active Lines, and rigs for a bare mesh.
 
 Edits go through tomlkit, so the user's comments, key order and formatting survive;
-the file is replaced atomically (temp file + rename), and the result is parsed back
-with the runtime's own reader before it replaces the old one, so a bad edit never
-reaches the disk.
+the file is replaced atomically (temp file + rename) with the old file's permissions (a new
+file gets the umask's), and the result is parsed back with the runtime's own reader before
+it replaces the old one, so a bad edit never reaches the disk.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from runtime.rig import Line
 from ..errors import EvolutionError
 from ..lines import trace_line
 
-__all__ = ["save_line", "rig_for_mesh", "LINE_NAME_RE"]
+__all__ = ["save_line", "delete_line", "rig_for_mesh", "set_library", "set_mapping", "write_atomic", "LINE_NAME_RE"]
 
 LINE_NAME_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
 
@@ -32,11 +32,29 @@ def _write_checked(path: Path, text: str) -> None:
             load_rig(check)  # the runtime's reader (it checks the files themselves on use)
         except Exception as exc:
             raise EvolutionError(f"{path}: the edited rig.toml would not load: {exc}") from None
-    fd, tmp = tempfile.mkstemp(prefix=".rig-", suffix=".toml", dir=path.parent)
+    write_atomic(path, text)
+
+
+def _mode(path: Path) -> int:
+    """The permission bits `path` has (a new file: what the umask gives an ordinary file)."""
+    try:
+        return os.stat(path).st_mode & 0o7777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Replace `path` with `text` atomically (temp file, fsync, rename), keeping its permission bits
+    (mkstemp makes 0600 files: without this an edit turned a 0644 rig.toml into 0600)."""
+    mode = _mode(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
             fh.flush()
+            os.fchmod(fh.fileno(), mode)
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
@@ -71,6 +89,22 @@ def save_line(rig, name: str, anchors: list[int], closed: bool) -> Path:
         lines.add(name, table)
     _write_checked(path, tomlkit.dumps(doc))
     rig.lines[name] = Line(name, anchors, bool(closed))
+    return path
+
+
+def delete_line(rig, name: str) -> Path:
+    """Take ``[lines.NAME]`` out of the rig's rig.toml (everything else stays as it was). Individuals
+    made on it keep their stored version (``evolution.session``): they still open and export."""
+    import tomlkit
+
+    path = Path(rig.directory) / "rig.toml"
+    doc = tomlkit.parse(path.read_text(encoding="utf-8"))
+    lines = doc.get("lines")
+    if lines is None or name not in lines:
+        raise EvolutionError(f"{path}: no [lines.{name}] to delete")
+    del lines[name]
+    _write_checked(path, tomlkit.dumps(doc))
+    rig.lines.pop(name, None)
     return path
 
 
@@ -111,4 +145,20 @@ def set_library(rig, library_path: str | Path) -> Path | None:
     doc["library"] = library_path.relative_to(directory).as_posix()
     _write_checked(path, tomlkit.dumps(doc))
     rig.library_path = library_path
+    return path
+
+
+def set_mapping(rig, mapping_path: str | Path) -> Path:
+    """Name `mapping_path` (in the rig's folder) as the rig's mapping in rig.toml; returns rig.toml."""
+    import tomlkit
+
+    mapping_path = Path(mapping_path).resolve()
+    directory = Path(rig.directory).resolve()
+    if not mapping_path.is_relative_to(directory):
+        raise EvolutionError(f"{mapping_path}: a rig's mapping must lie in its folder {directory}")
+    path = directory / "rig.toml"
+    doc = tomlkit.parse(path.read_text(encoding="utf-8"))
+    doc["mapping"] = mapping_path.relative_to(directory).as_posix()
+    _write_checked(path, tomlkit.dumps(doc))
+    rig.mapping_path = mapping_path
     return path

@@ -76,10 +76,12 @@ class ScriptSink:
         self.app._pending_shot = (name, crop, False)
 
     def settled(self):
-        return self.app.thumbs.complete() if self.app.ctx is not None else False
+        gl = self.app.state.gl
+        return gl.thumbs.complete() if gl.ctx is not None else False
 
     def mark(self, note):
-        self.app._marks[note] = len(self.app._frame_times)
+        st = self.app.state
+        st.marks[note] = len(st.frame_times)
 
 
 def _ignore(*_args) -> None:

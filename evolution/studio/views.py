@@ -14,6 +14,12 @@ thumbnail at w = 1 (the whole motion: what a still should show), then the other
 frames a few per UI frame, nearest to the current weight first. Each flipbook
 draws only the faces that can be seen from the thumbnail camera while its motion
 plays (``pick.visible_faces``): the image is the same, the cost is the visible part.
+
+**Framing.** The thumbnails of a grid share one camera (`grid_camera`), framed on what the
+grid's motions move (each motion's vertices that move by more than a tenth of its largest
+move, at rest and at weight 1) and their lines — not on the whole character: a 3 cm lid on a
+head with shoulders fills the tile. A new grid keeps the camera while its region still fits
+it (a drag or a pin leaves the others' pictures alone), else every flipbook is made again.
 """
 
 from __future__ import annotations
@@ -27,9 +33,9 @@ from runtime.motion import BasicMotion, Library
 from runtime.render import Renderer
 from runtime.render.renderer import DEFAULT_COLOR
 
-from .pick import FaceCuller, line_camera
+from .pick import FaceCuller, region_camera
 
-__all__ = ["Thumbnails", "MainView", "reach"]
+__all__ = ["Thumbnails", "MainView", "reach", "grid_camera", "moving"]
 
 TINT = np.float32([1.0, 0.55, 0.15, 1.0])
 
@@ -43,6 +49,42 @@ def reach(motion: BasicMotion, n_vertices: int) -> np.ndarray:
     r = np.zeros(n_vertices, np.float64)
     r[motion.indices] = np.linalg.norm(motion.offsets.astype(np.float64), axis=2).max(axis=0)
     return r
+
+
+def moving(motion: BasicMotion, share: float = 0.1) -> np.ndarray:
+    """(k,) the vertices of `motion` that move by more than `share` of its largest move (over [0, 1])."""
+    r = np.linalg.norm(motion.offsets.astype(np.float64), axis=2).max(axis=0)
+    top = float(r.max(initial=0.0))
+    return motion.indices[r > share * top] if top > 0.0 else motion.indices[:0]
+
+
+def grid_camera(mesh, entries, aspect: float = 1.0):
+    """The thumbnails' camera for `entries` [(motion, lines)]: `region_camera` of what the motions move
+    (at rest and at weight 1) and of their lines' vertices."""
+    v, nrm = mesh.vertices.astype(np.float64), mesh.normals.astype(np.float64)
+    pts, normals = [], []
+    for motion, lines in entries:
+        ids = moving(motion)
+        if ids.size:
+            at = np.searchsorted(motion.indices, ids)
+            pts += [v[ids], v[ids] + motion.offsets[-1][at]]
+            normals.append(nrm[ids])
+        for ln in lines:
+            pts.append(v[ln.vertices])
+            normals.append(nrm[ln.vertices])
+    if not pts:
+        pts, normals = [v], [nrm]
+    return region_camera(mesh, np.concatenate(pts), np.concatenate(normals), aspect=aspect)
+
+
+def _same_framing(old, new) -> bool:
+    """Whether `new` is close enough to `old` to keep the pictures drawn with `old`."""
+    if old is None:
+        return False
+    ratio = new.distance / old.distance
+    shift = float(np.linalg.norm(np.asarray(new.target) - np.asarray(old.target)))
+    return 0.85 <= ratio <= 1.0 / 0.85 and shift <= 0.1 * old.distance and \
+        abs(new.yaw - old.yaw) <= 5.0 and abs(new.pitch - old.pitch) <= 5.0
 
 
 class _Book:
@@ -76,38 +118,40 @@ class Thumbnails:
         self._own_vao = self.renderer.vao  # each flipbook swaps in its own; restored before release
         self.books: dict[int, _Book] = {}
         self._spare: list = []  # textures of dropped flipbooks: a generation reuses them
-        self._cameras: dict[str, object] = {}
-        self._cullers: dict[str, FaceCuller] = {}
+        self.cam = None  # the grid's camera (grid_camera), and its culler
+        self._culler: FaceCuller | None = None
         self.rendered = 0  # thumbnail frames rendered so far
         self.faces_drawn: list[float] = []  # share of the mesh's faces each flipbook draws
+        self.reframed = 0  # how many times the grid got a new camera
 
     @property
     def weights(self) -> np.ndarray:
         return np.linspace(0.0, 1.0, self.frames)
 
-    def camera(self, work):
-        cam = self._cameras.get(work.line.name)
-        if cam is None:
-            cam = self._cameras[work.line.name] = line_camera(self.mesh, work.line)
-        return cam
-
-    def culler(self, work) -> FaceCuller:
-        got = self._cullers.get(work.line.name)
-        if got is None:
-            got = self._cullers[work.line.name] = FaceCuller(self.mesh.vertices, self.mesh.faces, self.camera(work),
-                                                             self.size[0] / self.size[1])
-        return got
+    def framing(self) -> dict | None:
+        """The grid camera (for layout.json): target, distance, yaw, pitch."""
+        c = self.cam
+        return None if c is None else {"target": [float(x) for x in c.target], "distance": float(c.distance),
+                                       "yaw": float(c.yaw), "pitch": float(c.pitch), "fov": float(c.fov)}
 
     def set_grid(self, entries) -> list[int]:
-        """Show `entries` [(ident, motion, work)]; returns the idents that got a new flipbook."""
-        keep = {ident for ident, _, _ in entries}
+        """Show `entries` [(ident, motion, shapes, lines)]; returns the idents that got a new flipbook."""
+        cam = grid_camera(self.mesh, [(m, lines) for _, m, _, lines in entries], self.size[0] / self.size[1])
+        if not _same_framing(self.cam, cam):
+            self.cam, self.reframed = cam, self.reframed + 1
+            self._culler = FaceCuller(self.mesh.vertices, self.mesh.faces, cam, self.size[0] / self.size[1])
+            for ident in list(self.books):  # drawn with the old camera
+                self._spare.extend(self.books.pop(ident).release())
+        keep = {ident for ident, _, _, _ in entries}
         for ident in [i for i in self.books if i not in keep]:
             self._spare.extend(self.books.pop(ident).release())
         new = []
-        for ident, motion, work in entries:
-            if ident in self.books:
+        for ident, motion, shapes, _ in entries:
+            if ident in self.books and self.books[ident].motion is motion:
                 continue
-            faces = self.culler(work).visible(reach(motion, self.mesh.n_vertices))
+            if ident in self.books:
+                self._spare.extend(self.books.pop(ident).release())
+            faces = self._culler.visible(reach(motion, self.mesh.n_vertices))
             self.faces_drawn.append(faces.size / self.mesh.n_faces)
             ibo = self.ctx.buffer(self.mesh.faces[faces].astype(np.uint32).tobytes())
             r = self.renderer
@@ -116,23 +160,23 @@ class Thumbnails:
                 index_buffer=ibo, index_element_size=4)
             textures = [self._spare.pop() if self._spare else self.ctx.texture(self.size, 4)
                         for _ in range(self.frames)]
-            self.books[ident] = _Book(ident, motion, work, ibo, vao, textures)
+            self.books[ident] = _Book(ident, motion, shapes, ibo, vao, textures)
             new.append(ident)
         return new
 
     def _render(self, jobs: list[tuple[_Book, int]]) -> None:
-        """Render flipbook frames [(book, k)]; shapes of one line are computed in one batch."""
-        by_line: dict[str, list[tuple[_Book, int]]] = {}
+        """Render flipbook frames [(book, k)]; shapes on one support are computed in one batch."""
+        by_support: dict[int, list[tuple[_Book, int]]] = {}
         for book, k in jobs:
-            by_line.setdefault(book.work.line.name, []).append((book, k))
+            by_support.setdefault(id(book.work), []).append((book, k))
         w = self.weights
         r = self.renderer
-        for group in by_line.values():
-            shapes = group[0][0].work.shapes.vertices([b.motion for b, _ in group], [w[k] for _, k in group])
+        for group in by_support.values():
+            shapes = group[0][0].work.vertices([b.motion for b, _ in group], [w[k] for _, k in group])
             for (book, k), shape in zip(group, shapes):
                 self.vbo.write(shape)
                 r.vao = book.vao
-                out = r.render(self.camera(book.work))
+                out = r.render(self.cam)
                 self.ctx.copy_framebuffer(book.textures[k], out)
                 book.done[k] = True
                 self.rendered += 1
@@ -220,6 +264,7 @@ class MainView:
         self._blend = None  # (key, Blender) of a preview with library motions
         self._cache: OrderedDict = OrderedDict()  # key → texture: frames already drawn
         self.half_backoff = 1.6  # a half-width picture (comparison) looks from this much farther
+        self._subsets: dict = {}  # (size, faces) → vertex arrays of a subset of the faces
         self.renders = 0
 
     def _renderer(self, size):
@@ -278,9 +323,27 @@ class MainView:
             self._cache.move_to_end(key)
         return tex
 
+    def _subset(self, size, faces: np.ndarray):
+        """(plain, tinted) vertex arrays drawing only `faces` (F',) — pieces hidden while picking."""
+        key = (size, faces.size, hash(faces.tobytes()))
+        got = self._subsets.get(key)
+        if got is None:
+            r, _, _ = self._renderer(size)
+            ibo = self.ctx.buffer(self.mesh.faces[faces].astype(np.uint32).tobytes())
+            made = [self.ctx.vertex_array(r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (colors, "4f", "in_color")],
+                                          index_buffer=ibo, index_element_size=4)
+                    for colors in (r.color_buffer, self.tint)]
+            got = self._subsets[key] = (made[0], made[1], ibo)
+            while len(self._subsets) > 4:
+                old = self._subsets.pop(next(iter(self._subsets)))
+                for obj in old:
+                    obj.release()
+        return got[0], got[1]
+
     def draw(self, shape: np.ndarray | None, *, key, half: bool = False, tinted: bool = True,
-             wireframe: bool = False):
+             wireframe: bool = False, faces: np.ndarray | None = None):
         """Render `shape` (V, 6) (None: the rest pose) and keep it under `key`; returns the texture.
+        faces: (F',) the faces to draw (None: all).
 
         The key must describe the picture (shape, weight, camera, size, flags): a view that does
         not change, or plays the same weights again, is then shown without drawing.
@@ -288,16 +351,19 @@ class MainView:
         w, h = self.size
         size = (w // 2, h) if half else (w, h)
         r, plain, tint = self._renderer(size)
+        if faces is not None:
+            plain, tint = self._subset(size, np.asarray(faces, np.int64))
         if shape is None:
             shape = np.concatenate([self.mesh.vertices, self.mesh.normals], axis=1)
         self.vbo.write(np.ascontiguousarray(shape, np.float32))
         vao = tint if tinted else plain
+        own = r.vao
         r.vao = _Wireframe(self.ctx, vao) if wireframe else vao
         ctx = self.ctx
         try:
             out = r.render(self.view_camera(half))
         finally:
-            r.vao = vao
+            r.vao = own
         self.renders += 1
         tex = None
         if len(self._cache) >= self.CACHE:
@@ -312,6 +378,10 @@ class MainView:
         return tex
 
     def release(self) -> None:
+        for objects in self._subsets.values():
+            for obj in objects:
+                obj.release()
+        self._subsets.clear()
         for r, plain, tint in self._renderers.values():
             r.vao = plain
             tint.release()

@@ -24,6 +24,7 @@ import pytest
 from PIL import Image
 
 from evolution.distances import line_distances
+from evolution.genome import Genome
 from evolution.lines import line_from_rig
 from evolution.material import Material, MaterialParams
 from evolution.session import Session
@@ -110,7 +111,7 @@ def test_a_scripted_session_on_the_frog_holds_exactly_what_the_clicks_did(tmp_pa
     assert lib.names == ["evolved_one"]
     material = Material(rig.mesh, line_from_rig(rig, line), line_distances(rig.mesh, line_from_rig(rig, line)),
                         MaterialParams.of(rig.material))
-    expected = material.motion(kept)
+    expected = material.motion(Genome(line, kept.paths, kept.samples))  # the paper's material on that line
     np.testing.assert_array_equal(lib["evolved_one"].indices, expected.indices)
     np.testing.assert_allclose(lib["evolved_one"].offsets, expected.offsets, atol=1e-6)
 

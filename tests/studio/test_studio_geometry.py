@@ -158,3 +158,33 @@ def test_culled_thumbnails_are_pixel_identical(gl_ctx, rig_material):
     r.release()
     vbo.release()
     assert checked == 12
+
+
+def test_thumbnails_frame_what_the_motions_move(head_rig):
+    """Bug caught: thumbnails framed on the whole character (the old floor of 0.16·d_max: a lid-sized motion
+    is a few pixels of the tile), or a framing that crops what a motion moves."""
+    from evolution.studio.views import grid_camera
+    from evolution.synthetic import nearest_vertex
+    from runtime.motion import BasicMotion
+
+    rig = load_rig(head_rig)
+    mesh = rig.mesh
+    from evolution.lines import trace_line
+
+    lid = trace_line(mesh, "lid", [nearest_vertex(mesh, p) for p in [(0.2, 0.3, 0.8), (0.3, 0.35, 0.75),
+                                                                     (0.4, 0.3, 0.68)]])
+    v = mesh.vertices.astype(np.float64)
+    near = np.flatnonzero(np.min(np.linalg.norm(v[:, None] - v[lid.vertices][None], axis=2), axis=1)
+                          < 0.02 * mesh.d_max)  # the lid and a thin band round it
+    down = np.zeros((1, near.size, 3), np.float32)
+    down[0, :, 1] = -0.08 * mesh.d_max  # a blink: the lid comes down
+    motion = BasicMotion("blink", near.astype(np.int32), down)
+    cam = grid_camera(mesh, [(motion, [lid])])
+    rect = (0.0, 0.0, 184.0, 184.0)
+    pts = np.concatenate([v[near], v[near] + down[0]])
+    px, _ = project(cam, rect, pts)
+    assert px.min() >= 0.0 and px.max() <= 184.0  # nothing that moves is cropped
+    span = np.ptp(px, axis=0).max()
+    assert span > 0.7 * 184  # the lid fills the tile
+    old = np.ptp(project(line_camera(mesh, lid), rect, pts)[0], axis=0).max()  # the old framing
+    assert old < 0.5 * 184 and span > 1.5 * old

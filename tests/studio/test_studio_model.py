@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from evolution.distances import line_distances
+from evolution.genome import Genome
 from evolution.lines import line_from_rig
 from evolution.material import Material, MaterialParams
 from evolution.session import Session
@@ -27,7 +28,7 @@ def _end(studio, genome, vertex) -> np.ndarray:
     rig = studio.rig
     line = line_from_rig(rig, genome.line)
     mat = Material(rig.mesh, line, line_distances(rig.mesh, line), MaterialParams.of(rig.material))
-    return mat.dense(genome)[vertex]
+    return mat.dense(Genome(genome.line, genome.paths, genome.samples))[vertex]
 
 
 def test_random_fills_the_grid_from_the_enabled_priors_only(studio):
@@ -93,7 +94,7 @@ def test_drag_moves_a_main_points_end_exactly_and_nothing_else(studio):
     """Bug caught: the drag applied to T of the wrong point, or scaled, or moving the other main points."""
     ids = studio.random()
     target = ids[3]
-    line = studio.work().line
+    line = studio.work().lines[0]
     old = studio.individual(target).genome
     delta = np.array([0.02, -0.01, 0.015])
     new = studio.drag(target, 1, delta, pixels=(12, -7))
@@ -133,14 +134,17 @@ def test_keep_and_export_write_what_session_export_writes(studio, tmp_path):
     studio.keep("grin", ids[6])
     ours = studio.export(tmp_path / "studio.glb")
     work = studio.work()
-    core = studio.session.export(tmp_path / "core.glb", work.material)
+    core = studio.session.export(tmp_path / "core.glb", work.space)
     a, b = read_library(ours), read_library(core)
     assert a.names == b.names == ["grin", "smile"]
     for name in a.names:
         np.testing.assert_array_equal(a[name].offsets, b[name].offsets)
         np.testing.assert_array_equal(a[name].indices, b[name].indices)
-    expected = work.material.motion(studio.individual(ids[1]).genome).offsets
-    np.testing.assert_allclose(a["smile"].offsets, expected, atol=1e-6)
+    line = work.lines[0]
+    material = Material(studio.mesh, line, line_distances(studio.mesh, line), MaterialParams.of(studio.rig.material))
+    g = studio.individual(ids[1]).genome
+    expected = material.motion(Genome(g.line, g.paths, g.samples)).offsets  # the paper's material, one line
+    np.testing.assert_array_equal(a["smile"].offsets, expected)
 
 
 def test_export_spans_lines(studio, tmp_path):
@@ -152,11 +156,11 @@ def test_export_spans_lines(studio, tmp_path):
     studio.keep("ring_a", r[0])
     f = read_library_file(studio.export(tmp_path / "lib.glb"))
     lib = f.library
-    ring = studio.work("ring").material
+    ring = studio.work(r[0]).space
     np.testing.assert_allclose(lib["ring_a"].offsets, ring.motion(studio.individual(r[0]).genome).offsets, atol=1e-6)
     np.testing.assert_array_equal(lib["ring_a"].indices, ring.support)
     assert sorted(f.extras["lines"]) == ["mouth", "ring"]
-    assert f.extras["lines"]["ring"]["vertices"] == studio.work("ring").line.vertices.tolist()
+    assert f.extras["lines"]["ring"]["vertices"] == ring.lines[0].vertices.tolist()
 
 
 def test_the_grid_follows_the_line_and_a_reopened_session_resumes(studio, head_rig, tmp_path):

@@ -97,3 +97,82 @@ def test_the_first_export_of_a_rig_without_a_library_becomes_its_library(head_ri
     assert set_library(rig, head_rig / "motions.glb") == head_rig / "rig.toml"
     assert load_rig(head_rig).library_path == (head_rig / "motions.glb").resolve()
     assert set_library(load_rig(head_rig), head_rig / "other.glb") is None  # it has one now: kept
+
+
+def test_edits_keep_the_files_permissions(commented_rig, head_mesh):
+    """Bug caught: an edit through mkstemp turning a 0644 rig.toml into 0600 (a shared rig another user
+    or the show's machine can no longer read)."""
+    import os
+    import stat
+
+    toml = commented_rig / "rig.toml"
+    os.chmod(toml, 0o644)
+    rig = load_rig(commented_rig)
+    save_line(rig, "brow", [nearest_vertex(head_mesh, p) for p in [(-0.3, 0.4, 0.8), (0.3, 0.4, 0.8)]], False)
+    assert stat.S_IMODE(os.stat(toml).st_mode) == 0o644
+    os.chmod(toml, 0o640)
+    from evolution.studio.rigedit import delete_line
+
+    delete_line(rig, "brow")
+    assert stat.S_IMODE(os.stat(toml).st_mode) == 0o640
+    assert "brow" not in load_rig(commented_rig).lines and "brow" not in rig.lines
+    assert "# a bit stiffer" in toml.read_text()
+    with pytest.raises(EvolutionError, match="no \\[lines.brow\\] to delete"):
+        delete_line(rig, "brow")
+
+
+MAPPING = """# hand-written: these comments must survive
+[devices]
+face = "sim://face?seed=1"   # a simulated face
+
+[[expression]]
+name = "blink"
+weights = { smile = 0.5 }
+trigger = "face.blink"   # keep me
+"""
+
+
+def test_an_expression_goes_into_the_mapping_with_its_comments_kept(commented_rig):
+    """Bug caught: writing an expression reformatting the user's mapping (comments lost), duplicating an
+    expression of the same name instead of updating it, or writing a file the show cannot read."""
+    import os
+    import stat
+
+    from evolution.studio.mapedit import save_expression
+    from runtime.show.expressions import parse_expressions
+    from runtime.show.mapping import load_mapping
+
+    mapping = commented_rig / "mapping.toml"
+    mapping.write_text(MAPPING, encoding="utf-8")
+    os.chmod(mapping, 0o644)
+    toml = commented_rig / "rig.toml"
+    toml.write_text(toml.read_text().replace('mesh = "mesh.obj"', 'mesh = "mesh.obj"\nmapping = "mapping.toml"'))
+    rig = load_rig(commented_rig)
+    names = ["smile", "blink_l", "blink_r"]
+    save_expression(rig, "blink", {"blink_l": 1.0, "blink_r": 0.9, "smile": 0.0}, names)
+    save_expression(rig, "wink", {"blink_l": 0.75}, names)
+    text = mapping.read_text()
+    assert text.startswith(MAPPING.split("[[expression]]")[0])  # byte for byte up to the expressions
+    assert "# keep me" in text and text.count('name = "blink"') == 1
+    assert stat.S_IMODE(os.stat(mapping).st_mode) == 0o644
+    exprs = {e.name: e for e in parse_expressions(load_mapping(mapping, names))}
+    assert set(exprs) == {"blink", "wink"}
+    assert dict(zip([names[i] for i in exprs["blink"].motions], exprs["blink"].values)) == {"blink_l": 1.0,
+                                                                                            "blink_r": 0.9}
+    before = mapping.read_bytes()
+    with pytest.raises(EvolutionError, match="would not load"):
+        save_expression(rig, "bad", {"nope": 1.0}, names)  # a motion the show does not know
+    with pytest.raises(EvolutionError, match="weight above 0"):
+        save_expression(rig, "none", {"blink_l": 0.0}, names)
+    assert mapping.read_bytes() == before
+
+
+def test_a_rig_without_a_mapping_gets_one_named_in_rig_toml(commented_rig):
+    """Bug caught: an expression written where `mimesys perform` never looks (no mapping named)."""
+    from evolution.studio.mapedit import save_expression
+
+    rig = load_rig(commented_rig)
+    path = save_expression(rig, "smile_all", {"smile": 1.0}, ["smile"])
+    assert path == commented_rig / "mapping.toml"
+    again = load_rig(commented_rig)
+    assert again.mapping_path == path.resolve() and "smile_all" in path.read_text()
