@@ -187,6 +187,7 @@ class StudioApp:
                 "lines": list(s.lines), "time": st.time, "shown_weight": st.shown_weight, "camera": camera,
                 "handles": {str(k): list(v) for k, v in st.handles.items()}, "kept": s.session.saved(),
                 "editing": st.editor.on, "anchors": list(st.editor.anchors), "hidden": sorted(st.editor.hidden),
+                "keep_name": st.keep_name, "genes": s.genes, "status": st.status,
                 "thumbnail_framing": st.gl.thumbs.framing() if st.gl.thumbs is not None else None}
 
     def _write_stats(self) -> None:

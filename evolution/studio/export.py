@@ -69,7 +69,8 @@ def write(studio, path: Path) -> Path:
     if not motions:
         raise StudioError("export: keep a motion first (nothing is kept in this session)")
     keys = [studio.spaces.key_of(studio.individual(m.meta["individual"])) for m in motions]
-    library = Library(studio.mesh.n_vertices, motions, meta={"session": str(studio.session.directory)})
+    # the session as its resolved folder: a reopened session (another spelling of its path) writes the same bytes
+    library = Library(studio.mesh.n_vertices, motions, meta={"session": str(Path(studio.session.directory).resolve())})
     path.parent.mkdir(parents=True, exist_ok=True)
     write_library(path, library, studio.mesh, extras=extras(studio, keys))
     return path

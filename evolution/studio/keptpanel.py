@@ -49,6 +49,7 @@ def _kept(st: AppState) -> None:
             st.renaming.pop(name, None)
             if do(st, "rename", s.rename, name, text):
                 st.kept_weights[text.strip()] = st.kept_weights.pop(name, 0.0)
+                st.status = f"renamed {name} to {text.strip()}"
         elif not imgui.is_item_active() and text == name:
             st.renaming.pop(name, None)
         imgui.same_line()
@@ -57,7 +58,7 @@ def _kept(st: AppState) -> None:
         reg(st, f"kept.{name}.weight")
         for label, widget, fn in (("show", "show", lambda n=name, i=ident: _show(st, i)),
                                   ("mirror", "mirror", lambda n=name: _mirror_kept(st, n)),
-                                  ("delete", "delete", lambda n=name: do(st, "delete", s.delete, n))):
+                                  ("delete", "delete", lambda n=name: _delete(st, n))):
             imgui.same_line()
             if imgui.small_button(label):
                 fn()
@@ -78,6 +79,11 @@ def _kept(st: AppState) -> None:
     if imgui.button("Save as [[expression]] in the mapping"):
         _save_expression(st)
     reg(st, "expr.save")
+
+
+def _delete(st: AppState, name: str) -> None:
+    if do(st, "delete", st.studio.delete, name):
+        st.status = f"deleted the kept motion {name} (Undo brings it back)"
 
 
 def _show(st: AppState, ident: int) -> None:

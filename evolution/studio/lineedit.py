@@ -175,7 +175,11 @@ def _pieces(st: AppState) -> None:
     ed, mesh = st.editor, st.studio.mesh
     label = pieces(mesh)
     count = np.bincount(label)
-    if count.size < 2 or not imgui.collapsing_header(f"Pieces ({count.size}): hide while picking"):
+    if count.size < 2:
+        return
+    opened = imgui.collapsing_header(f"Pieces ({count.size}): hide while picking")
+    reg(st, "pieces")
+    if not opened:
         return
     if ed.anchors and imgui.button("Only the first anchor's piece"):
         ed.hidden = set(range(count.size)) - {int(label[ed.anchors[0]])}

@@ -85,7 +85,9 @@ class AppState:
     preview_weight: float = 1.0
     handles: dict = field(default_factory=dict)  # slot → (x, y) where the view drew it last frame
     handles_weight: float = 1.0  # the weight they were drawn at
+    drawn: list = field(default_factory=list)  # (weight, handles) of the last frames drawn, newest last
     press: int = -1  # the mouse button that went down on the view
+    view_rect: tuple = (0.0, 0.0, 1.0, 1.0)  # where the left picture of the view is (x, y, w, h)
     drag: Drag | None = None
     pan: bool = False  # the last view drag was a pan
     # kept motions

@@ -180,9 +180,9 @@ def _input(st: AppState, rect, full, motion, work, faces) -> None:
                 st.editor.anchors.pop()
                 retrace(st)
     elif hovered and imgui.is_mouse_clicked(0) and not io.key_shift and motion is not None:
-        k = _handle_at(st, mx, my)
-        if k is not None:
-            _grab(st, k, motion, work, mx, my)
+        hit = _handle_at(st, mx, my)
+        if hit is not None:
+            _grab(st, hit[0], hit[1], motion, work, mx, my)
             return
     if not active:
         return
@@ -208,23 +208,31 @@ def _add_anchor(st: AppState, shown, rect, mx, my, faces) -> None:
     retrace(st)
 
 
-def _handle_at(st: AppState, mx, my) -> int | None:
-    """The main point drawn nearest the pointer in the last frame (within HANDLE_PX), or None."""
-    if not st.handles:
-        return None
-    k, (hx, hy) = min(st.handles.items(), key=lambda kv: np.hypot(kv[1][0] - mx, kv[1][1] - my))
-    return k if np.hypot(hx - mx, hy - my) <= HANDLE_PX else None
+def _handle_at(st: AppState, mx, my) -> tuple[int, float] | None:
+    """(main point, weight) of the handle drawn nearest the pointer (within HANDLE_PX) in the frame on
+    screen, or — a playing handle moves — in one of the two before it (newest first); None if none."""
+    for weight, handles in reversed(st.drawn):
+        if not handles:
+            continue
+        k, (hx, hy) = min(handles.items(), key=lambda kv: np.hypot(kv[1][0] - mx, kv[1][1] - my))
+        if np.hypot(hx - mx, hy - my) <= HANDLE_PX:
+            return k, weight
+    return None
 
 
-def _grab(st: AppState, k: int, motion, work, mx, my) -> None:
-    """Start dragging main point k at the weight shown (the picture does not jump)."""
+def _grab(st: AppState, k: int, w: float, motion, work, mx, my) -> None:
+    """Start dragging main point k at the weight it was drawn at (the picture does not jump)."""
+    import json
+
     s = st.studio
-    w = st.handles_weight  # what the picture showed when it was clicked
     if w < SMALL_WEIGHT:
         w = 1.0  # at rest a move of the end cannot be seen: show the end
     st.play, st.time = False, w
     at = s.shapes_of(motion).points(motion, work.space.slots[[k]], w)[0]
     st.drag = Drag(s.focus, k, (mx, my), at, w, work)
+    handle = project(st.gl.view.view_camera(st.compare != "off"), st.view_rect, at[None])[0][0]
+    st.log(json.dumps({"grab": k, "individual": s.focus, "weight": w, "handle": [float(x) for x in handle],
+                       "pointer": [mx, my]}))
 
 
 def _drag_update(st: AppState, shown, rect, mx, my) -> None:
@@ -249,7 +257,7 @@ def _overlay(st: AppState, rect, motion, work, w: float) -> None:
     s = st.studio
     cam = st.gl.view.view_camera(st.compare != "off")
     x, y, rw, rh = rect
-    st.handles, st.handles_weight = {}, w
+    st.handles, st.handles_weight, st.view_rect = {}, w, rect
     dl.push_clip_rect((x, y), (x + rw, y + rh), True)
     try:
         if st.editor.on:
@@ -281,6 +289,7 @@ def _overlay(st: AppState, rect, motion, work, w: float) -> None:
             st.next_rects[f"point.{k}"] = (q[0] - 6, q[1] - 6, q[0] + 6, q[1] + 6)
     finally:
         dl.pop_clip_rect()
+        st.drawn = (st.drawn + [(w, dict(st.handles))])[-3:]
 
 
 def _polyline(dl, pts, closed, colour, facing=None) -> None:

@@ -32,3 +32,22 @@ def head_lines(head_mesh):
 def head_rig(tmp_path, head_mesh, head_lines):
     """A fresh rig directory (rig.toml + mesh.obj) for each test."""
     return write_rig(tmp_path / "rig", head_mesh, head_lines, symmetry=SYMMETRY, name="head")
+
+
+@pytest.fixture
+def piece_rig(tmp_path):
+    """A rig of the multi-piece head (tests.piecehead: skin, lashes, eyes, teeth; mirror-symmetric) with the
+    lines lid_l, lip_lower and chin on the skin."""
+    import numpy as np
+
+    from tests.piecehead import CHIN, LID_L, LIP_LOWER, piece_head, write_piece_rig
+
+    mesh, ids = piece_head()
+    skin = ids["skin"]
+
+    def near(p):
+        return int(skin[np.argmin(np.linalg.norm(mesh.vertices[skin] - np.asarray(p), axis=1))])
+
+    lines = {name: ([near(p) for p in pts], False) for name, pts in
+             (("lid_l", LID_L), ("lip_lower", LIP_LOWER), ("chin", CHIN))}
+    return write_piece_rig(tmp_path / "rig", lines)
