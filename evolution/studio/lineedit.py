@@ -130,8 +130,10 @@ def gui_line_editor(st: AppState) -> None:
         imgui.same_line()
     imgui.new_line()
     if ed.confirm is not None and ed.confirm != "delete":
-        imgui.text_colored((1.0, 0.75, 0.2, 1.0), f"rig.toml has a line {ed.confirm!r}: replace it? Individuals made "
-                           "on it keep their version; new motions use the new one.")
+        imgui.push_style_color(imgui.Col_.text, (1.0, 0.75, 0.2, 1.0))
+        imgui.text_wrapped(f"rig.toml has a line {ed.confirm!r}: replace it? Individuals made on it keep their "
+                           "version; new motions use the new one.")
+        imgui.pop_style_color()
         for label, widget, fn in (("Replace", "line.replace", lambda: _save(st, ed.confirm, replace=True)),
                                   ("Save as new line", "line.saveas", lambda: _save(st, free_name(s.rig, ed.name),
                                                                                     replace=False)),

@@ -528,7 +528,7 @@ class Studio:
     def mirror(self, ident: int | None = None, *, add_lines: bool = True) -> int:
         """One action: the twin of `ident` (default: the focused one) through the rig's symmetry, on the
         twin lines (added to rig.toml when the rig lacks them and `add_lines`); the grid shows it."""
-        from .mirror import mirror_genome, residual, twin_lines
+        from .mirror import mirror_genome, plane, residual, twin_lines
         from .rigedit import save_line
 
         ident = self.focus if ident is None else int(ident)
@@ -536,8 +536,6 @@ class Studio:
             raise StudioError("mirror: click an individual (or a kept motion's mirror button) first")
         work = self.work(ident)
         symmetry = self.rig.symmetry
-        from .mirror import plane
-
         plane(symmetry)  # a clear error without a symmetry plane
         twins = twin_lines(self.rig, work.lines, symmetry)
         created = []

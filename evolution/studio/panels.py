@@ -106,19 +106,19 @@ def gui_controls(st: AppState) -> None:
                         f"   focus: {'#%d' % s.focus if s.focus is not None else 'none'}")
     if imgui.collapsing_header("Shape priors (random)", imgui.TreeNodeFlags_.default_open):
         for k, name in enumerate(SHAPES):
-            _, s.priors[name] = imgui.checkbox(f"{name} ({SHAPES[name]:.0%})", s.priors[name])
+            _, s.priors[name] = imgui.checkbox(f"{name} {SHAPES[name]:.0%}", s.priors[name])
             reg(st, f"prior.{name}")
-            if k % 2 == 0:
-                imgui.same_line(160)
+            if k % 3 != 2:
+                imgui.same_line(105 * (k % 3 + 1))
     _mutation(st)
     _material(st)
-    if imgui.collapsing_header("Mating weights", imgui.TreeNodeFlags_.default_open):
-        for mode in ("per_point", "shared"):
-            if imgui.radio_button(mode.replace("_", " "), s.mate_weights == mode):
-                s.mate_weights = mode
-            reg(st, f"mate.{mode}")
-            imgui.same_line()
-        imgui.new_line()
+    imgui.text("mate:")
+    for mode in ("per_point", "shared"):
+        imgui.same_line()
+        if imgui.radio_button(f"{mode.replace('_', ' ')} weights" if mode == "shared" else "per point",
+                              s.mate_weights == mode):
+            s.mate_weights = mode
+        reg(st, f"mate.{mode}")
     imgui.separator()
     imgui.begin_disabled(not s.can_undo())
     if button(st, "Undo (Ctrl+Z)", "undo", _key("z", ctrl=True)):
@@ -162,7 +162,7 @@ def _lines(st: AppState) -> None:
     s = st.studio
     if imgui.begin_combo("Lines", s.line or "(none)", imgui.ComboFlags_.height_largest):
         for name in s.rig_lines:
-            if imgui.selectable(name, name in s.lines, imgui.SelectableFlags_.dont_close_popups
+            if imgui.selectable(name, name in s.lines, imgui.SelectableFlags_.no_auto_close_popups
                                 if imgui.get_io().key_ctrl else 0)[0]:
                 if imgui.get_io().key_ctrl:
                     do(st, f"lines {'+'.join(s.lines)}", s.toggle_line, name)
@@ -172,7 +172,7 @@ def _lines(st: AppState) -> None:
         imgui.end_combo()
     reg(st, "line")
     if len(s.lines) > 1:
-        imgui.text_disabled(f"one motion over {len(s.lines)} lines (Ctrl+click a line to add or take it out)")
+        imgui.text_disabled(f"one motion, {len(s.lines)} lines · Ctrl+click: add / take out")
 
 
 def _mutation(st: AppState) -> None:
@@ -182,13 +182,17 @@ def _mutation(st: AppState) -> None:
     if not imgui.collapsing_header("Mutation: quality and lock per main point", imgui.TreeNodeFlags_.default_open):
         return
     qualities, locks = s.qualities, s.locks
+    pair = len(qualities) > 3  # several lines: two points a row, so the panel still fits
     for k in range(len(qualities)):
         imgui.push_id(k)
-        imgui.set_next_item_width(170)
-        _, qualities[k] = imgui.slider_float("##q", qualities[k], 0.0, 1.0, f"point {k}: q %.2f")
+        if pair and k % 2:
+            imgui.same_line(150)
+        imgui.set_next_item_width(95 if pair else 170)
+        _, qualities[k] = imgui.slider_float("##q", qualities[k], 0.0, 1.0, f"{k}: q %.2f" if pair
+                                             else f"point {k}: q %.2f")
         reg(st, f"quality.{k}")
         imgui.same_line()
-        _, locks[k] = imgui.checkbox("lock", locks[k])
+        _, locks[k] = imgui.checkbox("" if pair else "lock", locks[k])
         reg(st, f"lock.{k}")
         imgui.pop_id()
     key = s.active_key()
@@ -227,15 +231,18 @@ def _material(st: AppState) -> None:
     b = work.space.bounds
     eg, mg = list(b.e_grid()), list(b.mu_grid())
     rows = [("elasticity", "e above", eg), ("elasticity_below", "e below", eg if b.sides else None), ("mu", "µ", mg)]
-    for gene, label, grid in rows:
+    for n, (gene, label, grid) in enumerate(rows):
         if grid is None:
             continue
+        if n % 2:
+            imgui.same_line(150)
         value = getattr(g, gene)
         at = st.sliding.get(gene, min(range(len(grid)), key=lambda i: abs(grid[i] - value)))
-        imgui.set_next_item_width(170)
+        imgui.set_next_item_width(140)
         _, at = imgui.slider_int(f"##{gene}", at, 0, len(grid) - 1, f"{label} {grid[at]:.3g}")
         _slid(st, f"gene.{gene}", gene, at, lambda gene=gene, at=at: s.set_material(s.focus, **{gene: grid[at]}))
-    imgui.set_next_item_width(170)
+    imgui.same_line(150)
+    imgui.set_next_item_width(140)
     inner = st.sliding.get("inner", g.inner)
     _, inner = imgui.slider_float("##inner", inner, *b.inner, "inner %.2f")
     _slid(st, "gene.inner", "inner", inner, lambda: s.set_material(s.focus, inner=float(inner)))

@@ -89,3 +89,31 @@ def test_rig_lines_and_unknown_names(tmp_path, head_mesh, mouth_anchors):
     assert line.n >= 3 and line_from_rig(rig, "mouth") is line  # cached on the mesh
     with pytest.raises(EvolutionError, match=r"no line named 'brow'.*mouth"):
         line_from_rig(rig, "brow")
+
+
+def test_a_stored_line_is_the_traced_line_bit_for_bit_and_a_bad_one_is_refused(head_mesh, mouth):
+    """Catches a session's stored line version giving another motion than the line it was traced as (arc
+    lengths computed another way, main points re-placed, a closed line across the plane not rolled as
+    traced), or a stored definition that does not fit the mesh accepted."""
+    from evolution.lines import stored_line
+
+    ring = [nearest_vertex(head_mesh, p) for p in [(0.0, 0.25, 0.85), (0.3, 0.0, 0.8), (0.0, -0.15, 0.9),
+                                                   (-0.3, 0.0, 0.8)]]
+    across = trace_line(head_mesh, "ring", ring[1:] + ring[:1], True, {"axis": "x", "center": 0.0})  # rolled
+    for line in (mouth, across):
+        got = stored_line(head_mesh, line.to_json())
+        assert got.name == line.name and got.closed == line.closed and got.anchors == line.anchors
+        for attr in ("vertices", "arc", "main"):
+            assert getattr(got, attr).tobytes() == getattr(line, attr).tobytes(), attr
+        assert got.length == line.length and got.key == line.key
+    # main points as stored, not placed again (a rig's symmetry may have placed them off the plain rule)
+    v = mouth.vertices.tolist()
+    odd = stored_line(head_mesh, dict(mouth.to_json(), main=[v[0], v[1], v[-1]]))
+    assert odd.main.tolist() == [0, 1, len(v) - 1]
+    bad = dict(mouth.to_json(), vertices=mouth.vertices.tolist()[::2])  # no longer an edge chain
+    with pytest.raises(EvolutionError, match="share no edge"):
+        stored_line(head_mesh, bad)
+    with pytest.raises(EvolutionError, match="main points"):
+        stored_line(head_mesh, dict(mouth.to_json(), main=[0, 1]))
+    with pytest.raises(EvolutionError, match="do not fit this mesh"):
+        stored_line(head_mesh, dict(mouth.to_json(), vertices=[10 ** 6, 1, 2]))

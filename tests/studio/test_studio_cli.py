@@ -56,3 +56,30 @@ def test_bench_studio_reports_the_figures_the_issue_asks_for(head_rig, head_mesh
     assert set(parts) == {"operator_ms", "commit_ms", "material_ms", "thumbnails_ms"}
     # each part is timed inside its generation: no part's median above the generation's (0.01 ms rounding)
     assert all(0 <= v <= out["generation_ms"]["p50"] + 0.05 for v in parts.values()), parts
+
+
+@pytest.mark.gl
+@pytest.mark.slow
+def test_bench_studio_takes_any_rig_and_reports_the_frogs_keys(tmp_path, capsys):
+    """Bug caught (issue 20): bench studio failing on a production head of several pieces without lines, or
+    reporting other keys there than on the Frog (the note compares them); the rig's own rig.toml edited by
+    the bench's line."""
+    import json
+
+    from tests.piecehead import write_piece_rig
+
+    rig = write_piece_rig(tmp_path / "head", {})  # no lines: the bench traces one across the skin
+    before = (rig / "rig.toml").read_bytes()
+    results = {}
+    for name, spec in (("head", rig), ("frog", "frog")):
+        assert main(["bench", "studio", str(spec), "--generations", "2", "--ui-seconds", "0", "--json"]) == 0
+        results[name] = json.loads(capsys.readouterr().out)
+    head, frog = results["head"], results["frog"]
+    from evolution.studio.bench import KEYS
+
+    assert list(head) == list(frog) == list(KEYS)  # every key, None where not measured (the UI here)
+    assert head["pieces"] == 6 and frog["pieces"] >= 1 and head["bench_line"] is True and frog["bench_line"] is False
+    for out in (head, frog):
+        assert out["generation_ms"]["n"] == 2 and 0 < out["support"] <= out["vertices"]
+        assert all(out[k] is not None for k in ("material_ms", "flipbook_fill_ms", "faces_drawn_mean", "renderer"))
+    assert (rig / "rig.toml").read_bytes() == before and sorted(p.name for p in rig.iterdir()) == ["head.obj", "rig.toml"]
