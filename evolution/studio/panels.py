@@ -8,23 +8,12 @@ from __future__ import annotations
 from ..errors import EvolutionError
 from ..operators import SHAPES
 from .model import LINKS
-from .state import AppState, button, do, reg
+from .state import AppState, button, chord, do, reg
 
 __all__ = ["GRID_TILE", "gui_controls", "gui_grid", "sync_thumbnails", "keep_name_follows_lines", "keys"]
 
 GRID_TILE = 184
 WHITE, YELLOW, GREY = 0xFFFFFFFF, 0xFF33DDFF, 0xFF909090  # ImGui ABGR
-
-
-def _key(name: str, ctrl: bool = False, shift: bool = False):
-    from imgui_bundle import imgui
-
-    chord = getattr(imgui.Key, name)
-    if ctrl:
-        chord |= imgui.Key.mod_ctrl
-    if shift:
-        chord |= imgui.Key.mod_shift
-    return chord
 
 
 def keep_name_follows_lines(st: AppState) -> None:
@@ -51,24 +40,29 @@ def sync_thumbnails(st: AppState) -> None:
 
 def keys(st: AppState) -> None:
     """The keys that belong to no one button: grid cells by digit, compare cycling, clear selection,
-    Ctrl+Shift+Z for redo (Ctrl+Y is on the Redo button)."""
+    Ctrl+Shift+Z for redo (Ctrl+Y is on the Redo button). Read without claiming the key's route, so a
+    popup still closes on Escape."""
     from imgui_bundle import imgui
 
-    if imgui.get_io().want_text_input:
+    io = imgui.get_io()
+    if io.want_text_input:
         return
     s = st.studio
-    flags = imgui.InputFlags_.route_global
-    if imgui.shortcut(_key("z", ctrl=True, shift=True), flags):
+    K = imgui.Key
+
+    def pressed(k):
+        return imgui.is_key_pressed(k, False)
+
+    if io.key_ctrl and io.key_shift and pressed(K.z):
         do(st, "redo", s.redo)
-    if imgui.shortcut(_key("c"), flags):
+    if not io.key_ctrl and pressed(K.c):
         st.compare = {"off": "rest", "rest": "individual", "individual": "off"}[st.compare]
-    if imgui.shortcut(_key("escape"), flags):
+    if pressed(K.escape) and not imgui.is_popup_open("", imgui.PopupFlags_.any_popup_id):
         s.selection = []
     grid = s.grid()
     for d in range(1, 10):
-        for ctrl in (False, True):
-            if imgui.shortcut(_key(f"_{d}", ctrl=ctrl), flags) and d <= len(grid):
-                s.select(grid[d - 1], add=ctrl)
+        if pressed(getattr(K, f"_{d}")) and d <= len(grid):
+            s.select(grid[d - 1], add=io.key_ctrl)
 
 
 # ---------------------------------------------------------------------------- controls
@@ -95,11 +89,11 @@ def gui_controls(st: AppState) -> None:
     imgui.separator()
     for label, op, fn, key in (("Random (R)", "random", s.random, "r"), ("Mutate (M)", "mutate", s.mutate, "m"),
                                ("Mate (X)", "mate", s.mate, "x")):
-        if button(st, label, f"op.{op}", _key(key), (96, 0)):
+        if button(st, label, f"op.{op}", chord(key), (96, 0)):
             do(st, op, fn)
         imgui.same_line()
     imgui.new_line()
-    if button(st, "Mirror (N)", "op.mirror", _key("n"), (96, 0)):
+    if button(st, "Mirror (N)", "op.mirror", chord("n"), (96, 0)):
         _mirror(st)
     imgui.same_line()
     imgui.text_disabled(f"selected: {', '.join(f'#{i}' for i in s.selection) or 'none'}"
@@ -121,24 +115,24 @@ def gui_controls(st: AppState) -> None:
         reg(st, f"mate.{mode}")
     imgui.separator()
     imgui.begin_disabled(not s.can_undo())
-    if button(st, "Undo (Ctrl+Z)", "undo", _key("z", ctrl=True)):
+    if button(st, "Undo (Ctrl+Z)", "undo", chord("z", ctrl=True)):
         do(st, "undo", s.undo)
     imgui.end_disabled()
     imgui.same_line()
     imgui.begin_disabled(not s.can_redo())
-    if button(st, "Redo (Ctrl+Y)", "redo", _key("y", ctrl=True)):
+    if button(st, "Redo (Ctrl+Y)", "redo", chord("y", ctrl=True)):
         do(st, "redo", s.redo)
     imgui.end_disabled()
     imgui.same_line()
     pinned = s.focus is not None and s.focus in s.session.population
-    if button(st, "Unpin (P)" if pinned else "Pin (P)", "pin", _key("p")) and s.focus is not None:
+    if button(st, "Unpin (P)" if pinned else "Pin (P)", "pin", chord("p")) and s.focus is not None:
         do(st, "pin", s.toggle_pin, s.focus)
     imgui.separator()
     imgui.set_next_item_width(180)
     _, st.keep_name = imgui.input_text("##keepname", st.keep_name)
     reg(st, "keep.name")
     imgui.same_line()
-    if button(st, "Keep (K)", "keep", _key("k")) and s.focus is not None:
+    if button(st, "Keep (K)", "keep", chord("k")) and s.focus is not None:
         if do(st, "keep", s.keep, st.keep_name):
             st.status = f"kept #{s.focus} as {st.keep_name}"
             st.keep_name = s.default_name()
@@ -146,7 +140,7 @@ def gui_controls(st: AppState) -> None:
     _, st.export_path = imgui.input_text("##export", st.export_path)
     reg(st, "export.path")
     imgui.same_line()
-    if button(st, "Export (E)", "export", _key("e")):
+    if button(st, "Export (E)", "export", chord("e")):
         _export(st)
     imgui.separator()
     imgui.text_wrapped(st.status)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 from ..errors import EvolutionError
 
-__all__ = ["AppState", "GL", "Editor", "Drag", "reg", "do", "button", "GENERATING"]
+__all__ = ["AppState", "GL", "Editor", "Drag", "reg", "do", "button", "chord", "GENERATING"]
 
 GENERATING = ("random", "mutate", "mate", "drag", "genes", "mirror")  # operations that fill the grid anew
 
@@ -120,6 +120,18 @@ def reg(state: AppState, widget: str) -> None:
         return
     a, b = imgui.get_item_rect_min(), imgui.get_item_rect_max()
     state.next_rects[widget] = (a.x, a.y, b.x, b.y)
+
+
+def chord(name: str, ctrl: bool = False, shift: bool = False):
+    """The ImGui key chord of key `name` (``"r"``, ``"_1"``, ``"space"``), with Ctrl and Shift."""
+    from imgui_bundle import imgui
+
+    out = getattr(imgui.Key, name)
+    if ctrl:
+        out |= imgui.Key.mod_ctrl
+    if shift:
+        out |= imgui.Key.mod_shift
+    return out
 
 
 def button(state: AppState, label: str, widget: str, shortcut=None, size=(0, 0)) -> bool:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .pick import pan_target, pick_vertex, pieces, project, ray, screen_delta_to_world
-from .state import AppState, Drag, button, do, reg
+from .state import AppState, Drag, button, chord, do, reg
 
 __all__ = ["gui_view", "shown_weight", "HANDLE_PX"]
 
@@ -319,33 +319,31 @@ def _frame(st: AppState, line: bool) -> None:
 def _controls(st: AppState) -> None:
     from imgui_bundle import imgui
 
-    from .panels import _key
-
     imgui.set_next_item_width(300)
     changed, t = imgui.slider_float("##time", st.time, 0.0, 1.0, "time %.2f")
     reg(st, "time")
     if changed:
         st.time, st.play = t, False
     imgui.same_line()
-    if button(st, "Pause" if st.play else "Play", "play", _key("space")):
+    if button(st, "Pause" if st.play else "Play", "play", chord("space")):
         st.play = not st.play
         if st.play:
             st.phase = 0.5 * st.time
     imgui.same_line()
-    if button(st, "|<", "time.start", _key("home")):
+    if button(st, "|<", "time.start", chord("home")):
         st.play, st.time = False, 0.0
     imgui.same_line()
-    if button(st, ">|", "time.end", _key("end")):
+    if button(st, ">|", "time.end", chord("end")):
         st.play, st.time = False, 1.0
     if not imgui.get_io().want_text_input:
-        imgui.set_next_item_shortcut(_key("w"), imgui.InputFlags_.route_global)
+        imgui.set_next_item_shortcut(chord("w"), imgui.InputFlags_.route_global)
     _, st.wireframe = imgui.checkbox("wireframe (W)", st.wireframe)
     reg(st, "wire")
     imgui.same_line()
     _, st.tinted = imgui.checkbox("tint support", st.tinted)
     reg(st, "tint")
     imgui.same_line()
-    if button(st, "Frame line (F)", "frame.line", _key("f")):
+    if button(st, "Frame line (F)", "frame.line", chord("f")):
         _frame(st, line=True)
     imgui.same_line()
     if button(st, "Frame all", "frame.all"):
