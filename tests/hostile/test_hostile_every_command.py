@@ -23,6 +23,7 @@ READERS: dict[str, tuple[str, str]] = {
     "library import": ("library import {obj} {obj} -o {out}/lib.glb", "{obj}"),
     "library info": ("library info {glb}", "{glb}"),
     "library check": ("library check {glb} --no-validator", "{glb}"),
+    "library merge": ("library merge {glb} {glb} -o {out}/merged.glb", "{glb}"),
     "perform": ("perform {rig} --mapping {chain} --output null:// --duration 0", "{chain}"),
     "calibrate": ("calibrate {deep_rig} --input g=sim://glove", "{deep_rig}/rig.toml"),
     "evolve": ("evolve {mesh_rig} --auto --line l --target {obj} --budget 1", "{mesh_rig}/mesh.glb"),
