@@ -213,9 +213,10 @@ def soak(minutes: float, rate: float = 1000, devices: int = 4, consumer: Callabl
                     consumer_errors += 1
             frames += 1
             if now >= next_trace:
+                rss_now = round(rss_mb(), 1)  # one reading: the start is the trace's first point
                 if rss_start is None:
-                    rss_start = rss_mb()
-                trace.append((round(now - start, 1), round(rss_mb(), 1)))
+                    rss_start = rss_now
+                trace.append((round(now - start, 1), rss_now))
                 next_trace += trace_s
             next_frame += period
             if next_frame < now - period:  # fell behind by more than a frame: do not burst to catch up
@@ -226,7 +227,7 @@ def soak(minutes: float, rate: float = 1000, devices: int = 4, consumer: Callabl
         elapsed = time.monotonic() - start
         cpu = time.process_time() - cpu0
         gc.callbacks.remove(pauses)
-        rss_end = rss_mb()
+        rss_end = round(rss_mb(), 1)
         sent = ask("stop", 30) or {}
         _settle(devs)
     finally:

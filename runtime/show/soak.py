@@ -121,9 +121,10 @@ def soak(minutes: float, rate: float = 1000, fps: float = 60, size=(640, 360), s
         def tracer() -> None:  # memory over time, off the render thread
             next_t = t_start + warmup_s
             while not stop.wait(max(0.0, next_t - time.monotonic())):
+                now = round(rss_mb(), 1)  # one reading: the start is the first point of the trace
                 if marks["rss_start"] is None:
-                    marks["rss_start"] = rss_mb()
-                trace.append((round(time.monotonic() - t_start, 1), round(rss_mb(), 1)))
+                    marks["rss_start"] = now
+                trace.append((round(time.monotonic() - t_start, 1), now))
                 next_t += trace_s
 
         stop = threading.Event()
@@ -132,7 +133,7 @@ def soak(minutes: float, rate: float = 1000, fps: float = 60, size=(640, 360), s
         stats = show.run(seconds)
         stop.set()
         th.join()
-        rss_end = rss_mb()
+        rss_end = round(rss_mb(), 1)
         parent.send("stop")
         sent = parent.recv() if parent.poll(30) else {}
         _settle({d.alias: d for d in show.devices})  # what is still on the line reaches the show's devices
