@@ -138,7 +138,7 @@ def test_the_frog_performs_the_weather_through_its_mapping(rig):
 @pytest.mark.slow
 def test_perform_plays_the_weather_take_live(rig, tmp_path):
     """Catches a take the live show cannot play (replay:// aliases that do not meet the mapping's
-    channels, a stale device): `mimesys perform` with the take's three devices as its inputs, 5 s of
+    channels, a stale device): `mimesys perform` with the take's three devices as its inputs, 10 s of
     it, and the greeting's smile and first words are in the recorded weights."""
     from runtime.cli import main
     from runtime.show.takes import read_show_take, recorded_weights
@@ -147,9 +147,12 @@ def test_perform_plays_the_weather_take_live(rig, tmp_path):
     take = rig.file("take")
     inputs = [x for a in ("glove", "body", "desk") for x in ("--input", f"{a}=replay://{take}?device={a}")]
     assert main(["perform", "frog", "--mapping", str(rig.directory / "mapping-weather.toml"), *inputs,
-                 "--duration", "5", "--quiet", "--output", "null://", "--record", str(show)]) == 0
+                 "--duration", "10", "--quiet", "--output", "null://", "--size", "320x180",
+                 "--record", str(show)]) == 0  # a small picture: the frames are for the weights
+    # (each replay:// device reads the 60 s take when it connects, after the show started: 1.5 s each
+    # at load 12 on 2 cores, so the greeting at 3 s of the take can come 8 s into the show)
     w = recorded_weights(read_show_take(str(show)), rig.library.names)
     lib = rig.library
-    assert len(w) > 20  # frames (how many depends on the machine's load, not on the take)
+    assert len(w) >= 5  # frames (how many depends on the machine's load: 15 at load 9 on 2 cores)
     assert w[:, lib.index("mouthSmileLeft")].max() > 0.5  # happy, from the desk's pad
     assert np.ptp(w[:, lib.index("jawOpen")]) > 0.3        # "good evening": the visemes

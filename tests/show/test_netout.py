@@ -88,12 +88,20 @@ def test_vmc_output_sends_every_motion_before_each_apply(n_motions):
         dev = _loops[f"netout-{n_motions}"]
         for k in range(n_motions):
             dev.push(f"m{k}", (k + 1) / (n_motions + 1))
-        time.sleep(0.2)
-        show.run(0.5)
+        deadline = time.monotonic() + 60
+        while dev.queue.qsize() and time.monotonic() < deadline:  # the device thread took every push
+            time.sleep(0.01)
+        show.run(1.0)  # 30 slots; a loaded machine draws fewer (the last one after every push)
         show.close()
-        time.sleep(0.2)
+
+        def applies():
+            with rx.lock:
+                return sum(a == "/VMC/Ext/Blend/Apply" for a, _ in rx.log)
+
+        while applies() < len(sent) and time.monotonic() < deadline:  # the datagrams on the loopback
+            time.sleep(0.01)
     frames = _frames(rx.log)
-    assert len(frames) == len(sent) > 5
+    assert len(frames) == len(sent) >= 3
     for got, w in zip(frames, sent):
         assert set(got) == set(names)
         np.testing.assert_array_equal(np.float32([got[n] for n in names]), w)

@@ -32,8 +32,9 @@ def test_bench_soak_runs_a_show_and_loses_no_sample(tmp_path):
     res = json.loads(r.stdout)
     assert set(res["devices"]) == {"glove", "body", "head", "glove2"}
     for alias, d in res["devices"].items():
-        # 1 kHz while streaming (the senders catch up, never skip): at least the show's 6 s, at most the call
-        assert 0.5 * 1000 * 6 <= d["sent_frames"] <= 1000 * wall + 1, (alias, d)
+        # 1 kHz at most (the senders catch up, never run ahead); a loaded machine slows the senders'
+        # process (2,683 of 6,000 at load 9 on 2 cores), so the floor only says they streamed all along
+        assert 0.2 * 1000 * 6 <= d["sent_frames"] <= 1000 * wall + 1, (alias, d)
         assert d["lost_samples"] == 0 and d["parse_errors"] == 0 and d["errors"] == 0, (alias, d)
         assert d["samples"] == 7 * d["sent_frames"], (alias, d)
     assert res["samples"] == sum(d["samples"] for d in res["devices"].values()) and res["lost_samples"] == 0
