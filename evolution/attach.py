@@ -59,8 +59,8 @@ from runtime.parts import AttachSpec, components, resolve_names
 
 from .libm import dot3, norm3
 
-__all__ = ["Pieces", "SurfaceBinding", "RigidBinding", "pieces_from_rig", "closest_on_triangles", "kabsch",
-           "fit_sphere", "SPHERE_TOLERANCE", "ATTACH_VERSION"]
+__all__ = ["Pieces", "SurfaceBinding", "RigidBinding", "pieces_from_rig", "attach_definition", "pieces_from_definition",
+           "closest_on_triangles", "kabsch", "fit_sphere", "SPHERE_TOLERANCE", "ATTACH_VERSION"]
 
 ATTACH_VERSION = 1
 SPHERE_TOLERANCE = 0.01  # RMS of |x − c| − r over the piece, relative to r: below it the piece is a sphere
@@ -503,34 +503,72 @@ def _line_vertices(rig, names) -> dict[str, np.ndarray]:
     return {name: line_from_rig(rig, name).vertices for name in names}
 
 
+def attach_definition(rig) -> dict | None:
+    """Everything the binding of a rig's ``[[attach]]`` depends on besides the mesh, resolved: per entry
+    its spec, its piece's vertex ids and, for an entry with ``to``, the vertex ids it names (lines
+    traced, parts and ranges looked up) and how the report names them. None without ``[[attach]]``.
+
+    Plain JSON, so a session can store it with its material (``evolution.studio.spaces``): the pieces
+    of an old individual are bound as they were, whatever rig.toml or its lines say now
+    (`pieces_from_definition`). RigError for an unknown part or line."""
+    specs = list(getattr(rig, "attach", None) or [])
+    if not specs:
+        return None
+    toml = rig.directory / "rig.toml"
+    used_lines = sorted({n for s in specs for n in s.to if n in rig.lines})
+    lines = _line_vertices(rig, used_lines)
+    entries = []
+    for s in specs:
+        where = f"{toml} [[attach]] #{s.index + 1}"
+        entry = {"spec": s.to_json(), "vertices": rig.piece_vertices(s).tolist()}
+        if s.to:
+            extra = lines if s.mode == "rigid" else None
+            entry["to"] = resolve_names(s.to, rig.parts, rig.mesh.n_vertices, where, extra=extra).tolist()
+            entry["target"] = ", ".join(f"line {n}" if n in lines and s.mode == "rigid" else n for n in s.to)
+        entries.append(entry)
+    return {"version": ATTACH_VERSION, "entries": entries}
+
+
 def pieces_from_rig(rig) -> Pieces | None:
     """The bound pieces of a rig (None without ``[[attach]]``), built once per rig and cached on its mesh.
 
     RigError for an unknown part, overlapping entries, an empty region or a degenerate one."""
-    specs = list(getattr(rig, "attach", None) or [])
-    if not specs:
+    definition = attach_definition(rig)
+    if definition is None:
         return None
-    mesh = rig.mesh
-    toml = rig.directory / "rig.toml"
-    used_lines = sorted({n for s in specs for n in s.to if n in rig.lines})
-    lines = _line_vertices(rig, used_lines)
-    pieces = [rig.piece_vertices(s) for s in specs]
-    key_src = json.dumps({"version": ATTACH_VERSION, "attach": [s.to_json() for s in specs],
-                          "pieces": [hashlib.sha256(ids.tobytes()).hexdigest() for ids in pieces],
-                          "lines": {n: lines[n].tolist() for n in used_lines}, "mesh": mesh.content_hash},
-                         sort_keys=True)
+    return pieces_from_definition(rig.mesh, definition, str(rig.directory / "rig.toml"))
+
+
+def _spec_of(index: int, d: dict) -> AttachSpec:
+    from runtime.parts import DEFAULT_RADIUS
+
+    return AttachSpec(index, tuple(d["parts"]), d["mode"], tuple(d.get("to", ())), float(d.get("radius",
+                      DEFAULT_RADIUS)), d.get("collide"))
+
+
+def pieces_from_definition(mesh, definition: dict, where: str = "the stored [[attach]]") -> Pieces:
+    """The bound pieces of `mesh` as `definition` (`attach_definition`) describes them, cached on the mesh
+    by their key: a hash of the definition and the mesh, so the same binding has the same key wherever
+    it is built (a rig now, a session's stored version later)."""
+    if int(definition.get("version", ATTACH_VERSION)) > ATTACH_VERSION:
+        raise RigError(f"{where}: [[attach]] version {definition['version']} is newer than this Mimesys "
+                       f"({ATTACH_VERSION})")
+    key_src = json.dumps({"attach": definition, "mesh": mesh.content_hash}, sort_keys=True)
     key = hashlib.sha256(key_src.encode()).hexdigest()[:16]
     memo = mesh._cache.setdefault("evolution.pieces", {})
     if key in memo:
         return memo[key]
-    skin = _skin_of(mesh, specs, pieces, toml)
+    entries = definition["entries"]
+    specs = [_spec_of(i, e["spec"]) for i, e in enumerate(entries)]
+    pieces = [np.asarray(e["vertices"], np.int64) for e in entries]
+    skin = _skin_of(mesh, specs, pieces, where)
     faces = mesh.faces.astype(np.int64)
     skin_faces = faces[skin[faces].all(axis=1)]
     v = mesh.vertices.astype(np.float64)
     area = norm3(_cross(v[skin_faces[:, 1]] - v[skin_faces[:, 0]], v[skin_faces[:, 2]] - v[skin_faces[:, 0]]))
     skin_faces = skin_faces[area > 0]
-    bound = [_bind(rig, s, ids, skin, skin_faces, lines, f"{toml} [[attach]] #{s.index + 1}")
-             for s, ids in zip(specs, pieces)]
+    bound = [_bind(mesh, s, ids, e, skin, skin_faces, f"{where} [[attach]] #{s.index + 1}")
+             for s, ids, e in zip(specs, pieces, entries)]
     surface = [b for b in bound if isinstance(b, SurfaceBinding)]
     rigid = [b for b in bound if isinstance(b, RigidBinding)]
     out = Pieces(mesh, surface, rigid, skin, key)
@@ -538,40 +576,39 @@ def pieces_from_rig(rig) -> Pieces | None:
     return out
 
 
-def _skin_of(mesh, specs, pieces, toml) -> np.ndarray:
+def _skin_of(mesh, specs, pieces, where) -> np.ndarray:
     """(V,) bool: the vertices no entry names; RigError for a vertex in two entries or no skin at all."""
     owner = np.full(mesh.n_vertices, -1, np.int64)
     for s, ids in zip(specs, pieces):
         taken = owner[ids]
         if (taken >= 0).any():
             other = int(taken[taken >= 0][0])
-            raise RigError(f"{toml} [[attach]] #{s.index + 1}: vertex {int(ids[taken >= 0][0])} is also in "
+            raise RigError(f"{where} [[attach]] #{s.index + 1}: vertex {int(ids[taken >= 0][0])} is also in "
                            f"[[attach]] #{other + 1}; a vertex rides on the skin one way")
         owner[ids] = s.index
     skin = owner < 0
     if not skin.any():
-        raise RigError(f"{toml}: [[attach]] names every vertex of the mesh; nothing is left as skin")
+        raise RigError(f"{where}: [[attach]] names every vertex of the mesh; nothing is left as skin")
     return skin
 
 
-def _bind(rig, s: AttachSpec, ids, skin, skin_faces, lines, where):
-    """One entry's binding: its target faces (surface) or region (rigid), resolved and bound."""
-    mesh = rig.mesh
+def _bind(mesh, s: AttachSpec, ids, entry: dict, skin, skin_faces, where):
+    """One entry's binding: its target faces (surface) or region (rigid), from the resolved `entry`."""
+    to = np.asarray(entry.get("to", ()), np.int64)
     if s.mode == "surface":
         if s.to:
             allowed = np.zeros(mesh.n_vertices, bool)
-            allowed[resolve_names(s.to, rig.parts, mesh.n_vertices, where)] = True
+            allowed[to] = True
             f = skin_faces[allowed[skin_faces].all(axis=1)]
-            target = f"skin faces of {', '.join(s.to)}"
+            target = f"skin faces of {entry['target']}"
         else:
             f, target = skin_faces, "the nearest skin triangles"
         if not len(f):
             raise RigError(f"{where}: no skin faces to bind {s.name!r} to ({target})")
         return bind_surface(mesh, s, ids, f, target)
     if s.to:
-        region = resolve_names(s.to, rig.parts, mesh.n_vertices, where, extra=lines)
-        region = region[skin[region]]
-        target = ", ".join(f"line {n}" if n in lines else n for n in s.to)
+        region = to[skin[to]]
+        target = entry["target"]
     else:
         v = mesh.vertices.astype(np.float64)
         gap = cKDTree(v[ids]).query(v[skin], distance_upper_bound=s.radius * mesh.d_max, workers=1)[0]

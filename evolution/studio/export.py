@@ -10,7 +10,11 @@ bytes. ``extras.mimesys.extras`` describes where they came from:
   ``meta.line_versions`` lists its own (name → ``"vN"``), so a name redefined between two
   kept motions stays unambiguous;
 - ``material`` (the newest used) and ``materials`` (``"vN"`` → material version), and
-  ``meta.material_version`` per motion.
+  ``meta.material_version`` per motion;
+- ``attach`` (a rig with bound pieces): how the newest material version binds them, as
+  ``mimesys evolve --auto`` writes it (`Pieces.to_json`: entries, what each is bound to, its
+  key); each motion's ``meta.pieces.attach`` names the key it was made with, and when kept
+  motions were made with different bindings, ``attach_versions`` (key → binding) has them all.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from pathlib import Path
 
 from runtime.motion import BasicMotion, Library
 
+from ..attach import pieces_from_definition
 from ..material import single_threaded_blas
 from .spaces import SpaceKey
 
@@ -56,6 +61,16 @@ def extras(studio, keys: list[SpaceKey]) -> dict:
            "material": last["material"], "materials": {f"v{m}": d for m, d in mdefs.items()}}
     if last.get("genes"):
         out["genes"] = last["genes"]
+    bindings = {}
+    for m in materials:  # oldest first: the newest binding is the last
+        if mdefs[m].get("attach"):
+            pieces = pieces_from_definition(studio.mesh, mdefs[m]["attach"])
+            bindings.pop(pieces.key, None)  # a binding used again later counts as newer
+            bindings[pieces.key] = pieces.to_json()
+    if bindings:
+        out["attach"] = list(bindings.values())[-1]
+        if len(bindings) > 1:
+            out["attach_versions"] = bindings
     return out
 
 

@@ -169,30 +169,31 @@ def gui_line_editor(st: AppState) -> None:
 
 
 def _pieces(st: AppState) -> None:
-    """Pieces (connected components) to hide while picking: lashes over a lid, teeth behind lips."""
+    """Pieces to hide while picking: lashes over a lid, teeth behind lips — the rig's [[attach]] parts by
+    name where it has them, else the mesh's connected components (`pick.hide_groups`)."""
     from imgui_bundle import imgui
 
-    from .pick import pieces
+    from .pick import hide_groups
 
-    ed, mesh = st.editor, st.studio.mesh
-    label = pieces(mesh)
-    count = np.bincount(label)
-    if count.size < 2:
+    ed = st.editor
+    names, group = hide_groups(st.studio.rig)
+    count = np.bincount(group[group >= 0], minlength=len(names))
+    if len(names) < (1 if st.studio.rig.attach else 2):
         return
-    opened = imgui.collapsing_header(f"Pieces ({count.size}): hide while picking")
+    opened = imgui.collapsing_header(f"Pieces ({len(names)}): hide while picking")
     reg(st, "pieces")
     if not opened:
         return
     if ed.anchors and imgui.button("Only the first anchor's piece"):
-        ed.hidden = set(range(count.size)) - {int(label[ed.anchors[0]])}
+        ed.hidden = set(range(len(names))) - {int(group[ed.anchors[0]])}
     reg(st, "pieces.only")
     imgui.same_line()
     if imgui.button("Show all"):
         ed.hidden = set()
     reg(st, "pieces.all")
-    for k in range(min(count.size, 64)):
+    for k in range(min(len(names), 64)):
         hidden = k in ed.hidden
-        changed, hidden = imgui.checkbox(f"hide piece {k}: {count[k]} vertices##piece{k}", hidden)
+        changed, hidden = imgui.checkbox(f"hide {names[k]}: {count[k]} vertices##piece{k}", hidden)
         reg(st, f"piece.{k}")
         if changed:
             (ed.hidden.add if hidden else ed.hidden.discard)(k)

@@ -34,7 +34,7 @@ except ImportError:  # pragma: no cover - depends on the environment
     HAVE_NUMBA = False
 
 __all__ = ["project", "ray", "pick_vertex", "screen_delta_to_world", "pan_target", "line_camera", "region_camera",
-           "frustum_planes", "FaceCuller", "visible_faces", "pieces"]
+           "frustum_planes", "FaceCuller", "visible_faces", "pieces", "hide_groups"]
 
 
 def _clip_matrix(camera, aspect: float) -> np.ndarray:
@@ -63,14 +63,28 @@ def ray(camera, rect, px: float, py: float) -> tuple[np.ndarray, np.ndarray]:
     return eye, d / np.linalg.norm(d)
 
 
-def pick_vertex(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> int | None:
+def pick_vertex(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, direction: np.ndarray,
+                prefer: np.ndarray | None = None) -> int | None:
     """The vertex of the first triangle the ray hits that is nearest to the hit point (Möller–Trumbore,
     both windings); None when the ray misses the mesh.
 
     vertices : (V, 3), faces : (F, 3)
+    prefer   : (V,) bool, optional: the faces whose vertices are all preferred are tried first (the skin,
+               ``Rig.skin_mask``: a click on a lid lands on the lid, not on a lash in front of it), the
+               others only where the ray misses those
     """
-    v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
+    if prefer is not None and not np.all(prefer):
+        hit = _first_hit(vertices, f[np.asarray(prefer, bool)[f].all(axis=1)], origin, direction)
+        if hit is not None:
+            return hit
+    return _first_hit(vertices, f, origin, direction)
+
+
+def _first_hit(vertices: np.ndarray, f: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> int | None:
+    v = np.asarray(vertices, np.float64)
+    if not len(f):
+        return None
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     e1, e2 = b - a, c - a
     p = np.cross(direction, e2)
@@ -122,6 +136,44 @@ def pieces(mesh) -> np.ndarray:
         rank = np.empty_like(sizes)
         rank[np.argsort(-sizes, kind="stable")] = np.arange(sizes.size)
         got = mesh._cache["evolution.studio.pieces"] = rank[labels]
+    return got
+
+
+def hide_groups(rig) -> tuple[list[str], np.ndarray]:
+    """(names, group (V,) int64): what the line editor can hide while picking, and which of them each
+    vertex belongs to (-1: none, the skin). Cached on the mesh.
+
+    A rig with ``[[attach]]``: each part its entries name (``lashes_upper_l``, ``eyeball_l``, …), then
+    the loose pieces of the skin (connected components no entry names, but the one holding most of
+    the skin), ``piece K`` by their `pieces` rank. Without: every connected component, ``piece K``
+    (K = its `pieces` rank, 0 the largest), as a bare mesh has nothing else to go by."""
+    specs = list(getattr(rig, "attach", None) or [])
+    mesh = rig.mesh
+    key = ("evolution.studio.hide", tuple(repr(s.to_json()) for s in specs))
+    got = mesh._cache.get(key)
+    if got is not None:
+        return got
+    label = pieces(mesh).astype(np.int64)
+    if not specs:
+        got = ([f"piece {k}" for k in range(int(label.max()) + 1)], label)
+    else:
+        from runtime.parts import resolve_names
+
+        names, group = [], np.full(mesh.n_vertices, -1, np.int64)
+        for s in specs:
+            for part in s.parts:
+                ids = resolve_names([part], rig.parts, mesh.n_vertices, f"[[attach]] #{s.index + 1}")
+                group[ids[group[ids] < 0]] = len(names)
+                names.append(part)
+        skin = group < 0
+        main = int(np.bincount(label[skin]).argmax())
+        for k in np.unique(label[skin]).tolist():
+            loose = skin & (label == k)
+            if k != main and not (label[~skin] == k).any():
+                group[loose] = len(names)
+                names.append(f"piece {k}")
+        got = (names, group)
+    mesh._cache[key] = got
     return got
 
 

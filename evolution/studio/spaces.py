@@ -8,6 +8,13 @@ and its material (e, µ, inner, S, the gene bounds, the distance method). So a l
 in rig.toml, or a changed ``[material]``, gives new individuals new versions and leaves every
 old one exactly as it was: it still opens, plays and exports the same bytes.
 
+**Bound pieces.** A rig's ``[[attach]]`` (lashes, eyeballs, teeth: ``evolution.attach``) is part
+of the material version, resolved (`attach_definition`: each entry's vertices and what it binds
+to), so an old individual's pieces ride on its skin as they did when it was made, even after a line
+they are bound to (a jaw, a skull) was redefined. Every motion the studio makes — thumbnails,
+play, drag, keep, mirror, export — carries them, exactly as ``MotionSpace.motion`` does, on the
+space's fixed ``motion_support``; the scoring paths (``end_offsets``) stay skin-only.
+
 `SpaceKey` names one space (line versions, material version); `Spaces` builds and caches the
 `Work` of a key (the `MotionSpace`, the shapes of its support) and registers the rig's
 current definitions as versions. The motions are computed here in one place (`Spaces.motions`):
@@ -21,8 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from runtime.errors import RigError
 from runtime.motion import BasicMotion
 
+from ..attach import pieces_from_definition
 from ..distances import line_distances
 from ..errors import EvolutionError
 from ..genome import Genome
@@ -73,16 +82,22 @@ class Work:
 
 def material_definition(rig, genes: bool, method: str | None) -> dict:
     """What a material version records: the rig's ``[material]``, the gene bounds when the material
-    evolves (the rig's ``[genes]``, else bounds around its material, as ``--auto --genes``), and the
-    surface distance method."""
+    evolves (the rig's ``[genes]``, else bounds around its material, as ``--auto --genes``), the
+    surface distance method and, for a rig with ``[[attach]]``, its bound pieces resolved."""
     from ..distances import default_method
+
+    from ..attach import attach_definition
 
     params = MaterialParams.of(rig.material)
     bounds = None
     if genes:
         table = (rig.raw or {}).get("genes") or default_genes(params)
         bounds = GeneBounds.of_toml(table, params, str(rig.directory / "rig.toml")).to_json()
-    return {"material": params.to_json(), "genes": bounds, "distances": method or default_method()}
+    out = {"material": params.to_json(), "genes": bounds, "distances": method or default_method()}
+    attach = attach_definition(rig)
+    if attach is not None:  # absent, not null: a rig without pieces keeps its material versions
+        out["attach"] = attach
+    return out
 
 
 class Spaces:
@@ -104,7 +119,11 @@ class Spaces:
         names = tuple(names)
         if not names:
             raise EvolutionError("a motion needs at least one line")
-        material = self.session.material_version(material_definition(self.rig, genes, method))
+        try:
+            definition = material_definition(self.rig, genes, method)
+        except RigError as exc:  # a broken [[attach]] (a part or line it names is gone): no new motions
+            raise EvolutionError(f"new motions need the rig's bound pieces: {exc}") from None
+        material = self.session.material_version(definition)
         return SpaceKey(tuple(self.current_line(n) for n in names), material)
 
     def line(self, version: int) -> ActiveLine:
@@ -124,8 +143,9 @@ class Spaces:
         bounds = GeneBounds.of_toml(d["genes"], params) if d.get("genes") else GeneBounds.fixed(params)
         lines = [self.line(v) for v in key.lines]
         dists = [line_distances(self.mesh, ln, d.get("distances")) for ln in lines]
-        space = MotionSpace(self.mesh, lines, dists, params, bounds, self.rig.symmetry)
-        got = self._work[key] = Work(key, space, self.shapes(space.support))
+        pieces = pieces_from_definition(self.mesh, d["attach"]) if d.get("attach") else None
+        space = MotionSpace(self.mesh, lines, dists, params, bounds, self.rig.symmetry, pieces)
+        got = self._work[key] = Work(key, space, self.shapes(space.motion_support))
         while len(self._work) > WORK_CACHE:
             self._work.popitem(last=False)
         return got
@@ -156,8 +176,9 @@ class Spaces:
         return work.space.check(genome)
 
     def motions(self, work: Work, genomes, names, metas) -> list[BasicMotion]:
-        """Basic Motions of genomes of one space: what ``MotionSpace.motion`` makes, the translation
-        genomes of a batch in one product per kernel (the same bits as one at a time)."""
+        """Basic Motions of genomes of one space: what ``MotionSpace.motion`` makes (bound pieces
+        included, on ``motion_support``), the translation genomes of a batch in one product per
+        kernel (the same bits as one at a time)."""
         space = work.space
         genomes = [self.genome(work, g) for g in genomes]
         linear = [i for i, g in enumerate(genomes) if all(p.kind == "translation" for p in g.paths)]
@@ -175,7 +196,11 @@ class Spaces:
             info = {"genome": g.to_json(), "lines": list(work.names), "line": "+".join(work.names),
                     "material": dict(space.params.to_json(), **space.genes_of(g).to_json())}
             info.update(meta or {})
-            out.append(BasicMotion(name=name, indices=space.support, offsets=off, meta=info))
+            indices = space.support
+            if space.pieces is not None:  # as MotionSpace.motion: the pieces placed on every sample
+                indices, off, moved = space.pieces.apply(space.support, off, space.points)
+                info["pieces"] = {"moved": moved, "attach": space.pieces.key}
+            out.append(BasicMotion(name=name, indices=indices, offsets=off, meta=info))
         return out
 
 

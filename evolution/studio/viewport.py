@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .pick import pan_target, pick_vertex, pieces, project, ray, screen_delta_to_world
+from .pick import hide_groups, pan_target, pick_vertex, project, ray, screen_delta_to_world
 from .state import AppState, Drag, button, chord, do, reg
 
 __all__ = ["gui_view", "shown_weight", "HANDLE_PX"]
@@ -64,12 +64,14 @@ def _resize(st: AppState, vw: int, vh: int) -> None:
 
 
 def _visible_faces(st: AppState):
-    """The faces to draw and pick on: all, or those of the pieces not hidden in the line editor."""
+    """The faces to draw and pick on: all, or those of the pieces not hidden in the line editor
+    (`pick.hide_groups`: the rig's [[attach]] parts, or the mesh's connected components)."""
     ed = st.editor
     if not (ed.on and ed.hidden):
         return None
     mesh = st.studio.mesh
-    keep = ~np.isin(pieces(mesh)[mesh.faces[:, 0]], sorted(ed.hidden))
+    _, group = hide_groups(st.studio.rig)
+    keep = ~np.isin(group[mesh.faces[:, 0]], sorted(ed.hidden))
     return np.flatnonzero(keep)
 
 
@@ -200,7 +202,7 @@ def _add_anchor(st: AppState, shown, rect, mx, my, faces) -> None:
     mesh = st.studio.mesh
     o, d = ray(shown, rect, mx, my)
     tris = mesh.faces if faces is None else mesh.faces[faces]
-    v = pick_vertex(mesh.vertices, tris, o, d)
+    v = pick_vertex(mesh.vertices, tris, o, d, prefer=st.studio.rig.skin_mask)  # the skin before the pieces
     if v is None:
         st.status = "no mesh under the mouse" + (" (hidden pieces are not picked)" if faces is not None else "")
         return

@@ -1,21 +1,26 @@
-"""The modeller's journey (issue 20): a head of several pieces, from a bare mesh to a performed library, in the
-studio — as real `mimesys` processes: the studio played from scripts under the test display (clicks, drags,
-keys at window coordinates), the CLI for export, merge and render. What is read back is what a modeller
-sees: the studio's log and layout.json, rig.toml, the library files, the rendered positions.
+"""The modeller's journey (issue 20): a head of several pieces, from a mesh to a performed library, in the studio
+— as real `mimesys` processes: the studio played from scripts under the test display (clicks, drags, keys at
+window coordinates), the CLI for export, merge and render. What is read back is what a modeller sees: the
+studio's log and layout.json, rig.toml, the library files, the rendered positions.
 
-The steps: pick a lid line on the mesh (the lashes over it hidden), evolve a blink with a drag at t = 0.5
-(the handle moves, the camera does not), mirror it onto the other lid, redefine the lid line and reopen the
-old session (it opens, the old blink exports byte for byte), evolve a jaw over two lines with a material
-gene, merge the libraries and perform them with `render --weights`.
-
-To come with the bound pieces (issue 20, point 1): in the rendered blink the lashes follow the lid and the
-eyeball stays still; the lid never crosses the eyeball. This head's pieces are not bound yet.
+The head is `evolution.multipiece`'s (skin, four lash strips, two eyeballs, two rows of teeth; the lashes
+bound to the skin, the eyeballs and upper teeth rigid to the skull line, the lower teeth to the jaw line), its
+lid lines taken out of rig.toml so the modeller draws one. The steps: pick a lid line on the mesh (the lashes
+and eyeballs over it hidden), evolve a blink with a drag at t = 0.5 (the handle moves, the camera does not),
+mirror it onto the other lid, redefine the lid line and reopen the old session (it opens, the old blink
+exports byte for byte), evolve a jaw over two lines with a material gene, merge the libraries and perform them
+with `render --weights`. In the rendered frames, computed here in float64 from the head's geometry (not by
+`evolution.attach`): the lashes keep their distance to the skin point each is bound to (its nearest skin
+triangle at rest, the same barycentric point on the moved skin) at the motion's samples, the eyeballs are
+still through the blinks, every rigid piece stays rigid, and no lid vertex or edge enters an eyeball at nine
+weights of each blink.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -23,9 +28,11 @@ import numpy as np
 import pytest
 
 from tests.journeys.journey import ROOT, mimesys
-from tests.piecehead import CHIN, LID_L, LID_L_LOW, LIP_LOWER, piece_head, write_piece_rig
 
 pytestmark = [pytest.mark.slow, pytest.mark.gl]
+
+LASHES = ("lashes_upper_l", "lashes_lower_l", "lashes_upper_r", "lashes_lower_r")
+RIGID = ("eyeball_l", "eyeball_r", "teeth_upper", "teeth_lower")
 
 
 def _run(argv, cwd, display=None, timeout=300) -> subprocess.CompletedProcess:
@@ -61,66 +68,147 @@ def _layout(shots: Path, name: str) -> dict:
     return json.loads((shots / f"{name}.layout.json").read_text())
 
 
-def _clicks(lay: dict, points, mesh) -> list[dict]:
-    """Clicks on the skin vertices nearest `points`, through the view's camera in layout `lay`."""
+def _clicks(lay: dict, ids, mesh, centre, out_px: float) -> list[dict]:
+    """Clicks `out_px` pixels outside the vertices `ids` (away from `centre` on the screen: on the lid, off
+    the rim of the eye opening), through the view's camera in layout `lay`."""
     from evolution.studio.pick import project
     from runtime.render import Camera
 
     c = lay["camera"]
     cam = Camera(np.asarray(c["target"]), c["distance"], c["yaw"], c["pitch"], radius=0.5 * mesh.d_max)
     x0, y0, x1, y1 = lay["widgets"]["view"]
-    skin = np.arange(2562)  # the head's skin comes first (tests.piecehead)
-    ids = [int(skin[np.argmin(np.linalg.norm(mesh.vertices[skin] - np.asarray(p), axis=1))]) for p in points]
-    px, _ = project(cam, (x0, y0, x1 - x0, y1 - y0), mesh.vertices[ids].astype(np.float64))
-    return [{"click": [float(x), float(y)]} for x, y in px]
+    rect = (x0, y0, x1 - x0, y1 - y0)
+    px, _ = project(cam, rect, mesh.vertices[list(ids)].astype(np.float64))
+    mid, _ = project(cam, rect, np.asarray(centre, np.float64)[None])
+    away = (px - mid) / np.linalg.norm(px - mid, axis=1, keepdims=True)
+    return [{"click": [float(x), float(y)]} for x, y in px + out_px * away]
+
+
+def _bare_lids(rig: Path) -> None:
+    """The head's rig.toml without its four lid lines: the modeller draws the lid (the skull, jaw and lip lines
+    stay, [[attach]] binds pieces to two of them)."""
+    toml = rig / "rig.toml"
+    text, n = re.subn(r"\n\[lines\.lid_\w+\]\nanchors = \[[^\]]*\]\nclosed = \w+\n", "\n", toml.read_text())
+    assert n == 4
+    toml.write_text(text)
+
+
+def _closest(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distance (T,), barycentrics (T, 3)) of the point p (3,) to each triangle (a, b, c) (T, 3) in float64:
+    the plane's foot where it is inside, else the nearest point of the three edges (clamped segments)."""
+    e1, e2 = b - a, c - a
+    g = np.stack([np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e1, e2), np.einsum("ij,ij->i", e2, e2)], 1)
+    r1, r2 = np.einsum("ij,ij->i", p - a, e1), np.einsum("ij,ij->i", p - a, e2)
+    det = g[:, 0] * g[:, 2] - g[:, 1] ** 2
+    u = (g[:, 2] * r1 - g[:, 1] * r2) / det
+    v = (g[:, 0] * r2 - g[:, 1] * r1) / det
+    bary = np.stack([1.0 - u - v, u, v], 1)
+    best = np.where((bary >= 0).all(axis=1), np.linalg.norm(a + u[:, None] * e1 + v[:, None] * e2 - p, axis=1),
+                    np.inf)
+    corners = (a, b, c)
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        s, d = corners[i], corners[j] - corners[i]
+        t = np.clip(np.einsum("ij,ij->i", p - s, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
+        dist = np.linalg.norm(s + t[:, None] * d - p, axis=1)
+        edge = np.zeros_like(bary)
+        edge[:, i], edge[:, j] = 1.0 - t, t
+        better = dist < best
+        best = np.where(better, dist, best)
+        bary = np.where(better[:, None], edge, bary)
+    return best, bary
+
+
+def _lash_binding(geo) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lash vertex ids (L,), their skin triangles (L, 3), barycentrics (L, 3)): each lash vertex's closest point
+    on the skin at rest (skin faces of positive area), found over every skin triangle."""
+    v = geo.mesh.vertices.astype(np.float64)
+    faces = geo.faces_of["skin"].astype(np.int64)
+    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
+    faces = faces[np.linalg.norm(np.cross(b - a, c - a), axis=1) > 0]
+    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
+    ids = np.concatenate([geo.parts[p] for p in LASHES])
+    tris, barys = [], []
+    for i in ids:
+        dist, bary = _closest(v[i], a, b, c)
+        k = int(np.argmin(dist))
+        tris.append(faces[k])
+        barys.append(bary[k])
+    return ids, np.asarray(tris), np.asarray(barys)
+
+
+def _bound_gap(x: np.ndarray, ids, tris, barys) -> np.ndarray:
+    """(L,) distance of each lash vertex to its bound skin point in positions x (V, 3) float64."""
+    q = np.einsum("lk,lkj->lj", barys, x[tris])
+    return np.linalg.norm(x[ids] - q, axis=1)
+
+
+def _pairwise(x: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(x[:, None] - x[None], axis=2)
+
+
+def _take(path: Path, steps: list[dict], names) -> list[dict]:
+    """A weight timeline with one step per 0.1 s, each held from 0.04 s before to 0.04 s after its time (a frame
+    at 10 fps gets the step's exact weights however its time rounds)."""
+    rows = ["time," + ",".join(names)]
+    for k, w in enumerate(steps):
+        for t in (0.1 * k - 0.04, 0.1 * k + 0.04):
+            rows.append(f"{max(t, 0.0):.3f}," + ",".join(repr(float(w.get(n, 0.0))) for n in names))
+    path.write_text("\n".join(rows) + "\n")
+    return steps
 
 
 def test_the_modeller_evolves_mirrors_redefines_and_performs_a_head_of_several_pieces(tmp_path, display):
-    from evolution.studio.pick import pieces
+    from evolution.multipiece import head_geometry, make_multipiece_head
     from runtime.library import read_library
     from runtime.rig import load_rig
 
-    mesh, _ = piece_head()
-    rig = write_piece_rig(tmp_path / "head", {})  # the modeller's bare head: no lines yet
-    labels = pieces(mesh)
-    lashes = sorted({int(labels[i]) for i in piece_head()[1]["lashes_l"]} | {int(labels[i])
-                                                                              for i in piece_head()[1]["lashes_r"]})
+    geo = head_geometry()
+    mesh = geo.mesh
+    rig = make_multipiece_head(tmp_path / "head")
+    _bare_lids(rig)
+    skin = set(geo.parts["skin"].tolist())
+    eye_l = geo.eyes["l"][0]
     studio = Studio(rig, tmp_path, display)
 
-    # 1. pick a lid line on the mesh, the lashes over it hidden (a click on the lid would land on them)
+    # 1. pick a lid line on the mesh, the lashes and eyeballs over it hidden
     _, shots = studio.play("s", [{"click": "lines.edit"}, {"click": "frame.all"}, {"frames": 2},
                                  {"screenshot": "editor.png"}])
     at = _layout(shots, "editor")
-    hide = [{"click": "pieces"}] + [{"click": f"piece.{k}"} for k in lashes]
+    rim = geo.lines["lid_upper_l"][0]  # the rim of the left eye opening: inner corner, top, outer corner
+    hide = [{"click": "pieces"}] + [{"click": f"piece.{k}"} for k in range(6)]  # four lash strips, two eyeballs
     name = [{"click": "line.name"}, {"key": "a", "mods": ["ctrl"]}]
     log, shots = studio.play("s", [{"click": "lines.edit"}, {"click": "frame.all"}, {"frames": 2}, *hide,
-                                   *name, {"text": "lid_l"}, *_clicks(at, LID_L, mesh), {"click": "line.save"},
-                                   *[{"click": "lines.edit"}, *name, {"text": "lip_lower"},
-                                     {"click": "line.clear"}, *_clicks(at, LIP_LOWER, mesh), {"click": "line.save"}],
-                                   *[{"click": "lines.edit"}, *name, {"text": "chin"},
-                                     {"click": "line.clear"}, *_clicks(at, CHIN, mesh), {"click": "line.save"}]])
+                                   *name, {"text": "lid_l"}, *_clicks(at, rim, mesh, eye_l, 2.0),
+                                   {"click": "line.save"}])
     saved = [e for e in log if e.get("done") == "save line"]
-    assert [e["line"] for e in saved] == ["lid_l", "lip_lower", "chin"]
-    assert all(labels[a] == 0 for e in saved for a in e["anchors"])  # the lashes hidden: every anchor on skin
-    assert load_rig(rig).lines["lid_l"].anchors == saved[0]["anchors"]
+    assert [e["line"] for e in saved] == ["lid_l"] and _layout(shots, "final")["hidden"] == list(range(6))
+    anchors = saved[0]["anchors"]
+    assert set(anchors) <= skin  # every anchor on the skin, none on a lash or an eyeball
+    v64 = mesh.vertices.astype(np.float64)
+    assert np.linalg.norm(v64[anchors] - v64[rim], axis=1).max() < 0.02 * mesh.d_max  # where the clicks were
+    assert load_rig(rig).lines["lid_l"].anchors == anchors
 
     # 2. a blink, corrected by a drag at t = 0.5: the handle follows the pointer, the camera stays
     half = [{"click": "time", "mods": ["ctrl"]}, {"key": "a", "mods": ["ctrl"]}, {"text": "0.5"}, {"key": "enter"},
             {"frames": 2}]
     log, shots = studio.play("s", [{"click": "line"}, {"click": "line.lid_l"}, {"click": "op.random"},
-                                   {"settle": 30}, {"screenshot": "grid.png", "crop": "grid"}, {"click": "grid.0"},
+                                   {"settle": 60}, {"screenshot": "grid.png", "crop": "grid"}, {"click": "grid.0"},
                                    *half, {"screenshot": "before.png"},
                                    {"drag": ["point.1", {"by": [0, 28]}], "steps": 8},
                                    {"screenshot": "dragged.png"},
                                    {"click": "keep.name"}, {"key": "a", "mods": ["ctrl"]}, {"text": "blink_l"},
                                    {"click": "keep"}, {"click": "tab.kept"}, {"click": "kept.blink_l.mirror"},
-                                   {"settle": 20}, {"screenshot": "mirror.png"}, {"click": "export"}])
+                                   {"settle": 60}, {"screenshot": "mirror.png"}, {"click": "export"}])
     grab = next(e for e in log if "grab" in e)
     drag = next(e for e in log if e.get("event") == "drag")
     before, after = _layout(shots, "before"), _layout(shots, "dragged")
     assert grab["weight"] == pytest.approx(0.5) and after["camera"] == before["camera"]
-    np.testing.assert_allclose(np.add(grab["handle"], np.subtract(drag["to"], drag["at"])), after["handles"]["1"],
-                               atol=1.5)
+    # the handle follows the pointer; where the lid would enter the eyeball it slides over it instead (the
+    # collision puts the point back out), so it ends near the pointer, not on it
+    move = np.subtract(drag["to"], drag["at"])
+    went = np.subtract(after["handles"]["1"], grab["handle"])
+    assert np.dot(went, move) >= 0.8 * np.dot(move, move)
+    assert np.linalg.norm(went - move) <= 0.25 * np.linalg.norm(move), (went, move)
     assert _layout(shots, "mirror")["lines"] == ["lid_r"] and "lid_r" in load_rig(rig).lines
     first_export = (rig / "motions.glb").read_bytes()
     assert read_library(rig / "motions.glb").names == ["blink_l", "blink_r"]
@@ -129,16 +217,17 @@ def test_the_modeller_evolves_mirrors_redefines_and_performs_a_head_of_several_p
     # 3. the lid line redefined (asked first: Replace); the old session still opens and exports the same bytes
     log, shots = studio.play("s", [{"click": "lines.edit"}, {"click": "frame.all"}, {"frames": 2}, *hide,
                                    {"click": "line.edit"}, {"click": "line.edit.lid_l"}, {"click": "line.clear"},
-                                   *_clicks(at, LID_L_LOW, mesh), {"click": "line.save"}, {"frames": 2},
+                                   *_clicks(at, rim, mesh, eye_l, 7.0), {"click": "line.save"}, {"frames": 2},
                                    {"screenshot": "asked.png"}, {"click": "line.replace"}])
     replaced = [e for e in log if e.get("done") == "save line"]
-    assert len(replaced) == 1 and replaced[0]["replaced"] and replaced[0]["anchors"] != saved[0]["anchors"]
+    assert len(replaced) == 1 and replaced[0]["replaced"] and replaced[0]["anchors"] != anchors
+    assert load_rig(rig).lines["lid_l"].anchors == replaced[0]["anchors"]
     _run(["evolve", rig, "--session", tmp_path / "s", "--export", tmp_path / "reopened.glb"], tmp_path)
     assert (tmp_path / "reopened.glb").read_bytes() == first_export
 
-    # 4. a jaw over two lines with a material gene (the lower lip and the chin), in a session of its own
+    # 4. a jaw over two lines with a material gene (the lower lip and the jaw), in a session of its own
     log, shots = studio.play("jaw", [{"click": "line"}, {"click": "line.lip_lower"}, {"click": "line"},
-                                     {"click": "line.chin", "mods": ["ctrl"]}, {"click": "line"},
+                                     {"click": "line.jaw", "mods": ["ctrl"]}, {"click": "line"},
                                      {"click": "genes.on"}, {"click": "op.random"}, {"click": "grid.3"},
                                      {"click": "gene.mu@0.95,0.5"}, {"screenshot": "jaw.png"},
                                      {"click": "keep.name"}, {"key": "a", "mods": ["ctrl"]}, {"text": "jaw_open"},
@@ -147,21 +236,57 @@ def test_the_modeller_evolves_mirrors_redefines_and_performs_a_head_of_several_p
     assert [d for d in (e.get("done") for e in log) if d in ("random", "genes", "keep", "export")] == \
         ["random", "genes", "keep", "export"]
     jaw = read_library(tmp_path / "jaw.glb")["jaw_open"]
-    assert jaw.meta["lines"] == ["lip_lower", "chin"] and jaw.meta["genome"]["genes"] is not None
+    assert jaw.meta["lines"] == ["lip_lower", "jaw"] and jaw.meta["genome"]["genes"] is not None
     assert jaw.meta["operator"] == "genes" and jaw.meta["genome"]["genes"]["mu"] > 2.0
 
-    # 5. merged into the rig's library, and performed from a weight timeline
+    # 5. merged into the rig's library, and performed from a weight timeline: each blink over nine weights,
+    # then the jaw, then all three
     _run(["library", "merge", rig / "motions.glb", tmp_path / "jaw.glb", "-o", rig / "motions.glb"], tmp_path)
     lib = read_library(rig / "motions.glb")
-    assert lib.names == ["blink_l", "blink_r", "jaw_open"]
-    (tmp_path / "take.csv").write_text("time,blink_l,blink_r,jaw_open\n0,0,0,0\n0.5,0.5,0.5,1\n1,1,1,0\n")
+    names = ["blink_l", "blink_r", "jaw_open"]
+    assert lib.names == names
+    nine = [k / 8 for k in range(9)]
+    steps = _take(tmp_path / "take.csv", [{"blink_l": w} for w in nine] + [{"blink_r": w} for w in nine]
+                  + [{"jaw_open": w} for w in (0.5, 1.0)] + [{"blink_l": 1.0, "blink_r": 1.0, "jaw_open": 1.0}],
+                  names)
     _run(["render", rig, "--weights", tmp_path / "take.csv", "--output", f"png://{tmp_path / 'frames'}/",
           "--positions", tmp_path / "pos.npz", "--fps", "10", "--blend", "cpu"], tmp_path)
     with np.load(tmp_path / "pos.npz") as z:
-        positions = z["positions"]
-    rest = mesh.vertices.astype(np.float64)
-    n = mesh.n_vertices
-    for frame, (b, j) in ((5, (0.5, 1.0)), (10, (1.0, 0.0))):
-        expected = rest + lib["blink_l"].dense(n, b) + lib["blink_r"].dense(n, b) + lib["jaw_open"].dense(n, j)
-        np.testing.assert_allclose(positions[frame], expected, atol=1e-5 * mesh.d_max)
-    assert len(list((tmp_path / "frames").glob("*.png"))) == positions.shape[0]
+        positions = z["positions"].astype(np.float64)
+    assert positions.shape[0] >= len(steps) and len(list((tmp_path / "frames").glob("*.png"))) == positions.shape[0]
+    rest, n, d_max = v64, mesh.n_vertices, mesh.d_max
+    for frame, w in enumerate(steps):
+        expected = rest + sum(lib[m].dense(n, w.get(m, 0.0)) for m in names)
+        np.testing.assert_allclose(positions[frame], expected, atol=1e-5 * d_max)
+
+    # the pieces, from the head's geometry in float64
+    ids, tris, barys = _lash_binding(geo)
+    gap0 = _bound_gap(rest, ids, tris, barys)
+    samples = len(lib["blink_l"].offsets)
+    eyes = {s: (geo.parts[f"eyeball_{s}"], np.linalg.norm(rest[geo.parts[f"eyeball_{s}"]] - geo.eyes[s][0],
+                                                            axis=1).max()) for s in "lr"}
+    skin_ids = geo.parts["skin"]
+    edges = np.concatenate([geo.faces_of["skin"][:, [0, 1]], geo.faces_of["skin"][:, [1, 2]],
+                            geo.faces_of["skin"][:, [2, 0]]])
+    moved = 0.0
+    for frame, w in enumerate(steps):
+        x = positions[frame]
+        for part in RIGID:  # rigid in every frame, whatever moves it
+            p = geo.parts[part]
+            assert np.abs(_pairwise(x[p]) - _pairwise(rest[p])).max() <= 1e-6 * d_max, (frame, part)
+        if "jaw_open" in w:
+            continue
+        (side,) = [m[-1] for m in w]
+        weight = w[f"blink_{side}"]
+        if round(weight * samples, 9) == int(round(weight * samples)):  # at the motion's samples: exactly bound
+            assert np.abs(_bound_gap(x, ids, tris, barys) - gap0).max() <= 1e-6 * d_max, (frame, weight)
+        for s, (ball, radius) in eyes.items():
+            assert np.abs(x[ball] - rest[ball]).max() <= 1e-6 * d_max, (frame, s)  # the eyeballs are still
+            centre = geo.eyes[s][0]
+            lid = np.concatenate([x[skin_ids], 0.5 * (x[edges[:, 0]] + x[edges[:, 1]])])
+            assert np.linalg.norm(lid - centre, axis=1).min() >= radius, (frame, s)  # never inside the ball
+        moved = max(moved, float(np.abs(x[ids] - rest[ids]).max()))
+    assert moved > 1e-3 * d_max  # the lashes did move with the lids
+    jaw_frame = positions[len(nine) * 2 + 1]
+    teeth = geo.parts["teeth_lower"]
+    assert np.abs(jaw_frame[teeth] - rest[teeth]).max() > 1e-4 * d_max  # the jaw takes the lower teeth along
