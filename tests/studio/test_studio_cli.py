@@ -62,24 +62,27 @@ def test_bench_studio_reports_the_figures_the_issue_asks_for(head_rig, head_mesh
 @pytest.mark.slow
 def test_bench_studio_takes_any_rig_and_reports_the_frogs_keys(tmp_path, capsys):
     """Bug caught (issue 20): bench studio failing on a production head of several pieces without lines, or
-    reporting other keys there than on the Frog (the note compares them); the rig's own rig.toml edited by
-    the bench's line."""
+    on one whose pieces are bound (``[[attach]]``: `evolution.multipiece`), or reporting other keys there
+    than on the Frog (the note compares them); the rig's own rig.toml edited by the bench's line."""
     import json
 
+    from evolution.multipiece import make_multipiece_head
     from tests.piecehead import write_piece_rig
 
     rig = write_piece_rig(tmp_path / "head", {})  # no lines: the bench traces one across the skin
+    bound = make_multipiece_head(tmp_path / "bound")  # lines and [[attach]]: the bench takes its first line
     before = (rig / "rig.toml").read_bytes()
     results = {}
-    for name, spec in (("head", rig), ("frog", "frog")):
+    for name, spec in (("head", rig), ("bound", bound), ("frog", "frog")):
         assert main(["bench", "studio", str(spec), "--generations", "2", "--ui-seconds", "0", "--json"]) == 0
         results[name] = json.loads(capsys.readouterr().out)
-    head, frog = results["head"], results["frog"]
+    head, frog, bound_out = results["head"], results["frog"], results["bound"]
     from evolution.studio.bench import KEYS
 
-    assert list(head) == list(frog) == list(KEYS)  # every key, None where not measured (the UI here)
+    assert list(head) == list(frog) == list(bound_out) == list(KEYS)  # every key, None where not measured (the UI)
     assert head["pieces"] == 6 and frog["pieces"] >= 1 and head["bench_line"] is True and frog["bench_line"] is False
-    for out in (head, frog):
+    assert bound_out["pieces"] == 9 and bound_out["bench_line"] is False and bound_out["line"] == "lid_upper_l"
+    for out in (head, frog, bound_out):
         assert out["generation_ms"]["n"] == 2 and 0 < out["support"] <= out["vertices"]
         assert all(out[k] is not None for k in ("material_ms", "flipbook_fill_ms", "faces_drawn_mean", "renderer"))
     assert (rig / "rig.toml").read_bytes() == before and sorted(p.name for p in rig.iterdir()) == ["head.obj", "rig.toml"]
