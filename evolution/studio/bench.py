@@ -12,14 +12,21 @@ each (at weight 1, the frame the grid shows first), up to ``ctx.finish()``, offs
 - ``generation_cpu_ms``: the CPU time the process spent on it (all its threads, llvmpipe's
   included): on a busy machine the wall time waits for the cores, this does not;
 - ``flipbook_fill_ms``: rendering the rest of the thumbnails' flipbooks (done a few per
-  UI frame after the generation, so it does not delay it).
+  UI frame after the generation, so it does not delay it);
+- ``thumbnails_full_draw_ms``: the same grids' thumbnails drawn the old way, every visible
+  face of each tile (``Thumbnails(static=False)``), where the studio draws a line's static
+  part once per camera and only each tile's moving region over it;
+- ``floor_ms``: the bare floor — nine draws of a minimal shader (position only, one colour,
+  no anti-aliasing) of the same triangles each tile shows, at tile size, each uploaded and
+  read back; ``ratio_to_floor`` is ``generation_ms`` over it (p50s).
 
 ``ui_frame_ms`` is measured in the real window (imgui-bundle's runner, under $DISPLAY or
 a private Xvfb): the studio plays a script (random, wait until every flipbook is
 rendered, then ``--ui-seconds`` of thumbnails and the 3D view playing) and reports the
 frame intervals of that last part; ``ui_frame_ms_filling`` are the frames while the
 flipbooks were still being rendered; ``bare_imgui_frame_ms`` is an empty imgui-bundle
-window of the same size on the same display — what the UI toolkit alone costs here.
+window of the same size on the same display — what the UI toolkit alone costs here;
+``ui_ratio_to_bare`` is the one p50 over the other (target ≤ 1.2).
 
 Any rig: a rig (or a bare mesh) whose rig.toml has no line that traces is measured on a
 line across the front of its largest piece, traced in a temporary copy of the rig (the
@@ -43,9 +50,10 @@ __all__ = ["register_bench", "bench_studio", "KEYS"]
 
 KEYS = ("rig", "vertices", "faces", "line", "support", "cells", "thumbnail_px", "thumbnail_aa", "renderer",
         "generations", "generation_ms", "target_generation_ms", "generation_cpu_ms", "generation_breakdown_ms_p50",
-        "material_ms", "blender_generation_ms", "flipbook_fill_ms", "flipbook_frames", "faces_drawn_mean",
-        "pieces", "bench_line", "ui_frame_ms", "ui_fps_p50", "ui_frame_ms_filling", "bare_imgui_frame_ms",
-        "window_px", "target_ui_fps", "ui_skipped", "load_avg_1min", "cpus")
+        "floor_ms", "ratio_to_floor", "thumbnails_full_draw_ms", "material_ms", "blender_generation_ms",
+        "flipbook_fill_ms", "flipbook_frames", "faces_drawn_mean", "pieces", "bench_line", "ui_frame_ms",
+        "ui_fps_p50", "ui_frame_ms_filling", "bare_imgui_frame_ms", "ui_ratio_to_bare", "window_px",
+        "target_ui_fps", "ui_skipped", "load_avg_1min", "cpus")
 
 
 def register_bench(bench_subparsers) -> None:
@@ -156,7 +164,7 @@ def _generations(rig_spec: str, line: str, n: int) -> dict:
         ctx.finish()
         total, parts, material, genomes_of = [], {"operator_ms": [], "commit_ms": [], "material_ms": [],
                                                    "thumbnails_ms": []}, [], []
-        fills, cpu = [], []
+        fills, cpu, grids = [], [], []
         for g in range(n):
             op = ("random", "mutate", "mate")[g % 3]
             grid = studio.grid()
@@ -180,6 +188,8 @@ def _generations(rig_spec: str, line: str, n: int) -> dict:
             parts["thumbnails_ms"].append(1e3 * (t2 - t1))
             genomes = [studio.individual(i).genome for i in ids]
             genomes_of.append(genomes)
+            if g < 6:
+                grids.append(entries())
             with single_threaded_blas():
                 t3 = time.perf_counter()
                 material_alone(genomes)
@@ -205,6 +215,9 @@ def _generations(rig_spec: str, line: str, n: int) -> dict:
                 vbo_r.render(cam)
             ctx.finish()
             blender_ms.append(1e3 * (time.perf_counter() - t0))
+        full_ms = _full_draws(ctx, rig.mesh, grids)
+        floor = _floor(ctx, rig.mesh, grids, thumbs.size)
+        gen_p50 = float(np.median(total))
         info = {
             "rig": rig.name, "vertices": rig.mesh.n_vertices, "faces": rig.mesh.n_faces, "line": studio.line,
             "support": work.space.n_support, "cells": studio.cells, "thumbnail_px": list(thumbs.size),
@@ -212,6 +225,8 @@ def _generations(rig_spec: str, line: str, n: int) -> dict:
             "generations": n, "generation_ms": _stats(total), "target_generation_ms": 100,
             "generation_cpu_ms": _stats(cpu),
             "generation_breakdown_ms_p50": {k: round(float(np.median(v)), 2) for k, v in parts.items()},
+            "floor_ms": _stats(floor), "ratio_to_floor": round(gen_p50 / max(float(np.median(floor)), 1e-9), 2),
+            "thumbnails_full_draw_ms": _stats(full_ms),
             "material_ms": _stats(material), "blender_generation_ms": _stats(blender_ms),
             "flipbook_fill_ms": _stats(fills), "flipbook_frames": thumbs.frames,
             "faces_drawn_mean": round(float(np.mean(thumbs.faces_drawn)), 3),
@@ -224,6 +239,81 @@ def _generations(rig_spec: str, line: str, n: int) -> dict:
     finally:
         session.close()
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _full_draws(ctx, mesh, grids) -> list[float]:
+    """ms per grid of its thumbnails' stills drawn the old way (every visible face of every tile)."""
+    from .views import Thumbnails
+
+    full = Thumbnails(ctx, mesh, static=False)
+    try:
+        full.set_grid(grids[0])  # warm-up: the camera, its culler, the pipeline
+        full.prime()
+        ctx.finish()
+        out = []
+        for entries in grids:
+            fresh = [(10_000 + len(out) * 100 + k, m, shapes, lines) for k, (_, m, shapes, lines) in enumerate(entries)]
+            t0 = time.perf_counter()
+            full.set_grid(fresh)
+            full.prime()
+            ctx.finish()
+            out.append(1e3 * (time.perf_counter() - t0))
+        return out
+    finally:
+        full.release()
+
+
+_FLOOR_VS = """#version 330
+in vec3 in_pos;
+uniform mat4 u_mvp;
+void main() { gl_Position = u_mvp * vec4(in_pos, 1.0); }
+"""
+_FLOOR_FS = """#version 330
+out vec4 color;
+void main() { color = vec4(1.0); }
+"""
+
+
+def _floor(ctx, mesh, grids, size) -> list[float]:
+    """ms per grid of the bare floor: each tile's visible triangles (culled as the thumbnails cull them) drawn
+    with a minimal shader at tile size, its positions uploaded and its pixels read back."""
+    from .pick import FaceCuller
+    from .views import grid_camera, reach
+
+    prog = ctx.program(vertex_shader=_FLOOR_VS, fragment_shader=_FLOOR_FS)
+    fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, 4)], depth_attachment=ctx.depth_renderbuffer(size))
+    vbo = ctx.buffer(reserve=mesh.n_vertices * 24, dynamic=True)
+    objects = [prog, fbo, vbo]
+    try:
+        out = []
+        for entries in grids:
+            cam = grid_camera(mesh, [(m, lines) for _, m, _, lines in entries], size[0] / size[1])
+            culler = FaceCuller(mesh.vertices, mesh.faces, cam, size[0] / size[1])
+            mvp = (cam.projection(size[0] / size[1]) @ cam.view()).astype(np.float32)
+            tiles = []
+            for _, m, shapes, _ in entries:
+                faces = culler.visible(reach(m, mesh.n_vertices))
+                ibo = ctx.buffer(mesh.faces[faces].astype(np.uint32).tobytes())
+                vao = ctx.vertex_array(prog, [(vbo, "3f 12x", "in_pos")], index_buffer=ibo, index_element_size=4)
+                tiles.append((shapes.vertices([m], [1.0])[0], vao))
+                objects += [ibo, vao]
+            prog["u_mvp"].write(mvp.T.tobytes())
+            ctx.finish()
+            t0 = time.perf_counter()
+            for shape, vao in tiles:
+                vbo.write(shape)
+                fbo.use()
+                ctx.viewport = (0, 0, *size)
+                fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+                ctx.enable(ctx.DEPTH_TEST)
+                vao.render(ctx.TRIANGLES)
+                ctx.disable(ctx.DEPTH_TEST)
+                fbo.read(components=4)
+            out.append(1e3 * (time.perf_counter() - t0))
+        return out
+    finally:
+        for obj in reversed(objects):
+            obj.release()
 
 
 class _Display:
@@ -299,8 +389,10 @@ def _ui(rig_spec: str, line: str, seconds: float) -> dict:
                                capture_output=True, text=True, timeout=300)
             bare = [float(x) for x in b.stdout.split()] if b.returncode == 0 else []
             p50 = float(np.median(played)) if played.size else None
+            ratio = round(p50 / float(np.median(bare)), 2) if p50 and bare else None
             return {"ui_frame_ms": _stats(played), "ui_fps_p50": None if not p50 else round(1e3 / p50, 1),
                     "ui_frame_ms_filling": _stats(filling), "bare_imgui_frame_ms": _stats(bare),
+                    "ui_ratio_to_bare": ratio,
                     "window_px": [1600, 900], "target_ui_fps": 30}
         finally:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -15,6 +15,15 @@ frames a few per UI frame, nearest to the current weight first. Each flipbook
 draws only the faces that can be seen from the thumbnail camera while its motion
 plays (``pick.visible_faces``): the image is the same, the cost is the visible part.
 
+**Only what moves.** Every motion of a line moves the same vertices, and only the faces
+touching the line's *ring* (``RegionShapes.ring``: the support and its one-ring, whose
+normals turn) can change. The rest — the static part — is drawn once per line and camera
+(colour and depth kept in a framebuffer of its own); each thumbnail frame starts from a
+copy of it and draws only its visible ring faces over it, depth-tested, then the
+renderer's compose pass. The picture is the whole mesh's (static faces are at rest in
+every frame), at the cost of the moving region (``static=False``: every visible face
+drawn each frame, as before; ``mimesys bench studio`` times both).
+
 **Framing.** The thumbnails of a grid share one camera (`grid_camera`), framed on what the
 grid's motions move (each motion's vertices that move by more than a tenth of its largest
 move, at rest and at weight 1) and their lines — not on the whole character: a 3 cm lid on a
@@ -87,6 +96,18 @@ def _same_framing(old, new) -> bool:
         abs(new.yaw - old.yaw) <= 5.0 and abs(new.pitch - old.pitch) <= 5.0
 
 
+class _Static:
+    """A line's static part under one camera: its framebuffer (colour, depth) and which faces move."""
+
+    def __init__(self, shapes, moving: np.ndarray, fbo, objects):
+        self.shapes, self.moving, self.fbo, self._objects = shapes, moving, fbo, objects
+
+    def release(self) -> None:
+        for obj in self._objects:
+            obj.release()
+        self._objects = ()
+
+
 class _Book:
     def __init__(self, ident: int, motion: BasicMotion, work, ibo, vao, textures: list):
         self.ident, self.motion, self.work = ident, motion, work
@@ -109,10 +130,12 @@ class Thumbnails:
     frames : rendered weights per flipbook, w = k/(frames − 1)
     """
 
-    def __init__(self, ctx, mesh, size: tuple[int, int] = (184, 184), frames: int = 17):
+    def __init__(self, ctx, mesh, size: tuple[int, int] = (184, 184), frames: int = 17, static: bool = True):
         self.ctx, self.mesh = ctx, mesh
         self.size = (int(size[0]), int(size[1]))
         self.frames = int(frames)
+        self.static = bool(static)
+        self._statics: OrderedDict = OrderedDict()  # id(shapes) → _Static: a line's static part, this camera
         self.vbo = ctx.buffer(reserve=mesh.n_vertices * 24, dynamic=True)
         self.renderer = Renderer(ctx, mesh, self.vbo, size=self.size)
         self._own_vao = self.renderer.vao  # each flipbook swaps in its own; restored before release
@@ -142,6 +165,7 @@ class Thumbnails:
             self._culler = FaceCuller(self.mesh.vertices, self.mesh.faces, cam, self.size[0] / self.size[1])
             for ident in list(self.books):  # drawn with the old camera
                 self._spare.extend(self.books.pop(ident).release())
+            self._drop_statics()
         keep = {ident for ident, _, _, _ in entries}
         for ident in [i for i in self.books if i not in keep]:
             self._spare.extend(self.books.pop(ident).release())
@@ -152,6 +176,8 @@ class Thumbnails:
             if ident in self.books:
                 self._spare.extend(self.books.pop(ident).release())
             faces = self._culler.visible(reach(motion, self.mesh.n_vertices))
+            if self.static:  # the static part is drawn once (`_static_of`): only the ring's faces here
+                faces = faces[self._static_of(shapes).moving[faces]]
             self.faces_drawn.append(faces.size / self.mesh.n_faces)
             ibo = self.ctx.buffer(self.mesh.faces[faces].astype(np.uint32).tobytes())
             r = self.renderer
@@ -172,14 +198,80 @@ class Thumbnails:
         w = self.weights
         r = self.renderer
         for group in by_support.values():
-            shapes = group[0][0].work.vertices([b.motion for b, _ in group], [w[k] for _, k in group])
+            work = group[0][0].work
+            static = self._static_of(work) if self.static else None
+            shapes = work.vertices([b.motion for b, _ in group], [w[k] for _, k in group])
             for (book, k), shape in zip(group, shapes):
                 self.vbo.write(shape)
-                r.vao = book.vao
-                out = r.render(self.cam)
+                if static is None:
+                    r.vao = book.vao
+                    out = r.render(self.cam)
+                else:
+                    out = self._over(static, book.vao)
                 self.ctx.copy_framebuffer(book.textures[k], out)
                 book.done[k] = True
                 self.rendered += 1
+
+    def _static_of(self, shapes) -> "_Static":
+        """The static part of `shapes`' line under the grid camera: drawn once (the faces visible at rest
+        that touch no ring vertex, at rest), its colour and depth kept; `moving` (F,) bool marks the
+        faces a thumbnail frame draws over it."""
+        got = self._statics.get(id(shapes))
+        if got is not None and got.shapes is shapes:
+            return got
+        mesh, r, ctx = self.mesh, self.renderer, self.ctx
+        ring = np.zeros(mesh.n_vertices, bool)
+        ring[shapes.ring] = True
+        moving = ring[mesh.faces].any(axis=1)
+        faces = self._culler.visible(np.zeros(mesh.n_vertices))
+        faces = faces[~moving[faces]]
+        ibo = ctx.buffer(mesh.faces[faces].astype(np.uint32).tobytes())
+        vao = ctx.vertex_array(r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
+                               index_buffer=ibo, index_element_size=4)
+        self.vbo.write(shapes.rest6)
+        own, r.vao = r.vao, vao
+        try:
+            r.render(self.cam)  # leaves the character pass (colour and depth) in r.msaa
+        finally:
+            r.vao = own
+        color = ctx.renderbuffer(r.render_size, 4, samples=r.samples)
+        depth = ctx.depth_renderbuffer(r.render_size, samples=r.samples)
+        fbo = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
+        ctx.copy_framebuffer(fbo, r.msaa)  # colour and depth
+        vao.release()
+        ibo.release()
+        self._statics.pop(id(shapes), None)
+        got = self._statics[id(shapes)] = _Static(shapes, moving, fbo, (fbo, color, depth))
+        while len(self._statics) > 4:
+            self._statics.popitem(last=False)[1].release()
+        return got
+
+    def _drop_statics(self) -> None:
+        for st in self._statics.values():
+            st.release()
+        self._statics.clear()
+
+    def _over(self, static: "_Static", vao):
+        """`Renderer.render` of `vao` over the static part instead of a clear: the character pass from the
+        kept colour and depth, then the compose pass; returns the output framebuffer."""
+        r, ctx = self.renderer, self.ctx
+        ctx.copy_framebuffer(r.msaa, static.fbo)
+        r.msaa.use()
+        ctx.viewport = (0, 0, *r.render_size)
+        ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE if r.cull else ctx.DEPTH_TEST)
+        r.program["u_view"].write(self.cam.view().T.tobytes())
+        r.program["u_proj"].write(self.cam.projection(self.size[0] / self.size[1]).T.tobytes())
+        vao.render(ctx.TRIANGLES)
+        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+        if not r._compose_last:
+            ctx.copy_framebuffer(r.output, r.msaa)
+            return r.output
+        ctx.copy_framebuffer(r.resolved, r.msaa)
+        r.output.use()
+        ctx.viewport = (0, 0, *r.size)
+        r._resolved_tex.use(0)
+        r.compose_vao.render(ctx.TRIANGLES, vertices=3)
+        return r.output
 
     def prime(self) -> None:
         """Render the w = 1 frame of every flipbook that lacks it (a new generation's stills)."""
@@ -220,6 +312,7 @@ class Thumbnails:
         for b in self.books.values():
             self._spare.extend(b.release())
         self.books.clear()
+        self._drop_statics()
         for t in self._spare:
             t.release()
         self._spare = []

@@ -43,11 +43,12 @@ def test_bench_studio_reports_the_figures_the_issue_asks_for(head_rig, head_mesh
 
     out = json.loads(capsys.readouterr().out)
     counts = {"generation_ms": 4, "generation_cpu_ms": 4, "material_ms": 4, "blender_generation_ms": 3,
-              "flipbook_fill_ms": 3}
+              "flipbook_fill_ms": 3, "floor_ms": 4, "thumbnails_full_draw_ms": 4}
     for key, n in counts.items():
         assert set(out[key]) == {"p50", "p99", "n"} and out[key]["n"] == n, (key, out[key])
         assert 0 < out[key]["p50"] <= out[key]["p99"], (key, out[key])
     assert out["generations"] == 4
+    assert out["ratio_to_floor"] == pytest.approx(out["generation_ms"]["p50"] / out["floor_ms"]["p50"], abs=0.01)
     assert (out["rig"], out["vertices"], out["faces"]) == ("head", head_mesh.n_vertices, head_mesh.n_faces)
     assert out["line"] == "mouth" and out["cells"] == 9 and 0 < out["support"] <= head_mesh.n_vertices
     assert 0 < out["faces_drawn_mean"] <= 1  # a share of the mesh's faces

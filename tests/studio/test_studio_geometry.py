@@ -188,3 +188,47 @@ def test_thumbnails_frame_what_the_motions_move(head_rig):
     assert span > 0.7 * 184  # the lid fills the tile
     old = np.ptp(project(line_camera(mesh, lid), rect, pts)[0], axis=0).max()  # the old framing
     assert old < 0.5 * 184 and span > 1.5 * old
+
+
+@pytest.mark.gl
+def test_thumbnails_drawn_over_their_static_part_are_the_whole_picture(gl_ctx, rig_material, head_rig):
+    """Bug caught: a thumbnail drawn as the static part plus its moving region (issue 21) differing from the whole
+    mesh drawn — a ring face left out (its normal turns though it does not move), the static part kept after the
+    camera or the line changed, depth lost (a static face in front of a moving one drawn behind it)."""
+    from evolution.studio.views import Thumbnails
+
+    mesh, line, mat, motions = rig_material
+    shapes = RegionShapes(mesh, mat.support)
+    other = line_from_rig(load_rig(head_rig), "ring")
+    other_mat = Material(mesh, other, line_distances(mesh, other), MaterialParams.of(load_rig(head_rig).material))
+    frame = LineFrame.of(mesh, other, 4, None)
+    other_motions = other_mat.motions([random_genome(frame, np.random.default_rng(9 + s))[0] for s in range(3)])
+    other_shapes = RegionShapes(mesh, other_mat.support)
+    books = {True: Thumbnails(gl_ctx, mesh, (96, 96), frames=3), False: Thumbnails(gl_ctx, mesh, (96, 96), frames=3,
+                                                                                    static=False)}
+
+    def pictures(entries):
+        out = {}
+        for static, thumbs in books.items():
+            thumbs.set_grid(entries)
+            while not thumbs.complete():
+                thumbs.step(1.0, 1.0)
+            out[static] = [np.frombuffer(thumbs.texture(i, w).read(), np.uint8).reshape(96, 96, 4)
+                           for i, *_ in entries for w in thumbs.weights]
+        return out
+
+    checked = worst = 0
+    for entries in ([(i, m, shapes, [line]) for i, m in enumerate(motions)],  # a grid, then another line's grid
+                    [(10 + i, m, other_shapes, [other]) for i, m in enumerate(other_motions)],
+                    [(20 + i, m, shapes, [line]) for i, m in enumerate(motions[:2])]):  # back: the camera changes
+        got = pictures(entries)
+        for a, b in zip(got[True], got[False]):
+            assert a[..., :3].std() > 5  # a picture, not a blank
+            differ = np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 2
+            assert differ.mean() <= 0.002, differ.sum()  # at most a few edge pixels (equal depths drawn in turn)
+            worst = max(worst, int(differ.sum()))
+            checked += 1
+    assert np.mean(books[True].faces_drawn) < np.mean(books[False].faces_drawn)  # the static part was left out
+    for thumbs in books.values():
+        thumbs.release()
+    assert checked == 3 * (4 + 3 + 2), worst
