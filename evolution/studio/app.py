@@ -196,7 +196,8 @@ class StudioApp:
         self.shots.mkdir(parents=True, exist_ok=True)
         st = self.state
         (self.shots / "stats.json").write_text(json.dumps(
-            {"frame_ms": [round(1e3 * t, 3) for t in st.frame_times], "generations": st.generations,
+            {"frame_ms": [round(1e3 * t, 3) for t in st.frame_times],
+             "gui_ms": [round(1e3 * t, 3) for t in st.gui_times], "generations": st.generations,
              "marks": st.marks}))
 
     # ------------------------------------------------------------------ per frame
@@ -204,6 +205,7 @@ class StudioApp:
         from imgui_bundle import imgui
 
         st = self.state
+        t0 = time.perf_counter()
         st.next_rects = {}
         io = imgui.get_io()
         _advance_time(st, io.delta_time)
@@ -236,6 +238,7 @@ class StudioApp:
         st.rects = st.next_rects
         st.gl.screen.use()  # the UI draws into the window's framebuffer after us
         self._frames += 1
+        st.gui_times.append(time.perf_counter() - t0)
 
     def _panel_error(self, panel: str, exc: Exception) -> None:
         message = f"{panel}: {type(exc).__name__}: {exc}"

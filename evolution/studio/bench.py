@@ -26,7 +26,9 @@ rendered, then ``--ui-seconds`` of thumbnails and the 3D view playing) and repor
 frame intervals of that last part; ``ui_frame_ms_filling`` are the frames while the
 flipbooks were still being rendered; ``bare_imgui_frame_ms`` is an empty imgui-bundle
 window of the same size on the same display — what the UI toolkit alone costs here;
-``ui_ratio_to_bare`` is the one p50 over the other (target ≤ 1.2).
+``ui_ratio_to_bare`` is the one p50 over the other (target ≤ 1.2); ``ui_gui_ms`` is the part
+of the playing frames spent in the studio's own code (panels, thumbnails, the 3D view's GL
+calls), the rest being imgui's drawing and the swap.
 
 Any rig: a rig (or a bare mesh) whose rig.toml has no line that traces is measured on a
 line across the front of its largest piece, traced in a temporary copy of the rig (the
@@ -52,7 +54,7 @@ KEYS = ("rig", "vertices", "faces", "line", "support", "cells", "thumbnail_px", 
         "generations", "generation_ms", "target_generation_ms", "generation_cpu_ms", "generation_breakdown_ms_p50",
         "floor_ms", "ratio_to_floor", "thumbnails_full_draw_ms", "material_ms", "blender_generation_ms",
         "flipbook_fill_ms", "flipbook_frames", "faces_drawn_mean", "pieces", "bench_line", "ui_frame_ms",
-        "ui_fps_p50", "ui_frame_ms_filling", "bare_imgui_frame_ms", "ui_ratio_to_bare", "window_px",
+        "ui_fps_p50", "ui_gui_ms", "ui_frame_ms_filling", "bare_imgui_frame_ms", "ui_ratio_to_bare", "window_px",
         "target_ui_fps", "ui_skipped", "load_avg_1min", "cpus")
 
 
@@ -383,6 +385,7 @@ def _ui(rig_spec: str, line: str, seconds: float) -> dict:
             frames = np.asarray(stats["frame_ms"])
             mark = stats["marks"]["measure"]
             played = frames[mark + 2:]  # after every flipbook was rendered: playing
+            gui = np.asarray(stats.get("gui_ms", []))[mark + 1:]  # the studio's own part of those frames
             filling = frames[3:mark]  # after the generation's frame, flipbooks being rendered
             filling = filling[filling < np.percentile(filling, 99.9)] if filling.size else filling
             b = subprocess.run([sys.executable, "-c", _BARE, "1600", "900", str(max(30, played.size))], env=env,
@@ -392,7 +395,7 @@ def _ui(rig_spec: str, line: str, seconds: float) -> dict:
             ratio = round(p50 / float(np.median(bare)), 2) if p50 and bare else None
             return {"ui_frame_ms": _stats(played), "ui_fps_p50": None if not p50 else round(1e3 / p50, 1),
                     "ui_frame_ms_filling": _stats(filling), "bare_imgui_frame_ms": _stats(bare),
-                    "ui_ratio_to_bare": ratio,
+                    "ui_ratio_to_bare": ratio, "ui_gui_ms": _stats(gui),
                     "window_px": [1600, 900], "target_ui_fps": 30}
         finally:
             shutil.rmtree(tmp, ignore_errors=True)

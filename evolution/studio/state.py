@@ -104,6 +104,7 @@ class AppState:
     rects: dict = field(default_factory=dict)
     next_rects: dict = field(default_factory=dict)
     frame_times: list = field(default_factory=list)
+    gui_times: list = field(default_factory=list)  # seconds of our own code (the panels, GL) per frame
     generations: list = field(default_factory=list)
     marks: dict = field(default_factory=dict)
     library: object = None  # the rig's library (False: none, or unreadable)
