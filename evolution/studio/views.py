@@ -49,6 +49,22 @@ __all__ = ["Thumbnails", "MainView", "reach", "grid_camera", "moving"]
 TINT = np.float32([1.0, 0.55, 0.15, 1.0])
 
 
+_LENGTHS: OrderedDict = OrderedDict()  # id(motion) → (motion, (m,) its support's largest move): a grid's
+
+
+def _lengths(motion: BasicMotion) -> np.ndarray:
+    """(m,) float64 the largest length of each support vertex's offset over the samples (computed once per
+    motion object: the grid camera, the culler and the bench ask for it again every generation)."""
+    got = _LENGTHS.get(id(motion))
+    if got is not None and got[0] is motion:
+        return got[1]
+    r = np.linalg.norm(motion.offsets.astype(np.float64), axis=2).max(axis=0)
+    _LENGTHS[id(motion)] = (motion, r)
+    while len(_LENGTHS) > 64:
+        _LENGTHS.popitem(last=False)
+    return r
+
+
 def reach(motion: BasicMotion, n_vertices: int) -> np.ndarray:
     """(V,) float64 how far each vertex can move while the motion plays over [0, 1] (mesh units).
 
@@ -56,13 +72,13 @@ def reach(motion: BasicMotion, n_vertices: int) -> np.ndarray:
     on it is within the largest sample's length of the rest position.
     """
     r = np.zeros(n_vertices, np.float64)
-    r[motion.indices] = np.linalg.norm(motion.offsets.astype(np.float64), axis=2).max(axis=0)
+    r[motion.indices] = _lengths(motion)
     return r
 
 
 def moving(motion: BasicMotion, share: float = 0.1) -> np.ndarray:
     """(k,) the vertices of `motion` that move by more than `share` of its largest move (over [0, 1])."""
-    r = np.linalg.norm(motion.offsets.astype(np.float64), axis=2).max(axis=0)
+    r = _lengths(motion)
     top = float(r.max(initial=0.0))
     return motion.indices[r > share * top] if top > 0.0 else motion.indices[:0]
 
