@@ -57,9 +57,10 @@ def register(sub) -> None:
 
 
 def register_bench(bench_sub) -> None:
-    from .bench import blend
+    from .bench import blend, gpu
 
     blend.register(bench_sub)
+    gpu.register(bench_sub)
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -7,10 +7,11 @@
 // coverage by the pixel whose footprint holds it). Then either
 //   MODE 0: key+fill: straight colour and alpha (un-premultiplied),
 //   MODE 1: over the studio gradient, or
-//   MODE 2: over a background plate (output resolution, top row first uploaded flipped).
-// MODE and TAPS are set by the renderer before compiling, so each variant runs only its path.
-// BACKGROUND_ONLY 1: the variant that draws just the background, before the character, when
-// there is nothing to filter (see Renderer).
+//   MODE 2: over a background plate (output resolution, uploaded in the framebuffer's row order).
+// TOP_FIRST 1: the framebuffer's first row is the picture's top (the renderer's top_first).
+// MODE, TAPS and TOP_FIRST are set by the renderer before compiling, so each variant runs only its path.
+// BACKGROUND_ONLY 1: the variant that draws just the background (the renderer draws it once and
+// copies it under each frame that has nothing to filter).
 // Compositing here, at output resolution, is what a keyer does with the key+fill frames,
 // so an opaque frame equals the keyed composite over the same background.
 in vec2 v_uv;
@@ -22,6 +23,9 @@ uniform vec3 u_bottom;
 out vec4 frag;
 
 vec3 studio(vec2 uv) {
+#if TOP_FIRST
+    uv.y = 1.0 - uv.y;
+#endif
     float r = length(uv - vec2(0.5, 0.55));
     return mix(u_bottom, u_top, uv.y) * (1.0 - 0.35 * r * r);
 }

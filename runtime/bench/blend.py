@@ -11,11 +11,18 @@ with all motions active or 15 % active. For each case, in one run:
 * ``numpy_normals_ms``— what that dense path needs besides: vertex normals of the whole
                         blended mesh in numpy (``mesh.vertex_normals``)
 * ``gpu_ms``          — the gpu backend's blend, finished (on this GL, whatever it is)
-* ``frame_ms``        — blend with the chosen backend + upload + render 1280×720 with the
-                        renderer's default anti-aliasing (``aa`` says which)
-* ``render_only_ms``  — the same render with no blend
+* ``frame_ms``        — blend with the chosen backend + upload + render 1280×720 with a show's
+                        default anti-aliasing (``aa`` says which) + read back
+* ``render_only_ms``  — the same render and read-back with no blend
+* ``floor_ms``        — the floor (`runtime.render.floor`): the same triangles drawn bare at the
+                        same size by a minimal shader, read back; ``ratio_to_floor`` gives
+                        frame_ms and render_only_ms as multiples of it
+* ``frames`` (rigs)   — the rig's frame (render + read-back) at each size and anti-aliasing
+                        beside its floor (`frame_vs_floor`): ``render_ms``, ``floor_ms``,
+                        ``ratio_to_floor`` (and, supersampled, the floor at the render size)
 
-All figures are medians; machines are noisy, so compare ratios within one run.
+All figures are medians; machines are noisy, so compare ratios within one run (each figure
+and its floor are timed alternately, so drift hits both alike).
 """
 
 from __future__ import annotations
@@ -30,6 +37,8 @@ from ..motion import BasicMotion, Library, segment_weights
 
 CASES_FULL = [(v, k, s) for v in (20_000, 100_000) for k in (80, 500) for s in (1, 4)]
 CASES_QUICK = [(20_000, 80, 1), (20_000, 80, 4)]
+FRAME_SIZES = [(640, 360), (1280, 720)]
+FRAME_AA = {"off": {"supersample": 1.0}, "ss2": {"supersample": 2.0}, "msaa4": {"samples": 4}}
 
 
 def sphere_mesh(n_vertices: int):
@@ -94,7 +103,7 @@ def _weights(rng, k: int, active_fraction: float) -> np.ndarray:
     return w
 
 
-def bench_case(name, mesh, library, active_fraction, hc, reps=40, with_dense=True):
+def bench_case(name, mesh, library, active_fraction, hc, reps=40, with_dense=True, frames=False):
     from ..blend import Blender
     from ..blend.cpu import CpuBlend
 
@@ -144,31 +153,39 @@ def bench_case(name, mesh, library, active_fraction, hc, reps=40, with_dense=Tru
         result["gpu_ms"] = None
         result["gpu_note"] = str(exc)
     result.update(frame_timings(mesh, library, weights, hc, reps=min(30, reps)))  # --reps bounds every timing
+    if frames:
+        result["frames"] = frames_vs_floor(mesh, library, weights[0], hc, reps=min(20, reps))
     cpu_blender.release()
     return result
 
 
 def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
-    """blend (auto backend) + render 1280×720, against render only, both finished."""
+    """blend (auto backend) + render 1280×720 + read back, against render + read back only and
+    against the floor (the same triangles drawn bare, read back), alternately."""
     from ..blend import Blender
     from ..render import Renderer
+    from ..render.floor import Floor
+    from ..render.renderer import auto_aa
 
     blender = Blender(mesh, library, ctx=hc.ctx)
-    renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=(1280, 720))
+    aa = dict(zip(("samples", "supersample"), auto_aa(hc.ctx, live=True)))
+    renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=(1280, 720), **aa)
+    floor = Floor(hc.ctx, blender.vertex_buffer, mesh.faces, renderer.size, renderer.camera, cull=renderer.cull)
     ctx = hc.ctx
 
     def frame(w):
         blender.update(w)
         renderer.render()
-        ctx.finish()
+        renderer.read()
 
     def render_only(_):
         renderer.render()
-        ctx.finish()
+        renderer.read()
 
     frame(weights[0])
-    # interleave the two so drift on a noisy machine hits both alike
-    f_times, r_times = [], []
+    floor.frame()
+    # interleave the three so drift on a noisy machine hits them alike
+    f_times, r_times, fl_times = [], [], []
     for i in range(reps):
         w = weights[i % len(weights)]
         t0 = time.perf_counter()
@@ -176,11 +193,15 @@ def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
         t1 = time.perf_counter()
         render_only(None)
         t2 = time.perf_counter()
+        floor.frame()
+        t3 = time.perf_counter()
         f_times.append(t1 - t0)
         r_times.append(t2 - t1)
+        fl_times.append(t3 - t2)
     out = {
         "frame_ms": float(np.median(f_times) * 1e3),
         "render_only_ms": float(np.median(r_times) * 1e3),
+        "floor_ms": float(np.median(fl_times) * 1e3),
         "backend": blender.backend,
         "backend_reason": blender.reason,
         "renderer": str(ctx.info.get("GL_RENDERER")),
@@ -188,8 +209,35 @@ def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
         "aa": getattr(renderer, "aa", "off"),
     }
     out["frame_vs_render"] = round(out["frame_ms"] / out["render_only_ms"], 3)
+    out["ratio_to_floor"] = {k: round(out[k] / out["floor_ms"], 3) for k in ("frame_ms", "render_only_ms")}
+    floor.release()
     renderer.release()
     blender.release()
+    return out
+
+
+def frames_vs_floor(mesh, library, weights, hc, reps: int = 20) -> list[dict]:
+    """The mesh's frame beside its floor at each of FRAME_SIZES × FRAME_AA (`frame_vs_floor`);
+    ``live_default`` marks the anti-aliasing a show picks on this GL."""
+    from ..blend import Blender
+    from ..render import Renderer
+    from ..render.floor import frame_vs_floor
+    from ..render.renderer import auto_aa
+
+    blender = Blender(mesh, library, ctx=hc.ctx)
+    blender.update(weights)
+    live = auto_aa(hc.ctx, live=True)
+    out = []
+    try:
+        for size in FRAME_SIZES:
+            for name, kw in FRAME_AA.items():
+                renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=size, **kw)
+                row = {"config": name, **frame_vs_floor(renderer, blender.vertex_buffer, mesh.faces, reps=reps)}
+                row["live_default"] = (renderer.samples, renderer.supersample) == live
+                renderer.release()
+                out.append(row)
+    finally:
+        blender.release()
     return out
 
 
@@ -217,7 +265,7 @@ def run(quick: bool = False, rig: str | None = "frog", reps: int = 40) -> dict:
     if loaded:
         name, mesh, library = loaded
         for active in (1.0, 0.15):
-            cases.append(bench_case(f"rig {name}", mesh, library, active, hc, reps=reps))
+            cases.append(bench_case(f"rig {name}", mesh, library, active, hc, reps=reps, frames=active == 1.0))
     return {"benchmark": "blend", "renderer": str(hc.ctx.info.get("GL_RENDERER")), "cases": cases}
 
 
@@ -240,5 +288,9 @@ def _main(args) -> int:
             dense = f"{c['numpy_dense_ms']:.3f}" if c["numpy_dense_ms"] else "  -  "
             gpu = f"{c['gpu_ms']:.2f}" if c["gpu_ms"] is not None else "-"
             print(f"{c['name']:<28} active {c['active']:<4} cpu {c['cpu_ms']:.3f} ms  dense {dense} ms  "
-                  f"gpu {gpu} ms  frame {c['frame_ms']:.2f} / render {c['render_only_ms']:.2f} ms ({c['backend']})")
+                  f"gpu {gpu} ms  frame {c['frame_ms']:.2f} / render {c['render_only_ms']:.2f} / floor "
+                  f"{c['floor_ms']:.2f} ms ({c['backend']})")
+            for f in c.get("frames", []):
+                print(f"    {f['size']:>9} {f['config']:<5} render {f['render_ms']:.2f} ms  floor {f['floor_ms']:.2f} ms"
+                      f"  x{f['ratio_to_floor']:.2f}{'  (live default)' if f['live_default'] else ''}")
     return 0

@@ -2,8 +2,7 @@
 
 The renderer draws from the blender's vertex buffer ((V, 6) float32 positions and
 normals) plus a static colour buffer and index buffer; it never copies vertices.
-Frames are read back through two pixel buffers in turn, so reading frame N waits
-only for frame N − 1, which finished long ago.
+Frames are read back through two pixel buffers in turn (`readback.FrameReader`).
 """
 
 from __future__ import annotations
@@ -15,59 +14,13 @@ from ..gl import is_software, unbind_framebuffer
 from ..mesh import Mesh, linear_to_srgb
 from ..shaders import load_shader
 from .camera import Camera
+from .readback import FrameReader, image_from_rows
 
-__all__ = ["Renderer", "FrameReader", "DEFAULT_COLOR", "resolve_aa"]
+__all__ = ["Renderer", "FrameReader", "DEFAULT_COLOR", "resolve_aa", "auto_aa"]
 
 DEFAULT_COLOR = (0.62, 0.78, 0.55, 1.0)  # sRGB-encoded, for meshes without vertex colours
 BACKGROUND_TOP = (0.36, 0.52, 0.72)  # the studio gradient, sRGB-encoded (drawn as is)
 BACKGROUND_BOTTOM = (0.10, 0.14, 0.22)
-
-
-class FrameReader:
-    """Double-buffered readback of an RGBA8 framebuffer.
-
-    ``submit(fbo, tag)`` starts reading this frame into one pixel buffer and returns
-    ``(tag, rgba)`` of the frame submitted before it (or None); ``flush()`` returns
-    what is still pending. rgba is (H, W, 4) uint8, rows top to bottom.
-    """
-
-    def __init__(self, ctx, size: tuple[int, int]):
-        self.size = size
-        self.nbytes = size[0] * size[1] * 4
-        self.pbos = [ctx.buffer(reserve=self.nbytes) for _ in range(2)]
-        self.pending: list[object | None] = [None, None]
-        self._has = [False, False]
-        self.i = 0
-
-    def submit(self, fbo, tag: object = None):
-        fbo.read_into(self.pbos[self.i], components=4, alignment=1)
-        self.pending[self.i] = tag
-        self._has[self.i] = True
-        self.i ^= 1
-        return self._take(self.i)
-
-    def _take(self, i: int):
-        if not self._has[i]:
-            return None
-        self._has[i] = False
-        tag, self.pending[i] = self.pending[i], None
-        return tag, self._to_image(self.pbos[i].read())
-
-    def flush(self) -> list:
-        out = []
-        for i in (self.i, self.i ^ 1):
-            got = self._take(i)
-            if got is not None:
-                out.append(got)
-        return out
-
-    def _to_image(self, data: bytes) -> np.ndarray:
-        w, h = self.size
-        return np.ascontiguousarray(np.frombuffer(data, np.uint8).reshape(h, w, 4)[::-1])
-
-    def release(self) -> None:
-        for b in self.pbos:
-            b.release()
 
 
 class Renderer:
@@ -77,80 +30,74 @@ class Renderer:
     samples     : MSAA samples per pixel (clamped to what the GL allows; 0 = off)
     supersample : render at this many times the output's pixels (√f per axis) and area-filter
                   down (1 = off); 4 is an exact 2×2 box
-    (both None = auto: 2× supersampling, plus MSAA 4 on a hardware GL, where it costs next
-    to nothing; naming one turns the other off). Few samples on a regular grid (MSAA 4,
-    4× supersampling) leave short 0|255 runs where an edge runs almost along a pixel row;
-    the 2× area filter's footprint (√2 render pixels a side) never lines up with the
-    render grid, so every outline pixel has partial coverage nearby.
+    (both None = auto, per renderer (`auto_aa`); naming one turns the other off). Few
+    samples on a regular grid (MSAA 4, 4× supersampling) leave short 0|255 runs where an
+    edge runs almost along a pixel row; the 2× area filter's footprint (√2 render pixels a
+    side) never lines up with the render grid, so every outline pixel has partial coverage
+    nearby.
     transparent : clear to alpha 0 (key+fill) instead of drawing the studio background;
                   the output has straight alpha with soft (partial) edges
     background  : optional (H, W, 3|4) uint8 plate (top row first) drawn instead of the
                   studio gradient on opaque frames; what a keyer's background would be
     cull        : cull back faces; None = unless the mesh is double-sided or open
+    top_first   : the framebuffer holds the picture's top row first (the projection flips y), so
+                  a read-back is the picture as it is, with no copy to turn it over; for frames
+                  that are read back, not shown (a window shows GL's bottom row first)
 
     glTF vertex colours are linear light: they are sRGB-encoded once for the 8-bit output,
     and the toon bands scale them as display levels; edges are averaged in that encoded
-    space, as keyers mix. The character
-    is always drawn premultiplied over a transparent clear and the background is added
-    in the last pass at output resolution, so an opaque frame is exactly the key+fill
-    frame composited over the same background (see compose.frag).
+    space, as keyers mix. With anti-aliasing the character is drawn premultiplied over a
+    transparent clear and the background is added in the last pass at output resolution, so
+    an opaque frame is exactly the key+fill frame composited over the same background (see
+    compose.frag). Without, nothing needs filtering (alpha is 0 or 1): the character is drawn
+    straight into the output, over a copy of the background drawn once — one pass, no more.
     """
 
     def __init__(self, ctx, mesh: Mesh, vertex_buffer, *, size=(1280, 720), samples: int | None = None,
                  supersample: float | None = None, transparent: bool = False, background=None,
-                 cull: bool | None = None, toon: bool = True):
+                 cull: bool | None = None, toon: bool = True, top_first: bool = False):
         self.ctx = ctx
         self.size = (int(size[0]), int(size[1]))
         self.transparent = transparent
+        self.top_first = bool(top_first)
         self.samples, self.supersample = resolve_aa(ctx, samples, supersample)
         scale = float(np.sqrt(self.supersample))
         self.render_size = (max(1, int(round(self.size[0] * scale))), max(1, int(round(self.size[1] * scale))))
         self.cull = (not getattr(mesh, "double_sided", False)) if cull is None else bool(cull)
-        w, h = self.size
+        # nothing to filter: the character goes straight into the output (see the class docstring)
+        self.direct = self.render_size == self.size and self.samples == 0
         self._objects: list = []
-        try:
-            # RGBA8 throughout: half floats measured no closer to the keyed composite (both
-            # within 1 LSB) and slower on llvmpipe
-            self._color = ctx.renderbuffer(self.render_size, 4, samples=self.samples)
-            self._depth = ctx.depth_renderbuffer(self.render_size, samples=self.samples)
-            self.msaa = ctx.framebuffer(color_attachments=[self._color], depth_attachment=self._depth)
-            self._resolved_tex = ctx.texture(self.render_size, 4)
-            self._resolved_tex.filter = (ctx.NEAREST, ctx.NEAREST)
-            self.resolved = ctx.framebuffer(color_attachments=[self._resolved_tex])
-            self._out_rb = ctx.renderbuffer(self.size, 4)
-            self.output = ctx.framebuffer(color_attachments=[self._out_rb])
-            self._objects += [self.msaa, self.resolved, self.output, self._color, self._depth,
-                              self._resolved_tex, self._out_rb]
-        except Exception as exc:
-            raise RenderError(f"cannot create a {self.render_size[0]}x{self.render_size[1]} framebuffer with "
-                              f"{self.samples} samples: {exc}") from exc
-        self.program = ctx.program(vertex_shader=load_shader("character.vert"),
-                                   fragment_shader=load_shader("character.frag"))
-        scale_max = max(self.render_size[0] / w, self.render_size[1] / h)
-        taps = 1 if self.render_size == self.size else int(np.ceil(scale_max - 1e-9)) + (scale_max % 1 > 1e-9)
         self._plate = None
         if not transparent and background is not None:
             self._plate = self._plate_texture(background)
             self._objects.append(self._plate)
         mode = 0 if transparent else 2 if self._plate is not None else 1
-        # Without anti-aliasing there is nothing to filter or un-premultiply (alpha is 0 or 1):
-        # an opaque frame draws the background first and the character over it, and the
-        # full-screen pass is saved (10 ms a 720p frame on llvmpipe). With MSAA alone the pass
-        # stays: resolving samples that hold the background rounds differently from the key
-        # (2 LSB off the keyed composite, measured, where composing keeps it within 1).
-        self._compose_last = self.render_size != self.size or self.samples > 0
-        bg_first = not transparent and not self._compose_last
-        source = load_shader("compose.frag").replace(
-            "#version 330\n", f"#version 330\n#define TAPS {taps}\n#define MODE {mode}\n"
-                               f"#define BACKGROUND_ONLY {int(bg_first)}\n", 1)
-        self.compose = ctx.program(vertex_shader=load_shader("fullscreen.vert"), fragment_shader=source)
-        uniforms = {"u_frame": 0, "u_plate": 1, "u_scale": (self.render_size[0] / w, self.render_size[1] / h),
-                    "u_top": BACKGROUND_TOP, "u_bottom": BACKGROUND_BOTTOM}
-        for name, value in uniforms.items():
-            if name in self.compose:  # the compiler drops what this variant does not use
-                self.compose[name] = value
-        self.compose_vao = ctx.vertex_array(self.compose, [])
-        self._objects += [self.compose_vao, self.compose, self.program]
+        try:
+            self._make_targets()
+        except Exception as exc:
+            raise RenderError(f"cannot create a {self.render_size[0]}x{self.render_size[1]} framebuffer with "
+                              f"{self.samples} samples: {exc}") from exc
+        two_sided = f"#version 330\n#define TWO_SIDED {int(not self.cull)}\n"
+        self.program = ctx.program(
+            vertex_shader=load_shader("character.vert").replace("#version 330\n", two_sided, 1),
+            fragment_shader=load_shader("character.frag").replace("#version 330\n", two_sided, 1))
+        self._objects.append(self.program)
+        w, h = self.size
+        scale_max = max(self.render_size[0] / w, self.render_size[1] / h)
+        taps = 1 if self.render_size == self.size else int(np.ceil(scale_max - 1e-9)) + (scale_max % 1 > 1e-9)
+        self.compose, self.compose_vao = self._compose_program(taps, mode, background_only=self.direct)
+        self._background = None
+        if self.direct and not transparent:
+            # the background once, at output size; each frame starts from a copy of it (a blit is a
+            # memory copy, a full-screen pass shades every pixel: 4 ms a 720p frame on llvmpipe)
+            rb = ctx.renderbuffer(self.size, 4)
+            self._background = ctx.framebuffer(color_attachments=[rb])
+            self._objects += [self._background, rb]
+            self._background.use()
+            ctx.viewport = (0, 0, *self.size)
+            if self._plate is not None:
+                self._plate.use(1)
+            self.compose_vao.render(ctx.TRIANGLES, vertices=3)
         if mesh.colors is not None:  # linear (glTF's COLOR_0) → sRGB-encoded, once
             colors = np.array(mesh.colors, np.float32)
             colors[:, :3] = linear_to_srgb(colors[:, :3])
@@ -165,7 +112,54 @@ class Renderer:
         self.program["u_rim_color"] = (0.75, 0.9, 1.0)
         self.program["u_rim_strength"] = 0.45
         self.program["u_toon"] = 1.0 if toon else 0.0
+        self.program["u_flip"] = -1.0 if self.top_first else 1.0
         self.camera = Camera.framing(mesh.bounds, aspect=w / h)
+
+    def _make_targets(self) -> None:
+        """The framebuffers: `output` (single-sample RGBA8, output size) and, with anti-aliasing,
+        `target` (where the character is drawn: multisampled, or a texture at render size) and
+        `resolved` (the texture the last pass filters)."""
+        ctx = self.ctx
+        out_rb = ctx.renderbuffer(self.size, 4)
+        self._objects.append(out_rb)
+        if self.direct:
+            depth = ctx.depth_renderbuffer(self.size)
+            self.output = self.target = ctx.framebuffer(color_attachments=[out_rb], depth_attachment=depth)
+            # the same depth alone: cleared without a colour mask (a masked clear is a drawn pass on
+            # llvmpipe, 5 ms a 720p frame; an unmasked one a fill)
+            self._depth_only = ctx.framebuffer(depth_attachment=depth)
+            self.resolved = None
+            self._objects += [self.output, self._depth_only, depth]
+            return
+        self.output = ctx.framebuffer(color_attachments=[out_rb])
+        tex = self._resolved_tex = ctx.texture(self.render_size, 4)
+        tex.filter = (ctx.NEAREST, ctx.NEAREST)
+        self._objects += [self.output, tex]
+        if self.samples:
+            color = ctx.renderbuffer(self.render_size, 4, samples=self.samples)
+            depth = ctx.depth_renderbuffer(self.render_size, samples=self.samples)
+            self.target = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
+            self.resolved = ctx.framebuffer(color_attachments=[tex])
+            self._objects += [self.target, self.resolved, color, depth]
+        else:  # drawn straight into the texture: no resolve copy
+            depth = ctx.depth_renderbuffer(self.render_size)
+            self.target = self.resolved = ctx.framebuffer(color_attachments=[tex], depth_attachment=depth)
+            self._objects += [self.target, depth]
+
+    def _compose_program(self, taps: int, mode: int, background_only: bool):
+        defines = (f"#define TAPS {taps}\n#define MODE {mode}\n#define BACKGROUND_ONLY {int(background_only)}\n"
+                   f"#define TOP_FIRST {int(self.top_first)}\n")
+        source = load_shader("compose.frag").replace("#version 330\n", "#version 330\n" + defines, 1)
+        prog = self.ctx.program(vertex_shader=load_shader("fullscreen.vert"), fragment_shader=source)
+        w, h = self.size
+        uniforms = {"u_frame": 0, "u_plate": 1, "u_scale": (self.render_size[0] / w, self.render_size[1] / h),
+                    "u_top": BACKGROUND_TOP, "u_bottom": BACKGROUND_BOTTOM}
+        for name, value in uniforms.items():
+            if name in prog:  # the compiler drops what this variant does not use
+                prog[name] = value
+        vao = self.ctx.vertex_array(prog, [])
+        self._objects += [vao, prog]
+        return prog, vao
 
     def _plate_texture(self, image):
         img = np.asarray(image)
@@ -174,7 +168,8 @@ class Renderer:
             raise ValueError(f"background must be ({h}, {w}, 3|4) uint8, got {img.shape} {img.dtype}")
         rgba = np.full((h, w, 4), 255, np.uint8)
         rgba[..., : img.shape[2]] = img
-        tex = self.ctx.texture(self.size, 4, np.ascontiguousarray(rgba[::-1]).tobytes())
+        rows = rgba if self.top_first else rgba[::-1]  # in the framebuffer's row order
+        tex = self.ctx.texture(self.size, 4, np.ascontiguousarray(rows).tobytes())
         tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
         return tex
 
@@ -202,35 +197,45 @@ class Renderer:
         """Draw a frame into `self.output` (single-sample RGBA8, straight alpha) and return it."""
         cam = camera or self.camera
         ctx = self.ctx
-        self.msaa.use()
+        target = self.target
+        if self._background is not None:
+            ctx.copy_framebuffer(target, self._background)  # colour only (a copy: the background has no depth)
+            self._depth_only.clear(depth=1.0)
+        else:
+            target.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        target.use()
         ctx.viewport = (0, 0, *self.render_size)
-        self.msaa.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        if self._plate is not None:
-            self._plate.use(1)
-        if not self._compose_last and not self.transparent:
-            self.compose_vao.render(ctx.TRIANGLES, vertices=3)  # the background, then the character
         ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE if self.cull else ctx.DEPTH_TEST)
+        if self.top_first:  # y is flipped: front faces wind the other way on screen
+            ctx.front_face = "cw"
         self.program["u_view"].write(cam.view().T.tobytes())
         self.program["u_proj"].write(cam.projection(self.size[0] / self.size[1]).T.tobytes())
         self.vao.render(ctx.TRIANGLES)
+        ctx.front_face = "ccw"
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
-        if not self._compose_last:
-            ctx.copy_framebuffer(self.output, self.msaa)  # the MSAA resolve (a blit) when samples > 0
+        if self.direct:
             return self.output
-        ctx.copy_framebuffer(self.resolved, self.msaa)
+        if self.resolved is not target:
+            ctx.copy_framebuffer(self.resolved, target)  # the MSAA resolve (a blit)
         self.output.use()
         ctx.viewport = (0, 0, *self.size)
         self._resolved_tex.use(0)
+        if self._plate is not None:
+            self._plate.use(1)
         self.compose_vao.render(ctx.TRIANGLES, vertices=3)
         return self.output
 
     def reader(self) -> FrameReader:
-        return FrameReader(self.ctx, self.size)
+        return FrameReader(self.ctx, self.size, top_first=self.top_first)
 
     def read(self) -> np.ndarray:
         """(H, W, 4) uint8 of the last frame, top row first (synchronous; use reader() in loops)."""
-        img = np.frombuffer(self.output.read(components=4, alignment=1), np.uint8)
-        return np.ascontiguousarray(img.reshape(self.size[1], self.size[0], 4)[::-1])
+        w, h = self.size
+        if self.top_first:
+            img = np.empty((h, w, 4), np.uint8)
+            self.output.read_into(img, components=4, alignment=1)
+            return img
+        return image_from_rows(self.output.read(components=4, alignment=1), w, h)
 
     def release(self) -> None:
         unbind_framebuffer(self.ctx)
@@ -239,12 +244,12 @@ class Renderer:
         self._objects = []
 
 
-def resolve_aa(ctx, samples: int | None, supersample: float | None) -> tuple[int, float]:
-    """(MSAA samples, supersampling factor) for a context: the auto choice when both are
-    None (see Renderer), otherwise what was asked with the other off; samples are clamped
-    to GL_MAX_SAMPLES."""
+def resolve_aa(ctx, samples: int | None, supersample: float | None, *, live: bool = False) -> tuple[int, float]:
+    """(MSAA samples, supersampling factor) for a context: the auto choice when both are None
+    (`auto_aa`), otherwise what was asked with the other off; samples are clamped to
+    GL_MAX_SAMPLES."""
     if samples is None and supersample is None:
-        samples, supersample = (0, 2.0) if is_software(ctx) else (4, 2.0)
+        samples, supersample = auto_aa(ctx, live=live)
     samples = int(samples or 0)
     supersample = float(1.0 if supersample is None else supersample)
     if samples < 0:
@@ -253,6 +258,19 @@ def resolve_aa(ctx, samples: int | None, supersample: float | None) -> tuple[int
         raise ValueError(f"supersample must be a factor from 1 (off) to 16, got {supersample:g}")
     max_samples = int(ctx.info.get("GL_MAX_SAMPLES", 4) or 0)
     return (min(samples, max_samples) if samples else 0), supersample
+
+
+def auto_aa(ctx, *, live: bool = False) -> tuple[int, float]:
+    """The anti-aliasing a renderer gets when none is asked for: (MSAA samples, supersampling).
+
+    A hardware GL: 4x MSAA + 2x supersampling, live or not (next to free there). A software
+    renderer (llvmpipe) pays for every sample and every pass on the CPU: offline (renders,
+    thumbnails, sheets: no deadline) 2x supersampling; live (a show, whose frames have a
+    deadline) none, one pass at the output size — 2x supersampling costs 2.3x that frame and
+    4x MSAA 2.2x there (`mimesys bench blend`), which a 30 fps 1280x720 show cannot pay."""
+    if is_software(ctx):
+        return 0, (1.0 if live else 2.0)
+    return 4, 2.0
 
 
 def _unit(v) -> np.ndarray:

@@ -22,7 +22,13 @@ a motion; each frame callback sees which probe its snapshot holds. Reported:
   frame's start and to its hand-off to the outputs: close to the first two
   (less the moments from ``sendto`` to the socket and from the frame's start
   to its weights);
-* ``mapping_us``: the mapping's cost per frame for 80 and 500 motions.
+* ``mapping_us``: the mapping's cost per frame for 80 and 500 motions;
+* ``floor``: after the show's frames, on its context, the show's renderer (its size and
+  anti-aliasing) beside the floor of the same work (`runtime.render.floor.frame_vs_floor`:
+  the same triangles drawn bare at the same size, read back), alternately: ``render_ms``,
+  ``floor_ms``, ``ratio_to_floor``; top level, ``floor_ms`` and ``ratio_to_floor`` (the show's
+  own ``frame_ms`` p50 over that floor; its frame_ms leaves out the read-back, which the pump
+  finishes before the next wait).
 """
 
 from __future__ import annotations
@@ -115,6 +121,8 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
             ndi_rx = NdiArrivals(ndi_sdk, sender_out.source_name)
         thread.start()
         show.run(seconds)
+        stop.set()
+        floor = _floor(show, rig)
     finally:
         stop.set()
         thread.join(2)
@@ -156,4 +164,15 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         "period_ms": round(1000 / fps, 3),
         "target_input_to_output_p99_ms": round(1000 / fps + (js["frame_ms"]["p99"] or 0), 3),
         "mapping_us": {"motions_80": round(bench_mapping(80), 2), "motions_500": round(bench_mapping(500), 2)},
+        "aa": floor["aa"],
+        "floor": floor,
+        "floor_ms": floor["floor_ms"],
+        "ratio_to_floor": round(js["frame_ms"]["p50"] / floor["floor_ms"], 3) if js["frame_ms"]["p50"] else None,
     }
+
+
+def _floor(show, rig) -> dict:
+    """The show's renderer beside its floor, on the show's context (still open), after its frames."""
+    from ..render.floor import frame_vs_floor
+
+    return frame_vs_floor(show.renderer, show.blender.vertex_buffer, rig.mesh.faces, reps=20)

@@ -38,7 +38,7 @@ def register(sub) -> None:
     p.add_argument("--blend", choices=["auto", "cpu", "gpu"], default=None)
     p.add_argument("--msaa", type=int, default=None, metavar="N", help="MSAA samples (default: the renderer's)")
     p.add_argument("--supersample", type=float, default=None, metavar="F",
-                   help="render F times the pixels and filter down (default: the renderer's, 2 on llvmpipe)")
+                   help="render F times the pixels and filter down (default: the renderer's live choice, 1 on llvmpipe)")
     p.add_argument("--control", metavar="osc://HOST:PORT",
                    help="director control over OSC (e.g. osc://127.0.0.1:9100): expressions, motion overrides, "
                         "mute, record punch in/out, mapping reload, state")

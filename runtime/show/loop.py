@@ -238,14 +238,18 @@ class Show:
 
     def _make_renderer(self, transparent: bool) -> None:
         from ..render import Renderer
+        from ..render.renderer import auto_aa
 
         kw = {k: v for k, v in (("samples", self.msaa), ("supersample", self.supersample)) if v is not None}
+        if not kw:  # a show's frames have a deadline: the renderer's live default (none on a software GL)
+            kw = dict(zip(("samples", "supersample"), auto_aa(self.gl.ctx, live=True)))
         size = tuple(self.window.size) if self.window and self.preview is None else self.size
         camera = self.renderer.camera if self.renderer else None
         if self.renderer:
             self.renderer.release()
+        # frames only read back (no window): drawn top row first, so they are read as they are
         self.renderer = Renderer(self.gl.ctx, self.mesh, self.blender.vertex_buffer, size=size,
-                                 transparent=transparent, **kw)
+                                 transparent=transparent, top_first=self.window is None, **kw)
         if camera is not None:
             self.renderer.camera = camera
 

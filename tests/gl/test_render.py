@@ -230,3 +230,24 @@ def test_gltf_double_sided_materials_turn_culling_off(tmp_path):
     prim["material"] = 0
     g.node(mesh=g.mesh([prim], "card"))
     assert load_mesh(g.write(tmp_path / "card.glb")).double_sided
+
+
+def test_read_back_pictures_are_reused_only_once_nobody_holds_them(gl_ctx, mesh):
+    """Catches a read-back that reuses its picture arrays while an output still holds one (a
+    queued frame changed under the encoder), or one that never reuses them (a fresh frame-sized
+    array each frame: page faults every frame)."""
+    blender, r = _renderer(gl_ctx, mesh)
+    reader = r.reader()
+    kept, copies = [], []
+    for i in range(24):
+        r.camera.orbit(15, 0)
+        got = reader.submit(r.render(), i)
+        if got is not None and got[0] % 8 == 0:  # an output holds these, and only these
+            kept.append(got[1])
+            copies.append(got[1].copy())
+    reader.flush()
+    for picture, copy in zip(kept, copies):
+        assert np.array_equal(picture, copy)
+    assert len({id(p) for p in kept}) == len(kept)
+    assert reader.pool.allocated <= len(kept) + 3  # the frames let go were read into reused arrays
+    reader.release(), r.release(), blender.release()
