@@ -218,7 +218,8 @@ def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
 
 def frames_vs_floor(mesh, library, weights, hc, reps: int = 20) -> list[dict]:
     """The mesh's frame beside its floor at each of FRAME_SIZES × FRAME_AA (`frame_vs_floor`);
-    ``live_default`` marks the anti-aliasing a show picks on this GL."""
+    ``live_default`` marks the anti-aliasing a show picks on this GL (a row of its own, "live",
+    where that is none of FRAME_AA: 4x MSAA + 2x supersampling on a GPU)."""
     from ..blend import Blender
     from ..render import Renderer
     from ..render.floor import frame_vs_floor
@@ -227,13 +228,19 @@ def frames_vs_floor(mesh, library, weights, hc, reps: int = 20) -> list[dict]:
     blender = Blender(mesh, library, ctx=hc.ctx)
     blender.update(weights)
     live = auto_aa(hc.ctx, live=True)
+    configs = dict(FRAME_AA)
+    probe = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=(16, 16), samples=live[0], supersample=live[1])
+    if not any((kw.get("samples", 0), kw.get("supersample", 1.0)) == (probe.samples, probe.supersample)
+               for kw in FRAME_AA.values()):
+        configs["live"] = {"samples": live[0], "supersample": live[1]}
+    probe.release()
     out = []
     try:
         for size in FRAME_SIZES:
-            for name, kw in FRAME_AA.items():
+            for name, kw in configs.items():
                 renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=size, **kw)
                 row = {"config": name, **frame_vs_floor(renderer, blender.vertex_buffer, mesh.faces, reps=reps)}
-                row["live_default"] = (renderer.samples, renderer.supersample) == live
+                row["live_default"] = (renderer.samples, renderer.supersample) == (probe.samples, probe.supersample)
                 renderer.release()
                 out.append(row)
     finally:

@@ -10,7 +10,7 @@ import pytest
 from runtime.bench import blend as bench
 
 KEYS = {"name", "vertices", "motions", "segments", "support", "active", "cpu_ms", "numpy_dense_ms",
-        "gpu_ms", "frame_ms", "render_only_ms", "backend", "renderer"}
+        "gpu_ms", "frame_ms", "render_only_ms", "floor_ms", "ratio_to_floor", "backend", "renderer"}
 
 
 def test_the_dense_alternative_computes_the_same_shapes():
@@ -52,7 +52,8 @@ def test_median_ms_is_the_median_of_the_runs_it_timed(monkeypatch):
 @pytest.mark.gl
 def test_bench_blend_json_reports_each_case_side_by_side_and_consistently(monkeypatch, capsys):
     """Catches: a case missing or measured on another mesh than it names, the dense alternative or the
-    frame figures missing beside ours, ratios that are not the ratios of the figures, --reps ignored.
+    frame figures missing beside ours, a frame figure without its floor (or the rig's frames without
+    one at some size and anti-aliasing), ratios that are not the ratios of the figures, --reps ignored.
     The CLI as a user runs it, on two small spheres (the shipped cases time the same code, larger)."""
     from runtime.cli import main
     from runtime.rig import load_rig
@@ -80,6 +81,19 @@ def test_bench_blend_json_reports_each_case_side_by_side_and_consistently(monkey
             assert abs(c["support"] - 0.2) < 0.05
         assert c["cpu_vs_dense"] == round(c["cpu_ms"] / c["numpy_dense_ms"], 3)
         assert c["frame_vs_render"] == round(c["frame_ms"] / c["render_only_ms"], 3)
+        assert c["ratio_to_floor"] == {k: round(c[k] / c["floor_ms"], 3) for k in ("frame_ms", "render_only_ms")}
+        if c["name"] == "rig frog" and c["active"] == 1.0:
+            rows = c["frames"]
+            configs = {f["config"] for f in rows}
+            assert configs - set(bench.FRAME_AA) <= {"live"}  # the show's default, if none of those
+            assert sorted((f["size"], f["config"]) for f in rows) == sorted(
+                (f"{w}x{h}", a) for w, h in bench.FRAME_SIZES for a in configs)
+            for f in rows:
+                assert f["ratio_to_floor"] == round(f["render_ms"] / f["floor_ms"], 3)
+                assert (f["floor_render_size_ms"] is None) == ("supersampling" not in f["aa"])
+            assert sum(f["live_default"] for f in rows) == len(bench.FRAME_SIZES)  # one per size, whichever
+        else:
+            assert "frames" not in c
         assert c["renderer"] == out["renderer"] and c["backend"] in ("cpu", "gpu")
         assert (c["gpu_ms"] is None) == ("gpu_note" in c) and (c["gpu_ms"] is None) != ("gpu_kernel" in c)
     assert set(timed) == {3} and len(timed) >= 4 * len(want)  # cpu, dense, normals, frames (and gpu): --reps runs each

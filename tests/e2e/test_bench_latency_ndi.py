@@ -30,3 +30,7 @@ def test_bench_latency_reports_input_to_ndi_frame_received_p50_and_p99():
     assert ndi["frames_received"] >= 0.8 * ndi["frames"] > 0 and ndi["samples"] >= 0.8 * report["samples"] > 10
     assert set(out["ndi"]) == {"p50", "p99"} and 0 < out["ndi"]["p50"] <= out["ndi"]["p99"]
     assert out["ndi"]["p50"] >= out["p50"]  # each probe: received over NDI after it was handed to the outputs
+    floor = report["floor"]  # the show's renderer beside the bare draw of its triangles, on its context
+    assert floor["size"] == "160x90" and report["floor_ms"] == floor["floor_ms"] > 0
+    assert floor["ratio_to_floor"] == round(floor["render_ms"] / floor["floor_ms"], 3)
+    assert report["ratio_to_floor"] == round(report["frame_ms"]["p50"] / report["floor_ms"], 3)
