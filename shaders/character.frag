@@ -7,7 +7,11 @@
 // transfer function (which cost as much as the background pass on llvmpipe). The fill and
 // the rim, smooth, come lit from the vertex shader (v_extra); the bands, which are not, are
 // drawn here from the interpolated dot products.
-in vec4 v_albedo;
+#if SPEC_MASK
+in vec4 v_albedo;            // alpha: the specular's mask
+#else
+in vec3 v_albedo;
+#endif
 in vec3 v_extra;
 #if TWO_SIDED
 in vec3 v_extra_back;
@@ -35,6 +39,9 @@ void main() {
     float x2 = max(d.y, 0.0); x2 *= x2;            // n·h to the 80th by squaring (x^64 · x^16):
     float x16 = x2 * x2; x16 *= x16; x16 *= x16;   // pow() is an exp2 and a log2 per pixel on a
     float x64 = x16 * x16; x64 *= x64;             // software renderer
-    float spec = band(x64 * x16, 0.5, 0.08) * 0.28 * v_albedo.a;
+    float spec = band(x64 * x16, 0.5, 0.08) * 0.28;
+#if SPEC_MASK
+    spec *= v_albedo.a;
+#endif
     frag = vec4(v_albedo.rgb * light + extra + spec, 1.0);
 }

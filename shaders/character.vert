@@ -21,7 +21,11 @@ uniform float u_flip;        // -1: the picture's top row first in the framebuff
 
 const vec3 FILL_DIR = vec3(-0.6, -0.2, 0.5) / 0.8062257748;  // normalize(-0.6, -0.2, 0.5)
 
+#if SPEC_MASK
 out vec4 v_albedo;   // sRGB-encoded colour, and the specular's mask (alpha)
+#else
+out vec3 v_albedo;   // sRGB-encoded colour (every alpha is 1: no mask, one float less a pixel)
+#endif
 out vec3 v_extra;    // fill + rim, front face
 #if TWO_SIDED
 out vec3 v_extra_back;
@@ -38,7 +42,11 @@ void main() {
     vec3 n = normalize(mat3(u_view) * in_nrm);   // the view matrix is a rigid motion: no inverse-transpose
     vec3 v = normalize(-p.xyz);
     vec3 h = normalize(u_key_dir + v);
+#if SPEC_MASK
     v_albedo = in_color;
+#else
+    v_albedo = in_color.rgb;
+#endif
     v_extra = extra(n, v);
 #if TWO_SIDED
     v_extra_back = extra(-n, v);

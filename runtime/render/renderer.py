@@ -77,11 +77,6 @@ class Renderer:
         except Exception as exc:
             raise RenderError(f"cannot create a {self.render_size[0]}x{self.render_size[1]} framebuffer with "
                               f"{self.samples} samples: {exc}") from exc
-        two_sided = f"#version 330\n#define TWO_SIDED {int(not self.cull)}\n"
-        self.program = ctx.program(
-            vertex_shader=load_shader("character.vert").replace("#version 330\n", two_sided, 1),
-            fragment_shader=load_shader("character.frag").replace("#version 330\n", two_sided, 1))
-        self._objects.append(self.program)
         w, h = self.size
         scale_max = max(self.render_size[0] / w, self.render_size[1] / h)
         taps = 1 if self.render_size == self.size else int(np.ceil(scale_max - 1e-9)) + (scale_max % 1 > 1e-9)
@@ -103,6 +98,14 @@ class Renderer:
             colors[:, :3] = linear_to_srgb(colors[:, :3])
         else:
             colors = np.tile(np.float32(DEFAULT_COLOR), (mesh.n_vertices, 1))
+        # each variant interpolates only what it uses: the back's lighting where back faces can
+        # show, the specular's mask (alpha) where some vertex has one
+        defines = (f"#version 330\n#define TWO_SIDED {int(not self.cull)}\n"
+                   f"#define SPEC_MASK {int(bool((colors[:, 3] != 1.0).any()))}\n")
+        self.program = ctx.program(
+            vertex_shader=load_shader("character.vert").replace("#version 330\n", defines, 1),
+            fragment_shader=load_shader("character.frag").replace("#version 330\n", defines, 1))
+        self._objects.append(self.program)
         self.color_buffer = ctx.buffer(colors.tobytes())
         self.index_buffer = ctx.buffer(mesh.faces.astype(np.uint32).tobytes())
         self._objects += [self.color_buffer, self.index_buffer]
