@@ -18,8 +18,6 @@ in vec3 v_extra_back;
 #endif
 in vec2 v_dots;              // n·key, n·half (character.vert)
 
-uniform float u_toon;        // 0 = smooth Lambert, 1 = banded toon
-
 out vec4 frag;
 
 float band(float x, float edge, float soft) { return smoothstep(edge - soft, edge + soft, x); }
@@ -34,8 +32,11 @@ void main() {
     vec3 extra = v_extra;
 #endif
     float lambert = max(d.x, 0.0);
-    float toon = 0.55 + 0.30 * band(lambert, 0.15, 0.12) + 0.15 * band(lambert, 0.55, 0.15);
-    float light = mix(0.35 + 0.65 * lambert, toon, u_toon);
+#if TOON                     // banded toon (the renderer's toon=True), else smooth Lambert
+    float light = 0.55 + 0.30 * band(lambert, 0.15, 0.12) + 0.15 * band(lambert, 0.55, 0.15);
+#else
+    float light = 0.35 + 0.65 * lambert;
+#endif
     float x2 = max(d.y, 0.0); x2 *= x2;            // n·h to the 80th by squaring (x^64 · x^16):
     float x16 = x2 * x2; x16 *= x16; x16 *= x16;   // pow() is an exp2 and a log2 per pixel on a
     float x64 = x16 * x16; x64 *= x64;             // software renderer

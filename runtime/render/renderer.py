@@ -98,10 +98,10 @@ class Renderer:
             colors[:, :3] = linear_to_srgb(colors[:, :3])
         else:
             colors = np.tile(np.float32(DEFAULT_COLOR), (mesh.n_vertices, 1))
-        # each variant interpolates only what it uses: the back's lighting where back faces can
-        # show, the specular's mask (alpha) where some vertex has one
+        # each variant interpolates and computes only what it uses: the back's lighting where back
+        # faces can show, the specular's mask (alpha) where some vertex has one, bands or not
         defines = (f"#version 330\n#define TWO_SIDED {int(not self.cull)}\n"
-                   f"#define SPEC_MASK {int(bool((colors[:, 3] != 1.0).any()))}\n")
+                   f"#define SPEC_MASK {int(bool((colors[:, 3] != 1.0).any()))}\n#define TOON {int(bool(toon))}\n")
         self.program = ctx.program(
             vertex_shader=load_shader("character.vert").replace("#version 330\n", defines, 1),
             fragment_shader=load_shader("character.frag").replace("#version 330\n", defines, 1))
@@ -114,7 +114,6 @@ class Renderer:
         self.program["u_key_dir"] = tuple(_unit([0.45, 0.65, 0.62]))
         self.program["u_rim_color"] = (0.75, 0.9, 1.0)
         self.program["u_rim_strength"] = 0.45
-        self.program["u_toon"] = 1.0 if toon else 0.0
         self.program["u_flip"] = -1.0 if self.top_first else 1.0
         self.camera = Camera.framing(mesh.bounds, aspect=w / h)
 
