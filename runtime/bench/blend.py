@@ -12,7 +12,8 @@ with all motions active or 15 % active. For each case, in one run:
                         blended mesh in numpy (``mesh.vertex_normals``)
 * ``gpu_ms``          — the gpu backend's blend, finished (on this GL, whatever it is)
 * ``frame_ms``        — blend with the chosen backend + upload + render 1280×720 with a show's
-                        default anti-aliasing (``aa`` says which) + read back
+                        default anti-aliasing (``aa`` says which) + read back as a show reads
+                        it (top row first, through the renderer's reader)
 * ``render_only_ms``  — the same render and read-back with no blend
 * ``floor_ms``        — the floor (`runtime.render.floor`): the same triangles drawn bare at the
                         same size by a minimal shader, read back; ``ratio_to_floor`` gives
@@ -169,18 +170,20 @@ def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
 
     blender = Blender(mesh, library, ctx=hc.ctx)
     aa = dict(zip(("samples", "supersample"), auto_aa(hc.ctx, live=True)))
-    renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=(1280, 720), **aa)
+    # as a show without a window draws and reads its frames: top row first, through its reader
+    renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=(1280, 720), top_first=True, **aa)
+    reader = renderer.reader()
     floor = Floor(hc.ctx, blender.vertex_buffer, mesh.faces, renderer.size, renderer.camera, cull=renderer.cull)
     ctx = hc.ctx
 
     def frame(w):
         blender.update(w)
-        renderer.render()
-        renderer.read()
+        reader.submit(renderer.render())
+        reader.flush()
 
     def render_only(_):
-        renderer.render()
-        renderer.read()
+        reader.submit(renderer.render())
+        reader.flush()
 
     frame(weights[0])
     floor.frame()
@@ -211,6 +214,7 @@ def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
     out["frame_vs_render"] = round(out["frame_ms"] / out["render_only_ms"], 3)
     out["ratio_to_floor"] = {k: round(out[k] / out["floor_ms"], 3) for k in ("frame_ms", "render_only_ms")}
     floor.release()
+    reader.release()
     renderer.release()
     blender.release()
     return out
@@ -238,7 +242,7 @@ def frames_vs_floor(mesh, library, weights, hc, reps: int = 20) -> list[dict]:
     try:
         for size in FRAME_SIZES:
             for name, kw in configs.items():
-                renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=size, **kw)
+                renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=size, top_first=True, **kw)
                 row = {"config": name, **frame_vs_floor(renderer, blender.vertex_buffer, mesh.faces, reps=reps)}
                 row["live_default"] = (renderer.samples, renderer.supersample) == (probe.samples, probe.supersample)
                 renderer.release()
