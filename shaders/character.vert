@@ -1,20 +1,18 @@
 #version 330
 // Character pass: blended positions+normals from the blend buffer, static vertex colours.
-// What is smooth is lit here, per vertex, and interpolated: the cool fill and the rim light
-// (added to the albedo's bands as one colour, v_extra), and the two dot products the
-// fragment shader bands (n·key, n·half). On a character's dense mesh (a few pixels a
-// triangle) this matches per-pixel normals to within a few pixels of a highlight's rim, and a
-// software rasteriser pays for every interpolated float and every operation of every pixel.
-// The dot products are linear in the normal, so a back face (seen through an open surface)
-// negates them in the fragment shader; its fill and rim are lit from the back here (TWO_SIDED,
-// set by the renderer when it does not cull: a culled mesh never shows a back face).
+// What is smooth is lit here, per vertex, and interpolated as one colour (v_extra): the cool
+// fill and the rim light. The key light's bands and the small hard specular are drawn per pixel
+// from the interpolated normal (character.frag): a highlight a few pixels wide on a curved
+// triangle peaks between its vertices, where no vertex's own n·h reaches. A software
+// rasteriser pays for every interpolated float and every operation of every pixel. A back face
+// (seen through an open surface) is lit from its side: its fill and rim come from here too
+// (TWO_SIDED, set by the renderer when it does not cull: a culled mesh never shows a back face).
 in vec3 in_pos;
 in vec3 in_nrm;
 in vec4 in_color;
 
 uniform mat4 u_view;
 uniform mat4 u_proj;
-uniform vec3 u_key_dir;      // towards the key light, view space, unit
 uniform vec3 u_rim_color;
 uniform float u_rim_strength;
 uniform float u_flip;        // -1: the picture's top row first in the framebuffer (read back as is)
@@ -26,11 +24,11 @@ out vec4 v_albedo;   // sRGB-encoded colour, and the specular's mask (alpha)
 #else
 out vec3 v_albedo;   // sRGB-encoded colour (every alpha is 1: no mask, one float less a pixel)
 #endif
+out vec3 v_normal;   // view space
 out vec3 v_extra;    // fill + rim, front face
 #if TWO_SIDED
 out vec3 v_extra_back;
 #endif
-out vec2 v_dots;     // n·key, n·half
 
 vec3 extra(vec3 n, vec3 v) {
     float r = 1.0 - max(dot(n, v), 0.0);
@@ -41,17 +39,16 @@ void main() {
     vec4 p = u_view * vec4(in_pos, 1.0);
     vec3 n = normalize(mat3(u_view) * in_nrm);   // the view matrix is a rigid motion: no inverse-transpose
     vec3 v = normalize(-p.xyz);
-    vec3 h = normalize(u_key_dir + v);
 #if SPEC_MASK
     v_albedo = in_color;
 #else
     v_albedo = in_color.rgb;
 #endif
+    v_normal = n;
     v_extra = extra(n, v);
 #if TWO_SIDED
     v_extra_back = extra(-n, v);
 #endif
-    v_dots = vec2(dot(n, u_key_dir), dot(n, h));
     gl_Position = u_proj * p;
     gl_Position.y *= u_flip;
 }
