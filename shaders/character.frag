@@ -6,45 +6,42 @@
 // on the CPU), so a lit pixel is its colour as shown times the band, with no per-pixel
 // transfer function (which cost as much as the background pass on llvmpipe). The fill and
 // the rim, smooth, come lit from the vertex shader (v_extra); the bands and the specular,
-// which are not, are drawn here from the interpolated normal. The direction to the eye is
-// the pixel's own ray (from gl_FragCoord and the projection: u_view_ray), not interpolated.
+// which are not, are drawn here from the interpolated n·key and n·half over the interpolated
+// normal's length (see character.vert).
 #if SPEC_MASK
 in vec4 v_albedo;            // alpha: the specular's mask
 #else
 in vec3 v_albedo;
 #endif
 in vec3 v_normal;
+in vec2 v_dots;
 in vec3 v_extra;
 #if TWO_SIDED
 in vec3 v_extra_back;
 #endif
-
-uniform vec3 u_key_dir;      // towards the key light, view space, unit
-uniform vec4 u_view_ray;     // towards the eye, view space, unnormalised: (fc.xy * .xy + .zw, 1)
 
 out vec4 frag;
 
 float band(float x, float edge, float soft) { return smoothstep(edge - soft, edge + soft, x); }
 
 void main() {
-    vec3 n = normalize(v_normal);
+    vec2 d = v_dots * inversesqrt(dot(v_normal, v_normal));
 #if TWO_SIDED
     vec3 extra = v_extra;
     if (!gl_FrontFacing) {   // the back of an open or double-sided surface: lit from its side
-        n = -n;
+        d = -d;
         extra = v_extra_back;
     }
 #else
     vec3 extra = v_extra;
 #endif
-    vec3 v = normalize(vec3(gl_FragCoord.xy * u_view_ray.xy + u_view_ray.zw, 1.0));
-    float lambert = max(dot(n, u_key_dir), 0.0);
+    float lambert = max(d.x, 0.0);
 #if TOON                     // banded toon (the renderer's toon=True), else smooth Lambert
     float light = 0.55 + 0.30 * band(lambert, 0.15, 0.12) + 0.15 * band(lambert, 0.55, 0.15);
 #else
     float light = 0.35 + 0.65 * lambert;
 #endif
-    float x2 = max(dot(n, normalize(u_key_dir + v)), 0.0); x2 *= x2;  // n·h to the 80th by squaring
+    float x2 = max(d.y, 0.0); x2 *= x2;            // n·h to the 80th by squaring
     float x16 = x2 * x2; x16 *= x16; x16 *= x16;   // (x^64 · x^16): pow() is an exp2 and a log2 per
     float x64 = x16 * x16; x64 *= x64;             // pixel on a software renderer
     float spec = band(x64 * x16, 0.5, 0.08) * 0.28;

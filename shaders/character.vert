@@ -2,9 +2,14 @@
 // Character pass: blended positions+normals from the blend buffer, static vertex colours.
 // What is smooth is lit here, per vertex, and interpolated as one colour (v_extra): the cool
 // fill and the rim light. The key light's bands and the small hard specular are drawn per pixel
-// from the interpolated normal (character.frag): a highlight a few pixels wide on a curved
-// triangle peaks between its vertices, where no vertex's own n·h reaches. A software
-// rasteriser pays for every interpolated float and every operation of every pixel. A back face
+// (character.frag) from n·key and n·half taken here and interpolated, each divided there by
+// the length of the interpolated normal: that is the dot product of the per-pixel normalised
+// normal with the vertex's key and half vectors, which hardly turn across a triangle a few
+// pixels wide. Without the division a highlight a few pixels wide on a curved triangle, which
+// peaks between its vertices where no vertex's own n·h reaches, vanishes (the glints on the
+// Frog's lids and nostrils). A software rasteriser pays for every interpolated float and every
+// operation of every pixel: this costs 2 floats and a square root more than the dots alone,
+// and a third of the per-pixel normalising of the normal, the eye ray and the half vector. A back face
 // (seen through an open surface) is lit from its side: its fill and rim come from here too
 // (TWO_SIDED, set by the renderer when it does not cull: a culled mesh never shows a back face).
 in vec3 in_pos;
@@ -13,6 +18,7 @@ in vec4 in_color;
 
 uniform mat4 u_view;
 uniform mat4 u_proj;
+uniform vec3 u_key_dir;      // towards the key light, view space, unit
 uniform vec3 u_rim_color;
 uniform float u_rim_strength;
 uniform float u_flip;        // -1: the picture's top row first in the framebuffer (read back as is)
@@ -24,7 +30,8 @@ out vec4 v_albedo;   // sRGB-encoded colour, and the specular's mask (alpha)
 #else
 out vec3 v_albedo;   // sRGB-encoded colour (every alpha is 1: no mask, one float less a pixel)
 #endif
-out vec3 v_normal;   // view space
+out vec3 v_normal;   // view space (only its interpolated length is used)
+out vec2 v_dots;     // n·key, n·half
 out vec3 v_extra;    // fill + rim, front face
 #if TWO_SIDED
 out vec3 v_extra_back;
@@ -45,6 +52,7 @@ void main() {
     v_albedo = in_color.rgb;
 #endif
     v_normal = n;
+    v_dots = vec2(dot(n, u_key_dir), dot(n, normalize(u_key_dir + v)));
     v_extra = extra(n, v);
 #if TWO_SIDED
     v_extra_back = extra(-n, v);

@@ -213,7 +213,6 @@ class Renderer:
         proj = cam.projection(self.size[0] / self.size[1])
         self.program["u_view"].write(cam.view().T.tobytes())
         self.program["u_proj"].write(proj.T.tobytes())
-        self.program["u_view_ray"] = _view_ray(proj, self.render_size, self.top_first)
         self.vao.render(ctx.TRIANGLES)
         ctx.front_face = "ccw"
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
@@ -275,16 +274,6 @@ def auto_aa(ctx, *, live: bool = False) -> tuple[int, float]:
     if is_software(ctx):
         return 0, (1.0 if live else 2.0)
     return 4, 2.0
-
-
-def _view_ray(proj: np.ndarray, size: tuple[int, int], top_first: bool) -> tuple[float, ...]:
-    """u_view_ray: a pixel's ray towards the eye, view space, is (fc.xy * r.xy + r.zw, 1) for its
-    window coordinates fc, under a symmetric perspective `proj` drawn at `size` (rows flipped
-    when the picture's top comes first)."""
-    w, h = size
-    sx, sy = 1.0 / float(proj[0, 0]), 1.0 / float(proj[1, 1])
-    ky = 1.0 if top_first else -1.0  # ndc y = ∓(2 fc.y / h − 1)
-    return (-2.0 * sx / w, ky * 2.0 * sy / h, sx, -ky * sy)
 
 
 def _unit(v) -> np.ndarray:
