@@ -251,3 +251,40 @@ def test_read_back_pictures_are_reused_only_once_nobody_holds_them(gl_ctx, mesh)
     assert len({id(p) for p in kept}) == len(kept)
     assert reader.pool.allocated <= len(kept) + 3  # the frames let go were read into reused arrays
     reader.release(), r.release(), blender.release()
+
+
+def test_a_highlight_between_vertices_is_drawn(gl_ctx):
+    """Catches the specular taken per vertex and interpolated: on a coarse sphere seen so that no
+    vertex's own n·h reaches the highlight's band (checked here in float64 from the very normals
+    the shader gets), the surface between the vertices still faces the half vector, and the
+    per-pixel normal's highlight must show (the small glints of the Frog's lids and nostrils)."""
+    from runtime.mesh import Mesh
+
+    ball = sphere(2)  # 162 vertices: triangles tens of pixels wide
+    frames, found = {}, None
+    for alpha in (1.0, 0.0):  # alpha 0: the specular's mask off, the same frame without highlight
+        colors = np.array(ball.colors, np.float32)
+        colors[:, 3] = alpha
+        m = Mesh(ball.vertices, ball.faces, colors=colors)
+        blender = Blender(m, Library(m.n_vertices), backend="cpu", ctx=gl_ctx)
+        r = Renderer(gl_ctx, m, blender.vertex_buffer, size=(256, 256), samples=0)
+        rows = np.frombuffer(blender.vertex_buffer.read(), np.float32).reshape(-1, 6).astype(np.float64)
+        key = np.array(r.program["u_key_dir"].value, np.float64)
+        for step in range(40) if found is None else [found]:
+            r.camera.yaw, r.camera.pitch = 9.0 * step, 10.0 * (step % 3)
+            view = r.camera.view().astype(np.float64)
+            p = rows[:, :3] @ view[:3, :3].T + view[:3, 3]
+            n = rows[:, 3:] @ view[:3, :3].T
+            n /= np.linalg.norm(n, axis=1, keepdims=True)
+            v = -p / np.linalg.norm(p, axis=1, keepdims=True)
+            h = key + v
+            h /= np.linalg.norm(h, axis=1, keepdims=True)
+            if np.einsum("ij,ij->i", n, h).max() ** 80 < 0.42:  # below the band (0.42 .. 0.58) at every vertex
+                found = step
+                break
+        assert found is not None
+        r.render()
+        frames[alpha] = r.read()[..., :3].astype(int)
+        r.release(), blender.release()
+    glint = (frames[1.0] - frames[0.0]).max(axis=-1)
+    assert (glint > 30).sum() >= 6, f"no highlight: {int((glint > 30).sum())} pixels lit by it"
