@@ -269,8 +269,9 @@ def auto_aa(ctx, *, live: bool = False) -> tuple[int, float]:
     A hardware GL: 4x MSAA + 2x supersampling, live or not (next to free there). A software
     renderer (llvmpipe) pays for every sample and every pass on the CPU: offline (renders,
     thumbnails, sheets: no deadline) 2x supersampling; live (a show, whose frames have a
-    deadline) none, one pass at the output size — 2x supersampling costs 2.3x that frame and
-    4x MSAA 2.2x there (`mimesys bench blend`), which a 30 fps 1280x720 show cannot pay."""
+    deadline) none, one pass at the output size — at 1280x720 there 2x supersampling costs 1.9x
+    that frame and 4x MSAA 2.9x (`mimesys bench blend`'s frames: 2.9x and 4.2x the floor),
+    which a 30 fps show cannot pay: the bare draw alone is 20-30 ms on two busy cores."""
     if is_software(ctx):
         return 0, (1.0 if live else 2.0)
     return 4, 2.0
