@@ -22,7 +22,10 @@ display's pace (a window with vsync) and stamps each frame with the wall time.
 live, before it waits for the next deadline (the transfer overlaps the rest of
 the frame's work, and the picture still reaches the outputs in its own slot);
 offline, when the next frame has been drawn (the GPU draws frame k+1 while frame
-k is copied out).
+k is copied out). On a software GL the reader copies the frame out when it is
+submitted (there is nothing to overlap: the same CPU draws and copies), into a
+picture it reuses once no output holds it, and a show without a window draws its
+frames top row first so that copy is the only one.
 
 **Hand-off** (libobs's video thread): every output gets every slot, in order,
 with its `FrameInfo` (slot, presentation time, SMPTE timecode, repeated). A slot
