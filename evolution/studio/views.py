@@ -245,19 +245,12 @@ class Thumbnails:
         vao = ctx.vertex_array(r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
                                index_buffer=ibo, index_element_size=4)
         self.vbo.write(shapes.rest6)
-        own, r.vao = r.vao, vao
-        try:
-            r.render(self.cam)  # leaves the character pass (colour and depth) in r.msaa
-        finally:
-            r.vao = own
-        color = ctx.renderbuffer(r.render_size, 4, samples=r.samples)
-        depth = ctx.depth_renderbuffer(r.render_size, samples=r.samples)
-        fbo = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
-        ctx.copy_framebuffer(fbo, r.msaa)  # colour and depth
+        r.render(self.cam, vao=vao)  # leaves the static part (colour and depth) in r.target
+        fbo, objects = r.keep_target()
         vao.release()
         ibo.release()
         self._statics.pop(id(shapes), None)
-        got = self._statics[id(shapes)] = _Static(shapes, moving, fbo, (fbo, color, depth))
+        got = self._statics[id(shapes)] = _Static(shapes, moving, fbo, objects)
         while len(self._statics) > 4:
             self._statics.popitem(last=False)[1].release()
         return got
@@ -268,26 +261,8 @@ class Thumbnails:
         self._statics.clear()
 
     def _over(self, static: "_Static", vao):
-        """`Renderer.render` of `vao` over the static part instead of a clear: the character pass from the
-        kept colour and depth, then the compose pass; returns the output framebuffer."""
-        r, ctx = self.renderer, self.ctx
-        ctx.copy_framebuffer(r.msaa, static.fbo)
-        r.msaa.use()
-        ctx.viewport = (0, 0, *r.render_size)
-        ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE if r.cull else ctx.DEPTH_TEST)
-        r.program["u_view"].write(self.cam.view().T.tobytes())
-        r.program["u_proj"].write(self.cam.projection(self.size[0] / self.size[1]).T.tobytes())
-        vao.render(ctx.TRIANGLES)
-        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
-        if not r._compose_last:
-            ctx.copy_framebuffer(r.output, r.msaa)
-            return r.output
-        ctx.copy_framebuffer(r.resolved, r.msaa)
-        r.output.use()
-        ctx.viewport = (0, 0, *r.size)
-        r._resolved_tex.use(0)
-        r.compose_vao.render(ctx.TRIANGLES, vertices=3)
-        return r.output
+        """`Renderer.render` of `vao` over the static part instead of a clear; returns the output framebuffer."""
+        return self.renderer.render(self.cam, over=static.fbo, vao=vao)
 
     def prime(self) -> None:
         """Render the w = 1 frame of every flipbook that lacks it (a new generation's stills)."""

@@ -195,12 +195,27 @@ class Renderer:
             index_element_size=4,
         )
 
-    def render(self, camera: Camera | None = None):
-        """Draw a frame into `self.output` (single-sample RGBA8, straight alpha) and return it."""
+    def keep_target(self):
+        """A framebuffer holding a copy of `target` as the last render left it (colour and depth, at
+        render size and sample count): a static part drawn once, for `render(over=...)`. The caller
+        releases it (and its attachments, returned beside it)."""
+        ctx = self.ctx
+        color = ctx.renderbuffer(self.render_size, 4, samples=self.samples)
+        depth = ctx.depth_renderbuffer(self.render_size, samples=self.samples)
+        fbo = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
+        ctx.copy_framebuffer(fbo, self.target)  # colour and depth
+        return fbo, (fbo, color, depth)
+
+    def render(self, camera: Camera | None = None, *, over=None, vao=None):
+        """Draw a frame into `self.output` (single-sample RGBA8, straight alpha) and return it.
+        `over`: start from that framebuffer's colour and depth (`keep_target`) instead of a clear;
+        `vao`: draw it instead of the character's own (a part of the mesh, the studio's thumbnails)."""
         cam = camera or self.camera
         ctx = self.ctx
         target = self.target
-        if self._background is not None:
+        if over is not None:
+            ctx.copy_framebuffer(target, over)  # colour and depth
+        elif self._background is not None:
             ctx.copy_framebuffer(target, self._background)  # colour only (a copy: the background has no depth)
             self._depth_only.clear(depth=1.0)
         else:
@@ -213,7 +228,7 @@ class Renderer:
         proj = cam.projection(self.size[0] / self.size[1])
         self.program["u_view"].write(cam.view().T.tobytes())
         self.program["u_proj"].write(proj.T.tobytes())
-        self.vao.render(ctx.TRIANGLES)
+        (vao or self.vao).render(ctx.TRIANGLES)
         ctx.front_face = "ccw"
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
         if self.direct:
