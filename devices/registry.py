@@ -22,7 +22,7 @@ from urllib.parse import parse_qsl, unquote, urlsplit
 
 from .base import ChannelStore, Device
 
-SCHEMES = ("osc", "vmc", "livelink", "midi", "midifile", "hid", "serial", "sim", "replay", "loop")
+SCHEMES = ("osc", "vmc", "livelink", "midi", "midifile", "hid", "serial", "sim", "replay", "loop", "audio", "audiofile")
 _user_schemes: dict[str, Any] = {}
 
 

@@ -61,6 +61,11 @@ def register(sub) -> None:
     p.add_argument("--rest", type=float, default=3.0, metavar="S", help="seconds of the rest phase (default 3)")
     p.add_argument("--range", type=float, default=8.0, metavar="S", help="seconds of the range phase (default 8)")
     p.add_argument("--profile", metavar="NAME", help="write under [profiles.NAME] (perform --profile NAME)")
+    p.add_argument("--visemes", action="store_true",
+                   help="record the speaker's vowel templates from the audio input (say a, i, u, e, o) into "
+                        "the voice profile instead of ranges")
+    p.add_argument("--voice", metavar="VOICE.toml",
+                   help="the voice profile --visemes writes (default: voice.toml beside the mapping)")
     p.set_defaults(func=cmd_calibrate)
 
 
@@ -151,7 +156,8 @@ def cmd_perform(args) -> int:
     path = mapping_path(rig, args.mapping)
     if args.take_dir and not os.path.isdir(args.take_dir):
         raise MimesysError(f"--take-dir {args.take_dir}: no such directory")
-    show = Show(rig.mesh, rig.library, mapping, inputs=devices.devices, absent=devices.absent,
+    show = Show(rig.mesh, rig.library, mapping, inputs=with_voice(devices.devices, path, args.profile),
+                absent=devices.absent,
                 take_dir=args.take_dir, outputs=outputs, fps=args.fps,
                 size=args.size, blend=args.blend, record=args.record, rig_name=rig.name,
                 live_line=None if not args.quiet else False, msaa=args.msaa,
@@ -220,6 +226,41 @@ def cmd_perform(args) -> int:
     return 0
 
 
+def voice_path(mapping_file: str, profile: str | None = None):
+    """The voice profile that goes with a mapping file: voice.toml (voice.NAME.toml) beside it."""
+    from pathlib import Path
+
+    from devices.voice.profile import profile_path
+
+    return profile_path(Path(mapping_file).parent, profile)
+
+
+def with_voice(inputs: dict[str, str], mapping_file: str, profile: str | None = None) -> dict[str, str]:
+    """Audio inputs without a ``voice=`` get the voice profile beside the mapping, where there is one."""
+    path = voice_path(mapping_file, profile)
+    if not path.is_file():
+        return inputs
+    out = {}
+    for alias, url in inputs.items():
+        scheme = url.split("://", 1)[0].lower()
+        if scheme in ("audio", "audiofile") and "voice=" not in url:
+            url += ("&" if "?" in url else "?") + f"voice={path}"
+        out[alias] = url
+    return out
+
+
+def calibrate_voice(args, inputs: dict[str, str], mapping_file: str) -> int:
+    from devices.voice.calibrate import calibrate_visemes
+
+    if len(inputs) != 1:
+        raise ValueError("--visemes: name one audio input (--input mic=audio://default)")
+    (alias, url), = inputs.items()
+    out = args.voice or str(voice_path(mapping_file, args.profile))
+    path = calibrate_visemes(url, out, alias, seconds=max(args.range, 12.0))
+    print(f"calibrate: wrote the vowel templates of {alias} into {path}")
+    return 0
+
+
 def cmd_calibrate(args) -> int:
     from pathlib import Path
 
@@ -229,11 +270,15 @@ def cmd_calibrate(args) -> int:
     rig = load_rig(args.rig)
     inputs = parse_inputs(args.input)
     path = mapping_path(rig, args.mapping)
+    if args.visemes and args.voice:  # the voice profile is a file of its own: no mapping is written
+        return calibrate_voice(args, inputs, path)
     if cache_dir().resolve() in Path(path).resolve().parents:
         raise MimesysError(f"{rig.name} is a bundled rig: its mapping is rebuilt from the package. Copy it "
                            f"(cp {path} my-mapping.toml) and calibrate that: --mapping my-mapping.toml")
     if args.rest < 0 or args.range <= 0:
         raise ValueError("--rest must be >= 0 and --range > 0 seconds")
+    if args.visemes:
+        return calibrate_voice(args, inputs, path)
     found = calibrate.run(rig, inputs, path, rest_s=args.rest, range_s=args.range, profile=args.profile)
     where = f"[profiles.{args.profile}] of " if args.profile else ""
     print(f"calibrate: wrote {len(found)} ranges into {where}{path} (previous file: {path}.bak)")

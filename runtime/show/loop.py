@@ -211,6 +211,8 @@ class Show:
                 if d.alias in (CONTROL, WINDOW):
                     raise ValueError(f"input alias {d.alias!r} is reserved (director messages, window keys)")
                 d.subscribe(self._on_samples)
+                if hasattr(d, "subscribe_audio"):  # audio inputs: their PCM into the takes and the video files
+                    d.subscribe_audio(self._on_audio)
             if self.record_path:
                 self._start_take(self.record_path)
             if self.control_url:
@@ -257,6 +259,20 @@ class Show:
         if punch is not None:
             punch.write(alias, samples)
 
+    def _on_audio(self, alias: str, host_ns: int, rate: int, pcm) -> None:
+        """An audio input's chunk (its device thread): into the takes, and the frame outputs that carry sound."""
+        from devices.voice.audiotake import encode_chunk, topic
+
+        takes = self._open_takes()
+        if takes:
+            data = encode_chunk(rate, pcm)
+            for rec in takes:
+                rec.write_message(topic(alias), host_ns, data)
+        for out in self.frame_outputs:
+            add = getattr(out, "add_audio", None)
+            if add is not None:
+                add(host_ns, rate, pcm)
+
     def _open_takes(self) -> list:
         """The recorders writing now: --record's, then the punched-in one."""
         return [r for r in (self.recorder, self.punch) if r is not None]
@@ -270,6 +286,10 @@ class Show:
         rec.add_topic(END_TOPIC, END_SCHEMA_NAME, END_SCHEMA)
         for d in self.devices:
             rec.add_device(d.alias, d.url)
+            if hasattr(d, "subscribe_audio"):
+                from devices.voice.audiotake import SCHEMA, SCHEMA_NAME, topic
+
+                rec.add_topic(topic(d.alias), SCHEMA_NAME, SCHEMA)
         self._write_prelude(rec)
         rec.on_new_file = lambda: self._write_prelude(rec)  # a continuation after a write error: the same start
         if punch:

@@ -132,10 +132,11 @@ def take_info(path, cwd) -> dict:
 
 def read_take(path) -> dict:
     """A finished take through mcap's reader: ``{"frames": [(log_ns, msg)], "samples": {alias: [(log_ns,
-    [sample dict])]}, "show": [(log_ns, msg)], "end": [(log_ns, msg)]}`` in log-time order."""
+    [sample dict])]}, "show": [(log_ns, msg)], "end": [(log_ns, msg)], "audio": {alias: [(log_ns, chunk)]}}``
+    in log-time order."""
     from mcap.reader import make_reader
 
-    out = {"frames": [], "samples": {}, "show": [], "end": []}
+    out = {"frames": [], "samples": {}, "show": [], "end": [], "audio": {}}
     with open(path, "rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages(log_time_order=True):
             data = json.loads(message.data)
@@ -145,6 +146,8 @@ def read_take(path) -> dict:
                 out["show"].append((message.log_time, data))
             elif channel.topic == "/mimesys/end":
                 out["end"].append((message.log_time, data))
+            elif channel.topic.startswith("/mimesys/audio/"):  # an audio input's PCM chunks
+                out["audio"].setdefault(channel.topic.rsplit("/", 1)[1], []).append((message.log_time, data))
             else:
                 out["samples"].setdefault(channel.topic, []).append((message.log_time, data["samples"]))
     return out

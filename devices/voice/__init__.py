@@ -1,0 +1,1 @@
+"""The voice: audio inputs (``audio://``, ``audiofile://``), their analysis into viseme weights, voice profiles."""

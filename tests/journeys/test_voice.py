@@ -1,0 +1,156 @@
+"""The voice's journey: espeak-ng speaks a line of known vowels and pauses, the speaker's vowels are
+calibrated (`mimesys calibrate frog --visemes`), and `mimesys perform frog --input mic=audiofile://...`
+records a take; the take's viseme weights are scored against espeak-ng's own phoneme timing (its
+phoneme events, `tests.speech`: which vowel when, independent of our analysis).
+"""
+
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+
+from tests import speech
+from tests.helpers import need
+from tests.journeys.journey import ROOT, Perform, mimesys, read_take
+
+pytestmark = [pytest.mark.slow]
+pytest.importorskip("mcap")
+
+VOWEL = {"a": "aa", "e": "E", "i": "I", "o": "O", "u": "U"}
+MOUTH = ("PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "aa", "E", "I", "O", "U")
+LINE = ('<speak>mapa <break time="700ms"/> pipi <break time="700ms"/> lulu <break time="700ms"/> '
+        'pepe <break time="700ms"/> tomo <break time="700ms"/> la luna <break time="700ms"/> mi sopa</speak>')
+WINDOW_S, HOP_S = 0.032, 0.016  # devices.voice.visemes: window k ends at sample round(W*rate) + 1 + k*round(H*rate)
+
+
+def vowels_wav(path):
+    """The calibration: a, i, u, e, o each said alone, slowly, 0.5 s of silence between."""
+    parts = []
+    for v in "aiueo":
+        pcm, rate, _ = speech.speak(f'<speak><prosody rate="20%">{v}</prosody></speak>')
+        parts += [pcm, np.zeros(rate // 2, np.int16)]
+    return speech.write_wav(path, np.concatenate(parts), rate)
+
+
+def segments(phonemes, names):
+    return [(s, e) for s, e, n in phonemes if n in names and e > s]
+
+
+def perform(tmp_path, wav, seconds, extra=()):
+    argv = mimesys() + ["perform", "frog", "--input", f"mic=audiofile://{wav}", "--duration", f"{seconds:.1f}",
+                        "--record", "take.mcap", "--output", "video://show.mp4", "--size", "320x180", "--fps", "25",
+            "--quiet", "--no-reload", *extra]
+    with Perform(argv, tmp_path) as show:
+        assert show.wait(400) == 0, "\n".join(show.err[-30:])
+    return show
+
+
+@pytest.fixture(scope="module")
+def spoken(tmp_path_factory):
+    need(speech.available(), "espeak-ng's library (apt-get install espeak-ng)")
+    tmp = tmp_path_factory.mktemp("voice")
+    pcm, rate, phonemes = speech.speak(LINE)
+    wav = speech.write_wav(tmp / "line.wav", pcm, rate)
+    vowels = vowels_wav(tmp / "vowels.wav")
+    r = subprocess.run(mimesys() + ["calibrate", "frog", "--input", f"mic=audiofile://{vowels}", "--visemes",
+                                    "--voice", str(tmp / "voice.toml")],
+                       cwd=str(tmp), capture_output=True, text=True, timeout=300, env={"PYTHONPATH": str(ROOT),
+                                                                                        **_env()})
+    assert r.returncode == 0, r.stderr[-2000:]
+    url_wav = f"{wav}?voice={tmp / 'voice.toml'}"
+    show = perform(tmp, url_wav, len(pcm) / rate + 2.0)  # the file ends first: every window is in the take
+    return {"dir": tmp, "rate": rate, "pcm": pcm, "phonemes": phonemes, "take": read_take(tmp / "take.mcap"),
+            "show": show}
+
+
+def _env():
+    import os
+
+    return dict(os.environ)
+
+
+def mic_windows(take) -> tuple[np.ndarray, dict[str, np.ndarray], list[int]]:
+    """(end time in the file (s) of each analysis window, {viseme: weights}, log_ns) from the take's mic samples."""
+    batches = [(t, {s["channel"]: s["value"] for s in b}) for t, b in take["samples"]["mic"]]
+    batches = [(t, b) for t, b in batches if "viseme_aa" in b]
+    weights = {v: np.array([b[f"viseme_{v}"] for _, b in batches]) for v in MOUTH + ("sil",)}
+    return np.array([t for t, _ in batches]), weights, [t for t, _ in batches]
+
+
+def window_ends(n, rate):
+    return (round(WINDOW_S * rate) + 1 + np.arange(n) * round(HOP_S * rate)) / rate
+
+
+def test_the_mouth_is_closed_in_the_pauses_open_in_the_vowels_and_says_the_spoken_vowel(spoken):
+    """Catches: a mouth that chatters or stays open through the pauses, that does not open on a vowel,
+    or that makes the wrong vowel's shape (templates matched to the wrong vowel, a mel bank off in Hz, a
+    window taken from the wrong end of the buffer): the largest vowel weight must be espeak-ng's vowel in
+    >= 80 % of the windows that lie inside a vowel."""
+    take, rate = spoken["take"], spoken["rate"]
+    _, w, _ = mic_windows(take)
+    n = len(w["aa"])
+    ends = window_ends(n, rate)
+    assert abs(n - (len(spoken["pcm"]) - round(WINDOW_S * rate) - 1) // round(HOP_S * rate) - 1) <= 1
+    mouth = np.max([w[v] for v in MOUTH], axis=0)
+    pauses = segments(spoken["phonemes"], {"_:"})
+    assert len(pauses) >= 6
+    in_pause = np.zeros(n, bool)
+    for s, e in pauses:  # 0.15 s in: the release (0.08 s) has closed the mouth by then
+        in_pause |= (ends - WINDOW_S >= s + 0.15) & (ends <= e)
+    assert in_pause.sum() > 100
+    assert mouth[in_pause].max() < 0.05, mouth[in_pause].max()
+    hits, total, opened = 0, 0, []
+    names = [VOWEL[c] for c in "aeiou"]
+    for s, e, ph in spoken["phonemes"]:
+        if ph not in VOWEL:
+            continue
+        inside = (ends - WINDOW_S >= s) & (ends <= e)
+        if inside.any():
+            opened.append(mouth[inside].max())
+        for k in np.flatnonzero(inside):
+            total += 1
+            hits += max(names, key=lambda v: w[v][k]) == VOWEL[ph]
+    assert total >= 40 and len(opened) >= 12
+    assert min(opened) > 0.3, opened
+    assert hits / total >= 0.8, (hits, total)
+
+
+def test_the_frogs_jaw_follows_the_voice(spoken):
+    """Catches: the Frog's mapping not reading the mic (a jaw that stays shut while it speaks), or one that
+    keeps it open after the voice went quiet. Frames and mic samples are compared on the take's one clock
+    (both are stamped by the show's store), so a slow, loaded machine's dropped slots do not matter."""
+    take = spoken["take"]
+    log_f = np.array([t for t, _ in take["frames"]])
+    jaw = np.array([f["weights"]["jawOpen"] for _, f in take["frames"]])
+    _, w, log_ns = mic_windows(take)
+    log_m = np.array(log_ns)
+    mouth = np.max([w[v] for v in MOUTH], axis=0)
+    quiet, loud = [], []
+    for k, t in enumerate(log_f):
+        recent = (log_m > t - 0.5e9) & (log_m <= t)
+        if recent.sum() >= 5 and mouth[recent].max() < 0.01:
+            quiet.append(jaw[k])
+        if recent.any() and mouth[recent][-1] > 0.6:
+            loud.append(jaw[k])
+    assert len(quiet) >= 10 and max(quiet) < 0.05, quiet
+    assert len(loud) >= 3 and max(loud) > 0.3, loud
+
+
+def test_a_garbage_wav_gives_no_nan_weight_and_a_missing_file_is_one_line(tmp_path):
+    """Catches: NaN weights from a file of full-scale noise, a DC offset and digital silence (a log of 0,
+    a division by a zero level), and a missing audio file that stops the show instead of one line."""
+    rng = np.random.default_rng(3)
+    rate = 16000
+    junk = np.concatenate([rng.integers(-32768, 32767, rate), np.full(rate // 2, 32767), np.zeros(rate // 2),
+                           np.tile([32767, -32768], rate // 2)]).astype(np.int16)
+    wav = speech.write_wav(tmp_path / "junk.wav", junk, rate)
+    show = perform(tmp_path, wav, 3.5, ["--input", f"gone=audiofile://{tmp_path / 'nope.wav'}"])
+    lines = [ln for ln in show.err if ln.startswith("perform:") and "nope.wav" in ln and "cannot open" in ln]
+    assert len(lines) == 1 and "not found" in lines[0] and "goes on" in lines[0], show.err
+    take = read_take(tmp_path / "take.mcap")
+    values = [s["value"] for _, b in take["samples"]["mic"] for s in b]
+    assert len(values) > 1000 and np.isfinite(values).all()
+    frames = [v for _, f in take["frames"] for v in f["weights"].values()]
+    assert np.isfinite(frames).all()
