@@ -45,7 +45,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
                     outputs: list[str], size=(1280, 720), blend: str | None = None,
                     positions_path: str | os.PathLike | None = None, contact_sheet: str | os.PathLike | None = None,
                     transparent: bool | None = None, on_frame=None, msaa: int | None = None,
-                    supersample: float | None = None, timecode=None) -> PlaybackReport:
+                    supersample: float | None = None, timecode=None, sound=None) -> PlaybackReport:
     """Render frames i = 0 .. round(duration·fps) at t = i / fps to every output URL.
 
     positions_path : write ``positions`` and ``normals`` (frames, V, 3) float32 in the mesh's
@@ -54,6 +54,8 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
     transparent    : clear to alpha 0 (default: when an output is keyfill://)
     msaa, supersample : anti-aliasing (see Renderer; both None = the renderer's auto choice)
     timecode       : frame 0's `runtime.timecode.Timecode` (None: 00:00:00:00), in the movies' tmcd track
+    sound          : (frame 0's time in ns, [(ns, rate, (n, channels) int16)]): audio chunks on that clock
+                     for the movies (`runtime.outputs.audiotrack`; ``?audio=0`` leaves it out)
     Only null:// outputs and no contact sheet: blends on the cpu without any GL context.
     """
     from .outputs import DISPLAYS, OutputError, open_output, parse_output_url, wants_alpha
@@ -85,6 +87,12 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
         report.msaa = renderer.samples
         report.aa = renderer.aa
     outs = [open_output(s, width=size[0], height=size[1], fps=fps, alpha=transparent) for s in specs]
+    if sound is not None and sound[1]:
+        for o in outs:
+            if getattr(o, "enable_audio", lambda: False)():
+                o.set_audio_clock(sound[0])
+                for chunk in sound[1]:
+                    o.add_audio(*chunk)
     positions = None
     if positions_path:
         from .outputs.npz import FrameArrays

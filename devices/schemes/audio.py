@@ -22,7 +22,7 @@ from ..registry import URL, Option
 from ..voice.source import AudioDevice, analysis_options
 from ..voice.visemes import channels as voice_channels
 
-FORM = "audio://default|DEVICE[?rate=48000&channels=1&floor=-50&full=-24&attack=0.03&release=0.08&voice=voice.toml]"
+FORM = "audio://default|DEVICE[?rate=48000&channels=1&floor=-50&full=-24&attack=0.03&release=0.08&voice=voice.toml&delay=0.08]"
 OPTIONS = {
     "rate": Option(int, 48000, "samples per second"),
     "channels": Option(int, 1, "input channels (mixed to mono for the analysis)"),
@@ -101,7 +101,7 @@ class AudioInputDevice(AudioDevice):
 
 
 def make(url: URL, opts: dict, alias, store) -> AudioInputDevice:
-    analysis = {k: opts[k] for k in ("floor", "full", "attack", "release", "voice")}
+    analysis = {k: opts[k] for k in ("floor", "full", "attack", "release", "voice", "delay")}
     return AudioInputDevice(url.text, url.target.strip("/"), opts["rate"], opts["channels"], alias, store,
                             analysis)
 

@@ -21,7 +21,7 @@ from ..registry import URL, Option, flag
 from ..voice.source import AudioDevice, analysis_options
 from ..voice.visemes import channels as voice_channels
 
-FORM = "audiofile://FILE.wav|flac[?loop=0&speed=1&floor=-50&full=-24&attack=0.03&release=0.08&voice=voice.toml]"
+FORM = "audiofile://FILE.wav|flac[?loop=0&speed=1&floor=-50&full=-24&attack=0.03&release=0.08&voice=voice.toml&delay=0.08]"
 OPTIONS = {
     "loop": Option(flag, False, "start over at the end"),
     "speed": Option(float, 1.0, "time factor (0: as fast as possible)"),
@@ -102,7 +102,7 @@ class AudioFileDevice(AudioDevice):
 def make(url: URL, opts: dict, alias, store) -> AudioFileDevice:
     if not url.target:
         raise DeviceError(f"{url.text!r} names no file: expected {FORM}")
-    analysis = {k: opts[k] for k in ("floor", "full", "attack", "release", "voice")}
+    analysis = {k: opts[k] for k in ("floor", "full", "attack", "release", "voice", "delay")}
     return AudioFileDevice(url.text, url.target, opts["loop"], opts["speed"], alias, store, analysis)
 
 

@@ -3,7 +3,9 @@
 `Performer(kind, seed, noise).values(t)` gives ``{channel: float}`` at time `t`
 (seconds since start): smooth sines of per-channel frequency and phase drawn
 from the seed, plus seeded Gaussian noise. Kinds: glove (5DT channel names),
-tracker (one station, metres and a unit quaternion), face (the 52 ARKit shapes).
+tracker (one station, metres and a unit quaternion), face (the 52 ARKit shapes),
+voice (an audio input's channels, `devices.voice.visemes.channels`: a speaker saying seeded
+syllables, `SYLLABLE_S` each, a vowel opening and closing as sin², and a pause every few seconds).
 """
 
 from __future__ import annotations
@@ -13,12 +15,17 @@ import random
 
 from ..decoders.fivedt import CLASSIC_CHANNELS
 from ..decoders.osc import ARKIT52
+from ..voice.visemes import VISEMES, VOWELS
+from ..voice.visemes import channels as voice_channels
 
 KINDS = {
     "glove": list(CLASSIC_CHANNELS),
     "tracker": ["s1.x", "s1.y", "s1.z", "s1.qw", "s1.qx", "s1.qy", "s1.qz"],
     "face": list(ARKIT52),
+    "voice": voice_channels(),
 }
+SYLLABLE_S = 0.25
+PHRASE = 8          # syllables said, then as long a pause
 
 
 def _mul(a, b):
@@ -59,13 +66,32 @@ class Performer:
         self.phase = [rng.uniform(0, 2 * math.pi) for _ in self.channels]
         self.noise = noise
         self.rng = random.Random(seed)
+        self.rng_seed = seed
 
     def angles(self, t: float) -> tuple[float, float, float]:
         """A tracker's (yaw, pitch, roll) in radians at `t`, noise left out (the pose its quaternion encodes)."""
         w = [math.sin(2 * math.pi * f * t + p) for f, p in zip(self.freq[3:6], self.phase[3:6])]
         return 0.8 * w[0], 0.3 * w[1], 0.3 * w[2]
 
+    def voice(self, t: float) -> dict[str, float]:
+        """The voice's channels at `t`: syllable k = floor(t / SYLLABLE_S) says vowel VOWELS[hash] at
+        ``sin²(π·phase)`` of its length, silent in every second phrase's worth of syllables."""
+        k = int(t // SYLLABLE_S)
+        phase = t / SYLLABLE_S - k
+        speaking = (k // PHRASE) % 2 == 0
+        rng = random.Random(f"voice:{self.rng_seed}:{k}")
+        vowel = VOWELS[rng.randrange(len(VOWELS))]
+        openness = math.sin(math.pi * phase) ** 2 if speaking else 0.0
+        out = {f"viseme_{v}": 0.0 for v in VISEMES}
+        out[f"viseme_{vowel}"] = openness
+        out["viseme_sil"] = 1.0 - openness
+        out["level"] = -120.0 if openness <= 0.0 else max(-120.0, -50.0 + 26.0 * openness)
+        out["voiced"] = 1.0 if openness > 0.05 else 0.0
+        return out
+
     def values(self, t: float) -> dict[str, float]:
+        if self.kind == "voice":
+            return self.voice(t)
         w = [math.sin(2 * math.pi * f * t + p) for f, p in zip(self.freq, self.phase)]
         if self.noise:
             w = [v + self.rng.gauss(0.0, self.noise) for v in w]

@@ -5,7 +5,10 @@ host time (monotonic ns) of the block's first sample. `_block` mixes them to mon
 `visemes.Analyser` and emits one batch per analysis window (``level``, ``voiced``,
 ``viseme_NAME``), stamped with the host time of the window's last sample: the moment it was heard.
 The PCM itself goes to the audio listeners (`subscribe_audio`: the show's take and its video
-files) as int16 chunks with the host time of their first sample.
+files) as int16 chunks with the host time of their first sample plus ``delay`` (default
+`DELAY_S`): the mouth follows the sound by the analysis window, the attack and the mapping's
+filter, so the sound of a take and of its movies is put that much later, as a studio delays
+the microphone to the picture (``delay=0``: as heard).
 """
 
 from __future__ import annotations
@@ -20,7 +23,9 @@ from .visemes import Analyser, channels
 AudioListener = Callable[[str, int, int, np.ndarray], None]
 """``listener(alias, host_ns of the first sample, rate, pcm (n, channels) int16)``, on the device thread."""
 
+DELAY_S = 0.08
 OPTIONS_HELP = {
+    "delay": "seconds the sound is put later in takes and movies, to meet the mouth",
     "floor": "dBFS of a closed mouth",
     "full": "dBFS of a fully open mouth",
     "attack": "seconds for a viseme to open fully",
@@ -36,6 +41,7 @@ def analysis_options(Option) -> dict:
         "attack": Option(float, 0.03, OPTIONS_HELP["attack"]),
         "release": Option(float, 0.08, OPTIONS_HELP["release"]),
         "voice": Option(str, "", OPTIONS_HELP["voice"]),
+        "delay": Option(float, DELAY_S, OPTIONS_HELP["delay"]),
     }
 
 
@@ -53,6 +59,10 @@ class AudioDevice(Device):
         self.audio_samples = 0       # PCM frames handed on
         self.windows = 0             # analysis windows emitted
         self._voice_path = self.analysis.pop("voice", "") or ""
+        delay = float(self.analysis.pop("delay", DELAY_S))
+        if not 0.0 <= delay <= 2.0:
+            raise ValueError(f"delay={delay} in {url!r}: expected 0..2 seconds")
+        self.delay_ns = round(delay * 1e9)
 
     def channels(self) -> list[str]:
         return channels()
@@ -89,7 +99,7 @@ class AudioDevice(Device):
             pcm = np.round(block * 32767.0).astype(np.int16)
             for fn in self.audio_listeners:
                 try:
-                    fn(self.alias, host_ns, self.rate, pcm)
+                    fn(self.alias, host_ns + self.delay_ns, self.rate, pcm)
                 except Exception as exc:  # a listener never stops the device
                     self.counters.listener_errors += 1
                     self._log_limited("audio listener failed: %r", exc)

@@ -25,6 +25,9 @@ MARKER = "# ================================================================= ex
 
 EMOTION = {"kind": "momentary", "attack": 0.25, "hold": 0.0, "release": 0.6, "mode": "max", "group": "emotion"}
 VISEME = {"kind": "momentary", "attack": 0.04, "hold": 0.0, "release": 0.08, "mode": "max", "group": "viseme"}
+# the voice (devices/voice): each viseme's weight is the expression's amplitude, frame by frame; the
+# analyser's own attack and release shape it, so the envelope adds none
+VOICE = {"kind": "momentary", "attack": 0.0, "hold": 0.0, "release": 0.0, "mode": "max", "follow": True}
 
 
 def _value(v) -> str:
@@ -59,6 +62,14 @@ def visemes(trigger_of) -> str:
     return "\n".join(out)
 
 
+def voice(alias: str = "mic") -> str:
+    out = []
+    for name, weights in VISEMES.items():
+        if name != "viseme_sil":
+            out.append(expression_table("voice_" + name[len("viseme_"):], weights, f"{alias}.{name}", VOICE))
+    return "\n".join(out)
+
+
 def studio_section() -> str:
     return "\n".join([
         MARKER,
@@ -67,6 +78,9 @@ def studio_section() -> str:
         "",
         emotions(lambda n: f"desk.note.1.{EMOTION_NOTES[n]}"),
         visemes(lambda n: f"desk.note.2.{VISEME_NOTES[n]}"),
+        "# the voice: the mic's viseme weights (devices/voice) shape the mouth, over the glove's jaw",
+        "",
+        voice(),
     ])
 
 

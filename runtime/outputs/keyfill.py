@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .audiotrack import Sound
 from .base import Output, OutputError
 from .pixels import even_size, pad_to, premultiplied_rgba
 from .stream import StreamWriter, _av
@@ -80,7 +81,7 @@ def prores_key_frame(alpha: np.ndarray):
     return frame
 
 
-class KeyFillOutput(Output):
+class KeyFillOutput(Sound, Output):
     def __init__(self, spec, **kw):
         super().__init__(spec, **kw)
         opts = spec.options
@@ -112,8 +113,12 @@ class KeyFillOutput(Output):
         return StreamWriter(path, container="mov", codec=encoder, pix_fmt=pix_fmt, width=self.size[0],
                             height=self.size[1], rate=self.fps, options=options, fragmented=self.fragmented)
 
+    def _writer_with_sound(self):
+        return self._writers[0]  # the fill (or the one file of fill + alpha)
+
     def _start(self, info) -> None:
         self._pts0 = info.slot
+        self._place_origin()
         for w in self._writers:
             w.begin(info.timecode)
 

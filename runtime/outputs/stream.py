@@ -208,8 +208,20 @@ class StreamWriter:
         self._last_pts: int | None = None
         self._last_packet: tuple | None = None  # (bytes, pts) of the last picture's packet (intra codecs)
         self._dups: dict[int, list[int]] = {}   # picture pts -> repeat pts waiting for its packet
+        self.audio = None                 # an AudioTrack (add_audio), muxed beside the pictures
         self.written = 0                  # frames muxed (pictures and repeats)
         self.encoded = 0                  # frames sent to the encoder (a repeated packet is not)
+
+    def add_audio(self):
+        """A mono audio stream beside the pictures (`runtime.outputs.audiotrack`); before the first frame."""
+        from .audiotrack import AudioTrack
+
+        if self._started:
+            raise RuntimeError("add_audio after the first frame")
+        if self.audio is None:
+            self.audio = AudioTrack(self._container, self._container.format.name.split(",")[0],
+                                    fragmented=self._file is not None)
+        return self.audio
 
     # -- writing ----------------------------------------------------------------
     def begin(self, timecode: str | None = None) -> None:
@@ -238,6 +250,8 @@ class StreamWriter:
     def write_frame(self, frame, pts: int) -> None:
         """Encode a ready ``av.VideoFrame`` already in this stream's pixel format."""
         self.begin()
+        if self.audio is not None:
+            self.audio.pump()
         frame.pts = pts
         self._last_frame, self._last_pts = frame, pts
         self.encoded += 1
@@ -247,6 +261,8 @@ class StreamWriter:
         """The last picture again at `pts`: its packet again (intra codecs), else encoded again."""
         if self._last_frame is None:
             raise RuntimeError("repeat before the first picture")
+        if self.audio is not None:
+            self.audio.pump()
         if not self._intra:
             self._last_frame.pts = pts
             self.encoded += 1
@@ -287,6 +303,8 @@ class StreamWriter:
     def finish(self) -> Path:
         """Flush the encoder, close the file and give it its final name."""
         self.begin()
+        if self.audio is not None:
+            self.audio.finish()
         self._mux(self._stream.encode(None))
         self._closed = True
         try:

@@ -145,6 +145,8 @@ _VFR = _opt("vfr", _boolean(), False)
 # frag (mp4/mov): fragmented, readable up to the last whole fragment after a crash or a full disk.
 # None: on for live shows, off for offline renders (a plain file with its index at the front).
 _FRAG = Option("frag", _boolean()[0], None, _boolean()[1])
+# audio=0: no sound in the file even when the show has an audio input (runtime/outputs/audiotrack.py)
+_AUDIO = _opt("audio", _boolean(), True)
 
 SCHEMES: dict[str, Scheme] = {
     s.name: s
@@ -160,7 +162,7 @@ SCHEMES: dict[str, Scheme] = {
             _opt("preset", _choice(*X264_PRESETS), "veryfast"),
             _opt("codec", _choice("h264", "hevc"), "h264"),
             _opt("odd", _choice("pad", "error"), "pad"),
-            _VFR, _FRAG,
+            _VFR, _FRAG, _AUDIO,
             *_QUEUED,
         )),
         Scheme("keyfill", "keyfill://OUT.mov", "file", (".mov",), (
@@ -168,7 +170,7 @@ SCHEMES: dict[str, Scheme] = {
             _opt("codec", _choice("prores", "qtrle", "png"), "prores"),
             _opt("fill", _choice("straight", "premultiplied"), "straight"),
             _opt("odd", _choice("pad", "error"), "pad"),
-            _VFR, _FRAG,
+            _VFR, _FRAG, _AUDIO,
             *_QUEUED,
         )),
         # a live NDI source: fill and key in one stream (runtime/outputs/ndi.py); live, so it drops

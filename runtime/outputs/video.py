@@ -10,6 +10,8 @@ picture again; 1: only the pictures made, each at its slot's time), ``frag``
 full disk or a crash leaves a file readable up to its last second; off in
 renders), ``block``, ``queue``. MP4 and MOV carry the first frame's SMPTE
 timecode as a ``tmcd`` track.
+With an audio input the file carries its sound (AAC in mp4/mkv, 16-bit PCM in mov) placed by
+its stamps (`runtime.outputs.audiotrack`); ``audio=0`` leaves it out.
 
 Video has no alpha. With ``alpha=True`` (frames with a transparent background)
 colour is composited over black, which is what the picture looks like without
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .audiotrack import Sound
 from .base import Output, OutputError
 from .pixels import even_size, pad_to, premultiplied_rgba
 from .stream import StreamWriter
@@ -28,7 +31,7 @@ ENCODERS = {"h264": "libx264", "hevc": "libx265"}
 CONTAINERS = {".mp4": "mp4", ".mov": "mov", ".mkv": "matroska"}
 
 
-class VideoOutput(Output):
+class VideoOutput(Sound, Output):
     def __init__(self, spec, **kw):
         super().__init__(spec, **kw)
         opts = spec.options
@@ -55,8 +58,12 @@ class VideoOutput(Output):
         except (OSError, RuntimeError) as exc:
             raise OutputError(f"{spec.url}: cannot open {spec.path}: {exc}") from exc
 
+    def _writer_with_sound(self):
+        return self._writer
+
     def _start(self, info) -> None:
         self._pts0 = info.slot  # the file starts at its first slot, stamped with that slot's timecode
+        self._place_origin()
         self._writer.begin(info.timecode)
 
     def _encode(self, frame: np.ndarray, index: int) -> None:

@@ -347,10 +347,14 @@ def cmd_render_take(args) -> int:
     from ..timecode import Timecode
 
     start = Timecode.parse(args.timecode, frame_rate(timeline.fps)) if args.timecode else timeline.timecode
+    from .takeaudio import take_sound
+
+    origin, chunks = take_sound(args.take)
     report = render_timeline(rig.mesh, rig.library, timeline.weights_at, duration=timeline.duration,
                              fps=timeline.fps, outputs=args.output, size=args.size, blend=args.blend,
                              positions_path=args.positions, on_frame=_progress, timecode=start,
-                             msaa=args.msaa, supersample=args.supersample)
+                             msaa=args.msaa, supersample=args.supersample,
+                             sound=(origin if args.fps is None else timeline.times_ns[0], chunks) if chunks else None)
     _report(report, "render")
     return 0
 

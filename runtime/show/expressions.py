@@ -16,6 +16,8 @@
     gaze     = "none"                 #   none | blend (scaled by 1 - level) | block (off while it is up)
     mouth    = "none"
     hysteresis = 0.05                 # for threshold triggers: released below threshold - hysteresis
+    follow   = false                  # a channel trigger: the amplitude is the channel's value every
+                                      # frame while it is above 0 (a voice's viseme weights), not at the press
 
 **Envelope** (exact functions of time, sampled at frame time t). A press at
 t_on with the level at L0 rises linearly: ``L = L0 + (1 − L0)·min(1, (t − t_on)/A)``;
@@ -55,7 +57,7 @@ CLASSES = {
 }
 _THRESHOLD = re.compile(r"^\s*([A-Za-z_][\w.]*)\s*(>=|<=|>|<)\s*(-?[\d.]+(?:e-?\d+)?)\s*$")
 _CHANNEL = re.compile(r"^[A-Za-z_][\w.\-]*\.[\w.\-]+$")
-KEYS = ("name", "weights", "trigger", "kind", "attack", "hold", "release", "mode", "group", "default",
+KEYS = ("name", "weights", "trigger", "kind", "attack", "hold", "release", "mode", "group", "default", "follow",
         "blink", "gaze", "mouth", "hysteresis")
 
 
@@ -112,6 +114,7 @@ class Expression:
     mode: str = "add"
     group: str = ""
     default: bool = False
+    follow: bool = False       # amplitude = the trigger channel's value, every frame while held
     flags: dict = field(default_factory=dict)  # class -> "blend" | "block"
 
 
@@ -180,6 +183,9 @@ def parse_expressions(mapping) -> list[Expression]:
                 setattr(e, key, float(v))
         e.group = str(raw.get("group", ""))
         e.default = bool(raw.get("default", False))
+        e.follow = bool(raw.get("follow", False))
+        if e.follow and trig is not None and trig.kind != "channel":
+            err(k, "follow", f"expression {name!r}: follow = true needs a channel trigger (mic.viseme_aa)")
         for c in CLASSES:
             v = raw.get(c, "none")
             if v not in FLAGS:
@@ -335,6 +341,8 @@ class ExpressionLayer:
                 self.let_go(i, t if entry is None or snap.stale(ch) else at)
             elif held and trig.kind == "control" and entry.seq != self.cue_seq[i]:
                 self.amp[i] = min(max(v, 0.0), 4.0)  # the director's new strength
+            if held and e.follow and not self.cued[i]:
+                self.amp[i] = min(max(v, 0.0), 4.0)  # follows the channel (a voice's viseme weight)
             if trig.kind == "control" and entry is not None:
                 self.cue_seq[i] = entry.seq
             self.held[i] = held

@@ -207,6 +207,9 @@ class Show:
             size = self.renderer.size if self.renderer else self.size
             self.frame_outputs = [open_output(s, width=size[0], height=size[1], fps=self.rate, alpha=transparent,
                                               live=True) for s in files]
+            if any(hasattr(d, "subscribe_audio") for d in self.devices):  # the voice goes into the movies too
+                for out in self.frame_outputs:
+                    getattr(out, "enable_audio", lambda: False)()
             for d in self.devices:
                 if d.alias in (CONTROL, WINDOW):
                     raise ValueError(f"input alias {d.alias!r} is reserved (director messages, window keys)")
@@ -429,6 +432,8 @@ class Show:
                 for slot in pump.slots():
                     if last_start is None:
                         self.t0_ns = pump.clock.t0_ns
+                        for out in self.frame_outputs:  # the movies' sound is placed on the show's clock
+                            getattr(out, "set_audio_clock", lambda t: None)(self.t0_ns)
                     stats.dropped = pump.dropped
                     if self._stop.is_set():
                         break

@@ -154,3 +154,97 @@ def test_a_garbage_wav_gives_no_nan_weight_and_a_missing_file_is_one_line(tmp_pa
     assert len(values) > 1000 and np.isfinite(values).all()
     frames = [v for _, f in take["frames"] for v in f["weights"].values()]
     assert np.isfinite(frames).all()
+
+
+def movie_sound(path) -> tuple[np.ndarray, int]:
+    """The first audio stream of a movie, decoded: ((n,) float32, rate)."""
+    import av
+
+    with av.open(str(path)) as c:
+        stream = c.streams.audio[0]
+        rate = stream.codec_context.sample_rate
+        parts = [f.to_ndarray().reshape(-1) for f in c.decode(stream)]
+    return np.concatenate(parts).astype(np.float32), rate
+
+
+def lateness_s(take, rate) -> float:
+    """Median seconds the mic's windows reached the show after they were due: their stamps (the store's, at
+    arrival) against the sound's (the file's sample clock, `DELAY_S` later). On a machine whose cores are
+    all busy the device thread runs late; the mouth is then late by as much, the sound is not."""
+    from devices.voice.source import DELAY_S
+
+    chunks = take["audio"]["mic"]
+    due0 = chunks[0][0] - DELAY_S * 1e9
+    _, _, log_ns = mic_windows(take)
+    due = due0 + window_ends(len(log_ns), rate) * 1e9
+    return float(np.median((np.array(log_ns) - due) / 1e9))
+
+
+def test_the_movies_sound_lines_up_with_the_mouth_within_one_frame(spoken):
+    """Catches: a movie without the voice, or with it shifted against the pictures (sound placed by arrival
+    or not at all by its stamps, the AAC priming of a fragmented file left in, the file's time 0 taken at
+    the wrong slot, no delay for the mouth's latency): the audio envelope and the jaw weight of the frames
+    the show made correlate best at a lag within one frame of the input's own lateness on this machine
+    (0 on an idle one; the take records it)."""
+    take = spoken["take"]
+    sound, rate = movie_sound(spoken["dir"] / "show.mp4")
+    fps = 25
+    frames = {int(f["frame"]): f["weights"]["jawOpen"] for _, f in take["frames"]}
+    s0 = min(frames)
+    n = int(len(sound) / rate * fps)
+    hop = rate // fps
+    env = np.array([np.sqrt(np.mean(sound[k * hop:(k + 1) * hop] ** 2)) for k in range(n)])
+    made = np.array([k - s0 for k in sorted(frames) if 0 <= k - s0 < n])
+    jaw = np.array([frames[k + s0] for k in made])
+    assert env.max() > 0.05 and jaw.max() > 0.3
+
+    def corr(lag):  # the jaw of frame k against the sound of frame k - lag
+        k = made - lag
+        ok = (k >= 0) & (k < n)
+        return np.corrcoef(env[k[ok]], jaw[ok])[0, 1]
+
+    lags = list(range(-12, 13))
+    scores = [corr(lag) for lag in lags]
+    best = lags[int(np.argmax(scores))]
+    late = lateness_s(take, spoken["rate"]) * fps
+    print(f"sound/jaw lag {best} frames, input lateness {late:.2f} frames")
+    assert abs(best - late) <= 1.5 and max(scores) > 0.5, (late, dict(zip(lags, np.round(scores, 3))))
+
+
+def test_render_of_the_take_gives_the_same_weights_and_the_same_sound(spoken):
+    """Catches: a take whose voice does not replay (its mic samples or audio chunks not recorded, a render
+    that leaves the sound out or places it elsewhere than the show did): `mimesys render frog TAKE.mcap`
+    re-maps the take into the recorded weights (1e-6) and writes the same audio samples as the show's movie
+    (both plain AAC at 48 kHz, decoded)."""
+    from runtime.rig import load_rig
+    from runtime.show.takes import take_timeline
+
+    tmp = spoken["dir"]
+    rig = load_rig("frog")
+    timeline = take_timeline(rig, str(tmp / "take.mcap"))
+    names = list(rig.library.names)
+    take = spoken["take"]
+    s0 = int(take["frames"][0][1]["frame"])
+    worst = 0.0
+    for _, f in take["frames"]:
+        row = timeline.weights[int(f["frame"]) - s0]
+        worst = max(worst, max(abs(row[i] - f["weights"][m]) for i, m in enumerate(names) if m in f["weights"]))
+    assert worst <= 1e-6
+    r = subprocess.run(mimesys() + ["render", "frog", str(tmp / "take.mcap"), "--output", "video://render.mp4",
+                                    "--size", "160x90"], cwd=str(tmp), capture_output=True, text=True, timeout=400,
+                       env={**_env(), "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0, r.stderr[-2000:]
+    live, rate = movie_sound(tmp / "show.mp4")
+    again, rate2 = movie_sound(tmp / "render.mp4")
+    assert rate == rate2 == 48000
+    n = min(len(live), len(again))
+    assert n > 0.9 * len(spoken["pcm"]) / spoken["rate"] * rate and abs(len(live) - len(again)) <= 2048
+    assert np.abs(live[:n] - again[:n]).max() < 1e-4
+    r = subprocess.run(mimesys() + ["render", "frog", str(tmp / "take.mcap"), "--output",
+                                    "video://silent.mp4?audio=0", "--size", "160x90"], cwd=str(tmp),
+                       capture_output=True, text=True, timeout=400, env={**_env(), "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0, r.stderr[-2000:]
+    import av
+
+    with av.open(str(tmp / "silent.mp4")) as c:
+        assert not c.streams.audio and c.streams.video
