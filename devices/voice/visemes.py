@@ -33,6 +33,8 @@ VISEMES = ("sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "aa", "E
 VOWELS = ("aa", "I", "U", "E", "O")
 """In the order a speaker says them for calibration: a, i, u, e, o (uLipSync's and the Japanese order)."""
 MOUTH = tuple(v for v in VISEMES if v != "sil")
+SPOKEN = VOWELS + ("SS",)
+"""The mouth visemes this analysis gives (the others stay 0)."""
 WINDOW_S = 0.032
 HOP_S = 0.016
 VOICED = 0.45

@@ -63,9 +63,11 @@ def visemes(trigger_of) -> str:
 
 
 def voice(alias: str = "mic") -> str:
+    from devices.voice.visemes import SPOKEN
+
     out = []
     for name, weights in VISEMES.items():
-        if name != "viseme_sil":
+        if name[len("viseme_"):] in SPOKEN:
             out.append(expression_table("voice_" + name[len("viseme_"):], weights, f"{alias}.{name}", VOICE))
     return "\n".join(out)
 

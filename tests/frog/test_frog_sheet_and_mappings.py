@@ -36,7 +36,7 @@ def test_rig_sheet_shows_every_motion_and_expression(rig, tmp_path):
     assert r.returncode == 0, r.stderr
     entries = sheet_entries(rig)
     n = len(entries)
-    assert n == 1 + len(rig.library) + 23  # rest, 77 motions, 8 emotions + 15 visemes
+    assert n == 1 + len(rig.library) + 23 + 6  # rest, 77 motions, 8 emotions + 15 visemes + 6 of the voice
     assert f"{n} tiles" in r.stdout
     img = np.asarray(Image.open(out).convert("RGB")).astype(np.int16)
     rows = (n + 11) // 12
