@@ -36,6 +36,7 @@ import time
 from devices import oscwire
 
 from .stats import percentiles
+from .voice_bench import voice_report
 
 
 NDI_URL = "ndi://mimesys-bench-latency"
@@ -156,4 +157,5 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         "period_ms": round(1000 / fps, 3),
         "target_input_to_output_p99_ms": round(1000 / fps + (js["frame_ms"]["p99"] or 0), 3),
         "mapping_us": {"motions_80": round(bench_mapping(80), 2), "motions_500": round(bench_mapping(500), 2)},
+        **voice_report(rig, fps, blend),  # audio_to_weights_ms, audio_analysis (runtime/show/voice_bench.py)
     }
