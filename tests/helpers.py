@@ -34,6 +34,13 @@ def need(condition, why: str):
     return condition
 
 
+def espeak_ng() -> str:
+    """The espeak-ng program (speech for the voice's tests; ./dev installs it), or `missing`."""
+    import shutil
+
+    return need(shutil.which("espeak-ng"), "espeak-ng is not installed (apt-get install espeak-ng)")
+
+
 @contextlib.contextmanager
 def udp_port():
     """A UDP socket bound to 127.0.0.1 on a port the OS picked, held for the whole block, so no other

@@ -24,6 +24,14 @@ AudioListener = Callable[[str, int, int, np.ndarray], None]
 """``listener(alias, host_ns of the first sample, rate, pcm (n, channels) int16)``, on the device thread."""
 
 DELAY_S = 0.08
+RESEND = 63
+"""Windows between batches of every channel (about 1 s): a replay or a punch-in finds them all soon."""
+
+
+def window_samples(w, t: int) -> list:
+    """The samples of one analysed window (`visemes.Window`), stamped `t`."""
+    batch = [Sample("level", w.level, t), Sample("voiced", 1.0 if w.voiced else 0.0, t)]
+    return batch + [Sample(f"viseme_{k}", v, t) for k, v in w.weights.items()]
 OPTIONS_HELP = {
     "delay": "seconds the sound is put later in takes and movies, to meet the mouth",
     "floor": "dBFS of a closed mouth",
@@ -107,7 +115,17 @@ class AudioDevice(Device):
         self.audio_samples += n
         for w in self.analyser.feed(block.mean(axis=1)):
             t = host_ns + round((w.end - first) * 1e9 / self.rate)
-            batch = [Sample("level", w.level, t), Sample("voiced", 1.0 if w.voiced else 0.0, t)]
-            batch += [Sample(f"viseme_{k}", v, t) for k, v in w.weights.items()]
             self.windows += 1
-            self._emit(batch)
+            batch = self._changed(window_samples(w, t))
+            if batch:
+                self._emit(batch)
+
+    def _changed(self, samples: list) -> list:
+        """The samples whose value differs from the last one sent on their channel (the store keeps the
+        latest value, so a silent stretch costs the take nothing); every `RESEND` windows all of them."""
+        last = self.__dict__.setdefault("_last_sent", {})
+        full = self.windows % RESEND == 1
+        out = [s for s in samples if full or last.get(s.channel) != s.value]
+        for s in out:
+            last[s.channel] = s.value
+        return out

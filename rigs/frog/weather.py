@@ -211,6 +211,10 @@ def write_take(path: str | Path, duration: float = DURATION) -> dict:
         samples = decoders[alias].feed(data, t_ns)
         if samples:
             rec.write(alias, samples)
+    from . import voice
+
+    if voice.available():  # the spoken lines, as a show with a microphone records them (rigs/frog/voice.py)
+        voice.write_voice(rec, T0_NS, LINES, duration)
     rec.close()
     for alias, d in decoders.items():
         if d.errors or d.dropped:

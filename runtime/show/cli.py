@@ -326,9 +326,13 @@ def demo_performance(args, rig, take: str) -> int:
     timeline = take_timeline(rig, take, fps=args.fps)
     duration = min(args.duration, timeline.duration) if args.duration is not None else timeline.duration
     sheet = Path(DEMO_SHEET).resolve() if any(u.startswith("video://") for u in outputs) else None
+    from .takeaudio import take_sound
+
+    origin, chunks = take_sound(take)  # the weather report's voice (rigs/frog/voice.py), where it was built
     report = render_timeline(rig.mesh, rig.library, timeline.weights_at, duration=duration, fps=timeline.fps,
                              outputs=outputs, size=args.size, blend=args.blend, contact_sheet=sheet,
-                             on_frame=_progress, msaa=args.msaa, supersample=args.supersample)
+                             on_frame=_progress, msaa=args.msaa, supersample=args.supersample,
+                             sound=(timeline.times_ns[0], chunks) if chunks else None)
     _report(report, "demo")
     return 0
 

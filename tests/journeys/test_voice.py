@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tests import speech
-from tests.helpers import need
+from tests.helpers import espeak_ng, need
 from tests.journeys.journey import ROOT, Perform, mimesys, read_take
 
 pytestmark = [pytest.mark.slow]
@@ -49,7 +49,8 @@ def perform(tmp_path, wav, seconds, extra=()):
 
 @pytest.fixture(scope="module")
 def spoken(tmp_path_factory):
-    need(speech.available(), "espeak-ng's library (apt-get install espeak-ng)")
+    espeak_ng()
+    need(speech.available(), "espeak-ng's library libespeak-ng (apt-get install espeak-ng)")
     tmp = tmp_path_factory.mktemp("voice")
     pcm, rate, phonemes = speech.speak(LINE)
     wav = speech.write_wav(tmp / "line.wav", pcm, rate)
