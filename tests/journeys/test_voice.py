@@ -249,3 +249,32 @@ def test_render_of_the_take_gives_the_same_weights_and_the_same_sound(spoken):
 
     with av.open(str(tmp / "silent.mp4")) as c:
         assert not c.streams.audio and c.streams.video
+
+
+def test_the_demo_speaks_the_weather_report(tmp_path):
+    """Catches: a demo video without the Frog's voice, or with the voice where nobody speaks: espeak-ng says
+    the first line at 1.2 s (rigs/frog/weather.py LINES), so the sound is silent before it and loud in it,
+    and the take's mic heard its vowels (what the Frog's voice_* expressions follow)."""
+    import os
+
+    espeak_ng()
+    from rigs.frog.weather import LINES
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = subprocess.run(mimesys() + ["demo", "--duration", "4", "--size", "160x90", "--output",
+                                    f"video://{tmp_path}/demo.mp4"], capture_output=True, text=True,
+                       cwd=tmp_path, env={**env, "PYTHONPATH": str(ROOT)}, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    sound, rate = movie_sound(tmp_path / "demo.mp4")
+    start = LINES[0][0]
+    before = sound[: int((start - 0.2) * rate)]
+    during = sound[int((start + 0.2) * rate): int((start + 1.5) * rate)]
+    assert np.sqrt(np.mean(during ** 2)) > 0.02 and np.abs(before).max() < 0.01
+    from runtime.rig import load_rig
+
+    rig = load_rig("frog")
+    from devices.take import read_take
+
+    mic = [s.value for b in read_take(str(rig.file("take"))).batches if b.alias == "mic" for s in b.samples
+           if s.channel == "viseme_aa"]
+    assert max(mic) > 0.3  # the analysis heard the vowels of the spoken lines
