@@ -19,7 +19,7 @@ def test_defaults_and_given():
     spec = parse_output_url("video:///tmp/x/take.mp4?crf=23")
     assert spec.kind == "video" and spec.path == Path("/tmp/x/take.mp4")
     assert dict(spec.options) == {"crf": 23, "preset": "veryfast", "codec": "h264", "odd": "pad",
-                                  "vfr": False, "frag": None, "block": True, "queue": 8}
+                                  "vfr": False, "frag": None, "audio": True, "block": True, "queue": 8}
     assert spec.given == {"crf"}
     k = parse_output_url("keyfill://a.mov")
     assert (k.options["mode"], k.options["codec"], k.options["fill"]) == ("alpha", "prores", "straight")
@@ -58,10 +58,10 @@ def test_scheme_is_case_insensitive_and_bools_take_words():
     ("null://x", "null:// takes no path, got 'x' in 'null://x': expected null://"),
     ("window://main", "window:// takes no path, got 'main'"),
     ("video://x.mp4?crff=20", "unknown option 'crff' in 'video://x.mp4\\?crff=20': "
-                              "video:// takes crf, preset, codec, odd, vfr, frag, block, queue"),
+                              "video:// takes crf, preset, codec, odd, vfr, frag, audio, block, queue"),
     ("null://?fps=3", "unknown option 'fps' in 'null://\\?fps=3': null:// takes no options"),
     ("png://d/?crf=2", "unknown option 'crf'.*png:// takes every, compress, vfr, block, queue"),
-    ("keyfill://k.mov?alpha=1", "unknown option 'alpha'.*keyfill:// takes mode, codec, fill, odd, vfr, frag, block, queue"),
+    ("keyfill://k.mov?alpha=1", "unknown option 'alpha'.*keyfill:// takes mode, codec, fill, odd, vfr, frag, audio, block, queue"),
     ("window://?size=3", "unknown option 'size'.*window:// takes title, vsync, fullscreen"),
     ("video://x.mp4?crf=abc", "bad value 'abc' for option 'crf' in 'video://x.mp4\\?crf=abc': expected an integer 0..51"),
     ("video://x.mp4?crf=52", "bad value '52' for option 'crf'.*expected an integer 0..51"),
