@@ -241,3 +241,26 @@ def test_the_simulated_voice_speaks_and_pauses():
     mouth = np.array([max(v[f"viseme_{m}"] for m in visemes.MOUTH) for v in vals])
     assert mouth.max() > 0.9 and (mouth == 0).sum() > 100
     assert set(vals[0]) == set(visemes.channels())
+
+
+def test_keyfill_carries_the_sound_in_its_fill(tmp_path):
+    """Catches: a key+fill file without the voice, or the voice in the key file of a pair (a keyer's
+    signal, not the programme's): the fill of ``mode=pair`` has 16-bit PCM, the key none."""
+    import av
+
+    from runtime.outputs import open_output
+
+    out = open_output(f"keyfill://{tmp_path}/k.mov?mode=pair&codec=qtrle", width=64, height=48, fps=25, alpha=True)
+    assert out.enable_audio()
+    out.set_audio_clock(0)
+    tone = (np.sin(np.arange(8000) / 3.0) * 10000).astype(np.int16)[:, None]
+    out.add_audio(0, 16000, tone)
+    for _ in range(20):
+        out.write(np.zeros((48, 64, 4), np.uint8))
+    fill, key = out.close()
+    with av.open(str(fill)) as c:
+        assert c.streams.audio[0].codec_context.name == "pcm_s16le"
+        n = sum(f.samples for f in c.decode(audio=0))
+    assert n >= 24000
+    with av.open(str(key)) as c:
+        assert not c.streams.audio
