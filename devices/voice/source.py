@@ -25,7 +25,8 @@ AudioListener = Callable[[str, int, int, np.ndarray], None]
 
 DELAY_S = 0.08
 RESEND = 63
-"""Windows between batches of every channel (about 1 s): a replay or a punch-in finds them all soon."""
+"""For takes written offline with only the channels that changed (rigs/frog/voice.py): windows between
+batches of every channel (about 1 s), so a replay finds them all soon."""
 
 
 def window_samples(w, t: int) -> list:
@@ -116,16 +117,4 @@ class AudioDevice(Device):
         for w in self.analyser.feed(block.mean(axis=1)):
             t = host_ns + round((w.end - first) * 1e9 / self.rate)
             self.windows += 1
-            batch = self._changed(window_samples(w, t))
-            if batch:
-                self._emit(batch)
-
-    def _changed(self, samples: list) -> list:
-        """The samples whose value differs from the last one sent on their channel (the store keeps the
-        latest value, so a silent stretch costs the take nothing); every `RESEND` windows all of them."""
-        last = self.__dict__.setdefault("_last_sent", {})
-        full = self.windows % RESEND == 1
-        out = [s for s in samples if full or last.get(s.channel) != s.value]
-        for s in out:
-            last[s.channel] = s.value
-        return out
+            self._emit(window_samples(w, t))  # every channel, every window: a take's windows are countable
