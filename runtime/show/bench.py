@@ -42,6 +42,7 @@ import time
 from devices import oscwire
 
 from .stats import percentiles
+from .voice_bench import voice_report
 
 
 NDI_URL = "ndi://mimesys-bench-latency"
@@ -168,6 +169,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         "floor": floor,
         "floor_ms": floor["floor_ms"],
         "ratio_to_floor": round(js["frame_ms"]["p50"] / floor["floor_ms"], 3) if js["frame_ms"]["p50"] else None,
+        **voice_report(rig, fps, blend),  # audio_to_weights_ms, audio_analysis (runtime/show/voice_bench.py)
     }
 
 
