@@ -198,7 +198,24 @@ def build_key(name: str) -> str:
         digest.update(f"{lib} {version}\n".encode())
     digest.update(f"python {platform.python_implementation()} {platform.python_version()} "
                   f"{platform.machine()} {' '.join(platform.libc_ver())}\n".encode())
+    digest.update(f"espeak-ng {_espeak_version()}\n".encode())  # the Frog's voice is spoken at build time
     return digest.hexdigest()
+
+
+def _espeak_version() -> str:
+    """The espeak-ng program's version line, or "absent" (a Frog built without it is silent, and one
+    built after it is installed speaks: a different build)."""
+    import shutil
+    import subprocess
+
+    exe = shutil.which("espeak-ng")
+    if exe is None:
+        return "absent"
+    try:
+        out = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        return "unusable"
+    return " ".join(out.split()[:4]) or "unknown"
 
 
 _BUILD_KEYS: dict[str, str] = {}  # per process: the sources and libraries do not change under it
