@@ -7,6 +7,18 @@ supervision boundary: it is counted, the device is marked lost, and the
 connection is retried with exponential backoff. The consumer (the render loop)
 only ever calls `ChannelStore.snapshot()`, which takes one short lock.
 
+The store's cost is what changed, not what was ever seen: its values are a
+persistent map (`immutables.Map`, a hash array mapped trie), so a snapshot
+shares them instead of copying them (O(1) for the values, O(channels written
+since the last snapshot) for the arrivals), and a write costs O(log n).
+Any sender on a network can invent channel names, so a device holds at most
+`max_channels` distinct names (default 4096, ``?max_channels=`` in its URL):
+samples on further new names are refused, counted (``channels_refused``) and
+reported once. Channels of such a device that were written `retire_after`
+seconds ago or longer (default 30) are retired (dropped from the store), except
+those the show reads (`ChannelStore.keep`): a mapped channel keeps its last
+value and its stale/lost state however long it is quiet.
+
 Permanent failures are told from transient ones: an adapter raises
 `DeviceFailed` when its URL can never open (a path that does not exist at
 start, a file of the wrong format, an address in use at start, a MIDI port
@@ -23,12 +35,21 @@ import logging
 import math
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, NamedTuple, Union
+
+from immutables import Map
 
 from .errors import DeviceFailed, DeviceLost, EndOfStream
 
 log = logging.getLogger("mimesys.devices")
+
+MAX_CHANNELS = 4096
+"""Distinct channel names a device holds at most (``?max_channels=``); new names past it are refused."""
+RETIRE_AFTER = 30.0
+"""Seconds after its last sample when a channel of a limited device that the show does not read is retired."""
+_RETIRE_BATCH = 256  # channels retired per update or snapshot at most (the rest at the next)
 
 Value = Union[float, tuple]
 """A sample value: a float, or a tuple of floats (a vector)."""
@@ -60,9 +81,10 @@ class Entry(NamedTuple):
 
 @dataclass(frozen=True)
 class Snapshot:
-    """A consistent copy of the store at one instant (for one render frame).
+    """A consistent view of the store at one instant (for one render frame), immutable.
 
-    values : ``{"alias.channel": Entry}``.
+    values : ``{"alias.channel": Entry}``, a read-only mapping (an `immutables.Map` shared with the
+             store, not a copy: later writes never show through).
     seq : the store's sequence number when the copy was taken.
     taken_ns : monotonic time of the copy (ns).
     arrivals : (a stamping store) the receive stamps (monotonic ns) of the datagrams and reads whose
@@ -77,6 +99,16 @@ class Snapshot:
     _stale_after: dict = field(repr=False, default_factory=dict)
     _lost: frozenset = field(repr=False, default=frozenset())
     arrivals: tuple = field(repr=False, default=())
+    _names: dict = field(repr=False, default_factory=dict)
+
+    def channels(self, alias: str):
+        """The full names (``alias.channel``) held for `alias`, in no particular order (O(that alias's names),
+        never O(every name held))."""
+        names = self._names.get(alias)
+        if names is None:  # a snapshot built by hand, without the per-alias index
+            prefix = alias + "."
+            return [n for n in self.values if n.startswith(prefix)]
+        return names.keys()
 
     def value(self, name: str, default: Value = 0.0) -> Value:
         entry = self.values.get(name)
@@ -97,13 +129,13 @@ class Snapshot:
 class ChannelStore:
     """Thread-safe latest value + timestamp + sequence number per channel.
 
-    Writers (device threads) call `update`; the render loop calls `snapshot`,
-    a dict copy under one lock (microseconds for hundreds of channels). A batch
-    passed to one `update` call (an OSC bundle, a VMC Apply) becomes visible
-    atomically.
+    Writers (device threads) call `update`; the render loop calls `snapshot`, which shares the
+    persistent map of values under one short lock (see the module docstring). A batch passed
+    to one `update` call (an OSC bundle, a VMC Apply) becomes visible atomically.
     """
 
-    def __init__(self, clock: Callable[[], int] = time.monotonic_ns, stamp: bool = False) -> None:
+    def __init__(self, clock: Callable[[], int] = time.monotonic_ns, stamp: bool = False,
+                 retire_after: float | None = None) -> None:
         """clock : the time (ns) snapshots are taken at; a virtual clock for offline replays.
         stamp : restamp every sample's ``host_ns`` with `clock` under the store's lock as it
                 enters (the show's store). Then a sample is in a snapshot exactly when its
@@ -112,17 +144,28 @@ class ChannelStore:
                 sample came with (its adapter's receive stamp: when the datagram reached
                 the socket, when the serial read returned) is kept apart, per channel, for
                 the next snapshot's `Snapshot.arrivals`; it never enters a take.
+        retire_after : seconds (on `clock`) after its last sample when a channel of an alias with a
+                limit (`set_max_channels`) that is not kept (`keep`) is retired; None (the default):
+                never. The show's store retires after `RETIRE_AFTER` and keeps what its mapping reads.
         """
         self.clock = clock
         self.stamp = stamp
         self._last_taken = -1
         self._lock = threading.Lock()
-        self._values: dict[str, Entry] = {}
+        self._values: Map = Map()
+        self._names: dict[str, Map] = {}  # alias -> Map of its full names (to None)
         self._seq = 0
         self._device_last: dict[str, int] = {}
         self._stale_after: dict[str, int] = {}
         self._lost: set[str] = set()
         self._arrivals: dict[str, int] = {}  # channel -> receive stamp of its newest sample, since the last snapshot
+        self._limit: dict[str, int] = {}
+        self._refused: dict[str, int] = {}
+        self._retire_ns = None if retire_after is None else int(retire_after * 1e9)
+        self._recent: OrderedDict[str, int] = OrderedDict()  # limited aliases' channels, oldest write first
+        self._keep: frozenset = frozenset()
+        self.retired = 0
+        """Channels retired so far."""
 
     def set_lost(self, alias: str, lost: bool) -> None:
         """Mark every channel of `alias` stale while its device is lost (values are kept)."""
@@ -137,55 +180,125 @@ class ChannelStore:
             else:
                 self._stale_after[alias] = int(seconds * 1e9)
 
+    def set_max_channels(self, alias: str, n: int | None) -> None:
+        """Hold at most `n` distinct names of `alias` (None: no limit, and its channels are never retired)."""
+        with self._lock:
+            if n is None:
+                self._limit.pop(alias, None)
+            else:
+                self._limit[alias] = int(n)
+
+    def keep(self, names: Iterable[str]) -> None:
+        """The full names the show reads (its mapping's inputs): never retired, however long quiet."""
+        with self._lock:
+            self._keep = frozenset(names)
+
+    def refused(self, alias: str) -> int:
+        """Samples of `alias` refused for being on a new name past its limit."""
+        return self._refused.get(alias, 0)
+
+    def count(self, alias: str) -> int:
+        """Distinct names of `alias` held now."""
+        names = self._names.get(alias)
+        return 0 if names is None else len(names)
+
     def update(self, alias: str, samples: Iterable[Sample]) -> list:
         """Apply a batch of samples of device `alias` atomically; returns the batch as stored
-        (restamped when the store stamps)."""
+        (restamped when the store stamps; without the samples refused on new names past the limit)."""
         with self._lock:
             seq = self._seq
-            values = self._values
+            limit = self._limit.get(alias)
+            names = self._names.get(alias)
+            if names is None:
+                names = self._names[alias] = Map()
+            new = None  # the alias's names, while this batch adds some
+            values = self._values.mutate()
+            held, refused = len(names), 0
+            recent = self._recent if limit is not None else None
+            now = max(self.clock(), self._last_taken + 1) if self.stamp or recent is not None else 0
+            # stamp: strictly after the last snapshot, so inclusion <=> stamp <= taken_ns
+            arrivals = self._arrivals
+            stored = []
             last = None
-            if self.stamp:
-                # strictly after the last snapshot: inclusion <=> stamp <= taken_ns
-                now = max(self.clock(), self._last_taken + 1)
-                arrivals = self._arrivals
-                stored = []
-                for s in samples:
-                    seq += 1
-                    name = f"{alias}.{s.channel}"
+            for s in samples:
+                name = f"{alias}.{s.channel}"
+                if name not in names and (new is None or name not in new):
+                    if limit is not None and held >= limit:
+                        refused += 1
+                        continue
+                    if new is None:
+                        new = names.mutate()
+                    new[name] = None
+                    held += 1
+                seq += 1
+                if self.stamp:
                     if s.host_ns > 0:  # a receive stamp (0: none, e.g. a window key)
                         arrivals[name] = s.host_ns
                     values[name] = Entry(s.value, now, seq)
-                    stored.append(s._replace(host_ns=now))
-                samples = stored
-                if stored:
+                    s = s._replace(host_ns=now)
                     last = now
-            else:
-                for s in samples:
-                    seq += 1
-                    values[f"{alias}.{s.channel}"] = Entry(s.value, s.host_ns, seq)
+                else:
+                    values[name] = Entry(s.value, s.host_ns, seq)
                     last = s.host_ns
+                if recent is not None:
+                    recent[name] = now
+                    recent.move_to_end(name)
+                stored.append(s)
+            self._values = values.finish()
+            if new is not None:
+                self._names[alias] = new.finish()
             self._seq = seq
             if last is not None:
                 self._device_last[alias] = last
-        return samples
+            if refused:
+                self._refused[alias] = self._refused.get(alias, 0) + refused
+            if self._recent and self._retire_ns is not None:
+                self._retire(now if recent is not None else self.clock())
+        return stored
+
+    def _retire(self, now: int) -> None:
+        """Drop channels of limited aliases written `retire_after` ago or longer (not the kept ones);
+        at most _RETIRE_BATCH a call (under the lock)."""
+        recent, keep, cut = self._recent, self._keep, now - self._retire_ns
+        values = None
+        for _ in range(_RETIRE_BATCH):
+            name, t = next(iter(recent.items()))
+            if t > cut:
+                break
+            if name in keep:  # read by the show: stays; looked at again one period later
+                recent[name] = now
+                recent.move_to_end(name)
+                continue
+            del recent[name]
+            if values is None:
+                values = self._values.mutate()
+            del values[name]
+            alias = name.partition(".")[0]
+            self._names[alias] = self._names[alias].delete(name)
+            self._arrivals.pop(name, None)
+            self.retired += 1
+            if not recent:
+                break
+        if values is not None:
+            self._values = values.finish()
 
     def snapshot(self) -> Snapshot:
         with self._lock:
             taken = self._last_taken = self.clock()
+            if self._recent and self._retire_ns is not None:
+                self._retire(taken)
             arrivals = ()
             if self._arrivals:
                 arrivals = tuple(set(self._arrivals.values()))
                 self._arrivals = {}
-            return Snapshot(dict(self._values), self._seq, taken,
-                            dict(self._device_last), dict(self._stale_after), frozenset(self._lost), arrivals)
+            return Snapshot(self._values, self._seq, taken, dict(self._device_last), dict(self._stale_after),
+                            frozenset(self._lost), arrivals, dict(self._names))
 
     def get(self, name: str) -> Entry | None:
-        with self._lock:
-            return self._values.get(name)
+        return self._values.get(name)
 
     def channels(self) -> list[str]:
-        with self._lock:
-            return sorted(self._values)
+        return sorted(self._values)
 
     @property
     def seq(self) -> int:
@@ -216,6 +329,10 @@ class Counters:
     listener_errors: int = 0
     nonfinite: int = 0
     """Values dropped for being NaN or infinite (by the decoder, or at the store's door)."""
+    channels: int = 0
+    """Distinct channel names held in the store, as of the device's last batch (`ChannelStore.count` is live)."""
+    channels_refused: int = 0
+    """Samples refused for being on a new name past `Device.max_channels` (a sender inventing names)."""
 
 
 def finite(value: Value) -> bool:
@@ -244,6 +361,8 @@ class Device:
 
     url : the URL it was opened from. alias : prefix of its channels in the store.
     stale_after : seconds without a sample before the state reads ``stale``.
+    max_channels : distinct channel names held at most (None: no limit); samples on further new
+                   names are refused, counted in ``counters.channels_refused`` and reported once.
     retry_min, retry_max : reconnect backoff bounds (s).
     """
 
@@ -252,8 +371,10 @@ class Device:
     """The adapter's byte decoder, if it has one: its error and non-finite counts become the device's."""
 
     def __init__(self, url: str, alias: str | None = None, store: ChannelStore | None = None,
-                 stale_after: float = 1.0, retry_min: float = 0.05, retry_max: float = 2.0) -> None:
+                 stale_after: float = 1.0, retry_min: float = 0.05, retry_max: float = 2.0,
+                 max_channels: int | None = MAX_CHANNELS) -> None:
         self.url = url
+        self.max_channels = max_channels
         self.alias = alias or self.scheme
         self.store = store if store is not None else ChannelStore()
         self.stale_after = stale_after
@@ -288,6 +409,7 @@ class Device:
             self._outcome.clear()
             self._state = DeviceState.OPENING
             self.store.set_stale_after(self.alias, self.stale_after)
+            self.store.set_max_channels(self.alias, self.max_channels)
             self._thread = threading.Thread(target=self._run, name=f"device-{self.alias}", daemon=True)
             self._thread.start()
         return self
@@ -378,6 +500,17 @@ class Device:
             self.first_sample_ns = samples[0].host_ns
         self.last_sample_ns = t
         samples = self.store.update(alias, samples)
+        if alias == self.alias:
+            c.channels = self.store.count(alias)
+            refused = self.store.refused(alias)
+            if refused != c.channels_refused:
+                if not c.channels_refused:  # once: a sender inventing names does not flood the log either
+                    log.warning("%s: more than %d distinct channel names; samples on new names are refused "
+                                "(counted as channels_refused; ?max_channels=N raises the limit)",
+                                self.alias, self.max_channels)
+                c.channels_refused = refused
+        if not samples:
+            return
         for listener in self._listeners:
             try:
                 listener(alias, samples)

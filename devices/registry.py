@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 from urllib.parse import parse_qsl, unquote, urlsplit
 
-from .base import ChannelStore, Device
+from .base import MAX_CHANNELS, ChannelStore, Device
 
 SCHEMES = ("osc", "vmc", "livelink", "midi", "midifile", "hid", "serial", "sim", "replay", "loop")
 _user_schemes: dict[str, Any] = {}
@@ -46,6 +46,8 @@ def flag(text: str) -> bool:
 COMMON = {
     "stale": Option(float, 1.0, "seconds without a sample before the device reads stale"),
     "retry_max": Option(float, 2.0, "longest wait between reconnect attempts (s)"),
+    "max_channels": Option(int, MAX_CHANNELS, "distinct channel names held at most; samples on further new names "
+                                      "are refused and counted"),
 }
 
 
@@ -124,6 +126,9 @@ def make(url: str, alias: str | None = None, store: ChannelStore | None = None) 
     if "stale" in given or dev.stale_after is not None:
         dev.stale_after = opts["stale"]  # sources that may be silent (MIDI desks, takes) default to never
     dev.retry_max = opts["retry_max"]
+    if opts["max_channels"] < 1:
+        raise ValueError(f"bad value max_channels={opts['max_channels']} in {url!r}: at least 1")
+    dev.max_channels = opts["max_channels"]
     return dev
 
 

@@ -112,15 +112,15 @@ def plan(mapping, aliases: set[str]) -> Plan:
 
 
 class Capture:
-    """The snapshots of a calibration phase, each cut down to the calibrated devices' channels."""
+    """The snapshots of a calibration phase (kept whole: a snapshot shares the store's persistent map, so
+    holding one costs what changed, not a copy of every channel)."""
 
     def __init__(self, aliases):
         self.aliases = set(aliases)
         self.snapshots: list = []
 
     def add(self, snap) -> None:
-        values = {k: v for k, v in snap.values.items() if k.partition(".")[0] in self.aliases}
-        self.snapshots.append(dataclasses.replace(snap, values=values, arrivals=()))
+        self.snapshots.append(dataclasses.replace(snap, arrivals=()))
 
 
 def channel_values(snapshots, name: str) -> np.ndarray:

@@ -89,6 +89,19 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_bench_soak)
 
+    p = bench_sub.add_parser("flood", help="a show's fps and memory before, during and after a flood of "
+                                           "distinct OSC and VMC channel names")
+    p.add_argument("--names", type=int, default=200_000, help="distinct names sent over OSC, and again over VMC")
+    p.add_argument("--fps", type=float, default=1000.0, help="the show's frame rate (1000: frames back to back)")
+    p.add_argument("--seconds", type=float, default=4.0, help="each of the windows before and after the flood")
+    p.add_argument("--sides", default=",".join(("store", "unbounded", "copy")),
+                   help="store, unbounded (?max_channels=1000000), copy (every snapshot a copy of every channel)")
+    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--output", default=None, metavar="URL", help="a frame output (default: none, weights only)")
+    p.add_argument("--size", default="320x180")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_bench_flood)
+
 
 def parse_inputs(items: list[str]) -> dict[str, str]:
     from devices.cli import parse_inputs as parse
@@ -336,3 +349,14 @@ def cmd_bench_latency(args) -> int:
     result = latency(seconds=args.seconds, fps=args.fps, size=_size(args.size), blend=args.blend,
                      supersample=args.supersample, ndi=args.ndi)
     return print_report(result, args.json)
+
+
+def cmd_bench_flood(args) -> int:
+    from devices.cli import print_report
+
+    from ..commands import _size
+    from .flood import flood
+
+    sides = [s for s in args.sides.split(",") if s]
+    return print_report(flood(args.names, fps=args.fps, before_s=args.seconds, after_s=args.seconds, sides=sides,
+                              repeats=args.repeats, output=args.output, size=_size(args.size)), args.json)

@@ -33,7 +33,7 @@ from typing import Callable
 
 import numpy as np
 
-from devices.base import ChannelStore, Device, DeviceState, Snapshot
+from devices.base import RETIRE_AFTER, ChannelStore, Device, DeviceState, Snapshot
 
 from ..blend import Blender
 from ..mesh import Mesh
@@ -82,7 +82,8 @@ class Show:
                  msaa: int | None = None, mirror: bool = False, control: str | None = None,
                  mapping_path: str | None = None, mapping_loader=None, profile: str | None = None,
                  monitor: bool = False, supersample: float | None = None, absent: dict | None = None,
-                 take_dir: str | None = None, timecode: str | None = None):
+                 take_dir: str | None = None, timecode: str | None = None,
+                 retire_after: float | None = RETIRE_AFTER):
         if not np.isfinite(fps) or not 0 < fps <= 1000:
             raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
         self.mesh, self.library, self.mapping = mesh, library, mapping
@@ -133,9 +134,10 @@ class Show:
         self.on_frame: list[Callable[[Frame], None]] = []
         self.stats = ShowStats(fps_target=self.fps)
         self.live = LiveLine(enabled=live_line)
-        self.store = ChannelStore(stamp=True)
+        self.store = ChannelStore(stamp=True, retire_after=retire_after)  # unread channels quiet that long go
         self.mirror = mirror
         self.pipeline = WeightPipeline(mapping, self.names, [m.clamp for m in library], mirror=mirror)
+        self.store.keep(self.pipeline.reads())  # a mapped channel is never retired, however long quiet
         self.state = self.pipeline.state
         self.devices: list[Device] = []
         self.recorder = None            # --record's take: open for the whole show
@@ -592,6 +594,7 @@ class Show:
         self.mapping = mapping
         pipeline = WeightPipeline(mapping, self.names, [m.clamp for m in self.library], mirror=self.mirror)
         restarted = pipeline.carry(self.pipeline)
+        self.store.keep(pipeline.reads())
         self.pipeline = pipeline
         self.state = self.pipeline.state
         if restarted:
@@ -628,6 +631,8 @@ class Show:
                  "fps": round(st.frames / max(1e-9, (time.monotonic_ns() - self.t0_ns) / 1e9), 2),
                  "devices": {d.alias: "muted" if d.alias in self.muted else d.state.value for d in self.devices},
                  "absent": sorted(self.absent), "muted": sorted(self.muted),
+                 "channels": {d.alias: {"held": self.store.count(d.alias), "refused": d.counters.channels_refused}
+                              for d in self.devices},
                  "latency_ms": {"input_to_frame": st.recent_to_frame_ms.summary(),
                                 "input_to_output": st.recent_to_output_ms.summary()},
                  "expressions": self.pipeline.expressions.active(),

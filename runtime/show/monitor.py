@@ -64,13 +64,14 @@ def monitor_rows(show, device_index: int = 0, ranges: Ranges | None = None) -> l
     for d in show.devices:
         c = d.counters
         state = f"muted ({d.state.value})" if d.alias in muted else d.state.value
+        refused = f", {c.channels_refused} refused (over {d.max_channels} names)" if c.channels_refused else ""
         rows.append((f"{d.alias}: {state}", None,
-                     f"{c.samples} samples, {c.parse_errors} errors, {c.reconnects} reconnects"))
+                     f"{c.samples} samples, {c.parse_errors} errors, {c.reconnects} reconnects{refused}"))
     if show.devices:
         dev = show.devices[device_index % len(show.devices)]
         prefix = dev.alias + "."
         snap = show.store.snapshot()
-        names = sorted(n for n in snap.values if n.startswith(prefix))
+        names = sorted(snap.channels(dev.alias))
         rows.append((f"-- {dev.alias}", None, f"{len(names)} channels (Tab: next device)"))
         for n in names[:MAX_CHANNELS]:
             v = snap.values[n].value

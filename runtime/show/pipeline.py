@@ -217,12 +217,28 @@ class WeightPipeline:
     def nonfinite(self) -> int:
         return int(self.state.nonfinite)
 
+    def reads(self) -> set[str]:
+        """Every channel name this pipeline may read (the mapping's inputs and their other spellings,
+        the expressions' triggers and cues, the overrides, neutral): what the store must never retire."""
+        c = self.state._c
+        out = set(c.leaf_names)
+        for alt, parent, _ in c.fallback:
+            out.update(n for n in (alt, parent) if n is not None)
+        out.update(self.expressions.channel)
+        out.update(n for n in self.expressions.cue if n is not None)
+        out.update(self.overrides.channels)
+        out.add(Neutral.CHANNEL)
+        return out
+
     def muted(self, snap) -> frozenset:
         prefix = f"{CONTROL}.mute."
         out = set()
-        for name, e in snap.values.items():
-            if name.startswith(prefix) and isinstance(e.value, (int, float)) and e.value > 0:
-                out.add(name[len(prefix):])
+        values = snap.values
+        for name in snap.channels(CONTROL):  # the control channels only, never every name held
+            if name.startswith(prefix):
+                e = values[name]
+                if isinstance(e.value, (int, float)) and e.value > 0:
+                    out.add(name[len(prefix):])
         return frozenset(out)
 
     def evaluate(self, snap) -> np.ndarray:

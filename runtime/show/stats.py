@@ -159,7 +159,8 @@ class ShowStats:
 def device_stats(dev) -> dict:
     c = dev.counters
     out = {"state": dev.state.value, "samples": c.samples, "parse_errors": c.parse_errors,
-           "reconnects": c.reconnects, "errors": c.errors, "nonfinite": c.nonfinite, "url": dev.url}
+           "reconnects": c.reconnects, "errors": c.errors, "nonfinite": c.nonfinite, "url": dev.url,
+           "channels": dev.store.count(dev.alias), "channels_refused": c.channels_refused}
     if dev.last_error:
         out["last_error"] = dev.last_error
     return out
