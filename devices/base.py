@@ -35,7 +35,7 @@ import logging
 import math
 import threading
 import time
-from collections import OrderedDict
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, NamedTuple, Union
 
@@ -49,7 +49,7 @@ MAX_CHANNELS = 4096
 """Distinct channel names a device holds at most (``?max_channels=``); new names past it are refused."""
 RETIRE_AFTER = 30.0
 """Seconds after its last sample when a channel of a limited device that the show does not read is retired."""
-_RETIRE_BATCH = 256  # channels retired per update or snapshot at most (the rest at the next)
+_SWEEP = 64  # channels a snapshot looks at for retirement at most (a sweep round all of them, 64 a frame)
 
 Value = Union[float, tuple]
 """A sample value: a float, or a tuple of floats (a vector)."""
@@ -162,7 +162,7 @@ class ChannelStore:
         self._limit: dict[str, int] = {}
         self._refused: dict[str, int] = {}
         self._retire_ns = None if retire_after is None else int(retire_after * 1e9)
-        self._recent: OrderedDict[str, int] = OrderedDict()  # limited aliases' channels, oldest write first
+        self._sweep: deque[str] = deque()  # limited aliases' channels, in the order the retirement sweep visits
         self._keep: frozenset = frozenset()
         self.retired = 0
         """Channels retired so far."""
@@ -214,18 +214,19 @@ class ChannelStore:
             new = None  # the alias's names, while this batch adds some
             values = self._values.mutate()
             held, refused = len(names), 0
-            recent = self._recent if limit is not None else None
-            now = max(self.clock(), self._last_taken + 1) if self.stamp or recent is not None else 0
             # stamp: strictly after the last snapshot, so inclusion <=> stamp <= taken_ns
+            now = max(self.clock(), self._last_taken + 1) if self.stamp else 0
             arrivals = self._arrivals
             stored = []
             last = None
             for s in samples:
                 name = f"{alias}.{s.channel}"
-                if name not in names and (new is None or name not in new):
-                    if limit is not None and held >= limit:
-                        refused += 1
-                        continue
+                if name not in (names if new is None else new):
+                    if limit is not None:
+                        if held >= limit:
+                            refused += 1
+                            continue
+                        self._sweep.append(name)
                     if new is None:
                         new = names.mutate()
                     new[name] = None
@@ -240,9 +241,6 @@ class ChannelStore:
                 else:
                     values[name] = Entry(s.value, s.host_ns, seq)
                     last = s.host_ns
-                if recent is not None:
-                    recent[name] = now
-                    recent.move_to_end(name)
                 stored.append(s)
             self._values = values.finish()
             if new is not None:
@@ -252,40 +250,35 @@ class ChannelStore:
                 self._device_last[alias] = last
             if refused:
                 self._refused[alias] = self._refused.get(alias, 0) + refused
-            if self._recent and self._retire_ns is not None:
-                self._retire(now if recent is not None else self.clock())
         return stored
 
     def _retire(self, now: int) -> None:
-        """Drop channels of limited aliases written `retire_after` ago or longer (not the kept ones);
-        at most _RETIRE_BATCH a call (under the lock)."""
-        recent, keep, cut = self._recent, self._keep, now - self._retire_ns
-        values = None
-        for _ in range(_RETIRE_BATCH):
-            name, t = next(iter(recent.items()))
-            if t > cut:
-                break
-            if name in keep:  # read by the show: stays; looked at again one period later
-                recent[name] = now
-                recent.move_to_end(name)
+        """Look at the next `_SWEEP` channels of limited aliases: retire those whose last sample is
+        `retire_after` old or older and that the show does not read (under the lock)."""
+        sweep, keep, cut, values = self._sweep, self._keep, now - self._retire_ns, self._values
+        out = None
+        for _ in range(min(_SWEEP, len(sweep))):
+            name = sweep.popleft()
+            e = values.get(name)
+            if e is None:
                 continue
-            del recent[name]
-            if values is None:
-                values = self._values.mutate()
-            del values[name]
+            if e.host_ns > cut or name in keep:
+                sweep.append(name)  # looked at again a sweep later
+                continue
+            if out is None:
+                out = values.mutate()
+            del out[name]
             alias = name.partition(".")[0]
             self._names[alias] = self._names[alias].delete(name)
             self._arrivals.pop(name, None)
             self.retired += 1
-            if not recent:
-                break
-        if values is not None:
-            self._values = values.finish()
+        if out is not None:
+            self._values = out.finish()
 
     def snapshot(self) -> Snapshot:
         with self._lock:
             taken = self._last_taken = self.clock()
-            if self._recent and self._retire_ns is not None:
+            if self._sweep and self._retire_ns is not None:
                 self._retire(taken)
             arrivals = ()
             if self._arrivals:

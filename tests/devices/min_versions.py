@@ -33,6 +33,7 @@ except ImportError:  # Python 3.10: the same parser, as a package (a core depend
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 VENV = os.path.join(ROOT, ".cache", "min-venv")
 EXTRAS = ("record", "osc", "midi", "serial")
+CORE = ("immutables",)  # core dependencies the devices import (the channel store's map), pinned to their floor too
 TOOLS = ("pytest", "pytest-timeout", "hypothesis", "numpy")
 # the tests that call the extras' APIs, and only those: the main run (./dev test) runs every device test
 # on the newest versions, this run proves the floors. mcap + zstandard: the recorder and the reader
@@ -51,12 +52,15 @@ _FLOOR = re.compile(r"^\s*([A-Za-z0-9_.\-]+)\s*>=\s*([0-9][0-9A-Za-z.]*)\s*(?:,.
 
 
 def floors(pyproject: str = os.path.join(ROOT, "pyproject.toml")) -> list[str]:
-    """``name==floor`` for every requirement of `EXTRAS`; ValueError naming one without a floor."""
+    """``name==floor`` for every requirement of `EXTRAS` and the `CORE` ones; ValueError naming one without
+    a floor."""
     with open(pyproject, "rb") as f:
-        extras = tomllib.load(f)["project"]["optional-dependencies"]
+        project = tomllib.load(f)["project"]
+    extras = project["optional-dependencies"]
+    core = [r for r in project.get("dependencies", []) if re.split(r"[<>=;\s]", r, 1)[0].lower() in CORE]
     pins = {}
-    for extra in EXTRAS:
-        for req in extras[extra]:
+    for extra, reqs in [*((e, extras[e]) for e in EXTRAS), ("dependencies", core)]:
+        for req in reqs:
             m = _FLOOR.match(req.split(";")[0])
             if not m:
                 raise ValueError(f"pyproject.toml [{extra}] {req!r}: expected NAME>=VERSION (a floor to test)")

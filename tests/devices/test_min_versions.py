@@ -15,7 +15,7 @@ def test_pins_are_the_declared_floors_of_the_device_extras():
     """Bug: mcap>=1.1 was declared while the recorder calls Writer.flush (mcap 1.5); the job installs
     exactly the floors, so a floor below what the code needs fails it."""
     pins = dict(p.split("==") for p in min_versions.floors())
-    assert set(pins) == {"mcap", "zstandard", "python-osc", "mido", "python-rtmidi", "pyserial"}
+    assert set(pins) == {"mcap", "zstandard", "python-osc", "mido", "python-rtmidi", "pyserial", "immutables"}
     assert pins["mcap"] == "1.5" and pins["python-rtmidi"] == "1.5.3"
 
 

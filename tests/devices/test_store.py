@@ -89,7 +89,7 @@ def test_quiet_channels_are_retired_but_never_those_the_show_reads():
     clock.t += 1_500_000_000
     both("update", "face", [Sample("Flood7", 0.25)])  # written again: not retired with the others
     clock.t += 1_000_000_000  # 2.5 s after the flood
-    snaps = [store.snapshot() for _ in range(8)]  # retirement is spread over frames (256 a call)
+    snaps = [store.snapshot() for _ in range(20)]  # retirement is spread over frames (64 looked at a call)
     snap = snaps[-1]
     assert sorted(snap.channels("face")) == ["face.Flood7", "face.jawOpen"]
     assert store.count("face") == 2 and store.retired == 999
