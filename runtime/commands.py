@@ -57,9 +57,10 @@ def register(sub) -> None:
 
 
 def register_bench(bench_sub) -> None:
-    from .bench import blend
+    from .bench import blend, lod
 
     blend.register(bench_sub)
+    lod.register(bench_sub)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -71,6 +72,9 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="MSAA samples per pixel, 0 = off (default: 2x supersampling, with 4x MSAA on a GPU)")
     p.add_argument("--supersample", type=_supersample, default=None, metavar="F",
                    help="render F times the pixels and filter down, 1 = off (e.g. 2 or 4)")
+    from .show.cli import add_lod_argument
+
+    add_lod_argument(p)
 
 
 MIN_FPS, MAX_FPS = 0.01, 1000.0  # video containers need a rate of at most 1000 and at least 1/1001
@@ -143,6 +147,8 @@ def _report(report, what: str) -> None:
     print(f"renderer: {report.renderer}" + (f", anti-aliasing: {report.aa}" if report.renderer != "none" else ""))
     if report.dropped:
         print(f"dropped frames: {report.dropped}")
+    if getattr(report, "lod", 0):
+        print(f"level of detail: {report.lod} ({report.lod_reason}); --positions are the full mesh's")
 
 
 def cmd_render(args) -> int:
@@ -172,7 +178,7 @@ def cmd_render(args) -> int:
         rig.mesh, library, lambda t: tl.weight_vector(t, library),
         duration=args.duration if args.duration is not None else tl.duration, fps=args.fps,
         outputs=args.output, size=args.size, blend=args.blend, positions_path=args.positions,
-        on_frame=_progress, msaa=args.msaa, supersample=args.supersample, timecode=start,
+        on_frame=_progress, msaa=args.msaa, supersample=args.supersample, timecode=start, lod=args.lod,
     )
     _report(report, "render")
     return 0

@@ -35,6 +35,8 @@ class PlaybackReport:
     msaa: int = 0
     aa: str = "off"  # the renderer's anti-aliasing in words
     dropped: int = 0
+    lod: int = 0  # the level of detail drawn (runtime.lod)
+    lod_reason: str = ""
 
     @property
     def fps(self) -> float:
@@ -45,7 +47,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
                     outputs: list[str], size=(1280, 720), blend: str | None = None,
                     positions_path: str | os.PathLike | None = None, contact_sheet: str | os.PathLike | None = None,
                     transparent: bool | None = None, on_frame=None, msaa: int | None = None,
-                    supersample: float | None = None, timecode=None) -> PlaybackReport:
+                    supersample: float | None = None, timecode=None, lod=0) -> PlaybackReport:
     """Render frames i = 0 .. round(duration·fps) at t = i / fps to every output URL.
 
     positions_path : write ``positions`` and ``normals`` (frames, V, 3) float32 in the mesh's
@@ -54,6 +56,8 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
     transparent    : clear to alpha 0 (default: when an output is keyfill://)
     msaa, supersample : anti-aliasing (see Renderer; both None = the renderer's auto choice)
     timecode       : frame 0's `runtime.timecode.Timecode` (None: 00:00:00:00), in the movies' tmcd track
+    lod            : the level of detail drawn, "auto" or 0, 1, 2 (`runtime.lod`); the positions are the
+                     full mesh's whatever is drawn
     Only null:// outputs and no contact sheet: blends on the cpu without any GL context.
     """
     from .outputs import DISPLAYS, OutputError, open_output, parse_output_url, wants_alpha
@@ -75,10 +79,26 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
         hc = HeadlessContext(size)
     if transparent is None:
         transparent = any(wants_alpha(s) for s in specs)
-    blender = Blender(mesh, library, backend=blend, ctx=hc.ctx if hc else None)
-    report.backend = blender.describe()
+    from .lod import for_drawing
+
+    ctx = hc.ctx if hc else None
+    drawn, drawn_library, report.lod, report.lod_reason = for_drawing(mesh, library, lod, ctx)
+    draw = blender = None
+    try:
+        if drawn is not mesh:  # a level of detail is drawn; the full mesh is blended for the positions only
+            draw = Blender(drawn, drawn_library, backend=blend, ctx=ctx)
+            if positions_path:
+                blender = Blender(mesh, library, backend=blend, ctx=ctx)
+        else:
+            draw = blender = Blender(mesh, library, backend=blend, ctx=ctx)
+    except BaseException:
+        if draw is not None:
+            draw.release()
+        raise
+    blenders = [draw] if blender is None or blender is draw else [blender, draw]
+    report.backend = draw.describe()
     if hc:
-        renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=size, transparent=transparent,
+        renderer = Renderer(hc.ctx, drawn, draw.vertex_buffer, size=size, transparent=transparent,
                             samples=msaa, supersample=supersample)
         reader = renderer.reader()
         report.renderer = str(hc.ctx.info.get("GL_RENDERER"))
@@ -111,7 +131,9 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
     try:
         for slot in pump.slots():
             i = slot.index
-            blender.update(weights_at(i / fps))
+            w = weights_at(i / fps)
+            for b in blenders:
+                b.update(w)
             if positions is not None:
                 p, n = blender.frame()
                 positions.write(positions=p, normals=n)
@@ -143,7 +165,8 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
         if renderer is not None:
             reader.release()
             renderer.release()
-        blender.release()
+        for b in blenders:
+            b.release()
         if hc:
             hc.release()
     if contact_sheet is not None and thumbs:

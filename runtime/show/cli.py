@@ -49,6 +49,7 @@ def register(sub) -> None:
                         "(F1 toggles, Tab picks the device) and in the terminal")
     p.add_argument("--no-reload", action="store_true", help="do not reload the mapping file when it changes")
     p.add_argument("--quiet", action="store_true", help="no live status line")
+    add_lod_argument(p)
     p.set_defaults(func=cmd_perform)
 
 
@@ -101,6 +102,15 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--size", default="320x180")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_bench_flood)
+
+
+def add_lod_argument(p) -> None:
+    from ..lod import parse_lod
+
+    p.add_argument("--lod", type=parse_lod, default=0, metavar="auto|0|1|2",
+                   help="level of detail drawn: 0 the full mesh (default), 1 and 2 a reduced mesh bound to it "
+                        "(about 1/4 and 1/16 of its triangles), auto: reduced on a software renderer only. "
+                        "Weights, takes and --positions are always the full mesh's")
 
 
 def parse_inputs(items: list[str]) -> dict[str, str]:
@@ -171,7 +181,8 @@ def cmd_perform(args) -> int:
                 title=f"Mimesys — {rig.name}", mirror=args.mirror, control=args.control,
                 mapping_path=None if args.no_reload else path,
                 mapping_loader=None if args.no_reload else mapping_loader(rig, path, inputs, args.profile),
-                profile=args.profile, monitor=args.monitor, supersample=args.supersample, timecode=args.timecode)
+                profile=args.profile, monitor=args.monitor, supersample=args.supersample, timecode=args.timecode,
+                lod=args.lod)
     old = signal.signal(signal.SIGTERM, lambda *_: show.stop())
     try:
         show.start()
@@ -181,6 +192,7 @@ def cmd_perform(args) -> int:
         print(f"perform: {rig.name}, {len(rig.library)} motions, {len(show.devices)} inputs "
               f"({devices.describe(bound)}) → {', '.join(outputs)}; "
               f"blend {show.blender.describe()}"
+              + (f"; level of detail {show.lod_level} ({show.lod_reason})" if show.lod_level else "")
               + (f"; control osc://{hostport(show.control.address)}" if show.control else ""),
               file=sys.stderr, flush=True)
         resting = resting_entries(mapping, devices.absent)
@@ -318,7 +330,7 @@ def cmd_render_take(args) -> int:
     report = render_timeline(rig.mesh, rig.library, timeline.weights_at, duration=timeline.duration,
                              fps=timeline.fps, outputs=args.output, size=args.size, blend=args.blend,
                              positions_path=args.positions, on_frame=_progress, timecode=start,
-                             msaa=args.msaa, supersample=args.supersample)
+                             msaa=args.msaa, supersample=args.supersample, lod=args.lod)
     _report(report, "render")
     return 0
 

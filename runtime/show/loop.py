@@ -83,7 +83,7 @@ class Show:
                  mapping_path: str | None = None, mapping_loader=None, profile: str | None = None,
                  monitor: bool = False, supersample: float | None = None, absent: dict | None = None,
                  take_dir: str | None = None, timecode: str | None = None,
-                 retire_after: float | None = RETIRE_AFTER):
+                 retire_after: float | None = RETIRE_AFTER, lod=0):
         if not np.isfinite(fps) or not 0 < fps <= 1000:
             raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
         self.mesh, self.library, self.mapping = mesh, library, mapping
@@ -150,7 +150,8 @@ class Show:
         self.preview = None            # the preview:// window (`runtime.show.preview`): program + monitor
         self.gl = None
         self.renderer = None
-        self.blender: Blender | None = None
+        self.blender: Blender | None = None  # what is drawn: the full mesh, or the level of detail `lod` picks
+        self.lod, self.lod_level, self.lod_reason, self.drawn_mesh = lod, 0, "", mesh
         self.t0_ns = 0
         self._stop = threading.Event()
         self._reported: set[str] = set()
@@ -193,7 +194,11 @@ class Show:
 
                 self.gl = HeadlessContext(self.size)
             ctx = self.gl.ctx if self.gl else None
-            self.blender = Blender(self.mesh, self.library, backend=self.blend, ctx=ctx)
+            from ..lod import for_drawing
+
+            self.drawn_mesh, drawn_library, self.lod_level, self.lod_reason = for_drawing(
+                self.mesh, self.library, self.lod, ctx)
+            self.blender = Blender(self.drawn_mesh, drawn_library, backend=self.blend, ctx=ctx)
             self.backend_description = self.blender.describe()
             if ctx is not None:
                 self._make_renderer(transparent)
@@ -246,7 +251,7 @@ class Show:
         camera = self.renderer.camera if self.renderer else None
         if self.renderer:
             self.renderer.release()
-        self.renderer = Renderer(self.gl.ctx, self.mesh, self.blender.vertex_buffer, size=size,
+        self.renderer = Renderer(self.gl.ctx, self.drawn_mesh, self.blender.vertex_buffer, size=size,
                                  transparent=transparent, **kw)
         if camera is not None:
             self.renderer.camera = camera
