@@ -38,6 +38,9 @@ def register(sub) -> None:
     p.add_argument("--timecode", metavar="HH:MM:SS:FF",
                    help="frame 0's SMPTE timecode (default: a take's own, else 00:00:00:00)")
     _common(p)
+    from .show.cli import add_lod_argument
+
+    add_lod_argument(p)
     p.set_defaults(func=cmd_render, fps=None)  # None: 30, or a take's recorded frames
 
     rig = sub.add_parser("rig", help="rig directories")
@@ -72,9 +75,6 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="MSAA samples per pixel, 0 = off (default: 2x supersampling, with 4x MSAA on a GPU)")
     p.add_argument("--supersample", type=_supersample, default=None, metavar="F",
                    help="render F times the pixels and filter down, 1 = off (e.g. 2 or 4)")
-    from .show.cli import add_lod_argument
-
-    add_lod_argument(p)
 
 
 MIN_FPS, MAX_FPS = 0.01, 1000.0  # video containers need a rate of at most 1000 and at least 1/1001

@@ -119,3 +119,26 @@ def test_a_take_renders_the_same_full_mesh_positions_with_and_without_a_lod(tmp_
     for level in ("1", "2"):
         np.testing.assert_array_equal(got[level][0], got["0"][0])  # identical, bit for bit
         np.testing.assert_array_equal(got[level][1], got["0"][1])
+
+
+@pytest.mark.gl
+def test_a_show_draws_its_level_of_detail_and_maps_the_full_library():
+    """Catches: perform --lod that is ignored (the full mesh drawn), or one that hands the reduced mesh's
+    library to the mapping (weights of other motions) instead of only to what is drawn."""
+    from runtime.show.loop import Show
+    from runtime.show.mapping import parse_mapping
+
+    mesh, lib = _rig()
+    mapping = parse_mapping('[[motion]]\nname = "m3"\ninput = "0.5"\n', lib.names)
+    show = Show(mesh, lib, mapping, inputs={}, outputs=["null://"], fps=30, size=(64, 48), live_line=False,
+                lod=2)
+    frames = []
+    show.on_frame.append(lambda f: frames.append(f.weights.copy()))
+    show.start()
+    try:
+        show.run(0.4)
+        assert show.lod_level == 2 and show.drawn_mesh is build_lod(mesh, lib, 2).mesh
+        assert show.blender.mesh is show.drawn_mesh and show.renderer is not None
+    finally:
+        show.close()
+    assert frames and len(frames[-1]) == len(lib) and frames[-1][3] == pytest.approx(0.5)
