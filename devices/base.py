@@ -15,9 +15,10 @@ Any sender on a network can invent channel names, so a device holds at most
 `max_channels` distinct names (default 4096, ``?max_channels=`` in its URL):
 samples on further new names are refused, counted (``channels_refused``) and
 reported once. Channels of such a device that were written `retire_after`
-seconds ago or longer (default 30) are retired (dropped from the store), except
-those the show reads (`ChannelStore.keep`): a mapped channel keeps its last
-value and its stale/lost state however long it is quiet.
+seconds ago or longer (the show's store: 30 s) are retired (dropped from the
+store) by a sweep that looks at 64 of them per snapshot, except those the show
+reads (`ChannelStore.keep`): a mapped channel keeps its last value and its
+stale/lost state however long it is quiet.
 
 Permanent failures are told from transient ones: an adapter raises
 `DeviceFailed` when its URL can never open (a path that does not exist at
@@ -104,11 +105,11 @@ class Snapshot:
     def channels(self, alias: str):
         """The full names (``alias.channel``) held for `alias`, in no particular order (O(that alias's names),
         never O(every name held))."""
-        names = self._names.get(alias)
-        if names is None:  # a snapshot built by hand, without the per-alias index
+        if not self._names and self.values:  # a snapshot built by hand, without the per-alias index
             prefix = alias + "."
             return [n for n in self.values if n.startswith(prefix)]
-        return names.keys()
+        names = self._names.get(alias)
+        return () if names is None else names.keys()
 
     def value(self, name: str, default: Value = 0.0) -> Value:
         entry = self.values.get(name)

@@ -242,6 +242,9 @@ def snapshot_cost(sizes=(100, 1000, 10_000, 100_000, 200_000), changed: int = 50
 def flood(names: int = 200_000, fps: float = 1000.0, before_s: float = 4.0, after_s: float = 4.0,
           sides=SIDES, repeats: int = 1, output: str | None = None, size=(320, 180)) -> dict:
     """The whole benchmark as one dict (see the module docstring)."""
+    from ..rig import load_rig
+
+    load_rig("frog")  # a first use builds it here, not inside a show's start-up time limit
     ctx = mp.get_context("spawn")
     parent, child = ctx.Pipe()
     sender = ctx.Process(target=_sender, args=(child, names), daemon=True)

@@ -145,3 +145,32 @@ def test_max_channels_is_an_option_of_every_device_url():
     for bad in ("0", "many"):
         with pytest.raises(ValueError, match="max_channels"):
             devices.make(f"osc://127.0.0.1:0?max_channels={bad}")
+
+
+class _NoScan(dict):
+    """Values that fail the test when anything walks all of them."""
+
+    def __iter__(self):
+        raise AssertionError("every channel walked")
+
+    keys = items = values = __iter__
+
+
+def test_the_frame_never_walks_every_channel_for_the_director_mutes():
+    """Catches: the director-mute lookup (twice a frame) walking every name held, e.g. when no control
+    message has come yet: 8k flooded names then cost each frame ~15 ms, for good."""
+    import dataclasses
+
+    from runtime.show.pipeline import WeightPipeline
+    from runtime.show.mapping import parse_mapping
+
+    store = ChannelStore(stamp=True)
+    store.update("face", [Sample(f"Flood{i}", 0.5) for i in range(100)])
+    snap = store.snapshot()
+    blind = dataclasses.replace(snap, values=_NoScan(snap.values))
+    text = '[devices]\nface = "vmc://127.0.0.1:0"\n[[motion]]\nname = "m0"\ninput = "face.Flood3"\n'
+    pipe = WeightPipeline(parse_mapping(text, ["m0"]), ["m0"])
+    assert pipe.muted(blind) == frozenset() and list(blind.channels("control")) == []
+    store.update("control", [Sample("mute.face", 1.0), Sample("motion.m0", -1.0)])
+    snap = store.snapshot()
+    assert pipe.muted(dataclasses.replace(snap, values=_NoScan(snap.values))) == {"face"}
