@@ -7,7 +7,8 @@ and a glove over OSC at 60 Hz throughout) and, from a separate process over real
 UDP, sends `names` distinct OSC addresses and then `names` distinct VMC
 blend-shape names, once each (bundles of 100, a VMC ``Apply`` per bundle), then
 silence. For each side it reports the frames per second and the median work per
-frame (snapshot to hand-off) in three windows: ``before`` the flood, ``during``
+frame (snapshot to hand-off, wall clock) and the show thread's CPU time per frame (``cpu_ms_p50``:
+what a frame costs, whatever else the machine runs) in three windows: ``before`` the flood, ``during``
 it, and ``after`` it (from half a second after the last flood sample arrived),
 and the show process's RSS before and after (MiB), each side in a fresh process.
 
@@ -140,11 +141,13 @@ def _settle(devices, quiet: float = 0.4, limit: float = 60.0) -> None:
 
 
 def _window(frames: list, t0: int, t1: int) -> dict:
-    inside = [(s, o) for s, o in frames if t0 <= s < t1]
+    inside = [(s, o) for s, o, _ in frames if t0 <= s < t1]
     work = [(o - s) / 1e6 for s, o in inside]
+    cpu = [(b[2] - a[2]) / 1e6 for a, b in zip(frames, frames[1:]) if t0 <= a[0] and b[0] < t1]
     secs = (t1 - t0) / 1e9
     return {"fps": round(len(inside) / secs, 1) if secs > 0 else None, "frames": len(inside),
-            "seconds": round(secs, 2), "frame_ms_p50": round(statistics.median(work), 3) if work else None}
+            "seconds": round(secs, 2), "frame_ms_p50": round(statistics.median(work), 3) if work else None,
+            "cpu_ms_p50": round(statistics.median(cpu), 3) if cpu else None}
 
 
 def _show_side(conn, side: str, fps: float, before_s: float, after_s: float, output: str | None,
@@ -165,7 +168,8 @@ def _show_side(conn, side: str, fps: float, before_s: float, after_s: float, out
         show.store = CopyingStore(stamp=True)
         show.layers.append(scan_mutes)
     frames: list = []
-    show.on_frame.append(lambda f: frames.append((f.start_ns, f.output_ns)))
+    # the show thread's CPU time at each frame's end: what a frame costs whatever else the machine runs
+    show.on_frame.append(lambda f: frames.append((f.start_ns, f.output_ns, time.thread_time_ns())))
     show.start()
     marks: dict = {}
     udp = [d for d in show.devices if d.alias in ("face", "cue")]
@@ -212,6 +216,8 @@ def _show_side(conn, side: str, fps: float, before_s: float, after_s: float, out
                        for a in ("face", "cue")}}
     b, a = res["before"]["fps"], res["after"]["fps"]
     res["after_vs_before"] = round(a / b, 3) if a and b else None
+    b, a = res["before"]["cpu_ms_p50"], res["after"]["cpu_ms_p50"]
+    res["cpu_after_vs_before"] = round(a / b, 3) if a and b else None
     conn.send(res)
 
 
