@@ -10,7 +10,9 @@ silence. For each side it reports the frames per second and the median work per
 frame (snapshot to hand-off, wall clock) and the show thread's CPU time per frame (``cpu_ms_p50``:
 what a frame costs, whatever else the machine runs) in three windows: ``before`` the flood, ``during``
 it, and ``after`` it (from half a second after the last flood sample arrived),
-and the show process's RSS before and after (MiB), each side in a fresh process.
+and the show process's RSS before and after (MiB), each side in a fresh process; per window also
+each thread's CPU seconds (``cpu_s_by_thread``) and the machine's load (``machine_load``), which
+tell a frame that costs more from a machine that is busier.
 
 The show runs at `fps` (default 1000: frames back to back, so its frame rate is
 what a frame costs). Sides, side by side in one run:
@@ -32,6 +34,7 @@ from __future__ import annotations
 
 import gc
 import multiprocessing as mp
+import os
 import socket
 import statistics
 import threading
@@ -122,6 +125,32 @@ def _sender(conn, names: int) -> None:
 
 # -- the show (a process per side) ---------------------------------------------------------------
 
+def _threads_cpu() -> dict:
+    """{thread name: CPU seconds so far} of this process's threads (Linux /proc; elsewhere {})."""
+    names = {t.native_id: t.name for t in threading.enumerate()}
+    out = {}
+    try:
+        tick = os.sysconf("SC_CLK_TCK")
+        for tid in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            out[names.get(int(tid), "other")] = out.get(names.get(int(tid), "other"), 0.0) + \
+                (int(fields[11]) + int(fields[12])) / tick
+    except OSError:
+        return {}
+    return out
+
+
+def _mark(marks: dict, key: str) -> None:
+    """The time, each thread's CPU seconds and the machine's load at the start of a window."""
+    marks[key], marks[f"{key}_cpu"], marks[f"{key}_load"] = \
+        time.monotonic_ns(), _threads_cpu(), round(os.getloadavg()[0], 2)
+
+
+def _cpu_by_thread(a: dict, b: dict) -> dict:
+    return {k: round(v - a.get(k, 0.0), 2) for k, v in sorted(b.items()) if v - a.get(k, 0.0) >= 0.05}
+
+
 def _settle(devices, quiet: float = 0.4, limit: float = 60.0) -> None:
     """Wait until the devices' sample counts grow no faster than the performer's 60 Hz for `quiet` s."""
     def count():
@@ -181,25 +210,25 @@ def _show_side(conn, side: str, fps: float, before_s: float, after_s: float, out
             time.sleep(1.5)  # warm-up: the performer's names arrive, the kernels run
             gc.collect()
             marks["rss_before"] = rss_mb()
-            marks["before"] = time.monotonic_ns()
+            _mark(marks, "before")
             time.sleep(before_s)
-            marks["flood"] = time.monotonic_ns()
+            _mark(marks, "flood")
             for kind in ("osc", "vmc"):
                 conn.send(kind)
                 conn.recv()
                 _settle(udp)
-            marks["flooded"] = time.monotonic_ns()
+            _mark(marks, "flooded")
             time.sleep(0.5)
             gc.collect()
-            marks["after"] = time.monotonic_ns()
+            _mark(marks, "after")
             time.sleep(after_s)
-            marks["end"] = time.monotonic_ns()
+            _mark(marks, "end")
             gc.collect()
             marks["rss_after"] = rss_mb()
         finally:
             show.stop()
 
-    th = threading.Thread(target=control, daemon=True)
+    th = threading.Thread(target=control, daemon=True, name="bench-control")
     th.start()
     try:
         show.run()
@@ -209,6 +238,9 @@ def _show_side(conn, side: str, fps: float, before_s: float, after_s: float, out
     res = {"before": _window(frames, marks["before"], marks["flood"]),
            "during": _window(frames, marks["flood"], marks["flooded"]),
            "after": _window(frames, marks["after"], marks["end"]),
+           "cpu_s_by_thread": {w: _cpu_by_thread(marks[f"{a}_cpu"], marks[f"{b}_cpu"]) for w, a, b in (
+               ("before", "before", "flood"), ("during", "flood", "flooded"), ("after", "after", "end"))},
+           "machine_load": {k: marks[f"{k}_load"] for k in ("before", "flood", "after", "end")},
            "rss_mb_before": round(marks["rss_before"], 1), "rss_mb_after": round(marks["rss_after"], 1),
            "rss_mb_growth": round(marks["rss_after"] - marks["rss_before"], 1),
            "channels_held": len(show.store.channels()),
@@ -291,7 +323,7 @@ def flood(names: int = 200_000, fps: float = 1000.0, before_s: float = 4.0, afte
             sender.terminate()
     res = {"benchmark": "flood of distinct channel names (a show on the Frog)", "names_each": names,
            "fps_target": fps, "output": output or "none (weights only)", "repeats": repeats,
-           "load_1min": round(__import__("os").getloadavg()[0], 2), "sides": {}}
+           "load_1min": round(os.getloadavg()[0], 2), "sides": {}}
     for side, rs in runs.items():
         pick = sorted(rs, key=lambda r: r["after_vs_before"] or 0)[len(rs) // 2]  # the median run
         res["sides"][side] = pick if len(rs) == 1 else {**pick, "runs_after_vs_before": [r["after_vs_before"]
