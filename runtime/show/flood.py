@@ -151,8 +151,30 @@ def _cpu_by_thread(a: dict, b: dict) -> dict:
     return {k: round(v - a.get(k, 0.0), 2) for k, v in sorted(b.items()) if v - a.get(k, 0.0) >= 0.05}
 
 
-def _settle(devices, quiet: float = 0.4, limit: float = 60.0) -> None:
-    """Wait until the devices' sample counts grow no faster than the performer's 60 Hz for `quiet` s."""
+def _rx_queued(ports) -> int | None:
+    """Bytes waiting in the receive queues of this host's UDP sockets on `ports` (Linux /proc/net/udp;
+    None elsewhere): what a device has not read yet."""
+    total, seen = 0, False
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(table) as f:
+                rows = f.read().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            cols = row.split()
+            if int(cols[1].rsplit(":", 1)[1], 16) in ports:
+                total += int(cols[4].split(":")[1], 16)
+                seen = True
+    return total if seen else None
+
+
+def _settle(devices, quiet: float = 0.4, limit: float = 120.0) -> None:
+    """Wait until the flood is read: nothing (but a few performer datagrams) left in the devices' socket
+    queues and their sample counts growing no faster than the performer's 60 Hz, for `quiet` s. (Counts
+    alone are not enough: a device thread starved of the interpreter reads a backlog slowly.)"""
+    ports = {d.address[1] for d in devices}
+
     def count():
         return sum(d.counters.samples for d in devices)
 
@@ -160,8 +182,8 @@ def _settle(devices, quiet: float = 0.4, limit: float = 60.0) -> None:
     last, t_last = count(), time.monotonic()
     while time.monotonic() - t0 < limit:
         time.sleep(0.1)
-        now = count()
-        if now - last > 2000:  # more than the performer sends in 0.1 s: the flood is still coming in
+        now, queued = count(), _rx_queued(ports)
+        if now - last > 2000 or (queued or 0) > 16_384:  # the flood is still coming in, or not read yet
             last, t_last = now, time.monotonic()
         elif time.monotonic() - t_last >= quiet:
             return
