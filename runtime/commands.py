@@ -38,6 +38,9 @@ def register(sub) -> None:
     p.add_argument("--timecode", metavar="HH:MM:SS:FF",
                    help="frame 0's SMPTE timecode (default: a take's own, else 00:00:00:00)")
     _common(p)
+    from .show.cli import add_lod_argument
+
+    add_lod_argument(p)
     p.set_defaults(func=cmd_render, fps=None)  # None: 30, or a take's recorded frames
 
     rig = sub.add_parser("rig", help="rig directories")
@@ -57,10 +60,11 @@ def register(sub) -> None:
 
 
 def register_bench(bench_sub) -> None:
-    from .bench import blend, gpu
+    from .bench import blend, gpu, lod
 
     blend.register(bench_sub)
     gpu.register(bench_sub)
+    lod.register(bench_sub)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -144,6 +148,8 @@ def _report(report, what: str) -> None:
     print(f"renderer: {report.renderer}" + (f", anti-aliasing: {report.aa}" if report.renderer != "none" else ""))
     if report.dropped:
         print(f"dropped frames: {report.dropped}")
+    if getattr(report, "lod", 0):
+        print(f"level of detail: {report.lod} ({report.lod_reason}); --positions are the full mesh's")
 
 
 def cmd_render(args) -> int:
@@ -173,7 +179,7 @@ def cmd_render(args) -> int:
         rig.mesh, library, lambda t: tl.weight_vector(t, library),
         duration=args.duration if args.duration is not None else tl.duration, fps=args.fps,
         outputs=args.output, size=args.size, blend=args.blend, positions_path=args.positions,
-        on_frame=_progress, msaa=args.msaa, supersample=args.supersample, timecode=start,
+        on_frame=_progress, msaa=args.msaa, supersample=args.supersample, timecode=start, lod=args.lod,
     )
     _report(report, "render")
     return 0

@@ -49,6 +49,7 @@ def register(sub) -> None:
                         "(F1 toggles, Tab picks the device) and in the terminal")
     p.add_argument("--no-reload", action="store_true", help="do not reload the mapping file when it changes")
     p.add_argument("--quiet", action="store_true", help="no live status line")
+    add_lod_argument(p)
     p.set_defaults(func=cmd_perform)
 
 
@@ -93,6 +94,28 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--devices", type=int, default=4, help="with --devices-only: how many of 5dt, fastrak, vmc, osc")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_bench_soak)
+
+    p = bench_sub.add_parser("flood", help="a show's fps and memory before, during and after a flood of "
+                                           "distinct OSC and VMC channel names")
+    p.add_argument("--names", type=int, default=200_000, help="distinct names sent over OSC, and again over VMC")
+    p.add_argument("--fps", type=float, default=1000.0, help="the show's frame rate (1000: frames back to back)")
+    p.add_argument("--seconds", type=float, default=4.0, help="each of the windows before and after the flood")
+    p.add_argument("--sides", default=",".join(("store", "unbounded", "copy")),
+                   help="store, unbounded (?max_channels=1000000), copy (every snapshot a copy of every channel)")
+    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--output", default=None, metavar="URL", help="a frame output (default: none, weights only)")
+    p.add_argument("--size", default="320x180")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_bench_flood)
+
+
+def add_lod_argument(p) -> None:
+    from ..lod import parse_lod
+
+    p.add_argument("--lod", type=parse_lod, default=0, metavar="auto|0|1|2",
+                   help="level of detail drawn: 0 the full mesh (default), 1 and 2 a reduced mesh bound to it "
+                        "(about 1/4 and 1/16 of its triangles), auto: reduced on a software renderer only. "
+                        "Weights, takes and --positions are always the full mesh's")
 
 
 def parse_inputs(items: list[str]) -> dict[str, str]:
@@ -164,7 +187,8 @@ def cmd_perform(args) -> int:
                 title=f"Mimesys — {rig.name}", mirror=args.mirror, control=args.control,
                 mapping_path=None if args.no_reload else path,
                 mapping_loader=None if args.no_reload else mapping_loader(rig, path, inputs, args.profile),
-                profile=args.profile, monitor=args.monitor, supersample=args.supersample, timecode=args.timecode)
+                profile=args.profile, monitor=args.monitor, supersample=args.supersample, timecode=args.timecode,
+                lod=args.lod)
     old = signal.signal(signal.SIGTERM, lambda *_: show.stop())
     try:
         show.start()
@@ -174,6 +198,7 @@ def cmd_perform(args) -> int:
         print(f"perform: {rig.name}, {len(rig.library)} motions, {len(show.devices)} inputs "
               f"({devices.describe(bound)}) → {', '.join(outputs)}; "
               f"blend {show.blender.describe()}"
+              + (f"; level of detail {show.lod_level} ({show.lod_reason})" if show.lod_level else "")
               + (f"; control osc://{hostport(show.control.address)}" if show.control else ""),
               file=sys.stderr, flush=True)
         resting = resting_entries(mapping, devices.absent)
@@ -358,7 +383,8 @@ def cmd_render_take(args) -> int:
                              fps=timeline.fps, outputs=args.output, size=args.size, blend=args.blend,
                              positions_path=args.positions, on_frame=_progress, timecode=start,
                              msaa=args.msaa, supersample=args.supersample,
-                             sound=(origin if args.fps is None else timeline.times_ns[0], chunks) if chunks else None)
+                             sound=(origin if args.fps is None else timeline.times_ns[0], chunks) if chunks else None,
+                             lod=args.lod)
     _report(report, "render")
     return 0
 
@@ -389,3 +415,14 @@ def cmd_bench_latency(args) -> int:
     result = latency(seconds=args.seconds, fps=args.fps, size=_size(args.size), blend=args.blend,
                      supersample=args.supersample, ndi=args.ndi)
     return print_report(result, args.json)
+
+
+def cmd_bench_flood(args) -> int:
+    from devices.cli import print_report
+
+    from ..commands import _size
+    from .flood import flood
+
+    sides = [s for s in args.sides.split(",") if s]
+    return print_report(flood(args.names, fps=args.fps, before_s=args.seconds, after_s=args.seconds, sides=sides,
+                              repeats=args.repeats, output=args.output, size=_size(args.size)), args.json)

@@ -33,7 +33,7 @@ from typing import Callable
 
 import numpy as np
 
-from devices.base import ChannelStore, Device, DeviceState, Snapshot
+from devices.base import RETIRE_AFTER, ChannelStore, Device, DeviceState, Snapshot
 
 from ..blend import Blender
 from ..mesh import Mesh
@@ -82,7 +82,8 @@ class Show:
                  msaa: int | None = None, mirror: bool = False, control: str | None = None,
                  mapping_path: str | None = None, mapping_loader=None, profile: str | None = None,
                  monitor: bool = False, supersample: float | None = None, absent: dict | None = None,
-                 take_dir: str | None = None, timecode: str | None = None):
+                 take_dir: str | None = None, timecode: str | None = None,
+                 retire_after: float | None = RETIRE_AFTER, lod=0):
         if not np.isfinite(fps) or not 0 < fps <= 1000:
             raise ValueError(f"--fps {fps}: expected a frame rate in (0, 1000]")
         self.mesh, self.library, self.mapping = mesh, library, mapping
@@ -133,9 +134,10 @@ class Show:
         self.on_frame: list[Callable[[Frame], None]] = []
         self.stats = ShowStats(fps_target=self.fps)
         self.live = LiveLine(enabled=live_line)
-        self.store = ChannelStore(stamp=True)
+        self.store = ChannelStore(stamp=True, retire_after=retire_after)  # unread channels quiet that long go
         self.mirror = mirror
         self.pipeline = WeightPipeline(mapping, self.names, [m.clamp for m in library], mirror=mirror)
+        self.store.keep(self.pipeline.reads())  # a mapped channel is never retired, however long quiet
         self.state = self.pipeline.state
         self.devices: list[Device] = []
         self.recorder = None            # --record's take: open for the whole show
@@ -148,7 +150,8 @@ class Show:
         self.preview = None            # the preview:// window (`runtime.show.preview`): program + monitor
         self.gl = None
         self.renderer = None
-        self.blender: Blender | None = None
+        self.blender: Blender | None = None  # what is drawn: the full mesh, or the level of detail `lod` picks
+        self.lod, self.lod_level, self.lod_reason, self.drawn_mesh = lod, 0, "", mesh
         self.t0_ns = 0
         self._stop = threading.Event()
         self._reported: set[str] = set()
@@ -191,7 +194,11 @@ class Show:
 
                 self.gl = HeadlessContext(self.size)
             ctx = self.gl.ctx if self.gl else None
-            self.blender = Blender(self.mesh, self.library, backend=self.blend, ctx=ctx)
+            from ..lod import for_drawing
+
+            self.drawn_mesh, drawn_library, self.lod_level, self.lod_reason = for_drawing(
+                self.mesh, self.library, self.lod, ctx)
+            self.blender = Blender(self.drawn_mesh, drawn_library, backend=self.blend, ctx=ctx)
             self.backend_description = self.blender.describe()
             if ctx is not None:
                 self._make_renderer(transparent)
@@ -253,7 +260,7 @@ class Show:
         if self.renderer:
             self.renderer.release()
         # frames only read back (no window): drawn top row first, so they are read as they are
-        self.renderer = Renderer(self.gl.ctx, self.mesh, self.blender.vertex_buffer, size=size,
+        self.renderer = Renderer(self.gl.ctx, self.drawn_mesh, self.blender.vertex_buffer, size=size,
                                  transparent=transparent, top_first=self.window is None, **kw)
         if camera is not None:
             self.renderer.camera = camera
@@ -621,6 +628,7 @@ class Show:
         self.mapping = mapping
         pipeline = WeightPipeline(mapping, self.names, [m.clamp for m in self.library], mirror=self.mirror)
         restarted = pipeline.carry(self.pipeline)
+        self.store.keep(pipeline.reads())
         self.pipeline = pipeline
         self.state = self.pipeline.state
         if restarted:
@@ -657,6 +665,8 @@ class Show:
                  "fps": round(st.frames / max(1e-9, (time.monotonic_ns() - self.t0_ns) / 1e9), 2),
                  "devices": {d.alias: "muted" if d.alias in self.muted else d.state.value for d in self.devices},
                  "absent": sorted(self.absent), "muted": sorted(self.muted),
+                 "channels": {d.alias: {"held": self.store.count(d.alias), "refused": d.counters.channels_refused}
+                              for d in self.devices},
                  "latency_ms": {"input_to_frame": st.recent_to_frame_ms.summary(),
                                 "input_to_output": st.recent_to_output_ms.summary()},
                  "expressions": self.pipeline.expressions.active(),
