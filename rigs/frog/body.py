@@ -490,6 +490,9 @@ def _sorted_faces(f: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- colours
+# The palette is designed as display (sRGB-encoded) colours and blended as a painter mixes them;
+# `_paint` stores the result as linear light, which is what glTF's COLOR_0 holds (a viewer, and
+# our renderer, encode it to sRGB once for the screen).
 
 SKIN = np.array([0.33, 0.66, 0.2])
 SKIN_DARK = np.array([0.2, 0.47, 0.14])
@@ -506,7 +509,8 @@ SOCKET = np.array([0.08, 0.1, 0.06])
 
 
 def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tuple[np.ndarray, dict]:
-    """Per-vertex RGBA (V, 4) and region fields; `ball` (V,) marks the eyeball vertices."""
+    """Per-vertex RGBA (V, 4), linear light (the palette blended as designed, in sRGB, then converted),
+    and region fields; `ball` (V,) marks the eyeball vertices."""
     from runtime.mesh import vertex_normals
 
     n = vertex_normals(v.astype(np.float32), f.astype(np.int32)).astype(np.float64)
@@ -570,7 +574,9 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     nos = smoothstep(0.012, -0.004, dn)
     col = col * (1 - nos[:, None]) + NOSTRIL_C[None] * nos[:, None]
 
-    rgba = np.concatenate([np.clip(col, 0, 1), np.ones((len(v), 1))], axis=1)
+    from runtime.mesh import srgb_to_linear
+
+    rgba = np.concatenate([srgb_to_linear(np.clip(col, 0, 1)), np.ones((len(v), 1))], axis=1)
     regions = {
         "normals": n,
         "eye_r": r,
