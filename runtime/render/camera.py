@@ -58,6 +58,33 @@ class Camera:
         radius = float(np.linalg.norm(hi - lo)) / 2.0
         return cls(target=center, distance=dist, pitch=4.0, fov=fov, radius=radius)
 
+    @classmethod
+    def fitting(cls, points: np.ndarray, fov: float = 30.0, margin: float = 1.06, aspect: float = 16 / 9,
+                pitch: float = 4.0) -> "Camera":
+        """A front camera (yaw 0, `pitch`) whose view holds every one of `points` (N, 3), centred,
+        with `margin`: the character's silhouette, not its bounding box, fills the frame (a box's
+        front face stands well ahead of a bust's widest part, so box framing leaves it small)."""
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        radius = float(np.linalg.norm(hi - lo)) / 2.0
+        tan_y = math.tan(math.radians(fov) / 2.0)
+        tan_x = tan_y * aspect
+        cam = cls(target=(lo + hi) / 2.0, distance=1.0, pitch=pitch, fov=fov, radius=radius)
+        for _ in range(4):  # fit the distance, then centre the projection on the target; repeat
+            m = cam.view().astype(np.float64)
+            rel = p - cam.target
+            x, y, back = rel @ m[0, :3], rel @ m[1, :3], rel @ m[2, :3]
+            cam.distance = float(np.max(back + margin * np.maximum(np.abs(x) / tan_x, np.abs(y) / tan_y)))
+            depth = cam.distance - back
+            nx, ny = x / (depth * tan_x), y / (depth * tan_y)
+            shift = 0.5 * (nx.min() + nx.max()) * tan_x * m[0, :3] + 0.5 * (ny.min() + ny.max()) * tan_y * m[1, :3]
+            cam.target = cam.target + shift * cam.distance
+        m = cam.view().astype(np.float64)
+        rel = p - cam.target
+        x, y, back = rel @ m[0, :3], rel @ m[1, :3], rel @ m[2, :3]
+        cam.distance = float(np.max(back + margin * np.maximum(np.abs(x) / tan_x, np.abs(y) / tan_y)))
+        return cam
+
     def orbit(self, d_yaw: float, d_pitch: float) -> None:
         self.yaw = (self.yaw + d_yaw) % 360.0
         self.pitch = float(np.clip(self.pitch + d_pitch, -89.0, 89.0))

@@ -165,7 +165,7 @@ class Renderer:
         self.program["u_rim_color"] = (0.75, 0.9, 1.0)
         self.program["u_rim_strength"] = 0.45
         self.program["u_toon"] = 1.0 if toon else 0.0
-        self.camera = Camera.framing(mesh.bounds, aspect=w / h)
+        self.camera = Camera.fitting(mesh.vertices, aspect=w / h)  # the silhouette fills the frame
 
     def _plate_texture(self, image):
         img = np.asarray(image)
