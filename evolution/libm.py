@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-__all__ = ["dot3", "norm3", "exp", "log", "power", "cos", "sin", "smallest_axis"]
+__all__ = ["dot3", "norm3", "exp", "log", "power", "cos", "sin", "smallest_axis", "principal_axes", "fit_sphere"]
 
 
 def dot3(a, b) -> np.ndarray | float:
@@ -95,6 +95,20 @@ def smallest_axis(points: np.ndarray) -> np.ndarray:
     the eigenvector of the 3×3 scatter matrix with the smallest eigenvalue, by cyclic Jacobi rotations
     in plain float64 arithmetic (what ``np.linalg.svd(centred)[2][-1]`` gives, without LAPACK). The sign
     is fixed: its largest component is positive."""
+    a, v = _scatter_eigen(points)
+    i = min(range(3), key=lambda j: (a[j][j], j))
+    return _signed([v[0][i], v[1][i], v[2][i]])
+
+
+def _signed(axis) -> np.ndarray:
+    axis = np.array(axis, np.float64)
+    big = int(np.argmax(np.abs(axis)))
+    return -axis if axis[big] < 0.0 else axis
+
+
+def _scatter_eigen(points: np.ndarray) -> tuple[list, list]:
+    """The 3×3 scatter matrix of `points` about their mean diagonalised by cyclic Jacobi rotations
+    in plain float64 arithmetic: (A, V) with the eigenvalues on A's diagonal, eigenvectors V's columns."""
     p = np.asarray(points, np.float64)
     c = p - p.mean(axis=0)
     a = [[math.fsum((c[:, i] * c[:, j]).tolist()) for j in range(3)] for i in range(3)]  # exactly rounded sums
@@ -119,7 +133,42 @@ def smallest_axis(points: np.ndarray) -> np.ndarray:
             for k in range(3):
                 vkp, vkq = v[k][p_], v[k][q_]
                 v[k][p_], v[k][q_] = cs * vkp - sn * vkq, sn * vkp + cs * vkq
-    i = min(range(3), key=lambda j: (a[j][j], j))
-    axis = np.array([v[0][i], v[1][i], v[2][i]])
-    big = int(np.argmax(np.abs(axis)))
-    return -axis if axis[big] < 0.0 else axis
+    return a, v
+
+
+def principal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sd (3,), axes (3, 3)) of `points` (k, 3): the standard deviations along their principal axes,
+    smallest first, and the axes as rows (each with its largest component positive); no LAPACK."""
+    a, v = _scatter_eigen(points)
+    order = sorted(range(3), key=lambda j: (a[j][j], j))
+    n = len(np.asarray(points))
+    sd = np.array([math.sqrt(max(a[j][j], 0.0) / max(n, 1)) for j in order])
+    return sd, np.stack([_signed([v[0][j], v[1][j], v[2][j]]) for j in order])
+
+
+def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """(centre (3,), radius, RMS distance of the points from the sphere) of the least-squares sphere
+    through `points` (k, 3) (|q|² = 2 c·q + d about their mean, normal equations in exactly rounded
+    sums, solved by Gaussian elimination in plain float64: the same bits on every CPU)."""
+    p = np.asarray(points, np.float64)
+    mean = p.mean(axis=0)
+    q = p - mean
+    rows = [2.0 * q[:, 0], 2.0 * q[:, 1], 2.0 * q[:, 2], np.ones(len(q))]
+    rhs = q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2]
+    m = [[math.fsum((rows[i] * rows[j]).tolist()) for j in range(4)] + [math.fsum((rows[i] * rhs).tolist())]
+         for i in range(4)]
+    for col in range(4):
+        piv = max(range(col, 4), key=lambda r: (abs(m[r][col]), -r))
+        m[col], m[piv] = m[piv], m[col]
+        if m[col][col] == 0.0:
+            return mean, 0.0, math.inf
+        for r in range(col + 1, 4):
+            f = m[r][col] / m[col][col]
+            m[r] = [m[r][k] - f * m[col][k] for k in range(5)]
+    x = [0.0] * 4
+    for r in range(3, -1, -1):
+        x[r] = (m[r][4] - math.fsum([m[r][k] * x[k] for k in range(r + 1, 4)])) / m[r][r]
+    c = np.array(x[:3])
+    radius = math.sqrt(max(x[3] + dot3(c, c), 0.0))
+    d = norm3(q - c) - radius
+    return mean + c, radius, math.sqrt(math.fsum((d * d).tolist()) / max(len(d), 1))

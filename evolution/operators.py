@@ -15,7 +15,9 @@ line: the middle moves, the ends stay; closed line: every main point moves away 
 towards the line's centre by the same amount), ``pull`` 15 % (one end, or one main point
 of a closed line, moves; the rest stay), ``twist`` 10 % (a rigid rotation of the whole
 line about its chord, or for closed lines about its plane normal, pivoting on its
-centre). Sizes are log-uniform in [1.5 %, 10 %] of d_max; twists turn 0.1–0.5 rad.
+centre; a closed line round a cap of a ball — an eye's rim, `rim_frame` — turns about its
+longest axis through the ball's centre instead, so it rolls over the ball as a lid does, by up to
+the opening's height). Sizes are log-uniform in [1.5 %, 10 %] of d_max; twists turn 0.1–0.5 rad.
 
 **How many random motions are symmetric.** The paper's "20 % horizontally symmetric" is
 the ``mirror`` prior. On a line that is its own mirror image other priors are exactly
@@ -67,6 +69,7 @@ A main point is rigid in the child if it is in any parent; translations then cou
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,6 +89,7 @@ __all__ = [
     "mutate",
     "quality_for_radius",
     "random_genome",
+    "rim_frame",
     "weighted_sum",
 ]
 
@@ -110,14 +114,16 @@ class LineFrame:
     origin: np.ndarray
     pairs: np.ndarray
     rig_plane: bool
+    ball: np.ndarray | None = None  # the centre of the part a rim surrounds (`enclosed_part`), if any
 
     @classmethod
     def of(cls, mesh, line, samples: int, symmetry: dict | None = None) -> LineFrame:
         geo = LineGeometry.of(mesh, line)
         main = geo.main_rest
         plane = rig_mirror(main, symmetry, geo.d_max)
+        ball = enclosed_part(mesh, line, geo.rest) if line.closed else None
         if plane is not None:
-            return cls(geo, samples, *plane, True)
+            return cls(geo, samples, *plane, True, ball)
         a, b = (main[0], main[-1]) if not line.closed else (main[1], main[3])
         chord = b - a
         length = libm.norm3(chord)
@@ -125,7 +131,7 @@ class LineFrame:
         origin = 0.5 * (a + b)
         k = len(main)
         pairs = np.arange(k)[::-1].copy() if not line.closed else np.array([0, 3, 2, 1])
-        return cls(geo, samples, normal, origin, pairs, False)
+        return cls(geo, samples, normal, origin, pairs, False, ball)
 
     @property
     def d_max(self) -> float:
@@ -218,7 +224,10 @@ def random_genome(frame: LineFrame, rng: np.random.Generator, shape: str | None 
         paths = [MainPath("translation", size * _unit(rng)[0]) if j == which else zero for j in range(k)]
         params["point"] = which
     else:  # twist
-        if line.closed:
+        rim = rim_frame(frame) if line.closed else None
+        if rim is not None:  # a rim round a cap of a ball rolls over the ball, like a lid
+            axis, pivot, span = rim
+        elif line.closed:
             centred = main - main.mean(axis=0)
             # the best-fit plane's normal, computed without LAPACK; LAPACK's SVD only picks its sign
             # (the sign the recorded sessions were made with; a sign does not depend on rounding)
@@ -229,7 +238,10 @@ def random_genome(frame: LineFrame, rng: np.random.Generator, shape: str | None 
             axis = main[-1] - main[0]
         axis = axis / max(libm.norm3(axis), 1e-30)
         angle = rng.uniform(*TWIST_RANGE) * (1.0 if rng.random() < 0.5 else -1.0)
-        pivot = main.mean(axis=0)
+        if rim is None:
+            pivot = main.mean(axis=0)
+        else:  # a lid rolls by up to the height of its opening on the ball (the same share of it)
+            angle = angle / TWIST_RANGE[1] * span
         paths = [MainPath("rigid", (0.0, 0.0, 0.0), angle * axis, pivot)] * k
         params.update(angle=float(angle))
     genome = Genome(line.name, tuple(paths), frame.samples)
@@ -237,6 +249,72 @@ def random_genome(frame: LineFrame, rng: np.random.Generator, shape: str | None 
         genome = mirror_symmetric(genome, frame)
         params["plane"] = "rig" if frame.rig_plane else "line"
     return genome, params
+
+
+RIM_BULGE = 0.12  # a closed line this far off its plane (RMS, × its in-plane radius) may be a rim
+RIM_FIT = 0.05  # ... if it lies on a sphere within this (RMS, × the radius)
+RIM_CENTRE = 0.3  # ... whose centre stands this far behind or before its plane (× its in-plane radius)
+
+
+def _bulges(rest: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray, float]:
+    """(whether a closed line bulges off its plane like a rim round a cap, sd, axes, in-plane radius)."""
+    sd, axes = libm.principal_axes(rest)
+    radius = float(np.sqrt(sd[1] ** 2 + sd[2] ** 2))
+    return bool(radius > 0.0 and sd[0] >= RIM_BULGE * radius), sd, axes, radius
+
+
+def enclosed_part(mesh, line, rest: np.ndarray) -> np.ndarray | None:
+    """The centre (mean of its vertices, exactly rounded) of another part of the mesh that a rim
+    surrounds — an eyeball in its socket, seen through the lid's opening: its centre lies on the
+    rim's axis (within a tenth of the rim's radius of the normal through the rim's middle) and
+    within two radii of it. None for a line that is not a rim or surrounds no part."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    rim, sd, axes, radius = _bulges(rest)
+    if not rim:
+        return None
+    e = mesh.edges
+    n = mesh.n_vertices
+    labels = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)),
+                                  directed=False)[1]
+    own = set(labels[np.asarray(line.vertices)].tolist())
+    mid = rest.mean(axis=0)
+    best = None
+    v = mesh.vertices
+    for lab in sorted(set(labels.tolist()) - own):
+        ids = np.flatnonzero(labels == lab)
+        pts = v[ids].astype(np.float64)
+        c = np.array([math.fsum(pts[:, k].tolist()) / len(ids) for k in range(3)])
+        rel = c - mid
+        along = float(libm.dot3(rel, axes[0]))
+        off = float(libm.norm3(rel - along * axes[0]))
+        if off <= 0.1 * radius and abs(along) <= 2.0 * radius and (best is None or abs(along) < best[0]):
+            best = (abs(along), c)
+    return None if best is None else best[1]
+
+
+def rim_frame(frame: LineFrame) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(axis, pivot, span) of a closed line's twist when it is a rim round a cap of a ball (an
+    eyelid's opening: it bulges off its plane and lies on a sphere whose centre is well off that
+    plane): the rim's longest axis through the sphere's centre, so a turn rolls the rim over the
+    ball on arcs, as a lid slides over an eyeball, and the angle the opening spans across that axis
+    (radians, seen from the centre: how far a lid may roll). None for a line that is nearly flat (a
+    great circle of the ball, a ring round the head, the lips): those turn about their plane's normal."""
+    rest = frame.geometry.rest
+    rim, sd, axes, radius = _bulges(rest)
+    if not rim:
+        return None
+    centre, r, residual = libm.fit_sphere(rest)
+    behind = abs(float(libm.dot3(centre - rest.mean(axis=0), axes[0])))
+    if not (r > 0.0 and residual <= RIM_FIT * r and behind >= RIM_CENTRE * radius):
+        return None
+    if frame.ball is not None:  # the ball it surrounds: its centre, not the rim's own sphere's
+        centre = frame.ball
+        r = float(libm.norm3(rest - centre).mean())
+    across = libm.dot3(rest - centre, axes[1])
+    span = math.asin(min(float(across.max()) / r, 1.0)) - math.asin(max(float(across.min()) / r, -1.0))
+    return axes[2], centre, span
 
 
 def quality_for_radius(radius: float, d_max: float) -> float:

@@ -87,7 +87,8 @@ def mirror(p: np.ndarray) -> np.ndarray:
 class EyeDesign:
     center: tuple = (0.245, 0.335, 0.12)    # the frog's left eye (x > 0)
     radius: float = 0.162                    # eyeball (a separate sphere)
-    socket: float = 0.181                    # the socket it sits in: the head keeps this far from the centre
+    socket: float = 0.196                    # the socket it sits in: the head keeps this far from the centre
+                                             # (0.034 clear of the ball: room for a lid rolling over it)
     lid_radius: float = 0.221                # upper lid shell
     lid_tilt_deg: float = 30.0               # lid pole: up, tilted back by this angle
     lid_out_deg: float = 8.0                 # ... and outward

@@ -10,7 +10,7 @@ Everything is found on the mesh itself, so the checks hold for any build of the 
   the corners where the lips meet and fold when the mouth purses).
 
 `lid_clear(motion, eye)` samples the motion's path (weights j/n, j = 1..n) and returns the
-smallest distance of a head vertex from the eyeball's centre minus its radius: negative
+smallest distance of a moved head edge from the eyeball's centre minus its radius: negative
 means the lid cut into the ball. `lips_cross(motion)` returns the first weight at which a
 triangle of the upper lip intersects one of the lower lip (None when they never do).
 Triangle pairs are tested exactly (each edge of one against the other, Möller–Trumbore),
@@ -94,15 +94,26 @@ class Looks:
         return pos
 
     def lid_clear(self, motion, eye: Eye, n: int = WEIGHTS) -> float:
-        """min over weights j/n and moved head vertices of |x − centre| − radius (mesh units)."""
-        idx = motion.indices[self.head[motion.indices]]
-        if idx.size == 0:
+        """min over weights j/n of the distance from the eyeball's centre, less its radius (mesh units),
+        of the head's edges that the motion moves: a stretched lid triangle can cut the ball between
+        vertices that stay clear of it."""
+        moved = np.zeros(len(self.rest), bool)
+        moved[motion.indices[self.head[motion.indices]]] = True
+        if not moved.any():
             return np.inf
-        sel = self.head[motion.indices]
+        if getattr(self, "_edges", None) is None:
+            self._edges = self.mesh.edges
+        e = self._edges[moved[self._edges[:, 0]] | moved[self._edges[:, 1]]]
+        e = e[self.head[e[:, 0]] & self.head[e[:, 1]]]
         best = np.inf
         for j in range(1, n + 1):
-            pos = self.rest[idx] + motion.evaluate(j / n)[sel]
-            best = min(best, float(np.linalg.norm(pos - eye.center, axis=1).min() - eye.radius))
+            pos = self.rest.copy()
+            pos[motion.indices] += motion.evaluate(j / n)
+            a, b = pos[e[:, 0]], pos[e[:, 1]]
+            d = b - a
+            t = np.clip(np.einsum("ij,ij->i", eye.center - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-30),
+                        0.0, 1.0)
+            best = min(best, float(np.linalg.norm(a + t[:, None] * d - eye.center, axis=1).min() - eye.radius))
         return best
 
     def lips_cross(self, motion, n: int = WEIGHTS) -> float | None:

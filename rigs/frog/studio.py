@@ -173,7 +173,16 @@ class Animator:
             # a whole-line turn is closed in on by blending it with the runner-up (shared weights keep
             # it a turn about the same axis, by an angle between theirs)
             every = 3 if (spec.shape == "twist" and spec.link == "linked") else MATE_EVERY
-            if others and self.count % every == 0:
+            turn_parts = spec.shape == "twist" and spec.link is None
+            if turn_parts and (self.count // 2) % 3 == 0:
+                # a turn of parts (a lid: the upper rim rolls down, the lower up, the corners stay): blend
+                # the best with a new twist, each part by its own share (parts between their turns)
+                tid, tg = self._act("random", (), {"shape": "twist"})
+                c = offer(tid, tg, lead)
+                if c is not None and c.err < lead.err:
+                    lead = c
+                ident, g = self._act("mate", (lead.id, tid), {"weights": "per_point"})
+            elif others and self.count % every == 0:
                 weights = "shared" if spec.link else "per_point"
                 ident, g = self._act("mate", (lead.id, others[0].id), {"weights": weights})
             else:

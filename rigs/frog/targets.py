@@ -177,6 +177,35 @@ def lids_main(k_up: float, k_low: float, meet: float = -6.0):
     return f
 
 
+def blink(meet: float = -22.0, overshoot: float = 8.0):
+    """The eye shuts as a lid does: every rim vertex turns about the eye's lateral axis through its
+    centre (on an arc over the eyeball) to a closed line that runs from corner to corner, `meet`
+    degrees of elevation at its middle (the upper lid travels most of the way, the lower rises a
+    little). The upper rim ends `overshoot` degrees below the lower (the lids overlap, so no gap
+    can open between them), tapering to nothing at the corners, which stay."""
+
+    def f(ctx):
+        c, lat, elev, front = _rim(ctx)
+        _, g, _, _ = eye()
+        q = ctx.P - c
+        az = np.degrees(np.arctan2(q @ lat, q @ g))
+        line = ctx.geometry.line
+        main = line.main  # top, outer corner, bottom, inner corner
+        a0, a1 = az[main[1]], az[main[3]]
+        e0, e1 = elev[main[1]], elev[main[3]]
+        s = np.clip((az - 0.5 * (a0 + a1)) / (0.5 * (a1 - a0)), -1.0, 1.0)  # -1 outer corner, +1 inner
+        corner = np.where(s < 0, e0, e1)
+        closed = corner * s ** 2 + meet * (1.0 - s ** 2)
+        n = len(ctx.P)
+        idx = np.arange(n)
+        lower = (idx > main[1]) & (idx < main[3])
+        end = np.where(lower, closed, closed - overshoot * (1.0 - s ** 4))
+        ang = np.radians(end - elev) * front
+        return ctx.turns(lat, c, ang)
+
+    return f
+
+
 def look(yaw_deg: float, pitch_deg: float):
     """The eyeball ring turns: yaw about the vertical (+: toward +x), pitch about the lateral axis (+: up)."""
 
@@ -282,7 +311,7 @@ R = "Right"
 
 SPECS: list[Spec] = [
     # eyes: lids on the rim ring, S = 4 turns about the eye centre (they slide over the ball)
-    Spec("eyeBlinkLeft", "eye_l", lids(1.0, 1.0), "twist", None, EYE_M, (0.0, 1.0), "eyeBlinkRight", "lid", 700, 0.06),
+    Spec("eyeBlinkLeft", "eye_l", blink(), "twist", None, EYE_M, (0.0, 1.0), "eyeBlinkRight", "lid", 1000, 0.06),
     Spec("eyeSquintLeft", "eye_l", lids(0.22, 0.5, -10.0), "twist", None, EYE_M, (0.0, 1.0), "eyeSquintRight", "lid", 500,
          0.08),
     Spec("eyeWideLeft", "eye_l", lids(-0.3, -0.12), "twist", None, EYE_M, (0.0, 1.0), "eyeWideRight", "lid", 500, 0.08),

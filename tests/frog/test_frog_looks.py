@@ -174,8 +174,9 @@ def test_segment_triangle_hits_by_hand():
 
 
 def test_lid_clearance_measure_by_hand():
-    """Catches a clearance that measures from the wrong centre or radius: a hand-made sphere and a
-    point pushed inside it by a motion."""
+    """Catches a clearance that measures from the wrong centre or radius, or only at the vertices (a
+    stretched lid triangle cuts the ball between vertices that stay clear): a hand-made sphere and a
+    point pushed inside it by a motion; the clearance is that of the pushed point's edges, by hand."""
     from runtime.mesh import Mesh
     from runtime.motion import BasicMotion
     from evolution.synthetic import geodesic_sphere
@@ -190,8 +191,21 @@ def test_lid_clearance_measure_by_hand():
     top = int(np.argmax(head[:, 0]))  # the head vertex nearest the ball
     p = mesh.vertices[top].astype(np.float64)
     m = BasicMotion("push", [top], np.array([[[0.75, 0, 0]]] * 4) * np.arange(1, 5)[:, None, None] / 4)
-    inside = np.linalg.norm(p + [0.75, 0, 0] - [3, 0, 0]) - 0.5  # at w = 1, by hand
-    assert inside < 0
+    nbrs = np.unique(s.faces[(s.faces == top).any(axis=1)])
+    nbrs = nbrs[nbrs != top]
+    c = np.array([3.0, 0, 0])
+
+    def by_hand(shift):  # the closest point to c on each segment from the pushed point to a neighbour
+        a = p + [shift, 0, 0]
+        best = np.inf
+        for q in mesh.vertices[nbrs].astype(np.float64):
+            d = q - a
+            t = np.clip((c - a) @ d / (d @ d), 0.0, 1.0)
+            best = min(best, np.linalg.norm(a + t * d - c))
+        return best - 0.5
+
+    inside = by_hand(0.75)  # at w = 1
+    assert inside < np.linalg.norm(p + [0.75, 0, 0] - c) - 0.5 < 0  # deeper than the vertex itself
     assert abs(lk.lid_clear(m, eye, n=4) - inside) < 1e-5
-    halfway = np.linalg.norm(p + [0.375, 0, 0] - [3, 0, 0]) - 0.5
+    halfway = by_hand(0.375)
     assert abs(lk.lid_clear(m, eye, n=2) - min(halfway, inside)) < 1e-5
