@@ -29,7 +29,8 @@ def _merge(*parts: dict) -> dict[str, float]:
 
 HJORTSJO: dict[str, dict[str, float]] = {
     "angry": _merge(both("browDown", 1.0), {"brow_knit": 1.0}, both("eyeSquint", 0.6), both("mouthFrown", 0.9),
-                    both("mouthPress", 0.6), both("noseSneer", 0.6), both("cheekSquint", 0.3), {"jawForward": 0.4}),
+                    both("mouthPress", 0.6), both("noseSneer", 0.6), both("cheekSquint", 0.3), {"jawForward": 0.7},
+                    {"body_lean_forward": 0.5}),  # leans in (disgust pulls back)
     "happy": _merge(both("mouthSmile", 0.9), both("cheekSquint", 0.6), both("eyeSquint", 0.3),
                     both("brow_raise_l", 0.25), {"mouth_grin": 0.3}),
     "self_satisfied": _merge(both("mouthSmile", 0.5), both("mouthPress", 0.3), both("eyeBlink", 0.35),
@@ -43,9 +44,9 @@ HJORTSJO: dict[str, dict[str, float]] = {
     "condescending": _merge({"head_up": 0.6}, both("eyeBlink", 0.4), both("browOuterUp", 0.3),
                             {"mouthSmileLeft": 0.35, "mouthShrugUpper": 0.3, "noseSneerLeft": 0.2,
                              "head_tilt_l": 0.25}),
-    "disgusted": _merge(both("noseSneer", 1.0), both("mouthUpperUp", 1.0), both("browDown", 0.7),
+    "disgusted": _merge(both("noseSneer", 1.2), both("mouthUpperUp", 1.2), both("browDown", 0.7),
                         both("eyeSquint", 0.6), both("mouthFrown", 0.6), both("cheekSquint", 0.6),
-                        {"brow_knit": 0.4, "mouthShrugLower": 0.5, "body_lean_back": 0.4}),
+                        {"brow_knit": 0.4, "mouthShrugLower": 0.5, "body_lean_back": 0.8, "head_up": 0.3}),
 }
 
 VISEMES: dict[str, dict[str, float]] = {
