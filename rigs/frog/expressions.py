@@ -44,7 +44,7 @@ HJORTSJO: dict[str, dict[str, float]] = {
     "condescending": _merge({"head_up": 0.6}, both("eyeBlink", 0.4), both("browOuterUp", 0.3),
                             {"mouthSmileLeft": 0.35, "mouthShrugUpper": 0.3, "noseSneerLeft": 0.2,
                              "head_tilt_l": 0.25}),
-    "disgusted": _merge(both("noseSneer", 1.2), both("mouthUpperUp", 1.2), both("browDown", 0.7),
+    "disgusted": _merge(both("noseSneer", 1.0), both("mouthUpperUp", 1.0), both("browDown", 0.7),
                         both("eyeSquint", 0.6), both("mouthFrown", 0.6), both("cheekSquint", 0.6),
                         {"brow_knit": 0.4, "mouthShrugLower": 0.5, "body_lean_back": 0.8, "head_up": 0.3}),
 }

@@ -322,24 +322,24 @@ SPECS: list[Spec] = [
     Spec("eyeLookDownLeft", "gaze_v_l", look(0.0, -20.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookDownRight", None,
          200),
     # brows (brow_l: inner end, middle, outer end; brows: right outer end, forehead, left outer end)
-    Spec("browDownLeft", "brow_l", main_moves((-0.015, -0.045, 0.012), (-0.006, -0.035, 0.006), (0.0, -0.02, 0.0)),
+    Spec("browDownLeft", "brow_l", main_moves((-0.03, -0.08, 0.02), (-0.012, -0.065, 0.01), (0.0, -0.04, 0.0)),
          "lift", None, BROW_M, (0.0, 1.2), "browDownRight"),
-    Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.006, 0.0), (0.004, 0.028, 0.003), (0.01, 0.055, 0.005)),
+    Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.012, 0.0), (0.008, 0.055, 0.006), (0.02, 0.1, 0.01)),
          "pull", None, BROW_M, (0.0, 1.3), "browOuterUpRight"),
-    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.05, 0.012)), "lift", "linked", BROW_M, (-0.5, 1.5), "brow_raise_r"),
+    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.08, 0.02)), "lift", "linked", BROW_M, (-0.5, 1.5), "brow_raise_r"),
     Spec("browInnerUp", "brows", sym3(Z, (0.0, 0.045, 0.01)), "mirror", "mirrored", BROW_M, (0.0, 1.3)),
-    Spec("brow_knit", "brows", sym3(Z, (0.0, -0.035, 0.015)), "mirror", "mirrored", BROW_M, (0.0, 1.2)),
+    Spec("brow_knit", "brows", sym3(Z, (0.0, -0.06, 0.025)), "mirror", "mirrored", BROW_M, (0.0, 1.2)),
     # cheeks and nose (muzzle: right end, middle, left end)
-    Spec("cheekSquintLeft", "cheek_l", uniform(_vec(0.0, 0.035, -0.008)), "lift", "linked", BROW_M, (0.0, 1.2),
+    Spec("cheekSquintLeft", "cheek_l", uniform(_vec(0.0, 0.07, -0.015)), "lift", "linked", BROW_M, (0.0, 1.2),
          "cheekSquintRight"),
-    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.035, 0.0, 0.03)), "lift", "linked", (0.09, 2.0, 0.6), (0.0, 1.5),
+    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.07, 0.0, 0.06)), "lift", "linked", (0.09, 2.0, 0.6), (0.0, 1.5),
          "cheek_puff_r"),
     Spec("cheekPuff", "muzzle", sym3((0.04, 0.0, 0.025), (0.0, 0.0, 0.02)), "mirror", "mirrored", (0.1, 2.0, 0.6),
          (0.0, 1.5)),
-    Spec("cheek_suck", "muzzle", sym3((-0.035, 0.0, -0.01), Z), "mirror", "mirrored", (0.09, 2.0, 0.6), (0.0, 1.2)),
-    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.006, 0.03, -0.012)), "lift", "linked", (0.05, 2.0, 0.5), (0.0, 1.2),
+    Spec("cheek_suck", "muzzle", sym3((-0.06, 0.0, -0.02), Z), "mirror", "mirrored", (0.09, 2.0, 0.6), (0.0, 1.2)),
+    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.012, 0.06, -0.02)), "lift", "linked", (0.05, 2.0, 0.5), (0.0, 1.2),
          "noseSneerRight"),
-    Spec("nostril_flare_l", "nose_l", radial_main(0.02), "bulge", None, (0.035, 2.0, 0.5), (0.0, 1.3), "nostril_flare_r",
+    Spec("nostril_flare_l", "nose_l", radial_main(0.04), "bulge", None, (0.035, 2.0, 0.5), (0.0, 1.3), "nostril_flare_r",
          None, 260),
     # jaw and mouth on the mouth ring (upper middle, left corner, lower middle, right corner); the jaw's
     # material carries the chin and the sac with the lower lip
@@ -399,7 +399,7 @@ SPECS: list[Spec] = [
     Spec("body_lean_back", "head", uniform(_vec(0.0, 0.0, -0.06)), "lift", "linked", BODY_M, (0.0, 1.0)),
     Spec("bounce", "head", uniform(_vec(0.0, 0.06, 0.0)), "lift", "linked", BODY_M, (-0.5, 1.5)),
     Spec("squash", "head", uniform(_vec(0.0, -0.05, 0.005)), "lift", "linked", BODY_M, (0.0, 1.2)),
-    Spec("shrug_l", "shoulder_l", uniform(_vec(0.0, 0.06, 0.0)), "lift", "linked", (0.14, 2.0, 1.5), (0.0, 1.2), "shrug_r"),
+    Spec("shrug_l", "shoulder_l", uniform(_vec(0.0, 0.11, 0.0)), "lift", "linked", (0.14, 2.0, 1.5), (0.0, 1.2), "shrug_r"),
 ]
 
 
