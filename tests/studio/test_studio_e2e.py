@@ -198,7 +198,7 @@ def test_a_line_clicked_on_the_mesh_is_saved_into_rig_toml_and_evolves(tmp_path,
     layout = json.loads((tmp_path / "shots" / "layout.json").read_text())
     x0, y0, x1, y1 = layout["widgets"]["view"]
     w, h = x1 - x0, y1 - y0
-    cam = Camera.framing(rig.mesh.bounds, aspect=w / h)
+    cam = Camera.fitting(rig.mesh.vertices, aspect=w / h)
     clip_from_world = cam.projection(w / h).astype(np.float64) @ cam.view().astype(np.float64)
     clicks = [e["at"] for e in log if e.get("event") == "click"][2:5]
     for anchor, (cx, cy) in zip(saved["anchors"], clicks):
