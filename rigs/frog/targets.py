@@ -177,6 +177,35 @@ def lids_main(k_up: float, k_low: float, meet: float = -6.0):
     return f
 
 
+def blink(meet: float = -22.0, overshoot: float = 8.0):
+    """The eye shuts as a lid does: every rim vertex turns about the eye's lateral axis through its
+    centre (on an arc over the eyeball) to a closed line that runs from corner to corner, `meet`
+    degrees of elevation at its middle (the upper lid travels most of the way, the lower rises a
+    little). The upper rim ends `overshoot` degrees below the lower (the lids overlap, so no gap
+    can open between them), tapering to nothing at the corners, which stay."""
+
+    def f(ctx):
+        c, lat, elev, front = _rim(ctx)
+        _, g, _, _ = eye()
+        q = ctx.P - c
+        az = np.degrees(np.arctan2(q @ lat, q @ g))
+        line = ctx.geometry.line
+        main = line.main  # top, outer corner, bottom, inner corner
+        a0, a1 = az[main[1]], az[main[3]]
+        e0, e1 = elev[main[1]], elev[main[3]]
+        s = np.clip((az - 0.5 * (a0 + a1)) / (0.5 * (a1 - a0)), -1.0, 1.0)  # -1 outer corner, +1 inner
+        corner = np.where(s < 0, e0, e1)
+        closed = corner * s ** 2 + meet * (1.0 - s ** 2)
+        n = len(ctx.P)
+        idx = np.arange(n)
+        lower = (idx > main[1]) & (idx < main[3])
+        end = np.where(lower, closed, closed - overshoot * (1.0 - s ** 4))
+        ang = np.radians(end - elev) * front
+        return ctx.turns(lat, c, ang)
+
+    return f
+
+
 def look(yaw_deg: float, pitch_deg: float):
     """The eyeball ring turns: yaw about the vertical (+: toward +x), pitch about the lateral axis (+: up)."""
 
@@ -282,7 +311,7 @@ R = "Right"
 
 SPECS: list[Spec] = [
     # eyes: lids on the rim ring, S = 4 turns about the eye centre (they slide over the ball)
-    Spec("eyeBlinkLeft", "eye_l", lids(1.0, 1.0), "twist", None, EYE_M, (0.0, 1.0), "eyeBlinkRight", "lid", 700, 0.06),
+    Spec("eyeBlinkLeft", "eye_l", blink(), "twist", None, EYE_M, (0.0, 1.0), "eyeBlinkRight", "lid", 1000, 0.06),
     Spec("eyeSquintLeft", "eye_l", lids(0.22, 0.5, -10.0), "twist", None, EYE_M, (0.0, 1.0), "eyeSquintRight", "lid", 500,
          0.08),
     Spec("eyeWideLeft", "eye_l", lids(-0.3, -0.12), "twist", None, EYE_M, (0.0, 1.0), "eyeWideRight", "lid", 500, 0.08),
@@ -293,24 +322,24 @@ SPECS: list[Spec] = [
     Spec("eyeLookDownLeft", "gaze_v_l", look(0.0, -20.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookDownRight", None,
          200),
     # brows (brow_l: inner end, middle, outer end; brows: right outer end, forehead, left outer end)
-    Spec("browDownLeft", "brow_l", main_moves((-0.015, -0.045, 0.012), (-0.006, -0.035, 0.006), (0.0, -0.02, 0.0)),
+    Spec("browDownLeft", "brow_l", main_moves((-0.03, -0.08, 0.02), (-0.012, -0.065, 0.01), (0.0, -0.04, 0.0)),
          "lift", None, BROW_M, (0.0, 1.2), "browDownRight"),
-    Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.006, 0.0), (0.004, 0.028, 0.003), (0.01, 0.055, 0.005)),
+    Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.012, 0.0), (0.008, 0.055, 0.006), (0.02, 0.1, 0.01)),
          "pull", None, BROW_M, (0.0, 1.3), "browOuterUpRight"),
-    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.05, 0.012)), "lift", "linked", BROW_M, (-0.5, 1.5), "brow_raise_r"),
+    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.08, 0.02)), "lift", "linked", BROW_M, (-0.5, 1.5), "brow_raise_r"),
     Spec("browInnerUp", "brows", sym3(Z, (0.0, 0.045, 0.01)), "mirror", "mirrored", BROW_M, (0.0, 1.3)),
-    Spec("brow_knit", "brows", sym3(Z, (0.0, -0.035, 0.015)), "mirror", "mirrored", BROW_M, (0.0, 1.2)),
+    Spec("brow_knit", "brows", sym3(Z, (0.0, -0.06, 0.025)), "mirror", "mirrored", BROW_M, (0.0, 1.2)),
     # cheeks and nose (muzzle: right end, middle, left end)
-    Spec("cheekSquintLeft", "cheek_l", uniform(_vec(0.0, 0.035, -0.008)), "lift", "linked", BROW_M, (0.0, 1.2),
+    Spec("cheekSquintLeft", "cheek_l", uniform(_vec(0.0, 0.07, -0.015)), "lift", "linked", BROW_M, (0.0, 1.2),
          "cheekSquintRight"),
-    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.035, 0.0, 0.03)), "lift", "linked", (0.09, 2.0, 0.6), (0.0, 1.5),
+    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.07, 0.0, 0.06)), "lift", "linked", (0.09, 2.0, 0.6), (0.0, 1.5),
          "cheek_puff_r"),
     Spec("cheekPuff", "muzzle", sym3((0.04, 0.0, 0.025), (0.0, 0.0, 0.02)), "mirror", "mirrored", (0.1, 2.0, 0.6),
          (0.0, 1.5)),
-    Spec("cheek_suck", "muzzle", sym3((-0.035, 0.0, -0.01), Z), "mirror", "mirrored", (0.09, 2.0, 0.6), (0.0, 1.2)),
-    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.006, 0.03, -0.012)), "lift", "linked", (0.05, 2.0, 0.5), (0.0, 1.2),
+    Spec("cheek_suck", "muzzle", sym3((-0.06, 0.0, -0.02), Z), "mirror", "mirrored", (0.09, 2.0, 0.6), (0.0, 1.2)),
+    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.012, 0.06, -0.02)), "lift", "linked", (0.05, 2.0, 0.5), (0.0, 1.2),
          "noseSneerRight"),
-    Spec("nostril_flare_l", "nose_l", radial_main(0.02), "bulge", None, (0.035, 2.0, 0.5), (0.0, 1.3), "nostril_flare_r",
+    Spec("nostril_flare_l", "nose_l", radial_main(0.04), "bulge", None, (0.035, 2.0, 0.5), (0.0, 1.3), "nostril_flare_r",
          None, 260),
     # jaw and mouth on the mouth ring (upper middle, left corner, lower middle, right corner); the jaw's
     # material carries the chin and the sac with the lower lip
@@ -370,7 +399,7 @@ SPECS: list[Spec] = [
     Spec("body_lean_back", "head", uniform(_vec(0.0, 0.0, -0.06)), "lift", "linked", BODY_M, (0.0, 1.0)),
     Spec("bounce", "head", uniform(_vec(0.0, 0.06, 0.0)), "lift", "linked", BODY_M, (-0.5, 1.5)),
     Spec("squash", "head", uniform(_vec(0.0, -0.05, 0.005)), "lift", "linked", BODY_M, (0.0, 1.2)),
-    Spec("shrug_l", "shoulder_l", uniform(_vec(0.0, 0.06, 0.0)), "lift", "linked", (0.14, 2.0, 1.5), (0.0, 1.2), "shrug_r"),
+    Spec("shrug_l", "shoulder_l", uniform(_vec(0.0, 0.11, 0.0)), "lift", "linked", (0.14, 2.0, 1.5), (0.0, 1.2), "shrug_r"),
 ]
 
 

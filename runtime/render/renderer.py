@@ -115,7 +115,7 @@ class Renderer:
         self.program["u_rim_color"] = (0.75, 0.9, 1.0)
         self.program["u_rim_strength"] = 0.45
         self.program["u_flip"] = -1.0 if self.top_first else 1.0
-        self.camera = Camera.framing(mesh.bounds, aspect=w / h)
+        self.camera = Camera.fitting(mesh.vertices, aspect=w / h)  # the silhouette fills the frame
 
     def _make_targets(self) -> None:
         """The framebuffers: `output` (single-sample RGBA8, output size) and, with anti-aliasing,
