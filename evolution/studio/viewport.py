@@ -314,7 +314,7 @@ def _frame(st: AppState, line: bool) -> None:
     if line and s.focus is not None:
         new = line_camera(s.mesh, s.work(s.focus).lines[0])
     else:
-        new = Camera.framing(s.mesh.bounds, aspect=view.size[0] / view.size[1])
+        new = Camera.fitting(s.mesh.vertices, aspect=view.size[0] / view.size[1])  # as the view opens
     cam.target, cam.distance, cam.yaw, cam.pitch = new.target, new.distance, new.yaw, new.pitch
 
 
