@@ -265,24 +265,15 @@ def _full_draws(ctx, mesh, grids) -> list[float]:
         full.release()
 
 
-_FLOOR_VS = """#version 330
-in vec3 in_pos;
-uniform mat4 u_mvp;
-void main() { gl_Position = u_mvp * vec4(in_pos, 1.0); }
-"""
-_FLOOR_FS = """#version 330
-out vec4 color;
-void main() { color = vec4(1.0); }
-"""
-
-
 def _floor(ctx, mesh, grids, size) -> list[float]:
     """ms per grid of the bare floor: each tile's visible triangles (culled as the thumbnails cull them) drawn
     with a minimal shader at tile size, its positions uploaded and its pixels read back."""
+    from runtime.render.floor import FLOOR_FRAG, FLOOR_VERT
+
     from .pick import FaceCuller
     from .views import grid_camera, reach
 
-    prog = ctx.program(vertex_shader=_FLOOR_VS, fragment_shader=_FLOOR_FS)
+    prog = ctx.program(vertex_shader=FLOOR_VERT, fragment_shader=FLOOR_FRAG)
     fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, 4)], depth_attachment=ctx.depth_renderbuffer(size))
     vbo = ctx.buffer(reserve=mesh.n_vertices * 24, dynamic=True)
     objects = [prog, fbo, vbo]
