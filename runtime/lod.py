@@ -24,8 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse
-from scipy.spatial import cKDTree
 
 from .mesh import Mesh
 from .motion import BasicMotion, Library
@@ -64,8 +62,10 @@ class Lod:
     bary: np.ndarray
     faces: np.ndarray
 
-    def matrix(self) -> scipy.sparse.csr_matrix:
+    def matrix(self):
         """B: the (n, V) float64 binding matrix, x_lod = B @ x_full."""
+        import scipy.sparse  # scipy: in the lod extra (the CLI parses --lod without it)
+
         n = len(self.bary)
         return scipy.sparse.csr_matrix((self.bary.ravel(), (np.repeat(np.arange(n), 3), self.triangles.ravel())),
                                        shape=(n, self.full.n_vertices))
@@ -80,6 +80,8 @@ class Lod:
 def _bind(points: np.ndarray, v: np.ndarray, faces: np.ndarray, face_ids: np.ndarray):
     """(face ids (p,), β (p, 3)) of the nearest of `face_ids` (rows of `faces`) to each of `points`: exact
     (every triangle that may be nearer than the nearest corner is a candidate), ties to the lower face."""
+    from scipy.spatial import cKDTree
+
     from evolution.attach import closest_on_triangles
 
     f = faces[face_ids]
