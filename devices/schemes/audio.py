@@ -55,7 +55,7 @@ class AudioInputDevice(AudioDevice):
         try:
             import sounddevice
         except (ImportError, OSError) as exc:  # OSError: the module is there, libportaudio is not
-            raise DeviceFailed(f"audio input needs sounddevice and PortAudio (pip install sounddevice; "
+            raise DeviceFailed(f"audio input needs sounddevice and PortAudio (pip install mimesys[audio]; "
                                f"apt-get install libportaudio2): {exc}") from None
         if self.analyser is None:
             self._start_analysis(self.want_rate, self.want_channels)

@@ -2,6 +2,7 @@
 frame's pixels, frames drawn top row first that are the same pictures, the live default AA."""
 
 import numpy as np
+from scipy.ndimage import binary_dilation
 import pytest
 
 from runtime.blend import Blender
@@ -54,8 +55,20 @@ def test_frames_drawn_top_row_first_are_the_same_pictures(gl_ctx, mesh, kw):
     np.testing.assert_array_equal(plain_piped, plain)
     np.testing.assert_array_equal(top_piped, top)
     assert (plain[..., 3] == 255).all() != bool(kw.get("transparent"))
-    off = np.abs(plain.astype(int) - top.astype(int)).max(axis=-1)
-    assert (off > 2).mean() < 0.01, f"{int((off > 2).sum())} pixels differ"
+    off = np.abs(plain.astype(int) - top.astype(int)).max(axis=-1) > 2
+    # where they differ is an edge of the picture (the tie-break, and MSAA's sample pattern, turn over
+    # with it): next to a step of more than 2 levels between neighbours, never inside a smooth area
+    g = plain.astype(int)
+    edges = np.zeros(off.shape, bool)
+    step = np.abs(np.diff(g, axis=0)).max(axis=-1) > 2
+    edges[:-1] |= step
+    edges[1:] |= step
+    step = np.abs(np.diff(g, axis=1)).max(axis=-1) > 2
+    edges[:, :-1] |= step
+    edges[:, 1:] |= step
+    near = binary_dilation(edges, iterations=1)
+    assert not off[~near].any(), f"{int(off[~near].sum())} pixels differ away from any edge"
+    assert off.mean() < 0.03, f"{int(off.sum())} pixels differ"
     assert top[2, 2, 2] == plain[2, 2, 2] and top[-3, -3, 2] == plain[-3, -3, 2]  # background corners
 
 

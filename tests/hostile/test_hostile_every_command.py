@@ -35,6 +35,7 @@ READERS: dict[str, tuple[str, str]] = {
     "bench blend": ("bench blend --rig {mesh_rig} --quick --json", "{mesh_rig}/mesh.glb"),
     "bench material": ("bench material {deep_rig} --motions 1", "{deep_rig}/rig.toml"),
     "bench studio": ("bench studio {deep_rig}", "{deep_rig}/rig.toml"),
+    "bench lod": ("bench lod --rig {mesh_rig} --frames 1 --json", "{mesh_rig}/mesh.glb"),
 }
 NO_FILE_INPUT = {
     "demo": "the bundled Frog only",
@@ -42,6 +43,8 @@ NO_FILE_INPUT = {
     "bench latency": "the bundled Frog only",
     "bench soak": "the bundled Frog and simulated devices (--take is an output)",
     "bench ingest": "synthetic packets only",
+    "bench flood": "the bundled Frog and synthetic packets",
+    "bench gpu": "runs bench blend, latency and studio on the bundled Frog",
 }
 REPORTS = {"rig check"}
 """Commands whose problems are their report: printed as ``problem: ...`` on stdout, exit 2."""
