@@ -59,7 +59,7 @@ class Camera:
         return cls(target=center, distance=dist, pitch=4.0, fov=fov, radius=radius)
 
     @classmethod
-    def fitting(cls, points: np.ndarray, fov: float = 30.0, margin: float = 1.06, aspect: float = 16 / 9,
+    def fitting(cls, points: np.ndarray, fov: float = 30.0, margin: float = 1.10, aspect: float = 16 / 9,
                 pitch: float = 4.0) -> "Camera":
         """A front camera (yaw 0, `pitch`) whose view holds every one of `points` (N, 3), centred,
         with `margin`: the character's silhouette, not its bounding box, fills the frame (a box's

@@ -121,7 +121,7 @@ def test_keyfill_straight_and_premultiplied_fills_differ_as_a_keyer_expects(rig,
     assert "anti-aliasing: 2x supersampling" in r.stdout or "MSAA" in r.stdout
     s, p = _first_frame(straight), _first_frame(premul)
     assert s.shape == p.shape == (90, 160, 4)
-    assert s[0, 0, 3] == 0 and s[2, 80, 3] == 0  # the studio background is keyed out
+    assert s[0, 0, 3] == 0 and s[0, -1, 3] == 0  # the studio background is keyed out (the top corners: the camera fits the character)
     assert s[45, 80, 3] == 255  # the character is opaque
     np.testing.assert_array_equal(s[..., 3], p[..., 3])  # one key for both fills
     a = s[..., 3:4].astype(np.int64)
