@@ -154,8 +154,8 @@ def test_sim_brings_back_the_mapping_simulators_beside_a_real_glove_and_drop_lea
         start = show.line("perform: frog")
         show.until(lambda: last_frame(tmp_path / "frames") >= 30, what="30 frames")
         assert show.ctrl_c() == 0, "\n".join(show.err[-20:])
-    assert f"glove=serial://{link}?protocol=5dt (real), body=sim://tracker?seed=3 (sim); " \
-           "not running: face (sim://face?seed=2, --drop)" in start
+    assert f"glove=serial://{link}?protocol=5dt (real), body=sim://tracker?seed=3 (sim), " \
+           "mic=sim://voice?seed=4&rate=60 (sim); not running: face (sim://face?seed=2, --drop)" in start
     resting = next(ln for ln in show.err if "rest at 0" in ln)
     assert "cheekPuff" in resting and "head_nod" not in resting
 
