@@ -53,6 +53,21 @@ def track(lines, duration: float) -> tuple[np.ndarray, int]:
     return x, rate
 
 
+QUANTUM = 2.0 ** -12
+"""The take's voice values are rounded to this step. The analysis (FFT, a mel bank and a DCT as
+matrix products, logarithms, powers) runs through BLAS and numpy's SIMD functions, whose last bits
+differ by CPU kernel (``OPENBLAS_CORETYPE`` Prescott against SandyBridge gave another weather.mcap);
+rounded to 1/4096 (far below what a mouth shows), a difference of a few ulps lands on the same step
+unless a value sits within ~1e-15 of a step's edge. So the Frog is the same on every CPU."""
+
+
+def _quantised(sample):
+    v = sample.value
+    if isinstance(v, float):
+        return sample._replace(value=round(v / QUANTUM) * QUANTUM)
+    return sample
+
+
 def write_voice(rec, t0_ns: int, lines, duration: float, alias: str = "mic") -> int:
     """Record the voice into `rec` (a `devices.recording.Recorder` of the take); returns its windows."""
     from devices.voice.audiotake import SCHEMA, SCHEMA_NAME, encode_chunk, topic
@@ -71,7 +86,8 @@ def write_voice(rec, t0_ns: int, lines, duration: float, alias: str = "mic") -> 
         for w in analyser.feed(block / 32768.0):
             windows += 1
             t = t0_ns + round(w.end * 1e9 / rate)
-            batch = [s for s in window_samples(w, t) if windows % RESEND == 1 or last.get(s.channel) != s.value]
+            batch = [s for s in map(_quantised, window_samples(w, t))
+                     if windows % RESEND == 1 or last.get(s.channel) != s.value]
             last.update((s.channel, s.value) for s in batch)
             if batch:
                 rec.write(alias, batch)
