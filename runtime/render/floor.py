@@ -170,11 +170,12 @@ def frame_vs_floor(renderer, vertex_buffer, faces, *, reps: int = 20) -> dict:
         floor.release()
         if big is not None:
             big.release()
+    ms = {k: round(v, 3) for k, v in ms.items()}  # the ratios are those of the figures printed
     out = {"size": f"{renderer.size[0]}x{renderer.size[1]}", "aa": renderer.aa,
-           "render_ms": round(ms["render"], 3), "floor_ms": round(ms["floor"], 3),
+           "render_ms": ms["render"], "floor_ms": ms["floor"],
            "ratio_to_floor": round(ms["render"] / ms["floor"], 3),
            "floor_render_size_ms": None, "ratio_to_floor_render_size": None}
     if big is not None:
-        out["floor_render_size_ms"] = round(ms["floor_big"], 3)
+        out["floor_render_size_ms"] = ms["floor_big"]
         out["ratio_to_floor_render_size"] = round(ms["render"] / ms["floor_big"], 3)
     return out
