@@ -35,7 +35,11 @@ VARIANTS = {
     "haswell-1": {"OPENBLAS_CORETYPE": "Haswell", "OPENBLAS_NUM_THREADS": "1"},
     "haswell-2": {"OPENBLAS_CORETYPE": "Haswell", "OPENBLAS_NUM_THREADS": "2"},
 }
-CI = ("sandybridge-1", "sandybridge-2-no-simd")
+CI = ("sandybridge-2-no-simd",)
+"""What `./dev test` runs: the one variant that differs from the default in every respect at once
+(kernel, thread count, numpy's SIMD). The suite itself already builds the Frog under SandyBridge
+(tests/frog/test_frog_cpu.py) and probes the products under other kernels (test_evo_products.py);
+a second variant cost CI 2 more minutes of its 30."""
 
 
 def _dispatch_targets() -> str:
