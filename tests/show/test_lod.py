@@ -3,12 +3,15 @@ full mesh, its motions and the positions a tester reads never change; the reduce
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
-from tests.helpers import random_library, reference_displacement, sphere
+from tests.helpers import need, random_library, reference_displacement, sphere
 
-pytest.importorskip("fast_simplification")
+# in CI (mimesys[all]) the lod extra must be there: a skip would be a green run that tested no LOD
+need(importlib.util.find_spec("fast_simplification"), "fast-simplification is not installed (pip install mimesys[lod])")
 
 from runtime.lod import KEEP, build_lod, choose_level, parse_lod  # noqa: E402
 
@@ -86,7 +89,7 @@ def test_lod_choices():
 def test_a_take_renders_the_same_full_mesh_positions_with_and_without_a_lod(tmp_path, capsys):
     """Catches: --positions that are the drawn (reduced) mesh's, or full-mesh positions that change when a
     level of detail is drawn (the full blend skipped, or the weights fed to one blender only)."""
-    pytest.importorskip("mcap")
+    need(importlib.util.find_spec("mcap"), "mcap is not installed (pip install mimesys[record])")
     from tests.show.rig_dirs import make_rig
 
     from runtime.cli import main
