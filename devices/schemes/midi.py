@@ -13,6 +13,13 @@ Other mido backends use mido's callback, which only queues bytes. Decoding
 missing when the device starts fails it (one line listing the ports there
 are); one that disappears later is reported lost and reopened when it returns. The backend is mido's (MIDO_BACKEND, e.g.
 ``mido.backends.rtmidi/UNIX_JACK``).
+
+JACK delivers MIDI between clients one process cycle at a time: in its default
+asynchronous mode a client late for a cycle loses that cycle's events (a
+note-off never arrives). Run jackd with realtime scheduling (the default with
+``jackd -R``, and rtprio for the user) or in sync mode (``jackd -S``) for a show;
+ALSA's sequencer (the rtmidi default on Linux) queues events in the kernel and
+has no such loss.
 """
 
 from __future__ import annotations

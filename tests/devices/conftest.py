@@ -57,7 +57,11 @@ def jack():
             missing("no JACK server and no jackd (apt-get install jackd2)")
         name = f"mimesys-test-{os.getpid()}"
         env["JACK_DEFAULT_SERVER"] = name
-        proc = subprocess.Popen(["jackd", "-n", name, "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "256"],
+        # --sync with a long client timeout: in JACK's default asynchronous mode a client late for a
+        # cycle (any thread of a loaded 2-core CI machine, without realtime scheduling) misses that
+        # cycle's MIDI events for good - a desk's note-off vanished so. In sync mode the graph waits
+        # for it instead (measured: a receiver stopped 2 s still gets every event).
+        proc = subprocess.Popen(["jackd", "-n", name, "--no-realtime", "--sync", "--timeout", "20000", "-d", "dummy", "-r", "48000", "-p", "256"],
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         if not wait_until(lambda: proc.poll() is None and _jack_up(env), timeout=20, interval=0.3):
             proc.terminate()

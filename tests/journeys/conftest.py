@@ -49,7 +49,11 @@ def jack():
         if not shutil.which("jackd"):
             (pytest.fail if os.environ.get("CI") else pytest.skip)("no JACK server and no jackd (apt-get install jackd2)")
         env["JACK_DEFAULT_SERVER"] = f"mimesys-journey-{os.getpid()}"
-        proc = subprocess.Popen(["jackd", "-n", env["JACK_DEFAULT_SERVER"], "--no-realtime", "-d", "dummy",
+        # --sync with a long client timeout: in JACK's default asynchronous mode a client late for a
+        # cycle (any thread of a loaded 2-core CI machine, without realtime scheduling) misses that
+        # cycle's MIDI events for good - a desk's note-off vanished so. In sync mode the graph waits
+        # for it instead (measured: a receiver stopped 2 s still gets every event).
+        proc = subprocess.Popen(["jackd", "-n", env["JACK_DEFAULT_SERVER"], "--no-realtime", "--sync", "--timeout", "20000", "-d", "dummy",
                                  "-r", "48000", "-p", "1024"], env={**os.environ, **env},
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         if not wait_for(lambda: proc.poll() is None and _jack_up({**os.environ, **env}), 30, 0.3):
