@@ -20,12 +20,19 @@ Live Link take's ``livelink://...?stale=0.084``: the face is lost on the
 take's face-lost gaps, as it was on the phone); a ``stale=`` on the replay's
 own URL applies to all of them instead. Nested channels are stale only by the
 replay's own ``stale=`` (default: never), like the replay device itself.
+
+A take is read once while its file is unchanged (`shared_take`): the devices of
+one show replaying the same take (the weather show's performers, each its own
+``device=``) and the start-up line's channel list share that reading, so the
+devices start together instead of one take-read apart each.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 import time
+from collections import OrderedDict
 
 from ..base import ChannelStore, Device, Sample
 from ..errors import DeviceError, DeviceFailed, EndOfStream
@@ -39,6 +46,31 @@ OPTIONS = {
     "device": Option(str, "", "replay only this recorded device"),
     "nest": Option(flag, False, "every recorded channel under this alias, recorded alias first (take.glove.thumb)"),
 }
+
+
+_TAKES: OrderedDict = OrderedDict()  # (real path, mtime ns, size) -> Take, newest last
+_TAKES_LOCK = threading.Lock()
+_TAKES_KEPT = 2
+
+
+def shared_take(path: str):
+    """The take at `path`, read once for every replay of it while the file is unchanged (a take still
+    being written changes size and mtime, so it is read again). Callers only read it."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return read_take(path)  # gone: read_take says so in its own words
+    key = (os.path.realpath(path), st.st_mtime_ns, st.st_size)
+    with _TAKES_LOCK:  # a second device of the same take waits for the first reading, then shares it
+        take = _TAKES.get(key)
+        if take is None:
+            take = read_take(path)
+            _TAKES[key] = take
+            while len(_TAKES) > _TAKES_KEPT:
+                _TAKES.popitem(last=False)
+        else:
+            _TAKES.move_to_end(key)
+    return take
 
 
 def recorded_stale(url: str) -> float | None:
@@ -72,7 +104,7 @@ class ReplayDevice(Device):
     def _connect(self) -> None:
         if self.batches is None:
             try:
-                take = read_take(self.path)
+                take = shared_take(self.path)
             except DeviceError as exc:
                 raise DeviceFailed(str(exc)) from exc
             if self.only and self.only not in take.devices:
@@ -128,6 +160,6 @@ def make(url: URL, opts: dict, alias, store) -> ReplayDevice:
 
 
 def channels(url: URL, opts: dict) -> list[str]:
-    take = read_take(url.target)
+    take = shared_take(url.target)
     names = {f"{a}.{s.channel}" for a, s in take.samples(opts["device"] or None)}
     return sorted(names)

@@ -129,6 +129,40 @@ def test_replay_options(take60, wait):
     assert "glove.index" in devices.channels(f"replay://{path}")
 
 
+def test_the_devices_of_one_take_read_it_once_and_a_changed_take_again(take60, monkeypatch):
+    """Catches: each replay device of one take reading (and inflating) the whole take again on its own thread
+    after the show starts: the weather show's devices spent 1.5 s each at load 12 before their first sample,
+    each starting its clock one reading later than the one before. Also: a take changed on disk (still being
+    recorded, or replaced) replayed from a stale reading."""
+    from collections import OrderedDict
+
+    from devices.schemes import replay
+
+    path, produced = take60
+    reads = []
+    real = replay.read_take
+    monkeypatch.setattr(replay, "read_take", lambda p: reads.append(p) or real(p))
+    monkeypatch.setattr(replay, "_TAKES", OrderedDict())   # nothing read before this test
+    assert "glove.index" in devices.channels(f"replay://{path}")  # the start-up line's channel list
+    store = devices.ChannelStore()
+    devs = [devices.open(f"replay://{path}?speed=0&device={a}", alias=f"r{a}", store=store) for a in SIMS]
+    try:
+        assert all(d.wait_ended(60) for d in devs)
+        assert [d.counters.samples for d in devs] == [len(produced[a]) for a in SIMS]
+    finally:
+        for d in devs:
+            d.close()
+    assert reads == [path]
+    st = os.stat(path)
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # the file changed (same size)
+    d = devices.open(f"replay://{path}?speed=0&device=face", alias="again", store=store)
+    try:
+        assert d.wait_ended(60) and d.counters.samples == len(produced["face"])
+    finally:
+        d.close()
+    assert reads == [path, path]
+
+
 @pytest.mark.devices
 def test_recorder_killed_with_sigkill_leaves_a_readable_take(tmp_path):
     path = str(tmp_path / "killed.mcap")

@@ -59,6 +59,7 @@ def test_bench_blend_json_reports_each_case_side_by_side_and_consistently(monkey
     from runtime.rig import load_rig
 
     monkeypatch.setattr(bench, "CASES_QUICK", [(2000, 8, 1), (2000, 8, 4)])
+    monkeypatch.setattr(bench, "FRAME_SIZES", [(160, 90), (320, 180)])  # two sizes, as shipped; small here
     timed = []
     median = bench._median_ms
     frames = bench.frame_timings
