@@ -196,3 +196,23 @@ def srgb_decode(c) -> np.ndarray:
     """sRGB-encoded 0..1 → linear light, from IEC 61966-2-1 (written here, not imported)."""
     c = np.asarray(c, np.float64)
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def eyeballs(mesh):
+    """([(centre, radius, ids)] of a head's eyeballs, the small connected components, the character's left
+    (+x) first; the largest component's vertex mask), found from the mesh alone: centre the mean of a
+    component's vertices, radius its nearest vertex's distance to it."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = mesh.edges
+    labels = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(mesh.n_vertices,) * 2),
+                                  directed=False)[1]
+    sizes = np.bincount(labels)
+    out = []
+    for lab in np.argsort(sizes)[:-1]:
+        ids = np.flatnonzero(labels == lab)
+        v = mesh.vertices[ids].astype(np.float64)
+        c = v.mean(axis=0)
+        out.append((c, float(np.linalg.norm(v - c, axis=1).min()), ids))
+    return sorted(out, key=lambda b: -b[0][0]), labels == np.argmax(sizes)

@@ -8,10 +8,9 @@ import math
 import numpy as np
 import pytest
 from scipy.ndimage import binary_erosion
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from runtime.rig import load_rig
+from tests.helpers import eyeballs
 
 WEIGHTS = np.linspace(0.0, 1.0, 9)
 
@@ -19,22 +18,6 @@ WEIGHTS = np.linspace(0.0, 1.0, 9)
 @pytest.fixture(scope="module")
 def rig():
     return load_rig("frog")
-
-
-def _balls(mesh):
-    """[(centre, radius, ids)] of the eyeballs (the small components), the frog's left (+x) first, and
-    the head's vertex mask."""
-    e = mesh.edges
-    labels = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(mesh.n_vertices,) * 2),
-                                  directed=False)[1]
-    sizes = np.bincount(labels)
-    out = []
-    for lab in np.argsort(sizes)[:-1]:
-        ids = np.flatnonzero(labels == lab)
-        v = mesh.vertices[ids].astype(np.float64)
-        c = v.mean(axis=0)
-        out.append((c, float(np.linalg.norm(v - c, axis=1).min()), ids))
-    return sorted(out, key=lambda b: -b[0][0]), labels == np.argmax(sizes)
 
 
 def _rim(rig, side="l"):
@@ -54,7 +37,7 @@ def test_the_lid_never_crosses_the_eyeball(rig, name):
     """Catches a lid that dips into the eyeball on its way down (a path cutting the ball): at 9 weights
     no moved head vertex, and no point of a moved head edge, comes inside the ball's sphere."""
     mesh, motion = rig.mesh, rig.library[name]
-    balls, head = _balls(mesh)
+    balls, head = eyeballs(mesh)
     c, r, _ = balls[0 if name.endswith("Left") else 1]
     e = mesh.edges
     moved = np.zeros(mesh.n_vertices, bool)
@@ -108,7 +91,7 @@ def test_the_shut_eye_shows_no_sclera_inside_the_lids_outline(gl_ctx, rig):
     from runtime.render import Camera, Renderer
 
     mesh, library = rig.mesh, rig.library
-    balls, _ = _balls(mesh)
+    balls, _ = eyeballs(mesh)
     c = balls[0][0]
     rim = _rim(rig)
     cam = Camera(target=c.copy(), distance=1.3, yaw=6.0, pitch=6.0, fov=30.0, radius=1.0)
@@ -156,7 +139,7 @@ def test_the_twist_of_an_eye_rim_rolls_it_over_the_ball(rig):
     from evolution.operators import LineFrame, random_genome, rim_frame
 
     mesh = rig.mesh
-    balls, _ = _balls(mesh)
+    balls, _ = eyeballs(mesh)
     centre = mesh.vertices[balls[0][2]].astype(np.float64).mean(axis=0)
     line = line_from_rig(rig, "eye_l")
     frame = LineFrame.of(mesh, line, 4, rig.symmetry)

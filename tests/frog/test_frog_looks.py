@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from rigs.frog.looks import Looks, segments_hit_triangles, triangles_intersect
 from runtime.rig import load_rig
+from tests.helpers import eyeballs
 
 WEIGHTS = np.linspace(0.0, 1.0, 33)
 
@@ -25,21 +24,6 @@ def looks(rig):
     return Looks(rig.mesh, line_from_rig(rig, "mouth"))
 
 
-def _eyeballs(mesh):
-    """(centre, radius, ids) of each eyeball, found here independently: the small components."""
-    e = mesh.edges
-    labels = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(mesh.n_vertices,) * 2),
-                                  directed=False)[1]
-    sizes = np.bincount(labels)
-    out = []
-    for lab in np.argsort(sizes)[:-1]:
-        ids = np.flatnonzero(labels == lab)
-        v = mesh.vertices[ids].astype(np.float64)
-        c = v.mean(axis=0)
-        out.append((c, float(np.linalg.norm(v - c, axis=1).min()), ids))
-    return out, labels == np.argmax(sizes)
-
-
 def lid_motions(library):
     return [m for m in library if m.meta["line"] in ("eye_l", "eye_r")]
 
@@ -53,7 +37,7 @@ def test_every_lid_motion_stays_outside_the_eyeball_at_every_weight(rig):
     through the ball halfway): every head vertex a lid motion moves keeps outside both eyeballs'
     spheres at 33 weights in [0, 1], and no lid motion moves an eyeball vertex."""
     mesh, library = rig.mesh, rig.library
-    balls, head = _eyeballs(mesh)
+    balls, head = eyeballs(mesh)
     lids = lid_motions(library)
     assert {m.name for m in lids} == {f"eye{k}{s}" for k in ("Blink", "Squint", "Wide") for s in ("Left", "Right")}
     rest = mesh.vertices.astype(np.float64)
@@ -108,7 +92,7 @@ def test_the_blink_closes_the_eye_and_wide_opens_it(rig):
     """Catches a blink that leaves the eye open (lids that stop short or gape at the corners) or a wide
     that covers more of it: seen from the front, the share of the eyeball's face that is visible."""
     mesh, library = rig.mesh, rig.library
-    balls, head = _eyeballs(mesh)
+    balls, head = eyeballs(mesh)
     ball_face = ~head[mesh.faces[:, 0]]
     rest = mesh.vertices.astype(np.float64)
 
