@@ -396,9 +396,42 @@ class Pieces:
         meta = dict(motion.meta, pieces={"moved": applied, "attach": self.key})
         return BasicMotion(motion.name, idx, off, clamp=motion.clamp, meta=meta)  # normals: the library computes them
 
+    def bound(self):
+        """The surface bindings as a library carries them (`runtime.bound.SurfaceBound`, the same frames
+        `SurfaceBinding.frames` uses), or None without surface pieces."""
+        if not self.surface:
+            return None
+        return surface_bound(self.surface, self.key)
+
     def to_json(self) -> dict:
         """What a library records of the binding (``extras.mimesys.extras.attach``)."""
         return {"version": ATTACH_VERSION, "key": self.key, "entries": [describe(b) for b in self.bindings]}
+
+
+def surface_bound(bindings: list[SurfaceBinding], key: str):
+    """`runtime.bound.SurfaceBound` of surface bindings: per vertex its triangle (as corner rows), β and o;
+    per corner the skin faces its normal sums (the rows of the binding's incidence, in face order)."""
+    from runtime.bound import SurfaceBound
+
+    verts, tri_corner, bary, local, corners, starts, faces, entries = [], [], [], [], [], [], [], []
+    first = c0 = f0 = 0
+    for b in bindings:
+        inc = b._incidence.tocsr()
+        inc.sort_indices()  # each corner's faces in face order
+        verts.append(b.vertices)
+        tri_corner.append(b._tri_corner + c0)
+        bary.append(b.bary)
+        local.append(b.local)
+        corners.append(b.ring[b._corners])
+        starts.append(inc.indptr[1:] + f0)
+        faces.append(b.ring[b._faces[inc.indices]])  # (Σ, 3) vertex ids
+        entries.append((b.spec.name, first, int(len(b.vertices))))
+        first, c0, f0 = first + len(b.vertices), c0 + len(b._corners), f0 + len(inc.indices)
+    ids = lambda a, shape: np.concatenate(a).reshape(shape).astype(np.int64)  # noqa: E731
+    return SurfaceBound(ids(verts, (-1,)), ids(tri_corner, (-1, 3)), np.concatenate(bary).astype(np.float64),
+                        np.concatenate(local).astype(np.float64), ids(corners, (-1,)),
+                        np.concatenate([np.zeros(1, np.int64), *starts]).astype(np.int64), ids(faces, (-1, 3)),
+                        entries, key)
 
 
 def describe(b) -> dict:

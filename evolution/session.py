@@ -603,6 +603,8 @@ class Session:
             extras = material.extras()
         else:
             extras = {"lines": {material.line.name: material.line.to_json()}, "material": material.params.to_json()}
+        pieces = getattr(material, "pieces", None)
+        library.bound = pieces.bound() if pieces is not None else None  # placed per frame (runtime.bound)
         write_library(Path(path), library, mesh, extras=extras)
         return Path(path)
 

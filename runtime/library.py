@@ -17,7 +17,9 @@ Layout written by ``write_library`` (format version 1):
   all zero;
 - root ``extras.mimesys``: ``{version, generator, vertices, faces, targets, meta,
   extras, motions: [{name, segments, clamp, support, first_target, normals, meta,
-  fixups?, normal_fixups?}]}``.
+  fixups?, normal_fixups?}], bound?}``; ``bound`` (a library with surface-bound pieces) holds
+  the bindings the runtime places those vertices with each frame (`runtime.bound`): its arrays
+  as bufferViews (ids uint32, barycentrics and offsets float64), its entries and its key.
 
 Bit-exact round trip: sparse indices are the support as stored; the samples
 ``p(j/S)`` are rebuilt as the float32 running sum of the stored increments. Float32
@@ -63,6 +65,7 @@ from .gltf import (
     target_names,
     write_atomic,
 )
+from .bound import BOUND_VERSION, SurfaceBound
 from .mesh import Mesh, displaced_normals, orient
 from .motion import BasicMotion, Library, parse_target_name, target_name
 
@@ -95,7 +98,8 @@ class LibraryFile:
 
 
 def write_library(path: str | os.PathLike, library: Library, mesh: Mesh, *, extras: dict | None = None) -> None:
-    """Write `library` over `mesh` as a GLB, atomically (temp file + os.replace)."""
+    """Write `library` over `mesh` as a GLB, atomically (temp file + os.replace); ``library.bound`` (its
+    surface bindings, `runtime.bound`), where set, as ``extras.mimesys.bound``."""
     p = Path(path)
     if library.n_vertices != mesh.n_vertices:
         raise LibraryError(
@@ -141,6 +145,9 @@ def write_library(path: str | os.PathLike, library: Library, mesh: Mesh, *, extr
         "extras": _jsonable(p, "<extras>", extras or {}),
         "motions": described,
     }
+    bound = getattr(library, "bound", None)
+    if bound is not None and bound.count:
+        block["bound"] = _bound_block(b, bound, v)
     doc = {
         "asset": {"version": "2.0", "generator": f"Mimesys {__version__}"},
         "scene": 0,
@@ -175,6 +182,56 @@ def _motion_targets(b: GlbBuilder, v: int, mesh: Mesh, motion: BasicMotion, desc
             "NORMAL": b.sparse_accessor(v, nview, nictype, ninc[j]),
         })
     return out
+
+
+_BOUND_VIEWS = {"vertices": "<u4", "tri_corner": "<u4", "bary": "<f8", "local": "<f8", "corners": "<u4",
+                "corner_start": "<u4", "corner_faces": "<u4"}
+
+
+def _bound_block(b: GlbBuilder, bound, v: int) -> dict:
+    """``extras.mimesys.bound``: the surface bindings as bufferViews (no accessors: only we read them)."""
+    views = {name: b.view(np.ascontiguousarray(getattr(bound, name), dtype).reshape(-1))
+             for name, dtype in _BOUND_VIEWS.items()}
+    return {"version": BOUND_VERSION, "key": bound.key, "count": bound.count, "corners": int(bound.corners.size),
+            "faces": int(bound.corner_faces.shape[0]), "views": views,
+            "entries": [{"name": n, "first": int(f), "count": int(c)} for n, f, c in bound.entries]}
+
+
+def _read_bound(doc: GltfDocument, block: object, v: int):
+    """The `SurfaceBound` of ``extras.mimesys.bound`` (None where absent: libraries before it)."""
+    if block is None:
+        return None
+    try:
+        version = int(block["version"])
+        p, c, nf = int(block["count"]), int(block["corners"]), int(block["faces"])
+        views = block["views"]
+        entries = [(str(e["name"]), int(e["first"]), int(e["count"])) for e in block["entries"]]
+        key = str(block["key"])
+    except (KeyError, TypeError, ValueError):
+        raise doc.fail(f"extras.mimesys.bound is malformed: {repr(block)[:80]}") from None
+    if version > BOUND_VERSION:
+        raise doc.fail(f"extras.mimesys.bound version {version} is newer than this Mimesys reads ({BOUND_VERSION})")
+    sizes = {"vertices": p, "tri_corner": 3 * p, "bary": 3 * p, "local": 3 * p, "corners": c,
+             "corner_start": c + 1, "corner_faces": 3 * nf}
+    arrays = {}
+    for name, dtype in _BOUND_VIEWS.items():
+        try:
+            raw, _ = doc.view_bytes(views[name])
+        except (KeyError, TypeError):
+            raise doc.fail(f"extras.mimesys.bound.views.{name} is missing") from None
+        want = sizes[name] * np.dtype(dtype).itemsize
+        doc.charge(2 * want, f"extras.mimesys.bound.views.{name}")
+        if len(raw) != want:
+            raise doc.fail(f"extras.mimesys.bound.views.{name}: {len(raw)} bytes, expected {want}")
+        a = np.frombuffer(bytes(raw), dtype)
+        arrays[name] = a.astype(np.float64 if a.dtype.kind == "f" else np.int64)
+    if any(f < 0 or n < 0 or f + n > p for _, f, n in entries):
+        raise doc.fail(f"extras.mimesys.bound.entries: rows beyond its {p} vertices")
+    bound = SurfaceBound(arrays["vertices"], arrays["tri_corner"].reshape(p, 3), arrays["bary"].reshape(p, 3),
+                         arrays["local"].reshape(p, 3), arrays["corners"], arrays["corner_start"],
+                         arrays["corner_faces"].reshape(nf, 3), entries, key)
+    bound.check(v, doc.fail)
+    return bound
 
 
 def _index_array(indices: np.ndarray, v: int) -> tuple[int, np.ndarray]:
@@ -357,6 +414,7 @@ def _read_ours(doc: GltfDocument, sm: SceneMesh, mesh: Mesh, block: dict) -> tup
         raise doc.fail("the base mesh in the file is not the one its motions were made on (its fingerprint "
                        f"{str(recorded.get('sha256'))[:12]}… was recorded, the file's mesh is "
                        f"{mesh.content_hash[:12]}…): was it re-exported by another tool?")
+    library.bound = _read_bound(doc, block.get("bound"), v)
     extras = block.get("extras") or {}
     return library, version, extras if isinstance(extras, dict) else {}
 

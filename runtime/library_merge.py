@@ -5,7 +5,8 @@ fingerprint (vertex and face counts, the content hash of the positions, what our
 in ``extras.mimesys.mesh``) must be the first file's, or — a file re-exported by another tool —
 its mesh must be the first one's within float rounding (`mesh.mesh_mismatch`); anything else is
 a `LibraryError` naming both files. Motions keep their order (file by file), segments, clamps,
-normals and metadata (each gains ``source``, the file it came from). A name two files share is
+normals and metadata (each gains ``source``, the file it came from), and the surface bindings
+of bound pieces (``extras.mimesys.bound``: the first file's that has them). A name two files share is
 an error unless ``rename`` (the later one becomes ``NAME_2``, ``NAME_3``, …) or ``replace`` (the
 later one takes the earlier one's place). The base mesh (and its colours) is the first file's.
 """
@@ -83,6 +84,9 @@ def merge_libraries(paths, *, rename: bool = False, replace: bool = False):
         raise LibraryError(f"library merge: {len(clashes)} motion name(s) in more than one file: {listed}; "
                            "--rename keeps both (the later as NAME_2), --replace keeps the later one")
     library = Library(first.mesh.n_vertices, motions, meta={"merged_from": [f.path.name for f in files]})
+    # the surface bindings (runtime.bound) of the first file that has them: the motions made with them are
+    # placed per frame, the others (another binding) play as baked
+    library.bound = next((f.library.bound for f in files if f.library.bound is not None), None)
     lines: dict = {}
     for f in files:
         for name, d in (f.extras.get("lines") or {}).items():

@@ -184,6 +184,8 @@ class Library:
         # the mesh the motions were made on, where known (a library read from a file):
         # blenders and rigs check theirs against it (mesh.mesh_mismatch)
         self.base_mesh = None
+        # the surface bindings of its bound pieces (runtime.bound.SurfaceBound), placed per frame; None without
+        self.bound = None
         self._motions: list[BasicMotion] = []
         self._index: dict[str, int] = {}
         for m in motions:

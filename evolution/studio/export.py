@@ -14,7 +14,9 @@ bytes. ``extras.mimesys.extras`` describes where they came from:
 - ``attach`` (a rig with bound pieces): how the newest material version binds them, as
   ``mimesys evolve --auto`` writes it (`Pieces.to_json`: entries, what each is bound to, its
   key); each motion's ``meta.pieces.attach`` names the key it was made with, and when kept
-  motions were made with different bindings, ``attach_versions`` (key → binding) has them all.
+  motions were made with different bindings, ``attach_versions`` (key → binding) has them all;
+- ``extras.mimesys.bound`` (not in these extras: `runtime.library`): the surface bindings of that
+  newest binding, which the runtime places per frame.
 """
 
 from __future__ import annotations
@@ -87,5 +89,16 @@ def write(studio, path: Path) -> Path:
     # the session as its resolved folder: a reopened session (another spelling of its path) writes the same bytes
     library = Library(studio.mesh.n_vertices, motions, meta={"session": str(Path(studio.session.directory).resolve())})
     path.parent.mkdir(parents=True, exist_ok=True)
+    library.bound = newest_bound(studio, keys)
     write_library(path, library, studio.mesh, extras=extras(studio, keys))
     return path
+
+
+def newest_bound(studio, keys: list[SpaceKey]):
+    """The surface bindings (`runtime.bound`) of the newest material version with bound pieces (what
+    ``attach`` describes): the runtime places the vertices of the motions made with them per frame."""
+    for m in sorted({k.material for k in keys}, reverse=True):
+        definition = studio.session.material_definition(m).get("attach")
+        if definition:
+            return pieces_from_definition(studio.mesh, definition).bound()
+    return None

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..bound import SurfaceBound, placed_rows
 from ..motion import Library, clamp_weights
 
 __all__ = ["MotionPack", "frame_params", "corner_adjacency", "csr_gather"]
@@ -83,6 +84,10 @@ class MotionPack:
     ring        : (Σr,) int64 per motion, sorted: its support and the support's one-ring
                   (the vertices whose normal the motion can change)
     adj_start   : (V+1,) int64, adj : (3F, 2) int32 corner adjacency (see corner_adjacency)
+    bound       : the library's surface bindings (runtime.bound), placed after the position pass,
+                  or None. A motion's entries on the vertices it hands to the placement
+                  (`runtime.bound.placed_rows`) are not in `indices`/`levels`; its ring is
+                  that of its whole support (the placed vertices' normals change with it)
     """
 
     rest: np.ndarray
@@ -98,6 +103,7 @@ class MotionPack:
     ring: np.ndarray
     adj_start: np.ndarray
     adj: np.ndarray
+    bound: SurfaceBound | None = None
 
     @property
     def n_vertices(self) -> int:
@@ -112,15 +118,18 @@ class MotionPack:
         """rest : (V, 3), faces : (F, 3), rest_normals : (V, 3) unit normals of the library's mesh."""
         k = len(library)
         v = int(np.asarray(rest).shape[0])
+        bound = getattr(library, "bound", None)
+        bound = bound if bound is not None and bound.count else None
+        blended = [_blended(m, bound) for m in library]  # (indices, offsets) each, placed rows left out
         segments = np.array([m.segments for m in library], np.int64)
-        counts = np.array([m.support for m in library], np.int64)
+        counts = np.array([b[0].size for b in blended], np.int64)
         idx_start = _starts(counts)
         sizes = counts * segments
         level_start = _starts(sizes)
         levels = np.zeros((int(sizes.sum()), 3), np.float32)
-        for i, m in enumerate(library):
-            levels[level_start[i] : level_start[i] + sizes[i]] = m.offsets.reshape(-1, 3)
-        indices = np.concatenate([m.indices for m in library]).astype(np.int64) if k else np.zeros(0, np.int64)
+        for i, (_, off) in enumerate(blended):
+            levels[level_start[i] : level_start[i] + sizes[i]] = off.reshape(-1, 3)
+        indices = np.concatenate([b[0] for b in blended]).astype(np.int64) if k else np.zeros(0, np.int64)
         adj_start, adj = corner_adjacency(faces, v)
         rings = []
         for m in library:
@@ -143,6 +152,7 @@ class MotionPack:
             ring=np.concatenate(rings) if k else np.zeros(0, np.int64),
             adj_start=adj_start,
             adj=adj,
+            bound=bound,
         )
 
     def vertex_major(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -163,6 +173,15 @@ class MotionPack:
         counts = np.bincount(self.indices, minlength=self.n_vertices)
         row_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         return row_start, motion_of[order], vals[order]
+
+
+def _blended(motion, bound: SurfaceBound | None) -> tuple[np.ndarray, np.ndarray]:
+    """(indices (m',), offsets (S, m', 3)) of `motion` without the vertices the placement gives."""
+    placed = placed_rows(bound, motion)
+    if not placed.size:
+        return motion.indices, motion.offsets
+    keep = ~np.isin(motion.indices, placed)
+    return motion.indices[keep], motion.offsets[:, keep]
 
 
 def _starts(counts: np.ndarray) -> np.ndarray:

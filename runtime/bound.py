@@ -1,0 +1,131 @@
+"""Surface-bound vertices of a library (lashes, tear lines, brows as cards), placed per frame.
+
+Every evolved motion bakes its bound pieces into its samples (`evolution.attach`): at a
+motion's samples a surface-bound vertex is exactly where its binding puts it, but the
+linear blend between samples shortens and turns its offset (on the multi-piece head the
+gap to the bound skin point drifts by 9e-3·d_max at w = 5/8). So a library also carries
+the bindings (`SurfaceBound`, ``extras.mimesys.bound``), and the runtime places those
+vertices each frame from the blended skin, after the position pass and before normals:
+
+    corner normal  N_c = Σ_f (x_b − x_a) × (x_c − x_a)     over the skin faces f = (a, b, c) round corner c
+    n  = unit(β_a N_a + β_b N_b + β_c N_c),   q = β_a x_a + β_b x_b + β_c x_c
+    e1 = unit((x_b − x_a) − ((x_b − x_a)·n) n),   e2 = n × e1
+    p' = q + o_1 e1 + o_2 e2 + o_3 n
+
+(a, b, c the vertex's skin triangle, β its barycentrics, o its offset's coefficients: the
+frame `evolution.attach.SurfaceBinding.frames` uses). A bound vertex's position is its rest
+position plus p'(blended skin) − p'(rest skin), both computed by the same arithmetic, so a
+vertex whose skin does not move stays exactly where it is, and its distance to q' is |o|
+at every weight, not only at the samples.
+
+Which motions hand their bound vertices to the placement: those made with this binding
+(``meta.pieces.attach`` is the bound block's key) whose ``meta.pieces.moved`` names the
+entry. Their baked entries on those vertices are left out of the blend (`placed_rows`);
+every other motion's entries (an older binding, a line drawn on the piece itself, a
+foreign glTF) are blended as stored and the placement adds to them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SurfaceBound", "BOUND_VERSION", "place_numpy", "placed_rows"]
+
+BOUND_VERSION = 1
+
+
+@dataclass(eq=False)
+class SurfaceBound:
+    """The surface bindings of a library, concatenated over its surface entries.
+
+    vertices     : (P,) int64 bound vertex ids
+    tri_corner   : (P, 3) int64 each vertex's triangle (a, b, c) as rows of `corners`
+    bary         : (P, 3) float64 β of the bound point
+    local        : (P, 3) float64 the offset's coefficients (e1, e2, n)
+    corners      : (C,) int64 vertex ids of the triangles' corners
+    corner_start : (C+1,) int64 CSR rows of `corner_faces` per corner
+    corner_faces : (Σ, 3) int64 the skin faces round each corner (vertex ids, in face order)
+    entries      : [(name, first, count)] the rows of each ``[[attach]]`` entry
+    key          : the binding's key (``meta.pieces.attach`` of the motions made with it)
+    """
+
+    vertices: np.ndarray
+    tri_corner: np.ndarray
+    bary: np.ndarray
+    local: np.ndarray
+    corners: np.ndarray
+    corner_start: np.ndarray
+    corner_faces: np.ndarray
+    entries: list = field(default_factory=list)
+    key: str = ""
+
+    @property
+    def count(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def triangles(self) -> np.ndarray:
+        """(P, 3) int64 vertex ids of each bound vertex's skin triangle."""
+        return self.corners[self.tri_corner]
+
+    def check(self, n_vertices: int, fail) -> None:
+        """`fail(message)` (an exception to raise) for ids out of range or inconsistent sizes."""
+        p, c = self.count, self.corners.shape[0]
+        shapes = [(self.tri_corner.shape, (p, 3)), (self.bary.shape, (p, 3)), (self.local.shape, (p, 3)),
+                  (self.corner_start.shape, (c + 1,))]
+        if any(a != b for a, b in shapes) or self.corner_faces.ndim != 2 or self.corner_faces.shape[1] != 3:
+            raise fail("extras.mimesys.bound: array sizes do not match its counts")
+        if p and (self.vertices.max() >= n_vertices or np.unique(self.vertices).size != p):
+            raise fail(f"extras.mimesys.bound: bound vertices must be distinct ids below {n_vertices}")
+        if p and self.tri_corner.max() >= c:
+            raise fail("extras.mimesys.bound: a triangle names a corner the block does not have")
+        if c and (self.corners.max() >= n_vertices or self.corner_start[0] != 0
+                  or (np.diff(self.corner_start) < 0).any() or self.corner_start[-1] != self.corner_faces.shape[0]):
+            raise fail("extras.mimesys.bound: corner rows are not a CSR over its faces")
+        if self.corner_faces.size and self.corner_faces.max() >= n_vertices:
+            raise fail(f"extras.mimesys.bound: a corner face names a vertex beyond {n_vertices}")
+        if not (np.isfinite(self.bary).all() and np.isfinite(self.local).all()):
+            raise fail("extras.mimesys.bound: barycentrics and offsets must be finite")
+        if np.isin(self.corner_faces, self.vertices).any() or np.isin(self.corners, self.vertices).any():
+            raise fail("extras.mimesys.bound: a bound vertex is also one of the skin it is bound to")
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    n = np.sqrt(np.einsum("...i,...i->...", a, a))
+    return a / np.where(n > 0.0, n, 1.0)[..., None]
+
+
+def place_numpy(bound: SurfaceBound, positions: np.ndarray) -> np.ndarray:
+    """(P, 3) float64 placed positions p' of the bound vertices on `positions` (V, 3) (see the module)."""
+    x = np.asarray(positions, np.float64)
+    f = bound.corner_faces
+    fa, fb, fc = x[f[:, 0]], x[f[:, 1]], x[f[:, 2]]
+    fn = np.cross(fb - fa, fc - fa)
+    owner = np.repeat(np.arange(bound.corners.shape[0]), np.diff(bound.corner_start))
+    normals = np.zeros((bound.corners.shape[0], 3))
+    np.add.at(normals, owner, fn)
+    beta = bound.bary
+    corner = normals[bound.tri_corner]  # (P, 3, 3)
+    n = _unit(np.einsum("pk,pkc->pc", beta, corner))
+    tri = bound.triangles
+    ta, tb, tc = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
+    q = beta[:, 0:1] * ta + beta[:, 1:2] * tb + beta[:, 2:3] * tc
+    edge = tb - ta
+    e1 = _unit(edge - np.einsum("pc,pc->p", edge, n)[:, None] * n)
+    e2 = np.cross(n, e1)
+    o = bound.local
+    return q + o[:, 0:1] * e1 + o[:, 1:2] * e2 + o[:, 2:3] * n
+
+
+def placed_rows(bound: SurfaceBound | None, motion) -> np.ndarray:
+    """(r,) int64 sorted vertex ids of `motion` whose displacement the placement gives (see the module)."""
+    if bound is None or not bound.count:
+        return np.zeros(0, np.int64)
+    pieces = motion.meta.get("pieces") if isinstance(motion.meta, dict) else None
+    if not isinstance(pieces, dict) or pieces.get("attach") != bound.key:
+        return np.zeros(0, np.int64)
+    moved = set(pieces.get("moved") or ())
+    rows = [bound.vertices[first : first + count] for name, first, count in bound.entries if name in moved]
+    return np.sort(np.concatenate(rows)) if rows else np.zeros(0, np.int64)
