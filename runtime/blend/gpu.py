@@ -2,7 +2,9 @@
 
 Both run two passes per frame. The first gathers per vertex from the vertex-major
 layout (see packed.py) and writes blended positions; the second recomputes each
-vertex's normal from the blended positions of its faces. The result is the (V, 6)
+vertex's normal from the blended positions of its faces. A library with surface
+bindings (runtime.bound) has a pass between them that places its bound vertices on
+the blended skin (place.comp, or place_tf.vert over the positions texture). The result is the (V, 6)
 float32 positions+normals in the buffer the renderer draws from, so nothing crosses
 the bus per frame but the K (level, f) pairs.
 
@@ -34,6 +36,16 @@ def _params_array(pack: MotionPack, weights: np.ndarray) -> np.ndarray:
     params[active, 0] = level
     params[active, 1] = f
     return params
+
+
+def _bound_words(bound) -> tuple[np.ndarray, np.ndarray]:
+    """A library's surface bindings (runtime.bound) as the placement passes read them: int32
+    [vertex P][tri_corner 3P][corners C][corner_start C+1][corner_faces 3Σ], float32 [bary 3P][local 3P]."""
+    ints = np.concatenate([bound.vertices, bound.tri_corner.ravel(), bound.corners, bound.corner_start,
+                           bound.corner_faces.ravel()])
+    if ints.size and ints.max() >= 2**31:
+        raise RenderError("gpu blend: bound vertices beyond 32-bit ids; use --blend cpu")
+    return ints.astype(np.int32), np.concatenate([bound.bary.ravel(), bound.local.ravel()]).astype(np.float32)
 
 
 class _GpuBase:
@@ -86,6 +98,29 @@ class ComputeBlend(_GpuBase):
         self.adj_buffers = [ctx.buffer(pack.adj_start.astype(np.int32).tobytes()), ctx.buffer(pack.adj.tobytes())]
         self._objects += [self.program, self.normals, *self.buffers, *self.adj_buffers]
         self.groups = (self.n_vertices + LOCAL_SIZE - 1) // LOCAL_SIZE
+        self.placer = None if pack.bound is None else self._placer(pack.bound)
+
+    def _placer(self, bound):
+        """place.comp and its buffers; p'(rest) computed by it once, on the rest positions."""
+        ctx, p, c = self.ctx, bound.count, bound.corners.size
+        ints, coefs = _bound_words(bound)
+        prog = ctx.compute_shader(load_shader("place.comp"))
+        for name, value in (("n_bound", p), ("corners_at", 4 * p), ("start_at", 4 * p + c),
+                            ("faces_at", 4 * p + 2 * c + 1)):
+            prog[name] = value
+        bufs = [ctx.buffer(ints.tobytes()), ctx.buffer(coefs.tobytes()), ctx.buffer(reserve=p * 12)]
+        self._objects += [prog, *bufs]
+        self.out.write(self.pack.rest.tobytes())
+        self._place(prog, bufs, p, init=1)
+        return prog, bufs, p
+
+    def _place(self, prog, bufs, p: int, init: int) -> None:
+        for binding, buf in enumerate(bufs):
+            buf.bind_to_storage_buffer(binding)
+        self.out.bind_to_storage_buffer(5)
+        prog["init"] = init
+        prog.run(group_x=(p + LOCAL_SIZE - 1) // LOCAL_SIZE)
+        self.ctx.memory_barrier(SHADER_STORAGE_BARRIER_BIT)  # the next pass reads what this one wrote
 
     def blend(self, weights: np.ndarray):
         params = _params_array(self.pack, weights)
@@ -96,6 +131,8 @@ class ComputeBlend(_GpuBase):
         self.out.bind_to_storage_buffer(5)
         self.program.run(group_x=self.groups)
         self.ctx.memory_barrier(SHADER_STORAGE_BARRIER_BIT)  # pass 2 reads the positions pass 1 wrote
+        if self.placer is not None:  # bound vertices placed on the blended skin (runtime.bound)
+            self._place(*self.placer, init=0)
         self.rest.bind_to_storage_buffer(0)
         self.adj_buffers[0].bind_to_storage_buffer(1)
         self.adj_buffers[1].bind_to_storage_buffer(2)
@@ -151,6 +188,54 @@ class FeedbackBlend(_GpuBase):
         self._objects += [self.entries, self.params_tex, self.program, self.vbo, self.rows, self.vao,
                           self.pos_buf, self.pos_tex, self.adj_tex, self.n_program, self.adj_rows,
                           self.rest_nrm, self.n_vao, self.fbo]
+        self.placer = None if pack.bound is None else self._placer(pack.bound)
+
+    def _placer(self, bound):
+        """place_tf.vert, its textures and its vertex array; p'(rest) computed by it once, read back."""
+        ctx, p, c, v = self.ctx, bound.count, bound.corners.size, self.n_vertices
+        ints, coefs = _bound_words(bound)
+        ints = ints[p:]  # the vertex ids come as the in_bound attribute
+        ints_tex = self._texture(ints.reshape(-1, 1), 1, "i4")
+        texels = np.zeros((2 * p, 4), np.float32)
+        texels[:, :3] = coefs.reshape(2 * p, 3)
+        coefs_tex = self._texture(texels, 4, "f4")
+        rest_tex = self._texture(np.zeros((p, 4), np.float32), 4, "f4")
+        prog = ctx.program(vertex_shader=load_shader("place_tf.vert"), varyings=["out_pos"])
+        for name, value in (("positions", 2), ("ints", 4), ("coefs", 5), ("rest_place", 6),
+                            ("tex_width", TEX_WIDTH), ("n_bound", p), ("corners_at", 3 * p),
+                            ("start_at", 3 * p + c), ("faces_at", 3 * p + 2 * c + 1)):
+            prog[name] = value
+        row = np.full(v, -1, np.int32)
+        row[bound.vertices] = np.arange(p, dtype=np.int32)
+        rows = ctx.buffer(row.tobytes())
+        vao = ctx.vertex_array(prog, [(rows, "1i", "in_bound")])
+        self._objects += [ints_tex, coefs_tex, rest_tex, prog, rows, vao]
+        placer = (prog, vao, (ints_tex, coefs_tex, rest_tex))
+        rest = np.zeros((self.pos_tex.height * TEX_WIDTH, 4), np.float32)
+        rest[:v, :3] = self.pack.rest[:, :3]
+        self.pos_tex.write(rest.tobytes())
+        self._place(placer, init=1)
+        placed = np.frombuffer(self.pos_buf.read(v * 16), np.float32).reshape(v, 4)[bound.vertices]
+        back = np.zeros((rest_tex.height * TEX_WIDTH, 4), np.float32)
+        back[:p] = placed
+        rest_tex.write(back.tobytes())
+        return placer
+
+    def _place(self, placer, init: int) -> None:
+        """pos_tex (blended) → pos_buf with the bound vertices placed → pos_tex (under the caller's fbo)."""
+        prog, vao, (ints_tex, coefs_tex, rest_tex) = placer
+        self.pos_tex.use(2)
+        ints_tex.use(4)
+        coefs_tex.use(5)
+        rest_tex.use(6)
+        prog["init"] = init
+        previous = self.ctx.fbo
+        self.fbo.use()
+        vao.transform(self.pos_buf, mode=self.ctx.POINTS, vertices=self.n_vertices)
+        if previous is not None:
+            previous.use()
+        if not init:
+            self.pos_tex.write(self.pos_buf)
 
     def _texture(self, data: np.ndarray, components: int, dtype: str):
         """A TEX_WIDTH-wide 2D texture holding `data` (n, components) row after row."""
@@ -175,6 +260,8 @@ class FeedbackBlend(_GpuBase):
         self.fbo.use()
         self.vao.transform(self.pos_buf, mode=self.ctx.POINTS, vertices=self.n_vertices)
         self.pos_tex.write(self.pos_buf)  # buffer → texture on the GPU (pixel unpack)
+        if self.placer is not None:  # bound vertices placed on the blended skin (runtime.bound)
+            self._place(self.placer, init=0)
         self.pos_tex.use(2)
         self.adj_tex.use(3)
         self.n_vao.transform(self.out, mode=self.ctx.POINTS, vertices=self.n_vertices)
