@@ -1,0 +1,210 @@
+"""Surface-bound vertices placed per frame (runtime.bound) on every blend path, against a placement
+written here in float64 from the library's stored bindings: between a motion's samples the lashes keep
+their distance to their bound skin point, at the samples they are where the motion baked them, and a
+library without bindings blends exactly as its morph targets say."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from evolution.attach import pieces_from_rig
+from evolution.genome import MainPath
+from evolution.multipiece import head_geometry, make_multipiece_head
+from evolution.session import NewIndividual, Session
+from evolution.space import space_from_rig
+from runtime.blend.cpu import CpuBlend
+from runtime.blend.gpu import ComputeBlend, FeedbackBlend
+from runtime.blend.packed import MotionPack
+from runtime.errors import LibraryError
+from runtime.library import read_library, read_library_file, write_library
+from runtime.library_merge import merge_libraries
+from runtime.motion import Library
+from runtime.rig import load_rig
+
+pytestmark = pytest.mark.gl
+
+BACKENDS = ["numba", "numpy", "compute", "feedback"]
+NINE = [k / 8 for k in range(9)]
+
+
+@pytest.fixture(scope="module")
+def blink(tmp_path_factory):
+    """(rig, geometry, library path) of a session's export: the left upper lid turned down 0.75 rad
+    about the eye (4 samples: its chords shorten the lashes' offsets between them)."""
+    tmp = tmp_path_factory.mktemp("bound")
+    rig = load_rig(make_multipiece_head(tmp / "head"))
+    space = space_from_rig(rig, ["lid_upper_l"], genes=False)
+    c = head_geometry().eyes["l"][0]
+    mid = space.lines[0].main_vertices[1]
+    paths = [MainPath("rigid", (0, 0, 0), (0.75 if v == mid else 0.0, 0, 0), c) for v in space.slots]
+    with Session(tmp / "session") as session:
+        (ident,) = session.add([NewIndividual(space.rest().with_paths(paths), "hand", {})])
+        session.save("blink", ident)
+        session.export(tmp / "blink.glb", space)
+    return rig, head_geometry(), tmp / "blink.glb"
+
+
+def _make(kind, ctx, pack):
+    if kind in ("numba", "numpy"):
+        return CpuBlend(pack, use_numba=kind == "numba")
+    return (ComputeBlend if kind == "compute" else FeedbackBlend)(ctx, pack)
+
+
+def _positions(blend, w) -> np.ndarray:
+    out = blend.blend(np.array([w]))
+    out = blend.read() if hasattr(blend, "read") else out
+    return out[:, :3].astype(np.float64)
+
+
+def _unit(a):
+    n = np.linalg.norm(a, axis=-1, keepdims=True)
+    return a / np.where(n > 0, n, 1.0)
+
+
+def _placed(bound, faces_by_corner, x):
+    """(P, 3) p' = q + o_1 e1 + o_2 e2 + o_3 n on positions x (V, 3) float64, from the stored β, o and
+    triangles; the corner normals are the area-weighted sums of the corner's skin faces."""
+    tri = bound.corners[bound.tri_corner]
+    corner_n = np.stack([np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]]).sum(axis=0)
+                         for f in faces_by_corner])
+    beta, o = bound.bary, bound.local
+    n = _unit((beta[:, :, None] * corner_n[bound.tri_corner]).sum(axis=1))
+    a, b, c = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
+    q = beta[:, :1] * a + beta[:, 1:2] * b + beta[:, 2:] * c
+    edge = b - a
+    e1 = _unit(edge - (edge * n).sum(axis=1, keepdims=True) * n)
+    return q + o[:, :1] * e1 + o[:, 1:2] * np.cross(n, e1) + o[:, 2:] * n, q
+
+
+def _corner_faces(bound):
+    s = bound.corner_start
+    return [bound.corner_faces[s[c] : s[c + 1]] for c in range(bound.corners.size)]
+
+
+def _expected(lib, rest, w):
+    """(positions (V, 3) float64: the baked blend with the bound vertices placed on its skin, q (P, 3))."""
+    x = rest + lib["blink"].dense(rest.shape[0], w).astype(np.float64)
+    faces = _corner_faces(lib.bound)
+    p, q = _placed(lib.bound, faces, x)
+    p0, _ = _placed(lib.bound, faces, rest)
+    x[lib.bound.vertices] = rest[lib.bound.vertices] + (p - p0)
+    return x, q
+
+
+def test_the_library_carries_the_bindings_the_motions_were_baked_with(blink):
+    """Catches bindings lost on export or reading (ids, β, o, corner faces), a frame other than the
+    bake's (placing on the rest skin must give every bound vertex its rest position) and a binding
+    that is not the mesh's lashes."""
+    rig, geo, path = blink
+    lib = read_library(path)
+    want = pieces_from_rig(rig).bound()
+    b = lib.bound
+    for name in ("vertices", "tri_corner", "bary", "local", "corners", "corner_start", "corner_faces"):
+        assert np.array_equal(getattr(b, name), getattr(want, name)), name
+    assert b.key == lib["blink"].meta["pieces"]["attach"] and b.entries == want.entries
+    lashes = np.concatenate([geo.parts[p] for p in ("lashes_upper_l", "lashes_lower_l", "lashes_upper_r",
+                                                     "lashes_lower_r")])
+    assert np.array_equal(np.sort(b.vertices), np.sort(lashes))
+    rest = rig.mesh.vertices.astype(np.float64)
+    p0, q0 = _placed(b, _corner_faces(b), rest)
+    assert np.abs(p0 - rest[b.vertices]).max() <= 1e-12 * rig.mesh.d_max
+    assert np.allclose(np.linalg.norm(p0 - q0, axis=1), np.linalg.norm(b.local, axis=1), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", BACKENDS)
+def test_bound_vertices_keep_their_gap_at_every_weight(gl_ctx, blink, kind):
+    """Catches the linear blend between samples left on the lashes (their gap to the bound skin point
+    drifts by ~1e-4·d_max at 5/8 here), a placement on the wrong positions (rest, or before the blend),
+    a wrong frame on one path (CPU, compute, transform feedback) and a bound vertex that moves where
+    the skin does not."""
+    rig, _, path = blink
+    lib = read_library(path)
+    pack = MotionPack.from_library(lib, rig.mesh.vertices, rig.mesh.faces, rig.mesh.normals)
+    rest, d_max, bv = rig.mesh.vertices.astype(np.float64), rig.mesh.d_max, lib.bound.vertices
+    blend = _make(kind, gl_ctx, pack)
+    try:
+        drift = 0.0
+        for w in NINE:
+            x = _positions(blend, w)
+            want, q = _expected(lib, rest, w)
+            assert np.abs(x - want).max() <= 1e-6 * d_max, (kind, w)
+            gap = np.linalg.norm(x[bv] - q, axis=1) - np.linalg.norm(lib.bound.local, axis=1)
+            assert np.abs(gap).max() <= 1e-6 * d_max, (kind, w)
+            baked = rest[bv] + lib["blink"].dense(rest.shape[0], w)[bv]
+            drift = max(drift, float(np.abs(x[bv] - baked).max()))
+        assert drift > 1e-5 * d_max  # the placement did something the baked blend does not
+        assert gl_ctx.error == "GL_NO_ERROR"
+    finally:
+        if hasattr(blend, "release"):
+            blend.release()
+
+
+@pytest.mark.parametrize("kind", BACKENDS)
+def test_at_its_samples_a_motion_gives_its_baked_positions(gl_ctx, blink, kind):
+    """Catches a placement that disagrees with the bake where both are defined: at w = j/S every
+    vertex, the lashes included, is where the library's morph targets put it."""
+    rig, _, path = blink
+    lib = read_library(path)
+    pack = MotionPack.from_library(lib, rig.mesh.vertices, rig.mesh.faces, rig.mesh.normals)
+    rest, d_max = rig.mesh.vertices.astype(np.float64), rig.mesh.d_max
+    blend = _make(kind, gl_ctx, pack)
+    try:
+        for j in range(lib["blink"].segments + 1):
+            w = j / lib["blink"].segments
+            x = _positions(blend, w)
+            assert np.abs(x - (rest + lib["blink"].dense(rest.shape[0], w))).max() <= 1e-6 * d_max, (kind, w)
+        assert np.array_equal(_positions(blend, 0.0), rest)  # at rest exactly the rest positions
+    finally:
+        if hasattr(blend, "release"):
+            blend.release()
+
+
+def test_a_library_without_bindings_blends_its_morph_targets_as_before(blink, tmp_path):
+    """Catches an older library (no ``bound``) that does not load, or that is placed anyway, and a
+    placement that changes a vertex it does not own: without the block every vertex is the baked
+    linear blend, with it every vertex but the bound ones has the same bits."""
+    rig, _, path = blink
+    lib = read_library(path)
+    lib.bound = None
+    write_library(tmp_path / "old.glb", lib, rig.mesh)
+    old = read_library_file(tmp_path / "old.glb")
+    assert old.library.bound is None and "bound" not in old.document.json["extras"]["mimesys"]
+    rest, v = rig.mesh.vertices, rig.mesh.n_vertices
+    plain = CpuBlend(MotionPack.from_library(old.library, rest, rig.mesh.faces, rig.mesh.normals))
+    placed = CpuBlend(MotionPack.from_library(read_library(path), rest, rig.mesh.faces, rig.mesh.normals))
+    bv = read_library(path).bound.vertices
+    others = np.setdiff1d(np.arange(v), bv)
+    for w in NINE:
+        a, b = plain.blend(np.array([w]))[:, :3].copy(), placed.blend(np.array([w]))[:, :3]
+        baked = (rest.astype(np.float64) + old.library["blink"].dense(v, w))
+        assert np.abs(a - baked).max() <= 1e-6 * rig.mesh.d_max
+        assert np.array_equal(a[others], b[others]), w
+
+
+def test_merge_keeps_the_bindings_and_a_bad_block_is_named(blink, tmp_path):
+    """Catches `library merge` dropping the bindings (the merged blink would play baked again), and a
+    truncated ``bound`` block read as if it were whole."""
+    rig, _, path = blink
+    lib = read_library(path)
+    other = Library(lib.n_vertices, [dataclasses.replace(lib["blink"], name="blink_2")])
+    write_library(tmp_path / "b.glb", other, rig.mesh)
+    merged, mesh, extras, _ = merge_libraries([path, tmp_path / "b.glb"])
+    write_library(tmp_path / "m.glb", merged, mesh, extras=extras)
+    back = read_library(tmp_path / "m.glb")
+    assert back.names == ["blink", "blink_2"]
+    assert np.array_equal(back.bound.local, lib.bound.local) and back.bound.key == lib.bound.key
+    raw = (tmp_path / "m.glb").read_bytes()
+    jlen = struct.unpack("<I", raw[12:16])[0]
+    doc = json.loads(raw[20 : 20 + jlen])
+    doc["extras"]["mimesys"]["bound"]["count"] += 1
+    js = json.dumps(doc).encode()
+    js += b" " * ((-len(js)) % 4)
+    body = struct.pack("<II", len(js), 0x4E4F534A) + js + raw[20 + jlen :]
+    (tmp_path / "bad.glb").write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body)
+    with pytest.raises(LibraryError, match=r"bad\.glb.*extras\.mimesys\.bound"):
+        read_library(tmp_path / "bad.glb")
