@@ -397,11 +397,21 @@ class Pieces:
         return BasicMotion(motion.name, idx, off, clamp=motion.clamp, meta=meta)  # normals: the library computes them
 
     def bound(self):
-        """The surface bindings as a library carries them (`runtime.bound.SurfaceBound`, the same frames
-        `SurfaceBinding.frames` uses), or None without surface pieces."""
-        if not self.surface:
+        """The bindings as a library carries them (`runtime.bound.SurfaceBound`, the same frames
+        `SurfaceBinding.frames` uses, and its ``rigid``: each rigid piece and its region), or None."""
+        if not self.surface and not self.rigid:
             return None
-        return surface_bound(self.surface, self.key)
+        from runtime.bound import RigidBound
+
+        out = surface_bound(self.surface, self.key)
+        if self.rigid:
+            sizes = np.cumsum([0] + [len(b.vertices) for b in self.rigid])
+            regions = np.cumsum([0] + [len(b.region) for b in self.rigid])
+            out.rigid = RigidBound(np.concatenate([b.vertices for b in self.rigid]).astype(np.int64),
+                                   np.concatenate([b.region for b in self.rigid]).astype(np.int64),
+                                   [(b.spec.name, int(sizes[i]), len(b.vertices), int(regions[i]), len(b.region))
+                                    for i, b in enumerate(self.rigid)])
+        return out
 
     def to_json(self) -> dict:
         """What a library records of the binding (``extras.mimesys.extras.attach``)."""
@@ -427,9 +437,9 @@ def surface_bound(bindings: list[SurfaceBinding], key: str):
         faces.append(b.ring[b._faces[inc.indices]])  # (Σ, 3) vertex ids
         entries.append((b.spec.name, first, int(len(b.vertices))))
         first, c0, f0 = first + len(b.vertices), c0 + len(b._corners), f0 + len(inc.indices)
-    ids = lambda a, shape: np.concatenate(a).reshape(shape).astype(np.int64)  # noqa: E731
-    return SurfaceBound(ids(verts, (-1,)), ids(tri_corner, (-1, 3)), np.concatenate(bary).astype(np.float64),
-                        np.concatenate(local).astype(np.float64), ids(corners, (-1,)),
+    ids = lambda a, shape: np.concatenate(a or [np.zeros(0)]).reshape(shape).astype(np.int64)  # noqa: E731
+    real = lambda a: np.concatenate(a or [np.zeros((0, 3))]).astype(np.float64)  # noqa: E731
+    return SurfaceBound(ids(verts, (-1,)), ids(tri_corner, (-1, 3)), real(bary), real(local), ids(corners, (-1,)),
                         np.concatenate([np.zeros(1, np.int64), *starts]).astype(np.int64), ids(faces, (-1, 3)),
                         entries, key)
 

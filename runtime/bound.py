@@ -18,6 +18,10 @@ position plus p'(blended skin) − p'(rest skin), both computed by the same arit
 vertex whose skin does not move stays exactly where it is, and its distance to q' is |o|
 at every weight, not only at the samples.
 
+Rigid pieces (teeth, eyeballs) have the same trouble: the blend of a turn's samples is its chord,
+not rigid between them (6e-6·d_max on a 0.2 rad jaw in 4 samples). `RigidPlacer` gives each
+piece, each frame, the best rigid motion (Kabsch) of its region on the blended skin.
+
 Which motions hand their bound vertices to the placement: those made with this binding
 (``meta.pieces.attach`` is the bound block's key) whose ``meta.pieces.moved`` names the
 entry. Their baked entries on those vertices are left out of the blend (`placed_rows`);
@@ -31,9 +35,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["SurfaceBound", "BOUND_VERSION", "place_numpy", "placed_rows"]
+__all__ = ["SurfaceBound", "RigidBound", "RigidPlacer", "BOUND_VERSION", "place_numpy", "placed_rows", "kabsch"]
 
 BOUND_VERSION = 1
+
+
+@dataclass(eq=False)
+class RigidBound:
+    """The rigid pieces of a library (teeth, eyeballs) and the skin regions they follow.
+
+    vertices : (R,) int64 piece vertex ids, entry after entry
+    regions  : (G,) int64 skin vertex ids of each entry's region, entry after entry
+    entries  : [(name, first, count, region_first, region_count)]
+    """
+
+    vertices: np.ndarray
+    regions: np.ndarray
+    entries: list = field(default_factory=list)
 
 
 @dataclass(eq=False)
@@ -60,6 +78,12 @@ class SurfaceBound:
     corner_faces: np.ndarray
     entries: list = field(default_factory=list)
     key: str = ""
+    rigid: RigidBound | None = None
+
+    @property
+    def empty(self) -> bool:
+        """Nothing to place: no surface vertices and no rigid pieces."""
+        return not self.count and (self.rigid is None or not self.rigid.entries)
 
     @property
     def count(self) -> int:
@@ -90,6 +114,18 @@ class SurfaceBound:
             raise fail("extras.mimesys.bound: barycentrics and offsets must be finite")
         if np.isin(self.corner_faces, self.vertices).any() or np.isin(self.corners, self.vertices).any():
             raise fail("extras.mimesys.bound: a bound vertex is also one of the skin it is bound to")
+        r = self.rigid
+        if r is None:
+            return
+        if any(f < 0 or n < 0 or f + n > r.vertices.size or rf < 0 or rn < 3 or rf + rn > r.regions.size
+               for _, f, n, rf, rn in r.entries):
+            raise fail("extras.mimesys.bound.rigid: entries beyond its arrays (or a region of fewer than 3 vertices)")
+        ids = np.concatenate([r.vertices, r.regions])
+        if ids.size and ids.max() >= n_vertices:
+            raise fail(f"extras.mimesys.bound.rigid: vertex ids must be below {n_vertices}")
+        if np.isin(r.vertices, self.vertices).any() or np.isin(r.regions, r.vertices).any() \
+                or np.unique(r.vertices).size != r.vertices.size:
+            raise fail("extras.mimesys.bound.rigid: a rigid vertex is in two pieces, bound twice or its own region")
 
 
 def _unit(a: np.ndarray) -> np.ndarray:
@@ -121,11 +157,71 @@ def place_numpy(bound: SurfaceBound, positions: np.ndarray) -> np.ndarray:
 
 def placed_rows(bound: SurfaceBound | None, motion) -> np.ndarray:
     """(r,) int64 sorted vertex ids of `motion` whose displacement the placement gives (see the module)."""
-    if bound is None or not bound.count:
+    if bound is None or bound.empty:
         return np.zeros(0, np.int64)
     pieces = motion.meta.get("pieces") if isinstance(motion.meta, dict) else None
     if not isinstance(pieces, dict) or pieces.get("attach") != bound.key:
         return np.zeros(0, np.int64)
     moved = set(pieces.get("moved") or ())
     rows = [bound.vertices[first : first + count] for name, first, count in bound.entries if name in moved]
+    if bound.rigid is not None:
+        rows += [bound.rigid.vertices[f : f + n] for name, f, n, _, _ in bound.rigid.entries if name in moved]
     return np.sort(np.concatenate(rows)) if rows else np.zeros(0, np.int64)
+
+
+def kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R (3, 3), t (3,)) float64 minimising Σ_k |R x_k + t − y_k|² (x, y : (k, 3)), reflection removed."""
+    cx, cy = x.mean(axis=0), y.mean(axis=0)
+    u, _, vt = np.linalg.svd((x - cx).T @ (y - cy))
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return r, cy - r @ cx
+
+
+class RigidPlacer:
+    """Each frame, the best rigid motion of every rigid piece's region on the blended skin, applied to
+    the piece (the blend of a rigid motion's samples is not rigid between them: the chord of a turn).
+
+    The region's blended positions are summed here in float64 from the pack (a few hundred vertices),
+    so every backend gets the same displacements without reading the GPU back. A piece whose region
+    does not move gets none (exactly)."""
+
+    def __init__(self, pack):
+        r = pack.bound.rigid
+        self.rigid = r
+        self.union = np.unique(r.regions)
+        self.rest_u = pack.rest[self.union, :3].astype(np.float64)
+        self.rest_v = pack.rest[r.vertices, :3].astype(np.float64)
+        self.region_at = [np.searchsorted(self.union, r.regions[rf : rf + rn]) for _, _, _, rf, rn in r.entries]
+        self.rows = []  # per motion: (rows of its support in the union, their positions in the union)
+        for k in range(pack.n_motions):
+            idx = pack.indices[pack.idx_start[k] : pack.idx_start[k] + pack.counts[k]]
+            hit = np.flatnonzero(np.isin(idx, self.union))
+            self.rows.append((hit, np.searchsorted(self.union, idx[hit])) if hit.size else None)
+        self.pack = pack
+
+    def displacements(self, active, level, f) -> tuple[np.ndarray, np.ndarray]:
+        """(rows (n,) int64 of ``rigid.vertices``, displacements (n, 3) float64) of the rigid pieces that
+        move this frame (`frame_params`' active, level, f)."""
+        p, x = self.pack, self.rest_u.copy()
+        for k, lv, ff in zip(active.tolist(), level.tolist(), f.tolist()):
+            hit = self.rows[k]
+            if hit is None:
+                continue
+            rows, at = hit
+            m = int(p.counts[k])
+            hi = p.levels[p.level_start[k] + lv * m + rows].astype(np.float64)
+            x[at] += np.float64(np.float32(ff)) * hi
+            if lv > 0:
+                x[at] += np.float64(np.float32(1.0 - ff)) * p.levels[p.level_start[k] + (lv - 1) * m + rows]
+        ids, out = [], []
+        for (_, first, count, _, _), at in zip(self.rigid.entries, self.region_at):
+            if np.array_equal(x[at], self.rest_u[at]):
+                continue
+            r, t = kabsch(self.rest_u[at], x[at])
+            rest = self.rest_v[first : first + count]
+            ids.append(np.arange(first, first + count))
+            out.append(rest @ r.T + t - rest)
+        if not ids:
+            return np.zeros(0, np.int64), np.zeros((0, 3))
+        return np.concatenate(ids), np.concatenate(out)

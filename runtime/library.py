@@ -19,7 +19,8 @@ Layout written by ``write_library`` (format version 1):
   extras, motions: [{name, segments, clamp, support, first_target, normals, meta,
   fixups?, normal_fixups?}], bound?}``; ``bound`` (a library with surface-bound pieces) holds
   the bindings the runtime places those vertices with each frame (`runtime.bound`): its arrays
-  as bufferViews (ids uint32, barycentrics and offsets float64), its entries and its key.
+  as bufferViews (ids uint32, barycentrics and offsets float64), its entries and its key, and
+  ``rigid`` (each rigid piece's vertices and skin region).
 
 Bit-exact round trip: sparse indices are the support as stored; the samples
 ``p(j/S)`` are rebuilt as the float32 running sum of the stored increments. Float32
@@ -65,7 +66,7 @@ from .gltf import (
     target_names,
     write_atomic,
 )
-from .bound import BOUND_VERSION, SurfaceBound
+from .bound import BOUND_VERSION, RigidBound, SurfaceBound
 from .mesh import Mesh, displaced_normals, orient
 from .motion import BasicMotion, Library, parse_target_name, target_name
 
@@ -146,7 +147,7 @@ def write_library(path: str | os.PathLike, library: Library, mesh: Mesh, *, extr
         "motions": described,
     }
     bound = getattr(library, "bound", None)
-    if bound is not None and bound.count:
+    if bound is not None and not bound.empty:
         block["bound"] = _bound_block(b, bound, v)
     doc = {
         "asset": {"version": "2.0", "generator": f"Mimesys {__version__}"},
@@ -192,9 +193,35 @@ def _bound_block(b: GlbBuilder, bound, v: int) -> dict:
     """``extras.mimesys.bound``: the surface bindings as bufferViews (no accessors: only we read them)."""
     views = {name: b.view(np.ascontiguousarray(getattr(bound, name), dtype).reshape(-1))
              for name, dtype in _BOUND_VIEWS.items()}
-    return {"version": BOUND_VERSION, "key": bound.key, "count": bound.count, "corners": int(bound.corners.size),
-            "faces": int(bound.corner_faces.shape[0]), "views": views,
-            "entries": [{"name": n, "first": int(f), "count": int(c)} for n, f, c in bound.entries]}
+    out = {"version": BOUND_VERSION, "key": bound.key, "count": bound.count, "corners": int(bound.corners.size),
+           "faces": int(bound.corner_faces.shape[0]), "views": views,
+           "entries": [{"name": n, "first": int(f), "count": int(c)} for n, f, c in bound.entries]}
+    r = bound.rigid
+    if r is not None and r.entries:
+        out["rigid"] = {"vertices": b.view(np.ascontiguousarray(r.vertices, "<u4")),
+                        "regions": b.view(np.ascontiguousarray(r.regions, "<u4")),
+                        "entries": [{"name": n, "first": int(f), "count": int(c), "region_first": int(rf),
+                                     "region_count": int(rc)} for n, f, c, rf, rc in r.entries]}
+    return out
+
+
+def _read_rigid(doc: GltfDocument, block: dict):
+    """The `RigidBound` of ``extras.mimesys.bound.rigid`` (None where absent)."""
+    if block is None:
+        return None
+    try:
+        entries = [(str(e["name"]), int(e["first"]), int(e["count"]), int(e["region_first"]),
+                    int(e["region_count"])) for e in block["entries"]]
+        arrays = []
+        for name in ("vertices", "regions"):
+            raw, _ = doc.view_bytes(block[name])
+            doc.charge(2 * len(raw), f"extras.mimesys.bound.rigid.{name}")
+            if len(raw) % 4:
+                raise ValueError(name)
+            arrays.append(np.frombuffer(bytes(raw), "<u4").astype(np.int64))
+    except (KeyError, TypeError, ValueError):
+        raise doc.fail(f"extras.mimesys.bound.rigid is malformed: {repr(block)[:80]}") from None
+    return RigidBound(arrays[0], arrays[1], entries)
 
 
 def _read_bound(doc: GltfDocument, block: object, v: int):
@@ -229,7 +256,7 @@ def _read_bound(doc: GltfDocument, block: object, v: int):
         raise doc.fail(f"extras.mimesys.bound.entries: rows beyond its {p} vertices")
     bound = SurfaceBound(arrays["vertices"], arrays["tri_corner"].reshape(p, 3), arrays["bary"].reshape(p, 3),
                          arrays["local"].reshape(p, 3), arrays["corners"], arrays["corner_start"],
-                         arrays["corner_faces"].reshape(nf, 3), entries, key)
+                         arrays["corner_faces"].reshape(nf, 3), entries, key, _read_rigid(doc, block.get("rigid")))
     bound.check(v, doc.fail)
     return bound
 

@@ -1,16 +1,19 @@
 #version 330
 // GL 3.3 twin of place.comp (transform feedback): every vertex passes its blended position
 // through, a surface-bound one (in_bound >= 0, its row) placed on the blended skin
-// (runtime.bound). Textures are tex_width wide, row after row:
+// (runtime.bound), a rigid piece's (in_rigid >= 0) moved by its region's rigid motion (computed on
+// the host). Textures are tex_width wide, row after row:
 // ints  (R32I)    : [tri_corner 3P][corners C][corner_start C+1][corner_faces 3 Sum]
 // coefs (RGBA32F) : texel i = bary of row i, texel P + i = its offset's coefficients
 // rest_place      : texel i = p'(rest) of row i (init == 1 writes p' itself, to read back)
 in int in_bound;
+in int in_rigid;                // >= 0: a rigid piece's vertex, its row in `rigid`
 
 uniform sampler2D positions;    // RGBA32F: texel v = blended position of vertex v
 uniform isampler2D ints;
 uniform sampler2D coefs;
 uniform sampler2D rest_place;
+uniform sampler2D rigid;        // RGBA32F: texel i = this frame's displacement of rigid row i
 uniform int tex_width;
 uniform int n_bound;
 uniform int corners_at;
@@ -54,5 +57,6 @@ void main() {
         vec3 p = q + o.x * e1 + o.y * e2 + o.z * n;
         pos = init == 1 ? p : pos + (p - texelFetch(rest_place, at(i), 0).xyz);
     }
+    if (in_rigid >= 0) pos += texelFetch(rigid, at(in_rigid), 0).xyz;
     out_pos = vec4(pos, 1.0);
 }

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..bound import place_numpy
+from ..bound import RigidPlacer, place_numpy
 from .packed import MotionPack, csr_gather, frame_params
 
 try:  # numba is a core dependency, but keep a working fallback
@@ -72,7 +72,7 @@ try:  # numba is a core dependency, but keep a working fallback
     @numba.njit(parallel=True, cache=True, fastmath=False, boundscheck=False, nogil=True)
     def _blend(out, rest, indices, idx_start, counts, level_start, levels, active, level, f, split, bounds,
                ring, ring_start, ring_split, flags, adj_start, adj, bvert, btri, bbary, blocal, corners, cstart,
-               cfaces, rest_place, cnorm):  # pragma: no cover - compiled
+               cfaces, rest_place, cnorm, rverts, rdisp):  # pragma: no cover - compiled
         # Threads own disjoint vertex ranges [bounds[t], bounds[t+1]); split[k, t] (ring_split[k, t])
         # is where that range starts in motion k's sorted support (ring). No atomics, and every
         # vertex sums its motions in library order and its faces in file order, so the result is
@@ -109,6 +109,10 @@ try:  # numba is a core dependency, but keep a working fallback
         # from the blended skin (runtime.bound), then the normals of the marked vertices
         if bvert.shape[0] > 0 and active.shape[0] > 0:
             _place(out, bvert, btri, bbary, blocal, corners, cstart, cfaces, rest_place, cnorm, False)
+        for i in range(rverts.shape[0]):  # rigid pieces: their region's best rigid motion (runtime.bound)
+            v = rverts[i] * 6
+            for c in range(3):
+                out[v + c] = out[v + c] + rdisp[i * 3 + c]
         for t in prange(bounds.shape[0] - 1):
             for v in range(bounds[t], bounds[t + 1]):
                 if flags[v] == 0:
@@ -136,9 +140,12 @@ except ImportError:  # pragma: no cover - depends on the environment
     HAVE_NUMBA = False
 
 
+_NO_RIGID = (np.zeros(0, np.int64), np.zeros((0, 3)))
+
+
 def _bound_arrays(bound) -> tuple:
     """The kernel's flat bound-vertex arrays (empty without bindings) and its p'(rest) and scratch."""
-    if bound is None:
+    if bound is None or not bound.count:
         z, zf = np.zeros(0, np.int64), np.zeros(0, np.float64)
         return z, z, zf, zf, z, np.zeros(1, np.int64), z, zf, zf
     flat = lambda a, t: np.ascontiguousarray(a, t).reshape(-1)  # noqa: E731
@@ -186,7 +193,8 @@ class CpuBlend:
         self._flags = np.zeros(pack.n_vertices, np.uint8)
         self.kernel = "numba" if self.use_numba else "numpy"
         self._bound_args = _bound_arrays(pack.bound)
-        if pack.bound is not None:  # p'(rest), by the arithmetic each frame uses
+        self.rigid = RigidPlacer(pack) if pack.bound is not None and pack.bound.rigid is not None else None
+        if pack.bound is not None and pack.bound.count:  # p'(rest), by the arithmetic each frame uses
             if self.use_numba:
                 _place(pack.rest.reshape(-1).copy(), *self._bound_args, True)
             else:
@@ -203,6 +211,10 @@ class CpuBlend:
         """weights : (K,) → the (V, 6) float32 host array (owned by this object, reused)."""
         p = self.pack
         active, level, f = frame_params(weights, p.segments, p.clamp)
+        rigid = _NO_RIGID
+        if self.rigid is not None:
+            rows, disp = self.rigid.displacements(active, level, f)
+            rigid = (self.rigid.rigid.vertices[rows], disp)
         if self.use_numba:
             previous = numba.get_num_threads()  # thread-local in numba: restore the caller's
             numba.set_num_threads(self.threads)
@@ -211,14 +223,15 @@ class CpuBlend:
                     self.out.reshape(-1), p.rest.reshape(-1), p.indices, p.idx_start, p.counts,
                     p.level_start, self._flat_levels, active, level, f, self._split, self._bounds,
                     p.ring, p.ring_start, self._ring_split, self._flags, p.adj_start, p.adj, *self._bound_args,
+                    rigid[0], np.ascontiguousarray(rigid[1]).reshape(-1),
                 )
             finally:
                 numba.set_num_threads(previous)
         else:
-            self._blend_numpy(active, level, f)
+            self._blend_numpy(active, level, f, rigid)
         return self.out
 
-    def _blend_numpy(self, active: np.ndarray, level: np.ndarray, f: np.ndarray) -> None:
+    def _blend_numpy(self, active: np.ndarray, level: np.ndarray, f: np.ndarray, rigid) -> None:
         p = self.pack
         out = self.out
         out[:] = p.rest
@@ -232,9 +245,11 @@ class CpuBlend:
                 val += np.float32(1.0 - ff) * p.levels[hi0 - m : hi0]
             out[idx, :3] += val  # indices are unique within a motion
             marked[p.ring[p.ring_start[k] : p.ring_start[k] + p.ring_counts[k]]] = True
-        if p.bound is not None and active.size:
+        if p.bound is not None and p.bound.count and active.size:
             bv = p.bound.vertices
             out[bv, :3] = out[bv, :3] + (place_numpy(p.bound, out[:, :3]) - self._rest_place)
+        if rigid[0].size:
+            out[rigid[0], :3] = out[rigid[0], :3] + rigid[1]
         verts = np.flatnonzero(marked)
         if not verts.size:
             return

@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import RenderError
 from ..gl import SHADER_STORAGE_BARRIER_BIT, barrier_after_compute_write, unbind_framebuffer
 from ..shaders import load_shader
+from ..bound import RigidPlacer
 from .packed import MotionPack, frame_params
 
 TEX_WIDTH = 4096
@@ -98,7 +99,30 @@ class ComputeBlend(_GpuBase):
         self.adj_buffers = [ctx.buffer(pack.adj_start.astype(np.int32).tobytes()), ctx.buffer(pack.adj.tobytes())]
         self._objects += [self.program, self.normals, *self.buffers, *self.adj_buffers]
         self.groups = (self.n_vertices + LOCAL_SIZE - 1) // LOCAL_SIZE
-        self.placer = None if pack.bound is None else self._placer(pack.bound)
+        bound = pack.bound
+        self.placer = None if bound is None or not bound.count else self._placer(bound)
+        self.rigid = None
+        if bound is not None and bound.rigid is not None:
+            prog = ctx.compute_shader(load_shader("offset.comp"))
+            n = bound.rigid.vertices.size
+            prog["n_rigid"] = n
+            bufs = [ctx.buffer(bound.rigid.vertices.astype(np.int32).tobytes()), ctx.buffer(reserve=n * 12)]
+            self._objects += [prog, *bufs]
+            self.rigid = (RigidPlacer(pack), prog, bufs, n)
+
+    def _offset_rigid(self, weights) -> None:
+        placer, prog, bufs, n = self.rigid
+        ids, disp = placer.displacements(*frame_params(weights, self.pack.segments, self.pack.clamp))
+        full = np.zeros((n, 3), np.float32)
+        if not ids.size:
+            return
+        full[ids] = disp  # the moved pieces' rows
+        bufs[1].write(full.tobytes())
+        for binding, buf in enumerate(bufs):
+            buf.bind_to_storage_buffer(binding)
+        self.out.bind_to_storage_buffer(5)
+        prog.run(group_x=(n + LOCAL_SIZE - 1) // LOCAL_SIZE)
+        self.ctx.memory_barrier(SHADER_STORAGE_BARRIER_BIT)
 
     def _placer(self, bound):
         """place.comp and its buffers; p'(rest) computed by it once, on the rest positions."""
@@ -133,6 +157,8 @@ class ComputeBlend(_GpuBase):
         self.ctx.memory_barrier(SHADER_STORAGE_BARRIER_BIT)  # pass 2 reads the positions pass 1 wrote
         if self.placer is not None:  # bound vertices placed on the blended skin (runtime.bound)
             self._place(*self.placer, init=0)
+        if self.rigid is not None:  # rigid pieces moved by their region's rigid motion
+            self._offset_rigid(weights)
         self.rest.bind_to_storage_buffer(0)
         self.adj_buffers[0].bind_to_storage_buffer(1)
         self.adj_buffers[1].bind_to_storage_buffer(2)
@@ -195,22 +221,28 @@ class FeedbackBlend(_GpuBase):
         ctx, p, c, v = self.ctx, bound.count, bound.corners.size, self.n_vertices
         ints, coefs = _bound_words(bound)
         ints = ints[p:]  # the vertex ids come as the in_bound attribute
-        ints_tex = self._texture(ints.reshape(-1, 1), 1, "i4")
-        texels = np.zeros((2 * p, 4), np.float32)
-        texels[:, :3] = coefs.reshape(2 * p, 3)
+        ints_tex = self._texture(ints.reshape(-1, 1) if ints.size else np.zeros((1, 1), np.int32), 1, "i4")
+        texels = np.zeros((max(2 * p, 1), 4), np.float32)
+        texels[: 2 * p, :3] = coefs.reshape(2 * p, 3)
         coefs_tex = self._texture(texels, 4, "f4")
-        rest_tex = self._texture(np.zeros((p, 4), np.float32), 4, "f4")
+        rest_tex = self._texture(np.zeros((max(p, 1), 4), np.float32), 4, "f4")
+        rigid = bound.rigid.vertices if bound.rigid is not None else np.zeros(0, np.int64)
+        self._rigid_texels = np.zeros((((max(rigid.size, 1) + TEX_WIDTH - 1) // TEX_WIDTH) * TEX_WIDTH, 4), np.float32)
+        rigid_tex = self._texture(self._rigid_texels[:1], 4, "f4") if not rigid.size else \
+            self._texture(self._rigid_texels[: rigid.size], 4, "f4")
+        self.rigid = RigidPlacer(self.pack) if rigid.size else None
         prog = ctx.program(vertex_shader=load_shader("place_tf.vert"), varyings=["out_pos"])
-        for name, value in (("positions", 2), ("ints", 4), ("coefs", 5), ("rest_place", 6),
+        for name, value in (("positions", 2), ("ints", 4), ("coefs", 5), ("rest_place", 6), ("rigid", 7),
                             ("tex_width", TEX_WIDTH), ("n_bound", p), ("corners_at", 3 * p),
                             ("start_at", 3 * p + c), ("faces_at", 3 * p + 2 * c + 1)):
             prog[name] = value
-        row = np.full(v, -1, np.int32)
-        row[bound.vertices] = np.arange(p, dtype=np.int32)
+        row = np.full((v, 2), -1, np.int32)
+        row[bound.vertices, 0] = np.arange(p, dtype=np.int32)
+        row[rigid, 1] = np.arange(rigid.size, dtype=np.int32)
         rows = ctx.buffer(row.tobytes())
-        vao = ctx.vertex_array(prog, [(rows, "1i", "in_bound")])
-        self._objects += [ints_tex, coefs_tex, rest_tex, prog, rows, vao]
-        placer = (prog, vao, (ints_tex, coefs_tex, rest_tex))
+        vao = ctx.vertex_array(prog, [(rows, "1i 1i", "in_bound", "in_rigid")])
+        self._objects += [ints_tex, coefs_tex, rest_tex, rigid_tex, prog, rows, vao]
+        placer = (prog, vao, (ints_tex, coefs_tex, rest_tex, rigid_tex))
         rest = np.zeros((self.pos_tex.height * TEX_WIDTH, 4), np.float32)
         rest[:v, :3] = self.pack.rest[:, :3]
         self.pos_tex.write(rest.tobytes())
@@ -223,11 +255,12 @@ class FeedbackBlend(_GpuBase):
 
     def _place(self, placer, init: int) -> None:
         """pos_tex (blended) → pos_buf with the bound vertices placed → pos_tex (under the caller's fbo)."""
-        prog, vao, (ints_tex, coefs_tex, rest_tex) = placer
+        prog, vao, (ints_tex, coefs_tex, rest_tex, rigid_tex) = placer
         self.pos_tex.use(2)
         ints_tex.use(4)
         coefs_tex.use(5)
         rest_tex.use(6)
+        rigid_tex.use(7)
         prog["init"] = init
         previous = self.ctx.fbo
         self.fbo.use()
@@ -260,7 +293,12 @@ class FeedbackBlend(_GpuBase):
         self.fbo.use()
         self.vao.transform(self.pos_buf, mode=self.ctx.POINTS, vertices=self.n_vertices)
         self.pos_tex.write(self.pos_buf)  # buffer → texture on the GPU (pixel unpack)
-        if self.placer is not None:  # bound vertices placed on the blended skin (runtime.bound)
+        if self.placer is not None:  # bound vertices placed on the blended skin, rigid pieces moved (runtime.bound)
+            if self.rigid is not None:
+                ids, disp = self.rigid.displacements(*frame_params(weights, self.pack.segments, self.pack.clamp))
+                self._rigid_texels[:] = 0.0
+                self._rigid_texels[ids, :3] = disp
+                self.placer[2][3].write(self._rigid_texels.tobytes())
             self._place(self.placer, init=0)
         self.pos_tex.use(2)
         self.adj_tex.use(3)

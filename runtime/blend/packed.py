@@ -119,7 +119,7 @@ class MotionPack:
         k = len(library)
         v = int(np.asarray(rest).shape[0])
         bound = getattr(library, "bound", None)
-        bound = bound if bound is not None and bound.count else None
+        bound = bound if bound is not None and not bound.empty else None
         blended = [_blended(m, bound) for m in library]  # (indices, offsets) each, placed rows left out
         segments = np.array([m.segments for m in library], np.int64)
         counts = np.array([b[0].size for b in blended], np.int64)

@@ -11,7 +11,7 @@ mirror it onto the other lid, redefine the lid line and reopen the old session (
 exports byte for byte), evolve a jaw over two lines with a material gene, merge the libraries and perform them
 with `render --weights`. In the rendered frames, computed here in float64 from the head's geometry (not by
 `evolution.attach`): the lashes keep their distance to the skin point each is bound to (its nearest skin
-triangle at rest, the same barycentric point on the moved skin) at the motion's samples, the eyeballs are
+triangle at rest, the same barycentric point on the moved skin) at every weight, the eyeballs are
 still through the blinks, every rigid piece stays rigid, and no lid vertex or edge enters an eyeball at nine
 weights of each blink.
 """
@@ -142,6 +142,33 @@ def _bound_gap(x: np.ndarray, ids, tris, barys) -> np.ndarray:
     return np.linalg.norm(x[ids] - q, axis=1)
 
 
+def _lash_place(geo, x: np.ndarray, ids, tris, barys) -> np.ndarray:
+    """(L, 3) float64 the lash vertices placed on the skin in positions x (V, 3), the surface binding's rule
+    from its definition: q = Σ β_k x_k on the vertex's triangle (a, b, c), n the unit β-blend of the corners'
+    area-weighted normals over the skin faces (positive area at rest), e1 the unit part of b − a across n,
+    e2 = n × e1, and the vertex's rest offset p − q in that frame at rest carried to the frame in x."""
+    rest = geo.mesh.vertices.astype(np.float64)
+    faces = geo.faces_of["skin"].astype(np.int64)
+    faces = faces[np.linalg.norm(np.cross(rest[faces[:, 1]] - rest[faces[:, 0]], rest[faces[:, 2]] - rest[faces[:, 0]]),
+                                 axis=1) > 0]
+
+    def frame(y):
+        fn = np.cross(y[faces[:, 1]] - y[faces[:, 0]], y[faces[:, 2]] - y[faces[:, 0]])
+        corner = np.zeros_like(y)
+        for k in range(3):
+            np.add.at(corner, faces[:, k], fn)
+        unit = lambda a: a / np.linalg.norm(a, axis=1, keepdims=True)  # noqa: E731
+        n = unit(np.einsum("lk,lkj->lj", barys, corner[tris]))
+        edge = y[tris[:, 1]] - y[tris[:, 0]]
+        e1 = unit(edge - np.einsum("lj,lj->l", edge, n)[:, None] * n)
+        return np.einsum("lk,lkj->lj", barys, y[tris]), e1, np.cross(n, e1), n
+
+    q0, *axes0 = frame(rest)
+    o = np.stack([np.einsum("lj,lj->l", rest[ids] - q0, e) for e in axes0], axis=1)
+    q, *axes = frame(x)
+    return q + sum(o[:, k : k + 1] * axes[k] for k in range(3))
+
+
 def _pairwise(x: np.ndarray) -> np.ndarray:
     return np.linalg.norm(x[:, None] - x[None], axis=2)
 
@@ -255,14 +282,26 @@ def test_the_modeller_evolves_mirrors_redefines_and_performs_a_head_of_several_p
         positions = z["positions"].astype(np.float64)
     assert positions.shape[0] >= len(steps) and len(list((tmp_path / "frames").glob("*.png"))) == positions.shape[0]
     rest, n, d_max = v64, mesh.n_vertices, mesh.d_max
-    for frame, w in enumerate(steps):
-        expected = rest + sum(lib[m].dense(n, w.get(m, 0.0)) for m in names)
-        np.testing.assert_allclose(positions[frame], expected, atol=1e-5 * d_max)
-
-    # the pieces, from the head's geometry in float64
+    # the lashes' binding, from the head's geometry in float64; the library carries the same one (merged too)
     ids, tris, barys = _lash_binding(geo)
     gap0 = _bound_gap(rest, ids, tris, barys)
-    samples = len(lib["blink_l"].offsets)
+    bound = lib.bound
+    assert bound is not None and np.array_equal(np.sort(bound.vertices), np.sort(ids))
+    row = np.argsort(bound.vertices)[np.searchsorted(np.sort(bound.vertices), ids)]
+    lib_q = np.einsum("lk,lkj->lj", bound.bary[row], rest[bound.triangles[row]])
+    assert np.abs(lib_q - np.einsum("lk,lkj->lj", barys, rest[tris])).max() <= 1e-9 * d_max  # the same points
+    # where two triangles are equally near (q on their shared edge or corner) the frame is the library's one's
+    tie = ~(bound.triangles[row] == tris).all(axis=1)
+    assert tie.sum() <= 0.05 * len(ids)
+    tris, barys = np.where(tie[:, None], bound.triangles[row], tris), np.where(tie[:, None], bound.bary[row], barys)
+    placed0 = _lash_place(geo, rest, ids, tris, barys)
+    for frame, w in enumerate(steps):
+        expected = rest + sum(lib[m].dense(n, w.get(m, 0.0)) for m in names)
+        # the lashes are placed on the blended skin each frame, not blended between the motion's samples
+        expected[ids] = rest[ids] + _lash_place(geo, expected, ids, tris, barys) - placed0
+        np.testing.assert_allclose(positions[frame], expected, atol=1e-5 * d_max)
+
+    # the pieces
     eyes = {s: (geo.parts[f"eyeball_{s}"], np.linalg.norm(rest[geo.parts[f"eyeball_{s}"]] - geo.eyes[s][0],
                                                             axis=1).max()) for s in "lr"}
     skin_ids = geo.parts["skin"]
@@ -278,8 +317,8 @@ def test_the_modeller_evolves_mirrors_redefines_and_performs_a_head_of_several_p
             continue
         (side,) = [m[-1] for m in w]
         weight = w[f"blink_{side}"]
-        if round(weight * samples, 9) == int(round(weight * samples)):  # at the motion's samples: exactly bound
-            assert np.abs(_bound_gap(x, ids, tris, barys) - gap0).max() <= 1e-6 * d_max, (frame, weight)
+        # at every weight, not only at the motion's samples: the lashes follow the lid
+        assert np.abs(_bound_gap(x, ids, tris, barys) - gap0).max() <= 1e-6 * d_max, (frame, weight)
         for s, (ball, radius) in eyes.items():
             assert np.abs(x[ball] - rest[ball]).max() <= 1e-6 * d_max, (frame, s)  # the eyeballs are still
             centre = geo.eyes[s][0]
