@@ -22,6 +22,11 @@ with all motions active or 15 % active. For each case, in one run:
                         beside its floor (`frame_vs_floor`): ``render_ms``, ``floor_ms``,
                         ``ratio_to_floor`` (and, supersampled, the floor at the render size)
 
+* ``cpu_baked_ms``, ``gpu_baked_ms`` (a library with bound pieces, `runtime.bound`) — the same
+                        blends without placing the bound and rigid pieces per frame (their
+                        samples blended linearly, as the morph targets say), beside cpu_ms and
+                        gpu_ms; ``bound_vertices`` and ``rigid_vertices`` count what is placed
+
 All figures are medians; machines are noisy, so compare ratios within one run (each figure
 and its floor are timed alternately, so drift hits both alike).
 """
@@ -153,11 +158,41 @@ def bench_case(name, mesh, library, active_fraction, hc, reps=40, with_dense=Tru
     except Exception as exc:  # e.g. exceeds this GL's storage limits
         result["gpu_ms"] = None
         result["gpu_note"] = str(exc)
+    if getattr(library, "bound", None) is not None:
+        result.update(_baked_timings(mesh, library, weights, hc, reps))
     result.update(frame_timings(mesh, library, weights, hc, reps=min(30, reps)))  # --reps bounds every timing
     if frames:
         result["frames"] = frames_vs_floor(mesh, library, weights[0], hc, reps=min(20, reps))
     cpu_blender.release()
     return result
+
+
+def _baked_timings(mesh, library, weights, hc, reps: int) -> dict:
+    """A library with bound pieces (runtime.bound): the same blends without placing them (the baked
+    linear blend of their samples, what the library played before), beside cpu_ms and gpu_ms."""
+    from ..blend import Blender
+
+    bound = library.bound
+    rigid = bound.rigid.vertices.size if bound.rigid is not None else 0
+    out = {"bound_vertices": bound.count, "rigid_vertices": int(rigid)}
+    library.bound = None
+    try:
+        plain = Blender(mesh, library, backend="cpu", ctx=hc.ctx)
+        plain.impl.blend(weights[0])
+        out["cpu_baked_ms"] = _median_ms(lambda w: plain.impl.blend(w), reps, lambda i: weights[i])
+        plain.release()
+        try:
+            gpu = Blender(mesh, library, backend="gpu", ctx=hc.ctx)
+            gpu.update(weights[0])
+            hc.ctx.finish()
+            out["gpu_baked_ms"] = _median_ms(lambda w: (gpu.update(w), hc.ctx.finish()), min(reps, 20),
+                                             lambda i: weights[i])
+            gpu.release()
+        except Exception:  # the placed gpu_ms has its note
+            out["gpu_baked_ms"] = None
+    finally:
+        library.bound = bound
+    return out
 
 
 def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:

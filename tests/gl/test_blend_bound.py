@@ -35,13 +35,15 @@ NINE = [k / 8 for k in range(9)]
 @pytest.fixture(scope="module")
 def blink(tmp_path_factory):
     """(rig, geometry, library path) of a session's export: the left upper lid turned down 0.75 rad
-    about the eye (4 samples: its chords shorten the lashes' offsets between them)."""
+    about the eye and the jaw opened 0.2 rad about its hinge (4 samples: their chords shorten the
+    lashes' offsets and bend the lower teeth between them)."""
     tmp = tmp_path_factory.mktemp("bound")
     rig = load_rig(make_multipiece_head(tmp / "head"))
-    space = space_from_rig(rig, ["lid_upper_l"], genes=False)
+    space = space_from_rig(rig, ["lid_upper_l", "jaw"], genes=False)
     c = head_geometry().eyes["l"][0]
-    mid = space.lines[0].main_vertices[1]
-    paths = [MainPath("rigid", (0, 0, 0), (0.75 if v == mid else 0.0, 0, 0), c) for v in space.slots]
+    lid, mid = space.lines[0].main_vertices, space.lines[0].main_vertices[1]
+    paths = [MainPath("rigid", (0, 0, 0), (0.75 if v == mid else 0.0, 0, 0), c) if v in lid else
+             MainPath("rigid", (0, 0, 0), (0.2, 0, 0), (0.0, -0.05, 0.0)) for v in space.slots]
     with Session(tmp / "session") as session:
         (ident,) = session.add([NewIndividual(space.rest().with_paths(paths), "hand", {})])
         session.save("blink", ident)
@@ -86,13 +88,30 @@ def _corner_faces(bound):
     return [bound.corner_faces[s[c] : s[c + 1]] for c in range(bound.corners.size)]
 
 
+def _rigid(rest, x, region, piece):
+    """(k, 3) the piece's rest positions moved by the rotation and translation that best map the region's
+    rest positions onto x (least squares: the SVD of the centred cross-covariance, no reflection)."""
+    a, b = rest[region], x[region]
+    u, _, vt = np.linalg.svd((a - a.mean(0)).T @ (b - b.mean(0)))
+    s = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
+    r = vt.T @ s @ u.T
+    return (rest[piece] - a.mean(0)) @ r.T + b.mean(0)
+
+
 def _expected(lib, rest, w):
-    """(positions (V, 3) float64: the baked blend with the bound vertices placed on its skin, q (P, 3))."""
+    """(positions (V, 3) float64: the baked blend with the bound vertices placed on its skin and the rigid
+    pieces moved rigidly with their regions, q (P, 3))."""
     x = rest + lib["blink"].dense(rest.shape[0], w).astype(np.float64)
     faces = _corner_faces(lib.bound)
     p, q = _placed(lib.bound, faces, x)
     p0, _ = _placed(lib.bound, faces, rest)
+    skin = x.copy()
     x[lib.bound.vertices] = rest[lib.bound.vertices] + (p - p0)
+    r = lib.bound.rigid
+    for _, first, count, rf, rc in r.entries:
+        region, piece = r.regions[rf : rf + rc], r.vertices[first : first + count]
+        if np.abs(skin[region] - rest[region]).max() > 0:
+            x[piece] = _rigid(rest, skin, region, piece)
     return x, q
 
 
@@ -164,10 +183,37 @@ def test_at_its_samples_a_motion_gives_its_baked_positions(gl_ctx, blink, kind):
             blend.release()
 
 
+@pytest.mark.parametrize("kind", BACKENDS)
+def test_rigid_pieces_stay_rigid_at_every_weight(gl_ctx, blink, kind):
+    """Catches the chord of the jaw's turn left on the lower teeth between samples (6e-6·d_max off rigid
+    at 1/8 here), a rigid motion fitted on the wrong positions, and a still piece (the eyeballs: their
+    region does not move) that moves."""
+    rig, geo, path = blink
+    lib = read_library(path)
+    pack = MotionPack.from_library(lib, rig.mesh.vertices, rig.mesh.faces, rig.mesh.normals)
+    rest, d_max = rig.mesh.vertices.astype(np.float64), rig.mesh.d_max
+    pairwise = lambda y: np.linalg.norm(y[:, None] - y[None], axis=2)  # noqa: E731
+    blend = _make(kind, gl_ctx, pack)
+    try:
+        for w in NINE:
+            x = _positions(blend, w)
+            for part in ("teeth_lower", "teeth_upper", "eyeball_l", "eyeball_r"):
+                p = geo.parts[part]
+                assert np.abs(pairwise(x[p]) - pairwise(rest[p])).max() <= 1e-6 * d_max, (kind, w, part)
+            for part in ("eyeball_l", "eyeball_r", "teeth_upper"):
+                assert np.array_equal(x[geo.parts[part]], rest[geo.parts[part]]), (kind, w, part)
+            if w:
+                teeth = geo.parts["teeth_lower"]
+                assert np.abs(x[teeth] - rest[teeth]).max() > 1e-3 * d_max  # the jaw takes them along
+    finally:
+        if hasattr(blend, "release"):
+            blend.release()
+
+
 def test_a_library_without_bindings_blends_its_morph_targets_as_before(blink, tmp_path):
     """Catches an older library (no ``bound``) that does not load, or that is placed anyway, and a
     placement that changes a vertex it does not own: without the block every vertex is the baked
-    linear blend, with it every vertex but the bound ones has the same bits."""
+    linear blend, with it every vertex but the bound and rigid ones has the same bits."""
     rig, _, path = blink
     lib = read_library(path)
     lib.bound = None
@@ -177,8 +223,8 @@ def test_a_library_without_bindings_blends_its_morph_targets_as_before(blink, tm
     rest, v = rig.mesh.vertices, rig.mesh.n_vertices
     plain = CpuBlend(MotionPack.from_library(old.library, rest, rig.mesh.faces, rig.mesh.normals))
     placed = CpuBlend(MotionPack.from_library(read_library(path), rest, rig.mesh.faces, rig.mesh.normals))
-    bv = read_library(path).bound.vertices
-    others = np.setdiff1d(np.arange(v), bv)
+    bound = read_library(path).bound
+    others = np.setdiff1d(np.arange(v), np.concatenate([bound.vertices, bound.rigid.vertices]))
     for w in NINE:
         a, b = plain.blend(np.array([w]))[:, :3].copy(), placed.blend(np.array([w]))[:, :3]
         baked = (rest.astype(np.float64) + old.library["blink"].dense(v, w))

@@ -12,8 +12,8 @@ exports byte for byte), evolve a jaw over two lines with a material gene, merge 
 with `render --weights`. In the rendered frames, computed here in float64 from the head's geometry (not by
 `evolution.attach`): the lashes keep their distance to the skin point each is bound to (its nearest skin
 triangle at rest, the same barycentric point on the moved skin) at every weight, the eyeballs are
-still through the blinks, every rigid piece stays rigid, and no lid vertex or edge enters an eyeball at nine
-weights of each blink.
+still through the blinks, every rigid piece stays rigid (through nine weights of the jaw too), and no lid
+vertex or edge enters an eyeball at nine weights of each blink.
 """
 
 from __future__ import annotations
@@ -169,6 +169,15 @@ def _lash_place(geo, x: np.ndarray, ids, tris, barys) -> np.ndarray:
     return q + sum(o[:, k : k + 1] * axes[k] for k in range(3))
 
 
+def _rigidly(rest: np.ndarray, x: np.ndarray, region, piece) -> np.ndarray:
+    """(k, 3) float64 the piece's rest positions under the rotation and translation that best map its region's
+    rest positions onto x (least squares: the SVD of the centred cross-covariance, reflection removed)."""
+    a, b = rest[region], x[region]
+    u, _, vt = np.linalg.svd((a - a.mean(axis=0)).T @ (b - b.mean(axis=0)))
+    r = vt.T @ np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))]) @ u.T
+    return (rest[piece] - a.mean(axis=0)) @ r.T + b.mean(axis=0)
+
+
 def _pairwise(x: np.ndarray) -> np.ndarray:
     return np.linalg.norm(x[:, None] - x[None], axis=2)
 
@@ -274,7 +283,7 @@ def test_the_modeller_evolves_mirrors_redefines_and_performs_a_head_of_several_p
     assert lib.names == names
     nine = [k / 8 for k in range(9)]
     steps = _take(tmp_path / "take.csv", [{"blink_l": w} for w in nine] + [{"blink_r": w} for w in nine]
-                  + [{"jaw_open": w} for w in (0.5, 1.0)] + [{"blink_l": 1.0, "blink_r": 1.0, "jaw_open": 1.0}],
+                  + [{"jaw_open": w} for w in nine] + [{"blink_l": 1.0, "blink_r": 1.0, "jaw_open": 1.0}],
                   names)
     _run(["render", rig, "--weights", tmp_path / "take.csv", "--output", f"png://{tmp_path / 'frames'}/",
           "--positions", tmp_path / "pos.npz", "--fps", "10", "--blend", "cpu"], tmp_path)
@@ -295,10 +304,22 @@ def test_the_modeller_evolves_mirrors_redefines_and_performs_a_head_of_several_p
     assert tie.sum() <= 0.05 * len(ids)
     tris, barys = np.where(tie[:, None], bound.triangles[row], tris), np.where(tie[:, None], bound.bary[row], barys)
     placed0 = _lash_place(geo, rest, ids, tris, barys)
+    # the rigid pieces' regions: the traced skull line (eyeballs, upper teeth) and jaw line (lower teeth)
+    from evolution.lines import line_from_rig
+
+    head = load_rig(rig)
+    regions = {p: line_from_rig(head, "jaw" if p == "teeth_lower" else "skull").vertices for p in RIGID}
+    for name_, first, count, rf, rc in bound.rigid.entries:
+        assert np.array_equal(np.sort(bound.rigid.regions[rf : rf + rc]), np.sort(regions[name_]))
     for frame, w in enumerate(steps):
         expected = rest + sum(lib[m].dense(n, w.get(m, 0.0)) for m in names)
-        # the lashes are placed on the blended skin each frame, not blended between the motion's samples
-        expected[ids] = rest[ids] + _lash_place(geo, expected, ids, tris, barys) - placed0
+        skin_x = expected.copy()
+        # the lashes are placed on the blended skin each frame, not blended between the motion's samples, and
+        # each rigid piece follows its region's best rigid motion
+        expected[ids] = rest[ids] + _lash_place(geo, skin_x, ids, tris, barys) - placed0
+        for part, region in regions.items():
+            if np.abs(skin_x[region] - rest[region]).max() > 0:
+                expected[geo.parts[part]] = _rigidly(rest, skin_x, region, geo.parts[part])
         np.testing.assert_allclose(positions[frame], expected, atol=1e-5 * d_max)
 
     # the pieces
@@ -326,6 +347,6 @@ def test_the_modeller_evolves_mirrors_redefines_and_performs_a_head_of_several_p
             assert np.linalg.norm(lid - centre, axis=1).min() >= radius, (frame, s)  # never inside the ball
         moved = max(moved, float(np.abs(x[ids] - rest[ids]).max()))
     assert moved > 1e-3 * d_max  # the lashes did move with the lids
-    jaw_frame = positions[len(nine) * 2 + 1]
+    jaw_frame = positions[len(nine) * 3 - 1]
     teeth = geo.parts["teeth_lower"]
     assert np.abs(jaw_frame[teeth] - rest[teeth]).max() > 1e-4 * d_max  # the jaw takes the lower teeth along
