@@ -22,11 +22,13 @@ Rigid pieces (teeth, eyeballs) have the same trouble: the blend of a turn's samp
 not rigid between them (6e-6·d_max on a 0.2 rad jaw in 4 samples). `RigidPlacer` gives each
 piece, each frame, the best rigid motion (Kabsch) of its region on the blended skin.
 
-Which motions hand their bound vertices to the placement: those made with this binding
-(``meta.pieces.attach`` is the bound block's key) whose ``meta.pieces.moved`` names the
-entry. Their baked entries on those vertices are left out of the blend (`placed_rows`);
-every other motion's entries (an older binding, a line drawn on the piece itself, a
-foreign glTF) are blended as stored and the placement adds to them.
+Which motions hand their bound vertices to the placement: those whose ``meta.pieces.moved``
+names the entry (they were baked with a binding of that piece: this one, whose key is the
+block's, or an older one, a session's earlier material or another merged file, which the
+newest binding replaces, or the piece would move twice). Their baked entries on those
+vertices are left out of the blend (`placed_rows`); every other motion's entries (a line
+drawn on the piece itself, a foreign glTF) are blended as stored and the placement adds to
+them: the pieces follow whatever moves their skin.
 """
 
 from __future__ import annotations
@@ -160,7 +162,7 @@ def placed_rows(bound: SurfaceBound | None, motion) -> np.ndarray:
     if bound is None or bound.empty:
         return np.zeros(0, np.int64)
     pieces = motion.meta.get("pieces") if isinstance(motion.meta, dict) else None
-    if not isinstance(pieces, dict) or pieces.get("attach") != bound.key:
+    if not isinstance(pieces, dict):
         return np.zeros(0, np.int64)
     moved = set(pieces.get("moved") or ())
     rows = [bound.vertices[first : first + count] for name, first, count in bound.entries if name in moved]

@@ -254,3 +254,19 @@ def test_merge_keeps_the_bindings_and_a_bad_block_is_named(blink, tmp_path):
     (tmp_path / "bad.glb").write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body)
     with pytest.raises(LibraryError, match=r"bad\.glb.*extras\.mimesys\.bound"):
         read_library(tmp_path / "bad.glb")
+
+
+def test_a_motion_baked_with_an_older_binding_is_placed_once(blink):
+    """Catches a motion of an earlier binding (a session's older material, another merged file) whose baked
+    lash and teeth entries stay in the blend while the placement moves them too (they would move twice)."""
+    rig, _, path = blink
+    lib = read_library(path)
+    m = lib["blink"]
+    older = Library(lib.n_vertices, [dataclasses.replace(m, meta={**m.meta, "pieces": {**m.meta["pieces"],
+                                                                                    "attach": "0123456789abcdef"}})])
+    older.bound = lib.bound
+    mesh = rig.mesh
+    now = CpuBlend(MotionPack.from_library(lib, mesh.vertices, mesh.faces, mesh.normals))
+    then = CpuBlend(MotionPack.from_library(older, mesh.vertices, mesh.faces, mesh.normals))
+    for w in (0.3, 0.625, 1.0):
+        assert np.array_equal(now.blend(np.array([w])), then.blend(np.array([w]))), w
