@@ -171,6 +171,42 @@ def placed_rows(bound: SurfaceBound | None, motion) -> np.ndarray:
     return np.sort(np.concatenate(rows)) if rows else np.zeros(0, np.int64)
 
 
+def _region_sum_numpy(x, motion, row, at, lv, ff, counts, level_start, levels) -> None:
+    """x (u, 3) float64 += each active motion's (1 − f)·P_level + f·P_(level+1) at its entries in the union."""
+    on = lv[motion] >= 0
+    if not on.any():
+        return
+    k, row, at = motion[on], row[on], at[on]
+    m, lk = counts[k], lv[k]
+    hi = levels[level_start[k] + lk * m + row].astype(np.float64)
+    lo = np.where((lk > 0)[:, None], levels[level_start[k] + np.maximum(lk - 1, 0) * m + row], 0.0)
+    d = ff[k].astype(np.float64)[:, None] * hi + (np.float32(1.0) - ff[k]).astype(np.float64)[:, None] * lo
+    for c in range(3):
+        x[:, c] += np.bincount(at, d[:, c], minlength=x.shape[0])
+
+
+try:
+    import numba
+
+    @numba.njit(cache=True, fastmath=False, boundscheck=False, nogil=True)
+    def _region_sum(x, motion, row, at, lv, ff, counts, level_start, levels):  # pragma: no cover - compiled
+        for e in range(motion.shape[0]):
+            k = motion[e]
+            if lv[k] < 0:
+                continue
+            m = counts[k]
+            hi = level_start[k] + lv[k] * m + row[e]
+            f = np.float64(ff[k])
+            g = np.float64(np.float32(1.0) - ff[k])
+            for c in range(3):
+                d = f * np.float64(levels[hi, c])
+                if lv[k] > 0:
+                    d += g * np.float64(levels[hi - m, c])
+                x[at[e], c] += d
+except ImportError:  # pragma: no cover - numba is a core dependency
+    _region_sum = _region_sum_numpy
+
+
 def kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(R (3, 3), t (3,)) float64 minimising Σ_k |R x_k + t − y_k|² (x, y : (k, 3)), reflection removed."""
     cx, cy = x.mean(axis=0), y.mean(axis=0)
@@ -195,27 +231,26 @@ class RigidPlacer:
         self.rest_u = pack.rest[self.union, :3].astype(np.float64)
         self.rest_v = pack.rest[r.vertices, :3].astype(np.float64)
         self.region_at = [np.searchsorted(self.union, r.regions[rf : rf + rn]) for _, _, _, rf, rn in r.entries]
-        self.rows = []  # per motion: (rows of its support in the union, their positions in the union)
+        # every motion's support entries in the union, concatenated: motion, row in its support, place in the union
+        motion, row, at = [], [], []
         for k in range(pack.n_motions):
             idx = pack.indices[pack.idx_start[k] : pack.idx_start[k] + pack.counts[k]]
             hit = np.flatnonzero(np.isin(idx, self.union))
-            self.rows.append((hit, np.searchsorted(self.union, idx[hit])) if hit.size else None)
+            motion.append(np.full(hit.size, k, np.int64))
+            row.append(hit)
+            at.append(np.searchsorted(self.union, idx[hit]))
+        cat = lambda a: np.concatenate(a).astype(np.int64) if a else np.zeros(0, np.int64)  # noqa: E731
+        self.motion, self.row, self.at = cat(motion), cat(row), cat(at)
         self.pack = pack
 
     def displacements(self, active, level, f) -> tuple[np.ndarray, np.ndarray]:
         """(rows (n,) int64 of ``rigid.vertices``, displacements (n, 3) float64) of the rigid pieces that
         move this frame (`frame_params`' active, level, f)."""
         p, x = self.pack, self.rest_u.copy()
-        for k, lv, ff in zip(active.tolist(), level.tolist(), f.tolist()):
-            hit = self.rows[k]
-            if hit is None:
-                continue
-            rows, at = hit
-            m = int(p.counts[k])
-            hi = p.levels[p.level_start[k] + lv * m + rows].astype(np.float64)
-            x[at] += np.float64(np.float32(ff)) * hi
-            if lv > 0:
-                x[at] += np.float64(np.float32(1.0 - ff)) * p.levels[p.level_start[k] + (lv - 1) * m + rows]
+        lv = np.full(p.n_motions, -1, np.int64)
+        ff = np.zeros(p.n_motions, np.float32)
+        lv[active], ff[active] = level, f
+        _region_sum(x, self.motion, self.row, self.at, lv, ff, p.counts, p.level_start, p.levels)
         ids, out = [], []
         for (_, first, count, _, _), at in zip(self.rigid.entries, self.region_at):
             if np.array_equal(x[at], self.rest_u[at]):

@@ -270,3 +270,24 @@ def test_a_motion_baked_with_an_older_binding_is_placed_once(blink):
     then = CpuBlend(MotionPack.from_library(older, mesh.vertices, mesh.faces, mesh.normals))
     for w in (0.3, 0.625, 1.0):
         assert np.array_equal(now.blend(np.array([w])), then.blend(np.array([w]))), w
+
+
+def test_the_rigid_regions_sum_alike_compiled_and_in_numpy(blink):
+    """Catches the numpy fallback of the rigid regions' blend (used without numba) drifting from the
+    compiled one: the same region positions at every weight, extrapolated ones included."""
+    from runtime.blend.packed import frame_params
+    from runtime.bound import RigidPlacer, _region_sum, _region_sum_numpy
+
+    rig, _, path = blink
+    lib = read_library(path)
+    pack = MotionPack.from_library(lib, rig.mesh.vertices, rig.mesh.faces, rig.mesh.normals)
+    rp = RigidPlacer(pack)
+    for w in NINE + [1.3]:
+        active, level, f = frame_params(np.array([w]), pack.segments, pack.clamp)
+        lv = np.full(pack.n_motions, -1, np.int64)
+        ff = np.zeros(pack.n_motions, np.float32)
+        lv[active], ff[active] = level, f
+        a, b = rp.rest_u.copy(), rp.rest_u.copy()
+        _region_sum(a, rp.motion, rp.row, rp.at, lv, ff, pack.counts, pack.level_start, pack.levels)
+        _region_sum_numpy(b, rp.motion, rp.row, rp.at, lv, ff, pack.counts, pack.level_start, pack.levels)
+        assert np.abs(a - b).max() <= 1e-12 and (w == 0 or np.abs(a - rp.rest_u).max() > 0), w
