@@ -131,6 +131,10 @@ def describe(path: Path) -> dict:
     from .library import read_library_file
 
     f = read_library_file(path)
+    b = f.library.bound
+    bound = None if b is None else {  # placed per frame (runtime.bound)
+        "key": b.key, "surface": [{"name": n, "vertices": c} for n, _, c in b.entries],
+        "rigid": [{"name": n, "vertices": c, "region": rc} for n, _, c, _, rc in (b.rigid.entries if b.rigid else [])]}
     return {
         "path": str(path),
         "version": f.version,
@@ -145,6 +149,7 @@ def describe(path: Path) -> dict:
              "normals": m.normal_offsets is not None}
             for m in f.library
         ],
+        "bound": bound,
     }
 
 
@@ -158,6 +163,10 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"mesh: {d['vertices']} vertices, {d['faces']} faces, d_max {d['d_max']:.6g}"
           + (", vertex colors" if d["colors"] else ""))
     print(f"{len(d['motions'])} motions, {d['targets']} morph targets")
+    if d["bound"]:
+        pieces = [f"{e['name']} ({e['vertices']} on the skin)" for e in d["bound"]["surface"]] + \
+            [f"{e['name']} ({e['vertices']} rigid to {e['region']} skin vertices)" for e in d["bound"]["rigid"]]
+        print("placed per frame: " + ", ".join(pieces))
     width = max([len(m["name"]) for m in d["motions"]] + [6])
     for m in d["motions"]:
         print(f"  {m['name']:<{width}}  S={m['segments']}  support={m['support']}  "

@@ -291,3 +291,19 @@ def test_the_rigid_regions_sum_alike_compiled_and_in_numpy(blink):
         _region_sum(a, rp.motion, rp.row, rp.at, lv, ff, pack.counts, pack.level_start, pack.levels)
         _region_sum_numpy(b, rp.motion, rp.row, rp.at, lv, ff, pack.counts, pack.level_start, pack.levels)
         assert np.abs(a - b).max() <= 1e-12 and (w == 0 or np.abs(a - rp.rest_u).max() > 0), w
+
+
+def test_library_info_names_the_pieces_placed_per_frame(blink, capsys):
+    """Catches a library whose bound pieces `library info` does not show (a modeller cannot tell a
+    library that places its lashes from one that only bakes them)."""
+    import argparse
+
+    from runtime.library_cli import cmd_info, describe
+
+    _, geo, path = blink
+    d = describe(path)
+    lashes = sum(len(geo.parts[p]) for p in ("lashes_upper_l", "lashes_lower_l", "lashes_upper_r", "lashes_lower_r"))
+    assert [e["vertices"] for e in d["bound"]["surface"]] == [lashes]
+    assert {e["name"] for e in d["bound"]["rigid"]} == {"eyeball_l", "eyeball_r", "teeth_upper", "teeth_lower"}
+    assert cmd_info(argparse.Namespace(library=path, json=False)) == 0
+    assert "placed per frame: lashes_upper_l+" in capsys.readouterr().out
