@@ -25,6 +25,7 @@ from runtime.library import read_library, read_library_file, write_library
 from runtime.library_merge import merge_libraries
 from runtime.motion import Library
 from runtime.rig import load_rig
+from tests.helpers import angles_deg, reference_normals
 
 pytestmark = pytest.mark.gl
 
@@ -139,8 +140,8 @@ def test_the_library_carries_the_bindings_the_motions_were_baked_with(blink):
 def test_bound_vertices_keep_their_gap_at_every_weight(gl_ctx, blink, kind):
     """Catches the linear blend between samples left on the lashes (their gap to the bound skin point
     drifts by ~1e-4·d_max at 5/8 here), a placement on the wrong positions (rest, or before the blend),
-    a wrong frame on one path (CPU, compute, transform feedback) and a bound vertex that moves where
-    the skin does not."""
+    a wrong frame on one path (CPU, compute, transform feedback), a bound vertex that moves where
+    the skin does not, and normals shaded from the unplaced positions (placement after the normal pass)."""
     rig, _, path = blink
     lib = read_library(path)
     pack = MotionPack.from_library(lib, rig.mesh.vertices, rig.mesh.faces, rig.mesh.normals)
@@ -148,8 +149,13 @@ def test_bound_vertices_keep_their_gap_at_every_weight(gl_ctx, blink, kind):
     blend = _make(kind, gl_ctx, pack)
     try:
         drift = 0.0
+        moved = np.concatenate([bv, lib.bound.rigid.vertices])
         for w in NINE:
-            x = _positions(blend, w)
+            out = blend.blend(np.array([w]))
+            out = (blend.read() if hasattr(blend, "read") else out).astype(np.float64)
+            x = out[:, :3]
+            # the normals are those of the placed surface: the placement runs before the normal pass
+            assert angles_deg(out[moved, 3:], reference_normals(x, rig.mesh.faces)[moved]).max() <= 0.1, (kind, w)
             want, q = _expected(lib, rest, w)
             assert np.abs(x - want).max() <= 1e-6 * d_max, (kind, w)
             gap = np.linalg.norm(x[bv] - q, axis=1) - np.linalg.norm(lib.bound.local, axis=1)
