@@ -211,8 +211,9 @@ def kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(R (3, 3), t (3,)) float64 minimising Σ_k |R x_k + t − y_k|² (x, y : (k, 3)), reflection removed."""
     cx, cy = x.mean(axis=0), y.mean(axis=0)
     u, _, vt = np.linalg.svd((x - cx).T @ (y - cy))
-    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    if np.linalg.det(vt.T @ u.T) < 0:  # a reflection: turn the least axis the other way
+        vt[2] = -vt[2]
+    r = vt.T @ u.T
     return r, cy - r @ cx
 
 
@@ -251,9 +252,10 @@ class RigidPlacer:
         ff = np.zeros(p.n_motions, np.float32)
         lv[active], ff[active] = level, f
         _region_sum(x, self.motion, self.row, self.at, lv, ff, p.counts, p.level_start, p.levels)
+        moved = (x != self.rest_u).any(axis=1)
         ids, out = [], []
         for (_, first, count, _, _), at in zip(self.rigid.entries, self.region_at):
-            if np.array_equal(x[at], self.rest_u[at]):
+            if not moved[at].any():
                 continue
             r, t = kabsch(self.rest_u[at], x[at])
             rest = self.rest_v[first : first + count]
