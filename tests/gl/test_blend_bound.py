@@ -313,3 +313,18 @@ def test_library_info_names_the_pieces_placed_per_frame(blink, capsys):
     assert {e["name"] for e in d["bound"]["rigid"]} == {"eyeball_l", "eyeball_r", "teeth_upper", "teeth_lower"}
     assert cmd_info(argparse.Namespace(library=path, json=False)) == 0
     assert "placed per frame: lashes_upper_l+" in capsys.readouterr().out
+
+
+def test_a_bound_block_naming_a_vertex_beyond_the_mesh_is_one_clear_error(blink, tmp_path):
+    """Catches a ``bound`` block whose ids run past the mesh read anyway (the kernels would write out of
+    bounds): the reader names the file and the block."""
+    _, _, path = blink
+    raw = bytearray(path.read_bytes())
+    jlen = struct.unpack("<I", raw[12:16])[0]
+    doc = json.loads(raw[20 : 20 + jlen])
+    view = doc["bufferViews"][doc["extras"]["mimesys"]["bound"]["views"]["vertices"]]
+    at = 20 + jlen + 8 + view.get("byteOffset", 0)  # the BIN chunk's data, then the view
+    raw[at : at + 4] = struct.pack("<I", 10**7)
+    (tmp_path / "far.glb").write_bytes(bytes(raw))
+    with pytest.raises(LibraryError, match=r"far\.glb.*bound vertices must be distinct ids below"):
+        read_library(tmp_path / "far.glb")
