@@ -4,7 +4,9 @@
 ``update(weights)`` merges the motions at their weights into a (V, 6) float32
 vertex buffer of positions and normals that the renderer draws from. The normals
 are those of the blended surface: recomputed each frame on the supports of the
-active motions and their one-rings (see packed.py).
+active motions and their one-rings (see packed.py). A library with bound pieces
+(``library.bound``, runtime/bound.py) has them placed on the blended skin in between:
+lashes by their surface binding, teeth and eyeballs by their region's rigid motion.
 
 * ``cpu`` — a compiled scatter over the sparse supports of the active motions,
   then one VBO upload. Wins on software renderers.
