@@ -69,6 +69,12 @@ def analyse(frames: np.ndarray, rate: int) -> tuple[np.ndarray, np.ndarray, np.n
     rate   : samples per second
     Returns (mfcc (n, N_MFCC), level (n,) RMS dBFS of the window, periodicity (n,) 0..1).
     """
+    return spectral(frames, rate)[:3]
+
+
+def spectral(frames: np.ndarray, rate: int) -> tuple:
+    """`analyse`'s three and the spectrum they come from: (mfcc, level, periodicity, power (n, n_fft//2+1)
+    of the pre-emphasised Hamming-windowed window, n_fft), for what else reads it (`formants`)."""
     raw = np.asarray(frames, dtype=np.float64)
     frames = raw[:, 1:] - PRE_EMPHASIS * raw[:, :-1]
     n, window = frames.shape
@@ -81,7 +87,7 @@ def analyse(frames: np.ndarray, rate: int) -> tuple[np.ndarray, np.ndarray, np.n
     zero = ac[:, 0]
     peak = (ac[:, lag_lo:lag_hi + 1] / w_ac).max(axis=1) if lag_hi > lag_lo else np.zeros(n)
     periodicity = np.where(zero > 1e-12, np.clip(peak / np.maximum(zero, 1e-300), 0.0, 1.0), 0.0)
-    return mfcc, level_db(raw[:, 1:]), periodicity
+    return mfcc, level_db(raw[:, 1:]), periodicity, power, n_fft
 
 
 def level_db(samples: np.ndarray) -> np.ndarray:
