@@ -1,7 +1,9 @@
-"""The voice's journey: espeak-ng speaks a line of known vowels and pauses, the speaker's vowels are
-calibrated (`mimesys calibrate frog --visemes`), and `mimesys perform frog --input mic=audiofile://...`
-records a take; the take's viseme weights are scored against espeak-ng's own phoneme timing (its
-phoneme events, `tests.speech`: which vowel when, independent of our analysis).
+"""The voice's journey: espeak-ng speaks a line of known vowels and pauses, and `mimesys perform frog
+--input mic=audiofile://...` records a take and a movie, with no calibration (the vowels from formants);
+the take's viseme weights are scored against espeak-ng's own phoneme timing (its phoneme events,
+`tests.speech`: which vowel when, independent of our analysis). A second line in another voice (a
+female variant: F1 ×1.2, F2 ×1.35) shows the defaults are not fitted to the first; a calibration
+(`mimesys calibrate frog --visemes`) gives that speaker's templates, which read the line as well.
 """
 
 from __future__ import annotations
@@ -22,14 +24,17 @@ VOWEL = {"a": "aa", "e": "E", "i": "I", "o": "O", "u": "U"}
 MOUTH = ("PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "aa", "E", "I", "O", "U")
 LINE = ('<speak>mapa <break time="700ms"/> pipi <break time="700ms"/> lulu <break time="700ms"/> '
         'pepe <break time="700ms"/> tomo <break time="700ms"/> la luna <break time="700ms"/> mi sopa</speak>')
+LINE2 = ('<speak>casa <break time="700ms"/> dime <break time="700ms"/> su mula <break time="700ms"/> '
+         'este peso <break time="700ms"/> ojo <break time="700ms"/> nada <break time="700ms"/> vino duro</speak>')
+VOICE2 = "es+f3"
 WINDOW_S, HOP_S = 0.032, 0.016  # devices.voice.visemes: window k ends at sample round(W*rate) + 1 + k*round(H*rate)
 
 
-def vowels_wav(path):
+def vowels_wav(path, voice="es"):
     """The calibration: a, i, u, e, o each said alone, slowly, 0.5 s of silence between."""
     parts = []
     for v in "aiueo":
-        pcm, rate, _ = speech.speak(f'<speak><prosody rate="20%">{v}</prosody></speak>')
+        pcm, rate, _ = speech.speak(f'<speak><prosody rate="20%">{v}</prosody></speak>', voice)
         parts += [pcm, np.zeros(rate // 2, np.int16)]
     return speech.write_wav(path, np.concatenate(parts), rate)
 
@@ -47,23 +52,25 @@ def perform(tmp_path, wav, seconds, extra=()):
     return show
 
 
-@pytest.fixture(scope="module")
-def spoken(tmp_path_factory):
+def say(tmp, line, voice="es"):
+    """espeak-ng says `line` into a WAV, and the show performs it uncalibrated: the take and show.mp4."""
     espeak_ng()
     need(speech.available(), "espeak-ng's library libespeak-ng (apt-get install espeak-ng)")
-    tmp = tmp_path_factory.mktemp("voice")
-    pcm, rate, phonemes = speech.speak(LINE)
+    pcm, rate, phonemes = speech.speak(line, voice)
     wav = speech.write_wav(tmp / "line.wav", pcm, rate)
-    vowels = vowels_wav(tmp / "vowels.wav")
-    r = subprocess.run(mimesys() + ["calibrate", "frog", "--input", f"mic=audiofile://{vowels}", "--visemes",
-                                    "--voice", str(tmp / "voice.toml")],
-                       cwd=str(tmp), capture_output=True, text=True, timeout=300, env={"PYTHONPATH": str(ROOT),
-                                                                                        **_env()})
-    assert r.returncode == 0, r.stderr[-2000:]
-    url_wav = f"{wav}?voice={tmp / 'voice.toml'}"
-    show = perform(tmp, url_wav, len(pcm) / rate + 2.0)  # the file ends first: every window is in the take
+    show = perform(tmp, wav, len(pcm) / rate + 2.0)  # the file ends first: every window is in the take
     return {"dir": tmp, "rate": rate, "pcm": pcm, "phonemes": phonemes, "take": read_take(tmp / "take.mcap"),
-            "show": show}
+            "show": show, "wav": wav}
+
+
+@pytest.fixture(scope="module")
+def spoken(tmp_path_factory):
+    return say(tmp_path_factory.mktemp("voice"), LINE)
+
+
+@pytest.fixture(scope="module")
+def spoken2(tmp_path_factory):
+    return say(tmp_path_factory.mktemp("voice2"), LINE2, VOICE2)
 
 
 def _env():
@@ -84,27 +91,13 @@ def window_ends(n, rate):
     return (round(WINDOW_S * rate) + 1 + np.arange(n) * round(HOP_S * rate)) / rate
 
 
-def test_the_mouth_is_closed_in_the_pauses_open_in_the_vowels_and_says_the_spoken_vowel(spoken):
-    """Catches: a mouth that chatters or stays open through the pauses, that does not open on a vowel,
-    or that makes the wrong vowel's shape (templates matched to the wrong vowel, a mel bank off in Hz, a
-    window taken from the wrong end of the buffer): the largest vowel weight must be espeak-ng's vowel in
-    >= 80 % of the windows that lie inside a vowel."""
-    take, rate = spoken["take"], spoken["rate"]
-    _, w, _ = mic_windows(take)
-    n = len(w["aa"])
-    ends = window_ends(n, rate)
-    assert abs(n - (len(spoken["pcm"]) - round(WINDOW_S * rate) - 1) // round(HOP_S * rate) - 1) <= 1
+def vowel_score(w, ends, phonemes) -> tuple[int, int, list[float], np.ndarray]:
+    """(windows whose largest vowel weight is the spoken vowel, windows inside a vowel, the mouth's most in
+    each vowel, the mouth per window) of weights {viseme: (n,)} at window `ends` (s)."""
     mouth = np.max([w[v] for v in MOUTH], axis=0)
-    pauses = segments(spoken["phonemes"], {"_:"})
-    assert len(pauses) >= 6
-    in_pause = np.zeros(n, bool)
-    for s, e in pauses:  # 0.15 s in: the release (0.08 s) has closed the mouth by then
-        in_pause |= (ends - WINDOW_S >= s + 0.15) & (ends <= e)
-    assert in_pause.sum() > 100
-    assert mouth[in_pause].max() < 0.05, mouth[in_pause].max()
     hits, total, opened = 0, 0, []
     names = [VOWEL[c] for c in "aeiou"]
-    for s, e, ph in spoken["phonemes"]:
+    for s, e, ph in phonemes:
         if ph not in VOWEL:
             continue
         inside = (ends - WINDOW_S >= s) & (ends <= e)
@@ -113,9 +106,59 @@ def test_the_mouth_is_closed_in_the_pauses_open_in_the_vowels_and_says_the_spoke
         for k in np.flatnonzero(inside):
             total += 1
             hits += max(names, key=lambda v: w[v][k]) == VOWEL[ph]
+    return hits, total, opened, mouth
+
+
+@pytest.mark.parametrize("line", ["spoken", "spoken2"])
+def test_the_mouth_is_closed_in_the_pauses_open_in_the_vowels_and_says_the_spoken_vowel(line, request):
+    """Catches: a mouth that chatters or stays open through the pauses, that does not open on a vowel,
+    or that makes the wrong vowel's shape before anyone calibrated (vowels read against one synthetic
+    voice's templates, a speaker's tract taken as the textbook's, formants at the wrong rate, a window
+    taken from the wrong end of the buffer): the largest vowel weight must be espeak-ng's vowel in
+    >= 80 % of the windows that lie inside a vowel, for two lines in two voices."""
+    spoken = request.getfixturevalue(line)
+    take, rate = spoken["take"], spoken["rate"]
+    _, w, _ = mic_windows(take)
+    n = len(w["aa"])
+    ends = window_ends(n, rate)
+    assert abs(n - (len(spoken["pcm"]) - round(WINDOW_S * rate) - 1) // round(HOP_S * rate) - 1) <= 1
+    hits, total, opened, mouth = vowel_score(w, ends, spoken["phonemes"])
+    pauses = segments(spoken["phonemes"], {"_:"})
+    assert len(pauses) >= 6
+    in_pause = np.zeros(n, bool)
+    for s, e in pauses:  # 0.15 s in: the release (0.08 s) has closed the mouth by then
+        in_pause |= (ends - WINDOW_S >= s + 0.15) & (ends <= e)
+    assert in_pause.sum() > 100
+    assert mouth[in_pause].max() < 0.05, mouth[in_pause].max()
+    print(f"{line}: the spoken vowel in {hits}/{total} windows")
     assert total >= 40 and len(opened) >= 12
     assert min(opened) > 0.3, opened
     assert hits / total >= 0.8, (hits, total)
+
+
+def test_a_calibrated_speaker_reads_the_line_with_their_own_templates(spoken2):
+    """Catches: a calibration that no longer records or no longer serves (`calibrate --visemes` writing
+    templates of the wrong runs, an analyser that ignores a profile): the second voice says a, i, u, e,
+    o; the profile the command wrote reads that voice's line, window for window as a show's input does,
+    with the spoken vowel in >= 80 % of the vowels' windows."""
+    from devices.voice.profile import read_profile
+    from devices.voice.visemes import Analyser
+
+    tmp = spoken2["dir"]
+    vowels = vowels_wav(tmp / "vowels.wav", VOICE2)
+    r = subprocess.run(mimesys() + ["calibrate", "frog", "--input", f"mic=audiofile://{vowels}", "--visemes",
+                                    "--voice", str(tmp / "voice.toml")],
+                       cwd=str(tmp), capture_output=True, text=True, timeout=300, env={"PYTHONPATH": str(ROOT),
+                                                                                        **_env()})
+    assert r.returncode == 0, r.stderr[-2000:]
+    rate = spoken2["rate"]
+    an = Analyser(rate, read_profile(tmp / "voice.toml"))
+    assert an.fit is None
+    ws = an.feed(spoken2["pcm"] / 32768.0)
+    w = {v: np.array([x.weights[v] for x in ws]) for v in MOUTH + ("sil",)}
+    hits, total, _, _ = vowel_score(w, np.array([x.end for x in ws]) / rate, spoken2["phonemes"])
+    print(f"calibrated: the spoken vowel in {hits}/{total} windows")
+    assert total >= 40 and hits / total >= 0.8, (hits, total)
 
 
 def test_the_frogs_jaw_follows_the_voice(spoken):
