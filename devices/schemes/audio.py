@@ -22,7 +22,7 @@ from ..registry import URL, Option
 from ..voice.source import AudioDevice, analysis_options
 from ..voice.visemes import channels as voice_channels
 
-FORM = "audio://default|DEVICE[?rate=48000&channels=1&floor=-50&full=-24&attack=0.03&release=0.08&voice=voice.toml&delay=0.08]"
+FORM = "audio://default|DEVICE[?rate=48000&channels=1&floor=-50&full=-24&attack=0.03&release=0.08&voice=voice.toml&delay=0.04]"
 OPTIONS = {
     "rate": Option(int, 48000, "samples per second"),
     "channels": Option(int, 1, "input channels (mixed to mono for the analysis)"),

@@ -21,7 +21,7 @@ from ..registry import URL, Option, flag
 from ..voice.source import AudioDevice, analysis_options
 from ..voice.visemes import channels as voice_channels
 
-FORM = "audiofile://FILE.wav|flac[?loop=0&speed=1&floor=-50&full=-24&attack=0.03&release=0.08&voice=voice.toml&delay=0.08]"
+FORM = "audiofile://FILE.wav|flac[?loop=0&speed=1&floor=-50&full=-24&attack=0.03&release=0.08&voice=voice.toml&delay=0.04]"
 OPTIONS = {
     "loop": Option(flag, False, "start over at the end"),
     "speed": Option(float, 1.0, "time factor (0: as fast as possible)"),

@@ -6,9 +6,8 @@ host time (monotonic ns) of the block's first sample. `_block` mixes them to mon
 ``viseme_NAME``), stamped with the host time of the window's last sample: the moment it was heard.
 The PCM itself goes to the audio listeners (`subscribe_audio`: the show's take and its video
 files) as int16 chunks with the host time of their first sample plus ``delay`` (default
-`DELAY_S`): the mouth follows the sound by the analysis window, the attack and the mapping's
-filter, so the sound of a take and of its movies is put that much later, as a studio delays
-the microphone to the picture (``delay=0``: as heard).
+`DELAY_S`): the mouth follows the sound, so the sound of a take and of its movies is put that
+much later, as a studio delays the microphone to the picture (``delay=0``: as heard).
 """
 
 from __future__ import annotations
@@ -23,7 +22,13 @@ from .visemes import Analyser, channels
 AudioListener = Callable[[str, int, int, np.ndarray], None]
 """``listener(alias, host_ns of the first sample, rate, pcm (n, channels) int16)``, on the device thread."""
 
-DELAY_S = 0.08
+DELAY_S = 0.04
+"""How far the mouth follows the sound on an idle machine: a window's weights, stamped at its end, lag
+the sound's envelope by ~32 ms (the window's centre is `WINDOW_S`/2 before its end, and the attack
+and release smooth the edges), and a frame reads the latest window, on average half a hop (8 ms)
+old. The cross-correlation of the mouth with the envelope peaks at 37-41 ms (synthetic vowels at
+16 and 48 kHz, espeak-ng's voices; tests/devices/test_audio_inputs.py). The mapping's own filters
+(an ema on a viseme channel) add theirs: ``delay=`` per input."""
 RESEND = 63
 """For takes written offline with only the channels that changed (rigs/frog/voice.py): windows between
 batches of every channel (about 1 s), so a replay finds them all soon."""

@@ -51,9 +51,13 @@ class AudioTrack:
         self._expect_ns = 0             # stamp the next chunk should carry if it follows on
         self._fifo = np.zeros(0, np.float32)
         self._fifo_at = 0               # output sample of _fifo[0]
-        # AAC starts with PRIMING samples of encoder delay; a plain movie's edit list hides them, a
-        # fragmented one (an empty moov: no edit list) plays them, so there the sound starts that much early
-        self.early = PRIMING if self.codec == "aac" and fragmented else 0
+        # AAC starts with PRIMING samples of encoder delay (its first packet, at pts -PRIMING); a plain
+        # movie's edit list hides them, a fragmented one (an empty moov: no edit list) would play them. So a
+        # fragmented movie leaves that packet out and encodes its first PRIMING samples as silence (the
+        # encoder's warm-up: what that packet's overlap would have needed). The encoder then sees what a
+        # plain movie's sees, once both have begun with a silent frame: a render of the take decodes to the
+        # same samples as the live show's fragmented movie (the encoder's state depends on that first frame)
+        self.warmup = PRIMING if self.codec == "aac" and fragmented else 0
         self.samples = 0                # samples encoded
         self.gaps = 0                   # silences put in for missing audio
 
@@ -81,7 +85,7 @@ class AudioTrack:
         mono = (pcm.astype(np.float32).mean(axis=1) if pcm.ndim == 2 else pcm.astype(np.float32)) / 32768.0
         if rate != self._in_rate:
             self._in_rate, self._resampler, self._next = rate, None, None
-        at = round((host_ns - self.origin_ns) * RATE / 1e9) - self.early
+        at = round((host_ns - self.origin_ns) * RATE / 1e9)
         if self._next is None or abs(host_ns - self._expect_ns) > JITTER_S * 1e9:
             if self._next is not None:
                 self.gaps += 1
@@ -115,6 +119,8 @@ class AudioTrack:
             block, self._fifo = self._fifo[:size], self._fifo[size:]
             if len(block) < size:
                 block = np.concatenate([block, np.zeros(size - len(block), np.float32)])
+            if self._fifo_at < self.warmup:
+                block = np.where(np.arange(size) + self._fifo_at < self.warmup, 0.0, block).astype(np.float32)
             if self.codec == "aac":
                 frame = self._av.AudioFrame.from_ndarray(block[None, :], format="fltp", layout="mono")
             else:
@@ -129,6 +135,8 @@ class AudioTrack:
 
     def _mux(self, packets) -> None:
         for p in packets:
+            if self.warmup and p.pts is not None and p.pts < 0:  # the priming packet: not in a fragmented movie
+                continue
             self._container.mux(p)
 
 

@@ -135,6 +135,46 @@ def test_calibration_finds_the_five_vowels_in_order_and_matches_them_after():
         visemes.vowel_templates(np.concatenate(parts[:4]), rate)
 
 
+def mouth_lag_s(x: np.ndarray, rate: int, fps: float) -> float:
+    """Seconds by which the mouth a show's frames would show follows the sound of `x`: frames at `fps`, at
+    8 phases, each showing the latest window that ended by its time, correlated with the RMS of the
+    samples over one frame centred on the frame's time minus the lag (a 1 ms grid, curves averaged
+    over the phases)."""
+    ws = visemes.Analyser(rate).feed(x)
+    ends = np.array([w.end for w in ws]) / rate
+    mouth = np.array([max(w.weights[v] for v in visemes.MOUTH) for w in ws])
+    cum = np.concatenate([[0.0], np.cumsum(x * x)])
+    width = round(rate / fps)
+    lags = np.arange(0.0, 0.1001, 0.001)
+    curves = []
+    for phase in np.arange(8) / 8 / fps:
+        t = np.arange(0.2 + phase, ends[-1] - 0.2, 1 / fps)
+        shown = mouth[np.searchsorted(ends, t, side="right") - 1]
+        first = lambda tc: np.round(tc * rate).astype(int) - width // 2  # noqa: E731
+        curves.append([np.corrcoef(np.sqrt((cum[first(t - lag) + width] - cum[first(t - lag)]) / width),
+                                   shown)[0, 1] for lag in lags])
+    return float(lags[int(np.argmax(np.mean(curves, axis=0)))])
+
+
+@pytest.mark.parametrize("rate, fps", [(16000, 25.0), (48000, 60.0)])
+def test_the_sounds_delay_is_how_far_the_mouth_follows_it(rate, fps):
+    """Catches: a ``delay`` default that does not meet the mouth (the sound of takes and movies put a frame
+    late or early against the pictures, as 0.08 s did): the mouth's lag behind the sound's envelope,
+    measured as a movie would show it (frames reading the latest window), is `DELAY_S` within 5 ms,
+    for vowels of random lengths, loudness and pitch with random pauses."""
+    from devices.voice.source import DELAY_S
+
+    rng = np.random.default_rng(5)
+    parts = [np.zeros(rate // 2)]
+    for i in range(24):
+        v = visemes.VOWELS[i % len(visemes.VOWELS)]
+        parts += [rng.uniform(0.1, 0.9) * visemes.synth_vowel(visemes.FORMANTS[v], rate, rng.uniform(0.15, 0.5),
+                                                              f0=rng.uniform(100, 220)),
+                  np.zeros(int(rate * rng.uniform(0.1, 0.4)))]
+    lag = mouth_lag_s(np.concatenate(parts), rate, fps)
+    assert abs(lag - DELAY_S) <= 0.005, lag
+
+
 def test_audiofile_is_a_device_with_channels_and_audio(tmp_path):
     """Catches: an audio file that is not a device like the others: no channels in the store, its PCM not
     handed on whole, not ``ended`` at the end, a pause that reads the device stale."""
@@ -214,6 +254,44 @@ def test_the_movies_sound_starts_at_its_stamp_and_keeps_its_gaps(tmp_path):
     assert abs(second - (24000 + 12000 + int(0.4 * 48000))) <= 3
     with av.open(str(tmp_path / "s.mov")) as c:
         assert c.streams.audio[0].codec_context.name == "pcm_s16le"
+
+
+def movie_pcm(path) -> np.ndarray:
+    import av
+
+    with av.open(str(path)) as c:
+        return np.concatenate([f.to_ndarray().reshape(-1) for f in c.decode(audio=0)]).astype(np.float64)
+
+
+def test_a_fragmented_and_a_plain_mp4_of_the_same_sound_decode_to_the_same_samples(tmp_path):
+    """Catches: a live show's (fragmented) movie whose sound is not a render's (plain) of the same take: the
+    AAC priming played at the start (the sound 1024 samples late), or an encoder that began on another
+    frame (the same sound 1024 samples into the file, in its first encoded frame in one and its second
+    in the other, coded differently: up to 0.17 apart when a voice starts 33 ms in). Vowels stamped 30 ms
+    after slot 0 decode to the same samples (1e-4) from both, starting at sample 1440 (AAC's pre-echo
+    reaches a few samples before)."""
+    from runtime.outputs import open_output
+
+    rate = 16000
+    x = np.concatenate([visemes.synth_vowel(visemes.FORMANTS[v], rate, 0.3, f0=140) for v in visemes.VOWELS])
+    pcm = np.round(x * 20000).astype(np.int16)[:, None]
+    t0 = 10**12
+    for name, frag in (("plain", 0), ("frag", 1)):
+        out = open_output(f"video://{tmp_path}/{name}.mp4?frag={frag}", width=64, height=48, fps=25)
+        assert out.enable_audio()
+        out.set_audio_clock(t0)
+        for k in range(0, len(pcm), 256):
+            out.add_audio(t0 + 30_000_000 + round(k * 1e9 / rate), rate, pcm[k:k + 256])
+        for _ in range(50):
+            out.write(np.zeros((48, 64, 4), np.uint8))
+        out.close()
+    plain, frag = movie_pcm(tmp_path / "plain.mp4"), movie_pcm(tmp_path / "frag.mp4")
+    n = min(len(plain), len(frag))
+    assert n >= 48000 * 1.5 and abs(len(plain) - len(frag)) <= 1024
+    assert np.abs(plain[:n] - frag[:n]).max() < 1e-4
+    for sound in (plain, frag):
+        loud = np.flatnonzero(np.abs(sound) > 0.02)
+        assert 1440 - 64 <= loud[0] <= 1440 + 8, loud[0]
 
 
 def test_audio_0_leaves_the_sound_out(tmp_path):

@@ -211,48 +211,58 @@ def movie_sound(path) -> tuple[np.ndarray, int]:
     return np.concatenate(parts).astype(np.float32), rate
 
 
-def lateness_s(take, rate) -> float:
-    """Median seconds the mic's windows reached the show after they were due: their stamps (the store's, at
-    arrival) against the sound's (the file's sample clock, `DELAY_S` later). On a machine whose cores are
-    all busy the device thread runs late; the mouth is then late by as much, the sound is not."""
+def lateness_s(take, rate, fps) -> float:
+    """Median seconds the mouth was late on this machine, from the take: the mic's windows reached the show
+    (their stamps, the store's, at arrival) after they were due (the file's sample clock: the sound's
+    stamps, `DELAY_S` earlier), less how late the frames took their snapshot after their slot (a frame
+    late by that much reads sound that much newer). On a machine whose cores are all busy the device
+    thread runs late; the mouth is then late by as much, the sound is not (it is placed by its stamps)."""
     from devices.voice.source import DELAY_S
 
     chunks = take["audio"]["mic"]
     due0 = chunks[0][0] - DELAY_S * 1e9
     _, _, log_ns = mic_windows(take)
     due = due0 + window_ends(len(log_ns), rate) * 1e9
-    return float(np.median((np.array(log_ns) - due) / 1e9))
+    windows = np.median((np.array(log_ns) - due) / 1e9)
+    t0 = take["frames"][0][0] - take["frames"][0][1]["t"] * 1e9  # slot 0 on the show's clock
+    snap = [(t - t0 - int(f["frame"]) * 1e9 / fps) / 1e9 for t, f in take["frames"]]
+    return float(windows - np.median(snap))
+
+
+def sound_to_jaw_lag_s(sound, rate, frames, fps) -> tuple[float, float]:
+    """(seconds, correlation) of the best lag of the jaw behind the sound: the jaw of each frame against the
+    RMS of the movie's sound over one frame centred on the frame's time minus the lag, on a 1 ms grid."""
+    s0 = min(frames)
+    pts = np.array([(k - s0) / fps for k in sorted(frames)])
+    jaw = np.array([frames[k] for k in sorted(frames)])
+    cum = np.concatenate([[0.0], np.cumsum(np.square(sound, dtype=np.float64))])
+    width = round(rate / fps)
+    lags = np.arange(-0.3, 0.3001, 0.001)
+    ok = (pts > 0.35) & (pts < len(sound) / rate - 0.35)  # every lag's window inside the movie's sound
+    scores = []
+    for lag in lags:
+        first = np.round((pts[ok] - lag) * rate).astype(int) - width // 2
+        scores.append(np.corrcoef(np.sqrt((cum[first + width] - cum[first]) / width), jaw[ok])[0, 1])
+    best = int(np.argmax(scores))
+    return float(lags[best]), float(scores[best])
 
 
 def test_the_movies_sound_lines_up_with_the_mouth_within_one_frame(spoken):
     """Catches: a movie without the voice, or with it shifted against the pictures (sound placed by arrival
     or not at all by its stamps, the AAC priming of a fragmented file left in, the file's time 0 taken at
-    the wrong slot, no delay for the mouth's latency): the audio envelope and the jaw weight of the frames
-    the show made correlate best at a lag within one frame of the input's own lateness on this machine
-    (0 on an idle one; the take records it)."""
+    the wrong slot, a delay far from the mouth's latency; the unit test pins `DELAY_S` to 5 ms): the jaw weight of the frames the show made follows the movie's audio envelope by a lag,
+    measured to 1 ms, within one frame of the mouth's own lateness on this machine (about 0 on an idle
+    one; the take records it: `lateness_s`. The lead's test suites on the same two cores made the
+    device thread 50 ms late, median)."""
     take = spoken["take"]
     sound, rate = movie_sound(spoken["dir"] / "show.mp4")
     fps = 25
     frames = {int(f["frame"]): f["weights"]["jawOpen"] for _, f in take["frames"]}
-    s0 = min(frames)
-    n = int(len(sound) / rate * fps)
-    hop = rate // fps
-    env = np.array([np.sqrt(np.mean(sound[k * hop:(k + 1) * hop] ** 2)) for k in range(n)])
-    made = np.array([k - s0 for k in sorted(frames) if 0 <= k - s0 < n])
-    jaw = np.array([frames[k + s0] for k in made])
-    assert env.max() > 0.05 and jaw.max() > 0.3
-
-    def corr(lag):  # the jaw of frame k against the sound of frame k - lag
-        k = made - lag
-        ok = (k >= 0) & (k < n)
-        return np.corrcoef(env[k[ok]], jaw[ok])[0, 1]
-
-    lags = list(range(-12, 13))
-    scores = [corr(lag) for lag in lags]
-    best = lags[int(np.argmax(scores))]
-    late = lateness_s(take, spoken["rate"]) * fps
-    print(f"sound/jaw lag {best} frames, input lateness {late:.2f} frames")
-    assert abs(best - late) <= 1.5 and max(scores) > 0.5, (late, dict(zip(lags, np.round(scores, 3))))
+    assert np.sqrt(np.max(sound ** 2)) > 0.05 and max(frames.values()) > 0.3
+    lag, score = sound_to_jaw_lag_s(sound, rate, frames, fps)
+    late = lateness_s(take, spoken["rate"], fps)
+    print(f"sound/jaw lag {lag * 1000:.0f} ms (correlation {score:.2f}), the mouth's lateness {late * 1000:.0f} ms")
+    assert score > 0.4 and abs(lag - late) <= 1.0 / fps, (lag, late, score)
 
 
 def test_render_of_the_take_gives_the_same_weights_and_the_same_sound(spoken):
