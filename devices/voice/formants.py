@@ -4,7 +4,8 @@ fit of the speaker's vocal tract that runs as they speak (numpy only).
 **Formants.** The power spectrum of the pre-emphasised, Hamming-windowed window (the one the MFCC
 come from, `features.spectral`) is cut at `F_LPC` Hz; its inverse FFT is the autocorrelation of the
 band-limited window, sampled at ``2·F_LPC`` (the same as resampling first), and Levinson-Durbin
-gives an all-pole model of `ORDER` (about two poles per kHz: five formants and the glottal tilt).
+gives an all-pole model of `ORDER` (about two poles per kHz: five formants and the glottal tilt;
+solved as the Toeplitz normal equations, one batched call, which is the same model).
 The roots of the polynomial (eigenvalues of its companion matrix, for every window at once) with a
 bandwidth ``-ln|z|·fs/π`` under `MAX_BW` Hz and a frequency above `F_MIN` are the formants; F1 and
 F2 are the lowest two (inf where a window has fewer).
@@ -34,6 +35,7 @@ SHIFT, STEP = 0.4, 0.05
 TAU_S = 4.0
 PRIOR = 0.02
 SHARPNESS = 4.0
+_TOEPLITZ = np.abs(np.arange(ORDER)[:, None] - np.arange(ORDER)[None, :])
 
 
 def formants(power: np.ndarray, rate: int, n_fft: int) -> np.ndarray:
@@ -48,16 +50,13 @@ def formants(power: np.ndarray, rate: int, n_fft: int) -> np.ndarray:
         return out
     r = r[ok]
     r[:, 0] *= 1.0 + 1e-9  # a white-noise floor: a pure tone still gives a stable model
-    a = np.zeros((len(r), ORDER + 1))
-    a[:, 0] = 1.0
-    err = r[:, 0].copy()
-    for i in range(1, ORDER + 1):  # Levinson-Durbin, every window at once
-        refl = -(r[:, i] + np.sum(a[:, 1:i] * r[:, i - 1:0:-1], axis=1)) / np.maximum(err, 1e-300)
-        a[:, 1:i] += refl[:, None] * a[:, i - 1:0:-1].copy()
-        a[:, i] = refl
-        err *= 1.0 - refl * refl
+    # the normal equations R a = -r (R Toeplitz, positive definite): what Levinson-Durbin solves, in one call
+    try:
+        a = np.linalg.solve(r[:, _TOEPLITZ], -r[:, 1:, None])[:, :, 0]
+    except np.linalg.LinAlgError:  # not with the floor above; no formants rather than a stopped show
+        return out
     comp = np.zeros((len(r), ORDER, ORDER))
-    comp[:, 0, :] = -a[:, 1:]
+    comp[:, 0, :] = -a
     comp[:, np.arange(1, ORDER), np.arange(ORDER - 1)] = 1.0
     good = np.isfinite(comp).all(axis=(1, 2))
     roots = np.zeros((len(r), ORDER), complex)
@@ -78,27 +77,31 @@ class SpeakerFit:
     """
 
     def __init__(self, prototypes, hop_s: float) -> None:
-        self.logp = np.log(np.asarray(prototypes, dtype=np.float64))
+        self.logp = np.log(np.asarray(prototypes, dtype=np.float64))  # (k, 2)
         steps = round(SHIFT / STEP)
-        g = np.arange(-steps, steps + 1) * STEP
-        self.shifts = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)  # (m, 2)
+        self.grid = np.arange(-steps, steps + 1) * STEP  # (g,) one formant's shifts; the grid is g × g
         self.rate = hop_s / TAU_S
-        self.cost = PRIOR * np.sum((self.shifts / SHIFT) ** 2, axis=1)
+        g2 = self.grid ** 2
+        self.cost = PRIOR * ((g2[:, None] + g2[None, :]) / SHIFT ** 2).reshape(-1)  # (g·g,) (β1, β2) row-major
         self.last = np.full(len(self.logp), 1.0 / len(self.logp))
 
     @property
     def shift(self) -> np.ndarray:
         """(2,) the fitted log shift of F1 and F2 (0: the textbook's tract)."""
-        return self.shifts[int(np.argmin(self.cost))]
+        i, j = divmod(int(np.argmin(self.cost)), len(self.grid))
+        return np.array([self.grid[i], self.grid[j]])
 
     def shares(self, f12: np.ndarray) -> np.ndarray:
         """(k,) the vowels' shares for one voiced window's (2,) F1, F2 (Hz); the last window's when inf."""
         if not np.isfinite(f12).all():
             return self.last
         lf = np.log(f12)
-        d2 = np.sum((lf[None, None, :] - self.shifts[:, None, :] - self.logp[None]) ** 2, axis=2)  # (m, k)
-        self.cost += self.rate * (d2.min(axis=1) - self.cost)
-        d = np.sqrt(d2[int(np.argmin(self.cost))])
-        share = (d.min() / np.maximum(d, 1e-9)) ** SHARPNESS
+        d1 = np.square(lf[0] - self.grid[:, None] - self.logp[None, :, 0])  # (g, k): F1 shifted by β1
+        d2 = np.square(lf[1] - self.grid[:, None] - self.logp[None, :, 1])  # (g, k): F2 shifted by β2
+        d = d1[:, None, :] + d2[None, :, :]                                  # (g, g, k)
+        self.cost += self.rate * (d.min(axis=2).reshape(-1) - self.cost)
+        i, j = divmod(int(np.argmin(self.cost)), len(self.grid))
+        dist = np.sqrt(d[i, j])
+        share = (dist.min() / np.maximum(dist, 1e-9)) ** SHARPNESS
         self.last = share / share.sum()
         return self.last
