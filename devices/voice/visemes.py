@@ -5,9 +5,9 @@ MFCC are compared with their own templates (recorded by ``mimesys calibrate RIG 
 the profile lacks takes the formant-synthesised default of `default_templates`): the nearer a
 template, the larger its share (``(d_min/d)^4``, normalised), as uLipSync does. A speaker nobody
 calibrated is read by their formants instead (`formants`: F1/F2 by LPC against the textbook's
-`FORMANTS`, within the speaker's vocal tract fitted as they speak): MFCC templates of one synthetic
-voice match another voice's vowels in about 60 % of the windows (the spectral tilt and the tract's
-length move every coefficient), formants in more than 90 %. The shares are scaled by how open the
+`FORMANTS`, within the speaker's vocal tract fitted as they speak): the MFCC defaults of one
+synthetic voice matched the vowels of espeak-ng's Spanish voices in 40-75 % of the windows (the
+spectral tilt and the tract's length move every coefficient), formants in 94-100 %. The shares are scaled by how open the
 mouth is from the level:
 ``open = clip((level - floor) / (full - floor), 0, 1)``, in a voiced window only (periodicity above
 `VOICED`). An unvoiced loud window (a fricative: s, f, sh) opens ``SS`` instead; a quiet one is
