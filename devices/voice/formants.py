@@ -3,9 +3,9 @@ fit of the speaker's vocal tract that runs as they speak (numpy only).
 
 **Formants.** The power spectrum of the pre-emphasised, Hamming-windowed window (the one the MFCC
 come from, `features.spectral`) is cut at `F_LPC` Hz; its inverse FFT is the autocorrelation of the
-band-limited window, sampled at ``2·F_LPC`` (the same as resampling first), and Levinson-Durbin
-gives an all-pole model of `ORDER` (about two poles per kHz: five formants and the glottal tilt;
-solved as the Toeplitz normal equations, one batched call, which is the same model).
+band-limited window, sampled at ``2·F_LPC`` (the same as resampling first), and its Toeplitz normal
+equations (what Levinson-Durbin solves; here one batched solve for every window) give an all-pole
+model of `ORDER` (about two poles per kHz: five formants and the glottal tilt).
 The roots of the polynomial (eigenvalues of its companion matrix, for every window at once) with a
 bandwidth ``-ln|z|·fs/π`` under `MAX_BW` Hz and a frequency above `F_MIN` are the formants; F1 and
 F2 are the lowest two (inf where a window has fewer).

@@ -22,10 +22,11 @@ def said(vowel: str, rate: int, seconds: float, tract=(1.0, 1.0), f0: float = 12
 
 @pytest.mark.parametrize("rate", [16000, 22050, 48000])
 def test_formants_are_the_resonators_the_vowel_was_made_with(rate):
-    """Catches: an LPC that does not find the formants (a spectrum cut in bins instead of Hz, a Levinson
-    recursion off by one coefficient, frequencies converted at the wrong rate, poles of the glottal tilt
-    or wide bandwidths taken for F1): each window's F1 is within 10 % and F2 within 5 % of the resonators
-    of `synth_vowel`, for a low and a high voice, a long and a short tract, at three sample rates."""
+    """Catches: an LPC that does not find the formants (a spectrum cut in bins instead of Hz, normal
+    equations off by one lag or with a sign wrong, frequencies converted at the wrong rate, poles of the
+    glottal tilt or wide bandwidths taken for F1): each window's F1 is within 10 % and F2 within 5 % of
+    the resonators of `synth_vowel`, for a low and a high voice, a long and a short tract, at three
+    sample rates."""
     win, hop = round(visemes.WINDOW_S * rate), round(visemes.HOP_S * rate)
     for v in visemes.VOWELS:
         for f0, tract in ((110.0, (1.0, 1.0)), (210.0, SHORT)):
@@ -39,8 +40,9 @@ def test_formants_are_the_resonators_the_vowel_was_made_with(rate):
 
 
 def test_silence_noise_and_a_pure_tone_give_no_nan_formants():
-    """Catches: a Levinson recursion dividing by a zero error (digital silence, a pure tone), or NaN from
-    the roots of a degenerate polynomial: formants are finite or inf, never NaN."""
+    """Catches: normal equations that are singular (digital silence) or nearly so (a pure tone, DC) raising
+    in the device thread, or NaN from the roots of a degenerate polynomial: formants are finite or inf,
+    never NaN, and silence has none."""
     rate, win = 16000, 512
     t = np.arange(win + 1) / rate
     rows = np.stack([np.zeros(win + 1), np.sin(2 * np.pi * 440 * t), np.ones(win + 1),
