@@ -27,6 +27,8 @@ from __future__ import annotations
 import io
 import json
 import os
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 
 from .base import Sample
@@ -228,6 +230,32 @@ def read_take(path: str) -> Take:
     except ValueError:
         raise TakeError(f"{path}: the {TAKE_METADATA} metadata's monotonic_offset_ns is {offset[:40]!r}, "
                         "expected a whole number of ns") from None
+    return take
+
+
+_TAKES: OrderedDict = OrderedDict()  # (real path, mtime ns, size) -> Take, newest last
+_TAKES_LOCK = threading.Lock()
+_TAKES_KEPT = 2
+
+
+def shared_take(path: str) -> Take:
+    """`read_take`, read once for every reader in this process while the file is unchanged (a take still
+    being written changes size and mtime, so it is read again): the replay devices of one take, the
+    start-up line's channel list, a demo's or a render's timeline and sound. Callers only read it."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return read_take(path)  # gone: read_take says so in its own words
+    key = (os.path.realpath(path), st.st_mtime_ns, st.st_size)
+    with _TAKES_LOCK:  # a second reader of the same take waits for the first reading, then shares it
+        take = _TAKES.get(key)
+        if take is None:
+            take = read_take(path)
+            _TAKES[key] = take
+            while len(_TAKES) > _TAKES_KEPT:
+                _TAKES.popitem(last=False)
+        else:
+            _TAKES.move_to_end(key)
     return take
 
 

@@ -21,7 +21,7 @@ take's face-lost gaps, as it was on the phone); a ``stale=`` on the replay's
 own URL applies to all of them instead. Nested channels are stale only by the
 replay's own ``stale=`` (default: never), like the replay device itself.
 
-A take is read once while its file is unchanged (`shared_take`): the devices of
+A take is read once while its file is unchanged (`devices.take.shared_take`): the devices of
 one show replaying the same take (the weather show's performers, each its own
 ``device=``) and the start-up line's channel list share that reading, so the
 devices start together instead of one take-read apart each.
@@ -30,14 +30,12 @@ devices start together instead of one take-read apart each.
 from __future__ import annotations
 
 import os
-import threading
 import time
-from collections import OrderedDict
 
 from ..base import ChannelStore, Device, Sample
 from ..errors import DeviceError, DeviceFailed, EndOfStream
 from ..registry import URL, Option, flag
-from ..take import read_take
+from ..take import shared_take
 
 FORM = "replay://TAKE.mcap[?speed=1&loop=0&device=ALIAS&nest=0|1]"
 OPTIONS = {
@@ -46,31 +44,6 @@ OPTIONS = {
     "device": Option(str, "", "replay only this recorded device"),
     "nest": Option(flag, False, "every recorded channel under this alias, recorded alias first (take.glove.thumb)"),
 }
-
-
-_TAKES: OrderedDict = OrderedDict()  # (real path, mtime ns, size) -> Take, newest last
-_TAKES_LOCK = threading.Lock()
-_TAKES_KEPT = 2
-
-
-def shared_take(path: str):
-    """The take at `path`, read once for every replay of it while the file is unchanged (a take still
-    being written changes size and mtime, so it is read again). Callers only read it."""
-    try:
-        st = os.stat(path)
-    except OSError:
-        return read_take(path)  # gone: read_take says so in its own words
-    key = (os.path.realpath(path), st.st_mtime_ns, st.st_size)
-    with _TAKES_LOCK:  # a second device of the same take waits for the first reading, then shares it
-        take = _TAKES.get(key)
-        if take is None:
-            take = read_take(path)
-            _TAKES[key] = take
-            while len(_TAKES) > _TAKES_KEPT:
-                _TAKES.popitem(last=False)
-        else:
-            _TAKES.move_to_end(key)
-    return take
 
 
 def recorded_stale(url: str) -> float | None:

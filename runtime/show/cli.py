@@ -321,7 +321,7 @@ def demo_performance(args, rig, take: str) -> int:
     """
     from pathlib import Path
 
-    from devices.schemes.replay import shared_take
+    from devices.take import shared_take
 
     from ..commands import DEMO_SHEET, DEMO_VIDEO, _progress, _report
     from ..playback import render_timeline
@@ -329,7 +329,7 @@ def demo_performance(args, rig, take: str) -> int:
     from .loop import Show
     from .takes import take_timeline
 
-    recorded = shared_take(take)  # the replay devices below share this reading
+    recorded = shared_take(take)  # the replay devices, or the timeline and its sound, below share this reading
     outputs = args.output or (["window://"] if display_available() else [f"video://{DEMO_VIDEO}"])
     print(f"the Frog: {rig.mesh.n_vertices} vertices, {len(rig.library)} Basic Motions, performing "
           f"{Path(take).name} ({recorded.duration_s:.0f} s: {', '.join(recorded.devices)})")

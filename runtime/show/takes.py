@@ -131,9 +131,9 @@ class ShowTake:
 
 def read_show_take(path: str) -> ShowTake:
     """A take and its show topics, checked (ShowTakeError naming the message at fault)."""
-    from devices.take import read_take
+    from devices.take import shared_take
 
-    take = read_take(path)
+    take = shared_take(path)  # a render reads its timeline and its sound from one reading
     topics = take.topics
     shows = [(t, _show_info(d, f"{path}: the {SHOW_TOPIC} message logged at {t} ns"))
              for t, d in sorted(topics.get(SHOW_TOPIC, []), key=lambda m: m[0])]

@@ -133,16 +133,17 @@ def test_the_devices_of_one_take_read_it_once_and_a_changed_take_again(take60, m
     """Catches: each replay device of one take reading (and inflating) the whole take again on its own thread
     after the show starts: the weather show's devices spent 1.5 s each at load 12 before their first sample,
     each starting its clock one reading later than the one before. Also: a take changed on disk (still being
-    recorded, or replaced) replayed from a stale reading."""
+    recorded, or replaced) replayed from a stale reading, and `render`/`demo` reading a take for its timeline
+    and again for its sound."""
     from collections import OrderedDict
 
-    from devices.schemes import replay
+    from devices import take as takes
 
     path, produced = take60
     reads = []
-    real = replay.read_take
-    monkeypatch.setattr(replay, "read_take", lambda p: reads.append(p) or real(p))
-    monkeypatch.setattr(replay, "_TAKES", OrderedDict())   # nothing read before this test
+    real = takes.read_take
+    monkeypatch.setattr(takes, "read_take", lambda p: reads.append(p) or real(p))
+    monkeypatch.setattr(takes, "_TAKES", OrderedDict())   # nothing read before this test
     assert "glove.index" in devices.channels(f"replay://{path}")  # the start-up line's channel list
     store = devices.ChannelStore()
     devs = [devices.open(f"replay://{path}?speed=0&device={a}", alias=f"r{a}", store=store) for a in SIMS]
@@ -160,6 +161,10 @@ def test_the_devices_of_one_take_read_it_once_and_a_changed_take_again(take60, m
         assert d.wait_ended(60) and d.counters.samples == len(produced["face"])
     finally:
         d.close()
+    assert reads == [path, path]
+    from runtime.show.takes import read_show_take
+
+    assert read_show_take(path).take is read_show_take(path).take  # a render's timeline and its sound
     assert reads == [path, path]
 
 
