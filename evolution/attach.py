@@ -53,6 +53,7 @@ import numpy as np
 import scipy.sparse
 from scipy.spatial import cKDTree
 
+from runtime.bound import kabsch
 from runtime.errors import RigError
 from runtime.motion import BasicMotion
 from runtime.parts import AttachSpec, components, resolve_names
@@ -115,22 +116,6 @@ def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndar
         v, w = vb * denom, vc * denom
         take(np.ones_like(done), 1 - v - w, v, w)
     return out
-
-
-def kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R (S, 3, 3), t (S, 3)) float64: the rotations and translations minimising Σ_k |R x_k + t − y_k|².
-
-    x : (k, 3) rest positions, y : (S, k, 3) moved ones (one fit per sample)."""
-    cx = x.mean(axis=0)
-    cy = y.mean(axis=1)
-    h = np.einsum("ki,skj->sij", x - cx, y - cy[:, None, :])
-    u, _, vt = np.linalg.svd(h)
-    v = np.swapaxes(vt, 1, 2)
-    d = np.sign(np.linalg.det(v @ np.swapaxes(u, 1, 2)))
-    d = np.where(d == 0, 1.0, d)
-    v[:, :, 2] *= d[:, None]
-    r = v @ np.swapaxes(u, 1, 2)
-    return r, cy - np.einsum("sij,j->si", r, cx)
 
 
 def fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:

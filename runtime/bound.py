@@ -208,13 +208,20 @@ except ImportError:  # pragma: no cover - numba is a core dependency
 
 
 def kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R (3, 3), t (3,)) float64 minimising Σ_k |R x_k + t − y_k|² (x, y : (k, 3)), reflection removed."""
-    cx, cy = x.mean(axis=0), y.mean(axis=0)
-    u, _, vt = np.linalg.svd((x - cx).T @ (y - cy))
-    if np.linalg.det(vt.T @ u.T) < 0:  # a reflection: turn the least axis the other way
-        vt[2] = -vt[2]
-    r = vt.T @ u.T
-    return r, cy - r @ cx
+    """(R (S, 3, 3), t (S, 3)) float64: the rotations and translations minimising Σ_k |R x_k + t − y_k|².
+
+    x : (k, 3) rest positions, y : (S, k, 3) moved ones (one fit per sample; the evolution's bake fits every
+    sample of a motion, `RigidPlacer` one frame). A reflection is turned into the nearest rotation."""
+    cx = x.mean(axis=0)
+    cy = y.mean(axis=1)
+    h = np.einsum("ki,skj->sij", x - cx, y - cy[:, None, :])
+    u, _, vt = np.linalg.svd(h)
+    v = np.swapaxes(vt, 1, 2)
+    d = np.sign(np.linalg.det(v @ np.swapaxes(u, 1, 2)))
+    d = np.where(d == 0, 1.0, d)
+    v[:, :, 2] *= d[:, None]
+    r = v @ np.swapaxes(u, 1, 2)
+    return r, cy - np.einsum("sij,j->si", r, cx)
 
 
 class RigidPlacer:
@@ -257,7 +264,7 @@ class RigidPlacer:
         for (_, first, count, _, _), at in zip(self.rigid.entries, self.region_at):
             if not moved[at].any():
                 continue
-            r, t = kabsch(self.rest_u[at], x[at])
+            (r,), (t,) = kabsch(self.rest_u[at], x[at][None])
             rest = self.rest_v[first : first + count]
             ids.append(np.arange(first, first + count))
             out.append(rest @ r.T + t - rest)
