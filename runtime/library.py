@@ -148,7 +148,7 @@ def write_library(path: str | os.PathLike, library: Library, mesh: Mesh, *, extr
     }
     bound = getattr(library, "bound", None)
     if bound is not None and not bound.empty:
-        block["bound"] = _bound_block(b, bound, v)
+        block["bound"] = _bound_block(b, bound)
     doc = {
         "asset": {"version": "2.0", "generator": f"Mimesys {__version__}"},
         "scene": 0,
@@ -189,7 +189,7 @@ _BOUND_VIEWS = {"vertices": "<u4", "tri_corner": "<u4", "bary": "<f8", "local": 
                 "corner_start": "<u4", "corner_faces": "<u4"}
 
 
-def _bound_block(b: GlbBuilder, bound, v: int) -> dict:
+def _bound_block(b: GlbBuilder, bound) -> dict:
     """``extras.mimesys.bound``: the surface bindings as bufferViews (no accessors: only we read them)."""
     views = {name: b.view(np.ascontiguousarray(getattr(bound, name), dtype).reshape(-1))
              for name, dtype in _BOUND_VIEWS.items()}
@@ -205,6 +205,22 @@ def _bound_block(b: GlbBuilder, bound, v: int) -> dict:
     return out
 
 
+def _view_array(doc: GltfDocument, view: object, dtype: str, where: str, count: int | None = None) -> np.ndarray:
+    """The bufferView `view` of the bound block as int64 (float64 for a float `dtype`): `count` values of
+    `dtype`, or as many as it holds whole; `doc.fail` naming `where` otherwise."""
+    try:
+        raw, _ = doc.view_bytes(view)
+    except (KeyError, TypeError):
+        raise doc.fail(f"{where} is malformed: {repr(view)[:40]}") from None
+    size = np.dtype(dtype).itemsize
+    want = count * size if count is not None else len(raw) - len(raw) % size
+    doc.charge(2 * want, where)
+    if len(raw) != want:
+        raise doc.fail(f"{where}: {len(raw)} bytes, expected {want}")
+    a = np.frombuffer(bytes(raw), dtype)
+    return a.astype(np.float64 if a.dtype.kind == "f" else np.int64)
+
+
 def _read_rigid(doc: GltfDocument, block: dict):
     """The `RigidBound` of ``extras.mimesys.bound.rigid`` (None where absent)."""
     if block is None:
@@ -212,16 +228,12 @@ def _read_rigid(doc: GltfDocument, block: dict):
     try:
         entries = [(str(e["name"]), int(e["first"]), int(e["count"]), int(e["region_first"]),
                     int(e["region_count"])) for e in block["entries"]]
-        arrays = []
-        for name in ("vertices", "regions"):
-            raw, _ = doc.view_bytes(block[name])
-            doc.charge(2 * len(raw), f"extras.mimesys.bound.rigid.{name}")
-            if len(raw) % 4:
-                raise ValueError(name)
-            arrays.append(np.frombuffer(bytes(raw), "<u4").astype(np.int64))
+        views = [block["vertices"], block["regions"]]
     except (KeyError, TypeError, ValueError):
         raise doc.fail(f"extras.mimesys.bound.rigid is malformed: {repr(block)[:80]}") from None
-    return RigidBound(arrays[0], arrays[1], entries)
+    vertices, regions = (_view_array(doc, v, "<u4", f"extras.mimesys.bound.rigid.{name}")
+                         for v, name in zip(views, ("vertices", "regions")))
+    return RigidBound(vertices, regions, entries)
 
 
 def _read_bound(doc: GltfDocument, block: object, v: int):
@@ -243,15 +255,10 @@ def _read_bound(doc: GltfDocument, block: object, v: int):
     arrays = {}
     for name, dtype in _BOUND_VIEWS.items():
         try:
-            raw, _ = doc.view_bytes(views[name])
+            view = views[name]
         except (KeyError, TypeError):
             raise doc.fail(f"extras.mimesys.bound.views.{name} is missing") from None
-        want = sizes[name] * np.dtype(dtype).itemsize
-        doc.charge(2 * want, f"extras.mimesys.bound.views.{name}")
-        if len(raw) != want:
-            raise doc.fail(f"extras.mimesys.bound.views.{name}: {len(raw)} bytes, expected {want}")
-        a = np.frombuffer(bytes(raw), dtype)
-        arrays[name] = a.astype(np.float64 if a.dtype.kind == "f" else np.int64)
+        arrays[name] = _view_array(doc, view, dtype, f"extras.mimesys.bound.views.{name}", sizes[name])
     if any(f < 0 or n < 0 or f + n > p for _, f, n in entries):
         raise doc.fail(f"extras.mimesys.bound.entries: rows beyond its {p} vertices")
     bound = SurfaceBound(arrays["vertices"], arrays["tri_corner"].reshape(p, 3), arrays["bary"].reshape(p, 3),
