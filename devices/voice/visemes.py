@@ -201,7 +201,7 @@ class Analyser:
         for k in range(len(ends)):
             target = np.zeros(len(VISEMES))
             if voiced[k]:
-                target[vi] = opening[k] * (share[k] if self.fit is None else self.fit.shares(f12[k]))
+                target[vi] = opening[k] * (share[k] if self.templates is not None else self.fit.shares(f12[k]))
             else:
                 target[ss] = 0.5 * opening[k]
             target[0] = 1.0 - target[1:].max()

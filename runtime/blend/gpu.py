@@ -113,9 +113,9 @@ class ComputeBlend(_GpuBase):
     def _offset_rigid(self, weights) -> None:
         placer, prog, bufs, n = self.rigid
         ids, disp = placer.displacements(*frame_params(weights, self.pack.segments, self.pack.clamp))
-        full = np.zeros((n, 3), np.float32)
         if not ids.size:
             return
+        full = np.zeros((n, 3), np.float32)
         full[ids] = disp  # the moved pieces' rows
         bufs[1].write(full.tobytes())
         for binding, buf in enumerate(bufs):
