@@ -9,13 +9,14 @@ instead (measured: a receiver stopped for 2 s still gets every event).
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import os
 import shutil
 import subprocess
 import sys
-import time
 
 from tests.helpers import missing
+from tests.procs import poll
 
 BACKEND = "mido.backends.rtmidi/UNIX_JACK"
 _PROBE = ("import mido\n"
@@ -34,10 +35,9 @@ def _up(env: dict) -> bool:
 def jack_server(name: str, period: int = 1024):
     """Yields (mido with its JACK backend, the env a show's process needs); os.environ carries that env
     while the server runs (a running server is used as it is)."""
-    import pytest
-
-    pytest.importorskip("mido")
-    pytest.importorskip("rtmidi")
+    for module in ("mido", "rtmidi"):  # under CI a missing one fails (`missing`): no green run with no MIDI tested
+        if importlib.util.find_spec(module) is None:
+            missing(f"no MIDI binding {module!r} (pip install 'mimesys[midi]')")
     env = {"JACK_NO_START_SERVER": "1", "MIDO_BACKEND": BACKEND}
     proc = None
     if not _up({**os.environ, **env}):
@@ -47,12 +47,10 @@ def jack_server(name: str, period: int = 1024):
         proc = subprocess.Popen(["jackd", "-n", name, "--no-realtime", "--sync", "--timeout", "20000",
                                  "-d", "dummy", "-r", "48000", "-p", str(period)], env={**os.environ, **env},
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        deadline = time.monotonic() + 30
-        while not (proc.poll() is None and _up({**os.environ, **env})):
-            if time.monotonic() > deadline or proc.poll() is not None:
-                proc.terminate()
-                missing("jackd did not come up within 30 s")
-            time.sleep(0.3)
+        poll(lambda: proc.poll() is not None or _up({**os.environ, **env}), 30, 0.3)  # up, or it ended
+        if proc.poll() is not None or not _up({**os.environ, **env}):
+            proc.terminate()
+            missing(f"jackd did not come up within 30 s (exit {proc.poll()})")
     saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
     import mido
