@@ -3,7 +3,8 @@ in a frame (``--lod auto|0|1|2``).
 
 Level 0 is the full mesh. Level L > 0 keeps about ``KEEP[L]`` of its triangles: the full mesh is
 decimated by quadric edge collapse (Garland and Heckbert; the ``fast-simplification`` package,
-``pip install mimesys[lod]``), each connected component on its own, and every vertex p of the
+``pip install mimesys[lod]``), but for small pieces painted with detail, drawn whole (`kept_whole`:
+the Frog's eyeballs, whose pupils a decimation smears), and every vertex p of the
 reduced mesh is then bound, once, to its nearest triangle (a, b, c) of the same component of the
 full mesh: the closest point q = β_a a + β_b b + β_c c (`evolution.attach.closest_on_triangles`,
 the surface attachment's machinery, without its offset frame: the vertex *is* q). So the reduced
@@ -29,13 +30,15 @@ from .mesh import Mesh
 from .motion import BasicMotion, Library
 from .parts import components
 
-__all__ = ["Lod", "KEEP", "LOD_CHOICES", "AUTO_TRIANGLES", "parse_lod", "build_lod", "choose_level", "for_drawing"]
+__all__ = ["Lod", "KEEP", "kept_whole", "level_triangles", "LOD_CHOICES", "AUTO_TRIANGLES", "parse_lod", "build_lod", "choose_level", "for_drawing"]
 
 KEEP = {1: 0.25, 2: 0.0625}
 """Fraction of the full mesh's triangles each level keeps (about: the decimation stops near it)."""
 LOD_CHOICES = ("auto", "0", "1", "2")
-AUTO_TRIANGLES = 20_000
-"""On a software renderer, `auto` reduces a mesh with more triangles than this."""
+AUTO_TRIANGLES = 30_000
+"""On a software renderer, `auto` reduces a mesh with more triangles than this, to the first level with
+at most this many (`level_triangles`): the Frog (69,200) to level 1 (24,980: its head at a quarter, its
+eyeballs whole)."""
 
 
 def parse_lod(text) -> str | int:
@@ -110,11 +113,13 @@ def _decimate(mesh: Mesh, keep: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
         raise RuntimeError("--lod 1 or 2 needs the fast-simplification package: pip install 'mimesys[lod]'") \
             from exc
     v = mesh.vertices.astype(np.float64)
-    pts, tris, collapses = fs.simplify(v, mesh.faces, target_reduction=1.0 - keep, return_collapses=True)
-    _, tris2, to_lod = fs.replay_simplification(mesh.vertices, mesh.faces, collapses)
+    comp = components(mesh)
+    whole = kept_whole(mesh)
+    cut = ~whole[comp[mesh.faces[:, 0]]]  # the faces decimated
+    pts, tris, collapses = fs.simplify(v, mesh.faces[cut], target_reduction=1.0 - keep, return_collapses=True)
+    _, tris2, to_lod = fs.replay_simplification(mesh.vertices, mesh.faces[cut], collapses)
     if tris2.shape != tris.shape or (tris2 != tris).any():  # pragma: no cover - a library change
         raise RuntimeError("fast-simplification: the replayed decimation differs from the decimation")
-    comp = components(mesh)
     lod_comp = np.full(len(pts), -1, np.int64)
     ok = to_lod >= 0
     lod_comp[to_lod[ok]] = comp[ok]
@@ -124,7 +129,49 @@ def _decimate(mesh: Mesh, keep: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
     # drop points no face uses (the library keeps them for nothing)
     new = np.full(len(pts), -1, np.int64)
     new[used] = np.arange(len(used))
-    return pts[used], new[tris], lod_comp[used]
+    pts, tris, lod_comp = pts[used], new[tris], lod_comp[used]
+    if whole.any():  # the whole pieces as they are, after the rest
+        keep_v = np.flatnonzero(whole[comp])
+        at = np.full(mesh.n_vertices, -1, np.int64)
+        at[keep_v] = len(pts) + np.arange(len(keep_v))
+        pts = np.concatenate([pts, v[keep_v]])
+        tris = np.concatenate([tris, at[mesh.faces[~cut]]])
+        lod_comp = np.concatenate([lod_comp, comp[keep_v]])
+    return pts, tris, lod_comp
+
+
+WHOLE_SHARE = 0.125
+"""A piece with at most this share of the mesh's triangles whose vertex colours vary is drawn whole."""
+WHOLE_CONTRAST = 0.25
+"""... vary: some colour channel spans more than this (linear, 0..1) across the piece."""
+
+
+def level_triangles(mesh: Mesh, level: int) -> int:
+    """About how many triangles level `level` draws: its share of the decimated pieces, all of the whole ones."""
+    if level == 0:
+        return mesh.n_faces
+    whole = kept_whole(mesh)[components(mesh)[mesh.faces[:, 0]]] if mesh.n_faces else np.zeros(0, bool)
+    return int(whole.sum() + round(KEEP[level] * (~whole).sum()))
+
+
+def kept_whole(mesh: Mesh) -> np.ndarray:
+    """(components,) bool: the pieces a level of detail draws as they are. Quadric decimation keeps the
+    shape, not the colours: on a small piece painted with detail (an eyeball's iris and pupil, a
+    patterned button) the few vertices left smear the paint into a blotch, for few triangles saved.
+    So a piece with at most `WHOLE_SHARE` of the triangles whose colours span more than `WHOLE_CONTRAST`
+    in some channel keeps all of its own; every other piece is decimated."""
+    comp = components(mesh)
+    n = int(comp.max()) + 1 if comp.size else 0
+    out = np.zeros(n, bool)
+    if mesh.colors is None or n < 2:
+        return out
+    faces_of = np.bincount(comp[mesh.faces[:, 0]], minlength=n)
+    rgb = np.asarray(mesh.colors, np.float64)[:, :3]
+    lo = np.full((n, 3), np.inf)
+    hi = np.full((n, 3), -np.inf)
+    np.minimum.at(lo, comp, rgb)
+    np.maximum.at(hi, comp, rgb)
+    return (faces_of <= WHOLE_SHARE * mesh.n_faces) & ((hi - lo).max(axis=1) > WHOLE_CONTRAST)
 
 
 def _bound_motion(m: BasicMotion, tri: np.ndarray, bary: np.ndarray, n_full: int) -> BasicMotion:
@@ -191,7 +238,7 @@ def choose_level(request, ctx, mesh: Mesh) -> tuple[int, str]:
         return 0, f"auto: {renderer_name(ctx)} draws the full mesh"
     if mesh.n_faces <= AUTO_TRIANGLES:
         return 0, f"auto: {mesh.n_faces} triangles are few enough for {renderer_name(ctx)}"
-    level = next((k for k in sorted(KEEP) if mesh.n_faces * KEEP[k] <= AUTO_TRIANGLES), max(KEEP))
+    level = next((k for k in sorted(KEEP) if level_triangles(mesh, k) <= AUTO_TRIANGLES), max(KEEP))
     return level, (f"auto: {renderer_name(ctx)} is a software renderer and the mesh has {mesh.n_faces} "
                    f"triangles (more than {AUTO_TRIANGLES})")
 

@@ -1,7 +1,7 @@
 """Compile the studio's numba kernels into their on-disk caches, so no first click waits.
 
 The kernels (``evolution.products``, ``studio.normals``, ``studio.pick``, the runtime's CPU
-blender) are ``cache=True``: compiled once per machine and install, then loaded from
+blender and the renderer's draw order) are ``cache=True``: compiled once per machine and install, then loaded from
 ``__pycache__`` (or ``$NUMBA_CACHE_DIR``). A fresh install would compile them on the first
 Random in the studio (seconds). ``./dev setup`` runs this module once after installing:
 it drives the studio's own code paths — a random generation, its shapes and normals,
@@ -30,6 +30,7 @@ def warm() -> dict:
     """Run the studio's kernels once on a small head; returns what it did (seconds, kernels touched)."""
     from runtime.blend import Blender
     from runtime.motion import Library
+    from runtime.render.order import draw_order
     from runtime.rig import load_rig
 
     from ..session import Session
@@ -61,8 +62,10 @@ def warm() -> dict:
             blender = Blender(rig.mesh, Library(rig.mesh.n_vertices, motions[:2]), backend="cpu")
             blender.update(np.array([0.5, 1.0]))  # runtime.blend.cpu (a preview with library motions)
             blender.vertices()
+            draw_order(rig.mesh.faces, rig.mesh.n_vertices)  # runtime.render.order (every renderer's triangles)
     return {"warm_s": round(time.perf_counter() - t0, 2),
-            "kernels": ["evolution.products", "evolution.studio.normals", "evolution.studio.pick", "runtime.blend.cpu"]}
+            "kernels": ["evolution.products", "evolution.studio.normals", "evolution.studio.pick", "runtime.blend.cpu",
+                        "runtime.render.order"]}
 
 
 if __name__ == "__main__":  # pragma: no cover - run by ./dev setup

@@ -7,7 +7,7 @@ work, whatever the machine (llvmpipe on two busy cores, or a real GPU):
     floor = Floor(ctx, vertex_buffer, faces, size=(1280, 720), camera=renderer.camera)
     floor.draw(); floor.read()          # one bare frame
     ms = floor_ms(ctx, vertex_buffer, faces, size, camera)     # its median
-    frame_vs_floor(renderer, vertex_buffer, faces)              # a renderer's frame beside it
+    frame_vs_floor(renderer, vertex_buffer)                     # a renderer's frame beside it (its triangles)
 
 One pass: a vertex shader that only transforms the position, a fragment shader that
 writes one constant colour, a depth buffer, back faces culled as the renderer culls
@@ -139,17 +139,21 @@ def interleaved_ms(works: dict, reps: int, warm: int = 1) -> dict[str, float]:
     return {k: float(np.median(v) * 1e3) for k, v in times.items()}
 
 
-def frame_vs_floor(renderer, vertex_buffer, faces, *, reps: int = 20) -> dict:
+def frame_vs_floor(renderer, vertex_buffer, faces=None, *, reps: int = 20) -> dict:
     """A renderer's frame (render, read back through its double-buffered reader, as a show reads
     it) beside its floor, alternately, on its context: medians and their ratio.
 
     render_ms      : render() + the read-back of that frame (`FrameReader.submit` + `flush`)
     floor_ms       : the bare draw of the same triangles at the output size, read back
     ratio_to_floor : render_ms / floor_ms
+    faces          : the triangles the floor draws; None: the renderer's own index buffer (the same
+                     triangles in the same order: a draw order that saves vertex shading saves the floor's too)
     floor_render_size_ms, ratio_to_floor_render_size : with supersampling, the bare draw at the
                      render size too (what the extra pixels alone cost); None otherwise
     """
     ctx = renderer.ctx
+    if faces is None:
+        faces = renderer.index_buffer
     floor = Floor(ctx, vertex_buffer, faces, renderer.size, renderer.camera, cull=renderer.cull)
     big = None
     if tuple(renderer.render_size) != tuple(renderer.size):

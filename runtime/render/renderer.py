@@ -1,7 +1,8 @@
 """Draws a blended character: anti-aliased target, toon shading with rim light, async readback.
 
 The renderer draws from the blender's vertex buffer ((V, 6) float32 positions and
-normals) plus a static colour buffer and index buffer; it never copies vertices.
+normals) plus a static colour buffer and index buffer (the mesh's triangles in patches,
+`order.draw_order`); it never copies vertices.
 Frames are read back through two pixel buffers in turn (`readback.FrameReader`).
 """
 
@@ -14,6 +15,7 @@ from ..gl import is_software, unbind_framebuffer
 from ..mesh import Mesh, linear_to_srgb
 from ..shaders import load_shader
 from .camera import Camera
+from .order import draw_order
 from .readback import FrameReader, image_from_rows
 
 __all__ = ["Renderer", "FrameReader", "DEFAULT_COLOR", "resolve_aa", "auto_aa"]
@@ -74,6 +76,8 @@ class Renderer:
         mode = 0 if transparent else 2 if self._plate is not None else 1
         try:
             self._make_targets()
+            self._sets = [self._target_set()]  # one set of targets; two once a reader pipelines (reader())
+            self._drawn = 0
         except Exception as exc:
             raise RenderError(f"cannot create a {self.render_size[0]}x{self.render_size[1]} framebuffer with "
                               f"{self.samples} samples: {exc}") from exc
@@ -107,7 +111,9 @@ class Renderer:
             fragment_shader=load_shader("character.frag").replace("#version 330\n", defines, 1))
         self._objects.append(self.program)
         self.color_buffer = ctx.buffer(colors.tobytes())
-        self.index_buffer = ctx.buffer(mesh.faces.astype(np.uint32).tobytes())
+        # drawn in patches for vertex reuse (runtime.render.order): the same triangles, fewer shadings
+        self.faces = mesh.faces[draw_order(mesh.faces, mesh.n_vertices)].astype(np.uint32)
+        self.index_buffer = ctx.buffer(self.faces.tobytes())
         self._objects += [self.color_buffer, self.index_buffer]
         self.vao = None
         self.set_vertex_buffer(vertex_buffer)
@@ -147,6 +153,15 @@ class Renderer:
             depth = ctx.depth_renderbuffer(self.render_size)
             self.target = self.resolved = ctx.framebuffer(color_attachments=[tex], depth_attachment=depth)
             self._objects += [self.target, depth]
+
+    _SET = ("output", "target", "resolved", "_resolved_tex", "_depth_only")
+
+    def _target_set(self) -> tuple:
+        return tuple(getattr(self, k, None) for k in self._SET)
+
+    def _use_set(self, i: int) -> None:
+        for k, v in zip(self._SET, self._sets[i]):
+            setattr(self, k, v)
 
     def _compose_program(self, taps: int, mode: int, background_only: bool):
         defines = (f"#define TAPS {taps}\n#define MODE {mode}\n#define BACKGROUND_ONLY {int(background_only)}\n"
@@ -212,6 +227,9 @@ class Renderer:
         `vao`: draw it instead of the character's own (a part of the mesh, the studio's thumbnails)."""
         cam = camera or self.camera
         ctx = self.ctx
+        if len(self._sets) > 1:  # pipelined: draw into the other set while the last frame is read
+            self._use_set(self._drawn % len(self._sets))
+        self._drawn += 1
         target = self.target
         if over is not None:
             ctx.copy_framebuffer(target, over)  # colour and depth
@@ -244,7 +262,17 @@ class Renderer:
         return self.output
 
     def reader(self) -> FrameReader:
-        return FrameReader(self.ctx, self.size, top_first=self.top_first)
+        """A reader of this renderer's frames. On a software GL it pipelines: the renderer draws each
+        frame into the other of two sets of targets, and the reader flushes a frame when it is
+        submitted and reads it at the next submit, so the rasteriser threads draw frame N while the
+        caller blends and draws frame N + 1 (`FrameReader`, deferred)."""
+        deferred = is_software(self.ctx)
+        if deferred and len(self._sets) == 1:
+            self._make_targets()
+            self._sets.append(self._target_set())
+            self._use_set(0)
+            self._drawn = 0
+        return FrameReader(self.ctx, self.size, top_first=self.top_first, deferred=deferred)
 
     def read(self) -> np.ndarray:
         """(H, W, 4) uint8 of the last frame, top row first (synchronous; use reader() in loops)."""

@@ -61,7 +61,8 @@ def _ndi_binding() -> tuple[str | None, object | None]:
 
 
 def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: str | None = None,
-            seed: int = 1, rig_name: str = "frog", supersample: float | None = None, ndi: bool = True) -> dict:
+            seed: int = 1, rig_name: str = "frog", supersample: float | None = None, ndi: bool = True,
+            lod="auto") -> dict:
     from ..rig import load_rig
     from .loop import Show
     from .mapping import bench_mapping, parse_mapping
@@ -76,7 +77,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
     ndi_note, ndi_sdk = _ndi_binding() if ndi else ("off (--no-ndi)", None)
     outputs = ["null://"] + ([NDI_URL] if ndi_sdk else [])
     show = Show(rig.mesh, rig.library, mapping, inputs=mapping.devices, outputs=outputs, fps=fps, size=size,
-                blend=blend, live_line=False, supersample=supersample)
+                blend=blend, live_line=False, supersample=supersample, lod=lod)
     ndi_rx = None
     sent: dict[int, int] = {}
     seen: dict[int, tuple] = {}  # id -> (frame number, slot, start, weights, output, arrival stamp)
@@ -148,6 +149,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         "vertices": rig.mesh.n_vertices,
         "motions": len(names),
         "size": f"{size[0]}x{size[1]}",
+        "lod": {"level": show.lod_level, "why": show.lod_reason, "triangles": show.drawn_mesh.n_faces},
         "blend": show.backend_description,
         "fps_target": fps,
         "fps": js["fps"],
@@ -177,4 +179,4 @@ def _floor(show, rig) -> dict:
     """The show's renderer beside its floor, on the show's context (still open), after its frames."""
     from ..render.floor import frame_vs_floor
 
-    return frame_vs_floor(show.renderer, show.blender.vertex_buffer, rig.mesh.faces, reps=20)
+    return frame_vs_floor(show.renderer, show.blender.vertex_buffer, reps=20)  # the triangles it draws

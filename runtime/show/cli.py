@@ -49,7 +49,7 @@ def register(sub) -> None:
                         "(F1 toggles, Tab picks the device) and in the terminal")
     p.add_argument("--no-reload", action="store_true", help="do not reload the mapping file when it changes")
     p.add_argument("--quiet", action="store_true", help="no live status line")
-    add_lod_argument(p)
+    add_lod_argument(p, default="auto")
     p.set_defaults(func=cmd_perform)
 
 
@@ -80,6 +80,7 @@ def register_bench(bench_sub) -> None:
     p.add_argument("--supersample", type=float, default=None, metavar="F")
     p.add_argument("--no-ndi", dest="ndi", action="store_false",
                    help="without the ndi:// output and its receiver (input_to_output_ms.ndi)")
+    add_lod_argument(p, default="auto")  # as perform draws
     p.set_defaults(func=cmd_bench_latency)
 
     p = bench_sub.add_parser("soak", help="a show on the Frog fed by 4 wire-level devices at 1 kHz, for minutes")
@@ -109,13 +110,14 @@ def register_bench(bench_sub) -> None:
     p.set_defaults(func=cmd_bench_flood)
 
 
-def add_lod_argument(p) -> None:
+def add_lod_argument(p, default="0") -> None:
+    """--lod: a live show's default is auto (its frames have a deadline), an offline render's 0."""
     from ..lod import parse_lod
 
-    p.add_argument("--lod", type=parse_lod, default=0, metavar="auto|0|1|2",
-                   help="level of detail drawn: 0 the full mesh (default), 1 and 2 a reduced mesh bound to it "
-                        "(about 1/4 and 1/16 of its triangles), auto: reduced on a software renderer only. "
-                        "Weights, takes and --positions are always the full mesh's")
+    p.add_argument("--lod", type=parse_lod, default=parse_lod(default), metavar="auto|0|1|2",
+                   help=f"level of detail drawn: 0 the full mesh, 1 and 2 a reduced mesh bound to it "
+                        f"(about 1/4 and 1/16 of its triangles), auto: reduced on a software renderer only "
+                        f"(default: {default}). Weights, takes and --positions are always the full mesh's")
 
 
 def parse_inputs(items: list[str]) -> dict[str, str]:
@@ -413,7 +415,7 @@ def cmd_bench_latency(args) -> int:
     from .bench import latency
 
     result = latency(seconds=args.seconds, fps=args.fps, size=_size(args.size), blend=args.blend,
-                     supersample=args.supersample, ndi=args.ndi)
+                     supersample=args.supersample, ndi=args.ndi, lod=args.lod)
     return print_report(result, args.json)
 
 

@@ -145,3 +145,64 @@ def test_a_show_draws_its_level_of_detail_and_maps_the_full_library():
     finally:
         show.close()
     assert frames and len(frames[-1]) == len(lib) and frames[-1][3] == pytest.approx(0.5)
+
+
+def _head_and_eyes():
+    """A head (a sphere, one green) with two small eyeballs (spheres painted white with a black pupil)
+    and a small one-coloured button: what a level of detail must not smear, and what it may reduce."""
+    from runtime.mesh import Mesh
+
+    head, eye = sphere(5, colors=False), sphere(3, colors=False)
+    parts, colours, faces, n = [], [], [], 0
+    for piece, at, scale, paint in ((head, (0, 0, 0), 1.0, "green"), (eye, (0.4, 0.5, 0.8), 0.2, "eye"),
+                                    (eye, (-0.4, 0.5, 0.8), 0.2, "eye"), (eye, (0, -0.5, 0.9), 0.15, "green")):
+        v = piece.vertices * scale + np.array(at)
+        c = np.tile([0.2, 0.6, 0.1, 1.0], (len(v), 1))
+        if paint == "eye":
+            c[:] = [0.9, 0.9, 0.9, 1.0]
+            c[piece.vertices[:, 2] > 0.8] = [0.02, 0.02, 0.02, 1.0]  # the pupil, round the +z pole
+        parts.append(v), colours.append(c), faces.append(piece.faces + n)
+        n += len(v)
+    return Mesh(np.concatenate(parts), np.concatenate(faces), colors=np.concatenate(colours).astype(np.float32))
+
+
+def test_small_pieces_painted_with_detail_are_drawn_whole():
+    """Catches a level of detail that decimates an eyeball with the head (its pupil smeared into a
+    blotch by the few vertices left), or one that keeps every small piece whole (a one-coloured
+    button has nothing to smear): the painted eyeballs' triangles are all there, on their own vertices,
+    coloured as they were; the head and the button are reduced; auto counts the whole pieces."""
+    from runtime.lod import AUTO_TRIANGLES, kept_whole, level_triangles
+    from runtime.mesh import Mesh
+    from runtime.parts import components
+
+    mesh = _head_and_eyes()
+    comp = components(mesh)
+    assert kept_whole(mesh).tolist() == [False, True, True, False]
+    lib = random_library(mesh, n_motions=3, seed=2, normals=False)
+    lod = build_lod(mesh, lib, 2)
+    lod_comp = components(mesh)[lod.triangles[:, 0]]
+    for piece in (1, 2):
+        full_faces = mesh.faces[comp[mesh.faces[:, 0]] == piece]
+        mine = lod.mesh.faces[lod_comp[lod.mesh.faces[:, 0]] == piece]
+        assert len(mine) == len(full_faces)
+        own = np.flatnonzero(lod_comp == piece)
+        # each of its vertices is a vertex of the full piece (bound with weight 1 to a corner)
+        assert np.allclose(lod.bary[own].max(axis=1), 1.0)
+        np.testing.assert_allclose(lod.mesh.colors[own], mesh.colors[lod.triangles[own, lod.bary[own].argmax(1)]],
+                                   atol=1e-6)
+    drawn = np.bincount(lod_comp[lod.mesh.faces[:, 0]], minlength=4)
+    full = np.bincount(comp[mesh.faces[:, 0]], minlength=4)
+    assert (drawn[[0, 3]] < 0.25 * full[[0, 3]]).all()  # head and button reduced, the button too
+    assert drawn[[0, 3]].sum() <= 1.2 * KEEP[2] * full[[0, 3]].sum()
+    whole = 2 * len(sphere(3).faces)
+    assert level_triangles(mesh, 2) == whole + round(KEEP[2] * (mesh.n_faces - whole))
+    assert abs(lod.mesh.n_faces - level_triangles(mesh, 2)) <= 0.05 * level_triangles(mesh, 2)
+
+    class Llvmpipe:
+        info = {"GL_RENDERER": "llvmpipe (LLVM 15.0.7, 256 bits)"}
+
+    big = Mesh(np.concatenate([mesh.vertices, mesh.vertices + 3]), np.concatenate([mesh.faces, mesh.faces + mesh.n_vertices]),
+               colors=np.concatenate([mesh.colors, mesh.colors]))
+    assert big.n_faces > AUTO_TRIANGLES
+    level, why = choose_level("auto", Llvmpipe(), big)
+    assert level == next(k for k in sorted(KEEP) if level_triangles(big, k) <= AUTO_TRIANGLES), why

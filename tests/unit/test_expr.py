@@ -136,6 +136,8 @@ def test_nesting_is_bounded_not_a_recursion_error():
 def test_hostile_text_never_runs():
     """Catches any route from a mapping file to eval/exec/compile (the parser must only build a tree)."""
     calls = []
+    # the parser's own lazy imports first: importing a module whose bytecode is not cached compiles it
+    parse_mapping('[devices]\nglove = "sim://glove"\n[[motion]]\nname = "m"\ninput = "glove.thumb"\n', ["m"])
     saved = builtins.eval, builtins.exec, builtins.compile
     builtins.eval = lambda *a, **k: calls.append("eval")
     builtins.exec = lambda *a, **k: calls.append("exec")
