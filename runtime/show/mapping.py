@@ -64,7 +64,9 @@ trackers' azimuth/elevation/roll for FASTRAK and Flock stations
 ``BASE.yaw`` reads a channel of that name or one spelt ``BASEYaw``, so
 ``face.head.yaw`` reads the Live Link Face app's ``headYaw`` and
 ``face.leftEye.pitch`` its ``leftEyePitch`` (radians, as the app sends them).
-An angle of a base that has sent nothing reads 0, like any missing channel.
+An angle of a base that has sent nothing reads 0, like any missing channel; once it has sent
+any quaternion component the others read 0 until they come (a sender of changed channels only may
+send ``qy`` alone), and four zeros have no orientation (non-finite: held).
 Tuple-valued channels expose ``.x .y .z .w`` and ``.0 .1 ...``.
 
 **Non-finite values** (NaN/inf samples, 1/0) are counted in

@@ -171,7 +171,7 @@ def _closure(node, devices: dict):
                     if conv == "polhemus" and angle != "roll" else None
                 if raw is not None:
                     return raw
-                if conv == "polhemus" and angle != "roll" and q["qw"] is None:
+                if all(v is None for v in q.values()):  # no quaternion: the Flock angle, else 0
                     return 0.0 if flock is None else flock
                 return _euler(conv, angle, {c: 0.0 if v is None else v for c, v in q.items()})
             return derived

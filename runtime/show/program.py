@@ -232,8 +232,11 @@ class Program:
             if angle != "roll":  # Flock angle records: az / el are the station's own yaw / pitch
                 fallback, alt_i = self.leaf(f"{base}.{'az' if angle == 'yaw' else 'el'}")
                 code.leaves.add(alt_i)
-        # no quaternion at all: the Flock angle, else 0 (a missing channel reads 0)
-        derived = self.node(("select",), [self._present(q[0][1]), derived, fallback])
+        # no quaternion at all: the Flock angle, else 0 (a missing channel reads 0). A quaternion is
+        # there once any component is (the others read 0, as missing channels do: a sender of changed
+        # channels only may send qy alone); one of four zeros has no orientation (NaN: held)
+        there = self.node(("max",), [self._present(j) for _, j in q])
+        derived = self.node(("select",), [there, derived, fallback])
         code.leaves.update(j for _, j in q)
         return self.node(("select",), [self._present(i), slot, derived])
 

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from devices.base import ChannelStore, Sample
@@ -86,11 +86,20 @@ def play(text: str, n: int, evs: list, seed: int):
         yield w_vec, loop.evaluate(snap)
 
 
+_PLAIN = {"input": "a.x", **{k: None for k in ("range", "curve", "deadzone", "gain", "filter", "clamp", "release",
+                                               "on_loss")}}
+
+
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(entry, min_size=1, max_size=8), events, st.integers(0, 1000))
+# a bone that sent qy alone (the array program took a quaternion without qx for none), a station that sent
+# qx = 0 alone (the loop took one without qw for none, then four zeros for a NaN): found by hypothesis
+@example([_PLAIN] * 4 + [dict(_PLAIN, input="b.Head.yaw / 90")], [(1, 2, 1.0, 1)], 0)
+@example([_PLAIN] * 7 + [dict(_PLAIN, input="min(fresh(c.s1.roll, 0), a.x) + 0.1")], [(2, 1, 0.0, 1)], 0)
 def test_array_program_matches_the_per_motion_loop(entries, evs, seed):
     """Catches the vectorised pipeline disagreeing with a plain per-motion reading of the same rules
-    (update masks, fresh switches, easing, NaN holds, tuple components, angles) on random shows."""
+    (update masks, fresh switches, easing, NaN holds, tuple components, angles of quaternions that
+    arrive a component at a time) on random shows."""
     for w_vec, w_loop in play(mapping_text(entries), len(entries), evs, seed):
         assert np.isfinite(w_vec).all()
         assert w_vec == pytest.approx(w_loop, abs=1e-9, rel=1e-9)
