@@ -8,7 +8,8 @@ A config is WIDTH:HEIGHT:AA with AA one of live (what a show picks: `auto_aa(liv
 tree's Renderer default where it has none), off, ss2, msaa4. A frame is render() + read-back
 through the renderer's reader, as a show reads it (top row first where the tree can, as a show
 without a window draws); beside it, in the same worker, the floor (`runtime.render.floor`, this
-tree's, also used for a tree that has none). Rounds alternate which tree goes first. Prints a
+tree's, also used for a tree that has none) of the triangles the renderer draws, in its order
+(`Renderer.faces` where it has one, the mesh's otherwise). Rounds alternate which tree goes first. Prints a
 markdown table and one JSON line. Make the old tree with e.g.
 ``git archive HEAD~3 | tar -x -C /tmp/old-tree``.
 """
@@ -53,7 +54,8 @@ def get(cfg):
         w, h, aa = cfg.split(":")
         kw = {"live": live, "off": {"supersample": 1.0}, "ss2": {"supersample": 2.0}, "msaa4": {"samples": 4}}[aa]
         r = Renderer(ctx, rig.mesh, bl.vertex_buffer, size=(int(w), int(h)), **kw, **top)
-        made[cfg] = (r, r.reader(), Floor(ctx, bl.vertex_buffer, rig.mesh.faces, r.size, r.camera, cull=r.cull))
+        drawn = getattr(r, "faces", rig.mesh.faces)  # the triangles in the renderer's own order
+        made[cfg] = (r, r.reader(), Floor(ctx, bl.vertex_buffer, drawn, r.size, r.camera, cull=r.cull))
     return made[cfg]
 print(json.dumps("ready"), flush=True)
 for line in sys.stdin:
