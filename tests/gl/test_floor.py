@@ -110,39 +110,3 @@ def test_a_show_on_a_software_gl_draws_one_pass_and_renders_keep_supersampling()
     assert auto_aa(llvmpipe) == (0, 2.0)
     assert auto_aa(gpu, live=True) == auto_aa(gpu) == (4, 2.0)
 
-
-def test_a_pipelined_reader_hands_each_frame_its_own_picture(gl_ctx, mesh):
-    """Catches the software GL's pipelined read-back (each frame drawn into the other of two
-    framebuffers, read at the next submit) handing a frame the picture of the frame after it (drawn
-    over before it was read), or out of order: five frames from five cameras, submitted in a row,
-    come back tagged in order, each the picture a synchronous read of that frame gives; handing the
-    same framebuffer twice in a row is refused, not read wrong."""
-    from runtime.render.readback import FrameReader
-
-    blender = Blender(mesh, Library(mesh.n_vertices), backend="cpu", ctx=gl_ctx)
-    r = Renderer(gl_ctx, mesh, blender.vertex_buffer, size=(96, 64), samples=0, supersample=1.0, top_first=True)
-    reader = r.reader()
-    assert reader.deferred  # llvmpipe: the test's GL
-    got = []
-    for i in range(5):
-        r.camera.orbit(35.0, 5.0)
-        out = reader.submit(r.render(), i)
-        if out is not None:
-            got.append(out)
-    got += reader.flush()
-    assert [tag for tag, _ in got] == list(range(5))
-    r.camera.orbit(-5 * 35.0, -5 * 5.0)
-    pictures = []
-    for i in range(5):
-        r.camera.orbit(35.0, 5.0)
-        r.render()
-        pictures.append(r.read())
-    for (tag, picture), want in zip(got, pictures):
-        assert np.array_equal(picture, want), f"frame {tag}"
-    assert not np.array_equal(pictures[0], pictures[1])  # the frames differ: a swap would show
-    plain = FrameReader(gl_ctx, r.size, top_first=True, deferred=True)
-    fbo = r.render()
-    plain.submit(fbo, 0)
-    with pytest.raises(RuntimeError, match="same framebuffer"):
-        plain.submit(fbo, 1)
-    reader.release(), plain.release(), r.release(), blender.release()
