@@ -146,17 +146,20 @@ def _rim(ctx):
     return c, lat, elev, front
 
 
-def lids(k_up: float, k_low: float, meet: float = -6.0):
+def lids(k_up: float, k_low: float, meet: float = -6.0, scale: float = 1.0):
     """Each rim vertex turns about the eye's lateral axis through its centre toward the elevation
     `meet` (degrees): the upper rim (above it) by k_up of the way, the lower by k_low (negative
-    k: away from it). k = 1 for both closes the eye; corners, already at `meet`, stay."""
+    k: away from it). k = 1 for both closes the eye; corners, already at `meet`, stay. `scale`
+    draws every displacement that many times as long: a wide eye's lids pull back off the ball,
+    further than they would turn on it (turned further, the upper rim would only climb over the
+    top of the ball and read as less)."""
 
     def f(ctx):
         c, lat, elev, front = _rim(ctx)
         k = np.where(elev > meet, k_up, k_low)
         # turning about `lat` (toward the nose) by +a raises the elevation by a
         ang = np.radians(k * (meet - elev)) * front
-        return ctx.turns(lat, c, ang)
+        return scale * ctx.turns(lat, c, ang)
 
     return f
 
@@ -177,12 +180,32 @@ def lids_main(k_up: float, k_low: float, meet: float = -6.0):
     return f
 
 
-def blink(meet: float = -22.0, overshoot: float = 8.0):
+def rolled_out(turned: np.ndarray, ctx, lift: float) -> np.ndarray:
+    """Turned rim samples (n, S, 3) ridden out over the ball: each vertex rises off the eye's centre by
+    `lift` (mesh units) times sin(pi t) at path time t, times its share of the largest turn (the
+    corners, which stay, do not rise). The lid is skin of some thickness rolling over a bulge: the
+    material carries the skin behind the rim along each sample's chord, so a rim that stayed on
+    its sphere would pull that skin into the ball halfway down; riding out, the path bows over
+    the ball's front as a lid's does (the ends, open and shut, stay where the turn puts them)."""
+    axis, pivot, angle, _ = ctx.extra["turn"]
+    S = turned.shape[1]
+    share = np.abs(angle) / max(float(np.abs(angle).max()), 1e-12)
+    out = turned.copy()
+    for j in range(S):
+        radial = ctx.P + turned[:, j] - pivot
+        radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+        out[:, j] += lift * np.sin(np.pi * (j + 1) / S) * share[:, None] * radial
+    return out
+
+
+def blink(meet: float = -22.0, overshoot: float = 8.0, lift: float = 0.03):
     """The eye shuts as a lid does: every rim vertex turns about the eye's lateral axis through its
     centre (on an arc over the eyeball) to a closed line that runs from corner to corner, `meet`
     degrees of elevation at its middle (the upper lid travels most of the way, the lower rises a
     little). The upper rim ends `overshoot` degrees below the lower (the lids overlap, so no gap
-    can open between them), tapering to nothing at the corners, which stay."""
+    can open between them), tapering to nothing at the corners, which stay. On the way the rim
+    rides out over the ball by up to `lift` (`rolled_out`): the animator imagines the lid rolling
+    over the bulge, not sliding down its chord."""
 
     def f(ctx):
         c, lat, elev, front = _rim(ctx)
@@ -201,7 +224,7 @@ def blink(meet: float = -22.0, overshoot: float = 8.0):
         lower = (idx > main[1]) & (idx < main[3])
         end = np.where(lower, closed, closed - overshoot * (1.0 - s ** 4))
         ang = np.radians(end - elev) * front
-        return ctx.turns(lat, c, ang)
+        return rolled_out(ctx.turns(lat, c, ang), ctx, lift)
 
     return f
 
@@ -300,8 +323,9 @@ HEAD_C = _vec(0.0, 0.05, -0.02)
 
 EYE_M = (0.04, 4.0, 0.1)       # lids: a thin band moves, so nothing behind the rim dips toward the ball
 BALL_M = (0.12, 2.0, 2.0)      # the eyeball turns as a whole (its back fades)
-BROW_M = (0.07, 2.0, 0.4)
+BROW_M = (0.14, 2.0, 0.4)      # the skin round a brow follows far enough to read at thumbnail size
 MOUTH_M = (0.09, 2.0, 0.4)
+LIPS_M = (0.135, 2.0, 0.4)     # a small lip motion takes more of the skin round the mouth along, so it reads
 JAW_M = (0.16, 2.0, 1.2)       # the chin and the sac go with the lower lip
 HEAD_M = (0.3, 2.0, 4.0)       # everything above the neck moves as one
 BODY_M = (0.45, 2.0, 3.0)      # the chest follows, the base stays
@@ -312,9 +336,9 @@ R = "Right"
 SPECS: list[Spec] = [
     # eyes: lids on the rim ring, S = 4 turns about the eye centre (they slide over the ball)
     Spec("eyeBlinkLeft", "eye_l", blink(), "twist", None, EYE_M, (0.0, 1.0), "eyeBlinkRight", "lid", 1000, 0.06),
-    Spec("eyeSquintLeft", "eye_l", lids(0.22, 0.5, -10.0), "twist", None, EYE_M, (0.0, 1.0), "eyeSquintRight", "lid", 500,
+    Spec("eyeSquintLeft", "eye_l", lids(0.44, 1.0, -10.0), "twist", None, EYE_M, (0.0, 1.0), "eyeSquintRight", "lid", 500,
          0.08),
-    Spec("eyeWideLeft", "eye_l", lids(-0.3, -0.12), "twist", None, EYE_M, (0.0, 1.0), "eyeWideRight", "lid", 500, 0.08),
+    Spec("eyeWideLeft", "eye_l", lids(-0.3, -0.12, scale=4.0), "twist", None, (0.1, 4.0, 0.1), (0.0, 1.0), "eyeWideRight", "lid", 500, 0.08),
     # gaze: the eyeball ring turns; ARKit's In is toward the nose (-x for the left eye)
     Spec("eyeLookInLeft", "gaze_h_l", look(-24.0, 0.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookInRight", None, 200),
     Spec("eyeLookOutLeft", "gaze_h_l", look(24.0, 0.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookOutRight", None, 200),
@@ -322,33 +346,34 @@ SPECS: list[Spec] = [
     Spec("eyeLookDownLeft", "gaze_v_l", look(0.0, -20.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookDownRight", None,
          200),
     # brows (brow_l: inner end, middle, outer end; brows: right outer end, forehead, left outer end)
-    Spec("browDownLeft", "brow_l", main_moves((-0.03, -0.08, 0.02), (-0.012, -0.065, 0.01), (0.0, -0.04, 0.0)),
-         "lift", None, BROW_M, (0.0, 1.2), "browDownRight"),
-    Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.012, 0.0), (0.008, 0.055, 0.006), (0.02, 0.1, 0.01)),
-         "pull", None, BROW_M, (0.0, 1.3), "browOuterUpRight"),
-    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.08, 0.02)), "lift", "linked", BROW_M, (-0.5, 1.5), "brow_raise_r"),
-    Spec("browInnerUp", "brows", sym3(Z, (0.0, 0.045, 0.01)), "mirror", "mirrored", BROW_M, (0.0, 1.3)),
-    Spec("brow_knit", "brows", sym3(Z, (0.0, -0.06, 0.025)), "mirror", "mirrored", BROW_M, (0.0, 1.2)),
+    Spec("browDownLeft", "brow_l", main_moves((-0.06, -0.11, 0.125), (-0.025, -0.1, 0.11), (0.0, -0.055, 0.07)),
+         "lift", None, (0.25, 6.0, 0.4), (0.0, 1.2), "browDownRight", "lid", 320),
+    Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.022, 0.0), (0.014, 0.1, 0.011), (0.036, 0.18, 0.018)),
+         "pull", None, BROW_M, (0.0, 1.3), "browOuterUpRight", "lid"),
+    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.12, 0.03)), "lift", "linked", BROW_M, (-0.5, 1.5), "brow_raise_r",
+         "lid"),
+    Spec("browInnerUp", "brows", sym3(Z, (0.0, 0.068, 0.015)), "mirror", "mirrored", BROW_M, (0.0, 1.3), None, "lid"),
+    Spec("brow_knit", "brows", sym3(Z, (0.0, -0.09, 0.0375)), "mirror", "mirrored", BROW_M, (0.0, 1.2), None, "lid"),
     # cheeks and nose (muzzle: right end, middle, left end)
-    Spec("cheekSquintLeft", "cheek_l", uniform(_vec(0.0, 0.07, -0.015)), "lift", "linked", BROW_M, (0.0, 1.2),
-         "cheekSquintRight"),
-    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.07, 0.0, 0.06)), "lift", "linked", (0.09, 2.0, 0.6), (0.0, 1.5),
-         "cheek_puff_r"),
+    Spec("cheekSquintLeft", "cheek_l", uniform(_vec(0.0, 0.15, 0.1)), "lift", "linked", (0.25, 6.0, 0.4), (0.0, 1.2),
+         "cheekSquintRight", "lid"),
+    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.105, 0.0, 0.09)), "lift", "linked", (0.18, 2.0, 0.6), (0.0, 1.5),
+         "cheek_puff_r", "lid"),
     Spec("cheekPuff", "muzzle", sym3((0.04, 0.0, 0.025), (0.0, 0.0, 0.02)), "mirror", "mirrored", (0.1, 2.0, 0.6),
          (0.0, 1.5)),
-    Spec("cheek_suck", "muzzle", sym3((-0.06, 0.0, -0.02), Z), "mirror", "mirrored", (0.09, 2.0, 0.6), (0.0, 1.2)),
-    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.012, 0.06, -0.02)), "lift", "linked", (0.05, 2.0, 0.5), (0.0, 1.2),
-         "noseSneerRight"),
-    Spec("nostril_flare_l", "nose_l", radial_main(0.04), "bulge", None, (0.035, 2.0, 0.5), (0.0, 1.3), "nostril_flare_r",
-         None, 260),
+    Spec("cheek_suck", "muzzle", sym3((-0.12, 0.0, -0.04), Z), "mirror", "mirrored", (0.135, 2.0, 0.6), (0.0, 1.2)),
+    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.025, 0.11, 0.03)), "lift", "linked", (0.1, 2.0, 0.5), (0.0, 1.2),
+         "noseSneerRight", "lid"),
+    Spec("nostril_flare_l", "nose_l", radial_main(0.16), "bulge", None, (0.175, 2.0, 0.5), (0.0, 1.3), "nostril_flare_r",
+         "lid", 260),
     # jaw and mouth on the mouth ring (upper middle, left corner, lower middle, right corner); the jaw's
     # material carries the chin and the sac with the lower lip
     Spec("jawOpen", "mouth", jaw(17.0), "pull", None, JAW_M, (-0.1, 1.25), None, "lip", 260),
-    Spec("jawForward", "mouth", sym4(Z, (0.0, 0.0, 0.012), (0.0, -0.004, 0.045)), "mirror", "mirrored", JAW_M,
+    Spec("jawForward", "mouth", sym4(Z, (0.0, 0.0, 0.018), (0.0, -0.006, 0.0675)), "mirror", "mirrored", JAW_M,
          (0.0, 1.0), None, "lip"),
-    Spec("jawLeft", "mouth", main_moves(Z, (0.018, 0.0, -0.004), (0.05, 0.0, 0.0), (0.018, 0.0, 0.004)), "pull", None,
+    Spec("jawLeft", "mouth", main_moves(Z, (0.036, 0.0, -0.008), (0.1, 0.0, 0.0), (0.036, 0.0, 0.008)), "pull", None,
          JAW_M, (0.0, 1.0), "jawRight", "lip", 260),
-    Spec("mouthClose", "mouth", sym4((0.0, -0.006, 0.004), Z, (0.0, 0.008, 0.004)), "mirror", "mirrored", MOUTH_M,
+    Spec("mouthClose", "mouth", sym4((0.0, -0.018, 0.012), Z, (0.0, 0.024, 0.012)), "mirror", "mirrored", LIPS_M,
          (0.0, 1.0), None, "lip", 260),
     Spec("mouthFunnel", "mouth", sym4((0.0, 0.025, 0.04), (-0.1, 0.0, 0.015), (0.0, -0.03, 0.04)), "mirror",
          "mirrored", MOUTH_M, (0.0, 1.2), None, "lip", 260),
@@ -356,27 +381,27 @@ SPECS: list[Spec] = [
          MOUTH_M, (-0.3, 1.2), None, "lip", 260),
     Spec("mouthLeft", "mouth", uniform(_vec(0.045, 0.0, -0.005)), "lift", "linked", MOUTH_M, (0.0, 1.0), "mouthRight",
          "lip"),
-    Spec("mouthSmileLeft", "mouth", main_moves((0.004, 0.008, 0.0), (0.015, 0.07, -0.03), (0.004, 0.004, 0.0), Z),
+    Spec("mouthSmileLeft", "mouth", main_moves((0.008, 0.016, 0.0), (0.03, 0.14, -0.06), (0.008, 0.008, 0.0), Z),
          "pull", None, MOUTH_M, (-0.25, 1.3), "mouthSmileRight", "lip"),
-    Spec("mouthFrownLeft", "mouth", main_moves(Z, (-0.01, -0.06, 0.01), (0.0, -0.008, 0.0), Z), "pull", None, MOUTH_M,
+    Spec("mouthFrownLeft", "mouth", main_moves(Z, (-0.02, -0.12, 0.02), (0.0, -0.016, 0.0), Z), "pull", None, MOUTH_M,
          (0.0, 1.2), "mouthFrownRight", "lip"),
-    Spec("mouthDimpleLeft", "mouth", main_moves(Z, (0.005, 0.01, -0.045), Z, Z), "pull", None, MOUTH_M, (0.0, 1.2),
+    Spec("mouthDimpleLeft", "mouth", main_moves(Z, (0.02, 0.04, -0.18), Z, Z), "pull", None, (0.225, 2.0, 0.4), (0.0, 1.2),
          "mouthDimpleRight", "lip"),
-    Spec("mouthStretchLeft", "mouth", main_moves((0.006, 0.0, 0.0), (0.045, -0.025, -0.01), (0.006, -0.006, 0.0), Z),
-         "pull", None, MOUTH_M, (0.0, 1.2), "mouthStretchRight", "lip"),
-    Spec("mouthPressLeft", "mouth", main_moves((0.0, -0.003, 0.0), (-0.012, 0.0, -0.012), (0.0, 0.004, 0.0), Z),
-         "pull", None, MOUTH_M, (0.0, 1.0), "mouthPressRight", "lip"),
+    Spec("mouthStretchLeft", "mouth", main_moves((0.012, 0.0, 0.0), (0.09, -0.05, -0.02), (0.012, -0.012, 0.0), Z),
+         "pull", None, LIPS_M, (0.0, 1.2), "mouthStretchRight", "lip"),
+    Spec("mouthPressLeft", "mouth", main_moves((0.0, -0.012, 0.0), (-0.048, 0.0, -0.048), (0.0, 0.016, 0.0), Z),
+         "pull", None, (0.18, 2.0, 0.4), (0.0, 1.0), "mouthPressRight", "lip"),
     Spec("mouthLowerDownLeft", "mouth", main_moves(Z, (0.0, -0.012, 0.0), (0.008, -0.032, 0.004), Z), "pull", None,
          MOUTH_M, (0.0, 1.2), "mouthLowerDownRight", "lip"),
-    Spec("mouthUpperUpLeft", "mouth", main_moves((0.008, 0.028, 0.004), (0.0, 0.012, 0.0), Z, Z), "pull", None, MOUTH_M,
+    Spec("mouthUpperUpLeft", "mouth", main_moves((0.016, 0.056, 0.008), (0.0, 0.024, 0.0), Z, Z), "pull", None, MOUTH_M,
          (0.0, 1.2), "mouthUpperUpRight", "lip"),
-    Spec("mouthRollLower", "mouth", sym4(Z, Z, (0.0, 0.006, -0.03)), "mirror", "mirrored", MOUTH_M, (0.0, 1.0), None,
+    Spec("mouthRollLower", "mouth", sym4(Z, Z, (0.0, 0.018, -0.09)), "mirror", "mirrored", LIPS_M, (0.0, 1.0), None,
          "lip"),
-    Spec("mouthRollUpper", "mouth", sym4((0.0, -0.005, -0.03), Z, Z), "mirror", "mirrored", MOUTH_M, (0.0, 1.0), None,
+    Spec("mouthRollUpper", "mouth", sym4((0.0, -0.015, -0.09), Z, Z), "mirror", "mirrored", (0.225, 2.0, 0.4), (0.0, 1.0), None,
          "lip"),
-    Spec("mouthShrugLower", "mouth", sym4(Z, Z, (0.0, 0.012, 0.022)), "mirror", "mirrored", MOUTH_M, (0.0, 1.0), None,
+    Spec("mouthShrugLower", "mouth", sym4(Z, Z, (0.0, 0.036, 0.066)), "mirror", "mirrored", LIPS_M, (0.0, 1.0), None,
          "lip"),
-    Spec("mouthShrugUpper", "mouth", sym4((0.0, 0.022, 0.018), Z, Z), "mirror", "mirrored", MOUTH_M, (0.0, 1.0), None,
+    Spec("mouthShrugUpper", "mouth", sym4((0.0, 0.055, 0.045), Z, Z), "mirror", "mirrored", LIPS_M, (0.0, 1.0), None,
          "lip"),
     Spec("mouth_grin", "mouth", sym4((0.0, 0.01, 0.0), (0.04, 0.08, -0.035), (0.0, -0.015, 0.0)), "mirror", "mirrored",
          MOUTH_M, (0.0, 1.3), None, "lip", 220),
@@ -399,7 +424,7 @@ SPECS: list[Spec] = [
     Spec("body_lean_back", "head", uniform(_vec(0.0, 0.0, -0.06)), "lift", "linked", BODY_M, (0.0, 1.0)),
     Spec("bounce", "head", uniform(_vec(0.0, 0.06, 0.0)), "lift", "linked", BODY_M, (-0.5, 1.5)),
     Spec("squash", "head", uniform(_vec(0.0, -0.05, 0.005)), "lift", "linked", BODY_M, (0.0, 1.2)),
-    Spec("shrug_l", "shoulder_l", uniform(_vec(0.0, 0.11, 0.0)), "lift", "linked", (0.14, 2.0, 1.5), (0.0, 1.2), "shrug_r"),
+    Spec("shrug_l", "shoulder_l", uniform(_vec(0.0, 0.17, 0.0)), "lift", "linked", (0.17, 2.0, 1.5), (0.0, 1.2), "shrug_r"),
 ]
 
 
