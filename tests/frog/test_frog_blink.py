@@ -52,12 +52,11 @@ def test_the_lid_never_crosses_the_eyeball(rig, name):
         assert closest > r, f"{name} at weight {w:.3f}: a lid edge comes {r - closest:.4f} inside the eyeball"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 23, open: the evolved blink's top leaves its chord by 6.9 % of the "
-                   "eye's height (0.1 % before the rim twist); the animator gets there partly by translations")
 def test_the_lid_slides_on_a_curved_path(rig):
     """Catches lid paths that run straight from open to shut (through the eyeball's bulge instead of over
-    it): the top of the rim leaves the chord between its rest and shut positions by at least 10 % of
-    the eye's height (the rim's vertical extent)."""
+    it; 0.1 % with the rim's twist about its own normal, 6.9 % when the animator imagined the rim staying
+    on its sphere): the top of the rim leaves the chord between its rest and shut positions by at least
+    10 % of the eye's height (the rim's vertical extent)."""
     mesh, motion = rig.mesh, rig.library["eyeBlinkLeft"]
     rim = _rim(rig)
     top = int(rim.vertices[np.argmax(mesh.vertices[rim.vertices, 1])])
@@ -69,6 +68,27 @@ def test_the_lid_slides_on_a_curved_path(rig):
     off = np.linalg.norm(rel - np.outer(rel @ u, u), axis=1).max()
     assert np.linalg.norm(chord) > 0.5 * height  # it does travel down over the eye
     assert off >= 0.1 * height, f"the lid's path leaves its chord by {off / height:.1%} of the eye's height"
+
+
+def test_the_imagined_blink_rides_out_over_the_ball_and_shuts_on_it(rig):
+    """Catches a blink target whose lid ends off the ball (a shut lid standing proud of the eye) or never
+    rides out over it (the animator then grows a lid path down the chord): each rim vertex's imagined
+    samples, measured from the eye's centre, keep its rest distance at the end and exceed it halfway
+    by at most the lift (0.03), by the whole lift where the rim turns most."""
+    from rigs.frog import body
+    from rigs.frog.targets import SPECS, target_samples
+
+    spec = next(s for s in SPECS if s.name == "eyeBlinkLeft")
+    rim = _rim(rig)
+    rest = rig.mesh.vertices[rim.vertices].astype(np.float64)
+    samples = target_samples(spec, rim, rig.mesh, 4)
+    centre = np.asarray(body.EYE.center, np.float64)
+    r0 = np.linalg.norm(rest - centre, axis=1)
+    r = np.linalg.norm(rest[:, None] + samples - centre, axis=2)
+    np.testing.assert_allclose(r[:, -1], r0, atol=1e-9)
+    out = r[:, 1] - r0  # halfway, t = 1/2: sin(pi t) = 1
+    assert out.min() >= -1e-9 and abs(out.max() - 0.03) < 1e-9
+    assert (np.linalg.norm(samples[:, -1], axis=1) > 0.1).sum() > 10  # the upper lid does travel
 
 
 def _look_at(eye, target):

@@ -61,8 +61,6 @@ def test_every_pair_of_the_eight_expressions_reads_apart(shots):
     assert worst[0] >= 4.0, f"{worst[1]} and {worst[2]} differ by only {worst[0]:.2f}"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 23, open: 39 of the 77 motions (eye looks excepted) still differ from "
-                   "rest by < 1.0 at 256x208 (nostril_flare_l 0.12 ... mouthFrownLeft 0.96); not yet re-evolved")
 def test_every_motion_alone_differs_from_rest(shots):
     """Catches Basic Motions too small to read: rendered alone at 256 x 208, each (but the pupil-only gaze
     motions) differs from the rest frame by a mean absolute pixel difference of at least 1.0."""

@@ -53,6 +53,36 @@ def test_every_lid_motion_stays_outside_the_eyeball_at_every_weight(rig):
     print(f"closest a lid comes to an eyeball: {worst:.4f} mesh units")
 
 
+def test_no_face_motion_pushes_the_skin_into_an_eyeball(rig):
+    """Catches a brow, cheek or sneer grown so large that it drags the skin of the socket into the
+    eyeball (a sneer whose socket skin came 0.014 inside the ball; the grown brows and cheek squint went
+    0.02-0.1 inside before the animator judged them by the lid check): for every motion but the head's
+    (it carries the eyeballs) and the gaze (it turns a ball alone), no point of a head edge it moves
+    comes inside either eyeball's sphere at 9 weights in [0, 1]."""
+    mesh, library = rig.mesh, rig.library
+    balls, head = eyeballs(mesh)
+    rest = mesh.vertices.astype(np.float64)
+    edges = mesh.edges
+    edges = edges[head[edges[:, 0]] & head[edges[:, 1]]]
+    checked = 0
+    for m in library:
+        if m.meta["line"] == "head" or m.meta["line"].startswith("gaze"):
+            continue
+        moved = np.zeros(mesh.n_vertices, bool)
+        moved[m.indices] = True
+        e = edges[moved[edges[:, 0]] | moved[edges[:, 1]]]
+        for w in np.linspace(0.0, 1.0, 9)[1:]:
+            pos = rest.copy()
+            pos[m.indices] += m.evaluate(w)
+            a, d = pos[e[:, 0]], pos[e[:, 1]] - pos[e[:, 0]]
+            for c, r, _ in balls:
+                t = np.clip(np.einsum("ij,ij->i", c - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-30), 0.0, 1.0)
+                gap = float(np.linalg.norm(a + t[:, None] * d - c, axis=1).min() - r)
+                assert gap > 0.0, f"{m.name} at weight {w:.3f}: its skin comes {-gap:.4f} inside an eyeball"
+        checked += 1
+    assert checked >= 50
+
+
 def _front_coverage(mesh, positions, center, radius) -> float:
     """The first face hit (-1: none) by each ray along -z over a grid on the eyeball's front disc:
     an orthographic z-buffer of the mesh."""
