@@ -146,20 +146,17 @@ def _rim(ctx):
     return c, lat, elev, front
 
 
-def lids(k_up: float, k_low: float, meet: float = -6.0, scale: float = 1.0):
+def lids(k_up: float, k_low: float, meet: float = -6.0):
     """Each rim vertex turns about the eye's lateral axis through its centre toward the elevation
     `meet` (degrees): the upper rim (above it) by k_up of the way, the lower by k_low (negative
-    k: away from it). k = 1 for both closes the eye; corners, already at `meet`, stay. `scale`
-    draws every displacement that many times as long: a wide eye's lids pull back off the ball,
-    further than they would turn on it (turned further, the upper rim would only climb over the
-    top of the ball and read as less)."""
+    k: away from it). k = 1 for both closes the eye; corners, already at `meet`, stay."""
 
     def f(ctx):
         c, lat, elev, front = _rim(ctx)
         k = np.where(elev > meet, k_up, k_low)
         # turning about `lat` (toward the nose) by +a raises the elevation by a
         ang = np.radians(k * (meet - elev)) * front
-        return scale * ctx.turns(lat, c, ang)
+        return ctx.turns(lat, c, ang)
 
     return f
 
@@ -338,7 +335,7 @@ SPECS: list[Spec] = [
     Spec("eyeBlinkLeft", "eye_l", blink(), "twist", None, EYE_M, (0.0, 1.0), "eyeBlinkRight", "lid", 1000, 0.06),
     Spec("eyeSquintLeft", "eye_l", lids(0.44, 1.0, -10.0), "twist", None, EYE_M, (0.0, 1.0), "eyeSquintRight", "lid", 500,
          0.08),
-    Spec("eyeWideLeft", "eye_l", lids(-0.3, -0.12, scale=4.0), "twist", None, (0.1, 4.0, 0.1), (0.0, 1.0), "eyeWideRight", "lid", 500, 0.08),
+    Spec("eyeWideLeft", "eye_l", lids(-0.9, -0.36), "twist", None, (0.14, 4.0, 0.1), (0.0, 1.0), "eyeWideRight", "lid", 500, 0.08),
     # gaze: the eyeball ring turns; ARKit's In is toward the nose (-x for the left eye)
     Spec("eyeLookInLeft", "gaze_h_l", look(-24.0, 0.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookInRight", None, 200),
     Spec("eyeLookOutLeft", "gaze_h_l", look(24.0, 0.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookOutRight", None, 200),
@@ -348,16 +345,16 @@ SPECS: list[Spec] = [
     # brows (brow_l: inner end, middle, outer end; brows: right outer end, forehead, left outer end)
     Spec("browDownLeft", "brow_l", main_moves((-0.06, -0.11, 0.125), (-0.025, -0.1, 0.11), (0.0, -0.055, 0.07)),
          "lift", None, (0.25, 6.0, 0.4), (0.0, 1.2), "browDownRight", "lid", 320),
-    Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.022, 0.0), (0.014, 0.1, 0.011), (0.036, 0.18, 0.018)),
-         "pull", None, BROW_M, (0.0, 1.3), "browOuterUpRight", "lid"),
-    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.12, 0.03)), "lift", "linked", BROW_M, (-0.5, 1.5), "brow_raise_r",
+    Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.03, 0.0), (0.02, 0.14, 0.015), (0.05, 0.25, 0.025)),
+         "pull", None, (0.085, 2.0, 0.4), (0.0, 1.3), "browOuterUpRight", "lid"),
+    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.2, 0.05)), "lift", "linked", (0.07, 2.0, 0.4), (-0.5, 1.5), "brow_raise_r",
          "lid"),
     Spec("browInnerUp", "brows", sym3(Z, (0.0, 0.068, 0.015)), "mirror", "mirrored", BROW_M, (0.0, 1.3), None, "lid"),
     Spec("brow_knit", "brows", sym3(Z, (0.0, -0.09, 0.0375)), "mirror", "mirrored", BROW_M, (0.0, 1.2), None, "lid"),
     # cheeks and nose (muzzle: right end, middle, left end)
     Spec("cheekSquintLeft", "cheek_l", uniform(_vec(0.0, 0.15, 0.1)), "lift", "linked", (0.25, 6.0, 0.4), (0.0, 1.2),
          "cheekSquintRight", "lid"),
-    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.105, 0.0, 0.09)), "lift", "linked", (0.18, 2.0, 0.6), (0.0, 1.5),
+    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.14, 0.0, 0.12)), "lift", "linked", (0.12, 2.0, 0.6), (0.0, 1.5),
          "cheek_puff_r", "lid"),
     Spec("cheekPuff", "muzzle", sym3((0.04, 0.0, 0.025), (0.0, 0.0, 0.02)), "mirror", "mirrored", (0.1, 2.0, 0.6),
          (0.0, 1.5)),
