@@ -343,8 +343,8 @@ SPECS: list[Spec] = [
     Spec("eyeLookDownLeft", "gaze_v_l", look(0.0, -20.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookDownRight", None,
          200),
     # brows (brow_l: inner end, middle, outer end; brows: right outer end, forehead, left outer end)
-    Spec("browDownLeft", "brow_l", main_moves((-0.06, -0.11, 0.125), (-0.025, -0.1, 0.11), (0.0, -0.055, 0.07)),
-         "lift", None, (0.095, 6.0, 0.4), (0.0, 1.2), "browDownRight", "lid"),
+    Spec("browDownLeft", "brow_l", main_moves((-0.13, -0.16, 0.14), (-0.08, -0.14, 0.13), (-0.03, -0.07, 0.08)),
+         "lift", None, (0.095, 8.0, 0.4), (0.0, 1.2), "browDownRight", "lid", 400),
     Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.03, 0.0), (0.02, 0.14, 0.015), (0.05, 0.25, 0.025)),
          "pull", None, (0.085, 2.0, 0.4), (0.0, 1.3), "browOuterUpRight", "lid"),
     Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.2, 0.05)), "lift", "linked", (0.07, 2.0, 0.4), (-0.5, 1.5), "brow_raise_r",

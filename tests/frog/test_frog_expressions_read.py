@@ -81,8 +81,8 @@ def test_every_motion_alone_differs_from_rest(shots):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 23, open: nostril_flare 0.34/0.37 (a material wide enough to read "
-                   "moves the other side's nose: the ring lies near the middle), browDown 0.76 (further down the upper "
-                   "lid's skin cuts into the eyeball: the lid look check stops the animator)")
+                   "moves the other side's nose: the ring lies near the middle), browDown 1.004 / 0.996 (on the edge: "
+                   "further down the upper lid's skin cuts into the eyeball and the lid look check stops the animator)")
 def test_the_last_faint_motions_read(shots):
     """Catches the nostril flares and brow downs staying too small to read at thumbnail size (>= 1.0)."""
     faint = _faint(shots, STILL_FAINT)
