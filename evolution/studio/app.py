@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import EvolutionError
-from . import keptpanel, panels, viewport
+from . import backdrop, keptpanel, panels, viewport
 from .model import Studio
 from .panels import GRID_TILE
 from .script import Player
@@ -217,14 +217,17 @@ class StudioApp:
         grid_h = 3 * (GRID_TILE + 34) + 40
         flags = (imgui.WindowFlags_.no_move | imgui.WindowFlags_.no_resize | imgui.WindowFlags_.no_collapse
                  | imgui.WindowFlags_.no_saved_settings)
-        for name, pos, size, fn in (
+        windows = (
             ("Evolution", (0, 0), (left, h), panels.gui_controls),
             ("Population", (left, 0), (mid, grid_h), panels.gui_grid),
             ("Motions", (left, grid_h), (mid, h - grid_h), keptpanel.gui_lower),
             ("View", (left + mid, 0), (w - left - mid, h), viewport.gui_view),
-        ):
+        )
+        backdrop.begin_frame([(pos, size) for _, pos, size, _ in windows])  # the backgrounds: the clear colour
+        for name, pos, size, fn in windows:
             imgui.set_next_window_pos(pos, imgui.Cond_.always)
             imgui.set_next_window_size(size, imgui.Cond_.always)
+            imgui.set_next_window_bg_alpha(0.0)
             imgui.begin(name, None, flags)
             try:
                 fn(st)

@@ -49,6 +49,17 @@ __all__ = ["Thumbnails", "MainView", "reach", "grid_camera", "moving"]
 TINT = np.float32([1.0, 0.55, 0.15, 1.0])
 
 
+def picture_texture(ctx, size):
+    """A texture for a picture the UI shows at its own size (thumbnails, the view): sampled nearest, which
+    at one texel a pixel is the same picture as linear and lets a software rasterizer copy it (llvmpipe's
+    blit path) instead of filtering every pixel."""
+    import moderngl
+
+    tex = ctx.texture(size, 4)
+    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    return tex
+
+
 _LENGTHS: OrderedDict = OrderedDict()  # id(motion) → (motion, (m,) its support's largest move): a grid's
 
 
@@ -200,7 +211,7 @@ class Thumbnails:
             vao = self.ctx.vertex_array(
                 r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
                 index_buffer=ibo, index_element_size=4)
-            textures = [self._spare.pop() if self._spare else self.ctx.texture(self.size, 4)
+            textures = [self._spare.pop() if self._spare else picture_texture(self.ctx, self.size)
                         for _ in range(self.frames)]
             self.books[ident] = _Book(ident, motion, shapes, ibo, vao, textures)
             new.append(ident)
@@ -456,7 +467,7 @@ class MainView:
                 tex.release()
                 tex = None
         if tex is None:
-            tex = ctx.texture(size, 4)
+            tex = picture_texture(ctx, size)
         ctx.copy_framebuffer(tex, out)
         self._cache[key] = tex
         return tex
