@@ -14,6 +14,8 @@ last one back; a drag only ever orbits or pans.
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 
 from .pick import hide_groups, pan_target, pick_vertex, project, ray, screen_delta_to_world
@@ -266,42 +268,73 @@ def _overlay(st: AppState, rect, motion, work, w: float) -> None:
             ed = st.editor
             if ed.line is not None:
                 pts, _ = project(cam, rect, s.mesh.vertices[ed.line.vertices])
-                _polyline(dl, pts, ed.line.closed, YELLOW)
+                for a, b, colour, thickness in _polyline(pts, ed.line.closed, YELLOW):
+                    dl.add_line(a, b, colour, thickness)
             for a in ed.anchors:
                 q, _ = project(cam, rect, s.mesh.vertices[[a]])
                 dl.add_circle_filled(tuple(q[0]), 5.0, RED)
             return
         if motion is None:
             return
-        shapes = s.shapes_of(motion)
-        normals = s.mesh.normals.astype(np.float64)
-        for line in work.lines:
-            positions = shapes.points(motion, line.vertices, w)
-            pts, _ = project(cam, rect, positions)
-            # the part of the line on the far side of the surface is drawn faint (rest normals)
-            facing = ((np.asarray(cam.eye) - positions) * normals[line.vertices]).sum(1) > 0
-            _polyline(dl, pts, line.closed, YELLOW, facing)
-        main, _ = project(cam, rect, shapes.points(motion, work.space.slots, w))
-        locks = s.locks_of(work.key)
-        for k, q in enumerate(main):
-            dl.add_circle_filled((q[0], q[1]), 6.0, RED if locks[k] else CYAN)
-            dl.add_circle((q[0], q[1]), 7.0, 0xFF000000, 0, 1.5)
+        segments, points = _overlay_of(st, cam, rect, motion, work, w)
+        for a, b, colour, thickness in segments:
+            dl.add_line(a, b, colour, thickness)
+        for k, q, colour in points:
+            dl.add_circle_filled(q, 6.0, colour)
+            dl.add_circle(q, 7.0, 0xFF000000, 0, 1.5)
             dl.add_text((q[0] + 8, q[1] - 8), WHITE, str(k))
-            st.handles[k] = (float(q[0]), float(q[1]))
+            st.handles[k] = q
             st.next_rects[f"point.{k}"] = (q[0] - 6, q[1] - 6, q[0] + 6, q[1] + 6)
     finally:
         dl.pop_clip_rect()
         st.drawn = (st.drawn + [(w, dict(st.handles))])[-3:]
 
 
-def _polyline(dl, pts, closed, colour, facing=None) -> None:
+def _overlay_of(st: AppState, cam, rect, motion, work, w: float):
+    """([(a, b, colour, thickness)] line segments, [(k, (x, y), colour)] main points) of the overlay:
+    projected once per motion, weight, camera, view rectangle and locks (a play repeats its weights,
+    a still view repeats everything), then only drawn."""
+    s = st.studio
+    locks = tuple(bool(x) for x in s.locks_of(work.key))
+    key = (id(motion), id(work), w, tuple(cam.target), cam.distance, cam.yaw, cam.pitch, cam.fov, tuple(rect), locks)
+    got = _OVERLAYS.get(key)
+    if got is not None and got[0] is motion and got[1] is work:
+        _OVERLAYS.move_to_end(key)
+        return got[2], got[3]
+    shapes = s.shapes_of(motion)
+    normals = s.mesh.normals.astype(np.float64)
+    segments = []
+    for line in work.lines:
+        positions = shapes.points(motion, line.vertices, w)
+        pts, _ = project(cam, rect, positions)
+        # the part of the line on the far side of the surface is drawn faint (rest normals)
+        facing = ((np.asarray(cam.eye) - positions) * normals[line.vertices]).sum(1) > 0
+        segments += _polyline(pts, line.closed, YELLOW, facing)
+    main, _ = project(cam, rect, shapes.points(motion, work.space.slots, w))
+    points = [(k, (float(q[0]), float(q[1])), RED if locks[k] else CYAN) for k, q in enumerate(main)]
+    _OVERLAYS[key] = (motion, work, segments, points)
+    while len(_OVERLAYS) > _OVERLAY_CACHE:
+        _OVERLAYS.popitem(last=False)
+    return segments, points
+
+
+_OVERLAYS: OrderedDict = OrderedDict()  # key → (motion, work, segments, points): overlays already projected
+_OVERLAY_CACHE = 48  # as many as the view keeps pictures (`MainView.CACHE`)
+
+
+def _polyline(pts, closed, colour, facing=None) -> list:
+    """[(a, b, colour, thickness)] the segments of a polyline through `pts` (N, 2): those between
+    two vertices that face the eye full, the others faint and thin."""
     n = len(pts)
     faint = (colour & 0x00FFFFFF) | 0x50000000
+    out = []
     for i in range(n - 1 + int(closed)):
         j = (i + 1) % n
         a, b = pts[i], pts[j]
         seen = facing is None or (facing[i] and facing[j])
-        dl.add_line((a[0], a[1]), (b[0], b[1]), colour if seen else faint, 2.0 if seen else 1.0)
+        out.append(((float(a[0]), float(a[1])), (float(b[0]), float(b[1])), colour if seen else faint,
+                    2.0 if seen else 1.0))
+    return out
 
 
 def _frame(st: AppState, line: bool) -> None:

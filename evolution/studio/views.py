@@ -161,6 +161,8 @@ class Thumbnails:
         self.ctx, self.mesh = ctx, mesh
         self.size = (int(size[0]), int(size[1]))
         self.frames = int(frames)
+        self._weights = np.linspace(0.0, 1.0, self.frames)
+        self._weights.flags.writeable = False
         self.static = bool(static)
         self._statics: OrderedDict = OrderedDict()  # id(shapes) → _Static: a line's static part, this camera
         self.vbo = ctx.buffer(reserve=mesh.n_vertices * 24, dynamic=True)
@@ -176,7 +178,7 @@ class Thumbnails:
 
     @property
     def weights(self) -> np.ndarray:
-        return np.linspace(0.0, 1.0, self.frames)
+        return self._weights
 
     def framing(self) -> dict | None:
         """The grid camera (for layout.json): target, distance, yaw, pitch."""
