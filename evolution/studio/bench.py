@@ -25,7 +25,9 @@ a private Xvfb): the studio plays a script (random, wait until every flipbook is
 rendered, then ``--ui-seconds`` of thumbnails and the 3D view playing) and reports the
 frame intervals of that last part; ``ui_frame_ms_filling`` are the frames while the
 flipbooks were still being rendered; ``bare_imgui_frame_ms`` is an empty imgui-bundle
-window of the same size on the same display — what the UI toolkit alone costs here;
+window of the same size on the same display — what the UI toolkit alone costs here — timed
+just before and just after the studio (`--ui-seconds` × 15 frames, at least 30, each time), so a
+load that changes meanwhile weighs on both sides;
 ``ui_ratio_to_bare`` is the one p50 over the other (target ≤ 1.2); ``ui_gui_ms`` is the part
 of the playing frames spent in the studio's own code (panels, thumbnails, the 3D view's GL
 calls), the rest being imgui's drawing and the swap.
@@ -355,6 +357,13 @@ print(" ".join(f"{1e3 * d:.3f}" for d in np.diff(t[10:])))
 """
 
 
+def _bare(env, n: int) -> list[float]:
+    """Frame intervals (ms) of `n` frames of the bare imgui-bundle window (`_BARE`) at the studio's size."""
+    b = subprocess.run([sys.executable, "-c", _BARE, "1600", "900", str(n)], env=env, capture_output=True, text=True,
+                       timeout=300)
+    return [float(x) for x in b.stdout.split()] if b.returncode == 0 else []
+
+
 def _ui(rig_spec: str, line: str, seconds: float) -> dict:
     with _Display() as display:
         if display is None:
@@ -369,6 +378,8 @@ def _ui(rig_spec: str, line: str, seconds: float) -> dict:
                    "evolve", rig_spec, "--session", str(tmp / "session"), "--script", str(script),
                    "--screenshot-dir", str(tmp / "shots")]
             cmd += ["--line", line]
+            n_bare = max(30, int(seconds * 15))
+            bare = _bare(env, n_bare)  # before and after the studio: a load that changes meanwhile weighs on both
             r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
             if r.returncode != 0:
                 return {"ui_frame_ms": None, "ui_skipped": f"studio exited {r.returncode}: {r.stderr.strip()[-300:]}"}
@@ -379,9 +390,7 @@ def _ui(rig_spec: str, line: str, seconds: float) -> dict:
             gui = np.asarray(stats.get("gui_ms", []))[mark + 1:]  # the studio's own part of those frames
             filling = frames[3:mark]  # after the generation's frame, flipbooks being rendered
             filling = filling[filling < np.percentile(filling, 99.9)] if filling.size else filling
-            b = subprocess.run([sys.executable, "-c", _BARE, "1600", "900", str(max(30, played.size))], env=env,
-                               capture_output=True, text=True, timeout=300)
-            bare = [float(x) for x in b.stdout.split()] if b.returncode == 0 else []
+            bare += _bare(env, n_bare)
             p50 = float(np.median(played)) if played.size else None
             ratio = round(p50 / float(np.median(bare)), 2) if p50 and bare else None
             return {"ui_frame_ms": _stats(played), "ui_fps_p50": None if not p50 else round(1e3 / p50, 1),

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 from ..errors import EvolutionError
@@ -84,6 +85,7 @@ class AppState:
     preview: str | None = None  # a library motion shown with the focused one
     preview_weight: float = 1.0
     handles: dict = field(default_factory=dict)  # slot → (x, y) where the view drew it last frame
+    overlays: OrderedDict = field(default_factory=OrderedDict)  # the view's overlays projected (viewport._overlay_of)
     handles_weight: float = 1.0  # the weight they were drawn at
     drawn: list = field(default_factory=list)  # (weight, handles) of the last frames drawn, newest last
     press: int = -1  # the mouse button that went down on the view

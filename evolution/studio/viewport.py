@@ -14,8 +14,6 @@ last one back; a drag only ever orbits or pans.
 
 from __future__ import annotations
 
-from collections import OrderedDict
-
 import numpy as np
 
 from .pick import hide_groups, pan_target, pick_vertex, project, ray, screen_delta_to_world
@@ -297,9 +295,10 @@ def _overlay_of(st: AppState, cam, rect, motion, work, w: float):
     s = st.studio
     locks = tuple(bool(x) for x in s.locks_of(work.key))
     key = (id(motion), id(work), w, tuple(cam.target), cam.distance, cam.yaw, cam.pitch, cam.fov, tuple(rect), locks)
-    got = _OVERLAYS.get(key)
+    cache = st.overlays
+    got = cache.get(key)
     if got is not None and got[0] is motion and got[1] is work:
-        _OVERLAYS.move_to_end(key)
+        cache.move_to_end(key)
         return got[2], got[3]
     shapes = s.shapes_of(motion)
     normals = s.mesh.normals.astype(np.float64)
@@ -312,14 +311,13 @@ def _overlay_of(st: AppState, cam, rect, motion, work, w: float):
         segments += _polyline(pts, line.closed, YELLOW, facing)
     main, _ = project(cam, rect, shapes.points(motion, work.space.slots, w))
     points = [(k, (float(q[0]), float(q[1])), RED if locks[k] else CYAN) for k, q in enumerate(main)]
-    _OVERLAYS[key] = (motion, work, segments, points)
-    while len(_OVERLAYS) > _OVERLAY_CACHE:
-        _OVERLAYS.popitem(last=False)
+    cache[key] = (motion, work, segments, points)
+    while len(cache) > OVERLAY_CACHE:
+        cache.popitem(last=False)
     return segments, points
 
 
-_OVERLAYS: OrderedDict = OrderedDict()  # key → (motion, work, segments, points): overlays already projected
-_OVERLAY_CACHE = 48  # as many as the view keeps pictures (`MainView.CACHE`)
+OVERLAY_CACHE = 48  # overlays kept (`AppState.overlays`): as many as the view keeps pictures (`MainView.CACHE`)
 
 
 def _polyline(pts, closed, colour, facing=None) -> list:

@@ -5,6 +5,7 @@ motion, weight, camera and locks is where the camera and the weight put it now."
 from __future__ import annotations
 
 import types
+from collections import OrderedDict
 
 import numpy as np
 import pytest
@@ -84,7 +85,7 @@ def test_the_overlay_follows_the_camera_the_weight_and_the_locks(tmp_path, head_
         studio.set_line("mouth")
         ident = studio.random()[0]
         motion, work = studio.motions([ident])[0], studio.work(ident)
-        st = types.SimpleNamespace(studio=studio)
+        st = types.SimpleNamespace(studio=studio, overlays=OrderedDict())
         rect = (40.0, 30.0, 640.0, 480.0)
         cam = Camera(target=mesh.vertices.mean(0).astype(np.float64), distance=3.0 * mesh.d_max, yaw=10.0,
                      pitch=5.0, radius=0.5 * mesh.d_max)
