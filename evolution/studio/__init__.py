@@ -113,7 +113,8 @@ def studio_main(args) -> int:
         if args.line:
             studio.set_lines([n.strip() for n in args.line.split(",") if n.strip()])
         shots = args.screenshot_dir or (str(Path(args.script).parent) if args.script else None)
-        app = StudioApp(studio, script=script, screenshot_dir=shots, export_path=args.export)
+        app = StudioApp(studio, script=script, screenshot_dir=shots, export_path=args.export,
+                        bare_blocks=getattr(args, "bare_blocks", 0))  # bench studio's interleaved bare frames
         code = app.run()
     finally:
         session.close()

@@ -39,7 +39,8 @@ class StudioApp:
     """The window around a ``Studio``; run() returns the exit status."""
 
     def __init__(self, studio: Studio, *, script=None, screenshot_dir: str | Path | None = None,
-                 export_path: str | Path | None = None, size: tuple[int, int] = (1600, 900), log=None):
+                 export_path: str | Path | None = None, size: tuple[int, int] = (1600, 900), log=None,
+                 bare_blocks: int = 0):
         # a rig without a library gets its first one in its own folder (and rig.toml names it on
         # export); a rig that has one keeps it, the session's export goes beside the session
         default = (studio.session.directory / "library.glb") if studio.rig.library_path is not None \
@@ -57,6 +58,12 @@ class StudioApp:
         self._ending = False
         self._last_frame = None
         self._frames = 0  # frames drawn
+        # `mimesys bench studio`: after the script's "measure" note, blocks of this many frames alternate
+        # between the studio and a bare imgui window (one empty full-window panel) in the same window, so
+        # both are timed under the same load; 0: never
+        self.bare_blocks = int(bare_blocks)
+        self._measured_from = None  # the frame the "measure" note came at
+        self.kinds: list[str] = []  # per frame drawn: "studio" or "bare"
 
     # ------------------------------------------------------------------ running
     def run(self) -> int:
@@ -196,7 +203,7 @@ class StudioApp:
         self.shots.mkdir(parents=True, exist_ok=True)
         st = self.state
         (self.shots / "stats.json").write_text(json.dumps(
-            {"frame_ms": [round(1e3 * t, 3) for t in st.frame_times],
+            {"frame_ms": [round(1e3 * t, 3) for t in st.frame_times], "frame_kind": self.kinds,
              "gui_ms": [round(1e3 * t, 3) for t in st.gui_times], "generations": st.generations,
              "marks": st.marks}))
 
@@ -206,6 +213,13 @@ class StudioApp:
 
         st = self.state
         t0 = time.perf_counter()
+        if self._bare_frame():
+            self._gui_bare()
+            self.kinds.append("bare")
+            self._frames += 1
+            st.gui_times.append(time.perf_counter() - t0)
+            return
+        self.kinds.append("studio")
         st.next_rects = {}
         io = imgui.get_io()
         _advance_time(st, io.delta_time)
@@ -242,6 +256,26 @@ class StudioApp:
         st.gl.screen.use()  # the UI draws into the window's framebuffer after us
         self._frames += 1
         st.gui_times.append(time.perf_counter() - t0)
+
+    def _bare_frame(self) -> bool:
+        if not self.bare_blocks or "measure" not in self.state.marks:
+            return False
+        if self._measured_from is None:
+            self._measured_from = self._frames
+        return (self._frames - self._measured_from) // self.bare_blocks % 2 == 1
+
+    def _gui_bare(self) -> None:
+        """A bare imgui frame: one empty window over the whole framebuffer (as `bench._BARE` draws)."""
+        from imgui_bundle import imgui
+
+        io = imgui.get_io()
+        imgui.set_next_window_pos((0, 0), imgui.Cond_.always)
+        imgui.set_next_window_size((io.display_size.x, io.display_size.y), imgui.Cond_.always)
+        imgui.begin("bare", None, imgui.WindowFlags_.no_decoration | imgui.WindowFlags_.no_move
+                    | imgui.WindowFlags_.no_saved_settings)
+        imgui.text("an empty imgui-bundle window")
+        imgui.end()
+        self.state.gl.screen.use()
 
     def _panel_error(self, panel: str, exc: Exception) -> None:
         message = f"{panel}: {type(exc).__name__}: {exc}"

@@ -6,8 +6,8 @@ everything else the window draws. Mesa's llvmpipe rasterizes a 64×64 tile with 
 (linear) path only while every primitive in it is a rectangle; one triangle in the tile (a
 glyph's neighbour circle, a checkmark, an anti-aliased line, the 3D view's overlay) sends the
 whole tile, background quad and pictures included, through the general shader path. With the
-studio's widgets in most tiles the backgrounds alone cost more than an empty ImGui window's
-whole frame.
+studio's widgets in most tiles, the four backgrounds cost about 25 ms of CPU a frame here
+(llvmpipe, 2 cores; an empty ImGui window's whole frame about 40).
 
 So the windows draw no background (their background alpha is 0: ImGui skips the quad, the
 borders stay) and the frame is cleared to what the background blended over the clear colour

@@ -24,13 +24,17 @@ each (at weight 1, the frame the grid shows first), up to ``ctx.finish()``, offs
 a private Xvfb): the studio plays a script (random, wait until every flipbook is
 rendered, then ``--ui-seconds`` of thumbnails and the 3D view playing) and reports the
 frame intervals of that last part; ``ui_frame_ms_filling`` are the frames while the
-flipbooks were still being rendered; ``bare_imgui_frame_ms`` is an empty imgui-bundle
-window of the same size on the same display — what the UI toolkit alone costs here — timed
-just before and just after the studio (`--ui-seconds` × 15 frames, at least 30, each time), so a
-load that changes meanwhile weighs on both sides;
-``ui_ratio_to_bare`` is the one p50 over the other (target ≤ 1.2); ``ui_gui_ms`` is the part
-of the playing frames spent in the studio's own code (panels, thumbnails, the 3D view's GL
-calls), the rest being imgui's drawing and the swap.
+flipbooks were still being rendered. ``bare_imgui_frame_ms`` is what the UI toolkit alone
+costs here: a bare imgui frame (one empty window over the whole framebuffer) in the same
+window, blocks of `BARE_BLOCK` frames of it in turn with blocks of the studio's, so that both
+are timed under the same load (this machine is shared: a bare window timed in its own
+process before or after the studio met another load, and the ratio swung 0.8–1.8 on the same
+code); ``ui_ratio_to_bare`` is the one p50 over the other (target ≤ 1.2).
+``bare_imgui_window_frame_ms`` is the old floor, an empty imgui-bundle window in its own process
+at the same size on the same display, timed just before and just after the studio, and
+``ui_ratio_to_bare_window`` the ratio to it. ``ui_gui_ms`` is the part of the studio's playing
+frames spent in its own code (panels, thumbnails, the 3D view's GL calls), the rest being
+imgui's drawing and the swap.
 
 Any rig: a rig (or a bare mesh) whose rig.toml has no line that traces is measured on a
 line across the front of its largest piece, traced in a temporary copy of the rig (the
@@ -56,7 +60,8 @@ KEYS = ("rig", "vertices", "faces", "line", "support", "cells", "thumbnail_px", 
         "generations", "generation_ms", "target_generation_ms", "generation_cpu_ms", "generation_breakdown_ms_p50",
         "floor_ms", "ratio_to_floor", "thumbnails_full_draw_ms", "material_ms", "blender_generation_ms",
         "flipbook_fill_ms", "flipbook_frames", "faces_drawn_mean", "pieces", "bench_line", "ui_frame_ms",
-        "ui_fps_p50", "ui_gui_ms", "ui_frame_ms_filling", "bare_imgui_frame_ms", "ui_ratio_to_bare", "window_px",
+        "ui_fps_p50", "ui_gui_ms", "ui_frame_ms_filling", "bare_imgui_frame_ms", "ui_ratio_to_bare",
+        "bare_imgui_window_frame_ms", "ui_ratio_to_bare_window", "window_px",
         "target_ui_fps", "ui_skipped", "load_avg_1min", "cpus")
 
 
@@ -357,6 +362,18 @@ print(" ".join(f"{1e3 * d:.3f}" for d in np.diff(t[10:])))
 """
 
 
+BARE_BLOCK = 8  # frames of the studio, then of the bare window, in turn (`StudioApp.bare_blocks`)
+
+_CHILD = """
+import argparse, sys
+from evolution.studio import studio_main
+rig, line, session, script, shots, blocks = sys.argv[1:]
+args = argparse.Namespace(rig=rig, line=line, session=session, script=script, screenshot_dir=shots, export=None,
+                          seed=0, distances=None, bare_blocks=int(blocks))
+sys.exit(studio_main(args))
+"""
+
+
 def _bare(env, n: int) -> list[float]:
     """Frame intervals (ms) of `n` frames of the bare imgui-bundle window (`_BARE`) at the studio's size."""
     b = subprocess.run([sys.executable, "-c", _BARE, "1600", "900", str(n)], env=env, capture_output=True, text=True,
@@ -374,10 +391,8 @@ def _ui(rig_spec: str, line: str, seconds: float) -> dict:
             events = [{"click": "op.random"}, {"settle": 60}, {"note": "measure"}, {"wait": seconds}]
             script = tmp / "bench.jsonl"
             script.write_text("".join(json.dumps(e) + "\n" for e in events))
-            cmd = [sys.executable, "-c", "import sys; from runtime.cli import main; sys.exit(main(sys.argv[1:]))",
-                   "evolve", rig_spec, "--session", str(tmp / "session"), "--script", str(script),
-                   "--screenshot-dir", str(tmp / "shots")]
-            cmd += ["--line", line]
+            cmd = [sys.executable, "-c", _CHILD, rig_spec, line, str(tmp / "session"), str(script), str(tmp / "shots"),
+                   str(BARE_BLOCK)]
             n_bare = max(30, int(seconds * 15))
             bare = _bare(env, n_bare)  # before and after the studio: a load that changes meanwhile weighs on both
             r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
@@ -385,17 +400,29 @@ def _ui(rig_spec: str, line: str, seconds: float) -> dict:
                 return {"ui_frame_ms": None, "ui_skipped": f"studio exited {r.returncode}: {r.stderr.strip()[-300:]}"}
             stats = json.loads((tmp / "shots" / "stats.json").read_text())
             frames = np.asarray(stats["frame_ms"])
+            kinds = np.asarray(stats["frame_kind"][:frames.size])
+            gui_all = np.asarray(stats["gui_ms"][:frames.size])
             mark = stats["marks"]["measure"]
-            played = frames[mark + 2:]  # after every flipbook was rendered: playing
-            gui = np.asarray(stats.get("gui_ms", []))[mark + 1:]  # the studio's own part of those frames
+            # after every flipbook was rendered: playing, studio and bare blocks in turn (the first two frames
+            # of a block, and the last frame, which writes final.png, left out)
+            k = np.arange(frames.size)
+            run = np.zeros(frames.size, np.int64)  # frames since the kind last changed
+            for i in range(1, frames.size):
+                run[i] = 0 if kinds[i] != kinds[i - 1] else run[i - 1] + 1
+            steady = (k > mark + 1) & (run >= 2) & (k < frames.size - 1)
+            played = frames[steady & (kinds == "studio")]
+            interleaved = frames[steady & (kinds == "bare")]
+            gui = gui_all[steady & (kinds == "studio")]  # the studio's own part of those frames
             filling = frames[3:mark]  # after the generation's frame, flipbooks being rendered
             filling = filling[filling < np.percentile(filling, 99.9)] if filling.size else filling
             bare += _bare(env, n_bare)
             p50 = float(np.median(played)) if played.size else None
-            ratio = round(p50 / float(np.median(bare)), 2) if p50 and bare else None
+            ratio = round(p50 / float(np.median(interleaved)), 2) if p50 and interleaved.size else None
+            window = round(p50 / float(np.median(bare)), 2) if p50 and bare else None
             return {"ui_frame_ms": _stats(played), "ui_fps_p50": None if not p50 else round(1e3 / p50, 1),
-                    "ui_frame_ms_filling": _stats(filling), "bare_imgui_frame_ms": _stats(bare),
-                    "ui_ratio_to_bare": ratio, "ui_gui_ms": _stats(gui),
+                    "ui_frame_ms_filling": _stats(filling), "bare_imgui_frame_ms": _stats(interleaved),
+                    "ui_ratio_to_bare": ratio, "bare_imgui_window_frame_ms": _stats(bare),
+                    "ui_ratio_to_bare_window": window, "ui_gui_ms": _stats(gui),
                     "window_px": [1600, 900], "target_ui_fps": 30}
         finally:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -50,9 +50,9 @@ TINT = np.float32([1.0, 0.55, 0.15, 1.0])
 
 
 def picture_texture(ctx, size):
-    """A texture for a picture the UI shows at its own size (thumbnails, the view): sampled nearest, which
-    at one texel a pixel is the same picture as linear and lets a software rasterizer copy it (llvmpipe's
-    blit path) instead of filtering every pixel."""
+    """A texture for a picture the UI shows at its own size (thumbnails, the view), sampled nearest: at one
+    texel a pixel (ImGui places images on whole pixels) the same picture as linear filtering, and a
+    software rasterizer fetches one texel a pixel instead of filtering four."""
     import moderngl
 
     tex = ctx.texture(size, 4)

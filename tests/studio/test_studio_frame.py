@@ -118,3 +118,23 @@ def test_the_overlay_follows_the_camera_the_weight_and_the_locks(tmp_path, head_
         check(cam, 0.5, set())
         studio.locks_of(work.key)[1] = True
         check(cam, 0.5, {1})
+
+
+@pytest.mark.gl
+@pytest.mark.slow
+def test_bench_studio_times_the_studio_and_a_bare_frame_in_turn_in_one_window(display, head_rig, monkeypatch):
+    """Catches: the bench's floor timed in another process under another load (the ratio swinging with the
+    machine's load, not with the studio), bare frames counted as the studio's, or a ratio of other figures."""
+    from evolution.studio import bench
+
+    monkeypatch.setenv("DISPLAY", display)
+    out = bench._ui(str(head_rig), "mouth", 1.5)
+    assert out.get("ui_skipped") is None, out
+    studio, bare = out["ui_frame_ms"], out["bare_imgui_frame_ms"]
+    # blocks of BARE_BLOCK frames in turn, two of each block left out: about as many of each
+    assert studio["n"] >= bench.BARE_BLOCK - 2 and bare["n"] >= bench.BARE_BLOCK - 2, out
+    assert abs(studio["n"] - bare["n"]) <= bench.BARE_BLOCK, out
+    assert out["ui_gui_ms"]["n"] == studio["n"]
+    assert out["ui_ratio_to_bare"] == pytest.approx(studio["p50"] / bare["p50"], abs=0.01)
+    window = out["bare_imgui_window_frame_ms"]
+    assert window["n"] > 0 and out["ui_ratio_to_bare_window"] == pytest.approx(studio["p50"] / window["p50"], abs=0.01)
