@@ -49,6 +49,17 @@ __all__ = ["Thumbnails", "MainView", "reach", "grid_camera", "moving"]
 TINT = np.float32([1.0, 0.55, 0.15, 1.0])
 
 
+def picture_texture(ctx, size):
+    """A texture for a picture the UI shows at its own size (thumbnails, the view), sampled nearest: at one
+    texel a pixel (ImGui places images on whole pixels) the same picture as linear filtering, and a
+    software rasterizer fetches one texel a pixel instead of filtering four."""
+    import moderngl
+
+    tex = ctx.texture(size, 4)
+    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    return tex
+
+
 _LENGTHS: OrderedDict = OrderedDict()  # id(motion) → (motion, (m,) its support's largest move): a grid's
 
 
@@ -150,6 +161,8 @@ class Thumbnails:
         self.ctx, self.mesh = ctx, mesh
         self.size = (int(size[0]), int(size[1]))
         self.frames = int(frames)
+        self._weights = np.linspace(0.0, 1.0, self.frames)
+        self._weights.flags.writeable = False
         self.static = bool(static)
         self._statics: OrderedDict = OrderedDict()  # id(shapes) → _Static: a line's static part, this camera
         self.vbo = ctx.buffer(reserve=mesh.n_vertices * 24, dynamic=True)
@@ -165,7 +178,7 @@ class Thumbnails:
 
     @property
     def weights(self) -> np.ndarray:
-        return np.linspace(0.0, 1.0, self.frames)
+        return self._weights
 
     def framing(self) -> dict | None:
         """The grid camera (for layout.json): target, distance, yaw, pitch."""
@@ -200,7 +213,7 @@ class Thumbnails:
             vao = self.ctx.vertex_array(
                 r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
                 index_buffer=ibo, index_element_size=4)
-            textures = [self._spare.pop() if self._spare else self.ctx.texture(self.size, 4)
+            textures = [self._spare.pop() if self._spare else picture_texture(self.ctx, self.size)
                         for _ in range(self.frames)]
             self.books[ident] = _Book(ident, motion, shapes, ibo, vao, textures)
             new.append(ident)
@@ -456,7 +469,7 @@ class MainView:
                 tex.release()
                 tex = None
         if tex is None:
-            tex = ctx.texture(size, 4)
+            tex = picture_texture(ctx, size)
         ctx.copy_framebuffer(tex, out)
         self._cache[key] = tex
         return tex
