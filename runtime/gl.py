@@ -1,18 +1,15 @@
 """GL helpers shared by blending and rendering (below both: imports neither).
 
 Which renderer a context is, whether it is a software one, the memory barriers
-the GL spec asks for after shader writes, the framebuffer dance moderngl
-needs before releasing ours, and glFlush (which moderngl does not expose).
+the GL spec asks for after shader writes, and the framebuffer dance moderngl
+needs before releasing ours.
 """
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
-
 __all__ = ["SOFTWARE_RENDERERS", "renderer_name", "is_software", "unbind_framebuffer",
            "barrier_after_compute_write", "VERTEX_ATTRIB_ARRAY_BARRIER_BIT", "BUFFER_UPDATE_BARRIER_BIT",
-           "SHADER_STORAGE_BARRIER_BIT", "gl_flush"]
+           "SHADER_STORAGE_BARRIER_BIT"]
 
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
 
@@ -48,28 +45,3 @@ def unbind_framebuffer(ctx) -> None:
     """Bind framebuffer 0 before releasing ours: moderngl re-binds the current framebuffer
     after creating the next one, and a deleted one then raises GL_INVALID_OPERATION."""
     (ctx.screen or ctx.detect_framebuffer(0)).use()
-
-
-_FLUSH: list = []  # [glFlush or None], looked up once
-
-
-def gl_flush() -> bool:
-    """glFlush on the current context: the GL starts on what was drawn and the call returns at once
-    (llvmpipe hands the frame's triangles to its rasteriser threads, which then run beside the
-    caller). moderngl has no flush; the entry point is glvnd's dispatcher (libOpenGL, or libGL),
-    which forwards to whatever context is current, EGL's or GLX's. False where there is none
-    (nothing is lost: the GL starts at the next framebuffer change or read instead)."""
-    if not _FLUSH:
-        fn = None
-        for name in ("OpenGL", "GL"):
-            path = ctypes.util.find_library(name)
-            try:
-                fn = getattr(ctypes.CDLL(path or f"lib{name}.so.1"), "glFlush")
-                break
-            except (OSError, AttributeError):
-                continue
-        _FLUSH.append(fn)
-    if _FLUSH[0] is None:
-        return False
-    _FLUSH[0]()
-    return True

@@ -18,12 +18,6 @@ with all motions active or 15 % active. For each case, in one run:
 * ``floor_ms``        — the floor (`runtime.render.floor`): the same triangles drawn bare at the
                         same size by a minimal shader, read back; ``ratio_to_floor`` gives
                         frame_ms and render_only_ms as multiples of it
-* ``stream_ms``       — frames in a row as a show draws them (blend, render, hand the frame to the
-                        renderer's reader, no wait between), per frame: ``pipelined`` through the
-                        reader a show gets (on a software GL: drawn into two framebuffers in turn,
-                        each read at the next frame's submit, so the rasteriser threads draw one
-                        frame while the caller blends and draws the next) beside ``serial`` (read
-                        as soon as it is submitted: the caller waits for the rasteriser each frame)
 * ``frames`` (rigs)   — the rig's frame (render + read-back) at each size and anti-aliasing
                         beside its floor (`frame_vs_floor`): ``render_ms``, ``floor_ms``,
                         ``ratio_to_floor`` (and, supersampled, the floor at the render size)
@@ -255,41 +249,10 @@ def frame_timings(mesh, library, weights, hc, reps: int = 30) -> dict:
     }
     out["frame_vs_render"] = round(out["frame_ms"] / out["render_only_ms"], 3)
     out["ratio_to_floor"] = {k: round(out[k] / out["floor_ms"], 3) for k in ("frame_ms", "render_only_ms")}
-    out["stream_ms"] = _stream(hc.ctx, mesh, blender, renderer, reader, aa, weights, reps)
     floor.release()
     reader.release()
     renderer.release()
     blender.release()
-    return out
-
-
-def _stream(ctx, mesh, blender, renderer, reader, aa: dict, weights, reps: int, run: int = 10) -> dict:
-    """Per-frame ms of `run` frames in a row, through the renderer's own reader (pipelined where the GL
-    is a software one) and through one that reads each frame as it is submitted, alternately."""
-    from ..render import Renderer
-    from ..render.floor import interleaved_ms
-    from ..render.readback import FrameReader
-
-    serial = Renderer(ctx, mesh, blender.vertex_buffer, size=renderer.size, top_first=True, **aa)
-    serial_reader = FrameReader(ctx, serial.size, top_first=True)  # not serial.reader(): one framebuffer
-
-    def frames(r, rd):
-        def work(i):
-            for j in range(run):
-                blender.update(weights[(i * run + j) % len(weights)])
-                rd.submit(r.render(), j)
-            rd.flush()
-        return work
-
-    try:
-        ms = interleaved_ms({"pipelined": frames(renderer, reader), "serial": frames(serial, serial_reader)},
-                            max(3, reps // run), warm=1)
-    finally:
-        serial_reader.release()
-        serial.release()
-    out = {k: round(v / run, 3) for k, v in ms.items()}
-    out["pipelined_vs_serial"] = round(out["pipelined"] / out["serial"], 3)
-    out["deferred_read"] = bool(reader.deferred)
     return out
 
 
@@ -373,8 +336,7 @@ def _main(args) -> int:
             gpu = f"{c['gpu_ms']:.2f}" if c["gpu_ms"] is not None else "-"
             print(f"{c['name']:<28} active {c['active']:<4} cpu {c['cpu_ms']:.3f} ms  dense {dense} ms  "
                   f"gpu {gpu} ms  frame {c['frame_ms']:.2f} / render {c['render_only_ms']:.2f} / floor "
-                  f"{c['floor_ms']:.2f} ms ({c['backend']})  in a row {c['stream_ms']['pipelined']:.2f} "
-                  f"(serial {c['stream_ms']['serial']:.2f}) ms")
+                  f"{c['floor_ms']:.2f} ms ({c['backend']})")
             for f in c.get("frames", []):
                 print(f"    {f['size']:>9} {f['config']:<5} render {f['render_ms']:.2f} ms  floor {f['floor_ms']:.2f} ms"
                       f"  x{f['ratio_to_floor']:.2f}{'  (live default)' if f['live_default'] else ''}")

@@ -59,24 +59,18 @@ class FrameReader:
     intact; one that lets it go lets it be reused.
     top_first : the framebuffer's rows are top first already (`Renderer(top_first=True)`): the
                 pixels are copied into the picture as they are, not turned over
-    On a software renderer there are no pixel buffers: there one would be host memory filled by
-    the same CPU at the same moment, which overlaps nothing and costs one more copy of the frame.
-    The frame is read straight into the picture: with `deferred` (a renderer that draws each
-    frame into the other of two framebuffers: `Renderer.reader()`), `submit` flushes the GL
-    (`gl.gl_flush`: llvmpipe's rasteriser threads start on the frame and the call returns) and
-    reads the frame submitted before, which they finished while the caller blended and drew this
-    one; without, it reads the frame at once (the caller waits for the rasteriser). `tag` order
-    and the one-frame delay are the same in every mode.
+    On a software renderer the frame is read straight into the picture when it is submitted:
+    there the pixel buffer is host memory filled by the same CPU at the same moment, so it
+    overlaps nothing and costs one more copy of the frame (`tag` order and the one-frame
+    delay stay the same).
     """
 
-    def __init__(self, ctx, size: tuple[int, int], top_first: bool = False, deferred: bool = False):
+    def __init__(self, ctx, size: tuple[int, int], top_first: bool = False):
         from ..gl import is_software
 
         self.size = size
         self.top_first = bool(top_first)
         self.direct = is_software(ctx)
-        self.deferred = self.direct and bool(deferred)
-        self._fbos: list = [None, None]  # deferred: the framebuffers submitted and not read yet
         w, h = size
         self.nbytes = w * h * 4
         self.pbos = [] if self.direct else [ctx.buffer(reserve=self.nbytes) for _ in range(2)]
@@ -88,15 +82,7 @@ class FrameReader:
         self._rows = None if top_first else np.empty((h, w * 4), np.uint8)  # GL's rows, bottom first
 
     def submit(self, fbo, tag: object = None):
-        if self.deferred:
-            if self._has[self.i ^ 1] and self._fbos[self.i ^ 1] is fbo:
-                raise RuntimeError("a deferred FrameReader was given the same framebuffer twice in a row: "
-                                   "the frame before was drawn over before it was read")
-            from ..gl import gl_flush
-
-            gl_flush()
-            self._fbos[self.i] = fbo
-        elif self.direct:
+        if self.direct:
             self._read[self.i] = self._from(fbo, components=4, alignment=1)
         else:
             fbo.read_into(self.pbos[self.i], components=4, alignment=1)
@@ -110,10 +96,7 @@ class FrameReader:
             return None
         self._has[i] = False
         tag, self.pending[i] = self.pending[i], None
-        if self.deferred:
-            picture = self._from(self._fbos[i], components=4, alignment=1)
-            self._fbos[i] = None
-        elif self.direct:
+        if self.direct:
             picture, self._read[i] = self._read[i], None
         else:
             picture = self._from(self.pbos[i])

@@ -76,8 +76,6 @@ class Renderer:
         mode = 0 if transparent else 2 if self._plate is not None else 1
         try:
             self._make_targets()
-            self._sets = [self._target_set()]  # one set of targets; two once a reader pipelines (reader())
-            self._drawn = 0
         except Exception as exc:
             raise RenderError(f"cannot create a {self.render_size[0]}x{self.render_size[1]} framebuffer with "
                               f"{self.samples} samples: {exc}") from exc
@@ -154,15 +152,6 @@ class Renderer:
             self.target = self.resolved = ctx.framebuffer(color_attachments=[tex], depth_attachment=depth)
             self._objects += [self.target, depth]
 
-    _SET = ("output", "target", "resolved", "_resolved_tex", "_depth_only")
-
-    def _target_set(self) -> tuple:
-        return tuple(getattr(self, k, None) for k in self._SET)
-
-    def _use_set(self, i: int) -> None:
-        for k, v in zip(self._SET, self._sets[i]):
-            setattr(self, k, v)
-
     def _compose_program(self, taps: int, mode: int, background_only: bool):
         defines = (f"#define TAPS {taps}\n#define MODE {mode}\n#define BACKGROUND_ONLY {int(background_only)}\n"
                    f"#define TOP_FIRST {int(self.top_first)}\n")
@@ -227,9 +216,6 @@ class Renderer:
         `vao`: draw it instead of the character's own (a part of the mesh, the studio's thumbnails)."""
         cam = camera or self.camera
         ctx = self.ctx
-        if len(self._sets) > 1:  # pipelined: draw into the other set while the last frame is read
-            self._use_set(self._drawn % len(self._sets))
-        self._drawn += 1
         target = self.target
         if over is not None:
             ctx.copy_framebuffer(target, over)  # colour and depth
@@ -262,17 +248,7 @@ class Renderer:
         return self.output
 
     def reader(self) -> FrameReader:
-        """A reader of this renderer's frames. On a software GL it pipelines: the renderer draws each
-        frame into the other of two sets of targets, and the reader flushes a frame when it is
-        submitted and reads it at the next submit, so the rasteriser threads draw frame N while the
-        caller blends and draws frame N + 1 (`FrameReader`, deferred)."""
-        deferred = is_software(self.ctx)
-        if deferred and len(self._sets) == 1:
-            self._make_targets()
-            self._sets.append(self._target_set())
-            self._use_set(0)
-            self._drawn = 0
-        return FrameReader(self.ctx, self.size, top_first=self.top_first, deferred=deferred)
+        return FrameReader(self.ctx, self.size, top_first=self.top_first)
 
     def read(self) -> np.ndarray:
         """(H, W, 4) uint8 of the last frame, top row first (synchronous; use reader() in loops)."""

@@ -82,9 +82,6 @@ def test_bench_blend_json_reports_each_case_side_by_side_and_consistently(monkey
             assert abs(c["support"] - 0.2) < 0.05
         assert c["cpu_vs_dense"] == round(c["cpu_ms"] / c["numpy_dense_ms"], 3)
         assert c["frame_vs_render"] == round(c["frame_ms"] / c["render_only_ms"], 3)
-        st = c["stream_ms"]  # frames in a row: the show's pipelined reader beside one that waits each frame
-        assert st["pipelined_vs_serial"] == round(st["pipelined"] / st["serial"], 3)
-        assert st["deferred_read"] == ("llvmpipe" in out["renderer"])
         assert c["ratio_to_floor"] == {k: round(c[k] / c["floor_ms"], 3) for k in ("frame_ms", "render_only_ms")}
         if c["name"] == "rig frog" and c["active"] == 1.0:
             rows = c["frames"]

@@ -134,16 +134,11 @@ def test_key_and_fill_composite_to_the_opaque_frame_within_one_lsb(gl_ctx, frog,
 
 
 def test_double_buffered_reader_returns_every_frame_in_order(gl_ctx, mesh):
-    """Catches the read-back losing, repeating or reordering frames, or handing a frame the picture of the
-    one after it: on a software GL the reader pipelines (each frame drawn into the other of two
-    framebuffers, read at the next submit), so a frame read late from a framebuffer drawn over would
-    show. Five frames from five cameras, submitted in a row, come back tagged in order, each the picture
-    a synchronous read of that frame gives; handing the same framebuffer twice in a row is refused."""
-    from runtime.render.readback import FrameReader
-
+    """Catches the read-back losing, repeating or reordering frames, or handing a frame another frame's
+    picture: five frames from five cameras, submitted in a row, come back tagged in order, each the
+    picture a synchronous read of that frame gives."""
     blender, r = _renderer(gl_ctx, mesh, samples=0, supersample=1.0)
     reader = r.reader()
-    assert reader.deferred  # llvmpipe: the test's GL
     got = []
     for i in range(5):
         r.camera.orbit(30, 0)
@@ -158,12 +153,7 @@ def test_double_buffered_reader_returns_every_frame_in_order(gl_ctx, mesh):
         r.render()
         assert np.array_equal(picture, r.read()), f"frame {tag}"  # the same frame read synchronously
     assert not np.array_equal(got[0][1], got[1][1])  # the camera moved between them
-    plain = FrameReader(gl_ctx, r.size, deferred=True)
-    fbo = r.render()
-    plain.submit(fbo, 0)
-    with pytest.raises(RuntimeError, match="same framebuffer"):
-        plain.submit(fbo, 1)
-    reader.release(), plain.release(), r.release(), blender.release()
+    reader.release(), r.release(), blender.release()
 
 
 def test_vertex_colours_are_linear_light_and_the_output_is_srgb(gl_ctx, mesh):
