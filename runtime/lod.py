@@ -30,7 +30,8 @@ from .mesh import Mesh
 from .motion import BasicMotion, Library
 from .parts import components
 
-__all__ = ["Lod", "KEEP", "kept_whole", "level_triangles", "LOD_CHOICES", "AUTO_TRIANGLES", "parse_lod", "build_lod", "choose_level", "for_drawing"]
+__all__ = ["Lod", "KEEP", "kept_whole", "level_triangles", "LOD_CHOICES", "AUTO_TRIANGLES", "parse_lod", "build_lod",
+           "choose_level", "for_drawing"]
 
 KEEP = {1: 0.25, 2: 0.0625}
 """Fraction of the full mesh's triangles each level keeps (about: the decimation stops near it)."""
@@ -150,7 +151,7 @@ def level_triangles(mesh: Mesh, level: int) -> int:
     """About how many triangles level `level` draws: its share of the decimated pieces, all of the whole ones."""
     if level == 0:
         return mesh.n_faces
-    whole = kept_whole(mesh)[components(mesh)[mesh.faces[:, 0]]] if mesh.n_faces else np.zeros(0, bool)
+    whole = kept_whole(mesh)[components(mesh)[mesh.faces[:, 0]]]
     return int(whole.sum() + round(KEEP[level] * (~whole).sum()))
 
 

@@ -14,7 +14,8 @@ borders stay) and the frame is cleared to what the background blended over the c
 gives (`composite`). Two places showed the clear colour itself and are put back as they were,
 in the background draw list under the windows: the strip under each (translucent) title bar,
 which the background does not cover, and the pixels outside its rounded bottom corners (the
-clear colour, then the background's rounded corner over it, in each corner's square). ``clear_colour`` is what the runner clears with.
+clear colour, then the background's rounded corner over it, in each corner's square). `CLEAR` is
+what the runner clears with.
 """
 
 from __future__ import annotations

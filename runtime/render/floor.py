@@ -139,21 +139,20 @@ def interleaved_ms(works: dict, reps: int, warm: int = 1) -> dict[str, float]:
     return {k: float(np.median(v) * 1e3) for k, v in times.items()}
 
 
-def frame_vs_floor(renderer, vertex_buffer, faces=None, *, reps: int = 20) -> dict:
+def frame_vs_floor(renderer, vertex_buffer, *, reps: int = 20) -> dict:
     """A renderer's frame (render, read back through its double-buffered reader, as a show reads
     it) beside its floor, alternately, on its context: medians and their ratio.
 
     render_ms      : render() + the read-back of that frame (`FrameReader.submit` + `flush`)
     floor_ms       : the bare draw of the same triangles at the output size, read back
     ratio_to_floor : render_ms / floor_ms
-    faces          : the triangles the floor draws; None: the renderer's own index buffer (the same
-                     triangles in the same order: a draw order that saves vertex shading saves the floor's too)
+    The floor draws the renderer's own index buffer: the same triangles in the same order (a draw
+    order that saves vertex shading saves the floor's too).
     floor_render_size_ms, ratio_to_floor_render_size : with supersampling, the bare draw at the
                      render size too (what the extra pixels alone cost); None otherwise
     """
     ctx = renderer.ctx
-    if faces is None:
-        faces = renderer.index_buffer
+    faces = renderer.index_buffer
     floor = Floor(ctx, vertex_buffer, faces, renderer.size, renderer.camera, cull=renderer.cull)
     big = None
     if tuple(renderer.render_size) != tuple(renderer.size):

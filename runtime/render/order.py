@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["draw_order", "PATCH"]
+__all__ = ["draw_order", "drawn_faces", "PATCH"]
 
 PATCH = 341
 """Triangles a patch: 1023 indices, a segment of llvmpipe's index splitter (its SEGMENT_SIZE 1024,
@@ -39,6 +39,17 @@ def draw_order(faces: np.ndarray, n_vertices: int, patch: int = PATCH) -> np.nda
     if f.min() < 0 or f.max() >= n_vertices:
         raise ValueError(f"face indices out of range for {n_vertices} vertices")
     return _patches(f, int(n_vertices), max(1, int(patch)))
+
+
+def drawn_faces(mesh) -> np.ndarray:
+    """(F, 3) uint32: `mesh`'s triangles in their draw order, computed once per mesh (cached on it, as its
+    components are): every renderer of the mesh draws them (the studio's views, a resized window's)."""
+    faces = mesh._cache.get("runtime.render.order")
+    if faces is None:
+        faces = mesh.faces[draw_order(mesh.faces, mesh.n_vertices)].astype(np.uint32)
+        faces.flags.writeable = False
+        mesh._cache["runtime.render.order"] = faces
+    return faces
 
 
 def _patches_py(faces: np.ndarray, nv: int, patch: int) -> np.ndarray:

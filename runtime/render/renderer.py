@@ -2,7 +2,7 @@
 
 The renderer draws from the blender's vertex buffer ((V, 6) float32 positions and
 normals) plus a static colour buffer and index buffer (the mesh's triangles in patches,
-`order.draw_order`); it never copies vertices.
+`order.drawn_faces`); it never copies vertices.
 Frames are read back through two pixel buffers in turn (`readback.FrameReader`).
 """
 
@@ -15,7 +15,7 @@ from ..gl import is_software, unbind_framebuffer
 from ..mesh import Mesh, linear_to_srgb
 from ..shaders import load_shader
 from .camera import Camera
-from .order import draw_order
+from .order import drawn_faces
 from .readback import FrameReader, image_from_rows
 
 __all__ = ["Renderer", "FrameReader", "DEFAULT_COLOR", "resolve_aa", "auto_aa"]
@@ -110,7 +110,7 @@ class Renderer:
         self._objects.append(self.program)
         self.color_buffer = ctx.buffer(colors.tobytes())
         # drawn in patches for vertex reuse (runtime.render.order): the same triangles, fewer shadings
-        self.faces = mesh.faces[draw_order(mesh.faces, mesh.n_vertices)].astype(np.uint32)
+        self.faces = drawn_faces(mesh)
         self.index_buffer = ctx.buffer(self.faces.tobytes())
         self._objects += [self.color_buffer, self.index_buffer]
         self.vao = None

@@ -124,7 +124,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
         thread.start()
         show.run(seconds)
         stop.set()
-        floor = _floor(show, rig)
+        floor = _floor(show)
     finally:
         stop.set()
         thread.join(2)
@@ -175,7 +175,7 @@ def latency(seconds: float = 10.0, fps: float = 60.0, size=(1280, 720), blend: s
     }
 
 
-def _floor(show, rig) -> dict:
+def _floor(show) -> dict:
     """The show's renderer beside its floor, on the show's context (still open), after its frames."""
     from ..render.floor import frame_vs_floor
 

@@ -90,7 +90,7 @@ def test_the_floor_covers_exactly_the_frames_pixels(gl_ctx):
     bare = floor.read()[..., 3]
     assert (key > 0).sum() > 5000
     assert ((key > 0) != (bare > 0)).sum() == 0
-    figures = frame_vs_floor(r, blender.vertex_buffer, rig.mesh.faces, reps=2)
+    figures = frame_vs_floor(r, blender.vertex_buffer, reps=2)
     assert figures["ratio_to_floor"] == round(figures["render_ms"] / figures["floor_ms"], 3)
     assert figures["floor_render_size_ms"] is None and figures["size"] == "320x180" and figures["aa"] == "off"
     floor.release(), r.release(), blender.release()
@@ -109,4 +109,3 @@ def test_a_show_on_a_software_gl_draws_one_pass_and_renders_keep_supersampling()
     assert auto_aa(llvmpipe, live=True) == (0, 1.0)
     assert auto_aa(llvmpipe) == (0, 2.0)
     assert auto_aa(gpu, live=True) == auto_aa(gpu) == (4, 2.0)
-
