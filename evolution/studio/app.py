@@ -33,6 +33,7 @@ from .state import AppState
 __all__ = ["StudioApp"]
 
 PERIOD_S = 2.0  # one 0 → 1 → 0 play of the thumbnails and the view
+SCRIPT_DT = 1.0 / 60.0  # a scripted run plays time by this much a frame, whatever the load: its pictures replay
 
 
 class StudioApp:
@@ -222,7 +223,7 @@ class StudioApp:
         self.kinds.append("studio")
         st.next_rects = {}
         io = imgui.get_io()
-        _advance_time(st, io.delta_time)
+        _advance_time(st, io.delta_time if self.script is None else SCRIPT_DT)
         panels.sync_thumbnails(st)
         panels.keep_name_follows_lines(st)
         panels.keys(st)

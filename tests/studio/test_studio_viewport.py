@@ -64,12 +64,16 @@ def test_a_handle_grabbed_while_playing_moves_with_the_pointer_and_the_camera_st
     play a click on a cyan handle missed it and orbited the view."""
     cell = _most_moving_cell(piece_rig, tmp_path, 2)
     events = LID + [{"click": "op.random"}, {"settle": 30}, {"screenshot": "grid.png", "crop": "grid"},
-                    {"click": f"grid.{cell}"}, {"frames": 8}, {"screenshot": "before.png"},
+                    {"click": f"grid.{cell}"},
+                    # play from 0.3: a scripted run's clock steps 1/60 s a frame, so the view shows the same
+                    # in-between weight whatever the load (it once reached the rest, 0, on a loaded CI machine)
+                    {"click": "time", "mods": ["ctrl"]}, {"key": "a", "mods": ["ctrl"]}, {"text": "0.3"},
+                    {"key": "enter"}, {"click": "play"}, {"frames": 8}, {"screenshot": "before.png"},
                     {"drag": ["point.2", {"by": [34, -26]}], "steps": 8}, {"screenshot": "dragged.png"}]
     run = run_studio(piece_rig, tmp_path / "s", events, tmp_path / "shots", display)
     assert done(run["log"])[-1] == "drag" and not refused(run["log"]), run["out"][-2000:]
     before, after = layout(run["shots"], "before"), layout(run["shots"], "dragged")
-    assert 0.0 < before["shown_weight"] < 1.0  # playing, between rest and the end
+    assert 0.3 < before["time"] < 0.7 and 0.2 < before["shown_weight"] < 0.8, before  # playing on from 0.3
     drawn = np.array([before["handles"][str(k)] for k in range(len(before["handles"]))])
     np.testing.assert_allclose(drawn, _handles(piece_rig, tmp_path / "s", before), atol=1.0)  # at the shown time
     assert before["camera"] == after["camera"]  # grabbing a handle never orbits
