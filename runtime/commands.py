@@ -221,7 +221,7 @@ def cmd_demo(args) -> int:
     report = render_timeline(
         rig.mesh, library, weights_at, duration=args.duration if args.duration is not None else tl.duration,
         fps=args.fps, outputs=outputs, size=args.size, blend=args.blend, contact_sheet=sheet, on_frame=_progress,
-        msaa=args.msaa, supersample=args.supersample,
+        msaa=args.msaa, supersample=args.supersample, closeup=rig.closeup_points(),
     )
     _report(report, "demo")
     return 0

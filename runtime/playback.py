@@ -48,7 +48,7 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
                     positions_path: str | os.PathLike | None = None, contact_sheet: str | os.PathLike | None = None,
                     transparent: bool | None = None, on_frame=None, msaa: int | None = None,
                     supersample: float | None = None, timecode=None, sound=None,
-                    lod=0) -> PlaybackReport:
+                    lod=0, closeup=None) -> PlaybackReport:
     """Render frames i = 0 .. round(duration·fps) at t = i / fps to every output URL.
 
     positions_path : write ``positions`` and ``normals`` (frames, V, 3) float32 in the mesh's
@@ -61,6 +61,8 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
                      for the movies (`runtime.outputs.audiotrack`; ``?audio=0`` leaves it out)
     lod            : the level of detail drawn, "auto" or 0, 1, 2 (`runtime.lod`); the positions are the
                      full mesh's whatever is drawn
+    closeup        : (N, 3) points (the rig's closeup_points: the face) — the contact sheet's frames are
+                     drawn again by a camera fitting them, a face close-up; None: the frames as output
     Only null:// outputs and no contact sheet: blends on the cpu without any GL context.
     """
     from .outputs import DISPLAYS, OutputError, open_output, parse_output_url, wants_alpha
@@ -129,8 +131,15 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
     thumbs: list[np.ndarray] = []
     from .pump import FramePump, OfflineClock
 
+    close = None
+    if sheet_frames and closeup is not None and renderer is not None:
+        from .render import Camera
+
+        close = Camera.fitting(closeup, aspect=min(size[0] / size[1], CLOSEUP_ASPECT), margin=CLOSEUP_MARGIN,
+                               pitch=renderer.camera.pitch)
+
     def keep(info, image) -> None:
-        if info.slot in sheet_frames:
+        if info.slot in sheet_frames and close is None:
             thumbs.append(image)
 
     failures: list[str] = []
@@ -147,7 +156,9 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
                 p, n = blender.frame()
                 positions.write(positions=p, normals=n)
             if renderer is not None:
-                pump.deliver(slot, renderer.render())
+                pump.deliver(slot, renderer.render())  # read back as it is handed on: the fbo is free again
+                if close is not None and i in sheet_frames:
+                    thumbs.append(_closeup(renderer, close))
             else:
                 pump.deliver_picture(slot, _blank(size))
             if failures:  # offline there is no show to keep going: the first failure ends the render
@@ -181,6 +192,21 @@ def render_timeline(mesh: Mesh, library: Library, weights_at: WeightsAt, *, dura
     if contact_sheet is not None and thumbs:
         report.files.append(write_contact_sheet(contact_sheet, thumbs))
     return report
+
+
+CLOSEUP_MARGIN = 1.4  # the face close-up's room round the face lines' anchors (a raised brow stays in)
+CLOSEUP_ASPECT = 4 / 3  # a close-up's width over height on the contact sheet
+
+
+def _closeup(renderer, camera) -> np.ndarray:
+    """The renderer's current frame drawn again by `camera`, read back, its middle 4:3 (a face is
+    taller than a wide frame's sides: the camera fits its height, the sides are background)."""
+    renderer.render(camera)
+    image = renderer.read()
+    h, w = image.shape[:2]
+    keep = min(w, int(round(h * CLOSEUP_ASPECT)))
+    x0 = (w - keep) // 2
+    return np.ascontiguousarray(image[:, x0:x0 + keep])
 
 
 _blank_cache: dict = {}

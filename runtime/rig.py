@@ -46,6 +46,7 @@ class Rig:
     lines: dict[str, Line]
     raw: dict = field(default_factory=dict, repr=False)
     attach: list = field(default_factory=list)  # [[attach]] entries (runtime.parts.AttachSpec)
+    closeup: list = field(default_factory=list)  # line names whose anchors frame the face close-up
     _mesh: object = field(default=None, repr=False)
     _library: object = field(default=None, repr=False)
     _parts: object = field(default=None, repr=False)
@@ -115,6 +116,14 @@ class Rig:
             mask.flags.writeable = False  # shared: a caller that wants to edit it copies it
             self._skin = mask
         return self._skin
+
+    def closeup_points(self):
+        """(N, 3) rest positions of the anchors of the `closeup` lines (what a face close-up frames),
+        or None when rig.toml names none."""
+        if not self.closeup:
+            return None
+        ids = sorted({a for n in self.closeup for a in self.lines[n].anchors})
+        return self.mesh.vertices[ids]
 
     def file(self, key: str) -> Path | None:
         """A path named in rig.toml, resolved inside the rig directory."""
@@ -343,6 +352,13 @@ def load_rig(spec: str | os.PathLike) -> Rig:
                 or symmetry.get("axis") not in ("x", "y", "z"):
             raise RigError(f"{toml_path}: symmetry must be {{ axis = \"x\"|\"y\"|\"z\", center = 0.0 }}, got {symmetry!r}")
         symmetry = {"axis": symmetry["axis"], "center": float(symmetry.get("center", 0.0))}
+    closeup = raw.get("closeup", [])
+    if not isinstance(closeup, list) or not all(isinstance(n, str) for n in closeup):
+        raise RigError(f"{toml_path}: closeup must be a list of line names, got {closeup!r}")
+    unknown = [n for n in closeup if n not in lines]
+    if unknown:
+        raise RigError(f"{toml_path}: closeup names lines the rig does not have: {unknown} "
+                       f"(its lines: {sorted(lines)})")
     return Rig(
         name=str(raw.get("name", directory.name)),
         directory=directory,
@@ -354,4 +370,5 @@ def load_rig(spec: str | os.PathLike) -> Rig:
         lines=lines,
         raw=raw,
         attach=attach,
+        closeup=list(closeup),
     )

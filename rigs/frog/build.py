@@ -47,6 +47,9 @@ def _rig_toml(lines: dict[str, tuple[list[int], bool]], n_vertices: int, n_faces
     if library:
         out += ['library = "motions.glb"', 'mapping = "mapping.toml"', 'sessions = "sessions.csv"',
                 'take = "weather.mcap"        # the weather report (rigs/frog/weather.py)']
+    face = [n for n in ("eye_l", "eye_r", "brows", "mouth", "chin") if n in lines]
+    if face:  # the face close-up: the demo's contact sheet (runtime.rig.Rig.closeup_points)
+        out.append("closeup = [" + ", ".join(f'"{n}"' for n in face) + "]   # lines framing the face close-up")
     out += [
         'symmetry = { axis = "x", center = 0.0 }',
         "",

@@ -359,7 +359,8 @@ def demo_performance(args, rig, take: str) -> int:
     report = render_timeline(rig.mesh, rig.library, timeline.weights_at, duration=duration, fps=timeline.fps,
                              outputs=outputs, size=args.size, blend=args.blend, contact_sheet=sheet,
                              on_frame=_progress, msaa=args.msaa, supersample=args.supersample,
-                             sound=(timeline.times_ns[0], chunks) if chunks else None)
+                             sound=(timeline.times_ns[0], chunks) if chunks else None,
+                             closeup=rig.closeup_points())
     _report(report, "demo")
     return 0
 

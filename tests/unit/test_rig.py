@@ -24,6 +24,9 @@ def test_a_stray_folder_does_not_hide_a_bundled_rig(tmp_path, monkeypatch):
         ('mesh = "m.obj"\n[lines.brow]\nanchors = ["a", 2]\n', "anchors must be a list of vertex ids"),
         ('mesh = "m.obj"\nsymmetry = { axis = "w" }\n', "symmetry must be"),
         ('mesh = = 1\n', "not valid TOML"),
+        ('mesh = "m.obj"\ncloseup = "mouth"\n', "closeup must be a list of line names"),
+        ('mesh = "m.obj"\ncloseup = ["mouth"]\n[lines.lip]\nanchors = [1, 2]\n',
+         "closeup names lines the rig does not have: ['mouth']"),
     ],
 )
 def test_bad_rig_toml_names_the_problem(tmp_path, toml, message):
