@@ -22,7 +22,9 @@ in vec3 v_extra_back;
 
 out vec4 frag;
 
-float band(float x, float edge, float soft) { return smoothstep(edge - soft, edge + soft, x); }
+// a toon band's soft edge, linear: from edge - soft to edge + soft (a smoothstep's cubic costs ~12 %
+// of the Frog's 720p frame on llvmpipe with the specular's; no difference a viewer sees)
+float band(float x, float edge, float soft) { return clamp((x - (edge - soft)) * (0.5 / soft), 0.0, 1.0); }
 
 void main() {
     vec2 d = v_dots * inversesqrt(dot(v_normal, v_normal));
@@ -35,16 +37,14 @@ void main() {
 #else
     vec3 extra = v_extra;
 #endif
-    float lambert = max(d.x, 0.0);
 #if TOON                     // banded toon (the renderer's toon=True), else smooth Lambert
-    float light = 0.55 + 0.30 * band(lambert, 0.15, 0.12) + 0.15 * band(lambert, 0.55, 0.15);
+    float light = 0.55 + 0.30 * band(d.x, 0.15, 0.12) + 0.15 * band(d.x, 0.55, 0.15);  // 0 below n·l = 0.03
 #else
-    float light = 0.35 + 0.65 * lambert;
+    float light = 0.35 + 0.65 * max(d.x, 0.0);
 #endif
-    float x2 = max(d.y, 0.0); x2 *= x2;            // n·h to the 80th by squaring
-    float x16 = x2 * x2; x16 *= x16; x16 *= x16;   // (x^64 · x^16): pow() is an exp2 and a log2 per
-    float x64 = x16 * x16; x64 *= x64;             // pixel on a software renderer
-    float spec = band(x64 * x16, 0.5, 0.08) * 0.28;
+    // the highlight: (n·h)^80 from 0.42 to 0.58, smoothly — that is n·h from 0.42^(1/80) to 0.58^(1/80)
+    // (x^80 is all but linear over so short a range): no powers per pixel
+    float spec = smoothstep(0.989214, 0.993214, d.y) * 0.28;
 #if SPEC_MASK
     spec *= v_albedo.a;
 #endif
