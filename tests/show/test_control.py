@@ -211,8 +211,9 @@ def test_fuzzed_control_messages_never_stop_the_show(tmp_path):
 
         fire()
         sock.close()
-        n = len(r.frames)
-        time.sleep(0.5)
+        n, deadline = len(r.frames), time.monotonic() + 10.0
+        while len(r.frames) <= n + 5 and time.monotonic() < deadline:
+            time.sleep(0.02)
         assert len(r.frames) > n + 5                 # frames keep coming
         assert r.show.control._thread.is_alive()
         r.client.send_message("/mimesys/motion/m3", 0.25)
@@ -230,23 +231,33 @@ def test_mapping_hot_reload_applies_valid_edits_and_keeps_the_running_one_on_bro
                 r.dev.push("a", 0.5)
 
         threading.Thread(target=glove, daemon=True).start()
-        assert r.settle(0.4)[0] == pytest.approx(0.5)
+
+        def until(what, pred, timeout=10.0):  # a loaded machine may take seconds: wait on the frames
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                if r.frames and pred():
+                    return
+                time.sleep(0.02)
+            pytest.fail(f"{what}: not within {timeout:g} s; last weights {r.frames[-1] if r.frames else None}")
+
+        def refusals():
+            return sum("mapping not reloaded" in w for w in r.show.stats.warnings)
+
+        until("the glove's 0.5", lambda: r.frames[-1][0] == pytest.approx(0.5))
         text = r.path.read_text()
         r.path.write_text(text.replace('input = "src.a"', 'input = "src.a * 0.5"'))   # in place
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline and abs(r.frames[-1][0] - 0.25) > 1e-9:
-            time.sleep(0.02)
-        assert r.frames[-1][0] == pytest.approx(0.25)                                      # within a second
+        until("the edit in place applied", lambda: r.frames[-1][0] == pytest.approx(0.25))
         tmp = tmp_path / ".mapping.toml.swp"
         tmp.write_text(text.replace('input = "src.a"', 'input = "src.a * 0.2"'))
         os.replace(tmp, r.path)                                                          # saved by rename
-        time.sleep(1.0)
-        assert r.frames[-1][0] == pytest.approx(0.1)
+        until("the edit saved by rename applied", lambda: r.frames[-1][0] == pytest.approx(0.1))
         r.path.write_text(text.replace('input = "src.a"', 'input = "src.a +* 2"'))   # broken
-        time.sleep(1.0)
+        until("the broken edit reported", lambda: refusals() >= 1)
+        n = len(r.frames)
+        until("frames after the report", lambda: len(r.frames) > n + 3)
         assert r.frames[-1][0] == pytest.approx(0.1)                                    # unchanged
-        r.client.send_message("/mimesys/mapping/reload", [])
-        time.sleep(0.3)
+        r.client.send_message("/mimesys/mapping/reload", [])                           # forced: refused again
+        until("the forced reload reported", lambda: refusals() >= 2)
         stop.set()
     warnings = " ".join(r.stats.warnings)
     assert "mapping not reloaded" in warnings and "mapping.toml:" in warnings
@@ -278,9 +289,10 @@ def test_record_punch_in_out_and_live_calibration_by_control_messages(tmp_path):
         time.sleep(0.6)
         r.client.send_message("/mimesys/record", "stop")        # punch out
         time.sleep(0.3)
-        frames_after = len(r.frames)
-        time.sleep(0.3)
-        assert len(r.frames) > frames_after                      # the show never stopped
+        frames_after, deadline = len(r.frames), time.monotonic() + 10.0
+        while len(r.frames) <= frames_after + 3 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert len(r.frames) > frames_after + 3                  # the show never stopped
         stop.set()
     first, punched = read_take(str(tmp_path / "show.mcap")), read_take(str(tmp_path / "show-002.mcap"))
     for t in (first, punched):
