@@ -129,7 +129,8 @@ CHEST = ((0.0, -0.54, -0.04), (0.64, 0.25, 0.36))
 NECK = ((0.0, -0.27, -0.06), (0.46, 0.24, 0.36))
 SHOULDER = ((0.5, -0.47, -0.08), (0.24, 0.17, 0.27))
 BOTTOM_Y = -0.66
-NOSTRIL = ((0.068, 0.205, 0.0), 0.024)      # z is found on the surface
+NOSTRIL = ((0.068, 0.17, 0.0), 0.024)       # z is found on the surface, along NOSTRIL_AIM
+NOSTRIL_AIM = (0.15, 0.1, 1.0)               # forward onto the snout, clear of the eye's socket
 MOUTH_Y = -0.045                             # mouth height at the middle
 MOUTH_CORNER_RISE = 0.075                    # corners turn up (a smile at rest)
 MOUTH_HALF_ANGLE_DEG = 72.0                  # the mouth wraps round to here (from +z, about y)
@@ -204,7 +205,7 @@ class _Model:
         self.brow_pts = brow_curve()
         self._brow_tree = cKDTree(self.brow_pts)
         npts = np.array([[NOSTRIL[0][0], NOSTRIL[0][1], 0.0]])
-        self.nostril = _surface_along(self.face_sdf, npts, np.array([[0.15, 0.25, 1.0]]) / norm3([0.15, 0.25, 1.0]))[0]
+        self.nostril = _surface_along(self.face_sdf, npts, np.array([NOSTRIL_AIM]) / norm3(NOSTRIL_AIM))[0]
 
     # parts ------------------------------------------------------------------
     def face_sdf(self, p: np.ndarray) -> np.ndarray:
@@ -506,7 +507,8 @@ PUPIL = np.array([0.03, 0.03, 0.05])
 LID_EDGE = np.array([0.16, 0.38, 0.11])
 NOSTRIL_C = np.array([0.12, 0.25, 0.08])
 BLUSH = np.array([0.93, 0.56, 0.5])
-SOCKET = np.array([0.08, 0.1, 0.06])
+LID_MATTE = 0.85  # how much of the specular the lids lose
+SOCKET = np.array([0.14, 0.33, 0.1])   # the skin in the lid's shade: a wide-open or pulled lid shows no black ring
 
 
 def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tuple[np.ndarray, dict]:
@@ -577,7 +579,10 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
 
     from runtime.mesh import srgb_to_linear
 
-    rgba = np.concatenate([srgb_to_linear(np.clip(col, 0, 1)), np.ones((len(v), 1))], axis=1)
+    # alpha is the renderer's specular mask: the lid skin is matte, since a shut lid is its skin stretched
+    # over the ball in long thin triangles, whose hard highlight broke into streaks
+    gloss = 1.0 - LID_MATTE * head * smoothstep(e.lid_radius + 0.035, e.lid_radius + 0.01, r)
+    rgba = np.concatenate([srgb_to_linear(np.clip(col, 0, 1)), gloss[:, None]], axis=1)
     regions = {
         "normals": n,
         "eye_r": r,

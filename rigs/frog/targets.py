@@ -248,6 +248,17 @@ def uniform(d):
     return f
 
 
+def puff(d, reach: float = 0.8):
+    """The cheek line moves by d, least at its end under the eye's outer corner (s = 0), fully from
+    `reach` of the way down: moved whole, it pulled the lower lid off the ball (a dark crescent)."""
+
+    def f(ctx):
+        w = ss(0.0, reach, ctx.s)
+        return ctx.moves(w[:, None] * np.asarray(d, np.float64)[None])
+
+    return f
+
+
 def main_moves(*d):
     """Main points move by d[0..k-1] (3-vectors); see `TargetContext.at_main`."""
 
@@ -335,7 +346,9 @@ SPECS: list[Spec] = [
     Spec("eyeBlinkLeft", "eye_l", blink(), "twist", None, EYE_M, (0.0, 1.0), "eyeBlinkRight", "lid", 1000, 0.06),
     Spec("eyeSquintLeft", "eye_l", lids(0.44, 1.0, -10.0), "twist", None, EYE_M, (0.0, 1.0), "eyeSquintRight", "lid", 500,
          0.08),
-    Spec("eyeWideLeft", "eye_l", lids(-1.5, -1.2), "twist", None, (0.04, 2.0, 0.3), (0.0, 1.0), "eyeWideRight", "lid",
+    # (0.038: with the nostril off the eye's corner the grown lid reaches further, and at 0.04 the skin on the
+    # middle plane, 0.07 from the inner corner, moved by 2e-5)
+    Spec("eyeWideLeft", "eye_l", lids(-1.5, -1.2), "twist", None, (0.038, 2.0, 0.3), (0.0, 1.0), "eyeWideRight", "lid",
          500, 0.08),
     # gaze: the eyeball ring turns; ARKit's In is toward the nose (-x for the left eye)
     Spec("eyeLookInLeft", "gaze_h_l", look(-24.0, 0.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookInRight", None, 200),
@@ -344,25 +357,30 @@ SPECS: list[Spec] = [
     Spec("eyeLookDownLeft", "gaze_v_l", look(0.0, -20.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookDownRight", None,
          200),
     # brows (brow_l: inner end, middle, outer end; brows: right outer end, forehead, left outer end)
-    Spec("browDownLeft", "brow_l", main_moves((-0.13, -0.16, 0.14), (-0.08, -0.14, 0.13), (-0.03, -0.07, 0.08)),
-         "lift", None, (0.095, 8.0, 0.4), (0.0, 1.2), "browDownRight", "lid", 400),
+    # browDown folds the brow forward over the lid (z twice its share of the drop): pushed straight down,
+    # the upper lid's skin went into the eyeball and the lid check stopped it short of reading
+    Spec("browDownLeft", "brow_l", main_moves((-0.12, -0.14, 0.2), (-0.07, -0.12, 0.2), (-0.02, -0.06, 0.12)),
+         "lift", None, (0.11, 8.0, 0.4), (0.0, 1.2), "browDownRight", "lid", 800),
     Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.03, 0.0), (0.02, 0.14, 0.015), (0.05, 0.25, 0.025)),
          "pull", None, (0.085, 2.0, 0.4), (0.0, 1.3), "browOuterUpRight", "lid"),
-    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.2, 0.05)), "lift", "linked", (0.07, 2.0, 0.4), (-0.5, 1.5),
+    # a lift of 0.2 on a narrow material stood up as a horn: lower, with more of the forehead following
+    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.12, 0.05)), "lift", "linked", (0.1, 2.0, 0.1), (-0.5, 1.5),
          "brow_raise_r", "lid"),
     Spec("browInnerUp", "brows", sym3(Z, (0.0, 0.068, 0.015)), "mirror", "mirrored", BROW_M, (0.0, 1.3), None, "lid"),
     Spec("brow_knit", "brows", sym3(Z, (0.0, -0.09, 0.0375)), "mirror", "mirrored", BROW_M, (0.0, 1.2), None, "lid"),
     # cheeks and nose (muzzle: right end, middle, left end)
     Spec("cheekSquintLeft", "cheek_l", uniform(_vec(0.0, 0.1, 0.08)), "lift", "linked", (0.18, 2.0, 0.4), (0.0, 1.2),
          "cheekSquintRight", "lid"),
-    Spec("cheek_puff_l", "cheek_l", uniform(_vec(0.14, 0.0, 0.12)), "lift", "linked", (0.12, 2.0, 0.6), (0.0, 1.5),
+    Spec("cheek_puff_l", "cheek_l", puff(_vec(0.14, 0.0, 0.12)), "lift", None, (0.12, 2.0, 0.6), (0.0, 1.5),
          "cheek_puff_r", "lid"),
     Spec("cheekPuff", "muzzle", sym3((0.04, 0.0, 0.025), (0.0, 0.0, 0.02)), "mirror", "mirrored", (0.1, 2.0, 0.6),
          (0.0, 1.5)),
     Spec("cheek_suck", "muzzle", sym3((-0.12, 0.0, -0.04), Z), "mirror", "mirrored", (0.135, 2.0, 0.6), (0.0, 1.2)),
-    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.035, 0.17, 0.035)), "lift", "linked", (0.05, 2.0, 0.5), (0.0, 1.2),
+    # the nostrils sit on the snout (body.NOSTRIL_AIM), clear of the eye and 0.08 off the middle: a material
+    # wide enough to read stays on its side
+    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.035, 0.15, 0.03)), "lift", "linked", (0.05, 2.0, 0.35), (0.0, 1.2),
          "noseSneerRight", "lid"),
-    Spec("nostril_flare_l", "nose_l", radial_main(0.12), "bulge", None, (0.03, 2.0, 0.5), (0.0, 1.3), "nostril_flare_r",
+    Spec("nostril_flare_l", "nose_l", radial_main(0.17), "bulge", None, (0.055, 2.0, 0.3), (0.0, 1.3), "nostril_flare_r",
          "lid", 260),
     # jaw and mouth on the mouth ring (upper middle, left corner, lower middle, right corner); the jaw's
     # material carries the chin and the sac with the lower lip

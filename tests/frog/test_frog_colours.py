@@ -77,7 +77,8 @@ def test_vertex_colours_are_linear_light(frog):
     sclera, pupil = _sclera_and_pupil(v, f)
     np.testing.assert_allclose(_encode(col[sclera, :3]), SCLERA, atol=2e-4)
     np.testing.assert_allclose(_encode(col[pupil, :3]), PUPIL, atol=2e-4)
-    assert (col[:, 3] == 1.0).all()
+    # alpha is not a colour but the renderer's specular mask: 1 (glossy) on the eyes, less on the lids only
+    assert col[sclera, 3] == 1.0 and col[pupil, 3] == 1.0 and ((col[:, 3] > 0.0) & (col[:, 3] <= 1.0)).all()
 
 
 @pytest.mark.gl

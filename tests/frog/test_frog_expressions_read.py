@@ -61,29 +61,31 @@ def test_every_pair_of_the_eight_expressions_reads_apart(shots):
     assert worst[0] >= 4.0, f"{worst[1]} and {worst[2]} differ by only {worst[0]:.2f}"
 
 
-# what the look checks and the one-sided rule leave too small (issue 23, open; rigs/frog/README.md)
-STILL_FAINT = ("nostril_flare_l", "nostril_flare_r", "browDownLeft", "browDownRight")
-
-
-def _faint(shots, names=None) -> dict[str, float]:
+def _faint(shots) -> dict[str, float]:
     img, lines = shots
     diff = {name: round(float(np.abs(img[name] - img["rest"]).mean()), 3) for name, line in lines.items()
-            if line not in GAZE_LINES and (names is None or name in names)}
+            if line not in GAZE_LINES}
     return {k: v for k, v in diff.items() if v < 1.0}
 
 
 def test_every_motion_alone_differs_from_rest(shots):
-    """Catches Basic Motions too small to read (39 of the 77 were, nostril_flare 0.10 ... jawForward 0.996):
-    rendered alone at 256 x 208, each (but the pupil-only gaze motions and the four still open below)
-    differs from the rest frame by a mean absolute pixel difference of at least 1.0."""
-    faint = {k: v for k, v in _faint(shots).items() if k not in STILL_FAINT}
+    """Catches Basic Motions too small to read (39 of the 77 were, nostril_flare 0.10 ... jawForward 0.996;
+    the last were the nostril flares, 0.34 / 0.37, their ring under the eye's corner, and the brow downs,
+    1.004 / 0.996, stopped by the lid check while they pushed the brow into the ball): rendered alone at
+    256 x 208, each but the pupil-only gaze motions differs from the rest frame by a mean absolute pixel
+    difference of at least 1.0."""
+    faint = _faint(shots)
     assert not faint, f"{len(faint)} motions differ from rest by < 1.0: {faint}"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 23, open: nostril_flare 0.34/0.37 (a material wide enough to read "
-                   "moves the other side's nose: the ring lies near the middle), browDown 1.004 / 0.996 (on the edge: "
-                   "further down the upper lid's skin cuts into the eyeball and the lid look check stops the animator)")
+LAST_FAINT = ("nostril_flare_l", "nostril_flare_r", "browDownLeft", "browDownRight")
+
+
 def test_the_last_faint_motions_read(shots):
-    """Catches the nostril flares and brow downs staying too small to read at thumbnail size (>= 1.0)."""
-    faint = _faint(shots, STILL_FAINT)
-    assert not faint, f"{len(faint)} motions differ from rest by < 1.0: {faint}"
+    """Catches the nostril flares and brow downs falling back to the edge of reading (they were 0.34 / 0.37
+    and 1.004 / 0.996: their material reached the other side, or the lid check stopped the brow as it
+    pushed the lid's skin into the ball): each differs from rest by at least 1.1, a margin that another
+    CPU's rounding cannot take away."""
+    img, _ = shots
+    diff = {name: round(float(np.abs(img[name] - img["rest"]).mean()), 3) for name in LAST_FAINT}
+    assert min(diff.values()) >= 1.1, diff
