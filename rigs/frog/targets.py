@@ -346,9 +346,9 @@ SPECS: list[Spec] = [
     Spec("eyeBlinkLeft", "eye_l", blink(), "twist", None, EYE_M, (0.0, 1.0), "eyeBlinkRight", "lid", 1000, 0.06),
     Spec("eyeSquintLeft", "eye_l", lids(0.44, 1.0, -10.0), "twist", None, EYE_M, (0.0, 1.0), "eyeSquintRight", "lid", 500,
          0.08),
-    # (0.038: with the nostril off the eye's corner the grown lid reaches further, and at 0.04 the skin on the
-    # middle plane, 0.07 from the inner corner, moved by 2e-5)
-    Spec("eyeWideLeft", "eye_l", lids(-1.5, -1.2), "twist", None, (0.038, 2.0, 0.3), (0.0, 1.0), "eyeWideRight", "lid",
+    # wide: the lids open further (the matte lid's highlight no longer helps it read), on a band thin enough
+    # that the skin on the middle plane, 0.07 from the inner corner, stays put (at 0.04 it moved by 2e-5)
+    Spec("eyeWideLeft", "eye_l", lids(-2.0, -1.5), "twist", None, (0.035, 2.0, 0.3), (0.0, 1.0), "eyeWideRight", "lid",
          500, 0.08),
     # gaze: the eyeball ring turns; ARKit's In is toward the nose (-x for the left eye)
     Spec("eyeLookInLeft", "gaze_h_l", look(-24.0, 0.0), "twist", "linked", BALL_M, (0.0, 1.0), "eyeLookInRight", None, 200),
