@@ -363,9 +363,10 @@ SPECS: list[Spec] = [
          "lift", None, (0.11, 8.0, 0.4), (0.0, 1.2), "browDownRight", "lid", 800),
     Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.03, 0.0), (0.02, 0.14, 0.015), (0.05, 0.25, 0.025)),
          "pull", None, (0.085, 2.0, 0.4), (0.0, 1.3), "browOuterUpRight", "lid"),
-    # a lift of 0.2 on a narrow material stood up as a horn: lower, with more of the forehead following
-    Spec("brow_raise_l", "brow_l", uniform(_vec(0.0, 0.12, 0.05)), "lift", "linked", (0.1, 2.0, 0.1), (-0.5, 1.5),
-         "brow_raise_r", "lid"),
+    # an arch, most in the middle, on a wider, softer material (a lift of 0.2 of the whole ridge on a narrow
+    # one stood up as a horn)
+    Spec("brow_raise_l", "brow_l", main_moves((0.0, 0.08, 0.035), (0.0, 0.155, 0.065), (0.0, 0.1, 0.045)), "lift", None,
+         (0.1, 2.0, 0.1), (-0.5, 1.5), "brow_raise_r", "lid"),
     Spec("browInnerUp", "brows", sym3(Z, (0.0, 0.068, 0.015)), "mirror", "mirrored", BROW_M, (0.0, 1.3), None, "lid"),
     Spec("brow_knit", "brows", sym3(Z, (0.0, -0.09, 0.0375)), "mirror", "mirrored", BROW_M, (0.0, 1.2), None, "lid"),
     # cheeks and nose (muzzle: right end, middle, left end)
