@@ -3,7 +3,8 @@
 `Performer(kind, seed, noise).values(t)` gives ``{channel: float}`` at time `t`
 (seconds since start): smooth sines of per-channel frequency and phase drawn
 from the seed, plus seeded Gaussian noise. Kinds: glove (5DT channel names),
-tracker (one station, metres and a unit quaternion), face (the 52 ARKit shapes),
+tracker (three stations, metres and a unit quaternion each: s1 on the head, s2 and s3 on the
+left and right wrists, hanging at y ~ 1.0 and now and then raised, held out or rolled), face (the 52 ARKit shapes),
 voice (an audio input's channels, `devices.voice.visemes.channels`: a speaker saying seeded
 syllables, `SYLLABLE_S` each, a vowel opening and closing as sin², and a pause every few seconds).
 """
@@ -20,10 +21,11 @@ from ..voice.visemes import channels as voice_channels
 
 KINDS = {
     "glove": list(CLASSIC_CHANNELS),
-    "tracker": ["s1.x", "s1.y", "s1.z", "s1.qw", "s1.qx", "s1.qy", "s1.qz"],
+    "tracker": [f"s{n}.{c}" for n in (1, 2, 3) for c in ("x", "y", "z", "qw", "qx", "qy", "qz")],
     "face": list(ARKIT52),
     "voice": voice_channels(),
 }
+HEAD_CHANNELS = 7   # the tracker's station 1 (its head sensor)
 SYLLABLE_S = 0.25
 PHRASE = 8          # syllables said, then as long a pause
 
@@ -62,8 +64,13 @@ class Performer:
         self.kind = kind
         self.channels = KINDS[kind]
         rng = random.Random(f"{kind}:{seed}")
-        self.freq = [rng.uniform(0.1, 0.8) for _ in self.channels]
-        self.phase = [rng.uniform(0, 2 * math.pi) for _ in self.channels]
+        drawn = self.channels[:HEAD_CHANNELS] if kind == "tracker" else self.channels
+        self.freq = [rng.uniform(0.1, 0.8) for _ in drawn]
+        self.phase = [rng.uniform(0, 2 * math.pi) for _ in drawn]
+        if kind == "tracker":  # the wrists from a generator of their own: station 1 moves as it always did
+            wrists = random.Random(f"{kind}:{seed}:wrists")
+            self.freq += [wrists.uniform(0.05, 0.3) for _ in self.channels[HEAD_CHANNELS:]]
+            self.phase += [wrists.uniform(0, 2 * math.pi) for _ in self.channels[HEAD_CHANNELS:]]
         self.noise = noise
         self.rng = random.Random(seed)
         self.rng_seed = seed
@@ -100,6 +107,9 @@ class Performer:
         elif self.kind == "tracker":
             pos = [0.3 * w[0], 1.5 + 0.1 * w[1], 0.3 * w[2]]
             vals = pos + list(polhemus_quaternion(0.8 * w[3], 0.3 * w[4], 0.3 * w[5]))
+            for side, u in ((1.0, w[7:14]), (-1.0, w[14:21])):  # left wrist (s2), right wrist (s3)
+                pos = [side * (0.3 + 0.2 * max(0.0, u[0]) ** 2), 1.0 + 0.45 * max(0.0, u[1]) ** 2, 0.3 + 0.12 * u[2]]
+                vals += pos + list(polhemus_quaternion(0.2 * u[3], 0.2 * u[4], side * 0.9 * u[5]))
         else:
             vals = [min(1.0, max(0.0, 0.5 + 0.5 * v)) for v in w]
         return dict(zip(self.channels, vals))

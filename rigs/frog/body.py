@@ -324,8 +324,9 @@ BALL_FREQUENCY = 16  # geodesic eyeball: 10·f² + 2 vertices each
 
 
 def make_body(spacing: float = SPACING) -> FrogBody:
-    """The head (one watertight surface, meshed on the left half and mirrored) and two eyeballs
-    (separate spheres in its sockets), each vertex and face with an exact mirror twin."""
+    """The head (one watertight surface, meshed on the left half and mirrored), two eyeballs
+    (separate spheres in its sockets) and the two arms with their hands (separate pieces appended
+    after them: `arms`), each vertex and face with an exact mirror twin."""
     import trimesh
 
     model = _Model()
@@ -350,6 +351,7 @@ def make_body(spacing: float = SPACING) -> FrogBody:
     ball = head[order]
     _check_mirror(v, f)
     colors, regions = _paint(model, v, f, ball)
+    v, f, colors, regions = _with_arms(v, f, colors, regions)
     return FrogBody(v.astype(np.float32), f.astype(np.int32), colors.astype(np.float32), model, regions)
 
 
@@ -588,3 +590,166 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
         "mouth_t": t,
     }
     return rgba, regions
+
+
+# ----------------------------------------------------------------------------- arms and hands
+# Each arm with its hand is a piece of its own (meshed separately, appended after the head and the
+# eyeballs, as the eyeballs are separate spheres): the head's vertex ids stay as they were, and a
+# face motion cannot reach an arm (the material's surface distance to another component is
+# infinite). The pose is a presenter's that keeps inside the bust's frame: the upper arm hangs from
+# inside the shoulder, the elbow bent, the forearm forward and in, the hand in front of the belly,
+# palm down, three fat frog fingers with round pads pointing toward the middle, the thumb up.
+
+
+@dataclass(frozen=True)
+class ArmDesign:
+    shoulder: tuple = (0.6, -0.36, 0.0)      # the left arm's joints (x > 0); the shoulder is inside the body
+    elbow: tuple = (0.68, -0.55, 0.15)
+    wrist: tuple = (0.44, -0.5, 0.38)
+    upper_r: tuple = (0.072, 0.062)          # capsule radii at its two ends
+    fore_r: tuple = (0.058, 0.047)
+    hand: tuple = (-0.86, 0.04, 0.5)         # the hand's direction from the wrist (toward the middle)
+    palm: tuple = (0.085, 0.034, 0.07)       # palm half length (along the hand), thickness, half width
+    finger_deg: tuple = (-30.0, 0.0, 30.0)   # the three fingers fanned about the palm's normal
+    finger_len: float = 0.1
+    finger_r: float = 0.023
+    pad_r: float = 0.028
+    thumb: tuple = (-0.35, 0.85, -0.4)       # the thumb's direction (up, in and back toward the chest)
+    thumb_len: float = 0.075
+
+
+ARM = ArmDesign()
+ARM_SPACING = 0.0125
+
+
+def _capsule(p: np.ndarray, a, b, ra: float, rb: float) -> np.ndarray:
+    """Signed distance (approximate) to a capsule from a to b, its radius tapering from ra to rb."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    ab = b - a
+    t = np.clip(((p - a) @ ab) / float(ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1) - (ra + (rb - ra) * t)
+
+
+def hand_frame(arm: ArmDesign = ARM) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(palm centre, along: toward the fingertips, normal: the back of the hand, side) of the left hand."""
+    along = _unit(arm.hand)
+    normal = _unit(np.cross(np.cross(along, [0.0, 1.0, 0.0]), along))  # up, square to the hand
+    side = np.cross(normal, along)
+    centre = np.asarray(arm.wrist) + along * (arm.palm[0] * 0.85)
+    return centre, along, normal, side
+
+
+def finger_tips(arm: ArmDesign = ARM) -> tuple[np.ndarray, np.ndarray]:
+    """(fingers (3, 3) pad centres, thumb (3,) pad centre) of the left hand."""
+    c, along, normal, side = hand_frame(arm)
+    tips = []
+    for deg in arm.finger_deg:
+        a = np.radians(deg)
+        d = np.cos(a) * along + np.sin(a) * side
+        tips.append(c + d * (arm.palm[0] * 0.6 + arm.finger_len))
+    thumb = c - along * arm.palm[0] * 0.2 + _unit(arm.thumb) * (arm.palm[2] * 0.5 + arm.thumb_len)
+    return np.array(tips), thumb
+
+
+def arm_sdf(p: np.ndarray, arm: ArmDesign = ARM) -> np.ndarray:
+    """Both arms (folded onto the left): upper arm, forearm, palm, three fingers with pads, thumb."""
+    m = mirror(np.atleast_2d(p))
+    d = _capsule(m, arm.shoulder, arm.elbow, *arm.upper_r)
+    d = smin(d, _capsule(m, arm.elbow, arm.wrist, *arm.fore_r), 0.03)
+    c, along, normal, side = hand_frame(arm)
+    q = m - c
+    local = np.stack([q @ along, q @ normal, q @ side], axis=1)
+    palm = ellipsoid(local, (0.0, 0.0, 0.0), arm.palm)
+    d = smin(d, palm, 0.035)
+    tips, thumb = finger_tips(arm)
+    for deg, tip in zip(arm.finger_deg, tips):
+        root = c + (tip - c) * 0.3
+        f = smin(_capsule(m, root, tip, arm.finger_r, arm.finger_r * 0.9), sphere(m, tip, arm.pad_r), 0.012)
+        d = smin(d, f, 0.018)
+    root = c - along * arm.palm[0] * 0.2 + side * 0.0
+    t = smin(_capsule(m, root, thumb, arm.finger_r * 1.05, arm.finger_r * 0.95), sphere(m, thumb, arm.pad_r * 0.9), 0.01)
+    return smin(d, t, 0.02)
+
+
+def arms() -> tuple[np.ndarray, np.ndarray]:
+    """Both arms with their hands: the left meshed with marching cubes and smoothed as the head is,
+    the right its mirror image (vertices (2n, 3) float64, faces (2f, 3) int64, outward winding,
+    each in the canonical order of `_canonical_order`)."""
+    import trimesh
+    from skimage import measure
+
+    tips, thumb = finger_tips()
+    pts = np.concatenate([np.array([ARM.shoulder, ARM.elbow, ARM.wrist]), tips, thumb[None]])
+    lo, hi = pts.min(axis=0) - 0.1, pts.max(axis=0) + 0.1
+    h = ARM_SPACING
+    xs, ys, zs = (np.arange(np.floor(a / h), np.ceil(b / h) + 1) * h for a, b in zip(lo, hi))
+    X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
+    grid = arm_sdf(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)).reshape(X.shape)
+    grid[grid == 0.0] = 1e-9
+    v, f, _, _ = measure.marching_cubes(grid, level=0.0, spacing=(h,) * 3)
+    v = v + np.array([xs[0], ys[0], zs[0]])
+    v, f = _merge_exact(v, f)
+    tm = trimesh.Trimesh(v, f, process=False)
+    tm.update_faces(tm.nondegenerate_faces())
+    tm.remove_unreferenced_vertices()
+    if tm.volume < 0:
+        tm.invert()
+    v, f = np.asarray(tm.vertices, np.float64), _sorted_faces(np.asarray(tm.faces, np.int64))
+    n = len(v)
+    both_v = np.concatenate([v, v * np.array([-1.0, 1.0, 1.0])])
+    both_f = np.concatenate([f, f[:, ::-1] + n])
+    partner = np.concatenate([np.arange(n) + n, np.arange(n)])
+    both_v = _relax(both_v, both_f, arm_sdf, partner)
+    both_v, both_f, _ = _canonical_order(both_v, both_f)
+    return both_v, both_f
+
+
+SKIN_ARM = SKIN
+PALM = np.array([0.8, 0.86, 0.52])   # the belly's lighter yellow-green, a little deeper
+PAD = np.array([0.9, 0.92, 0.64])
+
+
+def _paint_arms(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Per-vertex RGBA of the arms, linear light: the skin darker on top and at the back, the palm
+    (the hand's underside) and the finger pads light as the belly."""
+    from runtime.mesh import srgb_to_linear, vertex_normals
+
+    n = vertex_normals(v.astype(np.float32), f.astype(np.int32)).astype(np.float64)
+    m = mirror(v)
+    mn = n.copy()
+    mn[:, 0] = np.abs(n[:, 0]) * np.sign(np.where(v[:, 0] < 0, -n[:, 0], n[:, 0]))
+    top = smoothstep(-0.2, 0.8, n[:, 1])
+    col = SKIN_ARM[None] * (1 - 0.45 * top[:, None]) + SKIN_DARK[None] * (0.45 * top[:, None])
+    back = smoothstep(0.05, -0.2, m[:, 2])
+    col = col * (1 - 0.25 * back[:, None]) + SKIN_DARK[None] * 0.25 * back[:, None]
+    c, along, normal, side = hand_frame()
+    on_hand = smoothstep(-0.02, 0.02, (m - np.asarray(ARM.wrist)) @ along)
+    palm = on_hand * smoothstep(0.1, -0.5, (np.where(v[:, :1] < 0, n * [-1.0, 1.0, 1.0], n)) @ normal)
+    col = col * (1 - palm[:, None]) + PALM[None] * palm[:, None]
+    tips, thumb = finger_tips()
+    dpad = np.min(np.linalg.norm(m[:, None, :] - np.concatenate([tips, thumb[None]])[None], axis=2), axis=1)
+    pad = smoothstep(ARM.pad_r + 0.012, ARM.pad_r - 0.004, dpad)
+    col = col * (1 - pad[:, None]) + PAD[None] * pad[:, None]
+    return np.concatenate([srgb_to_linear(np.clip(col, 0, 1)), np.ones((len(v), 1))], axis=1)
+
+
+def _with_arms(v: np.ndarray, f: np.ndarray, colors: np.ndarray, regions: dict):
+    """The head and eyeballs with the arms appended after them (their vertex ids unchanged); the
+    region fields extended (`on_arm` marks the arms' vertices)."""
+    from runtime.mesh import vertex_normals
+
+    av, af = arms()
+    n0 = len(v)
+    v2 = np.concatenate([v, av])
+    f2 = np.concatenate([f, af + n0])
+    _check_mirror(v2, f2)
+    out = {}
+    for key, val in regions.items():
+        pad = np.zeros((len(av),) + val.shape[1:], val.dtype)
+        if key == "normals":
+            pad = vertex_normals(av.astype(np.float32), af.astype(np.int32)).astype(np.float64)
+        elif val.dtype != bool:
+            pad = np.full((len(av),) + val.shape[1:], np.inf)
+        out[key] = np.concatenate([val, pad])
+    out["on_arm"] = np.concatenate([np.zeros(n0, bool), np.ones(len(av), bool)])
+    return v2, f2, np.concatenate([colors, _paint_arms(av, af)]), out

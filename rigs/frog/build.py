@@ -1,6 +1,6 @@
 """Build the bundled Frog rig: ``build(out_dir)`` writes a complete rig directory.
 
-    frog.glb       the body: the head (one watertight surface) and two eyeballs, vertex colours
+    frog.glb       the body: the head (one watertight surface), two eyeballs and two arms, vertex colours
     motions.glb    the Basic Motion library: the recorded sessions replayed (``replay``)
     rig.toml       name, files, symmetry, material defaults, Active Lines
     sessions.csv   the recorded evolution sessions (copied: ``mimesys evolve frog --replay``)
@@ -29,7 +29,7 @@ __all__ = ["build", "build_body", "line_anchors", "LINE_NAMES", "SESSIONS", "COP
 
 HERE = Path(__file__).resolve().parent
 SESSIONS = HERE / "sessions.csv"
-CARRY = ("head",)  # lines whose motions move the whole head, eyeballs included
+CARRY = ("head", "shoulder_l", "shoulder_r")  # lines whose motions take the other pieces along (eyeballs, arms)
 COPIED = ("mapping.toml", "mapping-arkit.toml", "mapping-desk.toml", "mapping-weather.toml", "demo.csv", "sessions.csv")
 
 
@@ -66,7 +66,7 @@ def _rig_toml(lines: dict[str, tuple[list[int], bool]], n_vertices: int, n_faces
         out += ["", f"[lines.{name}]", f"anchors = [{', '.join(str(a) for a in anchors)}]",
                 f"closed = {'true' if closed else 'false'}"]
         if name in CARRY:
-            out.append("carry = true  # its motions carry the eyeballs with their sockets")
+            out.append("carry = true  # its motions carry the eyeballs and arms with the surface round them")
     return "\n".join(out) + "\n"
 
 

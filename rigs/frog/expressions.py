@@ -10,7 +10,7 @@ them as ``[[expression]]`` tables into the mapping files.
 
 from __future__ import annotations
 
-__all__ = ["HJORTSJO", "VISEMES", "EMOTION_NOTES", "VISEME_NOTES", "both"]
+__all__ = ["HJORTSJO", "VISEMES", "GESTURES", "EMOTION_NOTES", "VISEME_NOTES", "GESTURE_NOTES", "both"]
 
 
 def both(name: str, w: float) -> dict[str, float]:
@@ -75,3 +75,16 @@ VISEME_NOTES = {name: 60 + k for k, name in enumerate(VISEMES)}
 # how each emotion treats the live blink (VRM-style override flags): half-closed lids of
 # their own take the live blink down with them
 BLINK_FLAGS = {"self_satisfied": "blend", "condescending": "blend", "sad": "blend", "happy": "blend"}
+
+# the body performer's gestures, fired by the director from the pad desk's next pads (notes 44-49 on
+# channel 1: a nanoPAD2's second row) when the wrist trackers are not on, or to hold a pose
+GESTURES: dict[str, dict[str, float]] = {
+    "wave": _merge({"arm_wave_l": 1.0}, both("mouthSmile", 0.4)),
+    "point_left": {"arm_point_l": 1.0, "head_turn_l": 0.5, "eyeLookOutLeft": 0.6, "eyeLookInRight": 0.6},
+    "point_right": {"arm_point_r": 1.0, "head_turn_r": 0.5, "eyeLookOutRight": 0.6, "eyeLookInLeft": 0.6},
+    "arms_open": _merge(both("palm_open_l", 1.0), both("hand_shrug_l", 0.3), both("brow_raise_l", 0.3)),
+    "arms_shrug": _merge(both("hand_shrug_l", 1.0), both("palm_open_l", 0.6), both("shrug_l", 0.8),
+                         {"mouthShrugLower": 0.4, "browInnerUp": 0.4}),
+    "thumbs_up": _merge({"thumbs_up_l": 1.0}, both("mouthSmile", 0.6), both("cheekSquint", 0.3)),
+}
+GESTURE_NOTES = {name: 44 + k for k, name in enumerate(GESTURES)}

@@ -26,6 +26,10 @@ nose_l/r   closed round the nostril
 throat     closed round the front of the vocal sac
 head       closed round the head above the mouth (snout, cheeks, back of the head)
 shoulder_l open   over the shoulder, front to back
+arm_l      open   along the arm (its own piece): from where it leaves the shoulder, down the
+                  outside of the upper arm, over the elbow and the forearm, the back of the hand,
+                  to the middle finger's pad
+hand_l     open   across the hand: the front finger's pad, over the knuckles, to the thumb's pad
 ========== ====== ===============================================================
 """
 
@@ -42,7 +46,7 @@ FLIP = np.array([-1.0, 1.0, 1.0])
 LINE_NAMES = [
     "mouth", "chin", "muzzle", "brows", "throat", "head",
     "brow_l", "brow_r", "eye_l", "eye_r", "gaze_h_l", "gaze_h_r", "gaze_v_l", "gaze_v_r", "cheek_l", "cheek_r",
-    "nose_l", "nose_r", "shoulder_l", "shoulder_r",
+    "nose_l", "nose_r", "shoulder_l", "shoulder_r", "arm_l", "arm_r", "hand_l", "hand_r",
 ]
 
 
@@ -202,6 +206,27 @@ def _left_points(body: B.FrogBody) -> dict[str, np.ndarray]:
     return pts
 
 
+def _arm_points() -> dict[str, np.ndarray]:
+    """Landmark points of the left arm's lines, cast onto the arm's own surface from outside."""
+    a = B.ARM
+    sh, el, wr = (np.asarray(x, np.float64) for x in (a.shoulder, a.elbow, a.wrist))
+    c, along, normal, side = B.hand_frame()
+    tips, thumb = B.finger_tips()
+    s = np.linspace(0.0, 1.0, 5)[:, None]
+    upper = el * s + sh * (1 - s)
+    upper = upper[2:]  # from below the shoulder's skin
+    fore = wr * s[1:] + el * (1 - s[1:])
+    hand = np.stack([c, c + along * a.palm[0] * 0.7])
+    skeleton = np.concatenate([upper, fore, hand, tips[1:2]])
+    out = np.concatenate([np.tile(B._unit([1.0, 0.15, 0.3]), (len(upper), 1)),
+                          np.tile(B._unit([0.25, 1.0, 0.0]), (len(fore), 1)),
+                          np.tile(normal, (len(hand) + 1, 1))])
+    arm = cast(B.arm_sdf, skeleton + out * 0.2, skeleton)
+    across = np.stack([tips[2], c + side * a.palm[2] * 0.5, c, c - side * a.palm[2] * 0.4, thumb])
+    hand_line = cast(B.arm_sdf, across + normal * 0.15, across - normal * 0.02)
+    return {"arm": arm, "hand": hand_line}
+
+
 def mirror_line(body: B.FrogBody, anchors: list[int]) -> list[int]:
     """The anchors of the mirror image of a line (the mesh's vertex twins)."""
     v = body.vertices
@@ -213,7 +238,8 @@ def line_anchors(body: B.FrogBody) -> dict[str, tuple[list[int], bool]]:
     """Active Lines as (anchor vertex ids, closed), in LINE_NAMES order."""
     v = body.vertices.astype(np.float64)
     ball = body.parts["on_ball"]
-    head_tree = cKDTree(np.where(ball[:, None], 1e6, v))
+    arm = body.parts.get("on_arm", np.zeros(len(v), bool))
+    head_tree = cKDTree(np.where((ball | arm)[:, None], 1e6, v))
     ball_tree = cKDTree(np.where(ball[:, None], v, 1e6))
     pts = _left_points(body)
 
@@ -229,6 +255,10 @@ def line_anchors(body: B.FrogBody) -> dict[str, tuple[list[int], bool]]:
         left = ids(pts[f"{name}_l"])
         lines[f"{name}_l"] = (left, closed)
         lines[f"{name}_r"] = (mirror_line(body, left), closed)
+    arm_tree = cKDTree(np.where((arm & (v[:, 0] > 0))[:, None], v, 1e6))
+    for name, pts_l in _arm_points().items():
+        left = ids(pts_l, arm_tree)
+        lines[f"{name}_l"], lines[f"{name}_r"] = (left, False), (mirror_line(body, left), False)
     for name in ("gaze_h", "gaze_v"):
         left = ids(pts[f"{name}_l"], ball_tree)
         lines[f"{name}_l"], lines[f"{name}_r"] = (left, True), (mirror_line(body, left), True)

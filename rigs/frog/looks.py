@@ -2,8 +2,9 @@
 
 Everything is found on the mesh itself, so the checks hold for any build of the Frog:
 
-- eyeballs: the mesh's connected components other than the largest (the head); each is a
-  sphere (centre = the mean of its vertices, radius = their mean distance from it);
+- eyeballs: the mesh's connected components other than the largest (the head) that are
+  spheres (centre = the mean of its vertices, radius = their mean distance from it; the
+  arms are pieces of their own too, not round);
 - lips: the vertices of the head within `MOUTH_REACH` of the mouth ring, split into upper
   and lower by which lip crest they are nearer to along the surface (edge paths), leaving
   out a band of `SPLIT_MARGIN` round the split (the bottom of the groove, and the skin at
@@ -60,7 +61,10 @@ class Looks:
                 continue
             ids = np.flatnonzero(labels == lab)
             c = v[ids].mean(axis=0)
-            self.eyes.append(Eye(c, float(np.linalg.norm(v[ids] - c, axis=1).mean()), ids))
+            r = np.linalg.norm(v[ids] - c, axis=1)
+            if r.std() > 1e-3 * r.mean():
+                continue  # not a sphere: an arm
+            self.eyes.append(Eye(c, float(r.mean()), ids))
         self.eyes.sort(key=lambda e: -e.center[0])  # the frog's left (+x) first
         self.upper_faces = self.lower_faces = None
         if mouth_line is not None:

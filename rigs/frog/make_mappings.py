@@ -4,7 +4,8 @@
 
 - ``mapping.toml``: its hand-written part (devices and motions, everything above the
   `MARKER` line) is kept; below it, the eight emotions fired from a pad desk (notes
-  36-43 on channel 1, velocity-scaled) and the 15 visemes (channel 2, from middle C);
+  36-43 on channel 1, velocity-scaled), the six gestures (notes 44-49) and the 15 visemes
+  (channel 2, from middle C);
 - ``mapping-arkit.toml``: an ARKit phone over VMC or Live Link Face (every ARKit-named motion
   follows the face with no entry; the VMC Head bone or Live Link's head angles turn the head,
   its eye angles join the gaze shapes), emotions on the window's keys 1-8;
@@ -18,12 +19,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .expressions import BLINK_FLAGS, EMOTION_NOTES, HJORTSJO, VISEME_NOTES, VISEMES
+from .expressions import BLINK_FLAGS, EMOTION_NOTES, GESTURE_NOTES, GESTURES, HJORTSJO, VISEME_NOTES, VISEMES
 
 HERE = Path(__file__).resolve().parent
 MARKER = "# ================================================================= expressions (make_mappings.py writes below)"
 
 EMOTION = {"kind": "momentary", "attack": 0.25, "hold": 0.0, "release": 0.6, "mode": "max", "group": "emotion"}
+GESTURE = {"kind": "momentary", "attack": 0.3, "hold": 0.0, "release": 0.8, "mode": "max", "group": "gesture"}
 VISEME = {"kind": "momentary", "attack": 0.04, "hold": 0.0, "release": 0.08, "mode": "max", "group": "viseme"}
 # the voice (devices/voice): each viseme's weight is the expression's amplitude, frame by frame; the
 # analyser's own attack and release shape it, so the envelope adds none
@@ -54,6 +56,11 @@ def emotions(trigger_of) -> str:
     return "\n".join(out)
 
 
+def gestures(trigger_of) -> str:
+    """The body performer's gestures as pads (over the wrist trackers: mode max), one at a time."""
+    return "\n".join(expression_table(name, weights, trigger_of(name), GESTURE) for name, weights in GESTURES.items())
+
+
 def visemes(trigger_of) -> str:
     out = []
     for name, weights in VISEMES.items():
@@ -79,6 +86,9 @@ def studio_section() -> str:
         "# visemes on channel 2 for the spoken lines (they take over the mouth while they sound).",
         "",
         emotions(lambda n: f"desk.note.1.{EMOTION_NOTES[n]}"),
+        "# the body performer's gestures on the next six pads (44-49), for the director",
+        "",
+        gestures(lambda n: f"desk.note.1.{GESTURE_NOTES[n]}"),
         visemes(lambda n: f"desk.note.2.{VISEME_NOTES[n]}"),
         "# the voice: the mic's viseme weights (devices/voice) shape the mouth, over the glove's jaw",
         "",
@@ -200,7 +210,8 @@ curve  = "smoothstep"
 DESK_HEAD = '''# A MIDI desk on its own: a Korg nanoKONTROL2 (factory scene, CC mode, channel 1) rides
 # gestures and the throat on its faders and knobs; a pad controller on the same port (a
 # nanoPAD2 or any GM-drum pad layout) fires the eight expressions of the paper's Fig. 7
-# with notes 36-43 (velocity scales them, one at a time). Use it alone or with --input
+# with notes 36-43 (velocity scales them, one at a time), the body performer's gestures (wave,
+# point left/right, open arms, shrug, thumbs up) with notes 44-49. Use it alone or with --input
 # for the performers (its aliases do not clash with mapping.toml's):
 #   mimesys perform frog --mapping mapping-desk.toml --input desk=midi://nanoKONTROL2
 
@@ -279,7 +290,9 @@ def arkit_text() -> str:
 
 
 def desk_text() -> str:
-    return DESK_HEAD + MARKER + "\n\n" + emotions(lambda n: f"desk.note.1.{EMOTION_NOTES[n]}")
+    return (DESK_HEAD + MARKER + "\n\n" + emotions(lambda n: f"desk.note.1.{EMOTION_NOTES[n]}")
+            + "\n# the body performer's gestures on the next six pads (44-49)\n\n"
+            + gestures(lambda n: f"desk.note.1.{GESTURE_NOTES[n]}"))
 
 
 WEATHER_HEAD = """# The weather report (weather.mcap in this directory) performed through the studio's mapping:

@@ -291,8 +291,6 @@ def distances_for(mesh, lines: dict, symmetry: dict | None, method: str = "heat"
         mirror_name = None
         if twin is not None:
             mirror_name = by_vertices.get(tuple(twin[L.vertices].tolist()))
-        if carry and name in carry:  # carried parts: computed for the line itself (its mirror too)
-            mirror_name = name if mirror_name == name else None
         if mirror_name is not None and mirror_name != name and mirror_name in out:
             src = out[mirror_name]
             out[name] = LineDistances(surface=np.ascontiguousarray(src.surface[:, twin]),

@@ -440,3 +440,111 @@ def all_motion_names() -> list[str]:
         if spec.mirror:
             out.append(spec.mirror)
     return out
+
+
+# ----------------------------------------------------------------------------- arms and hands
+# The gestures grow on the arm's own lines (arm_l: shoulder to the middle finger's pad; hand_l:
+# across the hand, front finger to thumb). The animator imagines each as a pose of a two-joint arm:
+# the upper arm turns about the shoulder, the forearm and hand about the elbow, the hand about the
+# wrist, each part of the line by its share (it eases over a joint, as skin does), on arcs (every
+# sample is the pose turned that far). The line's start, just below the shoulder's skin, stays.
+
+
+def _joint_share(ctx, joint, width: float) -> np.ndarray:
+    """Each line vertex's share of a turn at `joint` (0 before it along the line, 1 after it, easing
+    over `width` mesh units of arc either side of the vertex nearest to it)."""
+    arc = ctx.s * float(ctx.extra.get("length", 1.0))
+    k = int(np.argmin(np.linalg.norm(ctx.P - np.asarray(joint), axis=1)))
+    return ss(arc[k] - width, arc[k] + width, arc)
+
+
+def arm_pose(shoulder=None, elbow=None, wrist=None, lift=None):
+    """The arm line posed: `shoulder`, `elbow`, `wrist` are rotation vectors (axis × radians) of the
+    upper arm about the shoulder joint, the forearm about the elbow, the hand about the wrist; each
+    line vertex turns by its share of the joints it lies beyond; `lift` (3,) shifts the hand (its
+    share of the wrist) as well. Paths are arcs: sample j/S is the pose with every angle j/S."""
+    a = B.ARM
+    S_, E_, W_ = (np.asarray(x, np.float64) for x in (a.shoulder, a.elbow, a.wrist))
+    zero = np.zeros(3)
+    rs, re, rw = (zero if r is None else np.asarray(r, np.float64) for r in (shoulder, elbow, wrist))
+
+    def f(ctx):
+        from evolution.genome import rotate
+
+        ctx.extra["length"] = float(ctx.geometry.line.length)
+        we = _joint_share(ctx, E_, 0.05)[:, None]
+        ww = _joint_share(ctx, W_, 0.04)[:, None]
+        out = np.empty((len(ctx.P), ctx.S, 3))
+        for j in range(1, ctx.S + 1):
+            t = j / ctx.S
+            p = ctx.P.copy()
+            p = W_ + rotate(ww * t * rw, p - W_) if rw.any() else p  # innermost joint first, at rest
+            p = E_ + rotate(we * t * re, p - E_)
+            if lift is not None:
+                p = p + ww * t * np.asarray(lift, np.float64)
+            p = S_ + rotate(np.broadcast_to(t * rs, p.shape), p - S_)
+            out[:, j - 1] = p - ctx.P
+        return out
+
+    return f
+
+
+def _turn_to(src, dst, share: float = 1.0) -> np.ndarray:
+    """The rotation vector that turns direction `src` onto `dst` (times `share`)."""
+    src, dst = B._unit(src), B._unit(dst)
+    ax = np.cross(src, dst)
+    ang = np.arctan2(np.linalg.norm(ax), float(src @ dst))
+    return B._unit(ax) * ang * share
+
+
+def hand_roll(deg: float, lift=None):
+    """The hand line turns about the forearm's axis through the wrist by `deg` (+: the back of the
+    left hand turns out and down, the palm up), plus a shift `lift` of the hand."""
+    a = B.ARM
+    E_, W_ = np.asarray(a.elbow, np.float64), np.asarray(a.wrist, np.float64)
+
+    def f(ctx):
+        from evolution.genome import rotate
+
+        c, along, normal, side = B.hand_frame()
+        axis = along
+        out = np.empty((len(ctx.P), ctx.S, 3))
+        for j in range(1, ctx.S + 1):
+            t = j / ctx.S
+            p = W_ + rotate(np.broadcast_to(axis * np.radians(deg) * t, ctx.P.shape), ctx.P - W_)
+            if lift is not None:
+                p = p + t * np.asarray(lift, np.float64)
+            out[:, j - 1] = p - ctx.P
+        return out
+
+    return f
+
+
+def _arm_dirs():
+    a = B.ARM
+    S_, E_, W_ = (np.asarray(x, np.float64) for x in (a.shoulder, a.elbow, a.wrist))
+    return B._unit(E_ - S_), B._unit(W_ - E_)
+
+
+_UPPER, _FORE = _arm_dirs()
+ARM_M = (0.22, 2.0, 3.0)      # the whole arm's cross-section follows its line, the start stays
+HAND_M = (0.2, 2.0, 2.0)      # the hand follows its line, the forearm eases behind
+
+SPECS += [
+    # wave: the upper arm out to the side, the forearm up, the hand beside the cheek
+    Spec("arm_wave_l", "arm_l", arm_pose(shoulder=_vec(0.0, 0.0, 0.3), elbow=_turn_to(_FORE, _vec(0.1, 1.0, 0.25))),
+         "pull", None, ARM_M, (0.0, 1.0), "arm_wave_r", None, 240),
+    # point (at the weather map on the frog's left): the arm straight, out and a little up and forward
+    Spec("arm_point_l", "arm_l", arm_pose(shoulder=_turn_to(_UPPER, _vec(0.75, 0.3, 0.6)),
+                                          elbow=_turn_to(_FORE, _UPPER, 0.9)),
+         "pull", None, ARM_M, (0.0, 1.0), "arm_point_r", None, 240),
+    # open palm: the forearm swings out and up a little, the hand rolls palm up
+    Spec("palm_open_l", "hand_l", hand_roll(110.0, lift=_vec(0.16, 0.14, 0.06)), "pull", None, HAND_M, (0.0, 1.0),
+         "palm_open_r", None, 200),
+    # shrug with the hands: elbows in, the forearms swing out and up, palms up
+    Spec("hand_shrug_l", "arm_l", arm_pose(elbow=_turn_to(_FORE, _vec(0.55, 0.45, 0.7))), "pull", None, ARM_M,
+         (0.0, 1.0), "hand_shrug_r", None, 200),
+    # thumbs up: the fingers curl under, the thumb stands up, the hand rises
+    Spec("thumbs_up_l", "hand_l", main_moves((0.0, 0.05, -0.05), (0.0, 0.14, 0.02), (0.01, 0.26, 0.03)), "pull", None,
+         HAND_M, (0.0, 1.0), "thumbs_up_r", None, 200),
+]

@@ -56,12 +56,17 @@ def frog():
     return _glb_colours(rig.mesh_path)
 
 
+def _round(p) -> bool:
+    r = np.linalg.norm(p - p.mean(axis=0), axis=1)
+    return bool(r.std() < 1e-3 * r.mean())
+
+
 def _sclera_and_pupil(v, f):
     """A sclera vertex (the back of the left eyeball) and the left pupil's centre, found from the geometry."""
     labels = connected_components(coo_matrix((np.ones(f.size), (f.ravel(), np.roll(f, 1, axis=1).ravel())),
                                              shape=(len(v),) * 2), directed=False)[1]
     sizes = np.bincount(labels)
-    balls = [lab for lab in np.argsort(sizes)[:-1]]
+    balls = [lab for lab in np.argsort(sizes)[:-1] if _round(v[labels == lab])]  # not the arms
     left = max(balls, key=lambda lab: v[labels == lab, 0].mean())
     ids = np.flatnonzero(labels == left)
     c = v[ids].mean(axis=0)

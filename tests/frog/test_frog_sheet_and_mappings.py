@@ -36,7 +36,8 @@ def test_rig_sheet_shows_every_motion_and_expression(rig, tmp_path):
     assert r.returncode == 0, r.stderr
     entries = sheet_entries(rig)
     n = len(entries)
-    assert n == 1 + len(rig.library) + 23 + 6  # rest, 77 motions, 8 emotions + 15 visemes + 6 of the voice
+    assert n == 1 + len(rig.library) + 23 + 6 + 6  # rest, 87 motions, 8 emotions + 15 visemes + 6 of the voice
+    # + the body performer's 6 gestures
     assert f"{n} tiles" in r.stdout
     img = np.asarray(Image.open(out).convert("RGB")).astype(np.int16)
     rows = (n + 11) // 12
@@ -100,11 +101,11 @@ def test_mapping_expression_tables_are_what_make_mappings_writes(tmp_path):
 def test_expressions_name_only_frog_motions_and_pair_sides():
     """Catches an expression weighting a motion the Frog does not have, or a symmetric one that moves
     only one side."""
-    from rigs.frog.expressions import HJORTSJO, VISEMES
+    from rigs.frog.expressions import GESTURES, HJORTSJO, VISEMES
     from rigs.frog.targets import all_motion_names
 
     names = set(all_motion_names())
-    for table in (HJORTSJO, VISEMES):
+    for table in (HJORTSJO, VISEMES, GESTURES):
         for expr, weights in table.items():
             assert set(weights) <= names, (expr, set(weights) - names)
             assert all(0.0 <= w <= 1.0 for w in weights.values()), expr

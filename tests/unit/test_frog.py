@@ -76,7 +76,7 @@ def test_rig_directory_is_complete(rig_dir, rig):
 
 def test_vertex_count_and_colors(mesh):
     """Catches a mesh far off the intended resolution or with colours outside 0..1."""
-    assert 25_000 <= mesh.n_vertices <= 40_000
+    assert 25_000 <= mesh.n_vertices <= 45_000  # 34,600 head and eyeballs, ~7,000 the arms
     assert mesh.colors is not None and mesh.colors.shape == (mesh.n_vertices, 4)
     assert np.all((mesh.colors >= 0) & (mesh.colors <= 1))
     lo, hi = mesh.bounds
@@ -90,23 +90,55 @@ def _components(mesh):
     return connected_components(g, directed=False)[1]
 
 
+def _arms(mesh, labels):
+    """The labels of the two arm pieces: the components after the head and the eyeballs that are not round."""
+    out = []
+    for lab in range(labels.max() + 1):
+        v = mesh.vertices[labels == lab].astype(np.float64)
+        r = np.linalg.norm(v - v.mean(axis=0), axis=1)
+        if lab != np.argmax(np.bincount(labels)) and r.std() > 1e-3:
+            out.append(lab)
+    return out
+
+
 def test_head_is_one_closed_surface_and_the_eyeballs_are_spheres(mesh):
     """Catches holes, flipped or degenerate triangles in the head, or eyeballs that are not round."""
     labels = _components(mesh)
     sizes = np.bincount(labels)
-    assert len(sizes) == 3
+    assert len(sizes) == 5  # the head, two eyeballs, two arms
     head = int(np.argmax(sizes))
     faces = mesh.faces[labels[mesh.faces[:, 0]] == head]
     tm = trimesh.Trimesh(mesh.vertices, faces, process=False)
     assert tm.is_watertight and tm.is_winding_consistent and tm.volume > 0
     assert len(np.unique(np.sort(mesh.faces, axis=1), axis=0)) == mesh.n_faces
     assert trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).area_faces.min() > 1e-9
-    for lab in set(range(3)) - {head}:
+    for lab in set(range(5)) - {head} - set(_arms(mesh, labels)):
         v = mesh.vertices[labels == lab].astype(np.float64)
         r = np.linalg.norm(v - v.mean(axis=0), axis=1)
         assert r.std() < 1e-5 and 0.1 < r.mean() < 0.25
         ball = trimesh.Trimesh(mesh.vertices, mesh.faces[labels[mesh.faces[:, 0]] == lab], process=False)
         assert ball.is_watertight and ball.volume > 0
+
+
+def test_the_arms_are_closed_pieces_of_their_own_after_the_head_within_its_frame(mesh):
+    """Catches arms joined to the head (every head vertex id would move, and the 77 face motions with
+    them), arms with holes or flipped faces, arms sticking out of the bust's frame (the default camera
+    would shrink the face), or arms far over their triangle budget."""
+    labels = _components(mesh)
+    arms = _arms(mesh, labels)
+    assert len(arms) == 2
+    ids = np.flatnonzero(np.isin(labels, arms))
+    assert ids.min() == 34_600 and ids.max() == mesh.n_vertices - 1  # appended after the head and eyeballs
+    faces = mesh.faces[np.isin(labels[mesh.faces[:, 0]], arms)]
+    assert len(faces) <= 15_000
+    for lab in arms:
+        tm = trimesh.Trimesh(mesh.vertices, mesh.faces[labels[mesh.faces[:, 0]] == lab], process=False)
+        assert tm.is_watertight and tm.is_winding_consistent and tm.volume > 0
+    head = mesh.vertices[:34_600]
+    arm = mesh.vertices[ids]
+    assert np.abs(arm[:, 0]).max() <= np.abs(head[:, 0]).max() + 0.02   # inside the bust's width
+    assert arm[:, 1].min() >= head[:, 1].min()                           # above the flat cut
+    assert (mesh.vertices[ids, 0] > 0).sum() == len(ids) // 2            # one each side
 
 
 def test_front_is_plus_z_and_eyes_on_top(mesh):
@@ -231,6 +263,18 @@ def test_motions_move_the_intended_regions(library, mesh):
     # a head turn carries the eyeballs with it
     moved, _ = _moved(library, "head_turn_l", n)
     assert (~head[moved]).sum() > 1000 and (v[moved, 1] < -0.3).any()
+    # the gestures move their own arm only; the face motions never reach an arm; a shrug takes the
+    # upper arm along (carried: the arm does not come off the shoulder)
+    arm_l = np.isin(labels, _arms(mesh, labels)) & (v[:, 0] > 0)
+    for name in ("arm_wave_l", "arm_point_l", "palm_open_l", "hand_shrug_l", "thumbs_up_l"):
+        moved, d = _moved(library, name, n)
+        assert arm_l[moved].all() and np.linalg.norm(d, axis=1).max() > 0.1, name
+    for name in ("jawOpen", "mouthSmileLeft", "eyeBlinkLeft", "cheek_puff_l"):
+        moved, _ = _moved(library, name, n)
+        assert not arm_l[moved].any(), name
+    moved, d = _moved(library, "shrug_l", n)
+    top = arm_l & (v[:, 1] > -0.45)
+    assert d[top, 1].max() > 0.05 and d[arm_l & ~top, 1].max() < d[top, 1].max()
 
 
 def _edge_graph(mesh):
