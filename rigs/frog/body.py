@@ -604,17 +604,18 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
 @dataclass(frozen=True)
 class ArmDesign:
     shoulder: tuple = (0.6, -0.36, 0.0)      # the left arm's joints (x > 0); the shoulder is inside the body
-    elbow: tuple = (0.68, -0.55, 0.15)
-    wrist: tuple = (0.44, -0.5, 0.38)
+    elbow: tuple = (0.665, -0.55, 0.15)
+    wrist: tuple = (0.44, -0.5, 0.35)
     upper_r: tuple = (0.072, 0.062)          # capsule radii at its two ends
     fore_r: tuple = (0.058, 0.047)
-    hand: tuple = (-0.86, 0.04, 0.5)         # the hand's direction from the wrist (toward the middle)
+    hand: tuple = (-0.93, 0.04, 0.27)        # the hand's direction from the wrist (toward the middle)
+    back: tuple = (0.0, 0.35, 1.0)           # the back of the hand faces forward and a little up
     palm: tuple = (0.085, 0.034, 0.07)       # palm half length (along the hand), thickness, half width
-    finger_deg: tuple = (-30.0, 0.0, 30.0)   # the three fingers fanned about the palm's normal
+    finger_deg: tuple = (-28.0, 0.0, 28.0)   # the three fingers fanned about the palm's normal
     finger_len: float = 0.1
     finger_r: float = 0.023
     pad_r: float = 0.028
-    thumb: tuple = (-0.35, 0.85, -0.4)       # the thumb's direction (up, in and back toward the chest)
+    thumb: tuple = (-0.3, 0.9, 0.1)          # the thumb's direction (up and in)
     thumb_len: float = 0.075
 
 
@@ -633,7 +634,7 @@ def _capsule(p: np.ndarray, a, b, ra: float, rb: float) -> np.ndarray:
 def hand_frame(arm: ArmDesign = ARM) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(palm centre, along: toward the fingertips, normal: the back of the hand, side) of the left hand."""
     along = _unit(arm.hand)
-    normal = _unit(np.cross(np.cross(along, [0.0, 1.0, 0.0]), along))  # up, square to the hand
+    normal = _unit(np.cross(np.cross(along, arm.back), along))  # the back of the hand, square to it
     side = np.cross(normal, along)
     centre = np.asarray(arm.wrist) + along * (arm.palm[0] * 0.85)
     return centre, along, normal, side

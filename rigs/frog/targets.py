@@ -498,8 +498,8 @@ def _turn_to(src, dst, share: float = 1.0) -> np.ndarray:
 
 
 def hand_roll(deg: float, lift=None):
-    """The hand line turns about the forearm's axis through the wrist by `deg` (+: the back of the
-    left hand turns out and down, the palm up), plus a shift `lift` of the hand."""
+    """The hand line turns about the hand's axis through the wrist by `deg` (-: the back of the left
+    hand, facing forward at rest, turns down, the palm up), plus a shift `lift` of the hand."""
     a = B.ARM
     E_, W_ = np.asarray(a.elbow, np.float64), np.asarray(a.wrist, np.float64)
 
@@ -539,7 +539,7 @@ SPECS += [
                                           elbow=_turn_to(_FORE, _UPPER, 0.9)),
          "pull", None, ARM_M, (0.0, 1.0), "arm_point_r", None, 240),
     # open palm: the forearm swings out and up a little, the hand rolls palm up
-    Spec("palm_open_l", "hand_l", hand_roll(110.0, lift=_vec(0.16, 0.14, 0.06)), "pull", None, HAND_M, (0.0, 1.0),
+    Spec("palm_open_l", "hand_l", hand_roll(-100.0, lift=_vec(0.16, 0.14, 0.06)), "pull", None, HAND_M, (0.0, 1.0),
          "palm_open_r", None, 200),
     # shrug with the hands: elbows in, the forearms swing out and up, palms up
     Spec("hand_shrug_l", "arm_l", arm_pose(elbow=_turn_to(_FORE, _vec(0.55, 0.45, 0.7))), "pull", None, ARM_M,

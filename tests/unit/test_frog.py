@@ -129,6 +129,8 @@ def test_the_arms_are_closed_pieces_of_their_own_after_the_head_within_its_frame
     assert len(arms) == 2
     ids = np.flatnonzero(np.isin(labels, arms))
     assert ids.min() == 34_600 and ids.max() == mesh.n_vertices - 1  # appended after the head and eyeballs
+    lo, hi = mesh.vertices[:34_600].min(axis=0), mesh.vertices[:34_600].max(axis=0)
+    assert (mesh.vertices[ids] >= lo).all() and (mesh.vertices[ids] <= hi).all()  # d_max and the camera as before
     faces = mesh.faces[np.isin(labels[mesh.faces[:, 0]], arms)]
     assert len(faces) <= 15_000
     for lab in arms:
@@ -143,7 +145,8 @@ def test_the_arms_are_closed_pieces_of_their_own_after_the_head_within_its_frame
 
 def test_front_is_plus_z_and_eyes_on_top(mesh):
     """Catches a rotated or mirrored frame (+Y up, looking toward +Z)."""
-    v = mesh.vertices
+    labels = _components(mesh)
+    v = mesh.vertices[labels == np.argmax(np.bincount(labels))]  # the head (the hands reach further forward)
     front = v[np.argmax(v[:, 2])]
     assert abs(front[0]) < 0.3
     top = v[v[:, 1] > v[:, 1].max() - 0.02]
