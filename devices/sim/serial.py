@@ -29,10 +29,10 @@ def _word(v: float, full_scale: float) -> int:
     return max(-32768, min(32767, round(v / full_scale * 32768)))  # a real bird saturates, it does not wrap
 
 
-def euler(values: dict) -> tuple[float, float, float]:
+def euler(values: dict, station: int = 1) -> tuple[float, float, float]:
     """(azimuth, elevation, roll) in degrees of a tracker's quaternion (azimuth about Z, then elevation
     about Y, then roll about X)."""
-    w, x, y, z = (values[f"s1.q{c}"] for c in "wxyz")
+    w, x, y, z = (values[f"s{station}.q{c}"] for c in "wxyz")
     az = math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
     el = math.degrees(math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))))
     roll = math.degrees(math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
@@ -55,16 +55,19 @@ def _flock_words(values: dict, range_in: float, fmt: str = "pos_angles") -> list
     return out
 
 
-def fastrak_ascii(values: dict, quat: bool) -> bytes:
-    """A FASTRAK ASCII record for station 1: position (Sxxx.xx inches), then the quaternion
+def fastrak_ascii(values: dict, quat: bool, station: int = 1) -> bytes:
+    """A FASTRAK ASCII record for `station`: position (Sxxx.xx inches), then the quaternion
     (Sx.xxxx) or Euler angles (Sxxx.xx degrees), each value followed by a space, then CR LF."""
-    pos = [values[f"s1.{c}"] / trackers.INCH for c in "xyz"]
-    rest = [f"{values[f's1.q{c}']:7.4f} " for c in "wxyz"] if quat else [f"{a:7.2f} " for a in euler(values)]
-    return ("01 " + "".join(f"{v:7.2f} " for v in pos) + "".join(rest) + "\r\n").encode()
+    s = f"s{station}."
+    pos = [values[s + c] / trackers.INCH for c in "xyz"]
+    rest = [f"{values[s + 'q' + c]:7.4f} " for c in "wxyz"] if quat else [f"{a:7.2f} " for a in euler(values, station)]
+    return (f"0{station} " + "".join(f"{v:7.2f} " for v in pos) + "".join(rest) + "\r\n").encode()
 
 
-def frame(protocol: str, values: dict, k: int, flock_range: float = 36.0, flock_format: str = "pos_angles") -> bytes:
-    """The bytes of frame `k` for `protocol` from performer values (glove or tracker)."""
+def frame(protocol: str, values: dict, k: int, flock_range: float = 36.0, flock_format: str = "pos_angles",
+          stations: int = 1) -> bytes:
+    """The bytes of frame `k` for `protocol` from performer values (glove or tracker); a FASTRAK's
+    frame holds one record per station, 1 to `stations`, in station order (as the device sends them)."""
     if protocol == "5dt":
         f = [min(255, int(values[c] * 255)) for c in fivedt.CLASSIC_CHANNELS[:5]]
         return fivedt.encode_classic(f, int(values["pitch"] * 255 / 180), int(values["roll"] * 255 / 180))
@@ -78,9 +81,12 @@ def frame(protocol: str, values: dict, k: int, flock_range: float = 36.0, flock_
         keys = dict(zip("ABCDE", (int(values[c] * 1023) for c in fivedt.CLASSIC_CHANNELS[:5])))
         return opengloves.encode(keys, flags=("L",) if values["thumb"] > 0.7 else ())
     if protocol == "fastrak":
-        pos = tuple(values[f"s1.{c}"] / trackers.INCH for c in "xyz")
-        quat = tuple(values[f"s1.q{c}"] for c in "wxyz")
-        return trackers.encode_fastrak(1, pos, quat)
+        out = b""
+        for n in range(1, stations + 1):
+            pos = tuple(values[f"s{n}.{c}"] / trackers.INCH for c in "xyz")
+            quat = tuple(values[f"s{n}.q{c}"] for c in "wxyz")
+            out += trackers.encode_fastrak(n, pos, quat)
+        return out
     if protocol == "flock":
         return trackers.encode_flock_words(_flock_words(values, flock_range, flock_format))
     raise ValueError(f"no pty simulator for protocol {protocol!r}")
@@ -99,12 +105,17 @@ class PtyDevice:
     the format commands (``V W Y \\ ]``), ``@`` to stream and ``?`` to stop.
     `flock_format` is its format before any command (a bird set up by an earlier session).
     streaming: already streaming when plugged (left on by an earlier session).
+    stations: a FASTRAK's stations (1-3: the head, the left and the right wrist of the body
+    performer, `Performer`'s s1-s3), each frame a record of each.
     """
 
     def __init__(self, protocol: str, link: str, rate: float = 100.0, seed: int = 0,
                  flock_range: float = 36.0, flock_address: int = 1, flock_format: str = "pos_angles",
-                 streaming: bool = False) -> None:
+                 streaming: bool = False, stations: int = 1) -> None:
         self.protocol = protocol
+        if not 1 <= stations <= 3:
+            raise ValueError(f"stations={stations}: the simulated FASTRAK has 1 to 3")
+        self.stations = stations
         self.flock_range = flock_range
         self.flock_address = flock_address
         self.flock_format = flock_format
@@ -218,12 +229,16 @@ class PtyDevice:
     def _frame(self, k: int) -> bytes:
         values = self.performer.values(k / self.rate)
         if self.protocol == "fastrak":
+            ns = range(1, self.stations + 1)
             if not self.binary:
-                return fastrak_ascii(values, self.quat)
+                return b"".join(fastrak_ascii(values, self.quat, n) for n in ns)
             if not self.quat:
-                pos = tuple(values[f"s1.{c}"] / trackers.INCH for c in "xyz")
-                return b"01 " + struct.pack("<6f", *pos, *euler(values)) + b" "
-        data = frame(self.protocol, values, k, self.flock_range, self.flock_format)
+                out = b""
+                for n in ns:
+                    pos = tuple(values[f"s{n}.{c}"] / trackers.INCH for c in "xyz")
+                    out += f"0{n} ".encode() + struct.pack("<6f", *pos, *euler(values, n)) + b" "
+                return out
+        data = frame(self.protocol, values, k, self.flock_range, self.flock_format, self.stations)
         if self.protocol == "flock" and self.group:
             data += bytes([self.flock_address])
         return data

@@ -196,3 +196,26 @@ def test_silent_5dt_is_retried_not_raised(tmp_path, wait):
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_fastrak_with_three_stations_streams_the_head_and_both_wrists(link, store, wait):
+    """Catches a simulated FASTRAK that sends station 1 only (the body performer's wrists, stations 2
+    and 3, never reach the show), or records of one station decoded into another's channels: each
+    station's binary records decode, in order, to that station's performer values."""
+    with PtyDevice("fastrak", link, rate=200, seed=6, stations=3) as sim:
+        dev = devices.make(f"serial://{link}?protocol=fastrak", alias="b", store=store)
+        got: list = []
+        dev.subscribe(lambda alias, samples: got.extend((s.channel, s.value) for s in samples))
+        with dev:
+            assert wait(lambda: sum(c == "s3.qz" for c, _ in got) >= 25)
+            assert dev.counters.errors == 0 and dev.decoder.errors == 0
+    period = 1 / sim.rate
+    for n in (1, 2, 3):
+        names = [f"s{n}.{c}" for c in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+        rows = {c: [v for ch, v in got if ch == c][1:21] for c in names}
+        start = next(k for k in range(sim.sent + 1)  # the record the first one kept is
+                     if all(abs(sim.performer.values(k * period)[c] - rows[c][0]) <= 1e-6 for c in names))
+        for j in range(20):
+            v = sim.performer.values((start + j) * period)
+            for c in names:
+                assert rows[c][j] == pytest.approx(v[c], abs=1e-6), (c, j)
