@@ -10,8 +10,10 @@ visemes. Three devices play it, as in the studio of `mapping.toml`:
 - ``glove``: the face puppeteer's 5DT data glove (classic 9-byte reports, 100 Hz): the
   smile (index), the brows (middle), blinks (little), the gaze (wrist roll and pitch),
   a little jaw between the words (thumb);
-- ``body``: the body performer's FASTRAK head sensor (32-byte binary records, 120 Hz):
-  the head turns to the map and back, nods, tilts; leans and bounces;
+- ``body``: the body performer's FASTRAK (32-byte binary records, 120 Hz, one per station):
+  the head sensor (station 1) turns the head to the map and back, nods, tilts, leans and
+  bounces; the wrist sensors (stations 2 left, 3 right: `wrists`) wave hello, point at the
+  map, open the palms at the storm, shrug with the hands, put a thumb up and wave goodbye;
 - ``desk``: the MIDI desk (note messages): the director's pads fire the expressions
   (channel 1, notes 36-43), the lip-sync operator plays the visemes (channel 2).
 
@@ -32,7 +34,7 @@ import numpy as np
 
 from .expressions import EMOTION_NOTES, VISEME_NOTES
 
-__all__ = ["DURATION", "SCRIPT", "LINES", "weather_take_path", "write_take", "viseme_track", "performance"]
+__all__ = ["DURATION", "SCRIPT", "LINES", "weather_take_path", "write_take", "viseme_track", "performance", "wrists"]
 
 DURATION = 60.0
 GLOVE_RATE, BODY_RATE = 100.0, 120.0
@@ -146,6 +148,30 @@ def performance(t: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
     return {"glove": glove, "body": body}
 
 
+def wrists(t: np.ndarray) -> dict[int, dict[str, np.ndarray]]:
+    """The body performer's wrists over time: {station: {x, y, z metres, roll degrees}} (station 2 the
+    left wrist, 3 the right; they hang at y = 1.0, a quarter metre out and forward). The left waves
+    hello (raised, bobbing), points at the map on the frog's left while the head turns there, both
+    roll palm up at the storm and come forward in the sceptic's shrug; at the goodbye the left puts
+    a thumb up (rolled back) and the right waves."""
+    storm = _env(t, 40.3, 40.8, 43.2, 43.8)
+    shrug = _env(t, 44.9, 45.4, 47.2, 47.8)
+    bob = 0.65 + 0.15 * np.sin(2 * np.pi * 2.5 * t)  # a wave: the raised hand bobs
+    left = {
+        "x": 0.25 + 0.55 * (_env(t, 7.0, 7.8, 12.8, 13.6) + _env(t, 27.0, 27.8, 32.3, 33.2)),
+        "y": 1.0 + bob * _env(t, 0.6, 1.2, 3.6, 4.4),
+        "z": 0.25 + 0.3 * shrug,
+        "roll": 90.0 * storm - 85.0 * _env(t, 50.5, 51.0, 53.0, 53.6),
+    }
+    right = {
+        "x": np.full_like(t, -0.25),
+        "y": 1.0 + bob * _env(t, 55.5, 56.0, 58.3, 59.0),
+        "z": 0.25 + 0.3 * shrug,
+        "roll": -90.0 * storm,
+    }
+    return {2: left, 3: right}
+
+
 def desk_events() -> list[tuple[float, bytes]]:
     """(time s, MIDI bytes) of the desk: expression pads (channel 1) and visemes (channel 2)."""
     ev: list[tuple[float, bytes]] = []
@@ -177,11 +203,17 @@ def _quat_polhemus(yaw: float, pitch: float, roll: float) -> tuple[float, float,
 
 
 def _body_frame(v: dict, k: int) -> bytes:
+    """Station 1's record (the head), then the wrists' (v["wrists"]: `wrists`), as the FASTRAK sends them."""
     from devices.decoders.trackers import encode_fastrak
 
     pos = tuple(float(v[c][k]) / INCH for c in ("x", "y", "z"))
     quat = _quat_polhemus(float(v["yaw"][k]), float(v["pitch"][k]), float(v["roll"][k]))
-    return encode_fastrak(1, pos, tuple(float(q) for q in quat))
+    out = encode_fastrak(1, pos, tuple(float(q) for q in quat))
+    for station, w in v["wrists"].items():
+        pos = tuple(float(w[c][k]) / INCH for c in ("x", "y", "z"))
+        quat = _quat_polhemus(0.0, 0.0, float(w["roll"][k]))
+        out += encode_fastrak(station, pos, tuple(float(q) for q in quat))
+    return out
 
 
 def write_take(path: str | Path, duration: float = DURATION) -> dict:
@@ -197,13 +229,15 @@ def write_take(path: str | Path, duration: float = DURATION) -> dict:
     for alias, rate, frame in (("glove", GLOVE_RATE, _glove_frame), ("body", BODY_RATE, _body_frame)):
         t = np.arange(int(duration * rate) + 1) / rate
         values = performance(t)[alias]
+        if alias == "body":
+            values = {**values, "wrists": wrists(t)}
         for k, tk in enumerate(t):
             streams.append((T0_NS + int(round(tk * 1e9)), 0 if alias == "glove" else 1, alias, frame(values, k)))
     for k, (tk, data) in enumerate(desk_events()):
         if tk <= duration:
             streams.append((T0_NS + int(round(tk * 1e9)), 2, "desk", data))
     streams.sort(key=lambda s: (s[0], s[1]))
-    decoders = {"glove": FiveDTClassic(), "body": Fastrak(stations=1), "desk": Midi()}
+    decoders = {"glove": FiveDTClassic(), "body": Fastrak(stations=3), "desk": Midi()}
     rec = Recorder(str(tmp), flush_interval=1e9, offset_ns=0)
     for alias in ("glove", "body", "desk"):
         rec.add_device(alias, URLS[alias])

@@ -158,3 +158,45 @@ def test_perform_plays_the_weather_take_live(rig, tmp_path):
     assert len(w) >= 5  # frames (how many depends on the machine's load: 15 at load 9 on 2 cores)
     assert w[:, lib.index("mouthSmileLeft")].max() > 0.5  # happy, from the desk's pad
     assert np.ptp(w[:, lib.index("jawOpen")]) > 0.3        # "good evening": the visemes
+
+
+def test_the_wrist_sensors_survive_the_wire(take):
+    """Catches wrist records (FASTRAK stations 2 and 3) missing from the take, decoded into the wrong
+    station, or positions and roll in the wrong unit or sign: they decode back to `weather.wrists`."""
+    from runtime.show.euler import euler_polhemus
+
+    rows = [(b.log_ns, {s.channel: s.value for s in b.samples}) for b in take.batches if b.alias == "body"]
+    t = np.array([(ns - weather.T0_NS) / 1e9 for ns, _ in rows])
+    want = weather.wrists(t)
+    for station in (2, 3):
+        q = {c: np.array([v[f"s{station}.q{c}"] for _, v in rows]) for c in "wxyz"}
+        roll = euler_polhemus("roll", q["w"], q["x"], q["y"], q["z"])
+        assert np.abs(roll - want[station]["roll"]).max() < 2e-3, station
+        for c in "xyz":
+            got = np.array([v[f"s{station}.{c}"] for _, v in rows])
+            assert np.abs(got - want[station][c]).max() < 1e-5, (station, c)
+    assert want[2]["x"].min() > 0 > want[3]["x"].max()  # the left wrist on the performer's left
+
+
+def test_the_frog_gestures_through_the_weather(rig):
+    """Catches a weather take whose wrists do not reach the Frog's arms through mapping-weather.toml:
+    it waves hello, points at the map while the head turns there, opens its palms at the storm,
+    shrugs with its hands, puts a thumb up and waves goodbye; its arms rest over the rain."""
+    from runtime.show.takes import take_timeline
+
+    tl = take_timeline(rig, str(rig.file("take")), mapping_path=str(rig.directory / "mapping-weather.toml"), fps=10.0)
+    lib = rig.library
+    w = tl.weights
+
+    def at(t, name):
+        return float(w[int(round(t * 10)), lib.index(name)])
+
+    assert at(2.5, "arm_wave_l") > 0.5 and at(2.5, "arm_wave_r") < 0.05                 # hello
+    assert at(10.0, "arm_point_l") > 0.9 and at(10.0, "head_turn_l") > 0.4              # the map
+    assert at(30.0, "arm_point_l") > 0.9 and at(30.0, "arm_point_r") < 0.05
+    assert at(42.0, "palm_open_l") > 0.7 and at(42.0, "palm_open_r") > 0.7              # the storm
+    assert at(46.5, "hand_shrug_l") > 0.7 and at(46.5, "hand_shrug_r") > 0.7            # sceptic
+    assert at(52.0, "thumbs_up_l") > 0.7 and at(52.0, "palm_open_l") < 0.05             # goodbye
+    assert at(57.5, "arm_wave_r") > 0.5
+    arms = [n for n in lib.names if n.startswith(("arm_", "palm_", "hand_", "thumbs_"))]
+    assert len(arms) == 10 and all(abs(at(20.0, n)) < 0.05 for n in arms)              # rain: at rest
