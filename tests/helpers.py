@@ -199,9 +199,9 @@ def srgb_decode(c) -> np.ndarray:
 
 
 def eyeballs(mesh):
-    """([(centre, radius, ids)] of a head's eyeballs, the small connected components, the character's left
-    (+x) first; the largest component's vertex mask), found from the mesh alone: centre the mean of a
-    component's vertices, radius its nearest vertex's distance to it."""
+    """([(centre, radius, ids)] of a head's eyeballs, the small connected components that are round (not
+    the Frog's arms), the character's left (+x) first; the largest component's vertex mask), found from
+    the mesh alone: centre the mean of a component's vertices, radius its nearest vertex's distance to it."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -214,5 +214,8 @@ def eyeballs(mesh):
         ids = np.flatnonzero(labels == lab)
         v = mesh.vertices[ids].astype(np.float64)
         c = v.mean(axis=0)
-        out.append((c, float(np.linalg.norm(v - c, axis=1).min()), ids))
+        r = np.linalg.norm(v - c, axis=1)
+        if r.std() > 1e-3 * r.mean():
+            continue  # not a sphere: an arm
+        out.append((c, float(r.min()), ids))
     return sorted(out, key=lambda b: -b[0][0]), labels == np.argmax(sizes)

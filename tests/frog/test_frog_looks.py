@@ -71,6 +71,9 @@ def test_no_face_motion_pushes_the_skin_into_an_eyeball(rig):
         moved = np.zeros(mesh.n_vertices, bool)
         moved[m.indices] = True
         e = edges[moved[edges[:, 0]] | moved[edges[:, 1]]]
+        if not len(e):
+            assert m.meta["line"].startswith(("arm_", "hand_")), m.name  # a gesture moves its arm alone
+            continue
         for w in np.linspace(0.0, 1.0, 9)[1:]:
             pos = rest.copy()
             pos[m.indices] += m.evaluate(w)
