@@ -533,17 +533,17 @@ HAND_M = (0.2, 2.0, 2.0)      # the hand follows its line, the forearm eases beh
 SPECS += [
     # wave: the upper arm out to the side, the forearm up, the hand beside the cheek
     Spec("arm_wave_l", "arm_l", arm_pose(shoulder=_vec(0.0, 0.0, 0.3), elbow=_turn_to(_FORE, _vec(0.1, 1.0, 0.25))),
-         "pull", None, ARM_M, (0.0, 1.0), "arm_wave_r", None, 240),
+         "twist", None, ARM_M, (0.0, 1.0), "arm_wave_r", None, 400),
     # point (at the weather map on the frog's left): the arm straight, out and a little up and forward
     Spec("arm_point_l", "arm_l", arm_pose(shoulder=_turn_to(_UPPER, _vec(0.75, 0.3, 0.6)),
                                           elbow=_turn_to(_FORE, _UPPER, 0.9)),
-         "pull", None, ARM_M, (0.0, 1.0), "arm_point_r", None, 240),
+         "twist", None, ARM_M, (0.0, 1.0), "arm_point_r", None, 400),
     # open palm: the forearm swings out and up a little, the hand rolls palm up
     Spec("palm_open_l", "hand_l", hand_roll(-100.0, lift=_vec(0.16, 0.14, 0.06)), "pull", None, HAND_M, (0.0, 1.0),
          "palm_open_r", None, 200),
     # shrug with the hands: elbows in, the forearms swing out and up, palms up
-    Spec("hand_shrug_l", "arm_l", arm_pose(elbow=_turn_to(_FORE, _vec(0.55, 0.45, 0.7))), "pull", None, ARM_M,
-         (0.0, 1.0), "hand_shrug_r", None, 200),
+    Spec("hand_shrug_l", "arm_l", arm_pose(elbow=_turn_to(_FORE, _vec(0.55, 0.45, 0.7))), "twist", None, ARM_M,
+         (0.0, 1.0), "hand_shrug_r", None, 400),
     # thumbs up: the fingers curl under, the thumb stands up, the hand rises
     Spec("thumbs_up_l", "hand_l", main_moves((0.0, 0.05, -0.05), (0.0, 0.14, 0.02), (0.01, 0.26, 0.03)), "pull", None,
          HAND_M, (0.0, 1.0), "thumbs_up_r", None, 200),
