@@ -663,12 +663,13 @@ def arm_sdf(p: np.ndarray, arm: ArmDesign = ARM) -> np.ndarray:
     palm = ellipsoid(local, (0.0, 0.0, 0.0), arm.palm)
     d = smin(d, palm, 0.035)
     tips, thumb = finger_tips(arm)
-    for deg, tip in zip(arm.finger_deg, tips):
+    for tip in tips:
         root = c + (tip - c) * 0.3
         f = smin(_capsule(m, root, tip, arm.finger_r, arm.finger_r * 0.9), sphere(m, tip, arm.pad_r), 0.012)
         d = smin(d, f, 0.018)
-    root = c - along * arm.palm[0] * 0.2 + side * 0.0
-    t = smin(_capsule(m, root, thumb, arm.finger_r * 1.05, arm.finger_r * 0.95), sphere(m, thumb, arm.pad_r * 0.9), 0.01)
+    root = c - along * arm.palm[0] * 0.2
+    t = smin(_capsule(m, root, thumb, arm.finger_r * 1.05, arm.finger_r * 0.95), sphere(m, thumb, arm.pad_r * 0.9),
+             0.01)
     return smin(d, t, 0.02)
 
 
@@ -705,7 +706,6 @@ def arms() -> tuple[np.ndarray, np.ndarray]:
     return both_v, both_f
 
 
-SKIN_ARM = SKIN
 PALM = np.array([0.8, 0.86, 0.52])   # the belly's lighter yellow-green, a little deeper
 PAD = np.array([0.9, 0.92, 0.64])
 
@@ -717,15 +717,14 @@ def _paint_arms(v: np.ndarray, f: np.ndarray) -> np.ndarray:
 
     n = vertex_normals(v.astype(np.float32), f.astype(np.int32)).astype(np.float64)
     m = mirror(v)
-    mn = n.copy()
-    mn[:, 0] = np.abs(n[:, 0]) * np.sign(np.where(v[:, 0] < 0, -n[:, 0], n[:, 0]))
+    mn = np.where(v[:, :1] < 0, n * np.array([-1.0, 1.0, 1.0]), n)  # the normals folded onto the left
     top = smoothstep(-0.2, 0.8, n[:, 1])
-    col = SKIN_ARM[None] * (1 - 0.45 * top[:, None]) + SKIN_DARK[None] * (0.45 * top[:, None])
+    col = SKIN[None] * (1 - 0.45 * top[:, None]) + SKIN_DARK[None] * (0.45 * top[:, None])
     back = smoothstep(0.05, -0.2, m[:, 2])
     col = col * (1 - 0.25 * back[:, None]) + SKIN_DARK[None] * 0.25 * back[:, None]
     c, along, normal, side = hand_frame()
     on_hand = smoothstep(-0.02, 0.02, (m - np.asarray(ARM.wrist)) @ along)
-    palm = on_hand * smoothstep(0.1, -0.5, (np.where(v[:, :1] < 0, n * [-1.0, 1.0, 1.0], n)) @ normal)
+    palm = on_hand * smoothstep(0.1, -0.5, mn @ normal)
     col = col * (1 - palm[:, None]) + PALM[None] * palm[:, None]
     tips, thumb = finger_tips()
     dpad = np.min(np.linalg.norm(m[:, None, :] - np.concatenate([tips, thumb[None]])[None], axis=2), axis=1)
