@@ -69,7 +69,7 @@ class Performer:
         self.phase = [rng.uniform(0, 2 * math.pi) for _ in drawn]
         if kind == "tracker":  # the wrists from a generator of their own: station 1 moves as it always did
             wrists = random.Random(f"{kind}:{seed}:wrists")
-            self.freq += [wrists.uniform(0.05, 0.3) for _ in self.channels[HEAD_CHANNELS:]]
+            self.freq += [wrists.uniform(0.2, 0.5) for _ in self.channels[HEAD_CHANNELS:]]  # 2-5 s a swing
             self.phase += [wrists.uniform(0, 2 * math.pi) for _ in self.channels[HEAD_CHANNELS:]]
         self.noise = noise
         self.rng = random.Random(seed)

@@ -52,8 +52,9 @@ def udp_sender_to_show(shows, alias, make_sender, timeout=60.0):
 @pytest.mark.devices
 def test_frog_performed_by_glove_face_and_body_tracker_at_once(tmp_path, capsys, monkeypatch):
     """Catches: the shipped Frog mapping not running with the paper's two-performer set-up (a 5DT glove
-    and a FASTRAK body tracker on serial ports, a face tracker over VMC) at once, a mapped motion that
-    never moves, frames lost to a device, or the video and null outputs not both fed."""
+    and a FASTRAK body tracker on serial ports, its head and both wrists, a face tracker over VMC) at
+    once, a mapped motion that never moves, frames lost to a device, or the video and null outputs not
+    both fed."""
     pytest.importorskip("serial")
     pytest.importorskip("av")
     from devices.sim.network import UdpPerformer
@@ -75,7 +76,7 @@ def test_frog_performed_by_glove_face_and_body_tracker_at_once(tmp_path, capsys,
         return UdpPerformer("face", f"vmc://{address}", rate=60, seed=3)
 
     with PtyDevice("5dt", glove_link, rate=100, seed=1).start(), \
-            PtyDevice("fastrak", body_link, rate=120, seed=2).start(), \
+            PtyDevice("fastrak", body_link, rate=120, seed=2, stations=3).start(), \
             udp_sender_to_show(shows, "face", face) as sent:
         assert main(argv) == 0
     assert len(shows) == 1 and sent["sender"].sent > 100
