@@ -706,22 +706,26 @@ def arms() -> tuple[np.ndarray, np.ndarray]:
     return both_v, both_f
 
 
-PALM = np.array([0.8, 0.86, 0.52])   # the belly's lighter yellow-green, a little deeper
-PAD = np.array([0.9, 0.92, 0.64])
+# The arms' paint spans at most 0.25 in every linear channel: a level of detail decimates a piece
+# painted with more contrast only where it is large (`runtime.lod.kept_whole`); kept whole, the two
+# arms' 13,200 triangles would push the Frog's level 1 past the software renderer's 30,000.
+PALM = np.array([0.58, 0.78, 0.48])    # a lighter, yellower green than the skin (the belly's, toned to it)
+PAD = np.array([0.6, 0.8, 0.52])
 
 
 def _paint_arms(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Per-vertex RGBA of the arms, linear light: the skin darker on top and at the back, the palm
-    (the hand's underside) and the finger pads light as the belly."""
+    """Per-vertex RGBA of the arms, linear light: the skin a little darker on top and at the back, the
+    palm (the inside of the hand) and the finger pads lighter (see PALM: a span the level of detail
+    may decimate)."""
     from runtime.mesh import srgb_to_linear, vertex_normals
 
     n = vertex_normals(v.astype(np.float32), f.astype(np.int32)).astype(np.float64)
     m = mirror(v)
     mn = np.where(v[:, :1] < 0, n * np.array([-1.0, 1.0, 1.0]), n)  # the normals folded onto the left
     top = smoothstep(-0.2, 0.8, n[:, 1])
-    col = SKIN[None] * (1 - 0.45 * top[:, None]) + SKIN_DARK[None] * (0.45 * top[:, None])
+    col = SKIN[None] * (1 - 0.1 * top[:, None]) + SKIN_DARK[None] * (0.1 * top[:, None])
     back = smoothstep(0.05, -0.2, m[:, 2])
-    col = col * (1 - 0.25 * back[:, None]) + SKIN_DARK[None] * 0.25 * back[:, None]
+    col = col * (1 - 0.1 * back[:, None]) + SKIN_DARK[None] * 0.1 * back[:, None]
     c, along, normal, side = hand_frame()
     on_hand = smoothstep(-0.02, 0.02, (m - np.asarray(ARM.wrist)) @ along)
     palm = on_hand * smoothstep(0.1, -0.5, mn @ normal)

@@ -143,6 +143,19 @@ def test_the_arms_are_closed_pieces_of_their_own_after_the_head_within_its_frame
     assert (mesh.vertices[ids, 0] > 0).sum() == len(ids) // 2            # one each side
 
 
+def test_a_software_renderer_still_draws_the_frog_at_level_1(mesh):
+    """Catches arms painted with so much contrast that a level of detail keeps them whole (13,200
+    triangles at every level): the Frog's level 1 then passed the software renderer's 30,000 and
+    `--lod auto` fell to level 2, a coarser face. Only the eyeballs are drawn whole."""
+    from runtime.lod import AUTO_TRIANGLES, kept_whole, level_triangles
+
+    labels = _components(mesh)
+    whole = kept_whole(mesh)
+    assert sorted(np.flatnonzero(whole).tolist()) == sorted(set(range(5)) - {int(np.argmax(np.bincount(labels)))}
+                                                              - set(_arms(mesh, labels)))
+    assert level_triangles(mesh, 1) <= AUTO_TRIANGLES
+
+
 def test_front_is_plus_z_and_eyes_on_top(mesh):
     """Catches a rotated or mirrored frame (+Y up, looking toward +Z)."""
     labels = _components(mesh)
