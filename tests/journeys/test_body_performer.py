@@ -139,3 +139,20 @@ def test_three_stations_drive_the_head_and_both_arms_through_the_studio_mapping(
     assert np.abs(during("arm_point_l", out3, back3)).max() < 0.05
     assert np.abs(during("head_turn_l", up2, turned)).max() < 0.05        # the wrists leave the head alone
     assert during("head_turn_l", turned, take["frames"][-1][0] + 1).max() > 0.6  # station 1: 30 degrees
+
+
+def test_with_no_devices_the_simulated_body_performer_moves_the_arms_a_little(tmp_path):
+    """Catches a simulated body tracker (the mapping's sim://tracker) without wrist stations: `mimesys
+    perform frog` with no devices moves the head and, now, each arm's gestures a little (never all the
+    way: the simulated wrists stay near the performer's sides)."""
+    argv = mimesys() + ["perform", "frog", "--duration", "10", "--output", "null://", "--record", "show.mcap"]
+    with Perform(argv, tmp_path) as show:
+        assert show.wait(240) == 0, "\n".join(show.err[-20:])
+    take = read_take(tmp_path / "show.mcap")
+    channels = {s["channel"] for _, b in take["samples"]["body"] for s in b}
+    assert {f"s{n}.{c}" for n in (1, 2, 3) for c in ("x", "y", "z", "qw")} <= channels
+    for side in ("l", "r"):
+        moved = {n: np.ptp(weights_of(take, f"{n}_{side}")[1]) for n in ("arm_wave", "arm_point", "palm_open",
+                                                                        "hand_shrug", "thumbs_up")}
+        assert all(v > 0.05 for v in moved.values()), moved  # each wrist channel swings every 2-5 s
+        assert max(weights_of(take, f"{n}_{side}")[1].max() for n in moved) < 0.9, moved
