@@ -128,15 +128,17 @@ def test_the_arms_are_closed_pieces_of_their_own_after_the_head_within_its_frame
     arms = _arms(mesh, labels)
     assert len(arms) == 2
     ids = np.flatnonzero(np.isin(labels, arms))
-    assert ids.min() == 34_600 and ids.max() == mesh.n_vertices - 1  # appended after the head and eyeballs
-    lo, hi = mesh.vertices[:34_600].min(axis=0), mesh.vertices[:34_600].max(axis=0)
+    first = mesh.n_vertices - len(ids)  # the head and eyeballs' vertex count
+    assert (ids == np.arange(first, mesh.n_vertices)).all()  # appended after the head and eyeballs
+    assert first == 29_480 + 2 * 2_562  # the head's and the eyeballs' ids unchanged by the arms
+    lo, hi = mesh.vertices[:first].min(axis=0), mesh.vertices[:first].max(axis=0)
     assert (mesh.vertices[ids] >= lo).all() and (mesh.vertices[ids] <= hi).all()  # d_max and the camera as before
     faces = mesh.faces[np.isin(labels[mesh.faces[:, 0]], arms)]
     assert len(faces) <= 15_000
     for lab in arms:
         tm = trimesh.Trimesh(mesh.vertices, mesh.faces[labels[mesh.faces[:, 0]] == lab], process=False)
         assert tm.is_watertight and tm.is_winding_consistent and tm.volume > 0
-    head = mesh.vertices[:34_600]
+    head = mesh.vertices[:first]
     arm = mesh.vertices[ids]
     assert np.abs(arm[:, 0]).max() <= np.abs(head[:, 0]).max() + 0.02   # inside the bust's width
     assert arm[:, 1].min() >= head[:, 1].min()                           # above the flat cut
