@@ -553,9 +553,9 @@ SPECS += [
     # wave: the upper arm out to the side, the forearm up, the hand beside the cheek
     Spec("arm_wave_l", "arm_l", arm_pose(shoulder=_vec(0.0, 0.0, 0.3), elbow=_turn_to(_FORE, _vec(0.1, 1.0, 0.25))),
          "twist", None, ARM_M, (0.0, 1.0), "arm_wave_r", None, 400),
-    # point (at the weather map on the frog's left): the arm straight, out and a little up and forward
-    Spec("arm_point_l", "arm_l", arm_pose(shoulder=_turn_to(_UPPER, _vec(0.75, 0.3, 0.6)),
-                                          elbow=_turn_to(_FORE, _UPPER, 0.9)),
+    # point (at the weather map on the frog's left): the forearm swings out to the side and a little up,
+    # the upper arm stays at the body (turned at the shoulder, the arm's root left the body: a gap)
+    Spec("arm_point_l", "arm_l", arm_pose(elbow=_turn_to(_FORE, _vec(0.95, 0.3, 0.1))),
          "twist", None, ARM_M, (0.0, 1.0), "arm_point_r", None, 400),
     # open palm: the forearm swings out and up a little, the hand rolls palm up
     Spec("palm_open_l", "hand_l", hand_roll(-100.0, lift=_vec(0.16, 0.14, 0.06)), "pull", None, HAND_M, (0.0, 1.0),
