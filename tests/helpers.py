@@ -192,6 +192,23 @@ def render_positions(rig_dir, names, rows):
         return z["positions"]
 
 
+def camera_ndc(cam, points, aspect: float = 1.0):
+    """(x, y, depth) of `points` (n, 3): normalised device x and y as `cam` (a runtime Camera: eye, target,
+    fov) sees them at `aspect`, projected here in float64 from its eye and target, not by its matrices."""
+    import math
+
+    eye = np.asarray(cam.eye, np.float64)
+    fwd = np.asarray(cam.target, np.float64) - eye
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    rel = np.asarray(points, np.float64) - eye
+    depth = rel @ fwd
+    t = math.tan(math.radians(cam.fov) / 2.0)
+    return (rel @ right) / (depth * t * aspect), (rel @ up) / (depth * t), depth
+
+
 def srgb_decode(c) -> np.ndarray:
     """sRGB-encoded 0..1 → linear light, from IEC 61966-2-1 (written here, not imported)."""
     c = np.asarray(c, np.float64)

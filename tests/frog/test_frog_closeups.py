@@ -11,7 +11,7 @@ import pytest
 from scipy.ndimage import binary_erosion
 
 from runtime.rig import load_rig
-from tests.helpers import eyeballs
+from tests.helpers import camera_ndc, eyeballs
 
 pytestmark = pytest.mark.gl
 
@@ -31,16 +31,8 @@ def _camera(c):
 
 def _project(cam, points):
     """(px, py) pixel coordinates (top row first) of points (n, 3) seen by `cam` at SIZE x SIZE."""
-    eye = np.asarray(cam.eye, np.float64)
-    f = np.asarray(cam.target, np.float64) - eye
-    f /= np.linalg.norm(f)
-    s = np.cross(f, [0.0, 1.0, 0.0])
-    s /= np.linalg.norm(s)
-    u = np.cross(s, f)
-    rel = np.asarray(points, np.float64) - eye
-    depth = rel @ f
-    t = math.tan(math.radians(cam.fov) / 2)
-    return ((rel @ s) / (depth * t) + 1.0) / 2.0 * SIZE, (1.0 - (rel @ u) / (depth * t)) / 2.0 * SIZE
+    x, y, _ = camera_ndc(cam, points)
+    return (x + 1.0) / 2.0 * SIZE, (1.0 - y) / 2.0 * SIZE
 
 
 @pytest.fixture(scope="module")

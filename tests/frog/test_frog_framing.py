@@ -2,26 +2,16 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
 from runtime.render import Camera
+from tests.helpers import camera_ndc
 
 
 def _ndc(cam, points, aspect):
     """Normalised device x, y of `points`, projected here from the camera's eye and target (float64)."""
-    eye = np.asarray(cam.eye, np.float64)
-    fwd = np.asarray(cam.target, np.float64) - eye
-    fwd /= np.linalg.norm(fwd)
-    right = np.cross(fwd, [0.0, 1.0, 0.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, fwd)
-    rel = np.asarray(points, np.float64) - eye
-    depth = rel @ fwd
-    t = math.tan(math.radians(cam.fov) / 2.0)
-    return (rel @ right) / (depth * t * aspect), (rel @ up) / (depth * t), depth
+    return camera_ndc(cam, points, aspect)
 
 
 @pytest.mark.parametrize("aspect", [16 / 9, 1.0, 9 / 16])
