@@ -9,6 +9,7 @@ instant.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import importlib.resources
@@ -237,18 +238,45 @@ def _build_bundled(name: str) -> Path:
     if (out / "rig.toml").is_file():
         _touch(out)
         return out
-    builder = importlib.import_module(f"rigs.{name}.build")
-    print(f"building the bundled rig '{name}' into {out} (first use only)", file=sys.stderr)
-    tmp = out.with_name(out.name + f".tmp{os.getpid()}")
-    tmp.mkdir(parents=True, exist_ok=True)
-    builder.build(tmp)
-    try:
-        os.replace(tmp, out)  # atomic: a half-built rig is never visible
-    except OSError:
-        if not (out / "rig.toml").is_file():
-            raise
-    prune_builds(name, keep=out)
+    with _build_lock(out.parent, name):  # two processes starting at once on a fresh install build it once
+        if (out / "rig.toml").is_file():  # built by the process we waited for
+            _touch(out)
+            return out
+        builder = importlib.import_module(f"rigs.{name}.build")
+        print(f"building the bundled rig '{name}' into {out} (first use only)", file=sys.stderr)
+        tmp = out.with_name(out.name + f".tmp{os.getpid()}")
+        tmp.mkdir(parents=True, exist_ok=True)
+        builder.build(tmp)
+        try:
+            os.replace(tmp, out)  # atomic: a half-built rig is never visible
+        except OSError:
+            if not (out / "rig.toml").is_file():
+                raise
+        prune_builds(name, keep=out)
     return out
+
+
+@contextlib.contextmanager
+def _build_lock(directory: Path, name: str):
+    """An exclusive lock on ``DIRECTORY/.NAME.build-lock`` while a bundled rig is built (advisory, released
+    when the process ends however it ends); where locks cannot be taken, none (builds stay atomic)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    directory.mkdir(parents=True, exist_ok=True)
+    try:
+        fh = open(directory / f".{name}.build-lock", "a+b")
+    except OSError:  # a read-only cache: the build itself will say so
+        yield
+        return
+    with fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 STALE_BUILD_S = 24 * 3600.0

@@ -43,6 +43,26 @@ if in_ci():  # CI installs every extra: a missing optional library there is a fa
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
+# Under xdist (`./dev test` runs the suite on two workers, `--dist loadgroup`) each test file goes to one
+# worker as a whole (its module fixtures made once, its tests in their order), and the files that send or
+# receive NDI sources share one: NDI finds sources by name on the whole machine, and two shows each sending
+# "frog" at once would each see the other's.
+SAME_WORKER = {
+    "ndi": ("tests/e2e/test_bench_latency_ndi.py", "tests/journeys/test_on_air_ndi.py",
+            "tests/unit/test_outputs_ndi.py", "tests/unit/test_outputs_url.py"),
+}
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
+def pytest_collection_modifyitems(config, items):
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    group_of = {path: name for name, paths in SAME_WORKER.items() for path in paths}
+    for item in items:
+        path = item.nodeid.split("::", 1)[0]
+        item.add_marker(pytest.mark.xdist_group(group_of.get(path, path)))
+
+
 os.environ.setdefault("MIMESYS_CACHE", os.path.join(os.path.dirname(__file__), "..", ".cache", "mimesys"))
 
 

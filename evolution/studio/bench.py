@@ -3,7 +3,9 @@
 ``generation_ms`` is what a click on random / mutate / mate costs until the grid shows
 the new descendants: the operator, the session commit, the material function for each
 descendant, their shapes (positions and recomputed normals) and one rendered thumbnail
-each (at weight 1, the frame the grid shows first), up to ``ctx.finish()``, offscreen
+each (at weight 1, the frame the grid shows first: a draft, one pass at tile size without
+anti-aliasing, which the anti-aliased still replaces in the UI frames that follow; on a
+renderer without anti-aliasing the still itself), up to ``ctx.finish()``, offscreen
 (EGL) with the studio's own classes. Beside it, side by side on the same genomes:
 
 - ``material_ms``: the material function alone (``Material.motions`` of the descendants);
@@ -11,8 +13,8 @@ each (at weight 1, the frame the grid shows first), up to ``ctx.finish()``, offs
   ``Blender`` per descendant (its pack, rings and per-frame normals) and an uncull draw;
 - ``generation_cpu_ms``: the CPU time the process spent on it (all its threads, llvmpipe's
   included): on a busy machine the wall time waits for the cores, this does not;
-- ``flipbook_fill_ms``: rendering the rest of the thumbnails' flipbooks (done a few per
-  UI frame after the generation, so it does not delay it);
+- ``flipbook_fill_ms``: rendering the rest of the thumbnails' flipbooks, the anti-aliased
+  stills first (done a few per UI frame after the generation, so it does not delay it);
 - ``thumbnails_full_draw_ms``: the same grids' thumbnails drawn the old way, every visible
   face of each tile (``Thumbnails(static=False)``), where the studio draws a line's static
   part once per camera and only each tile's moving region over it;
@@ -388,7 +390,10 @@ def _ui(rig_spec: str, line: str, seconds: float) -> dict:
         env = dict(os.environ, DISPLAY=display)
         tmp = Path(tempfile.mkdtemp(prefix="mimesys-bench-ui-"))
         try:
-            events = [{"click": "op.random"}, {"settle": 60}, {"note": "measure"}, {"wait": seconds}]
+            # `seconds` of playing, then two more blocks of each kind: a loaded machine that draws few frames in
+            # those seconds still times both the studio and the bare window
+            events = [{"click": "op.random"}, {"settle": 60}, {"note": "measure"}, {"wait": seconds},
+                      {"frames": 4 * BARE_BLOCK}]
             script = tmp / "bench.jsonl"
             script.write_text("".join(json.dumps(e) + "\n" for e in events))
             cmd = [sys.executable, "-c", _CHILD, rig_spec, line, str(tmp / "session"), str(script), str(tmp / "shots"),

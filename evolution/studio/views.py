@@ -10,8 +10,10 @@ size, so nine thumbnails redrawn every UI frame would take the whole frame. A
 thumbnail's motion is a function of one number, its weight, so each thumbnail is
 rendered once at ``frames`` weights w = k/(frames − 1) and played back (0 → 1 → 0,
 or the frame nearest the shared time slider). A new generation first renders every
-thumbnail at w = 1 (the whole motion: what a still should show), then the other
-frames a few per UI frame, nearest to the current weight first. Each flipbook
+thumbnail at w = 1 (the whole motion: what a still should show) as a draft — one pass at
+tile size without anti-aliasing, 0.6× the time of a supersampled still on a software
+renderer, so the grid shows the new descendants at once — then, a few per UI frame, the
+stills again anti-aliased and the other frames, nearest to the current weight first. Each flipbook
 draws only the faces that can be seen from the thumbnail camera while its motion
 plays (``pick.visible_faces``): the image is the same, the cost is the visible part.
 
@@ -96,21 +98,27 @@ def moving(motion: BasicMotion, share: float = 0.1) -> np.ndarray:
 
 def grid_camera(mesh, entries, aspect: float = 1.0):
     """The thumbnails' camera for `entries` [(motion, lines)]: `region_camera` of what the motions move
-    (at rest and at weight 1) and of their lines' vertices."""
+    (at rest and at weight 1) and of their lines' vertices.
+
+    The motions of a grid move much the same vertices: each rest position is taken once (the framing
+    depends on the points' extent, not on how often a point comes), and the normals' sum — the view's
+    direction — counts each vertex once per motion or line that brings it, as one concatenation would."""
     v, nrm = mesh.vertices.astype(np.float64), mesh.normals.astype(np.float64)
-    pts, normals = [], []
+    count = np.zeros(mesh.n_vertices, np.int64)
+    moved = []
     for motion, lines in entries:
         ids = moving(motion)
         if ids.size:
+            count[ids] += 1  # ids are unique (a motion's sorted support)
             at = np.searchsorted(motion.indices, ids)
-            pts += [v[ids], v[ids] + motion.offsets[-1][at]]
-            normals.append(nrm[ids])
+            moved.append(v[ids] + motion.offsets[-1][at])
         for ln in lines:
-            pts.append(v[ln.vertices])
-            normals.append(nrm[ln.vertices])
-    if not pts:
-        pts, normals = [v], [nrm]
-    return region_camera(mesh, np.concatenate(pts), np.concatenate(normals), aspect=aspect)
+            np.add.at(count, np.asarray(ln.vertices, np.int64), 1)
+    if not count.any():
+        return region_camera(mesh, v, nrm, aspect=aspect)
+    at_rest = count > 0
+    normal = (count[at_rest, None] * nrm[at_rest]).sum(0, keepdims=True)
+    return region_camera(mesh, np.concatenate([v[at_rest], *moved]), normal, aspect=aspect)
 
 
 def _same_framing(old, new) -> bool:
@@ -124,15 +132,25 @@ def _same_framing(old, new) -> bool:
 
 
 class _Static:
-    """A line's static part under one camera: its framebuffer (colour, depth) and which faces move."""
+    """A line's static part under one camera: its framebuffer (colour, depth), which faces move
+    (`moving` (F,) bool, `ring_faces` their indices) and a culler of those faces alone (`culler`: a
+    thumbnail's faces are culled among the ring's, not among the whole mesh's)."""
 
-    def __init__(self, shapes, moving: np.ndarray, fbo, objects):
+    def __init__(self, shapes, moving: np.ndarray, culler: FaceCuller, fbo, objects):
         self.shapes, self.moving, self.fbo, self._objects = shapes, moving, fbo, objects
+        self.ring_faces = np.flatnonzero(moving)
+        self.culler = culler
+        self.draft_fbo = None  # the same static part at output size, for drafts (`Thumbnails._draft_static`)
+
+    def visible(self, reach: np.ndarray) -> np.ndarray:
+        """(F',) the ring faces (mesh face indices) to draw for a motion of this `reach` (V,)."""
+        return self.ring_faces[self.culler.visible(reach)]
 
     def release(self) -> None:
         for obj in self._objects:
             obj.release()
         self._objects = ()
+        self.draft_fbo = None
 
 
 class _Book:
@@ -140,7 +158,8 @@ class _Book:
         self.ident, self.motion, self.work = ident, motion, work
         self.ibo, self.vao = ibo, vao
         self.textures = textures
-        self.done = np.zeros(len(textures), bool)
+        self.done = np.zeros(len(textures), bool)  # rendered as the renderer renders (anti-aliased)
+        self.drafted = np.zeros(len(textures), bool)  # holds a draft (no anti-aliasing), to be rendered again
 
     def release(self) -> list:
         """Release the GL objects of this flipbook; its textures are handed back for reuse."""
@@ -168,6 +187,12 @@ class Thumbnails:
         self.vbo = ctx.buffer(reserve=mesh.n_vertices * 24, dynamic=True)
         self.renderer = Renderer(ctx, mesh, self.vbo, size=self.size)
         self._own_vao = self.renderer.vao  # each flipbook swaps in its own; restored before release
+        # a generation's stills first as drafts (one pass at tile size, no anti-aliasing: on a software
+        # renderer 0.6x the time), drawn again anti-aliased before any other frame (`step`)
+        self.draft = None
+        if not self.renderer.direct:
+            self.draft = Renderer(ctx, mesh, self.vbo, size=self.size, samples=0, supersample=1.0)
+            self.draft.program = self.renderer.program  # the flipbooks' vertex arrays draw with this one
         self.books: dict[int, _Book] = {}
         self._spare: list = []  # textures of dropped flipbooks: a generation reuses them
         self.cam = None  # the grid's camera (grid_camera), and its culler
@@ -191,7 +216,10 @@ class Thumbnails:
         cam = grid_camera(self.mesh, [(m, lines) for _, m, _, lines in entries], self.size[0] / self.size[1])
         if not _same_framing(self.cam, cam):
             self.cam, self.reframed = cam, self.reframed + 1
-            self._culler = FaceCuller(self.mesh.vertices, self.mesh.faces, cam, self.size[0] / self.size[1])
+            # the whole mesh's culler only for whole-mesh flipbooks: over their static part, a thumbnail's faces
+            # are culled among the ring's (`_Static.culler`), and the static part is drawn once, unculled
+            self._culler = None if self.static else FaceCuller(self.mesh.vertices, self.mesh.faces, cam,
+                                                               self.size[0] / self.size[1])
             for ident in list(self.books):  # drawn with the old camera
                 self._spare.extend(self.books.pop(ident).release())
             self._drop_statics()
@@ -204,9 +232,11 @@ class Thumbnails:
                 continue
             if ident in self.books:
                 self._spare.extend(self.books.pop(ident).release())
-            faces = self._culler.visible(reach(motion, self.mesh.n_vertices))
+            r_motion = reach(motion, self.mesh.n_vertices)
             if self.static:  # the static part is drawn once (`_static_of`): only the ring's faces here
-                faces = faces[self._static_of(shapes).moving[faces]]
+                faces = self._static_of(shapes).visible(r_motion)
+            else:
+                faces = self._culler.visible(r_motion)
             self.faces_drawn.append(faces.size / self.mesh.n_faces)
             ibo = self.ctx.buffer(self.mesh.faces[faces].astype(np.uint32).tobytes())
             r = self.renderer
@@ -219,32 +249,39 @@ class Thumbnails:
             new.append(ident)
         return new
 
-    def _render(self, jobs: list[tuple[_Book, int]]) -> None:
-        """Render flipbook frames [(book, k)]; shapes on one support are computed in one batch."""
+    def _render(self, jobs: list[tuple[_Book, int]], draft: bool = False) -> None:
+        """Render flipbook frames [(book, k)] (`draft`: without anti-aliasing, marked to be rendered again);
+        shapes on one support are computed in one batch."""
         by_support: dict[int, list[tuple[_Book, int]]] = {}
         for book, k in jobs:
             by_support.setdefault(id(book.work), []).append((book, k))
         w = self.weights
-        r = self.renderer
+        draft = draft and self.draft is not None
+        r = self.draft if draft else self.renderer
         for group in by_support.values():
             work = group[0][0].work
             static = self._static_of(work) if self.static else None
+            over = None if static is None else self._draft_static(static) if draft else static.fbo
             shapes = work.vertices([b.motion for b, _ in group], [w[k] for _, k in group])
             for (book, k), shape in zip(group, shapes):
                 self.vbo.write(shape)
-                if static is None:
-                    r.vao = book.vao
-                    out = r.render(self.cam)
+                if over is None:
+                    own, r.vao = r.vao, book.vao
+                    try:
+                        out = r.render(self.cam)
+                    finally:
+                        r.vao = own
                 else:
-                    out = self._over(static, book.vao)
+                    out = r.render(self.cam, over=over, vao=book.vao)
                 self.ctx.copy_framebuffer(book.textures[k], out)
-                book.done[k] = True
+                book.done[k], book.drafted[k] = not draft, draft
                 self.rendered += 1
 
     def _static_of(self, shapes) -> "_Static":
-        """The static part of `shapes`' line under the grid camera: drawn once (the faces visible at rest
-        that touch no ring vertex, at rest), its colour and depth kept; `moving` (F,) bool marks the
-        faces a thumbnail frame draws over it."""
+        """The static part of `shapes`' line under the grid camera: drawn once (the faces that touch no ring
+        vertex, at rest; not culled on the CPU: drawn once, the GL's own clipping and back-face culling cost
+        less than culling the whole mesh), its colour and depth kept; `moving` (F,) bool marks the faces a
+        thumbnail frame draws over it."""
         got = self._statics.get(id(shapes))
         if got is not None and got.shapes is shapes:
             return got
@@ -252,8 +289,8 @@ class Thumbnails:
         ring = np.zeros(mesh.n_vertices, bool)
         ring[shapes.ring] = True
         moving = ring[mesh.faces].any(axis=1)
-        faces = self._culler.visible(np.zeros(mesh.n_vertices))
-        faces = faces[~moving[faces]]
+        faces = np.flatnonzero(~moving)
+        culler = FaceCuller(mesh.vertices, mesh.faces[moving], self.cam, self.size[0] / self.size[1])
         ibo = ctx.buffer(mesh.faces[faces].astype(np.uint32).tobytes())
         vao = ctx.vertex_array(r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
                                index_buffer=ibo, index_element_size=4)
@@ -263,37 +300,53 @@ class Thumbnails:
         vao.release()
         ibo.release()
         self._statics.pop(id(shapes), None)
-        got = self._statics[id(shapes)] = _Static(shapes, moving, fbo, objects)
+        got = self._statics[id(shapes)] = _Static(shapes, moving, culler, fbo, objects)
         while len(self._statics) > 4:
             self._statics.popitem(last=False)[1].release()
         return got
+
+    def _draft_static(self, static: "_Static"):
+        """`static`'s part at tile size for the draft renderer: drawn on its first draft (the same faces)."""
+        if static.draft_fbo is None:
+            mesh, ctx, d = self.mesh, self.ctx, self.draft
+            faces = np.flatnonzero(~static.moving)
+            ibo = ctx.buffer(mesh.faces[faces].astype(np.uint32).tobytes())
+            vao = ctx.vertex_array(d.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (d.color_buffer, "4f", "in_color")],
+                                   index_buffer=ibo, index_element_size=4)
+            self.vbo.write(static.shapes.rest6)
+            d.render(self.cam, vao=vao)
+            fbo, objects = d.keep_target()
+            vao.release()
+            ibo.release()
+            static.draft_fbo = fbo
+            static._objects = (*static._objects, *objects)
+        return static.draft_fbo
 
     def _drop_statics(self) -> None:
         for st in self._statics.values():
             st.release()
         self._statics.clear()
 
-    def _over(self, static: "_Static", vao):
-        """`Renderer.render` of `vao` over the static part instead of a clear; returns the output framebuffer."""
-        return self.renderer.render(self.cam, over=static.fbo, vao=vao)
-
     def prime(self) -> None:
-        """Render the w = 1 frame of every flipbook that lacks it (a new generation's stills)."""
+        """Render the w = 1 frame of every flipbook that lacks it (a new generation's stills), as drafts where
+        the renderer anti-aliases (`step` renders them again first)."""
         last = self.frames - 1
-        self._render([(b, last) for b in self.books.values() if not b.done[last]])
+        self._render([(b, last) for b in self.books.values() if not (b.done[last] or b.drafted[last])], draft=True)
 
     def step(self, budget_s: float, w_now: float, clock=time.perf_counter) -> int:
-        """Render missing frames, nearest to `w_now` first, until `budget_s` is spent; returns how many."""
+        """Render missing frames — drafts again first, then the others nearest to `w_now` — until `budget_s`
+        is spent; returns how many."""
         start = clock()
         count = 0
         order = np.argsort(np.abs(self.weights - w_now), kind="stable")
         while count == 0 or clock() - start < budget_s:  # at least one frame per call
-            job = None
-            for book in self.books.values():
-                missing = [k for k in order if not book.done[k]]
-                if missing:
-                    job = (book, int(missing[0]))
-                    break
+            job = next(((b, int(k)) for b in self.books.values() for k in np.flatnonzero(b.drafted & ~b.done)), None)
+            if job is None:
+                for book in self.books.values():
+                    missing = [k for k in order if not book.done[k]]
+                    if missing:
+                        job = (book, int(missing[0]))
+                        break
             if job is None:
                 break
             self._render([job])
@@ -301,14 +354,16 @@ class Thumbnails:
         return count
 
     def complete(self) -> bool:
+        """Every frame of every flipbook rendered, anti-aliased (no draft left)."""
         return all(b.done.all() for b in self.books.values())
 
     def texture(self, ident: int, w: float):
-        """The texture of the rendered frame nearest weight w, or None."""
+        """The texture of the rendered frame (or draft) nearest weight w, or None."""
         book = self.books.get(ident)
-        if book is None or not book.done.any():
+        shown = None if book is None else book.done | book.drafted
+        if shown is None or not shown.any():
             return None
-        done = np.flatnonzero(book.done)
+        done = np.flatnonzero(shown)
         k = done[np.argmin(np.abs(self.weights[done] - w))]
         return book.textures[int(k)]
 
@@ -321,6 +376,9 @@ class Thumbnails:
             t.release()
         self._spare = []
         self.renderer.vao = self._own_vao
+        if self.draft is not None:
+            self.draft.program = None  # the renderer's: released with it (the draft's own went with its objects)
+            self.draft.release()
         self.renderer.release()
         self.vbo.release()
 

@@ -123,11 +123,16 @@ class Perform:
         self.stop()
 
 
-def take_info(path, cwd) -> dict:
-    """`mimesys take info TAKE --json` (also on a take still being written)."""
-    r = subprocess.run(mimesys() + ["take", "info", str(path), "--json"], cwd=str(cwd), capture_output=True,
-                       text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    return json.loads(r.stdout) if r.returncode == 0 else {}
+def take_info(path, cwd=None) -> dict:
+    """What `mimesys take info TAKE --json` prints (also on a take still being written), or {} while the
+    take cannot be read yet. In this process (the function the command runs): the journeys poll it while
+    a show runs, and a subprocess per poll (imports, the whole take parsed) took a core from the show."""
+    from devices.take import take_info as info
+
+    try:
+        return json.loads(json.dumps(info(str(path))))
+    except Exception:  # not there yet, or a header still being written: the next poll reads it
+        return {}
 
 
 def read_take(path) -> dict:

@@ -22,6 +22,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.devices]
 pytest.importorskip("serial")
 pytest.importorskip("mcap")
 
+PER_SECOND = 3 * 7 * 100  # samples a second of records brings: 3 stations x 7 channels (x y z qw qx qy qz) at 100 Hz
 REST = {1: (0.0, 1.5, 0.0, 0.0), 2: (0.25, 1.0, 0.25, 0.0), 3: (-0.25, 1.0, 0.25, 0.0)}  # x, y, z (m), yaw (deg)
 
 
@@ -104,11 +105,11 @@ def test_three_stations_drive_the_head_and_both_arms_through_the_studio_mapping(
     ]
     with ThreeStations(link) as fastrak, Perform(argv, tmp_path) as show:
         show.line("perform: frog")
-        show.until(lambda: body_samples(tmp_path) > 3 * 21 * 100, what="1 s of three stations in the take")
+        show.until(lambda: body_samples(tmp_path) > PER_SECOND, what="1 s of three stations in the take")
         for station, pose in steps:
             before = body_samples(tmp_path)
             fastrak.pose[station] = pose
-            show.until(lambda: body_samples(tmp_path) > before + int(1.5 * 3 * 21 * 100), what=f"station {station} {pose}")
+            show.until(lambda: body_samples(tmp_path) > before + int(1.5 * PER_SECOND), what=f"station {station} {pose}")
         assert show.ctrl_c() == 0, "\n".join(show.err[-20:])
     take = read_take(tmp_path / "show.mcap")
     up2 = first_time(take, "s2.y", lambda v: v > 1.7)

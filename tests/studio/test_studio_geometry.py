@@ -232,3 +232,39 @@ def test_thumbnails_drawn_over_their_static_part_are_the_whole_picture(gl_ctx, r
     for thumbs in books.values():
         thumbs.release()
     assert checked == 3 * (4 + 3 + 2), worst
+
+
+@pytest.mark.gl
+def test_a_generations_stills_are_drafts_until_step_draws_them_anti_aliased_first(gl_ctx, rig_material):
+    """Catches: a generation's stills (drawn first without anti-aliasing, to be shown at once) left as drafts
+    for good, drawn again after other frames instead of first, a draft framed or shaded otherwise than the
+    still that replaces it, or flipbooks called complete while a draft is still shown."""
+    from evolution.studio.views import Thumbnails
+
+    mesh, line, mat, motions = rig_material
+    shapes = RegionShapes(mesh, mat.support)
+    thumbs = Thumbnails(gl_ctx, mesh, (96, 96), frames=5)
+    assert thumbs.draft is not None and thumbs.draft.render_size == thumbs.size != thumbs.renderer.render_size
+    entries = [(i, m, shapes, [line]) for i, m in enumerate(motions)]
+    thumbs.set_grid(entries)
+    thumbs.prime()
+    last = thumbs.frames - 1
+
+    def picture(ident, w):
+        return np.frombuffer(thumbs.texture(ident, w).read(), np.uint8).reshape(96, 96, 4)[..., :3].astype(int)
+
+    drafts = [picture(i, 1.0) for i, *_ in entries]
+    assert not thumbs.complete()
+    assert all(b.drafted[last] and not b.done.any() for b in thumbs.books.values())
+    assert thumbs.step(0.0, 0.0) == 1  # nearest to w = 0 would be frame 0; a draft goes first
+    assert sum(b.done[last] for b in thumbs.books.values()) == 1 and not any(b.done[0] for b in thumbs.books.values())
+    while not thumbs.complete():
+        thumbs.step(1.0, 0.0)
+    assert not any(b.drafted.any() for b in thumbs.books.values())
+    for (i, *_), draft in zip(entries, drafts):
+        still = picture(i, 1.0)
+        assert draft.std() > 5 and still.std() > 5  # pictures, not blanks
+        differ = np.abs(still - draft).max(axis=2) > 24
+        assert differ.mean() < 0.05, differ.mean()  # the same picture but for its edges' anti-aliasing
+        assert np.abs(still - draft).mean() < 3.0
+    thumbs.release()

@@ -79,6 +79,50 @@ def test_old_builds_of_a_bundled_rig_are_pruned_and_others_kept(tmp_path):
         p.name for p in (keep, recent, other_rig, stray, half_live))
 
 
+def test_two_processes_starting_at_once_build_a_bundled_rig_once(tmp_path, monkeypatch):
+    """Catches two shows (or two test workers) started together on a fresh install each building the Frog
+    (the build takes a core for most of a minute): the second waits on the first's build lock, then finds
+    the build made and uses it. A builder that blocks until the second one is at the lock proves the order."""
+    import fcntl
+    import importlib
+    import threading
+
+    import runtime.rig as rig_mod
+
+    monkeypatch.setattr(rig_mod, "cache_dir", lambda: tmp_path)
+    monkeypatch.setattr(rig_mod, "build_key", lambda name: "ab" * 32)
+    monkeypatch.delitem(rig_mod._BUILD_KEYS, "fakerig", raising=False)
+    inside, at_lock, builds = threading.Event(), threading.Event(), []
+    real_flock, real_import = fcntl.flock, importlib.import_module
+
+    def flock(fh, op):
+        if op == fcntl.LOCK_EX and inside.is_set():
+            at_lock.set()  # the second builder is about to wait for the first
+        return real_flock(fh, op)
+
+    class Builder:
+        @staticmethod
+        def build(out):
+            builds.append(out)
+            inside.set()
+            assert at_lock.wait(60), "the second process never came to the lock"
+            (out / "rig.toml").write_text('mesh = "m.obj"\n')
+
+    monkeypatch.setattr(fcntl, "flock", flock)
+    monkeypatch.setattr(rig_mod.importlib, "import_module",
+                        lambda name, *a: Builder if name == "rigs.fakerig.build" else real_import(name, *a))
+    got = []
+    first = threading.Thread(target=lambda: got.append(rig_mod._build_bundled("fakerig")))
+    first.start()
+    assert inside.wait(60)
+    second = threading.Thread(target=lambda: got.append(rig_mod._build_bundled("fakerig")))
+    second.start()
+    first.join(60), second.join(60)
+    assert len(builds) == 1, builds  # built once
+    assert got == [tmp_path / "rigs" / f"fakerig-{'ab' * 6}"] * 2 and (got[0] / "rig.toml").is_file()
+    assert not [p for p in (tmp_path / "rigs").iterdir() if ".tmp" in p.name]  # no half-made build left
+
+
 def test_rig_path_prints_the_directory(tmp_path, capsys):
     from runtime.cli import main
 
