@@ -3,7 +3,9 @@
 Tiles, in order: the rest pose, each Basic Motion of the library at weight 1 (clamped
 to its range), then each ``[[expression]]`` of the rig's mapping file (its weights,
 clamped). Each tile is labelled; the camera frames the upper part of the character
-(its face) from the front, the same for every tile, so tiles compare at a glance.
+(its face) from the front, the same for every tile, so tiles compare at a glance — but
+for a tile whose motions move something outside that frame (an arm's gesture), which
+frames the face and all that moves, at rest and at the tile's weights (`tile_bounds`).
 Rendered headless (EGL) with the runtime's own blender and renderer; written
 atomically.
 """
@@ -21,6 +23,7 @@ from .limits import load_toml
 __all__ = ["sheet_entries", "render_sheet", "register", "cmd_rig_sheet"]
 
 FACE_SHARE = 0.75  # the top share of the character's height that the camera frames
+OUTSIDE_SHARE = 0.05  # how far (a share of the frame's size) a motion may leave it before its tile is reframed
 
 
 def sheet_entries(rig) -> list[tuple[str, dict[str, float]]]:
@@ -52,6 +55,25 @@ def _face_bounds(mesh) -> np.ndarray:
     return np.stack([top.min(axis=0), top.max(axis=0)]).astype(np.float64)
 
 
+def tile_bounds(mesh, library, weights: np.ndarray, face: np.ndarray) -> np.ndarray:
+    """(2, 3) the box a tile frames: `face` (the sheet's frame) — grown to hold every vertex that the
+    motions at `weights` move (by more than 1e-4 of the mesh's size), at rest and moved, where one
+    leaves it across the picture by more than `OUTSIDE_SHARE` of its size."""
+    d = library.displacement(weights)
+    moved = np.linalg.norm(d, axis=1) > 1e-4 * mesh.d_max
+    if not moved.any():
+        return face
+    v = mesh.vertices[moved].astype(np.float64)
+    pts = np.concatenate([v, v + d[moved]])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    # across the picture only (x, y: the sheet's camera looks along z); a jaw that drops a little below the
+    # frame stays framed with the rest
+    slack = OUTSIDE_SHARE * (face[1] - face[0])
+    if (lo[:2] >= face[0, :2] - slack[:2]).all() and (hi[:2] <= face[1, :2] + slack[:2]).all():
+        return face
+    return np.stack([np.minimum(face[0], lo), np.maximum(face[1], hi)])
+
+
 def render_sheet(rig, out: str | os.PathLike, *, tile: tuple[int, int] = (256, 208), columns: int = 10,
                  blend: str | None = None) -> Path:
     """Render the contact sheet of `rig` to `out` (PNG). Returns the path."""
@@ -67,7 +89,8 @@ def render_sheet(rig, out: str | os.PathLike, *, tile: tuple[int, int] = (256, 2
     try:
         blender = Blender(mesh, library, backend=blend, ctx=hc.ctx)
         renderer = Renderer(hc.ctx, mesh, blender.vertex_buffer, size=tile)
-        camera = Camera.framing(_face_bounds(mesh), aspect=w / h)
+        face = _face_bounds(mesh)
+        camera = Camera.framing(face, aspect=w / h)
         images = []
         for _, weights in entries:
             vec = np.zeros(len(library))
@@ -75,7 +98,8 @@ def render_sheet(rig, out: str | os.PathLike, *, tile: tuple[int, int] = (256, 2
                 k = library.index(name)
                 vec[k] = library[k].clamp_weight(value)
             blender.update(vec)
-            renderer.render(camera)
+            box = tile_bounds(mesh, library, vec, face)
+            renderer.render(camera if box is face else Camera.framing(box, aspect=w / h))
             images.append(renderer.read())
         renderer.release()
     finally:

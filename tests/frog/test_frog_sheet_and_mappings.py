@@ -114,3 +114,24 @@ def test_expressions_name_only_frog_motions_and_pair_sides():
         for n, v in w.items():
             if n.endswith("Left"):
                 assert w.get(n[:-4] + "Right") == v, (expr, n)
+
+
+def test_a_gesture_tile_frames_the_arm_and_a_face_tile_the_face(rig):
+    """Catches the sheet's one face camera cutting an arm's gesture off its tile (the body performer's
+    tiles showing an unmoved face), or face tiles reframed one by one (they would no longer compare)."""
+    from runtime.rigsheet import _face_bounds, tile_bounds
+
+    mesh, lib = rig.mesh, rig.library
+    face = _face_bounds(mesh)
+    for name in ("eyeBlinkLeft", "jawOpen", "mouthSmileLeft"):
+        w = np.zeros(len(lib))
+        w[lib.index(name)] = 1.0
+        assert tile_bounds(mesh, lib, w, face) is face, name
+    w = np.zeros(len(lib))
+    w[lib.index("arm_point_l")] = 1.0
+    box = tile_bounds(mesh, lib, w, face)
+    moved = mesh.vertices.astype(np.float64) + lib.displacement(w)
+    hand = moved[np.linalg.norm(lib.displacement(w), axis=1) > 1e-4 * mesh.d_max]
+    assert (hand.min(0) >= box[0] - 1e-9).all() and (hand.max(0) <= box[1] + 1e-9).all()  # all of it in
+    assert (hand.min(0) < face[0]).any() or (hand.max(0) > face[1]).any()  # the face's frame would cut it
+    assert (box[0] <= face[0]).all() and (box[1] >= face[1]).all()  # and the face stays in
