@@ -507,7 +507,7 @@ MOUTH_IN = np.array([0.78, 0.33, 0.38])
 WHITE = np.array([0.97, 0.97, 0.94])
 PUPIL = np.array([0.03, 0.03, 0.05])
 LID_EDGE = np.array([0.16, 0.38, 0.11])
-NOSTRIL_C = np.array([0.12, 0.25, 0.08])
+NOSTRIL_C = np.array([0.03, 0.05, 0.03])
 BLUSH = np.array([0.93, 0.56, 0.5])
 LID_MATTE = 0.85  # how much of the specular the lids lose
 SOCKET = np.array([0.14, 0.33, 0.1])   # the skin in the lid's shade: a wide-open or pulled lid shows no black ring
@@ -576,7 +576,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     col = col * (1 - 0.6 * rim[:, None]) + LID_EDGE[None] * 0.6 * rim[:, None]
     # nostrils
     dn = model.nostril_sdf(v)
-    nos = smoothstep(0.012, -0.004, dn)
+    nos = smoothstep(0.02, 0.0, dn)
     col = col * (1 - nos[:, None]) + NOSTRIL_C[None] * nos[:, None]
 
     from runtime.mesh import srgb_to_linear
@@ -584,6 +584,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     # alpha is the renderer's specular mask: the lid skin is matte, since a shut lid is its skin stretched
     # over the ball in long thin triangles, whose hard highlight broke into streaks
     gloss = 1.0 - LID_MATTE * head * smoothstep(e.lid_radius + 0.035, e.lid_radius + 0.01, r)
+    gloss = gloss * (1.0 - LID_MATTE * nos)  # the inside of a nostril is a hole in shade, not wet skin
     rgba = np.concatenate([srgb_to_linear(np.clip(col, 0, 1)), gloss[:, None]], axis=1)
     regions = {
         "normals": n,

@@ -182,7 +182,7 @@ def _left_points(body: B.FrogBody) -> dict[str, np.ndarray]:
     t1 = B._unit(np.cross(nrm, [0.0, 0.0, 1.0]) if abs(nrm[2]) < 0.9 else np.cross(nrm, [1.0, 0.0, 0.0]))
     t2 = np.cross(nrm, t1)
     a = np.radians(np.arange(0.0, 360.0, 45.0))
-    ringp = n0 + 0.045 * (np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2)
+    ringp = n0 + 0.036 * (np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2)
     pts["nose_l"] = _outward(sdf, ringp, n0 - 0.25 * nrm)
 
     # throat: round the front of the vocal sac

@@ -326,6 +326,61 @@ def radial_main(amount: float, along=None):
     return f
 
 
+def brow_arch(slide, rise):
+    """The brow ridge slides up over the eye's dome as skin does, in an arch: each main point moves
+    `slide[k]` along the dome (up, square to the line from the eye's centre) and `rise[k]` off it;
+    lifted straight up on top of the eye the ridge stood up as a horn past the head's outline."""
+
+    def f(ctx):
+        c, _, _, _ = eye()
+        m = ctx.P[ctx.geometry.line.main]
+        radial = m - c
+        radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+        tangent = UP[None] - (radial @ UP)[:, None] * radial
+        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+        d = np.asarray(slide, np.float64)[:, None] * tangent + np.asarray(rise, np.float64)[:, None] * radial
+        return ctx.at_main(d)
+
+    return f
+
+
+def sneer(d, inner: float = 0.1):
+    """A sneer raises the skin beside the nose: the nostril's ring moves by d, its outer side (away from
+    the middle, toward the cheek) fully, its side toward the middle by `inner` of it, easing between (at
+    the ring's main points; the ring between them eases as a line does). The middle of the snout stays,
+    so the material can be wide enough to lift the cheek's skin and the upper lip's side without the
+    nostril rising alone like a trunk."""
+
+    def f(ctx):
+        m = ctx.P[ctx.geometry.line.main]
+        x = np.abs(m[:, 0])
+        w = inner + (1.0 - inner) * ss(x.min(), x.max(), x)
+        return ctx.at_main(w[:, None] * np.asarray(d, np.float64)[None])
+
+    return f
+
+
+def flare(amount: float, lift: float, inner: float = 1.0):
+    """A nostril's ring widens: its main points move away from the ring's centre in the ring's plane by
+    `amount` and out of the snout (along the plane's normal, away from the head) by `lift`; between them
+    the ring eases as a line does. The rim of the opening flares, the dark inside widens with it."""
+
+    def f(ctx):
+        m = ctx.P[ctx.geometry.line.main]
+        c = ctx.P.mean(axis=0)
+        normal = np.linalg.svd(ctx.P - c)[2][-1]
+        if normal @ c < 0:  # away from the head's middle
+            normal = -normal
+        r = m - m.mean(axis=0)
+        r -= (r @ normal)[:, None] * normal[None]
+        r /= np.linalg.norm(r, axis=1, keepdims=True)
+        x = np.abs(m[:, 0])
+        w = inner + (1.0 - inner) * ss(x.min(), x.max(), x)
+        return ctx.at_main(w[:, None] * (amount * r + lift * normal[None]))
+
+    return f
+
+
 NECK = _vec(0.0, -0.25, -0.05)
 HEAD_C = _vec(0.0, 0.05, -0.02)
 
@@ -363,10 +418,11 @@ SPECS: list[Spec] = [
          "lift", None, (0.11, 8.0, 0.4), (0.0, 1.2), "browDownRight", "lid", 800),
     Spec("browOuterUpLeft", "brow_l", main_moves((0.0, 0.03, 0.0), (0.02, 0.14, 0.015), (0.05, 0.25, 0.025)),
          "pull", None, (0.085, 2.0, 0.4), (0.0, 1.3), "browOuterUpRight", "lid"),
-    # an arch, most in the middle, on a wider, softer material (a lift of 0.2 of the whole ridge on a narrow
-    # one stood up as a horn)
-    Spec("brow_raise_l", "brow_l", main_moves((0.0, 0.08, 0.035), (0.0, 0.155, 0.065), (0.0, 0.1, 0.045)), "lift", None,
-         (0.1, 2.0, 0.1), (-0.5, 1.5), "brow_raise_r", "lid"),
+    # an arch over the eye, most in the middle, the ends a little; its material (inner 2: the skin near the
+    # ridge goes all the way) takes the upper lid along, so the eye opens under it. Lifted 0.155 (the head's
+    # top rose 0.14, 0.9 of the eyeball's radius) it stood up as a horn, cut off at the top of its tile
+    Spec("brow_raise_l", "brow_l", main_moves((0.0, 0.04, 0.01), (0.0, 0.085, 0.035), (0.0, 0.04, 0.01)), "lift", None,
+         (0.1, 2.0, 2.0), (-0.5, 1.5), "brow_raise_r", "lid"),
     Spec("browInnerUp", "brows", sym3(Z, (0.0, 0.068, 0.015)), "mirror", "mirrored", BROW_M, (0.0, 1.3), None, "lid"),
     Spec("brow_knit", "brows", sym3(Z, (0.0, -0.09, 0.0375)), "mirror", "mirrored", BROW_M, (0.0, 1.2), None, "lid"),
     # cheeks and nose (muzzle: right end, middle, left end)
@@ -379,10 +435,15 @@ SPECS: list[Spec] = [
     Spec("cheek_suck", "muzzle", sym3((-0.12, 0.0, -0.04), Z), "mirror", "mirrored", (0.135, 2.0, 0.6), (0.0, 1.2)),
     # the nostrils sit on the snout (body.NOSTRIL_AIM), clear of the eye and 0.08 off the middle: a material
     # wide enough to read stays on its side
-    Spec("noseSneerLeft", "nose_l", uniform(_vec(0.035, 0.15, 0.03)), "lift", "linked", (0.05, 2.0, 0.35), (0.0, 1.2),
+    # the sneer raises the skin beside the nose (the ring's outer side most, on a material wide enough to
+    # take the cheek's skin along): lifted 0.15 whole on a narrow one, the nostril stood up like a trunk
+    Spec("noseSneerLeft", "nose_l", sneer(_vec(0.05, 0.125, -0.03)), "lift", None, (0.13, 2.0, 0.35), (0.0, 1.2),
          "noseSneerRight", "lid"),
-    Spec("nostril_flare_l", "nose_l", radial_main(0.17), "bulge", None, (0.055, 2.0, 0.3), (0.0, 1.3), "nostril_flare_r",
-         "lid", 260),
+    # the flare widens the opening: the ring on the dark dimple's edge moves out (least on the side toward
+    # the middle) and a little off the snout, so the dark inside stretches and the rim rises softly round
+    # it; the ring pushed 0.17 out (3.6 times its radius) raised a box-like block on the snout
+    Spec("nostril_flare_l", "nose_l", flare(0.075, 0.035, 0.45), "bulge", None, (0.17, 2.0, 0.6), (0.0, 1.3),
+         "nostril_flare_r", "lid", 260),
     # jaw and mouth on the mouth ring (upper middle, left corner, lower middle, right corner); the jaw's
     # material carries the chin and the sac with the lower lip
     Spec("jawOpen", "mouth", jaw(17.0), "pull", None, JAW_M, (-0.1, 1.25), None, "lip", 260),
