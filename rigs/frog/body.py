@@ -98,6 +98,7 @@ class EyeDesign:
     open_lift: float = 2.0                   # its centre above the gaze, degrees
     gaze: tuple = (0.12, 0.02, 1.0)          # pupil direction (left eye)
     pupil_deg: float = 25.0
+    pupil_soft: float = 1.5                  # the pupil's edge blends to white over this either side (degrees)
     highlight_offset: tuple = (0.6, 0.8)     # highlight direction: +outward, +up
     highlight_deg: float = 8.0
 
@@ -321,9 +322,6 @@ def _grid(lo: float, hi: float, h: float) -> np.ndarray:
     return np.arange(i0, i1 + 1, dtype=np.float64) * h
 
 
-BALL_FREQUENCY = 16  # geodesic eyeball: 10·f² + 2 vertices each
-
-
 def make_body(spacing: float = SPACING) -> FrogBody:
     """The head (one watertight surface, meshed on the left half and mirrored), two eyeballs
     (separate spheres in its sockets) and the two arms with their hands (separate pieces appended
@@ -357,14 +355,16 @@ def make_body(spacing: float = SPACING) -> FrogBody:
 
 
 def eyeballs() -> tuple[np.ndarray, np.ndarray]:
-    """Both eyeballs: a geodesic sphere of radius EYE.radius at the left eye's centre and its mirror
-    image (vertices (2n, 3) float64, faces (2f, 3) int64, outward winding)."""
-    from evolution.synthetic import geodesic_sphere
+    """Both eyeballs: a sphere of radius EYE.radius at the left eye's centre meshed in rings round its
+    gaze, three on the pupil's edge (`eyeball`: the edge is drawn along them, round in a close-up), and
+    its mirror image (vertices (2n, 3) float64, faces (2f, 3) int64, outward winding)."""
+    from .eyeball import ring_layout, ring_sphere
 
-    s = geodesic_sphere(BALL_FREQUENCY)
-    left = s.vertices.astype(np.float64) * EYE.radius + np.asarray(EYE.center)
+    unit, faces = ring_sphere(*ring_layout(EYE.pupil_deg, EYE.pupil_soft))
+    g, lat, up = EYE.frame
+    frame = np.stack([up, lat, g])  # the local x, y and pole (z) axes, right-handed: the faces stay outward
+    left = (unit @ frame) * EYE.radius + np.asarray(EYE.center)
     right = left * np.array([-1.0, 1.0, 1.0])
-    faces = s.faces.astype(np.int64)
     return np.concatenate([left, right]), np.concatenate([faces, faces[:, ::-1] + len(left)])
 
 
@@ -560,7 +560,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     ang_gaze = np.degrees(np.arccos(np.clip(dot3(u, gaze), -1, 1)))
     white = ball.astype(np.float64)
     col = col * (1 - white[:, None]) + WHITE[None] * white[:, None]
-    pupil = white * smoothstep(e.pupil_deg + 1.5, e.pupil_deg - 1.5, ang_gaze)
+    pupil = white * smoothstep(e.pupil_deg + e.pupil_soft, e.pupil_deg - e.pupil_soft, ang_gaze)
     col = col * (1 - pupil[:, None]) + PUPIL[None] * pupil[:, None]
     outward = _unit(np.cross([0.0, 1.0, 0.0], gaze))  # toward +x for the left eye
     upw = _unit(np.cross(gaze, outward))

@@ -101,3 +101,45 @@ def test_the_shut_lid_shows_no_streaks_of_highlight(rig, closeups):
     assert green.sum() > 0.8 * inside.sum()  # the lid covers the opening (the sclera test: test_frog_blink)
     bright = (shut[..., 0] > 120) & inside
     assert not bright.any(), f"{int(bright.sum())} highlight pixels on the shut lid"
+
+
+def test_the_pupil_is_round_in_a_close_up(rig, closeups):
+    """Catches a faceted pupil (painted per vertex on a geodesic eyeball of 2,562 vertices, its edge crossed
+    the triangles anyhow and drew a polygon of ~4° steps: 3.1 px off a circle at 512 px): at rest, the
+    outer edge of the dark pupil (every channel below 80) stays within 1.5 px of its median distance from
+    the pupil's circle (`EyeDesign.pupil_deg` from the gaze on the ball, projected here), away from the
+    highlight's side, where the renderer's specular lifts the pupil's dark."""
+    from scipy.ndimage import binary_fill_holes, label
+    from skimage.draw import polygon
+
+    from rigs.frog.body import EYE
+
+    cam, shots = closeups
+    c, radius, _ = eyeballs(rig.mesh)[0][0]
+    g, lat, up = EYE.frame
+    phi = np.linspace(0.0, 2.0 * np.pi, 2880, endpoint=False)
+    a = np.radians(EYE.pupil_deg)
+    px, py = _project(cam, c + radius * (np.cos(a) * g + np.sin(a) * (np.cos(phi)[:, None] * lat
+                                                                        + np.sin(phi)[:, None] * up)))
+    circle = np.zeros((SIZE, SIZE), bool)
+    rr, cc = polygon(py, px, (SIZE, SIZE))
+    circle[rr, cc] = True
+    dark, _ = label(shots["rest"].max(axis=2) < 80)
+    pupil = binary_fill_holes(dark == dark[int(py.mean()), int(px.mean())])
+    yy, xx = np.nonzero(pupil & ~binary_erosion(pupil))
+    pts = np.stack([xx + 0.5, yy + 0.5], axis=1)
+    curve = np.stack([px, py], axis=1)
+    dist = np.sqrt(((pts[:, None, :] - curve[None]) ** 2).sum(axis=2)).min(axis=1)
+    signed = np.where(circle[yy, xx], -dist, dist)
+    outward = np.cross([0.0, 1.0, 0.0], g)
+    outward /= np.linalg.norm(outward)
+    lift = 0.6 * outward + 0.8 * np.cross(g, outward)
+    h = np.radians(EYE.pupil_deg / 2)
+    hx, hy = _project(cam, (c + radius * (np.cos(h) * g + np.sin(h) * lift / np.linalg.norm(lift)))[None])
+    side = np.degrees(np.arctan2(pts[:, 1] - py.mean(), pts[:, 0] - px.mean())
+                      - np.arctan2(hy[0] - py.mean(), hx[0] - px.mean()))
+    keep = (np.abs((side + 180.0) % 360.0 - 180.0) > 50.0) & (np.abs(signed) < 15.0)
+    assert keep.sum() > 150  # most of the edge is seen
+    off = np.abs(signed[keep] - np.median(signed[keep])).max()
+    assert off <= 1.5, f"the pupil's edge strays {off:.2f} px from a circle"
+

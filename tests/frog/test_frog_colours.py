@@ -82,7 +82,7 @@ def test_vertex_colours_are_linear_light(frog):
     sclera, pupil = _sclera_and_pupil(v, f)
     np.testing.assert_allclose(_encode(col[sclera, :3]), SCLERA, atol=2e-4)
     np.testing.assert_allclose(_encode(col[pupil, :3]), PUPIL, atol=2e-4)
-    # alpha is not a colour but the renderer's specular mask: 1 (glossy) on the eyes, less on the lids only
+    # alpha is not a colour but the renderer's specular mask: 1 (glossy) on the eyes, less on the lids and nostrils
     assert col[sclera, 3] == 1.0 and col[pupil, 3] == 1.0 and ((col[:, 3] > 0.0) & (col[:, 3] <= 1.0)).all()
 
 

@@ -21,6 +21,7 @@ from scipy.sparse import coo_matrix  # noqa: E402
 from scipy.sparse.csgraph import connected_components, dijkstra  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
+from rigs.frog import body  # noqa: E402
 from rigs.frog import build as frog_build  # noqa: E402
 from runtime.library import read_library_file  # noqa: E402
 from runtime.mesh import load_mesh  # noqa: E402
@@ -130,7 +131,7 @@ def test_the_arms_are_closed_pieces_of_their_own_after_the_head_within_its_frame
     ids = np.flatnonzero(np.isin(labels, arms))
     first = mesh.n_vertices - len(ids)  # the head and eyeballs' vertex count
     assert (ids == np.arange(first, mesh.n_vertices)).all()  # appended after the head and eyeballs
-    assert first == 29_480 + 2 * 2_562  # the head's and the eyeballs' ids unchanged by the arms
+    assert first == 29_480 + len(body.eyeballs()[0])  # the head's and the eyeballs' ids unchanged by the arms
     lo, hi = mesh.vertices[:first].min(axis=0), mesh.vertices[:first].max(axis=0)
     assert (mesh.vertices[ids] >= lo).all() and (mesh.vertices[ids] <= hi).all()  # d_max and the camera as before
     faces = mesh.faces[np.isin(labels[mesh.faces[:, 0]], arms)]
