@@ -98,6 +98,7 @@ class EyeDesign:
     open_lift: float = 2.0                   # its centre above the gaze, degrees
     gaze: tuple = (0.12, 0.02, 1.0)          # pupil direction (left eye)
     pupil_deg: float = 25.0
+    pupil_soft: float = 1.5                  # the pupil's edge blends to white over this either side (degrees)
     highlight_offset: tuple = (0.6, 0.8)     # highlight direction: +outward, +up
     highlight_deg: float = 8.0
 
@@ -321,9 +322,6 @@ def _grid(lo: float, hi: float, h: float) -> np.ndarray:
     return np.arange(i0, i1 + 1, dtype=np.float64) * h
 
 
-BALL_FREQUENCY = 16  # geodesic eyeball: 10·f² + 2 vertices each
-
-
 def make_body(spacing: float = SPACING) -> FrogBody:
     """The head (one watertight surface, meshed on the left half and mirrored), two eyeballs
     (separate spheres in its sockets) and the two arms with their hands (separate pieces appended
@@ -357,14 +355,16 @@ def make_body(spacing: float = SPACING) -> FrogBody:
 
 
 def eyeballs() -> tuple[np.ndarray, np.ndarray]:
-    """Both eyeballs: a geodesic sphere of radius EYE.radius at the left eye's centre and its mirror
-    image (vertices (2n, 3) float64, faces (2f, 3) int64, outward winding)."""
-    from evolution.synthetic import geodesic_sphere
+    """Both eyeballs: a sphere of radius EYE.radius at the left eye's centre meshed in rings round its
+    gaze, three on the pupil's edge (`eyeball`: the edge is drawn along them, round in a close-up), and
+    its mirror image (vertices (2n, 3) float64, faces (2f, 3) int64, outward winding)."""
+    from .eyeball import ring_layout, ring_sphere
 
-    s = geodesic_sphere(BALL_FREQUENCY)
-    left = s.vertices.astype(np.float64) * EYE.radius + np.asarray(EYE.center)
+    unit, faces = ring_sphere(*ring_layout(EYE.pupil_deg, EYE.pupil_soft))
+    g, lat, up = EYE.frame
+    frame = np.stack([up, lat, g])  # the local x, y and pole (z) axes, right-handed: the faces stay outward
+    left = (unit @ frame) * EYE.radius + np.asarray(EYE.center)
     right = left * np.array([-1.0, 1.0, 1.0])
-    faces = s.faces.astype(np.int64)
     return np.concatenate([left, right]), np.concatenate([faces, faces[:, ::-1] + len(left)])
 
 
@@ -507,7 +507,7 @@ MOUTH_IN = np.array([0.78, 0.33, 0.38])
 WHITE = np.array([0.97, 0.97, 0.94])
 PUPIL = np.array([0.03, 0.03, 0.05])
 LID_EDGE = np.array([0.16, 0.38, 0.11])
-NOSTRIL_C = np.array([0.12, 0.25, 0.08])
+NOSTRIL_C = np.array([0.03, 0.05, 0.03])
 BLUSH = np.array([0.93, 0.56, 0.5])
 LID_MATTE = 0.85  # how much of the specular the lids lose
 SOCKET = np.array([0.14, 0.33, 0.1])   # the skin in the lid's shade: a wide-open or pulled lid shows no black ring
@@ -560,7 +560,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     ang_gaze = np.degrees(np.arccos(np.clip(dot3(u, gaze), -1, 1)))
     white = ball.astype(np.float64)
     col = col * (1 - white[:, None]) + WHITE[None] * white[:, None]
-    pupil = white * smoothstep(e.pupil_deg + 1.5, e.pupil_deg - 1.5, ang_gaze)
+    pupil = white * smoothstep(e.pupil_deg + e.pupil_soft, e.pupil_deg - e.pupil_soft, ang_gaze)
     col = col * (1 - pupil[:, None]) + PUPIL[None] * pupil[:, None]
     outward = _unit(np.cross([0.0, 1.0, 0.0], gaze))  # toward +x for the left eye
     upw = _unit(np.cross(gaze, outward))
@@ -576,7 +576,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     col = col * (1 - 0.6 * rim[:, None]) + LID_EDGE[None] * 0.6 * rim[:, None]
     # nostrils
     dn = model.nostril_sdf(v)
-    nos = smoothstep(0.012, -0.004, dn)
+    nos = smoothstep(0.02, 0.0, dn)
     col = col * (1 - nos[:, None]) + NOSTRIL_C[None] * nos[:, None]
 
     from runtime.mesh import srgb_to_linear
@@ -584,6 +584,7 @@ def _paint(model: _Model, v: np.ndarray, f: np.ndarray, ball: np.ndarray) -> tup
     # alpha is the renderer's specular mask: the lid skin is matte, since a shut lid is its skin stretched
     # over the ball in long thin triangles, whose hard highlight broke into streaks
     gloss = 1.0 - LID_MATTE * head * smoothstep(e.lid_radius + 0.035, e.lid_radius + 0.01, r)
+    gloss = gloss * (1.0 - LID_MATTE * nos)  # the inside of a nostril is a hole in shade, not wet skin
     rgba = np.concatenate([srgb_to_linear(np.clip(col, 0, 1)), gloss[:, None]], axis=1)
     regions = {
         "normals": n,
