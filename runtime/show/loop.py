@@ -65,6 +65,38 @@ Layer = Callable[[Snapshot, np.ndarray, float], None]
 """``layer(snapshot, weights, t)`` adjusts the (K,) weights in place at show time t (s)."""
 
 
+
+class _StopOnCtrlC:
+    """While a show runs in the main thread, Ctrl-C (SIGINT) ends it at the next frame boundary instead of
+    wherever the frame is: the take then holds whole frames, as many as the show counts (an interrupt
+    between a frame's take message and its count left one frame in the take the summary did not count).
+    A second Ctrl-C while the show winds down interrupts at once. Elsewhere (a thread) it does nothing."""
+
+    def __init__(self, stop: threading.Event):
+        import signal
+
+        self.pressed = False
+        self._previous = None
+        self._stop = stop
+        if threading.current_thread() is threading.main_thread():
+            try:
+                self._previous = signal.signal(signal.SIGINT, self._on_sigint)
+            except (ValueError, OSError):  # pragma: no cover - no signals here
+                self._previous = None
+
+    def _on_sigint(self, signum, frame) -> None:
+        if self.pressed:
+            raise KeyboardInterrupt
+        self.pressed = True
+        self._stop.set()
+
+    def restore(self) -> None:
+        if self._previous is not None:
+            import signal
+
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
 class Show:
     """A live show of one character.
 
@@ -438,6 +470,7 @@ class Show:
         self.pump = pump = FramePump(LiveClock(self.rate, end=end_slot), self.frame_outputs, reader=reader,
                                      timecode=self.timecode, on_failure=self._output_failed)
         last_start = None
+        ctrl_c = _StopOnCtrlC(self._stop)
         try:
             try:
                 for slot in pump.slots():
@@ -455,12 +488,15 @@ class Show:
                         stats.max_gap_ms = max(stats.max_gap_ms, (frame.start_ns - last_start) / 1e6)
                     last_start = frame.start_ns
             except KeyboardInterrupt:  # the performer ends the show: a clean stop, take closed, stats written
+                ctrl_c.pressed = True
+            if ctrl_c.pressed:
                 stats.warnings.append("stopped by Ctrl-C")
             try:
                 pump.finish()  # the last picture, and repeats over the slots dropped at the end
             except KeyboardInterrupt:
                 pass
         finally:
+            ctrl_c.restore()
             self.t0_ns = pump.clock.t0_ns
             stats.seconds = (time.monotonic_ns() - pump.clock.t0_ns) / 1e9
             stats.dropped = pump.dropped

@@ -203,3 +203,36 @@ def test_show_statistics_hold_their_percentiles_in_fixed_memory():
         exact = np.percentile(values, q)
         assert abs(h.percentile(q) / exact - 1) < 0.01, (q, h.percentile(q), exact)
     assert h.max == values.max()
+
+
+def test_ctrl_c_mid_frame_ends_the_show_after_that_frame_whole(tmp_path):
+    """Catches Ctrl-C cutting a frame in half: the interrupt raised wherever the frame was, so a frame could
+    be in the take but not in the show's count (the summary's "N frames" one short of the take's) or lost
+    after its weights were mapped. The performer's Ctrl-C (a real SIGINT, mid-frame) ends the show at the
+    next frame boundary: the frame it came in is finished, written and counted."""
+    import os
+    import signal
+
+    from devices.take import read_take
+
+    take = tmp_path / "show.mcap"
+    show = _show('[[motion]]\nname = "m0"\ninput = "0.5"\n', fps=30, record=str(take))
+    at = 5
+
+    def interrupt(snap, w, t):  # in the frame, before its weights are blended, written and counted
+        if interrupt.n == at:
+            os.kill(os.getpid(), signal.SIGINT)
+        interrupt.n += 1
+
+    interrupt.n = 0
+    show.layers.append(interrupt)
+    done = []
+    show.on_frame.append(lambda f: done.append(f.index))
+    before = signal.getsignal(signal.SIGINT)
+    stats = show.start().run(30.0)
+    show.close()
+    assert signal.getsignal(signal.SIGINT) is before  # the show's handler is gone with it
+    assert "stopped by Ctrl-C" in stats.warnings
+    assert done == list(range(at + 1))  # the frame the interrupt came in ran to its end, and no frame after it
+    frames = [m for m in read_take(str(take)).topics["/mimesys/weights"]]
+    assert stats.frames == len(frames) == at + 1
