@@ -213,7 +213,8 @@ def _twin(mesh, symmetry: dict) -> np.ndarray:
 def carry_parts(mesh, line, d):
     """`d` with the vertices of the mesh's other components (the eyeballs) reached through the line's
     component: each gets the surface distance of its nearest vertex there plus the gap between them,
-    so a motion of the line carries them with the surface round them (a head turn takes the eyes)."""
+    so a motion of the line carries them with the surface round them (a head turn takes the eyes); a
+    round piece (an eyeball) takes its centre's distances in every vertex, and moves whole."""
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
@@ -226,10 +227,33 @@ def carry_parts(mesh, line, d):
         return d
     v = mesh.vertices.astype(np.float64)
     host_ids = np.flatnonzero(own)
-    gap, near = cKDTree(v[host_ids]).query(v[~own], workers=1)
+    tree = cKDTree(v[host_ids])
+    gap, near = tree.query(v[~own], workers=1)
     surface = d.surface.copy()
     surface[:, ~own] = d.surface[:, host_ids[near]] + gap[None, :].astype(np.float32)
-    return LineDistances(surface=surface, space=d.space, method=d.method)
+    space = d.space
+    for k in np.unique(labels[~own]).tolist():
+        ids = np.flatnonzero(labels == k)
+        p = v[ids]
+        centre = 0.5 * (p.min(axis=0) + p.max(axis=0))  # exact arithmetic: the same bits on every CPU
+        r = np.sqrt(((p - centre) ** 2).sum(axis=1))
+        if r.std() > ROUND * r.mean():
+            continue  # an arm: its vertices follow the surface round them, each its own way
+        # a ball (an eyeball) moves whole, as its centre would: every vertex takes the distances of the centre
+        # (to its nearest host vertex plus the gap; in space, straight), so a head turn carries the ball with its
+        # socket instead of bending it (a pupil cut in two); the lids, a shell round that centre, stay clear
+        g, j = tree.query(centre, workers=1)
+        if space is d.space:
+            space = d.space.copy()
+        surface[:, ids] = (d.surface[:, host_ids[j]] + np.float32(g))[:, None]
+        rel = v[line.vertices] - centre
+        to_centre = np.sqrt(rel[:, 0] * rel[:, 0] + rel[:, 1] * rel[:, 1] + rel[:, 2] * rel[:, 2])  # fixed order
+        space[:, ids] = to_centre.astype(space.dtype)[:, None]
+    return LineDistances(surface=surface, space=space, method=d.method)
+
+
+ROUND = 0.01
+"""A carried piece whose vertices lie within this share of their mean distance from its centre is a ball."""
 
 
 def _half_distances(mesh, line, twin: np.ndarray, method: str):

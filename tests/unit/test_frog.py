@@ -361,3 +361,35 @@ def test_sessions_were_recorded_on_this_mesh_and_these_lines(rig):
     from rigs.frog.studio import check_log
 
     assert check_log(rig, FROG_DIR / "sessions.csv") is None, "the mesh or lines changed: python -m rigs.frog.studio"
+
+def test_a_head_or_body_motion_carries_each_eyeball_whole(mesh, library):
+    """Catches the head's and the shoulders' motions bending the eyeballs they carry (each ball vertex took
+    the distances of the skin nearest to it, so a head turn moved the ball's front more than its back: the
+    pupil cut in two, white streaks across it): every motion but the gaze moves each ball by one offset
+    per sample (a translation with its socket), or not at all; the gaze motions, on lines on the balls,
+    turn them."""
+    labels = connected_components(coo_matrix((np.ones(3 * len(mesh.faces)), (np.repeat(mesh.faces[:, 0], 3),
+                                                                          mesh.faces[:, [1, 2, 0]].ravel())),
+                                             shape=(mesh.n_vertices,) * 2), directed=False)[1]
+    v = mesh.vertices.astype(np.float64)
+    balls = []
+    for k in np.unique(labels):
+        ids = np.flatnonzero(labels == k)
+        r = np.linalg.norm(v[ids] - v[ids].mean(axis=0), axis=1)
+        if r.std() < 1e-3 * r.mean():
+            balls.append(ids)
+    assert len(balls) == 2
+    carried = 0
+    for m in library:
+        for ids in balls:
+            at = np.searchsorted(m.indices, ids).clip(0, len(m.indices) - 1)
+            inside = m.indices[at] == ids
+            if not inside.any():
+                continue
+            if m.name.startswith("eyeLook"):
+                continue  # the gaze turns the ball (tests/frog: the pupils' looks)
+            off = m.offsets[:, at].astype(np.float64)
+            assert inside.all(), (m.name, int(inside.sum()), len(ids))  # the whole ball or none of it
+            assert np.abs(off - off[:, :1]).max() <= 1e-7 * mesh.d_max, m.name
+            carried += int(np.abs(off).max() > 1e-4 * mesh.d_max)
+    assert carried >= 8, carried  # the head's turns, nods and tilts and the body's moves do carry them
