@@ -285,20 +285,12 @@ class Thumbnails:
         got = self._statics.get(id(shapes))
         if got is not None and got.shapes is shapes:
             return got
-        mesh, r, ctx = self.mesh, self.renderer, self.ctx
+        mesh = self.mesh
         ring = np.zeros(mesh.n_vertices, bool)
         ring[shapes.ring] = True
         moving = ring[mesh.faces].any(axis=1)
-        faces = np.flatnonzero(~moving)
         culler = FaceCuller(mesh.vertices, mesh.faces[moving], self.cam, self.size[0] / self.size[1])
-        ibo = ctx.buffer(mesh.faces[faces].astype(np.uint32).tobytes())
-        vao = ctx.vertex_array(r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
-                               index_buffer=ibo, index_element_size=4)
-        self.vbo.write(shapes.rest6)
-        r.render(self.cam, vao=vao)  # leaves the static part (colour and depth) in r.target
-        fbo, objects = r.keep_target()
-        vao.release()
-        ibo.release()
+        fbo, objects = self._draw_static(self.renderer, moving, shapes)
         self._statics.pop(id(shapes), None)
         got = self._statics[id(shapes)] = _Static(shapes, moving, culler, fbo, objects)
         while len(self._statics) > 4:
@@ -308,19 +300,24 @@ class Thumbnails:
     def _draft_static(self, static: "_Static"):
         """`static`'s part at tile size for the draft renderer: drawn on its first draft (the same faces)."""
         if static.draft_fbo is None:
-            mesh, ctx, d = self.mesh, self.ctx, self.draft
-            faces = np.flatnonzero(~static.moving)
-            ibo = ctx.buffer(mesh.faces[faces].astype(np.uint32).tobytes())
-            vao = ctx.vertex_array(d.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (d.color_buffer, "4f", "in_color")],
-                                   index_buffer=ibo, index_element_size=4)
-            self.vbo.write(static.shapes.rest6)
-            d.render(self.cam, vao=vao)
-            fbo, objects = d.keep_target()
-            vao.release()
-            ibo.release()
-            static.draft_fbo = fbo
+            static.draft_fbo, objects = self._draw_static(self.draft, static.moving, static.shapes)
             static._objects = (*static._objects, *objects)
         return static.draft_fbo
+
+    def _draw_static(self, r: Renderer, moving: np.ndarray, shapes):
+        """(framebuffer, its objects): the faces not in `moving` (F,) bool drawn at rest by `r` under the grid
+        camera, its colour and depth kept (`Renderer.keep_target`)."""
+        mesh, ctx = self.mesh, self.ctx
+        ibo = ctx.buffer(mesh.faces[~moving].astype(np.uint32).tobytes())
+        vao = ctx.vertex_array(r.program, [(self.vbo, "3f 3f", "in_pos", "in_nrm"), (r.color_buffer, "4f", "in_color")],
+                               index_buffer=ibo, index_element_size=4)
+        self.vbo.write(shapes.rest6)
+        r.render(self.cam, vao=vao)  # leaves the static part (colour and depth) in r.target
+        try:
+            return r.keep_target()
+        finally:
+            vao.release()
+            ibo.release()
 
     def _drop_statics(self) -> None:
         for st in self._statics.values():

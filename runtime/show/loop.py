@@ -65,7 +65,6 @@ Layer = Callable[[Snapshot, np.ndarray, float], None]
 """``layer(snapshot, weights, t)`` adjusts the (K,) weights in place at show time t (s)."""
 
 
-
 class _StopOnCtrlC:
     """While a show runs in the main thread, Ctrl-C (SIGINT) ends it at the next frame boundary instead of
     wherever the frame is: the take then holds whole frames, as many as the show counts (an interrupt
@@ -96,6 +95,7 @@ class _StopOnCtrlC:
 
             signal.signal(signal.SIGINT, self._previous)
             self._previous = None
+
 
 class Show:
     """A live show of one character.

@@ -123,14 +123,14 @@ class Perform:
         self.stop()
 
 
-def take_info(path, cwd=None) -> dict:
+def take_info(path) -> dict:
     """What `mimesys take info TAKE --json` prints (also on a take still being written), or {} while the
     take cannot be read yet. In this process (the function the command runs): the journeys poll it while
     a show runs, and a subprocess per poll (imports, the whole take parsed) took a core from the show."""
     from devices.take import take_info as info
 
     try:
-        return json.loads(json.dumps(info(str(path))))
+        return info(str(path))
     except Exception:  # not there yet, or a header still being written: the next poll reads it
         return {}
 

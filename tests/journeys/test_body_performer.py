@@ -75,7 +75,7 @@ class ThreeStations:
 
 
 def body_samples(tmp_path) -> int:
-    return take_info(tmp_path / "show.mcap", tmp_path).get("devices", {}).get("body", {}).get("samples", 0)
+    return take_info(tmp_path / "show.mcap").get("devices", {}).get("body", {}).get("samples", 0)
 
 
 def weights_of(take: dict, name: str) -> tuple[np.ndarray, np.ndarray]:

@@ -41,7 +41,7 @@ def weights_of(take: dict, name: str) -> np.ndarray:
 
 def recorded(tmp_path, alias: str, take: str = "show.mcap") -> int:
     """Samples of `alias` in the take being written so far (`mimesys take info`)."""
-    return take_info(tmp_path / take, tmp_path).get("devices", {}).get(alias, {}).get("samples", 0)
+    return take_info(tmp_path / take).get("devices", {}).get(alias, {}).get("samples", 0)
 
 
 def last_frame(directory) -> int:
