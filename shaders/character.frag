@@ -9,15 +9,15 @@
 // which are not, are drawn here from the interpolated n·key and n·half over the interpolated
 // normal's length (see character.vert).
 #if SPEC_MASK
-in vec4 v_albedo;            // alpha: the specular's mask
+noperspective in vec4 v_albedo;            // alpha: the specular's strength (0.28 × its mask)
 #else
-in vec3 v_albedo;
+noperspective in vec3 v_albedo;
 #endif
-in vec3 v_normal;
-in vec2 v_dots;
-in vec3 v_extra;
+noperspective in vec3 v_normal;
+noperspective in vec2 v_dots;
+noperspective in vec3 v_extra;
 #if TWO_SIDED
-in vec3 v_extra_back;
+noperspective in vec3 v_extra_back;
 #endif
 
 out vec4 frag;
@@ -26,8 +26,13 @@ out vec4 frag;
 // of the Frog's 720p frame on llvmpipe with the specular's; no difference a viewer sees)
 float band(float x, float edge, float soft) { return clamp((x - (edge - soft)) * (0.5 / soft), 0.0, 1.0); }
 
+// 1/|n| for the interpolated normal's squared length q, to second order about q = 1:
+// 1 + (1-q)/2 + 3(1-q)²/8, two multiply-adds where inversesqrt is a square root and a division on
+// llvmpipe; off by 3e-4 at q = 0.9 (vertex normals 37° apart), 3e-7 at 0.99 (the Frog's, a few apart)
+float inv_length(float q) { return 1.875 + q * (0.375 * q - 1.25); }
+
 void main() {
-    vec2 d = v_dots * inversesqrt(dot(v_normal, v_normal));
+    vec2 d = v_dots * inv_length(dot(v_normal, v_normal));
 #if TWO_SIDED
     vec3 extra = v_extra;
     if (!gl_FrontFacing) {   // the back of an open or double-sided surface: lit from its side
@@ -42,11 +47,13 @@ void main() {
 #else
     float light = 0.35 + 0.65 * max(d.x, 0.0);
 #endif
-    // the highlight: (n·h)^80 from 0.42 to 0.58, smoothly — that is n·h from 0.42^(1/80) to 0.58^(1/80)
-    // (x^80 is all but linear over so short a range): no powers per pixel
-    float spec = smoothstep(0.989214, 0.993214, d.y) * 0.28;
+    // the highlight: (n·h)^80 from 0.42 to 0.58 — that is n·h from 0.42^(1/80) to 0.58^(1/80)
+    // (x^80 is all but linear over so short a range): no powers per pixel, and a linear ramp over
+    // those 0.004 of n·h (a pixel or two of the glint's edge) where a smoothstep's cubic costs more
 #if SPEC_MASK
-    spec *= v_albedo.a;
+    float spec = clamp((d.y - 0.989214) * 250.0, 0.0, 1.0) * v_albedo.a;
+#else
+    float spec = clamp((d.y - 0.989214) * 250.0, 0.0, 1.0) * 0.28;
 #endif
     frag = vec4(v_albedo.rgb * light + extra + spec, 1.0);
 }

@@ -8,10 +8,14 @@
 // pixels wide. Without the division a highlight a few pixels wide on a curved triangle, which
 // peaks between its vertices where no vertex's own n·h reaches, vanishes (the glints on the
 // Frog's lids and nostrils). A software rasteriser pays for every interpolated float and every
-// operation of every pixel: this costs 2 floats and a square root more than the dots alone,
+// operation of every pixel: this costs 3 floats and 3 multiply-adds more than the dots alone,
 // and a third of the per-pixel normalising of the normal, the eye ray and the half vector. A back face
 // (seen through an open surface) is lit from its side: its fill and rim come from here too
 // (TWO_SIDED, set by the renderer when it does not cull: a culled mesh never shows a back face).
+// Every output is interpolated linearly in screen space (noperspective): the Frog's triangles are a
+// few pixels wide at 720p (median 11 px), where perspective-correct interpolation changes nothing a
+// viewer sees, and it costs llvmpipe a multiply per float per pixel and a reciprocal per pixel.
+// The specular's mask arrives premultiplied by the highlight's strength (0.28): one multiply fewer a pixel.
 in vec3 in_pos;
 in vec3 in_nrm;
 in vec4 in_color;
@@ -26,15 +30,15 @@ uniform float u_flip;        // -1: the picture's top row first in the framebuff
 const vec3 FILL_DIR = vec3(-0.6, -0.2, 0.5) / 0.8062257748;  // normalize(-0.6, -0.2, 0.5)
 
 #if SPEC_MASK
-out vec4 v_albedo;   // sRGB-encoded colour, and the specular's mask (alpha)
+noperspective out vec4 v_albedo;   // sRGB-encoded colour, and the specular's strength: 0.28 × its mask (alpha)
 #else
-out vec3 v_albedo;   // sRGB-encoded colour (every alpha is 1: no mask, one float less a pixel)
+noperspective out vec3 v_albedo;   // sRGB-encoded colour (every alpha is 1: no mask, one float less a pixel)
 #endif
-out vec3 v_normal;   // view space (only its interpolated length is used)
-out vec2 v_dots;     // n·key, n·half
-out vec3 v_extra;    // fill + rim, front face
+noperspective out vec3 v_normal;   // view space (only its interpolated length is used)
+noperspective out vec2 v_dots;     // n·key, n·half
+noperspective out vec3 v_extra;    // fill + rim, front face
 #if TWO_SIDED
-out vec3 v_extra_back;
+noperspective out vec3 v_extra_back;
 #endif
 
 vec3 extra(vec3 n, vec3 v) {
@@ -47,7 +51,7 @@ void main() {
     vec3 n = normalize(mat3(u_view) * in_nrm);   // the view matrix is a rigid motion: no inverse-transpose
     vec3 v = normalize(-p.xyz);
 #if SPEC_MASK
-    v_albedo = in_color;
+    v_albedo = vec4(in_color.rgb, 0.28 * in_color.a);
 #else
     v_albedo = in_color.rgb;
 #endif
