@@ -143,6 +143,7 @@ class Session:
         self._clock = clock
         self._db = None
         self._versions: tuple[tuple[int, ...], int | None] = ((), None)  # use_versions()
+        self._live_seen = None  # (token, live) of the last _live() read (see there)
         self._check_file()
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
@@ -251,13 +252,24 @@ class Session:
         return {k: _json(v, f"meta {str(k)[:40]!r}") for k, v in self._db.execute("SELECT key, value FROM meta")}
 
     def _live(self) -> tuple[int, list[int], list[int]] | None:
-        row = self._db.execute(
-            "SELECT id, population, descendants FROM actions WHERE undone = 0 ORDER BY id DESC LIMIT 1"
-        ).fetchone()
-        if row is None:
-            return None
-        return row[0], _json(row[1], f"action {row[0]}'s population", list), \
-            _json(row[2], f"action {row[0]}'s descendants", list)
+        """(id, population, descendants) of the last live action, None before the first.
+
+        Read again only when the file may have changed since the last read: this connection's
+        `total_changes` (every row it inserted, updated or deleted) and SQLite's `data_version`
+        (which changes when another connection commits) are what they were. The studio asks for the
+        grid several times a frame; each read was a query and two JSON parses (1 ms of a 25 ms
+        frame here). The lists are fresh copies: a caller may change its own."""
+        token = (self._db.total_changes, self._db.execute("PRAGMA data_version").fetchone()[0])
+        seen = self._live_seen
+        if seen is None or seen[0] != token:
+            row = self._db.execute(
+                "SELECT id, population, descendants FROM actions WHERE undone = 0 ORDER BY id DESC LIMIT 1"
+            ).fetchone()
+            live = None if row is None else (row[0], _json(row[1], f"action {row[0]}'s population", list),
+                                              _json(row[2], f"action {row[0]}'s descendants", list))
+            seen = self._live_seen = (token, live)
+        live = seen[1]
+        return None if live is None else (live[0], list(live[1]), list(live[2]))
 
     def _action(self, kind: str, params: dict, population: list[int], descendants: list[int]) -> int:
         cur = self._db.execute(

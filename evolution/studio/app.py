@@ -78,12 +78,16 @@ class StudioApp:
         rp.imgui_window_params.show_menu_bar = False
         rp.imgui_window_params.show_status_bar = False
         rp.fps_idling.enable_idling = False  # thumbnails play: every frame is a new picture
+        samples = ui_samples()
+        if samples is not None:
+            rp.renderer_backend_options.open_gl_options.anti_aliasing_samples = samples
         rp.ini_disable = True
         rp.callbacks.post_init = self._guarded(self._post_init)
         rp.callbacks.before_exit = self._guarded(self._before_exit)
         rp.callbacks.show_gui = self._guarded(self._gui)
         rp.callbacks.pre_new_frame = self._guarded(self._pre_new_frame)
         rp.callbacks.before_swap = self._guarded(self._before_swap)
+        rp.callbacks.before_imgui_render = self._guarded(self._before_imgui_render)
         if self.script is not None:
             self.player = Player(self.script, ScriptSink(self), self._resolve, log=self.state.log)
         hello_imgui.run(rp)
@@ -109,11 +113,13 @@ class StudioApp:
 
         from runtime.motion import BasicMotion
 
+        from .pictures import Pictures
         from .views import MainView, Thumbnails
 
         gl, s = self.state.gl, self.studio
         gl.ctx = moderngl.create_context()
         gl.screen = gl.ctx.detect_framebuffer()
+        gl.pictures = Pictures(gl.ctx, gl.screen)
         gl.thumbs = Thumbnails(gl.ctx, s.mesh, (GRID_TILE, GRID_TILE))
         gl.view = MainView(gl.ctx, s.mesh, (640, 480))
         if s.lines:  # load the compiled kernels before the first click
@@ -126,10 +132,15 @@ class StudioApp:
 
     def _before_exit(self) -> None:
         gl = self.state.gl
-        for obj in (gl.thumbs, gl.view):
+        for obj in (gl.pictures, gl.thumbs, gl.view):
             if obj is not None:
                 obj.release()
-        gl.thumbs = gl.view = None
+        gl.pictures = gl.thumbs = gl.view = None
+
+    def _before_imgui_render(self) -> None:
+        """After the GUI code, before ImGui draws: this frame's pictures into the window (`pictures`)."""
+        if self.state.gl.pictures is not None:
+            self.state.gl.pictures.flush()
 
     def _resolve(self, widget: str):
         """A widget id → the window pixel at its centre (or at fractions: ``view@0.25,0.5``)."""
@@ -284,6 +295,26 @@ class StudioApp:
             print(traceback.format_exc(), file=sys.stderr)
             self.state.last_error = message
         self.state.status = message
+
+
+def ui_samples() -> int | None:
+    """The window's MSAA samples: 0 unless ``MIMESYS_STUDIO_MSAA=N`` asks for N (hello_imgui's own
+    choice is 8 where the GL allows). ImGui anti-aliases its text and shapes itself, and the studio's
+    3D pictures are anti-aliased offscreen: multisampling the window changes almost no pixel of the
+    studio, while Mesa's llvmpipe pays for every sample of every pixel — a studio frame took 26 ms
+    with it here (1600x900, two cores) and 10.5 ms without, a bare ImGui frame 22 and 8."""
+    import os
+
+    forced = os.environ.get("MIMESYS_STUDIO_MSAA", "").strip()
+    if not forced:
+        return 0
+    try:
+        n = int(forced)
+    except ValueError:
+        raise EvolutionError(f"MIMESYS_STUDIO_MSAA={forced!r}: expected a number of samples (0: off)") from None
+    if n < 0:
+        raise EvolutionError(f"MIMESYS_STUDIO_MSAA={forced!r}: samples are 0 (off) or more")
+    return n
 
 
 def _advance_time(st: AppState, dt: float) -> None:

@@ -33,7 +33,8 @@ are timed under the same load (this machine is shared: a bare window timed in it
 process before or after the studio met another load, and the ratio swung 0.8–1.8 on the same
 code); ``ui_ratio_to_bare`` is the one p50 over the other (target ≤ 1.2).
 ``bare_imgui_window_frame_ms`` is the old floor, an empty imgui-bundle window in its own process
-at the same size on the same display, timed just before and just after the studio, and
+at the same size on the same display (and the studio's multisampling, `app.ui_samples`), timed just
+before and just after the studio, and
 ``ui_ratio_to_bare_window`` the ratio to it. ``ui_gui_ms`` is the part of the studio's playing
 frames spent in its own code (panels, thumbnails, the 3D view's GL calls), the rest being
 imgui's drawing and the swap.
@@ -347,7 +348,7 @@ class _Display:
 _BARE = """
 import sys, time, numpy as np
 from imgui_bundle import hello_imgui, imgui
-w, h, n = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+w, h, n, samples = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 t = []
 def gui():
     t.append(time.perf_counter())
@@ -359,6 +360,8 @@ rp.callbacks.show_gui = gui
 rp.fps_idling.enable_idling = False
 rp.ini_disable = True
 rp.app_window_params.window_geometry.size = (w, h)
+if samples >= 0:  # the studio window's (`app.ui_samples`); -1: hello_imgui's own
+    rp.renderer_backend_options.open_gl_options.anti_aliasing_samples = samples
 hello_imgui.run(rp)
 print(" ".join(f"{1e3 * d:.3f}" for d in np.diff(t[10:])))
 """
@@ -378,8 +381,11 @@ sys.exit(studio_main(args))
 
 def _bare(env, n: int) -> list[float]:
     """Frame intervals (ms) of `n` frames of the bare imgui-bundle window (`_BARE`) at the studio's size."""
-    b = subprocess.run([sys.executable, "-c", _BARE, "1600", "900", str(n)], env=env, capture_output=True, text=True,
-                       timeout=300)
+    from .app import ui_samples
+
+    samples = ui_samples()
+    b = subprocess.run([sys.executable, "-c", _BARE, "1600", "900", str(n), str(-1 if samples is None else samples)],
+                       env=env, capture_output=True, text=True, timeout=300)
     return [float(x) for x in b.stdout.split()] if b.returncode == 0 else []
 
 

@@ -83,6 +83,7 @@ class Studio:
         self._clock = clock
         self.spaces = Spaces(session, rig)
         self._individuals: dict[int, Individual] = {}
+        self._grid_seen = None  # (what the grid was made of, the grid): `grid` is asked several times a frame
         self._motions: OrderedDict[int, BasicMotion] = OrderedDict()
         self.priors = {name: True for name in SHAPES}
         self.link: str | None = None
@@ -280,11 +281,15 @@ class Studio:
         """Individuals in the cells, in order: pins of the current lines, then their descendants."""
         if not self.lines:
             return []
-        mine = [i for i in dict.fromkeys(self.session.population + self.session.descendants)
-                if self.names_of(i) == self.lines and self.usable(i)]
-        pins = [i for i in self.session.population if i in mine]
-        desc = [i for i in self.session.descendants if i in mine and i not in pins]
-        return (pins + desc)[: self.cells]
+        population, descendants = self.session.population, self.session.descendants
+        key = (tuple(population), tuple(descendants), tuple(self.lines), self.cells)  # individuals never change
+        if self._grid_seen is None or self._grid_seen[0] != key:
+            mine = [i for i in dict.fromkeys(population + descendants)
+                    if self.names_of(i) == self.lines and self.usable(i)]
+            pins = [i for i in population if i in mine]
+            desc = [i for i in descendants if i in mine and i not in pins]
+            self._grid_seen = (key, (pins + desc)[: self.cells])
+        return list(self._grid_seen[1])
 
     def pins(self) -> list[int]:
         return [i for i in self.session.population if self.lines and self.names_of(i) == self.lines]

@@ -304,7 +304,7 @@ def gui_grid(st: AppState) -> None:
         tex = None if ident is None else st.gl.thumbs.texture(ident, st.time)
         p = imgui.get_cursor_screen_pos()
         if tex is not None:
-            imgui.image(imgui.ImTextureRef(tex.glo), (GRID_TILE, GRID_TILE), (0, 1), (1, 0))
+            st.gl.pictures.image(tex, (GRID_TILE, GRID_TILE))
         else:
             imgui.dummy((GRID_TILE, GRID_TILE))
             dl.add_rect_filled(p, (p.x + GRID_TILE, p.y + GRID_TILE), 0xFF302820)

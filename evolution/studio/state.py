@@ -34,6 +34,7 @@ class GL:
     screen: object = None
     thumbs: object = None
     view: object = None
+    pictures: object = None  # pictures.Pictures: the thumbnails and views, copied into the window
 
 
 @dataclass

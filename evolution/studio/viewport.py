@@ -116,7 +116,7 @@ def gui_view(st: AppState) -> None:
                         faces=faces)
     p = imgui.get_cursor_screen_pos()
     size = tex.size
-    imgui.image(imgui.ImTextureRef(tex.glo), size, (0, 1), (1, 0))
+    st.gl.pictures.image(tex, size)
     rect = (p.x, p.y, size[0], size[1])
     if half:
         _compare(st, camera_key, w)
@@ -139,7 +139,7 @@ def _compare(st: AppState, camera_key, w: float) -> None:
             shape2 = s.shapes_of(om).vertices([om], [w])[0]
         tex2 = view.draw(shape2, key=ckey, half=True, tinted=False, wireframe=st.wireframe)
     imgui.same_line(0, 0)
-    imgui.image(imgui.ImTextureRef(tex2.glo), tex2.size, (0, 1), (1, 0))
+    st.gl.pictures.image(tex2, tex2.size)
 
 
 def _pressed_button() -> int:

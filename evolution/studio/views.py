@@ -35,6 +35,7 @@ it (a drag or a pin leaves the others' pictures alone), else every flipbook is m
 
 from __future__ import annotations
 
+import bisect
 import time
 from collections import OrderedDict
 
@@ -160,6 +161,18 @@ class _Book:
         self.textures = textures
         self.done = np.zeros(len(textures), bool)  # rendered as the renderer renders (anti-aliased)
         self.drafted = np.zeros(len(textures), bool)  # holds a draft (no anti-aliasing), to be rendered again
+        self._shown = None  # (weights, frame numbers) of the frames that can be shown; None: to be read again
+
+    def shown(self, weights: np.ndarray) -> tuple[list[float], list[int]]:
+        """The frames that can be shown (rendered or drafted), by weight, ascending: read once after a frame
+        is rendered (`changed`), not on each of the UI frames between (nine tiles a frame)."""
+        if self._shown is None:
+            ks = np.flatnonzero(self.done | self.drafted)
+            self._shown = ([float(x) for x in weights[ks]], [int(k) for k in ks])
+        return self._shown
+
+    def changed(self) -> None:
+        self._shown = None
 
     def release(self) -> list:
         """Release the GL objects of this flipbook; its textures are handed back for reuse."""
@@ -275,6 +288,7 @@ class Thumbnails:
                     out = r.render(self.cam, over=over, vao=book.vao)
                 self.ctx.copy_framebuffer(book.textures[k], out)
                 book.done[k], book.drafted[k] = not draft, draft
+                book.changed()
                 self.rendered += 1
 
     def _static_of(self, shapes) -> "_Static":
@@ -352,17 +366,20 @@ class Thumbnails:
 
     def complete(self) -> bool:
         """Every frame of every flipbook rendered, anti-aliased (no draft left)."""
-        return all(b.done.all() for b in self.books.values())
+        return all(len(b.shown(self.weights)[1]) == b.done.size and not b.drafted.any() for b in self.books.values())
 
     def texture(self, ident: int, w: float):
-        """The texture of the rendered frame (or draft) nearest weight w, or None."""
+        """The texture of the rendered frame (or draft) nearest weight w (of two as near, the lower), or None."""
         book = self.books.get(ident)
-        shown = None if book is None else book.done | book.drafted
-        if shown is None or not shown.any():
+        if book is None:
             return None
-        done = np.flatnonzero(shown)
-        k = done[np.argmin(np.abs(self.weights[done] - w))]
-        return book.textures[int(k)]
+        ws, ks = book.shown(self.weights)  # the weights ascend (linspace)
+        if not ks:
+            return None
+        i = bisect.bisect_left(ws, w)
+        if i == len(ws) or (i > 0 and w - ws[i - 1] <= ws[i] - w):
+            i -= 1
+        return book.textures[ks[i]]
 
     def release(self) -> None:
         for b in self.books.values():

@@ -72,6 +72,34 @@ def test_wal_mode_and_names(tmp_path, mouth_frame, rng):
     assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
 
 
+def test_the_state_is_read_again_after_every_write_of_this_or_another_connection(tmp_path, mouth_frame, rng):
+    """The live action is kept between reads (the studio asks several times a frame), and read again
+    whenever the file changed: this session's own actions and undo, another process's commits, and a
+    change made with plain SQL by another connection. A caller changing its list changes nothing."""
+    with Session(tmp_path) as s:
+        assert s.population == [] and s.descendants == []
+        ids = s.add(_new(mouth_frame, rng, 2))
+        assert s.descendants == ids
+        s.population.append(999)  # a caller's own copy
+        assert s.population == []
+        s.adopt(ids)
+        assert s.population == ids
+        other = Session(tmp_path)  # a second studio on the same session, another connection
+        try:
+            more = other.add(_new(mouth_frame, rng, 1))
+            assert s.descendants == more and s.population == ids
+            assert other.undo()
+            assert s.descendants == ids and s.population == ids
+        finally:
+            other.close()
+        db = sqlite3.connect(tmp_path / SESSION_FILE)
+        db.execute("UPDATE actions SET undone = 1 WHERE id = (SELECT MAX(id) FROM actions WHERE undone = 0)")
+        db.commit()
+        db.close()
+        assert s.population == [] and s.descendants == ids  # the adopt undone underneath: the add is live
+        assert s.undo() and s.population == [] and s.descendants == []
+
+
 CHILD = textwrap.dedent(
     """
     import sys, numpy as np

@@ -4,6 +4,7 @@ motion, weight, camera and locks is where the camera and the weight put it now."
 
 from __future__ import annotations
 
+import json
 import types
 from collections import OrderedDict
 
@@ -138,3 +139,31 @@ def test_bench_studio_times_the_studio_and_a_bare_frame_in_turn_in_one_window(di
     assert out["ui_ratio_to_bare"] == pytest.approx(studio["p50"] / bare["p50"], abs=0.01)
     window = out["bare_imgui_window_frame_ms"]
     assert window["n"] > 0 and out["ui_ratio_to_bare_window"] == pytest.approx(studio["p50"] / window["p50"], abs=0.01)
+
+
+@pytest.mark.gl
+@pytest.mark.slow
+def test_pictures_copied_into_the_window_are_the_pixels_imgui_draws_of_them(tmp_path, display, head_rig, monkeypatch):
+    """The thumbnails and the 3D view are copied into the window's framebuffer (`pictures`), scissored,
+    before ImGui draws over them; the reference is ImGui's own textured quads (``MIMESYS_STUDIO_BLIT=0``)
+    in the same scripted session: every pixel of the nine tiles and of the view — one picture, then two
+    side by side (compare), the overlay drawn over them — is the same. Catches: a copy a row off or turned
+    over, the wrong texture in a tile, an overlay hidden under its picture, a picture not where the layout
+    says it is."""
+    events = [{"click": "op.random"}, {"settle": 60}, {"key": "end"}, {"screenshot": "grid.png"},
+              {"click": "compare.rest"}, {"frames": 3}, {"screenshot": "compare.png"}]
+    shots = {}
+    for blit in ("1", "0"):
+        monkeypatch.setenv("MIMESYS_STUDIO_BLIT", blit)
+        out = run_studio(head_rig, tmp_path / f"session{blit}", events, tmp_path / f"shots{blit}", display)
+        shots[blit] = out["shots"]
+    for name in ("grid.png", "compare.png"):
+        got, want = (np.asarray(Image.open(shots[b] / name).convert("RGB")).astype(int) for b in ("1", "0"))
+        widgets = json.loads((shots["1"] / (name[:-4] + ".layout.json")).read_text())["widgets"]
+        assert widgets == json.loads((shots["0"] / (name[:-4] + ".layout.json")).read_text())["widgets"]
+        rects = [widgets[f"grid.{c}"] for c in range(9)] + [widgets["view"]]
+        for x0, y0, x1, y1 in rects:
+            a = got[int(y0):int(y1), int(x0):int(x1)]
+            b = want[int(y0):int(y1), int(x0):int(x1)]
+            assert a.size and len(np.unique(a.reshape(-1, 3), axis=0)) > 50  # a picture, not a blank tile
+            assert np.array_equal(a, b), (name, (x0, y0, x1, y1), int(np.abs(a - b).max()), int((a != b).any(-1).sum()))

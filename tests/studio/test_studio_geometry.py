@@ -268,3 +268,31 @@ def test_a_generations_stills_are_drafts_until_step_draws_them_anti_aliased_firs
         assert differ.mean() < 0.05, differ.mean()  # the same picture but for its edges' anti-aliasing
         assert np.abs(still - draft).mean() < 3.0
     thumbs.release()
+
+
+def test_a_thumbnail_shows_the_frame_nearest_the_weight_among_those_rendered_and_follows_each_render():
+    """`Thumbnails.texture` keeps the frames a flipbook can show by weight (read once after each render,
+    not per UI frame); what it picks is, independently, the argmin of |weight - w| over the shown frames
+    (the first of two as near), for any mix of rendered and drafted frames and any w, the ends and ties."""
+    from types import SimpleNamespace
+
+    from evolution.studio.views import Thumbnails, _Book
+
+    rng = np.random.default_rng(7)
+    weights = np.linspace(0.0, 1.0, 17)
+    book = _Book(1, None, None, None, None, [f"tex{k}" for k in range(17)])
+    thumbs = SimpleNamespace(books={1: book}, weights=weights)
+    assert Thumbnails.texture(thumbs, 1, 0.5) is None  # nothing rendered yet
+    assert Thumbnails.texture(thumbs, 2, 0.5) is None  # no such flipbook
+    ws = np.concatenate([rng.uniform(-0.1, 1.1, 200), weights, (weights[:-1] + weights[1:]) / 2])  # ties too
+    for _ in range(30):
+        k = int(rng.integers(17))
+        if rng.random() < 0.5:
+            book.done[k] = True
+        else:
+            book.drafted[k] = True
+        book.changed()  # as Thumbnails._render does after each frame
+        shown = np.flatnonzero(book.done | book.drafted)
+        for w in ws:
+            want = shown[np.argmin(np.abs(weights[shown] - w))]
+            assert Thumbnails.texture(thumbs, 1, w) == f"tex{want}", (w, shown)
