@@ -167,3 +167,19 @@ def test_pictures_copied_into_the_window_are_the_pixels_imgui_draws_of_them(tmp_
             b = want[int(y0):int(y1), int(x0):int(x1)]
             assert a.size and len(np.unique(a.reshape(-1, 3), axis=0)) > 50  # a picture, not a blank tile
             assert np.array_equal(a, b), (name, (x0, y0, x1, y1), int(np.abs(a - b).max()), int((a != b).any(-1).sum()))
+
+
+def test_the_window_is_not_multisampled_unless_asked(monkeypatch):
+    """hello_imgui multisamples its window 8x unless told otherwise; the studio tells it 0 (what the bench
+    and the UI frame times assume), or MIMESYS_STUDIO_MSAA's samples, and refuses a value that is not one."""
+    from evolution.errors import EvolutionError
+    from evolution.studio.app import ui_samples
+
+    monkeypatch.delenv("MIMESYS_STUDIO_MSAA", raising=False)
+    assert ui_samples() == 0
+    monkeypatch.setenv("MIMESYS_STUDIO_MSAA", "4")
+    assert ui_samples() == 4
+    for bad in ("lots", "-2"):
+        monkeypatch.setenv("MIMESYS_STUDIO_MSAA", bad)
+        with pytest.raises(EvolutionError, match="MIMESYS_STUDIO_MSAA"):
+            ui_samples()
