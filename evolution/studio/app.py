@@ -55,6 +55,7 @@ class StudioApp:
         self.shots = Path(screenshot_dir) if screenshot_dir is not None else None
         self.player = None
         self.exit_code = 0
+        self.samples = 0  # the window's MSAA samples (`ui_samples`, set by run)
         self._pending_shot = None
         self._ending = False
         self._last_frame = None
@@ -78,9 +79,8 @@ class StudioApp:
         rp.imgui_window_params.show_menu_bar = False
         rp.imgui_window_params.show_status_bar = False
         rp.fps_idling.enable_idling = False  # thumbnails play: every frame is a new picture
-        samples = ui_samples()
-        if samples is not None:
-            rp.renderer_backend_options.open_gl_options.anti_aliasing_samples = samples
+        self.samples = ui_samples()
+        rp.renderer_backend_options.open_gl_options.anti_aliasing_samples = self.samples
         rp.ini_disable = True
         rp.callbacks.post_init = self._guarded(self._post_init)
         rp.callbacks.before_exit = self._guarded(self._before_exit)
@@ -119,7 +119,7 @@ class StudioApp:
         gl, s = self.state.gl, self.studio
         gl.ctx = moderngl.create_context()
         gl.screen = gl.ctx.detect_framebuffer()
-        gl.pictures = Pictures(gl.ctx, gl.screen)
+        gl.pictures = Pictures(gl.ctx, gl.screen, copy=self.samples == 0)  # no copy into a multisampled window
         gl.thumbs = Thumbnails(gl.ctx, s.mesh, (GRID_TILE, GRID_TILE))
         gl.view = MainView(gl.ctx, s.mesh, (640, 480))
         if s.lines:  # load the compiled kernels before the first click
@@ -297,7 +297,7 @@ class StudioApp:
         self.state.status = message
 
 
-def ui_samples() -> int | None:
+def ui_samples() -> int:
     """The window's MSAA samples: 0 unless ``MIMESYS_STUDIO_MSAA=N`` asks for N (hello_imgui's own
     choice is 8 where the GL allows). ImGui anti-aliases its text and shapes itself, and the studio's
     3D pictures are anti-aliased offscreen: multisampling the window changes almost no pixel of the

@@ -360,8 +360,7 @@ rp.callbacks.show_gui = gui
 rp.fps_idling.enable_idling = False
 rp.ini_disable = True
 rp.app_window_params.window_geometry.size = (w, h)
-if samples >= 0:  # the studio window's (`app.ui_samples`); -1: hello_imgui's own
-    rp.renderer_backend_options.open_gl_options.anti_aliasing_samples = samples
+rp.renderer_backend_options.open_gl_options.anti_aliasing_samples = samples  # the studio's (`app.ui_samples`)
 hello_imgui.run(rp)
 print(" ".join(f"{1e3 * d:.3f}" for d in np.diff(t[10:])))
 """
@@ -383,8 +382,7 @@ def _bare(env, n: int) -> list[float]:
     """Frame intervals (ms) of `n` frames of the bare imgui-bundle window (`_BARE`) at the studio's size."""
     from .app import ui_samples
 
-    samples = ui_samples()
-    b = subprocess.run([sys.executable, "-c", _BARE, "1600", "900", str(n), str(-1 if samples is None else samples)],
+    b = subprocess.run([sys.executable, "-c", _BARE, "1600", "900", str(n), str(ui_samples())],
                        env=env, capture_output=True, text=True, timeout=300)
     return [float(x) for x in b.stdout.split()] if b.returncode == 0 else []
 

@@ -13,8 +13,9 @@ before ImGui renders (`RunnerCallbacks.before_imgui_render`), blits each into th
 framebuffer (a copy of the pixels, scissored to the clip rectangle). ImGui
 then draws the frame over them: borders, overlays, tooltips and popups stay on top.
 
-Where the GL entry points cannot be had (no libGL to ask), or with ``MIMESYS_STUDIO_BLIT=0`` (a
-driver that copies wrongly; the tests' reference), `image` is `imgui.image`.
+Where the GL entry points cannot be had (no libGL to ask), in a multisampled window (a copy into it
+is not allowed), or with ``MIMESYS_STUDIO_BLIT=0`` (a driver that copies wrongly; the tests'
+reference), `image` is `imgui.image`.
 """
 
 from __future__ import annotations
@@ -60,13 +61,14 @@ class Pictures:
 
     ctx    : the window's moderngl context
     screen : its framebuffer (`ctx.detect_framebuffer()`)
+    copy   : False: ImGui draws the pictures (a multisampled window)
     """
 
     KEEP = 120  # frames a texture's read framebuffer outlives its last use
 
-    def __init__(self, ctx, screen):
+    def __init__(self, ctx, screen, copy: bool = True):
         self.ctx, self.screen = ctx, screen
-        self.gl = None if os.environ.get("MIMESYS_STUDIO_BLIT", "").strip() == "0" else _gl()
+        self.gl = _gl() if copy and os.environ.get("MIMESYS_STUDIO_BLIT", "").strip() != "0" else None
         self.pending: list = []  # (texture, (x, y, w, h), (clip x0, y0, x1, y1)) in screen units
         self._fbos: dict = {}  # id(texture) → [texture, framebuffer, frame last used]
         self._frame = 0
