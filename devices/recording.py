@@ -308,8 +308,7 @@ class Recorder:
     def _fail(self, exc: OSError) -> None:
         """A write error: end the file at its last good chunk and stop taking data until a continuation."""
         f, part = self._file, self.parts[-1]
-        self._file = self._writer = None
-        self._ok = False
+        self._file = self._writer = None  # what is written from here on is dropped (writes check the writer)
         now = self._rel(time.monotonic_ns()) if self._live else part["to_s"] or 0.0
         reason = exc.strerror or str(exc)
         kept = part["to_s"] is not None and f.good > 0
@@ -330,6 +329,7 @@ class Recorder:
         self.failed_ns = time.monotonic_ns()
         self.failures.append(text)
         self._retry_at = time.monotonic() + self.retry_interval
+        self._ok = False  # last: whoever sees `recording` go False finds the failure in `failures` (CI of 1bdbed2)
 
     def _continuation_path(self) -> str:
         root, ext = os.path.splitext(self.first_path)

@@ -259,7 +259,8 @@ class Session:
         (which changes when another connection commits) are what they were. The studio asks for the
         grid several times a frame; each read was a query and two JSON parses (1 ms of a 25 ms
         frame here). The lists are fresh copies: a caller may change its own."""
-        token = (self._db.total_changes, self._db.execute("PRAGMA data_version").fetchone()[0])
+        version = self._db.execute("PRAGMA data_version").fetchone()[0]  # a damaged file fails here, guarded
+        token = (self._db.total_changes, version)
         seen = self._live_seen
         if seen is None or seen[0] != token:
             row = self._db.execute(

@@ -25,7 +25,7 @@ from evolution.session import Session
 from evolution.space import MotionSpace
 from evolution.surrogate import Surrogate
 
-from conftest import SYMMETRY
+from tests.evolution.conftest import SYMMETRY
 
 LIFT = (0.0, 0.12, 0.03)  # mesh units: 4 % of d_max, up and a little forward
 EXACT = Perception(pixel_noise=0.0, judgement_noise=0.0)
