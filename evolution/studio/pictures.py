@@ -101,7 +101,7 @@ class Pictures:
         bind, blit, scissor, enable, disable = self.gl
         io = imgui.get_io()
         sx, sy = io.display_framebuffer_scale.x, io.display_framebuffer_scale.y
-        fb_h = self.screen.size[1]
+        fb_h = round(io.display_size.y * sy)  # the window's now (a resized window: `screen.size` is its first)
         bind(GL_DRAW_FRAMEBUFFER, self.screen.glo)
         enable(GL_SCISSOR_TEST)
         try:

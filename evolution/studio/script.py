@@ -20,6 +20,7 @@ events at window coordinates, so a script exercises exactly what a person's clic
     {"settle": 10}                                until every thumbnail is rendered (at most N s)
     {"screenshot": "grid.png", "crop": "grid"}    write a PNG (optionally one widget's rectangle)
     {"note": "anything"}                          printed to stdout, for logs
+    {"resize": [1280, 720]}                       resize the window (then wait until it has that size)
 
 When the script ends the studio writes ``final.png`` and quits.
 """
@@ -34,7 +35,7 @@ from ..errors import EvolutionError
 
 __all__ = ["Event", "Player", "ScriptError", "load_script", "KINDS", "KEY_NAMES"]
 
-KINDS = ("click", "drag", "move", "scroll", "key", "text", "wait", "frames", "settle", "screenshot", "note")
+KINDS = ("click", "drag", "move", "scroll", "key", "text", "wait", "frames", "settle", "screenshot", "note", "resize")
 BUTTONS = {"left": 0, "right": 1, "middle": 2}
 MODS = ("ctrl", "shift", "alt", "super")
 KEY_NAMES = (
@@ -114,6 +115,10 @@ def _check(kind: str, obj: dict, where: str) -> dict:
     elif kind == "frames":
         if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 100000:
             raise EvolutionError(f"{where}: frames must be an integer in [0, 100000], got {value!r}")
+    elif kind == "resize":
+        if (not isinstance(value, list) or len(value) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) and 320 <= v <= 8192 for v in value)):
+            raise EvolutionError(f"{where}: resize must be [width, height], whole pixels in [320, 8192], got {value!r}")
     elif kind == "screenshot":
         if not isinstance(value, str) or not value.endswith(".png") or "/" in value or "\\" in value or value.startswith("."):
             raise EvolutionError(f"{where}: screenshot must be a file name ending in .png (no directories), got {value!r}")
@@ -287,6 +292,21 @@ class Player:
                 state.setdefault("until", self.clock() + float(a["settle"]))
                 return sink.settled() or self.clock() >= state["until"]
             return [settle, announce()]
+        if ev.kind == "resize":
+            size = tuple(a["resize"])
+
+            def resized():
+                if "until" not in state:
+                    sink.resize(*size)
+                    state["until"] = self.clock() + 10.0
+                    return False
+                if sink.size() == size:
+                    return True
+                if self.clock() >= state["until"]:
+                    raise ScriptError(f"{ev.where}: the window did not become {size[0]}x{size[1]} in 10 s "
+                                      f"(it is {sink.size()[0]}x{sink.size()[1]})")
+                return False
+            return [resized, announce(), idle]
         if ev.kind == "screenshot":
             return [lambda: sink.screenshot(a["screenshot"], a.get("crop")) or True, announce(file=a["screenshot"]),
                     idle]

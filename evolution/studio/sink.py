@@ -72,6 +72,16 @@ class ScriptSink:
     def text(self, s):
         self._io().add_input_characters_utf8(s)
 
+    def resize(self, w, h):
+        from imgui_bundle import hello_imgui
+
+        hello_imgui.change_window_size((int(w), int(h)))
+
+    def size(self) -> tuple[int, int]:
+        """The window's size now (ImGui's display size)."""
+        io = self._io()
+        return round(io.display_size.x), round(io.display_size.y)
+
     def screenshot(self, name, crop):
         self.app._pending_shot = (name, crop, False)
 

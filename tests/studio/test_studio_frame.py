@@ -147,20 +147,25 @@ def test_pictures_copied_into_the_window_are_the_pixels_imgui_draws_of_them(tmp_
     """The thumbnails and the 3D view are copied into the window's framebuffer (`pictures`), scissored,
     before ImGui draws over them; the reference is ImGui's own textured quads (``MIMESYS_STUDIO_BLIT=0``)
     in the same scripted session: every pixel of the nine tiles and of the view — one picture, then two
-    side by side (compare), the overlay drawn over them — is the same. Catches: a copy a row off or turned
-    over, the wrong texture in a tile, an overlay hidden under its picture, a picture not where the layout
-    says it is."""
+    side by side (compare), the overlay drawn over them, then in a smaller window where the view's window
+    cuts its pictures — is the same. Catches: a copy a row off or turned over, the wrong texture in a tile,
+    an overlay hidden under its picture, a picture not where the layout says it is, a copy placed by the
+    window's first size or drawn past its window's edge."""
     events = [{"click": "op.random"}, {"settle": 60}, {"key": "end"}, {"screenshot": "grid.png"},
-              {"click": "compare.rest"}, {"frames": 3}, {"screenshot": "compare.png"}]
+              {"click": "compare.rest"}, {"frames": 3}, {"screenshot": "compare.png"},
+              # a smaller window: the windows laid out again, the view's pictures cut at its window's edge
+              {"resize": [1360, 760]}, {"frames": 3}, {"screenshot": "resized.png"}]
     shots = {}
     for blit in ("1", "0"):
         monkeypatch.setenv("MIMESYS_STUDIO_BLIT", blit)
         out = run_studio(head_rig, tmp_path / f"session{blit}", events, tmp_path / f"shots{blit}", display)
         shots[blit] = out["shots"]
-    for name in ("grid.png", "compare.png"):
+    for name in ("grid.png", "compare.png", "resized.png"):
         got, want = (np.asarray(Image.open(shots[b] / name).convert("RGB")).astype(int) for b in ("1", "0"))
         widgets = json.loads((shots["1"] / (name[:-4] + ".layout.json")).read_text())["widgets"]
         assert widgets == json.loads((shots["0"] / (name[:-4] + ".layout.json")).read_text())["widgets"]
+        window = json.loads((shots["1"] / (name[:-4] + ".layout.json")).read_text())["window"]
+        assert list(got.shape[1::-1]) == window == ([1360, 760] if name == "resized.png" else [1600, 900])
         rects = [widgets[f"grid.{c}"] for c in range(9)] + [widgets["view"]]
         for x0, y0, x1, y1 in rects:
             a = got[int(y0):int(y1), int(x0):int(x1)]

@@ -25,6 +25,8 @@ def _write(tmp_path, lines) -> str:
     ('{"screenshot": "../x.png"}', "events.jsonl:2: screenshot must be a file name"),
     ('{"drag": [[1, 2]]}', "events.jsonl:2: drag must be [from, to]"),
     ('{"wait": -1}', "events.jsonl:2: wait must be seconds"),
+    ('{"resize": [1280]}', "events.jsonl:2: resize must be [width, height]"),
+    ('{"resize": [100, 720]}', "events.jsonl:2: resize must be [width, height], whole pixels in [320, 8192]"),
     ('{"click": "x", "colour": 1}', "events.jsonl:2: unknown key(s) ['colour']"),
 ])
 def test_bad_scripts_name_the_file_line_and_what_was_expected(tmp_path, line, message):
