@@ -72,7 +72,7 @@ class Pictures:
         self.pending: list = []  # (texture, (x, y, w, h), (clip x0, y0, x1, y1)) in screen units
         self._fbos: dict = {}  # id(texture) → [texture, framebuffer, frame last used]
         self._frame = 0
-        self.copied = 0  # pictures blitted in all (what a test reads)
+        self.copied = 0  # pictures copied so far
 
     def image(self, tex, size) -> None:
         """In place of ``imgui.image(tex, size, (0, 1), (1, 0))``: `tex` (GL rows bottom first) shown
