@@ -51,9 +51,10 @@ void main() {
     // (x^80 is all but linear over so short a range): no powers per pixel, and a linear ramp over
     // those 0.004 of n·h (a pixel or two of the glint's edge) where a smoothstep's cubic costs more
 #if SPEC_MASK
-    float spec = clamp((d.y - 0.989214) * 250.0, 0.0, 1.0) * v_albedo.a;
+    float strength = v_albedo.a;
 #else
-    float spec = clamp((d.y - 0.989214) * 250.0, 0.0, 1.0) * 0.28;
+    const float strength = 0.28;
 #endif
+    float spec = clamp((d.y - 0.989214) * 250.0, 0.0, 1.0) * strength;
     frag = vec4(v_albedo.rgb * light + extra + spec, 1.0);
 }

@@ -28,7 +28,7 @@ from .model import Studio
 from .panels import GRID_TILE
 from .script import Player
 from .sink import ScriptSink
-from .state import AppState
+from .state import AppState, window_px
 
 __all__ = ["StudioApp"]
 
@@ -182,7 +182,7 @@ class StudioApp:
         if self.shots is None:
             return
         self.shots.mkdir(parents=True, exist_ok=True)
-        w, h = self._window_px()
+        w, h = window_px()
         img = np.frombuffer(self.state.gl.screen.read(viewport=(0, 0, w, h), components=3, alignment=1),
                             np.uint8).reshape(h, w, 3)[::-1]
         if crop is not None:
@@ -196,20 +196,12 @@ class StudioApp:
         (self.shots / "layout.json").write_text(layout)
         (self.shots / (Path(name).stem + ".layout.json")).write_text(layout)
 
-    def _window_px(self) -> tuple[int, int]:
-        """The window's framebuffer size now (`screen.size` is the size it had when the studio started)."""
-        from imgui_bundle import imgui
-
-        io = imgui.get_io()
-        return (round(io.display_size.x * io.display_framebuffer_scale.x),
-                round(io.display_size.y * io.display_framebuffer_scale.y))
-
     def _layout(self) -> dict:
         st, s = self.state, self.studio
         cam = st.gl.view.camera if st.gl.view is not None else None
         camera = None if cam is None else {"target": [float(x) for x in cam.target], "distance": float(cam.distance),
                                            "yaw": float(cam.yaw), "pitch": float(cam.pitch)}
-        return {"window": list(self._window_px()), "widgets": {k: list(v) for k, v in sorted(st.rects.items())},
+        return {"window": list(window_px()), "widgets": {k: list(v) for k, v in sorted(st.rects.items())},
                 "grid": s.grid(), "focus": s.focus, "selection": s.selection, "line": s.line,
                 "lines": list(s.lines), "time": st.time, "shown_weight": st.shown_weight, "camera": camera,
                 "handles": {str(k): list(v) for k, v in st.handles.items()}, "kept": s.session.saved(),

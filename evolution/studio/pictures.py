@@ -24,6 +24,8 @@ import ctypes
 import ctypes.util
 import os
 
+from .state import window_px
+
 __all__ = ["Pictures"]
 
 GL_READ_FRAMEBUFFER = 0x8CA8
@@ -101,7 +103,7 @@ class Pictures:
         bind, blit, scissor, enable, disable = self.gl
         io = imgui.get_io()
         sx, sy = io.display_framebuffer_scale.x, io.display_framebuffer_scale.y
-        fb_h = round(io.display_size.y * sy)  # the window's now (a resized window: `screen.size` is its first)
+        fb_h = window_px()[1]  # the window's now (a resized window's `screen.size` is its first)
         bind(GL_DRAW_FRAMEBUFFER, self.screen.glo)
         enable(GL_SCISSOR_TEST)
         try:

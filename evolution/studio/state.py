@@ -115,6 +115,16 @@ class AppState:
     last_error: str | None = None
 
 
+def window_px() -> tuple[int, int]:
+    """The window's framebuffer size now, in pixels: ImGui's display size times its framebuffer scale (the
+    detected framebuffer's `size` is the size the window had when the studio started)."""
+    from imgui_bundle import imgui
+
+    io = imgui.get_io()
+    return (round(io.display_size.x * io.display_framebuffer_scale.x),
+            round(io.display_size.y * io.display_framebuffer_scale.y))
+
+
 def reg(state: AppState, widget: str) -> None:
     """Record the last item's rectangle under `widget` (only when it is on screen: a script
     clicking a scrolled-away item would click whatever is drawn there)."""

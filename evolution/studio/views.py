@@ -366,7 +366,7 @@ class Thumbnails:
 
     def complete(self) -> bool:
         """Every frame of every flipbook rendered, anti-aliased (no draft left)."""
-        return all(len(b.shown(self.weights)[1]) == b.done.size and not b.drafted.any() for b in self.books.values())
+        return all(b.done.all() for b in self.books.values())
 
     def texture(self, ident: int, w: float):
         """The texture of the rendered frame (or draft) nearest weight w (of two as near, the lower), or None."""
