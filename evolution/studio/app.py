@@ -111,12 +111,14 @@ class StudioApp:
         """The GL objects, once the window's context exists (released in _before_exit)."""
         import moderngl
 
+        from runtime.heap import keep_freed_memory
         from runtime.motion import BasicMotion
 
         from .pictures import Pictures
         from .views import MainView, Thumbnails
 
         gl, s = self.state.gl, self.studio
+        keep_freed_memory()  # the driver's per-frame memory reused (runtime.heap)
         gl.ctx = moderngl.create_context()
         gl.screen = gl.ctx.detect_framebuffer()
         gl.pictures = Pictures(gl.ctx, gl.screen, copy=self.samples == 0)  # no copy into a multisampled window

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 
 from ..errors import RenderError, require
+from ..heap import keep_freed_memory
 
 __all__ = ["HeadlessContext", "WindowContext", "create_context", "display_available"]
 
@@ -25,6 +26,7 @@ class HeadlessContext:
     def __init__(self, size: tuple[int, int] = (1280, 720)):
         import moderngl
 
+        keep_freed_memory()  # the driver's per-frame memory reused, not faulted in anew (runtime.heap)
         self.size = (int(size[0]), int(size[1]))
         try:
             self.ctx = moderngl.create_standalone_context(backend="egl")
@@ -58,6 +60,7 @@ class WindowContext:
         import moderngl
 
         glfw = require("glfw", "window", "window output")
+        keep_freed_memory()
         self.glfw = glfw
         if not glfw.init():
             raise RenderError("glfw could not initialise: no display? (use png://, video:// or null://)")

@@ -1,0 +1,72 @@
+"""Freed memory kept for the next frame: glibc's heap padded, so a frame's allocations don't fault.
+
+A GL driver allocates and frees the memory of every frame it draws. Mesa's llvmpipe bins a
+frame's triangles into a scene of 64 KiB blocks (for the Frog, megabytes of them: every
+triangle's plane equations and its varyings' coefficients) and frees them once the frame is
+rasterised. glibc gives the top of its heap back to the system whenever more than its trim
+threshold (128 KiB, or twice the last large block) lies free there, so the next frame's blocks
+are pages the kernel must map and zero again: 500–1,200 page faults a frame on the development
+machine (a virtual machine, where a page fault is dearer still), 7–8 ms of a 24 ms 1280×720
+frame when frames follow each other as a show draws them (`bench/heap_pad.py` measures it).
+
+`keep_freed_memory()` asks glibc (``mallopt``) to keep `pad` bytes free at the top of each heap
+when it trims (M_TOP_PAD) and to serve blocks under `mmap_threshold` from the heap rather than
+from fresh mappings (M_MMAP_THRESHOLD: a mapping is given back on free, and faults again when
+made anew), so the steady show's frames reuse the same pages. The cost is at most `pad` bytes
+of memory kept per heap after a peak. It is called where a GL context is made (every process
+that draws), once per process; elsewhere than glibc (macOS, musl's stub) it does nothing.
+``MIMESYS_HEAP_PAD`` sets the pad in MiB (``0``: leave the allocator as it is); a
+``GLIBC_TUNABLES`` that sets ``glibc.malloc.top_pad`` is left to rule.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+
+__all__ = ["PAD_MIB", "MMAP_THRESHOLD", "keep_freed_memory", "heap_pad"]
+
+PAD_MIB = 64                   # enough for a 4K frame of the Frog's scene (1,080p faults with 16)
+MMAP_THRESHOLD = 32 << 20      # glibc's own dynamic threshold stops rising here too
+_M_TOP_PAD = -2
+_M_MMAP_THRESHOLD = -3
+
+_applied: int | None = None    # the pad set in this process (bytes), 0: none
+
+
+def heap_pad() -> int:
+    """The pad this process's heap keeps (bytes; 0 where `keep_freed_memory` set none)."""
+    return _applied or 0
+
+
+def keep_freed_memory(pad_mib: int | None = None) -> int:
+    """Pad glibc's heap (see the module docstring); returns the pad in bytes (0: not set).
+
+    Once per process: later calls return what the first one set."""
+    global _applied
+    if _applied is not None:
+        return _applied
+    _applied = 0
+    if pad_mib is None:
+        raw = os.environ.get("MIMESYS_HEAP_PAD", "").strip()
+        try:
+            pad_mib = int(raw) if raw else PAD_MIB
+        except ValueError:
+            pad_mib = PAD_MIB
+    if pad_mib <= 0 or "glibc.malloc.top_pad" in os.environ.get("GLIBC_TUNABLES", ""):
+        return 0
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+        # gnu_get_libc_version exists in glibc alone: musl has a mallopt that does nothing
+        libc.gnu_get_libc_version
+    except (OSError, AttributeError):
+        return 0
+    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+    mallopt.restype = ctypes.c_int
+    pad = int(pad_mib) << 20
+    if mallopt(_M_TOP_PAD, pad) == 1:
+        _applied = pad
+        mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)
+    return _applied
