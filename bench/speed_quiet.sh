@@ -16,6 +16,7 @@ $M bench latency --json --seconds 30 --fps 30 --size 1280x720 --no-ndi --lod 0 >
 $M bench blend --quick --json > "$OUT/blend.json" 2> "$OUT/blend.err"
 $M bench studio --json > "$OUT/studio.json" 2> "$OUT/studio.err"
 $M bench flood --json > "$OUT/flood.json" 2> "$OUT/flood.err"
+.venv/bin/python bench/heap_pad.py --json > "$OUT/heap_pad.json" 2> "$OUT/heap_pad.err"
 if [ -n "${BEFORE:-}" ]; then
   .venv/bin/python bench/render_before_after.py --before "$BEFORE" \
     --configs 1280:720:live,1280:720:off,640:360:off,1280:720:ss2,640:360:ss2 --rounds 8 \
