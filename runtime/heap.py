@@ -5,9 +5,10 @@ frame's triangles into a scene of 64 KiB blocks (for the Frog, megabytes of them
 triangle's plane equations and its varyings' coefficients) and frees them once the frame is
 rasterised. glibc gives the top of its heap back to the system whenever more than its trim
 threshold (128 KiB, or twice the last large block) lies free there, so the next frame's blocks
-are pages the kernel must map and zero again: 500–1,200 page faults a frame on the development
-machine (a virtual machine, where a page fault is dearer still), 7–8 ms of a 24 ms 1280×720
-frame when frames follow each other as a show draws them (`bench/heap_pad.py` measures it).
+are pages the kernel must map and zero again: 500–1,800 page faults a frame of the Frog on the
+development machine (a virtual machine, where a page fault is dearer still). Drawn frame after
+frame as a show draws them, a 640×360 frame took 20–21 ms so and 12 ms padded, a 1280×720 one
+22–26 ms and 17–21 ms (`bench/heap_pad.py` measures it, with and without, side by side).
 
 `keep_freed_memory()` asks glibc (``mallopt``) to keep `pad` bytes free at the top of each heap
 when it trims (M_TOP_PAD) and to serve blocks under `mmap_threshold` from the heap rather than
