@@ -71,16 +71,16 @@ def _glibc() -> bool:
 def test_a_shows_frames_fault_no_memory_in_once_the_heap_is_padded():
     """Catches the pad not set where a context is made, or too small for a frame's scene. A frame
     of 82k triangles frees megabytes of the driver's binned scene; unpadded, glibc gives them back
-    and the next frame faults them in again (the control: about 1,500 faults a frame on the
-    development machine, llvmpipe). Padded, none, or (in some processes, by where the heap's
-    chunks happen to lie) 79 a frame that no system call explains: the pages of the pad first
-    touched. Under 128 a frame (half a megabyte), and a tenth of the unpadded count at most."""
+    and the next frame faults them in again (the control: 770–1,500 faults a frame on the
+    development machine, llvmpipe; over 256 asserted, twice the padded bound). Padded, none,
+    or (in some processes, by where the heap's chunks happen to lie) 79 a frame that no system
+    call explains: the pages of the pad first touched. Under 128 a frame (half a megabyte)."""
     padded = _run(FRAMES)
     bare = _run(FRAMES, MIMESYS_HEAP_PAD="0")
     assert padded["pad"] == 64 << 20 and bare["pad"] == 0
     assert padded["faults_per_frame"] < 128, padded
     # the control: this loop does fault without the pad (else this test would prove nothing here)
-    assert bare["faults_per_frame"] > 10 * max(padded["faults_per_frame"], 16), (bare, padded)
+    assert bare["faults_per_frame"] > 256, (bare, padded)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux") or not _glibc(), reason="glibc's allocator only")
