@@ -40,6 +40,10 @@ f1 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 print(json.dumps({"pad": heap_pad(), "faults_per_frame": (f1 - f0) / 30}))
 """
 
+# glibc's initial trim and mmap thresholds (128 KiB), pinned: glibc raises its own as a process frees
+# large blocks, and a test process's history is not this test's to choose
+GLIBC_DEFAULTS = "glibc.malloc.trim_threshold=131072:glibc.malloc.mmap_threshold=131072"
+
 PAD = r"""
 import json
 from runtime.heap import heap_pad, keep_freed_memory
@@ -71,12 +75,14 @@ def _glibc() -> bool:
 def test_a_shows_frames_fault_no_memory_in_once_the_heap_is_padded():
     """Catches the pad not set where a context is made, or too small for a frame's scene. A frame
     of 82k triangles frees megabytes of the driver's binned scene; unpadded, glibc gives them back
-    and the next frame faults them in again (the control: 770–1,500 faults a frame on the
-    development machine, llvmpipe; over 256 asserted, twice the padded bound). Padded, none,
-    or (in some processes, by where the heap's chunks happen to lie) 79 a frame that no system
-    call explains: the pages of the pad first touched. Under 128 a frame (half a megabyte)."""
-    padded = _run(FRAMES)
-    bare = _run(FRAMES, MIMESYS_HEAP_PAD="0")
+    and the next frame faults them in again. Both processes start from glibc's own thresholds
+    (GLIBC_DEFAULTS: unpinned, glibc raises them as the process frees large blocks, so what an
+    unpadded process faults depends on what it did before: 200–1,500 faults a frame were seen).
+    The control, unpadded: about 2,300 faults a frame on the development machine (llvmpipe);
+    over 256 asserted, twice the padded bound. Padded: none, or (in some processes, by where the
+    heap's chunks happen to lie) 79 a frame that no system call explains. Under 128 a frame."""
+    padded = _run(FRAMES, GLIBC_TUNABLES=GLIBC_DEFAULTS)
+    bare = _run(FRAMES, MIMESYS_HEAP_PAD="0", GLIBC_TUNABLES=GLIBC_DEFAULTS)
     assert padded["pad"] == 64 << 20 and bare["pad"] == 0
     assert padded["faults_per_frame"] < 128, padded
     # the control: this loop does fault without the pad (else this test would prove nothing here)
