@@ -23,7 +23,6 @@ that draws), once per process; elsewhere than glibc (macOS, musl's stub) it does
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 
 __all__ = ["PAD_MIB", "MMAP_THRESHOLD", "keep_freed_memory", "heap_pad"]
@@ -58,7 +57,7 @@ def keep_freed_memory(pad_mib: int | None = None) -> int:
     if pad_mib <= 0 or "glibc.malloc.top_pad" in os.environ.get("GLIBC_TUNABLES", ""):
         return 0
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc = ctypes.CDLL(None)  # the process's own symbols, the C library's among them (no ldconfig run)
         mallopt = libc.mallopt
         # gnu_get_libc_version exists in glibc alone: musl has a mallopt that does nothing
         libc.gnu_get_libc_version
