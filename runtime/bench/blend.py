@@ -20,7 +20,8 @@ with all motions active or 15 % active. For each case, in one run:
                         frame_ms and render_only_ms as multiples of it
 * ``frames`` (rigs)   — the rig's frame (render + read-back) at each size and anti-aliasing
                         beside its floor (`frame_vs_floor`): ``render_ms``, ``floor_ms``,
-                        ``ratio_to_floor`` (and, supersampled, the floor at the render size)
+                        ``ratio_to_floor`` (and, supersampled, the floor at the render size),
+                        ``render_faults_per_frame`` and ``floor_faults_per_frame`` (page faults)
 
 * ``cpu_baked_ms``, ``gpu_baked_ms`` (a library with bound pieces, `runtime.bound`) — the same
                         blends without placing the bound and rigid pieces per frame (their

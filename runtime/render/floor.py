@@ -124,19 +124,35 @@ def floor_ms(ctx, vertex_buffer, faces, size, camera: Camera | None = None, *, r
         floor.release()
 
 
-def interleaved_ms(works: dict, reps: int, warm: int = 1) -> dict[str, float]:
+def interleaved_ms(works: dict, reps: int, warm: int = 1, faults: dict | None = None) -> dict[str, float]:
     """Median ms of each ``work(i)`` of `works`, run in turn rep after rep (A B C A B C ...), so a
-    machine whose load drifts slows them alike; `warm` untimed rounds first."""
+    machine whose load drifts slows them alike; `warm` untimed rounds first.
+    faults : a dict to fill with each work's minor page faults per call (the process's, all its
+             threads: the driver's rasteriser included), where the OS counts them"""
     for i in range(warm):
         for fn in works.values():
             fn(i)
     times: dict[str, list[float]] = {k: [] for k in works}
+    counted = {k: 0 for k in works}
     for i in range(reps):
         for k, fn in works.items():
+            f0 = _minor_faults()
             t0 = time.perf_counter()
             fn(i)
             times[k].append(time.perf_counter() - t0)
+            counted[k] += _minor_faults() - f0
+    if faults is not None and _minor_faults() >= 0:
+        faults.update({k: round(n / max(reps, 1), 2) for k, n in counted.items()})
     return {k: float(np.median(v) * 1e3) for k, v in times.items()}
+
+
+def _minor_faults() -> int:
+    """This process's minor page faults so far (-1 where the OS does not say)."""
+    try:
+        import resource
+    except ImportError:  # not a Unix
+        return -1
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
 def frame_vs_floor(renderer, vertex_buffer, *, reps: int = 20) -> dict:
@@ -150,6 +166,8 @@ def frame_vs_floor(renderer, vertex_buffer, *, reps: int = 20) -> dict:
     order that saves vertex shading saves the floor's too).
     floor_render_size_ms, ratio_to_floor_render_size : with supersampling, the bare draw at the
                      render size too (what the extra pixels alone cost); None otherwise
+    render_faults_per_frame, floor_faults_per_frame : minor page faults a frame (None where the OS
+                     does not count them): about 0 where the driver's memory is reused (runtime.heap)
     """
     ctx = renderer.ctx
     faces = renderer.index_buffer
@@ -166,8 +184,9 @@ def frame_vs_floor(renderer, vertex_buffer, *, reps: int = 20) -> dict:
     works = {"render": frame, "floor": lambda _: floor.frame()}
     if big is not None:
         works["floor_big"] = lambda _: big.frame()
+    faults: dict = {}
     try:
-        ms = interleaved_ms(works, reps, warm=2)
+        ms = interleaved_ms(works, reps, warm=2, faults=faults)
     finally:
         reader.release()
         floor.release()
@@ -177,7 +196,8 @@ def frame_vs_floor(renderer, vertex_buffer, *, reps: int = 20) -> dict:
     out = {"size": f"{renderer.size[0]}x{renderer.size[1]}", "aa": renderer.aa,
            "render_ms": ms["render"], "floor_ms": ms["floor"],
            "ratio_to_floor": round(ms["render"] / ms["floor"], 3),
-           "floor_render_size_ms": None, "ratio_to_floor_render_size": None}
+           "floor_render_size_ms": None, "ratio_to_floor_render_size": None,
+           "render_faults_per_frame": faults.get("render"), "floor_faults_per_frame": faults.get("floor")}
     if big is not None:
         out["floor_render_size_ms"] = ms["floor_big"]
         out["ratio_to_floor_render_size"] = round(ms["render"] / ms["floor_big"], 3)
