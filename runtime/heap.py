@@ -7,11 +7,11 @@ rasterised. glibc gives the top of its heap back to the system whenever more tha
 threshold (128 KiB, or twice the last large block) lies free there, so the next frame's blocks
 are pages the kernel must map and zero again: 500–1,800 page faults a frame of the Frog on the
 development machine (a virtual machine, where a page fault is dearer still). Drawn frame after
-frame as a show draws them, a 640×360 frame took 20–21 ms so and 12 ms padded, a 1280×720 one
-22–26 ms and 17–21 ms (`bench/heap_pad.py` measures it, with and without, side by side).
+frame as a show draws them, a 640×360 frame took 20–21 ms unpadded and 12 ms padded, a 1280×720
+one 22–26 ms and 17–21 ms (`bench/heap_pad.py` measures it, with and without, side by side).
 
 `keep_freed_memory()` asks glibc (``mallopt``) to keep `pad` bytes free at the top of each heap
-when it trims (M_TOP_PAD) and to serve blocks under `mmap_threshold` from the heap rather than
+when it trims (M_TOP_PAD) and to serve blocks under `MMAP_THRESHOLD` from the heap rather than
 from fresh mappings (M_MMAP_THRESHOLD: a mapping is given back on free, and faults again when
 made anew), so the steady show's frames reuse the same pages. The cost is at most `pad` bytes
 of memory kept per heap after a peak. It is called where a GL context is made (every process
@@ -27,7 +27,7 @@ import os
 
 __all__ = ["PAD_MIB", "MMAP_THRESHOLD", "keep_freed_memory", "heap_pad"]
 
-PAD_MIB = 64                   # enough for a 4K frame of the Frog's scene (1,080p faults with 16)
+PAD_MIB = 64                   # the Frog's scene at 2560x1440 faults nothing with it (1080p does with 16)
 MMAP_THRESHOLD = 32 << 20      # glibc's own dynamic threshold stops rising here too
 _M_TOP_PAD = -2
 _M_MMAP_THRESHOLD = -3

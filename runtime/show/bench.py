@@ -26,9 +26,9 @@ a motion; each frame callback sees which probe its snapshot holds. Reported:
 * ``floor``: after the show's frames, on its context, the show's renderer (its size and
   anti-aliasing) beside the floor of the same work (`runtime.render.floor.frame_vs_floor`:
   the same triangles drawn bare at the same size, read back), alternately: ``render_ms``,
-  ``floor_ms``, ``ratio_to_floor``, and the page faults a frame of each; top level, ``floor_ms`` and ``ratio_to_floor`` (the show's
-  own ``frame_ms`` p50 over that floor; its frame_ms leaves out the read-back, which the pump
-  finishes before the next wait).
+  ``floor_ms``, ``ratio_to_floor``, and the page faults a frame of each; top level,
+  ``floor_ms`` and ``ratio_to_floor`` (the show's own ``frame_ms`` p50 over that floor; its
+  frame_ms leaves out the read-back, which the pump finishes before the next wait).
 """
 
 from __future__ import annotations
