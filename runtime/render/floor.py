@@ -25,6 +25,11 @@ import time
 
 import numpy as np
 
+try:
+    import resource
+except ImportError:  # not a Unix: no page fault counts
+    resource = None
+
 from ..gl import unbind_framebuffer
 from .camera import Camera
 
@@ -148,9 +153,7 @@ def interleaved_ms(works: dict, reps: int, warm: int = 1, faults: dict | None = 
 
 def _minor_faults() -> int:
     """This process's minor page faults so far (-1 where the OS does not say)."""
-    try:
-        import resource
-    except ImportError:  # not a Unix
+    if resource is None:
         return -1
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 

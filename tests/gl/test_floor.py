@@ -1,6 +1,9 @@
 """The frame's floor and what brings the frame near it: a bare draw that covers exactly the
 frame's pixels, frames drawn top row first that are the same pictures, the live default AA."""
 
+import mmap
+import sys
+
 import numpy as np
 from scipy.ndimage import binary_dilation
 import pytest
@@ -8,7 +11,7 @@ import pytest
 from runtime.blend import Blender
 from runtime.motion import Library
 from runtime.render import Renderer
-from runtime.render.floor import Floor, frame_vs_floor
+from runtime.render.floor import Floor, frame_vs_floor, interleaved_ms
 from runtime.render.renderer import auto_aa
 from tests.helpers import sphere
 
@@ -110,3 +113,23 @@ def test_a_show_on_a_software_gl_draws_one_pass_and_renders_keep_supersampling()
     assert auto_aa(llvmpipe, live=True) == (0, 1.0)
     assert auto_aa(llvmpipe) == (0, 2.0)
     assert auto_aa(gpu, live=True) == auto_aa(gpu) == (4, 2.0)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="minor page faults as Linux counts them")
+def test_page_faults_are_counted_per_call_of_each_work():
+    """Catches the fault counts of `interleaved_ms` (frame_vs_floor's render_faults_per_frame and
+    floor_faults_per_frame) summed over the reps instead of per call, given to the wrong work, or
+    taken the wrong way round. One work touches every page of a fresh anonymous mapping of 256
+    pages (no huge pages: never madvised), the other nothing."""
+    pages = 256
+
+    def touch(_):
+        m = mmap.mmap(-1, pages * mmap.PAGESIZE)
+        for p in range(pages):
+            m[p * mmap.PAGESIZE] = 1
+        m.close()
+
+    faults: dict = {}
+    interleaved_ms({"touch": touch, "idle": lambda _: None}, reps=5, faults=faults)
+    assert pages <= faults["touch"] < pages + 32, faults
+    assert faults["idle"] < 8, faults
