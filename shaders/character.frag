@@ -5,19 +5,24 @@
 // v_albedo arrives sRGB-encoded (the renderer encodes the mesh's linear vertex colours once,
 // on the CPU), so a lit pixel is its colour as shown times the band, with no per-pixel
 // transfer function (which cost as much as the background pass on llvmpipe). The fill and
-// the rim, smooth, come lit from the vertex shader (v_extra); the bands and the specular,
-// which are not, are drawn here from the interpolated n·key and n·half over the interpolated
+// the rim, smooth, come as strengths from the vertex shader (v_lit): the fill scales the colour
+// with the bands, the rim adds RIM (its colour times its strength, a constant the renderer
+// defines: a uniform read costs llvmpipe more a pixel). The bands and the specular, which are
+// not smooth, are drawn here from the interpolated n·key and n·half over the interpolated
 // normal's length (see character.vert).
 #if SPEC_MASK
 noperspective in vec4 v_albedo;            // alpha: the specular's strength (0.28 × its mask)
 #else
 noperspective in vec3 v_albedo;
 #endif
-noperspective in vec3 v_normal;
-noperspective in vec2 v_dots;
-noperspective in vec3 v_extra;
+noperspective in vec4 v_normal;            // xyz: the normal in the key basis, w: n·half
 #if TWO_SIDED
-noperspective in vec3 v_extra_back;
+noperspective in vec4 v_lit;               // fill, rim (front), fill, rim (back)
+#else
+noperspective in vec2 v_lit;               // fill, rim
+#endif
+#ifndef RIM
+#define RIM vec3(0.3375, 0.405, 0.45)      // the renderer's: (0.75, 0.9, 1.0) × 0.45
 #endif
 
 out vec4 frag;
@@ -32,15 +37,15 @@ float band(float x, float edge, float soft) { return clamp((x - (edge - soft)) *
 float inv_length(float q) { return 1.875 + q * (0.375 * q - 1.25); }
 
 void main() {
-    vec2 d = v_dots * inv_length(dot(v_normal, v_normal));
+    vec2 d = v_normal.xw * inv_length(dot(v_normal.xyz, v_normal.xyz));
 #if TWO_SIDED
-    vec3 extra = v_extra;
+    vec2 lit = v_lit.xy;
     if (!gl_FrontFacing) {   // the back of an open or double-sided surface: lit from its side
         d = -d;
-        extra = v_extra_back;
+        lit = v_lit.zw;
     }
 #else
-    vec3 extra = v_extra;
+    vec2 lit = v_lit;
 #endif
 #if TOON                     // banded toon (the renderer's toon=True), else smooth Lambert
     float light = 0.55 + 0.30 * band(d.x, 0.15, 0.12) + 0.15 * band(d.x, 0.55, 0.15);  // 0 below n·l = 0.03
@@ -56,5 +61,5 @@ void main() {
     const float strength = 0.28;
 #endif
     float spec = clamp((d.y - 0.989214) * 250.0, 0.0, 1.0) * strength;
-    frag = vec4(v_albedo.rgb * light + extra + spec, 1.0);
+    frag = vec4(v_albedo.rgb * (light + lit.x) + lit.y * RIM + spec, 1.0);
 }

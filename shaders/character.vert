@@ -1,17 +1,21 @@
 #version 330
 // Character pass: blended positions+normals from the blend buffer, static vertex colours.
-// What is smooth is lit here, per vertex, and interpolated as one colour (v_extra): the cool
-// fill and the rim light. The key light's bands and the small hard specular are drawn per pixel
-// (character.frag) from n·key and n·half taken here and interpolated, each divided there by
+// What is smooth is lit here, per vertex, and interpolated as two scalars (v_lit): the cool
+// fill's strength, which the fragment shader multiplies by the colour it already has, and the
+// rim light's, whose colour is a constant there. The key light's bands and the small hard
+// specular are drawn per pixel (character.frag) from n·key and n·half, each divided there by
 // the length of the interpolated normal: that is the dot product of the per-pixel normalised
 // normal with the vertex's key and half vectors, which hardly turn across a triangle a few
 // pixels wide. Without the division a highlight a few pixels wide on a curved triangle, which
 // peaks between its vertices where no vertex's own n·h reaches, vanishes (the glints on the
-// Frog's lids and nostrils). A software rasteriser pays for every interpolated float and every
-// operation of every pixel: this costs 3 floats and 3 multiply-adds more than the dots alone,
-// and a third of the per-pixel normalising of the normal, the eye ray and the half vector. A back face
-// (seen through an open surface) is lit from its side: its fill and rim come from here too
-// (TWO_SIDED, set by the renderer when it does not cull: a culled mesh never shows a back face).
+// Frog's lids and nostrils). The normal is interpolated in the key light's basis (u_key_basis:
+// the key direction, then any two axes square to it and each other), so its first component is
+// n·key itself and its length is the normal's: n·key costs no float of its own. A software
+// rasteriser pays for every interpolated float of every pixel (and of every triangle's setup):
+// this layout interpolates 10 (the colour and the specular's mask, the normal, n·half, fill, rim)
+// where colour, normal, both dots and a fill + rim colour took 12. A back face (seen through an
+// open surface) is lit from its side: its fill and rim come from here too (TWO_SIDED, set by the
+// renderer when it does not cull: a culled mesh never shows a back face).
 // Every output is interpolated linearly in screen space (noperspective): the Frog's triangles are a
 // few pixels wide at 720p (median 11 px), where perspective-correct interpolation changes nothing a
 // viewer sees, and it costs llvmpipe a multiply per float per pixel and a reciprocal per pixel.
@@ -22,9 +26,7 @@ in vec4 in_color;
 
 uniform mat4 u_view;
 uniform mat4 u_proj;
-uniform vec3 u_key_dir;      // towards the key light, view space, unit
-uniform vec3 u_rim_color;
-uniform float u_rim_strength;
+uniform mat3 u_key_basis;    // columns: towards the key light (view space, unit), two more axes square to it
 uniform float u_flip;        // -1: the picture's top row first in the framebuffer (read back as is)
 
 const vec3 FILL_DIR = vec3(-0.6, -0.2, 0.5) / 0.8062257748;  // normalize(-0.6, -0.2, 0.5)
@@ -34,16 +36,16 @@ noperspective out vec4 v_albedo;   // sRGB-encoded colour, and the specular's st
 #else
 noperspective out vec3 v_albedo;   // sRGB-encoded colour (every alpha is 1: no mask, one float less a pixel)
 #endif
-noperspective out vec3 v_normal;   // view space (only its interpolated length is used)
-noperspective out vec2 v_dots;     // n·key, n·half
-noperspective out vec3 v_extra;    // fill + rim, front face
+noperspective out vec4 v_normal;   // xyz: the normal in the key basis (x: n·key), w: n·half
 #if TWO_SIDED
-noperspective out vec3 v_extra_back;
+noperspective out vec4 v_lit;      // the fill's and the rim's strength, front face, then back face
+#else
+noperspective out vec2 v_lit;      // the fill's and the rim's strength
 #endif
 
-vec3 extra(vec3 n, vec3 v) {
+vec2 lit(vec3 n, vec3 v) {
     float r = 1.0 - max(dot(n, v), 0.0);
-    return in_color.rgb * (0.12 * max(dot(n, FILL_DIR), 0.0)) + (r * r * r * u_rim_strength) * u_rim_color;
+    return vec2(0.12 * max(dot(n, FILL_DIR), 0.0), r * r * r);
 }
 
 void main() {
@@ -55,11 +57,11 @@ void main() {
 #else
     v_albedo = in_color.rgb;
 #endif
-    v_normal = n;
-    v_dots = vec2(dot(n, u_key_dir), dot(n, normalize(u_key_dir + v)));
-    v_extra = extra(n, v);
+    v_normal = vec4(n * u_key_basis, dot(n, normalize(u_key_basis[0] + v)));
 #if TWO_SIDED
-    v_extra_back = extra(-n, v);
+    v_lit = vec4(lit(n, v), lit(-n, v));
+#else
+    v_lit = lit(n, v);
 #endif
     gl_Position = u_proj * p;
     gl_Position.y *= u_flip;

@@ -10,16 +10,18 @@
 //   MODE 2: over a background plate (output resolution, uploaded in the framebuffer's row order).
 // TOP_FIRST 1: the framebuffer's first row is the picture's top (the renderer's top_first).
 // MODE, TAPS and TOP_FIRST are set by the renderer before compiling, so each variant runs only its path.
-// BACKGROUND_ONLY 1: the variant that draws just the background (the renderer draws it once and
-// copies it under each frame that has nothing to filter).
+// BACKGROUND_ONLY 1: the variant that draws just the background, for the frames that have nothing
+// to filter: the studio gradient behind each frame's character (drawn after it on the far plane,
+// where the depth test leaves only the pixels the character does not cover), or a plate once (the
+// renderer copies it under each frame).
+// TOP and BOTTOM (mode 1's gradient, sRGB-encoded) are constants the renderer defines: a uniform
+// read costs llvmpipe more a pixel.
 // Compositing here, at output resolution, is what a keyer does with the key+fill frames,
 // so an opaque frame equals the keyed composite over the same background.
 in vec2 v_uv;
 uniform sampler2D u_frame;   // premultiplied RGBA, render resolution (texelFetch only)
 uniform sampler2D u_plate;   // mode 2
 uniform vec2 u_scale;        // render size / output size, per axis
-uniform vec3 u_top;          // mode 1, sRGB-encoded
-uniform vec3 u_bottom;
 out vec4 frag;
 
 vec3 studio(vec2 uv) {
@@ -27,7 +29,7 @@ vec3 studio(vec2 uv) {
     uv.y = 1.0 - uv.y;
 #endif
     float r = length(uv - vec2(0.5, 0.55));
-    return mix(u_bottom, u_top, uv.y) * (1.0 - 0.35 * r * r);
+    return mix(BOTTOM, TOP, uv.y) * (1.0 - 0.35 * r * r);
 }
 
 // TAPS (texels a footprint can touch per axis) is a constant, so these loops unroll: a

@@ -23,6 +23,9 @@ __all__ = ["Renderer", "FrameReader", "DEFAULT_COLOR", "resolve_aa", "auto_aa"]
 DEFAULT_COLOR = (0.62, 0.78, 0.55, 1.0)  # sRGB-encoded, for meshes without vertex colours
 BACKGROUND_TOP = (0.36, 0.52, 0.72)  # the studio gradient, sRGB-encoded (drawn as is)
 BACKGROUND_BOTTOM = (0.10, 0.14, 0.22)
+KEY_DIR = (0.45, 0.65, 0.62)  # towards the key light, view space (normalised where used)
+RIM_COLOR = (0.75, 0.9, 1.0)
+RIM_STRENGTH = 0.45
 
 
 class Renderer:
@@ -52,7 +55,9 @@ class Renderer:
     transparent clear and the background is added in the last pass at output resolution, so
     an opaque frame is exactly the key+fill frame composited over the same background (see
     compose.frag). Without, nothing needs filtering (alpha is 0 or 1): the character is drawn
-    straight into the output, over a copy of the background drawn once — one pass, no more.
+    straight into the output, and the studio gradient after it, behind it (on the far plane, where
+    the depth test leaves only the pixels the character does not cover); a plate is drawn once and
+    each frame starts from a copy of it.
     """
 
     def __init__(self, ctx, mesh: Mesh, vertex_buffer, *, size=(1280, 720), samples: int | None = None,
@@ -82,18 +87,24 @@ class Renderer:
         w, h = self.size
         scale_max = max(self.render_size[0] / w, self.render_size[1] / h)
         taps = 1 if self.render_size == self.size else int(np.ceil(scale_max - 1e-9)) + (scale_max % 1 > 1e-9)
-        self.compose, self.compose_vao = self._compose_program(taps, mode, background_only=self.direct)
+        # the studio gradient behind a frame with nothing to filter: drawn after the character, on
+        # the far plane, depth-tested, so it shades only what the character leaves uncovered. A copy of
+        # it drawn once (as a plate is) would be a memory copy of the whole frame on the thread that
+        # draws, before every frame: 0.4 ms of a 9 ms 720p frame on llvmpipe, against 0.2-0.3 ms for
+        # the pass, which the rasteriser's threads share
+        self._behind = self.direct and mode == 1
+        self.compose, self.compose_vao = self._compose_program(taps, mode, background_only=self.direct,
+                                                               depth=1.0 if self._behind else 0.0)
         self._background = None
-        if self.direct and not transparent:
-            # the background once, at output size; each frame starts from a copy of it (a blit is a
-            # memory copy, a full-screen pass shades every pixel: 4 ms a 720p frame on llvmpipe)
+        if self.direct and self._plate is not None:
+            # the plate once, at output size; each frame starts from a copy of it (a blit is a memory
+            # copy; a full-screen pass with a texture read a pixel costs more: 4 ms a 720p frame on llvmpipe)
             rb = ctx.renderbuffer(self.size, 4)
             self._background = ctx.framebuffer(color_attachments=[rb])
             self._objects += [self._background, rb]
             self._background.use()
             ctx.viewport = (0, 0, *self.size)
-            if self._plate is not None:
-                self._plate.use(1)
+            self._plate.use(1)
             self.compose_vao.render(ctx.TRIANGLES, vertices=3)
         if mesh.colors is not None:  # linear (glTF's COLOR_0) → sRGB-encoded, once
             colors = np.array(mesh.colors, np.float32)
@@ -102,8 +113,10 @@ class Renderer:
             colors = np.tile(np.float32(DEFAULT_COLOR), (mesh.n_vertices, 1))
         # each variant interpolates and computes only what it uses: the back's lighting where back
         # faces can show, the specular's mask (alpha) where some vertex has one, bands or not
+        rim = np.float64(RIM_STRENGTH) * np.asarray(RIM_COLOR, np.float64)
         defines = (f"#version 330\n#define TWO_SIDED {int(not self.cull)}\n"
-                   f"#define SPEC_MASK {int(bool((colors[:, 3] != 1.0).any()))}\n#define TOON {int(bool(toon))}\n")
+                   f"#define SPEC_MASK {int(bool((colors[:, 3] != 1.0).any()))}\n#define TOON {int(bool(toon))}\n"
+                   f"#define RIM vec3({rim[0]:.9g}, {rim[1]:.9g}, {rim[2]:.9g})\n")
         self.program = ctx.program(
             vertex_shader=load_shader("character.vert").replace("#version 330\n", defines, 1),
             fragment_shader=load_shader("character.frag").replace("#version 330\n", defines, 1))
@@ -115,9 +128,8 @@ class Renderer:
         self._objects += [self.color_buffer, self.index_buffer]
         self.vao = None
         self.set_vertex_buffer(vertex_buffer)
-        self.program["u_key_dir"] = tuple(_unit([0.45, 0.65, 0.62]))
-        self.program["u_rim_color"] = (0.75, 0.9, 1.0)
-        self.program["u_rim_strength"] = 0.45
+        self.key_dir = _unit(KEY_DIR)
+        self.program["u_key_basis"].write(key_basis(self.key_dir).T.astype(np.float32).tobytes())
         self.program["u_flip"] = -1.0 if self.top_first else 1.0
         self.camera = Camera.fitting(mesh.vertices, aspect=w / h)  # the silhouette fills the frame
 
@@ -152,14 +164,15 @@ class Renderer:
             self.target = self.resolved = ctx.framebuffer(color_attachments=[tex], depth_attachment=depth)
             self._objects += [self.target, depth]
 
-    def _compose_program(self, taps: int, mode: int, background_only: bool):
+    def _compose_program(self, taps: int, mode: int, background_only: bool, depth: float = 0.0):
         defines = (f"#define TAPS {taps}\n#define MODE {mode}\n#define BACKGROUND_ONLY {int(background_only)}\n"
-                   f"#define TOP_FIRST {int(self.top_first)}\n")
+                   f"#define TOP_FIRST {int(self.top_first)}\n#define TOP vec3{BACKGROUND_TOP}\n"
+                   f"#define BOTTOM vec3{BACKGROUND_BOTTOM}\n")
         source = load_shader("compose.frag").replace("#version 330\n", "#version 330\n" + defines, 1)
-        prog = self.ctx.program(vertex_shader=load_shader("fullscreen.vert"), fragment_shader=source)
+        vertex = load_shader("fullscreen.vert").replace("#version 330\n", f"#version 330\n#define DEPTH {depth:.1f}\n", 1)
+        prog = self.ctx.program(vertex_shader=vertex, fragment_shader=source)
         w, h = self.size
-        uniforms = {"u_frame": 0, "u_plate": 1, "u_scale": (self.render_size[0] / w, self.render_size[1] / h),
-                    "u_top": BACKGROUND_TOP, "u_bottom": BACKGROUND_BOTTOM}
+        uniforms = {"u_frame": 0, "u_plate": 1, "u_scale": (self.render_size[0] / w, self.render_size[1] / h)}
         for name, value in uniforms.items():
             if name in prog:  # the compiler drops what this variant does not use
                 prog[name] = value
@@ -234,6 +247,11 @@ class Renderer:
         self.program["u_proj"].write(proj.T.tobytes())
         (vao or self.vao).render(ctx.TRIANGLES)
         ctx.front_face = "ccw"
+        if self._behind and over is None:  # (a kept frame has its background)
+            ctx.disable(ctx.CULL_FACE)
+            ctx.depth_func = "<="
+            self.compose_vao.render(ctx.TRIANGLES, vertices=3)
+            ctx.depth_func = "<"
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
         if self.direct:
             return self.output
@@ -294,6 +312,15 @@ def auto_aa(ctx, *, live: bool = False) -> tuple[int, float]:
     if is_software(ctx):
         return 0, (1.0 if live else 2.0)
     return 4, 2.0
+
+
+def key_basis(key) -> np.ndarray:
+    """(3, 3) float64 whose columns are `key` (unit) and two more unit axes square to it and each other:
+    a normal times it (n @ basis) is the normal in that basis, n·key first (character.vert)."""
+    k = _unit(key)
+    helper = np.array([0.0, 1.0, 0.0]) if abs(k[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    b1 = _unit(np.cross(helper, k))
+    return np.stack([k, b1, np.cross(k, b1)], axis=1)
 
 
 def _unit(v) -> np.ndarray:

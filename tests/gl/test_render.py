@@ -274,7 +274,7 @@ def test_a_highlight_between_vertices_is_drawn(gl_ctx):
         blender = Blender(m, Library(m.n_vertices), backend="cpu", ctx=gl_ctx)
         r = Renderer(gl_ctx, m, blender.vertex_buffer, size=(256, 256), samples=0)
         rows = np.frombuffer(blender.vertex_buffer.read(), np.float32).reshape(-1, 6).astype(np.float64)
-        key = np.array(r.program["u_key_dir"].value, np.float64)
+        key = np.asarray(r.key_dir, np.float64)
         for step in range(40) if found is None else [found]:
             r.camera.yaw, r.camera.pitch = 9.0 * step, 10.0 * (step % 3)
             view = r.camera.view().astype(np.float64)
