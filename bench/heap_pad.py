@@ -1,7 +1,6 @@
 """What a padded heap (`runtime.heap`) saves a show's frames: with and without it, side by side.
 
-    python bench/heap_pad.py [--sizes 640x360 1280x720] [--backgrounds studio plate] [--rounds 4]
-                             [--frames 60] [--json]
+    python bench/heap_pad.py [--sizes 640x360 1280x720] [--rounds 4] [--frames 60] [--json]
 
 Each measurement is a fresh process (the allocator's settings are the process's), alternately
 with ``MIMESYS_HEAP_PAD=0`` (glibc as it is) and with the default pad, `--rounds` times per size.
@@ -12,10 +11,6 @@ A process draws the Frog as a show does, frame after frame on one context:
 * ``render_ms``: render + read back alone (the same weights);
 * ``floor_ms``: the floor (`runtime.render.floor`), the same triangles drawn bare and read back;
 * ``faults_per_frame``: minor page faults a frame (`getrusage`), for each of the three.
-
-Each size is measured over each background: ``studio`` (the gradient, drawn behind the character
-each frame) and ``plate`` (a picture, copied under each frame: the copy puts the driver's freed
-memory at the top of the heap, where unpadded glibc gives it back; see `runtime.heap`).
 
 Printed: the medians over rounds of each process's medians, each figure's ratio with/without
 the pad, and the frame's ratio to its floor in each. Time figures are wall-clock on whatever
@@ -34,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def child(size: tuple[int, int], frames: int, background: str = "studio") -> dict:
+def child(size: tuple[int, int], frames: int) -> dict:
     import resource
     import time
 
@@ -52,11 +47,7 @@ def child(size: tuple[int, int], frames: int, background: str = "studio") -> dic
     ctx = hc.ctx
     blender = Blender(rig.mesh, rig.library, ctx=ctx)
     weights = np.random.default_rng(0).uniform(0, 0.6, (64, len(rig.library.names))).astype(np.float32)
-    plate = None
-    if background == "plate":  # a picture with no two rows alike (nothing a driver could share)
-        plate = np.random.default_rng(1).integers(0, 256, (size[1], size[0], 3), dtype=np.uint8)
-    renderer = Renderer(ctx, rig.mesh, blender.vertex_buffer, size=size, top_first=True, samples=0, supersample=1,
-                        background=plate)
+    renderer = Renderer(ctx, rig.mesh, blender.vertex_buffer, size=size, top_first=True, samples=0, supersample=1)
     reader = renderer.reader()
     floor = Floor(ctx, blender.vertex_buffer, renderer.index_buffer, renderer.size, renderer.camera,
                   cull=renderer.cull)
@@ -96,22 +87,20 @@ def child(size: tuple[int, int], frames: int, background: str = "studio") -> dic
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", nargs="+", default=["640x360", "1280x720"])
-    ap.add_argument("--backgrounds", nargs="+", default=["studio", "plate"], choices=["studio", "plate"])
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--child", help=argparse.SUPPRESS)
-    ap.add_argument("--child-background", default="studio", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         w, h = (int(v) for v in args.child.split("x"))
-        print(json.dumps(child((w, h), args.frames, args.child_background)))
+        print(json.dumps(child((w, h), args.frames)))
         return 0
     import numpy as np
 
     result = {"frames": args.frames, "rounds": args.rounds, "sizes": {}}
     keys = [f"{k}_{m}" for k in ("frame", "render", "floor") for m in ("ms", "faults_per_frame")]
-    for size, background in ((s, b) for s in args.sizes for b in args.backgrounds):
+    for size in args.sizes:
         runs = {"off": [], "on": []}
         for _ in range(args.rounds):
             for mode in ("off", "on"):
@@ -119,8 +108,7 @@ def main(argv=None) -> int:
                 env.pop("MIMESYS_HEAP_PAD", None)
                 if mode == "off":
                     env["MIMESYS_HEAP_PAD"] = "0"
-                got = subprocess.run([sys.executable, __file__, "--child", size, "--frames", str(args.frames),
-                                      "--child-background", background],
+                got = subprocess.run([sys.executable, __file__, "--child", size, "--frames", str(args.frames)],
                                      env=env, capture_output=True, text=True, check=True)
                 runs[mode].append(json.loads(got.stdout.strip().splitlines()[-1]))
         row = {}
@@ -129,15 +117,15 @@ def main(argv=None) -> int:
             row[mode]["heap_pad_bytes"] = rs[0]["heap_pad_bytes"]
             row[mode]["frame_ratio_to_floor"] = round(row[mode]["render_ms"] / row[mode]["floor_ms"], 3)
         row["on_over_off"] = {k: round(row["on"][k] / row["off"][k], 3) for k in ("frame_ms", "render_ms", "floor_ms")}
-        result["sizes"][f"{size} {background}"] = row
+        result["sizes"][size] = row
         if not args.json:
             for mode in ("off", "on"):
                 r = row[mode]
-                print(f"{size:>9} {background:>6} pad {mode:>3}: frame {r['frame_ms']:6.2f} ms ({r['frame_faults_per_frame']:7.1f} faults)"
+                print(f"{size:>9} pad {mode:>3}: frame {r['frame_ms']:6.2f} ms ({r['frame_faults_per_frame']:7.1f} faults)"
                       f"  render {r['render_ms']:6.2f} ms ({r['render_faults_per_frame']:7.1f})"
                       f"  floor {r['floor_ms']:6.2f} ms ({r['floor_faults_per_frame']:6.1f})"
                       f"  render/floor {r['frame_ratio_to_floor']:.3f}")
-            print(f"{'':>16} on/off: " + ", ".join(f"{k} {v:.3f}" for k, v in row["on_over_off"].items()))
+            print(f"{'':>9} on/off: " + ", ".join(f"{k} {v:.3f}" for k, v in row["on_over_off"].items()))
     if args.json:
         print(json.dumps(result, indent=1))
     return 0

@@ -4,8 +4,9 @@ each frame's floor, in one run: one long-lived worker process per tree, asked in
     python bench/render_before_after.py --before /tmp/old-tree [--after .] \\
         [--configs 1280:720:live,1280:720:off,640:360:off,1280:720:ss2] [--rounds 8] [--frames 5] [--png DIR]
 
-A config is WIDTH:HEIGHT:AA with AA one of live (what a show picks: `auto_aa(live=True)`, or the
-tree's Renderer default where it has none), off, ss2, msaa4. A frame is render() + read-back
+A config is WIDTH:HEIGHT:AA[:LOD] with AA one of live (what a show picks: `auto_aa(live=True)`, or the
+tree's Renderer default where it has none), off, ss2, msaa4, and LOD a level of detail (`runtime.lod`:
+0, the full mesh, by default; `perform --lod auto` picks 1 on llvmpipe at 640x360 and 1280x720). A frame is render() + read-back
 through the renderer's reader, as a show reads it (top row first where the tree can, as a show
 without a window draws); beside it, in the same worker, the floor (`runtime.render.floor`, this
 tree's, also used for a tree that has none) of the triangles the renderer draws, in its order
@@ -41,7 +42,18 @@ from runtime.render import HeadlessContext, Renderer
 from runtime.rig import load_rig
 rig = load_rig("frog")
 hc = HeadlessContext((1280, 720)); ctx = hc.ctx
-bl = Blender(rig.mesh, rig.library, ctx=ctx); bl.update(np.zeros(len(rig.library)))
+meshes = {}
+def mesh_of(level):
+    if level not in meshes:
+        if level == 0:
+            mesh, library = rig.mesh, rig.library
+        else:
+            from runtime.lod import build_lod
+            lod = build_lod(rig.mesh, rig.library, level)
+            mesh, library = lod.mesh, lod.library
+        bl = Blender(mesh, library, ctx=ctx); bl.update(np.zeros(len(library)))
+        meshes[level] = (mesh, bl)
+    return meshes[level]
 try:
     from runtime.render.renderer import auto_aa
     live = dict(zip(("samples", "supersample"), auto_aa(ctx, live=True)))
@@ -51,10 +63,11 @@ top = {"top_first": True} if "top_first" in inspect.signature(Renderer).paramete
 made = {}
 def get(cfg):
     if cfg not in made:
-        w, h, aa = cfg.split(":")
+        w, h, aa, *level = cfg.split(":")
+        mesh, bl = mesh_of(int(level[0]) if level else 0)
         kw = {"live": live, "off": {"supersample": 1.0}, "ss2": {"supersample": 2.0}, "msaa4": {"samples": 4}}[aa]
-        r = Renderer(ctx, rig.mesh, bl.vertex_buffer, size=(int(w), int(h)), **kw, **top)
-        drawn = getattr(r, "faces", rig.mesh.faces)  # the triangles in the renderer's own order
+        r = Renderer(ctx, mesh, bl.vertex_buffer, size=(int(w), int(h)), **kw, **top)
+        drawn = getattr(r, "faces", mesh.faces)  # the triangles in the renderer's own order
         made[cfg] = (r, r.reader(), Floor(ctx, bl.vertex_buffer, drawn, r.size, r.camera, cull=r.cull))
     return made[cfg]
 print(json.dumps("ready"), flush=True)

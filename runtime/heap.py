@@ -5,14 +5,15 @@ frame's triangles into a scene of 64 KiB blocks (for the Frog, megabytes of them
 triangle's plane equations and its varyings' coefficients) and frees them once the frame is
 rasterised. glibc gives the top of its heap back to the system whenever more than its trim
 threshold (128 KiB, or twice the last large block) lies free there, so when the freed blocks lie
-at the top, the next frame's blocks are pages the kernel must map and zero again. Where they
-lie depends on what else the process allocates between frames: frames that start from a copy
-of a background (a plate, the studio's kept thumbnails, an MSAA resolve) put them there — 1,900–
-2,300 page faults a frame of an 82k-triangle mesh at 640×360 unpadded, and, when every opaque
-frame of the Frog started from a copy of the studio background, 500–1,800 (a 640×360 frame took
-20–21 ms unpadded and 12 ms padded, a 1280×720 one 22–26 ms and 17–21 ms); the same frames on a
-cleared target faulted none, by the heap's layout, which nothing guarantees (`bench/heap_pad.py`
-measures it, with and without, side by side).
+at the top, the next frame's blocks are pages the kernel must map and zero again. Where they lie
+depends on what else the process allocates between frames: a frame that starts from a copy of
+its background (every opaque frame without anti-aliasing: the studio gradient or a plate, drawn
+once) puts them there, 500–1,800 page faults a frame of the Frog on the development machine (a
+virtual machine, where a page fault is dearer still), 1,900–2,300 for an 82k-triangle sphere at
+640×360; the same frames drawn on a cleared target (key+fill) faulted none, by the heap's layout,
+which nothing guarantees. Drawn frame after frame as a show draws them, a 640×360 frame of the
+Frog took 20–21 ms unpadded and 12 ms padded, a 1280×720 one 22–26 ms and 17–21 ms
+(`bench/heap_pad.py` measures it, with and without, side by side).
 
 `keep_freed_memory()` asks glibc (``mallopt``) to keep `pad` bytes free at the top of each heap
 when it trims (M_TOP_PAD) and to serve blocks under `MMAP_THRESHOLD` from the heap rather than

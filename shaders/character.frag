@@ -21,9 +21,6 @@ noperspective in vec4 v_lit;               // fill, rim (front), fill, rim (back
 #else
 noperspective in vec2 v_lit;               // fill, rim
 #endif
-#ifndef RIM
-#define RIM vec3(0.3375, 0.405, 0.45)      // the renderer's: (0.75, 0.9, 1.0) × 0.45
-#endif
 
 out vec4 frag;
 

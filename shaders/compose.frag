@@ -10,10 +10,8 @@
 //   MODE 2: over a background plate (output resolution, uploaded in the framebuffer's row order).
 // TOP_FIRST 1: the framebuffer's first row is the picture's top (the renderer's top_first).
 // MODE, TAPS and TOP_FIRST are set by the renderer before compiling, so each variant runs only its path.
-// BACKGROUND_ONLY 1: the variant that draws just the background, for the frames that have nothing
-// to filter: the studio gradient behind each frame's character (drawn after it on the far plane,
-// where the depth test leaves only the pixels the character does not cover), or a plate once (the
-// renderer copies it under each frame).
+// BACKGROUND_ONLY 1: the variant that draws just the background (the renderer draws it once and
+// copies it under each frame that has nothing to filter).
 // TOP and BOTTOM (mode 1's gradient, sRGB-encoded) are constants the renderer defines: a uniform
 // read costs llvmpipe more a pixel.
 // Compositing here, at output resolution, is what a keyer does with the key+fill frames,

@@ -1,13 +1,8 @@
 #version 330
 // Full-screen triangle for the compose pass; v_uv is 0..1 across the output.
-// DEPTH (NDC z, default 0): 1.0 puts it on the far plane, so a depth test (<=) passes only where
-// nothing was drawn (the background drawn after the character, behind it).
-#ifndef DEPTH
-#define DEPTH 0.0
-#endif
 out vec2 v_uv;
 void main() {
     vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);
     v_uv = p;
-    gl_Position = vec4(p * 2.0 - 1.0, DEPTH, 1.0);
+    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
 }

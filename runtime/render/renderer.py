@@ -55,9 +55,7 @@ class Renderer:
     transparent clear and the background is added in the last pass at output resolution, so
     an opaque frame is exactly the key+fill frame composited over the same background (see
     compose.frag). Without, nothing needs filtering (alpha is 0 or 1): the character is drawn
-    straight into the output, and the studio gradient after it, behind it (on the far plane, where
-    the depth test leaves only the pixels the character does not cover); a plate is drawn once and
-    each frame starts from a copy of it.
+    straight into the output, over a copy of the background drawn once — one pass, no more.
     """
 
     def __init__(self, ctx, mesh: Mesh, vertex_buffer, *, size=(1280, 720), samples: int | None = None,
@@ -87,24 +85,20 @@ class Renderer:
         w, h = self.size
         scale_max = max(self.render_size[0] / w, self.render_size[1] / h)
         taps = 1 if self.render_size == self.size else int(np.ceil(scale_max - 1e-9)) + (scale_max % 1 > 1e-9)
-        # the studio gradient behind a frame with nothing to filter: drawn after the character, on
-        # the far plane, depth-tested, so it shades only what the character leaves uncovered. A copy of
-        # it drawn once (as a plate is) would be a memory copy of the whole frame on the thread that
-        # draws, before every frame: 0.4 ms of a 9 ms 720p frame on llvmpipe, against 0.2-0.3 ms for
-        # the pass, which the rasteriser's threads share
-        self._behind = self.direct and mode == 1
-        self.compose, self.compose_vao = self._compose_program(taps, mode, background_only=self.direct,
-                                                               depth=1.0 if self._behind else 0.0)
+        self.compose, self.compose_vao = self._compose_program(taps, mode, background_only=self.direct)
         self._background = None
-        if self.direct and self._plate is not None:
-            # the plate once, at output size; each frame starts from a copy of it (a blit is a memory
-            # copy; a full-screen pass with a texture read a pixel costs more: 4 ms a 720p frame on llvmpipe)
+        if self.direct and not transparent:
+            # the background once, at output size; each frame starts from a copy of it. A copy is a
+            # memory copy on the thread that draws (0.4 ms of that thread a 720p frame on llvmpipe);
+            # a full-screen pass after the character, depth-tested on the far plane, saves that but
+            # costs the rasteriser's threads 0.9 ms: no faster on two cores, more CPU time
             rb = ctx.renderbuffer(self.size, 4)
             self._background = ctx.framebuffer(color_attachments=[rb])
             self._objects += [self._background, rb]
             self._background.use()
             ctx.viewport = (0, 0, *self.size)
-            self._plate.use(1)
+            if self._plate is not None:
+                self._plate.use(1)
             self.compose_vao.render(ctx.TRIANGLES, vertices=3)
         if mesh.colors is not None:  # linear (glTF's COLOR_0) → sRGB-encoded, once
             colors = np.array(mesh.colors, np.float32)
@@ -164,13 +158,12 @@ class Renderer:
             self.target = self.resolved = ctx.framebuffer(color_attachments=[tex], depth_attachment=depth)
             self._objects += [self.target, depth]
 
-    def _compose_program(self, taps: int, mode: int, background_only: bool, depth: float = 0.0):
+    def _compose_program(self, taps: int, mode: int, background_only: bool):
         defines = (f"#define TAPS {taps}\n#define MODE {mode}\n#define BACKGROUND_ONLY {int(background_only)}\n"
                    f"#define TOP_FIRST {int(self.top_first)}\n#define TOP vec3{BACKGROUND_TOP}\n"
                    f"#define BOTTOM vec3{BACKGROUND_BOTTOM}\n")
         source = load_shader("compose.frag").replace("#version 330\n", "#version 330\n" + defines, 1)
-        vertex = load_shader("fullscreen.vert").replace("#version 330\n", f"#version 330\n#define DEPTH {depth:.1f}\n", 1)
-        prog = self.ctx.program(vertex_shader=vertex, fragment_shader=source)
+        prog = self.ctx.program(vertex_shader=load_shader("fullscreen.vert"), fragment_shader=source)
         w, h = self.size
         uniforms = {"u_frame": 0, "u_plate": 1, "u_scale": (self.render_size[0] / w, self.render_size[1] / h)}
         for name, value in uniforms.items():
@@ -247,11 +240,6 @@ class Renderer:
         self.program["u_proj"].write(proj.T.tobytes())
         (vao or self.vao).render(ctx.TRIANGLES)
         ctx.front_face = "ccw"
-        if self._behind and over is None:  # (a kept frame has its background)
-            ctx.disable(ctx.CULL_FACE)
-            ctx.depth_func = "<="
-            self.compose_vao.render(ctx.TRIANGLES, vertices=3)
-            ctx.depth_func = "<"
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
         if self.direct:
             return self.output
