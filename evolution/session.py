@@ -144,6 +144,8 @@ class Session:
         self._db = None
         self._versions: tuple[tuple[int, ...], int | None] = ((), None)  # use_versions()
         self._live_seen = None  # (token, live) of the last _live() read (see there)
+        self._redo_seen = None  # (token, id) of the last _redoable() read
+        self._held_version = None  # data_version read once by held_reads(); None: read at each look
         self._check_file()
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, timeout=10.0)
@@ -251,16 +253,30 @@ class Session:
     def meta(self) -> dict:
         return {k: _json(v, f"meta {str(k)[:40]!r}") for k, v in self._db.execute("SELECT key, value FROM meta")}
 
+    def held_reads(self) -> "_HeldReads":
+        """A context: within it, other connections' commits are looked for once, on entry, instead of
+        at every read of the live state (the studio holds one UI frame's reads: a dozen a frame, each a
+        query). This connection's own writes are seen at once all the same (`total_changes`); another
+        process's commit is seen on the next entry."""
+        return _HeldReads(self)
+
+    def _data_version(self) -> int:
+        return self._db.execute("PRAGMA data_version").fetchone()[0]  # a damaged file fails here, guarded
+
+    def _token(self) -> tuple[int, int]:
+        """What says whether the file may have changed since a read: this connection's `total_changes`
+        (every row it inserted, updated or deleted) and SQLite's `data_version` (which changes when
+        another connection commits; as read on entry to `held_reads`)."""
+        version = self._data_version() if self._held_version is None else self._held_version
+        return self._db.total_changes, version
+
     def _live(self) -> tuple[int, list[int], list[int]] | None:
         """(id, population, descendants) of the last live action, None before the first.
 
-        Read again only when the file may have changed since the last read: this connection's
-        `total_changes` (every row it inserted, updated or deleted) and SQLite's `data_version`
-        (which changes when another connection commits) are what they were. The studio asks for the
-        grid several times a frame; each read was a query and two JSON parses (1 ms of a 25 ms
+        Read again only when the file may have changed since the last read (`_token`). The studio asks
+        for the grid several times a frame; each read was a query and two JSON parses (1 ms of a 25 ms
         frame here). The lists are fresh copies: a caller may change its own."""
-        version = self._db.execute("PRAGMA data_version").fetchone()[0]  # a damaged file fails here, guarded
-        token = (self._db.total_changes, version)
+        token = self._token()
         seen = self._live_seen
         if seen is None or seen[0] != token:
             row = self._db.execute(
@@ -488,11 +504,15 @@ class Session:
         # it: that new action is newer than every action undone before it, so it is either
         # live (then it is newer than this one and blocks it) or undone later (then it is
         # the one with the larger mark). Actions undone by plain undo() never come back.
+        # Read again only when the file may have changed (`_token`: the studio asks every frame).
+        token = self._token()
+        if self._redo_seen is not None and self._redo_seen[0] == token:
+            return self._redo_seen[1]
         row = self._db.execute("SELECT id FROM actions WHERE undone > 1 ORDER BY undone DESC LIMIT 1").fetchone()
-        if row is None:
-            return None
         live = self._live()
-        return int(row[0]) if live is None or row[0] > live[0] else None
+        ident = None if row is None or (live is not None and row[0] <= live[0]) else int(row[0])
+        self._redo_seen = (token, ident)
+        return ident
 
     def can_redo(self) -> bool:
         return self._redoable() is not None
@@ -674,6 +694,25 @@ def _key(key: dict) -> str:
 
 def _digest(value) -> str:
     return hashlib.sha256(_key(value).encode()).hexdigest()[:32]
+
+
+class _HeldReads:
+    """`Session.held_reads`: the file's data_version read once, on entry (nested: the outer one's back on exit)."""
+
+    def __init__(self, session: Session):
+        self.session = session
+        self.outer = None
+
+    def __enter__(self) -> Session:
+        self.outer = self.session._held_version
+        try:
+            self.session._held_version = self.session._data_version()
+        except EvolutionError:  # a damaged file: each read looks (and fails, and says so) as without
+            self.session._held_version = None
+        return self.session
+
+    def __exit__(self, *exc) -> None:
+        self.session._held_version = self.outer
 
 
 class _Stored(Exception):

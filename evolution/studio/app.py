@@ -14,6 +14,7 @@ the screenshot directory lists them.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 import time
@@ -223,8 +224,6 @@ class StudioApp:
 
     # ------------------------------------------------------------------ per frame
     def _gui(self) -> None:
-        from imgui_bundle import imgui
-
         st = self.state
         t0 = time.perf_counter()
         if self._bare_frame():
@@ -234,6 +233,15 @@ class StudioApp:
             st.gui_times.append(time.perf_counter() - t0)
             return
         self.kinds.append("studio")
+        held = getattr(st.studio.session, "held_reads", None)  # one look for other writers a frame
+        with held() if held is not None else contextlib.nullcontext():
+            self._gui_studio(st)
+        self._frames += 1
+        st.gui_times.append(time.perf_counter() - t0)
+
+    def _gui_studio(self, st: AppState) -> None:
+        from imgui_bundle import imgui
+
         st.next_rects = {}
         io = imgui.get_io()
         _advance_time(st, io.delta_time if self.script is None else SCRIPT_DT)
@@ -268,8 +276,6 @@ class StudioApp:
             imgui.end()
         st.rects = st.next_rects
         st.gl.screen.use()  # the UI draws into the window's framebuffer after us
-        self._frames += 1
-        st.gui_times.append(time.perf_counter() - t0)
 
     def _bare_frame(self) -> bool:
         if not self.bare_blocks or "measure" not in self.state.marks:

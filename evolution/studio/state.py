@@ -107,6 +107,7 @@ class AppState:
     rects: dict = field(default_factory=dict)
     next_rects: dict = field(default_factory=dict)
     frame_times: list = field(default_factory=list)
+    rate_text: tuple | None = None  # (frames, text) of the view's frame-rate line (`viewport._rate_text`)
     gui_times: list = field(default_factory=list)  # seconds of our own code (the panels, GL) per frame
     generations: list = field(default_factory=list)
     marks: dict = field(default_factory=dict)

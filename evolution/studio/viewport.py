@@ -406,8 +406,18 @@ def _controls(st: AppState) -> None:
     imgui.text_disabled("drag: orbit · middle/Shift+drag: pan · wheel: zoom · drag a main point: it follows the "
                         "pointer at the time shown")
     if st.frame_times:
+        imgui.text_disabled(_rate_text(st))
+
+
+def _rate_text(st: AppState) -> str:
+    """The frame rate over the last 60 frames, worked out again every 15 (a mean and a median each
+    frame cost more than this whole panel's widgets)."""
+    n = len(st.frame_times)
+    seen = st.rate_text
+    if seen is None or n - seen[0] >= 15 or n < seen[0]:
         recent = np.array(st.frame_times[-60:])
-        imgui.text_disabled(f"{1.0 / max(recent.mean(), 1e-6):.0f} fps · frame {1e3 * np.median(recent):.1f} ms")
+        seen = st.rate_text = (n, f"{1.0 / max(recent.mean(), 1e-6):.0f} fps · frame {1e3 * np.median(recent):.1f} ms")
+    return seen[1]
 
 
 def _library_names(st: AppState) -> list[str]:
