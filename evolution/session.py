@@ -145,6 +145,7 @@ class Session:
         self._versions: tuple[tuple[int, ...], int | None] = ((), None)  # use_versions()
         self._live_seen = None  # (token, live) of the last _live() read (see there)
         self._redo_seen = None  # (token, id) of the last _redoable() read
+        self._saved_seen = None  # (token, saves) of the last saved() read
         self._held_version = None  # data_version read once by held_reads(); None: read at each look
         self._check_file()
         try:
@@ -361,7 +362,14 @@ class Session:
 
     def saved(self) -> dict[str, int]:
         """name → individual for live saves (a later save of a name replaces the earlier; a removal —
-        `unsave`, the old name of a `rename` — ends it)."""
+        `unsave`, the old name of a `rename` — ends it). Read again only when the file may have changed
+        (`_token`: the studio asks every frame); a fresh dict each time."""
+        token = self._token()
+        if self._saved_seen is None or self._saved_seen[0] != token:
+            self._saved_seen = (token, self._saved_now())
+        return dict(self._saved_seen[1])
+
+    def _saved_now(self) -> dict[str, int]:
         rows = self._db.execute(
             "SELECT s.name, s.individual, s.removed FROM saved s JOIN actions a ON a.id = s.action "
             "WHERE a.undone = 0 ORDER BY s.action, s.rowid"

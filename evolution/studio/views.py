@@ -211,6 +211,7 @@ class Thumbnails:
         self.cam = None  # the grid's camera (grid_camera), and its culler
         self._culler: FaceCuller | None = None
         self.rendered = 0  # thumbnail frames rendered so far
+        self._complete = False  # every book's every frame done, as last found (`complete`)
         self.faces_drawn: list[float] = []  # share of the mesh's faces each flipbook draws
         self.reframed = 0  # how many times the grid got a new camera
 
@@ -226,6 +227,7 @@ class Thumbnails:
 
     def set_grid(self, entries) -> list[int]:
         """Show `entries` [(ident, motion, shapes, lines)]; returns the idents that got a new flipbook."""
+        self._complete = False
         cam = grid_camera(self.mesh, [(m, lines) for _, m, _, lines in entries], self.size[0] / self.size[1])
         if not _same_framing(self.cam, cam):
             self.cam, self.reframed = cam, self.reframed + 1
@@ -265,6 +267,7 @@ class Thumbnails:
     def _render(self, jobs: list[tuple[_Book, int]], draft: bool = False) -> None:
         """Render flipbook frames [(book, k)] (`draft`: without anti-aliasing, marked to be rendered again);
         shapes on one support are computed in one batch."""
+        self._complete = False
         by_support: dict[int, list[tuple[_Book, int]]] = {}
         for book, k in jobs:
             by_support.setdefault(id(book.work), []).append((book, k))
@@ -365,8 +368,11 @@ class Thumbnails:
         return count
 
     def complete(self) -> bool:
-        """Every frame of every flipbook rendered, anti-aliased (no draft left)."""
-        return all(b.done.all() for b in self.books.values())
+        """Every frame of every flipbook rendered, anti-aliased (no draft left). Asked every UI frame:
+        once found, kept until the grid changes or a frame is rendered."""
+        if not self._complete:
+            self._complete = all(b.done.all() for b in self.books.values())
+        return self._complete
 
     def texture(self, ident: int, w: float):
         """The texture of the rendered frame (or draft) nearest weight w (of two as near, the lower), or None."""

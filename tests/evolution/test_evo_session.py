@@ -106,22 +106,29 @@ def test_held_reads_look_for_other_writers_once_and_see_their_own_writes_at_once
     undo inside a frame), or one that keeps another connection's commit from being seen once it ends:
     the statements sent to SQLite are counted (a trace callback)."""
     with Session(tmp_path) as s:
-        looks = []
-        s._db.set_trace_callback(lambda sql: looks.append(sql) if "data_version" in sql else None)
+        looks, saves = [], []
+        s._db.set_trace_callback(lambda sql: looks.append(sql) if "data_version" in sql else
+                                 saves.append(sql) if "FROM saved" in sql else None)
         for _ in range(10):
-            s.population, s.descendants, s.can_redo()
+            s.population, s.descendants, s.can_redo(), s.saved()
         unheld = len(looks)
-        looks.clear()
+        assert len(saves) == 1  # the saves read once: nothing changed between the reads
+        looks.clear(), saves.clear()
         with s.held_reads():
             for _ in range(10):
-                s.population, s.descendants, s.can_redo()
+                s.population, s.descendants, s.can_redo(), s.saved()
+            assert saves == []
             ids = s.add(_new(mouth_frame, rng, 2))
             assert s.descendants == ids and not s.can_redo()  # its own write, within the hold
             s.adopt(ids)
             assert s.population == ids
             assert s.undo_step() and s.population == [] and s.can_redo()  # and its own undo
             assert s.redo_step() and s.population == ids and not s.can_redo()
-        assert unheld >= 30 and len(looks) == 1, (unheld, looks)
+            s.save("smile", ids[0])
+            got = s.saved()
+            got["frown"] = ids[1]  # a caller's own copy
+            assert s.saved() == {"smile": ids[0]}
+        assert unheld >= 40 and len(looks) == 1, (unheld, looks)
         other = Session(tmp_path)
         try:
             more = other.add(_new(mouth_frame, rng, 1))
@@ -130,10 +137,16 @@ def test_held_reads_look_for_other_writers_once_and_see_their_own_writes_at_once
         with s.held_reads():  # another connection's commit: seen on the next entry
             assert s.descendants == more and s.population == ids
         assert s.descendants == more  # and without a hold
+        other = Session(tmp_path)
+        try:
+            other.save("grin", more[0])
+        finally:
+            other.close()
+        assert s.saved() == {"smile": ids[0], "grin": more[0]}
     # a hold on a damaged file: each read fails and says so, as without one
     (tmp_path / SESSION_FILE).write_bytes(b"not a database" * 100)
     broken = Session.__new__(Session)
-    broken.__dict__.update(path=tmp_path / SESSION_FILE, _held_version=None, _live_seen=None, _redo_seen=None,
+    broken.__dict__.update(path=tmp_path / SESSION_FILE, _held_version=None, _live_seen=None, _redo_seen=None, _saved_seen=None,
                            _db=sqlite3.connect(tmp_path / SESSION_FILE))
     with broken.held_reads():
         with pytest.raises(EvolutionError, match="could not be read"):

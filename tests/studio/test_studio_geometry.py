@@ -267,6 +267,13 @@ def test_a_generations_stills_are_drafts_until_step_draws_them_anti_aliased_firs
         differ = np.abs(still - draft).max(axis=2) > 24
         assert differ.mean() < 0.05, differ.mean()  # the same picture but for its edges' anti-aliasing
         assert np.abs(still - draft).mean() < 3.0
+    assert thumbs.complete()
+    # one more motion in the grid: not complete (the answer is kept between UI frames) until it is rendered too
+    thumbs.set_grid(entries + [(len(entries), motions[0], shapes, [line])])
+    assert not thumbs.complete()
+    while not thumbs.complete():
+        assert thumbs.step(1.0, 0.0) >= 1
+    assert all(b.done.all() for b in thumbs.books.values()) and len(thumbs.books) == len(entries) + 1
     thumbs.release()
 
 
