@@ -5,9 +5,9 @@ each frame's floor, in one run: one long-lived worker process per tree, asked in
         [--configs 1280:720:live,1280:720:off,640:360:off,1280:720:ss2] [--rounds 8] [--frames 5] [--png DIR]
 
 A config is WIDTH:HEIGHT:AA[:LOD] with AA one of live (what a show picks: `auto_aa(live=True)`, or the
-tree's Renderer default where it has none), off, ss2, msaa4, and LOD a level of detail (`runtime.lod`:
-0, the full mesh, by default; `perform --lod auto` picks 1 on llvmpipe at 640x360 and 1280x720). A frame is render() + read-back
-through the renderer's reader, as a show reads it (top row first where the tree can, as a show
+tree's Renderer default where it has none), off, ss2, msaa4, and LOD a level of detail (`runtime.lod`;
+0, the full mesh, by default; `perform --lod auto` picks 1 for the Frog on llvmpipe). A frame is
+render() + read-back through the renderer's reader, as a show reads it (top row first where the tree can, as a show
 without a window draws); beside it, in the same worker, the floor (`runtime.render.floor`, this
 tree's, also used for a tree that has none) of the triangles the renderer draws, in its order
 (`Renderer.faces` where it has one, the mesh's otherwise). Rounds alternate which tree goes first. Prints a
