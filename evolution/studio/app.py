@@ -14,7 +14,6 @@ the screenshot directory lists them.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
 import time
@@ -233,8 +232,7 @@ class StudioApp:
             st.gui_times.append(time.perf_counter() - t0)
             return
         self.kinds.append("studio")
-        held = getattr(st.studio.session, "held_reads", None)  # one look for other writers a frame
-        with held() if held is not None else contextlib.nullcontext():
+        with st.studio.session.held_reads():  # one look for other writers a frame
             self._gui_studio(st)
         self._frames += 1
         st.gui_times.append(time.perf_counter() - t0)

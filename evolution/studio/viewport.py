@@ -414,7 +414,7 @@ def _rate_text(st: AppState) -> str:
     frame cost more than this whole panel's widgets)."""
     n = len(st.frame_times)
     seen = st.rate_text
-    if seen is None or n - seen[0] >= 15 or n < seen[0]:
+    if seen is None or n - seen[0] >= 15:
         recent = np.array(st.frame_times[-60:])
         seen = st.rate_text = (n, f"{1.0 / max(recent.mean(), 1e-6):.0f} fps · frame {1e3 * np.median(recent):.1f} ms")
     return seen[1]

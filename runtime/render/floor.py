@@ -138,23 +138,23 @@ def interleaved_ms(works: dict, reps: int, warm: int = 1, faults: dict | None = 
         for fn in works.values():
             fn(i)
     times: dict[str, list[float]] = {k: [] for k in works}
+    count = faults is not None and resource is not None
     counted = {k: 0 for k in works}
     for i in range(reps):
         for k, fn in works.items():
-            f0 = _minor_faults()
+            f0 = _minor_faults() if count else 0
             t0 = time.perf_counter()
             fn(i)
             times[k].append(time.perf_counter() - t0)
-            counted[k] += _minor_faults() - f0
-    if faults is not None and _minor_faults() >= 0:
+            if count:
+                counted[k] += _minor_faults() - f0
+    if count:
         faults.update({k: round(n / max(reps, 1), 2) for k, n in counted.items()})
     return {k: float(np.median(v) * 1e3) for k, v in times.items()}
 
 
 def _minor_faults() -> int:
-    """This process's minor page faults so far (-1 where the OS does not say)."""
-    if resource is None:
-        return -1
+    """This process's minor page faults so far (where `resource` exists)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 

@@ -96,7 +96,9 @@ def test_the_floor_covers_exactly_the_frames_pixels(gl_ctx):
     figures = frame_vs_floor(r, blender.vertex_buffer, reps=2)
     assert figures["ratio_to_floor"] == round(figures["render_ms"] / figures["floor_ms"], 3)
     assert figures["floor_render_size_ms"] is None and figures["size"] == "320x180" and figures["aa"] == "off"
-    assert all(figures[k] >= 0 for k in ("render_faults_per_frame", "floor_faults_per_frame"))  # counted on Linux
+    if sys.platform.startswith("linux"):  # None: frame_vs_floor lost interleaved_ms's counts (their size: below)
+        assert all(isinstance(figures[k], float) and figures[k] >= 0
+                   for k in ("render_faults_per_frame", "floor_faults_per_frame")), figures
     floor.release(), r.release(), blender.release()
 
 
